@@ -1,0 +1,35 @@
+// Fixed-capacity Eigen types shared by the whole core.
+//
+// Every joint-space vector and matrix has a compile-time maximum size, so the
+// step loop keeps all of its storage (and every temporary Eigen creates) on
+// the stack or inside a reusable workspace: no heap allocation per step.
+#pragma once
+
+#include <Eigen/Core>
+
+namespace impactsim::core {
+
+// Largest arm the core accepts. Validation rejects more links with a message
+// naming this limit; raising it costs stack space (kMaxJoints² doubles per
+// matrix), not correctness.
+inline constexpr int kMaxJoints = 32;
+
+using JointVec = Eigen::Matrix<double, Eigen::Dynamic, 1, Eigen::ColMajor, kMaxJoints, 1>;
+using JointMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor,
+                               kMaxJoints, kMaxJoints>;
+// 2 × n: task Jacobian of a planar arm's tip, or a list of n planar points.
+using TaskJointMat = Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::ColMajor, 2, kMaxJoints>;
+// n × 2: a generalized inverse of the task Jacobian.
+using JointTaskMat = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::ColMajor, kMaxJoints, 2>;
+// 2 × (n+1): base, every joint and the tip.
+using PointList = Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::ColMajor, 2, kMaxJoints + 1>;
+
+using Vec2 = Eigen::Vector2d;
+using Mat2 = Eigen::Matrix2d;
+
+// 90° counter-clockwise rotation: ẑ × v for a planar vector v.
+inline Vec2 perp(const Vec2& v) { return Vec2(-v.y(), v.x()); }
+// z-component of the planar cross product a × b.
+inline double cross2(const Vec2& a, const Vec2& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+}  // namespace impactsim::core

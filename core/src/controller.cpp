@@ -1,0 +1,175 @@
+#include "impactsim/core/controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/LU>
+
+namespace impactsim::core {
+
+void apply_preset(Preset preset, ControllerConfig& config) {
+  switch (preset) {
+    case Preset::min_norm:
+      config.torque_term = TermMode::off;
+      config.impact_term = TermMode::off;
+      break;
+    case Preset::baseline:
+      config.torque_term = TermMode::switched;
+      config.impact_term = TermMode::off;
+      break;
+    case Preset::proposed:
+      config.torque_term = TermMode::switched;
+      config.impact_term = TermMode::switched;
+      break;
+  }
+}
+
+std::string_view to_string(Preset preset) {
+  switch (preset) {
+    case Preset::min_norm: return "min_norm";
+    case Preset::baseline: return "baseline";
+    case Preset::proposed: return "proposed";
+  }
+  return "?";
+}
+
+std::string_view to_string(TermMode mode) {
+  switch (mode) {
+    case TermMode::off: return "off";
+    case TermMode::switched: return "switched";
+    case TermMode::always: return "always";
+  }
+  return "?";
+}
+
+KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVec& direction,
+                       const JointVec& base_acceleration, double torque_limit_sq) {
+  // eq. 33: ‖M(θ̈b + κp) + N‖² ≤ ‖τL‖², θ̈b = θ̈m + θ̈h1, expands to eq. 34.
+  KappaBound bound;
+  const JointVec mp = mass * direction;
+  const JointVec base_torque = mass * base_acceleration + bias;
+  bound.a = mp.squaredNorm();
+  bound.b = mp.dot(base_torque);
+  bound.c = base_torque.squaredNorm() - torque_limit_sq;
+  if (!(bound.a > 0.0)) {
+    bound.status = KappaBound::Status::unbounded;
+    return bound;
+  }
+  const double discriminant = bound.b * bound.b - bound.a * bound.c;
+  if (discriminant < 0.0) {
+    bound.status = KappaBound::Status::none;
+    return bound;
+  }
+  // eq. 35, the larger root.
+  bound.value = (-bound.b + std::sqrt(discriminant)) / bound.a;
+  bound.status = bound.value > 0.0 ? KappaBound::Status::finite : KappaBound::Status::none;
+  return bound;
+}
+
+Controller::Controller(const ArmModel& model, const ControllerConfig& config,
+                       std::optional<Vec2> normal)
+    : model_(&model), config_(config), normal_(normal) {
+  const int n = model.dof();
+  if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, 1000.0);
+  torque_limit_sq_ = config_.torque_limit.squaredNorm();
+  impact_.grad_h = JointVec::Zero(n);
+  impact_.inv_inertia_normal = JointVec::Zero(n);
+  inverse_ = JointTaskMat::Zero(n, 2);
+  projector_ = JointMat::Zero(n, n);
+}
+
+void Controller::compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
+                         const TaskTarget& target, ControlOutput& out) {
+  const int n = data.n;
+  const TaskJointMat& J = data.jacobian;
+  out.sigma_min = jacobian_sigma_min(J);
+
+  // Generalized inverse J_W⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ and null-space projector.
+  if (config_.inverse == GeneralizedInverse::pseudoinverse) {
+    const Mat2 jjt = J * J.transpose();
+    inverse_.noalias() = J.transpose() * jjt.inverse();
+  } else {
+    JointTaskMat weighted = data.mass_llt.solve(J.transpose());  // M⁻¹Jᵀ
+    data.mass_llt.solveInPlace(weighted);                         // M⁻²Jᵀ
+    const Mat2 jwj = J * weighted;
+    inverse_.noalias() = weighted * jwj.inverse();
+  }
+  if (model_->redundant()) {
+    projector_.setIdentity(n, n);
+    projector_.noalias() -= inverse_ * J;
+  } else {
+    projector_.setZero(n, n);  // n = 2: no null space
+  }
+
+  // eq. 29: θ̈m = J⁺(ẍd + Kv ė + Kp e − J̇θ̇)
+  out.tracking_error = target.x - tip;
+  const Vec2 error_rate = target.xdot - J * theta_dot;
+  const Vec2 task_acc = target.xddot + config_.kv.cwiseProduct(error_rate) +
+                        config_.kp.cwiseProduct(out.tracking_error) - data.jdot_qdot;
+  out.thdd_min_norm.noalias() = inverse_ * task_acc;
+
+  // eq. 30: θ̈h1 = −(I − J⁺J)M⁻¹N
+  const JointVec inv_mass_bias = data.mass_llt.solve(data.bias);
+  out.thdd_torque.noalias() = -projector_ * inv_mass_bias;
+
+  // eqs. 28, 32, 36: p = (I − J⁺J)M⁻¹∇H
+  if (normal_) {
+    impact_model(*model_, data, *normal_, impact_);
+    out.h = impact_.h;
+    out.grad_h = impact_.grad_h;
+    const JointVec inv_mass_grad = data.mass_llt.solve(impact_.grad_h);
+    out.impact_direction.noalias() = projector_ * inv_mass_grad;
+  } else {
+    out.h = 0.0;
+    out.grad_h.setZero(n);
+    out.impact_direction.setZero(n);
+  }
+
+  // eq. 41
+  out.thetadot_null.noalias() = projector_ * theta_dot;
+
+  // eqs. 33-35, evaluated with θ̈m + θ̈h1 whatever branch is taken.
+  const JointVec base_acc = out.thdd_min_norm + out.thdd_torque;
+  out.kappa_bound =
+      kappa_bound(data.mass, data.bias, out.impact_direction, base_acc, torque_limit_sq_);
+  out.kappa = config_.kappa;
+  if (config_.kappa_mode == KappaMode::bounded) {
+    switch (out.kappa_bound.status) {
+      case KappaBound::Status::finite:
+        out.kappa = std::min(config_.kappa, config_.kappa_fraction * out.kappa_bound.value);
+        break;
+      case KappaBound::Status::unbounded: break;  // p = 0: κ has no effect
+      case KappaBound::Status::none: out.kappa = 0.0; break;
+    }
+  }
+  out.thdd_impact = out.kappa * out.impact_direction;
+
+  // eqs. 39-40: each term is added iff θ̇h·θ̈h ≤ 0.
+  out.torque_switch_product = out.thetadot_null.dot(out.thdd_torque);
+  out.impact_switch_product = out.thetadot_null.dot(out.thdd_impact);
+  auto added = [](TermMode mode, double product) {
+    return mode == TermMode::always || (mode == TermMode::switched && product <= 0.0);
+  };
+  out.torque_added = added(config_.torque_term, out.torque_switch_product);
+  out.impact_added = normal_.has_value() && added(config_.impact_term, out.impact_switch_product);
+
+  // eq. 37
+  out.thdd_command = out.thdd_min_norm;
+  if (out.torque_added) out.thdd_command += out.thdd_torque;
+  if (out.impact_added) out.thdd_command += out.thdd_impact;
+
+  // eq. 4: τ = M θ̈d + N
+  out.tau.noalias() = data.mass * out.thdd_command;
+  out.tau += data.bias;
+  out.joints_over_limit = 0;
+  for (int i = 0; i < n; ++i) {
+    if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;
+  }
+  out.exceeds_norm_limit = out.tau.squaredNorm() > torque_limit_sq_;
+  if (config_.saturate) {
+    out.tau = out.tau.cwiseMax(-config_.torque_limit).cwiseMin(config_.torque_limit);
+  }
+  out.tau_norm = out.tau.norm();
+}
+
+}  // namespace impactsim::core

@@ -1,0 +1,337 @@
+#include "impactsim/core/simulate.hpp"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+
+#include "test_arms.hpp"
+
+// Counts heap allocations while `g_count_mallocs` is set (glibc interposition).
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#define IMPACTSIM_COUNT_MALLOC 1
+extern "C" void* __libc_malloc(std::size_t);
+static std::atomic<bool> g_count_mallocs{false};
+static std::atomic<long> g_mallocs{0};
+extern "C" void* malloc(std::size_t size) {
+  if (g_count_mallocs.load(std::memory_order_relaxed)) ++g_mallocs;
+  return __libc_malloc(size);
+}
+#endif
+
+namespace impactsim::core {
+namespace {
+
+using testing::degrees;
+
+bool has_issue(const std::vector<ValidationIssue>& issues, const std::string& path,
+               const std::string& fragment) {
+  for (const auto& i : issues)
+    if (i.path == path && i.message.find(fragment) != std::string::npos) return true;
+  return false;
+}
+
+std::string dump(const std::vector<ValidationIssue>& issues) {
+  std::string s;
+  for (const auto& i : issues) s += i.path + ": " + i.message + "\n";
+  return s;
+}
+
+// ---------------------------------------------------------------- the paper
+
+TEST(Paper, BaselineImpulseAndPeakTorque) {
+  const Result r = simulate(paper_scenario(Preset::baseline));
+  ASSERT_EQ(r.summary.end_reason, EndReason::impact) << (r.summary.failure ? r.summary.failure->message : "");
+  ASSERT_TRUE(r.summary.first_impact);
+  const ImpactEvent& ev = *r.summary.first_impact;
+  const double peak = r.summary.peak_abs_tau.maxCoeff();
+  std::printf("baseline: impact t = %.6f s, impulse = %.3f N*s (paper 135.95), H = %.6f, "
+              "peak |tau| = %.1f N*m (paper ~210), joint peaks %s\n",
+              ev.time, ev.impulse, ev.h, peak,
+              (std::to_string(r.summary.peak_abs_tau[0]) + "," +
+               std::to_string(r.summary.peak_abs_tau[1]) + "," +
+               std::to_string(r.summary.peak_abs_tau[2])).c_str());
+  EXPECT_NEAR(ev.impulse, 135.95, 0.01 * 135.95);
+  EXPECT_NEAR(peak, 210.0, 0.05 * 210.0);
+  // The tip reaches x = 1 during the deceleration phase (NOTES.md: t ≈ 1.18 s).
+  EXPECT_GT(ev.time, 1.0);
+  EXPECT_LT(ev.time, 1.4);
+  EXPECT_NEAR(ev.x.x(), 1.0, 1e-9);
+  EXPECT_EQ(r.summary.branches.impact_only + r.summary.branches.both, 0);
+}
+
+TEST(Paper, ProposedRunIsReportedNotAsserted) {
+  // NOTES.md: the literal proposed variant is extremely sensitive to the
+  // discretisation, so only its structure is checked here; the README
+  // reports its numbers.
+  const Result base = simulate(paper_scenario(Preset::baseline));
+  const Result r = simulate(paper_scenario(Preset::proposed));
+  ASSERT_EQ(r.summary.end_reason, EndReason::impact);
+  const ImpactEvent& ev = *r.summary.first_impact;
+  std::printf("proposed: impact t = %.6f s, impulse = %.3f N*s (paper 63.95), H = %.6f, "
+              "peak |tau| = %.1f N*m (paper ~320), impact term on in %lld periods\n",
+              ev.time, ev.impulse, ev.h, r.summary.peak_abs_tau.maxCoeff(),
+              static_cast<long long>(r.summary.branches.both + r.summary.branches.impact_only));
+  EXPECT_GT(r.summary.branches.both + r.summary.branches.impact_only, 0);
+  EXPECT_GT(ev.impulse, 0.0);
+  EXPECT_TRUE(std::isfinite(ev.impulse));
+  EXPECT_NE(ev.impulse, base.summary.first_impact->impulse);
+}
+
+TEST(Paper, MinNormRunsToImpact) {
+  const Result r = simulate(paper_scenario(Preset::min_norm));
+  ASSERT_EQ(r.summary.end_reason, EndReason::impact);
+  EXPECT_EQ(r.summary.branches.neither, r.summary.steps);
+}
+
+// ---------------------------------------------------------------- behaviour
+
+TEST(Simulate, DeterministicBitForBit) {
+  for (Preset p : {Preset::baseline, Preset::proposed}) {
+    const Result a = simulate(paper_scenario(p));
+    const Result b = simulate(paper_scenario(p));
+    ASSERT_EQ(a.samples.size(), b.samples.size());
+    for (std::size_t i = 0; i < a.samples.size(); ++i) {
+      const Sample sa = a.samples.at(i), sb = b.samples.at(i);
+      ASSERT_EQ(std::memcmp(sa.theta.data(), sb.theta.data(), sizeof(double) * 3), 0) << i;
+      ASSERT_EQ(std::memcmp(sa.tau.data(), sb.tau.data(), sizeof(double) * 3), 0) << i;
+    }
+    EXPECT_EQ(std::memcmp(&a.summary.first_impact->impulse, &b.summary.first_impact->impulse,
+                          sizeof(double)), 0);
+  }
+}
+
+TEST(Simulate, ImpactIsLocatedInsideTheStep) {
+  for (Integrator integ : {Integrator::rk4, Integrator::semi_implicit_euler}) {
+    for (ControlHold hold : {ControlHold::zoh, ControlHold::per_stage}) {
+      Scenario s = paper_scenario(Preset::baseline);
+      s.simulation.integrator = integ;
+      s.simulation.control_hold = hold;
+      const Result r = simulate(s);
+      ASSERT_EQ(r.summary.end_reason, EndReason::impact);
+      const ImpactEvent& ev = *r.summary.first_impact;
+      // The located state is on the wall, and the time is strictly inside
+      // the control period, not at a sample instant.
+      const double speed = std::abs(ev.xdot.x());
+      EXPECT_LT(std::abs(s.walls[0].signed_distance(ev.x)), 1e-9 * speed + 1e-13);
+      const double period_start = static_cast<double>(ev.step) * s.simulation.dt;
+      EXPECT_GE(ev.time, period_start);
+      EXPECT_LE(ev.time, period_start + s.simulation.dt);
+      // The last regular sample before it is still in free space.
+      const Sample before = r.samples.at(r.samples.size() - 2);
+      EXPECT_GT(s.walls[0].signed_distance(before.x), 0.0);
+      EXPECT_LT(before.t, ev.time);
+    }
+  }
+}
+
+TEST(Simulate, ImpactTimeConvergesWithTheStep) {
+  // A located impact converges in dt; a next-sample rule would be off by up
+  // to dt. Baseline is smooth enough for this.
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.dt = 1e-4;
+  const double fine = simulate(s).summary.first_impact->time;
+  s.simulation.dt = 1e-3;
+  const double coarse = simulate(s).summary.first_impact->time;
+  EXPECT_NEAR(coarse, fine, 2e-5);
+}
+
+TEST(Simulate, ReboundObeysRestitutionAndEndsInSustainedContact) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.on_impact = OnImpact::rebound;
+  s.simulation.duration = 3.0;
+  const Result r = simulate(s);
+  ASSERT_GE(r.summary.impact_count, 2) << to_string(r.summary.end_reason);
+  EXPECT_EQ(r.summary.end_reason, EndReason::sustained_contact);
+  ASSERT_EQ(r.impacts.size(), static_cast<std::size_t>(r.summary.impact_count));
+  // eq. 25 after each jump.
+  ArmData data(s.arm);
+  for (const ImpactEvent& ev : r.impacts) {
+    kinematics(s.arm, data, ev.theta);
+    const Vec2 after = data.jacobian * (ev.theta_dot + ev.delta_theta_dot);
+    EXPECT_NEAR(after.dot(s.walls[0].normal), -0.9 * ev.xdot.dot(s.walls[0].normal), 1e-9);
+    EXPECT_GT(ev.impulse, 0.0);
+  }
+  for (std::size_t i = 1; i < r.impacts.size(); ++i) EXPECT_GT(r.impacts[i].time, r.impacts[i - 1].time);
+}
+
+TEST(Simulate, PlasticImpactIsSustainedContactAtOnce) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.on_impact = OnImpact::rebound;
+  s.walls[0].restitution = 0.0;
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::sustained_contact);
+  EXPECT_GE(r.summary.impact_count, 1);
+}
+
+TEST(Simulate, RunsToDurationWithoutAWall) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.walls.clear();
+  s.simulation.duration = 2.5;
+  s.simulation.sample_every = 10;
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::duration);
+  EXPECT_EQ(r.summary.steps, 2500);
+  EXPECT_EQ(r.samples.size(), 251u);
+  EXPECT_NEAR(r.samples.at(250).t, 2.5, 1e-12);
+  // It tracks the path to its end point (2, 0) and holds it.
+  EXPECT_LT((r.samples.at(250).x - Vec2(2, 0)).norm(), 1e-3);
+  EXPECT_LT(r.summary.max_tracking_error, 0.05);
+}
+
+TEST(Simulate, TwoLinkArmWorksAndSaysItIsNotRedundant) {
+  Scenario s = paper_scenario(Preset::proposed);
+  s.arm.links.pop_back();
+  s.theta0 = degrees({150, -100});
+  s.controller.torque_limit = JointVec::Constant(2, 1000.0);
+  s.trajectory.acceleration = Vec2(1.0, -0.5);
+  s.walls[0].point = Vec2(0.3, 0.0);
+  const Result r = simulate(s);
+  EXPECT_FALSE(r.summary.redundant);
+  EXPECT_NE(r.summary.note.find("not redundant"), std::string::npos);
+  EXPECT_NE(r.summary.end_reason, EndReason::failed)
+      << (r.summary.failure ? r.summary.failure->message : "");
+}
+
+TEST(Simulate, SingularStartFailsNamingTheReason) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.theta0 = JointVec::Zero(3);  // outstretched along x: rank-one J
+  s.walls.clear();
+  s.controller.impact_term = TermMode::off;
+  const Result r = simulate(s);
+  ASSERT_EQ(r.summary.end_reason, EndReason::failed);
+  ASSERT_TRUE(r.summary.failure);
+  EXPECT_EQ(r.summary.failure->kind, Failure::Kind::singular);
+  EXPECT_EQ(r.summary.failure->step, 0);
+  EXPECT_NE(r.summary.failure->message.find("sigma_min(J)"), std::string::npos);
+  EXPECT_NE(r.summary.failure->message.find("step 0"), std::string::npos);
+}
+
+TEST(Simulate, BlowUpEndsAsNonFiniteNamingStepAndJoint) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.walls.clear();
+  s.controller.kp = Vec2(1e300, 1e300);  // passes validation, overflows in the loop
+  const Result r = simulate(s);
+  ASSERT_EQ(r.summary.end_reason, EndReason::failed);
+  EXPECT_EQ(r.summary.failure->kind, Failure::Kind::non_finite);
+  EXPECT_GE(r.summary.failure->joint, 0);
+  EXPECT_NE(r.summary.failure->message.find("at step"), std::string::npos);
+}
+
+TEST(Simulate, InvalidScenarioFailsBeforeTheFirstStep) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.theta0[1] = std::numeric_limits<double>::quiet_NaN();
+  const Result r = simulate(s);
+  ASSERT_EQ(r.summary.end_reason, EndReason::failed);
+  EXPECT_EQ(r.summary.failure->kind, Failure::Kind::invalid_scenario);
+  EXPECT_NE(r.summary.failure->message.find("initial.theta[1]"), std::string::npos);
+  EXPECT_EQ(r.summary.steps, 0);
+}
+
+TEST(Simulate, ObserverSeesEverySampleAndCanCancel) {
+  struct Counting : Observer {
+    int samples = 0, impacts = 0;
+    int stop_after = -1;
+    void on_sample(const Sample&) override { ++samples; }
+    void on_impact(const ImpactEvent&) override { ++impacts; }
+    bool stop_requested() override { return stop_after >= 0 && samples >= stop_after; }
+  };
+  Counting all;
+  const Result r = simulate(paper_scenario(Preset::baseline), &all);
+  EXPECT_EQ(static_cast<std::size_t>(all.samples), r.samples.size());
+  EXPECT_EQ(all.impacts, 1);
+  Counting cancel;
+  cancel.stop_after = 100;
+  const Result c = simulate(paper_scenario(Preset::baseline), &cancel);
+  EXPECT_EQ(c.summary.end_reason, EndReason::cancelled);
+  EXPECT_EQ(c.samples.size(), 100u);
+}
+
+#ifdef IMPACTSIM_COUNT_MALLOC
+TEST(Simulate, StepLoopDoesNotAllocate) {
+  for (Preset p : {Preset::baseline, Preset::proposed}) {
+    for (ControlHold hold : {ControlHold::zoh, ControlHold::per_stage}) {
+      Scenario s = paper_scenario(p);
+      s.simulation.control_hold = hold;
+      s.walls[0].point = Vec2(5.0, 0.0);  // never reached: no impact event to record
+      Simulator sim(s);
+      ASSERT_TRUE(sim.step());  // warm-up
+      g_mallocs = 0;
+      g_count_mallocs = true;
+      int steps = 0;
+      while (sim.step() && steps < 1000) ++steps;
+      g_count_mallocs = false;
+      EXPECT_EQ(steps, 1000);
+      EXPECT_EQ(g_mallocs.load(), 0) << "preset " << to_string(p);
+    }
+  }
+}
+#endif
+
+// ---------------------------------------------------------------- validation
+
+TEST(Validate, PaperScenariosAreValid) {
+  for (Preset p : {Preset::min_norm, Preset::baseline, Preset::proposed})
+    EXPECT_TRUE(validate(paper_scenario(p)).empty()) << dump(validate(paper_scenario(p)));
+}
+
+TEST(Validate, EveryRuleNamesItsFieldAndAllAreReported) {
+  Scenario s = paper_scenario(Preset::proposed);
+  s.arm.links[1].length = -1;
+  s.arm.links[2].mass = 0;
+  s.arm.links[0].inertia = -0.1;
+  s.arm.gravity.y() = std::numeric_limits<double>::infinity();
+  s.trajectory.duration = -2;
+  s.walls[0].normal = Vec2(-2, 0);
+  s.walls[0].restitution = 1.5;
+  s.controller.kappa = -1;
+  s.controller.kappa_fraction = 0;
+  s.controller.kp[1] = -3;
+  s.controller.torque_limit = JointVec::Constant(2, 10.0);
+  s.simulation.dt = 0;
+  s.simulation.sample_every = 0;
+  s.simulation.max_impacts = 0;
+  const auto issues = validate(s);
+  EXPECT_TRUE(has_issue(issues, "arm.links[1].length", "must be > 0, got -1")) << dump(issues);
+  EXPECT_TRUE(has_issue(issues, "arm.links[2].mass", "must be > 0, got 0"));
+  EXPECT_TRUE(has_issue(issues, "arm.links[0].inertia", "must be >= 0"));
+  EXPECT_TRUE(has_issue(issues, "arm.gravity[1]", "finite"));
+  EXPECT_TRUE(has_issue(issues, "trajectory.duration", "must be >= 0"));
+  EXPECT_TRUE(has_issue(issues, "walls[0].normal", "unit vector, got norm 2"));
+  EXPECT_TRUE(has_issue(issues, "walls[0].restitution", "[0, 1]"));
+  EXPECT_TRUE(has_issue(issues, "controller.kappa", "must be >= 0"));
+  EXPECT_TRUE(has_issue(issues, "controller.kappa_fraction", "(0, 1]"));
+  EXPECT_TRUE(has_issue(issues, "controller.kp[1]", "must be >= 0"));
+  EXPECT_TRUE(has_issue(issues, "controller.torque_limit", "must have 3 entries"));
+  EXPECT_TRUE(has_issue(issues, "simulation.dt", "must be > 0"));
+  EXPECT_TRUE(has_issue(issues, "simulation.sample_every", ">= 1"));
+  EXPECT_TRUE(has_issue(issues, "simulation.max_impacts", ">= 1"));
+}
+
+TEST(Validate, StartPoseAndWallsAndSizes) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.walls[0].point = Vec2(-1.5, 0);  // the tip (−1, 2) is behind this wall
+  EXPECT_TRUE(has_issue(validate(s), "walls[0]", "free space"));
+
+  s = paper_scenario(Preset::baseline);
+  s.theta0 = JointVec::Zero(2);
+  EXPECT_TRUE(has_issue(validate(s), "initial.theta", "must have 3 entries"));
+
+  s = paper_scenario(Preset::proposed);
+  s.walls.clear();
+  EXPECT_TRUE(has_issue(validate(s), "controller.impact_wall", "needs a wall"));
+
+  s = paper_scenario(Preset::baseline);
+  s.arm.links.assign(kMaxJoints + 1, Link::rod(0.1, 1.0));
+  EXPECT_TRUE(has_issue(validate(s), "arm.links", "between 2 and 32"));
+  s.arm.links.assign(1, Link::rod(1.0, 1.0));
+  EXPECT_TRUE(has_issue(validate(s), "arm.links", "between 2 and 32"));
+
+  s = paper_scenario(Preset::baseline);
+  s.simulation.duration = 1e12;
+  EXPECT_TRUE(has_issue(validate(s), "simulation.duration", "control periods"));
+}
+
+}  // namespace
+}  // namespace impactsim::core
