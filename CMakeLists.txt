@@ -20,8 +20,8 @@ find_package(yaml-cpp REQUIRED)
 find_package(CLI11 REQUIRED)
 
 add_subdirectory(core)
-#add_subdirectory(proto)
-#add_subdirectory(client)
+add_subdirectory(proto)
+add_subdirectory(client)
 
 if(IMPACTSIM_BUILD_TESTS)
   enable_testing()

@@ -7,6 +7,11 @@
 
 namespace impactsim::core {
 
+namespace {
+// |∂H/∂θ_i| ≤ this · H (per radian) counts as a stationary point of H.
+constexpr double kStationaryGradient = 1e-12;
+}  // namespace
+
 void apply_preset(Preset preset, ControllerConfig& config) {
   switch (preset) {
     case Preset::min_norm:
@@ -117,8 +122,14 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
     impact_model(*model_, data, *normal_, impact_);
     out.h = impact_.h;
     out.grad_h = impact_.grad_h;
-    const JointVec inv_mass_grad = data.mass_llt.solve(impact_.grad_h);
-    out.impact_direction.noalias() = projector_ * inv_mass_grad;
+    // At a stationary point of H (the paper's θ0 is one) the computed
+    // gradient is round-off; treat it as zero rather than let κ amplify noise.
+    if (impact_.grad_h.cwiseAbs().maxCoeff() <= kStationaryGradient * impact_.h) {
+      out.impact_direction.setZero(n);
+    } else {
+      const JointVec inv_mass_grad = data.mass_llt.solve(impact_.grad_h);
+      out.impact_direction.noalias() = projector_ * inv_mass_grad;
+    }
   } else {
     out.h = 0.0;
     out.grad_h.setZero(n);

@@ -275,7 +275,9 @@ struct Simulator::Impl {
   bool step(Observer* observer);
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
   bool check_finite(const char* quantity, const JointVec& v);
-  void record_sample(double time, const JointVec& th, const JointVec& thd);
+  // `h` overrides the period's H (the impact sample is not at the period start).
+  void record_sample(double time, const JointVec& th, const JointVec& thd,
+                     std::optional<double> h = std::nullopt);
   void plant_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
   // Integrates (θ, θ̇) from `time` over h; the acceleration at the start (a0)
   // is passed in so that root finding reuses it.
@@ -393,7 +395,8 @@ void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const Joi
   thd_out = thd + (h / 6.0) * dthd_sum;
 }
 
-void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd) {
+void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd,
+                                    std::optional<double> h) {
   sample.t = time;
   sample.theta = th;
   sample.theta_dot = thd;
@@ -402,7 +405,7 @@ void Simulator::Impl::record_sample(double time, const JointVec& th, const Joint
   sample.x = data.joints.col(n);
   sample.xdot = data.jacobian * thd;
   sample.x_desired = sc.trajectory.at(time, start_point).x;
-  sample.h = out.h;
+  sample.h = h.value_or(out.h);
   sample.kappa = out.kappa;
   sample.kappa_max = out.kappa_bound.max();
   sample.torque_added = out.torque_added;
@@ -535,7 +538,7 @@ bool Simulator::Impl::step(Observer* observer) {
     if (observer) observer->on_impact(ev);
 
     if (cfg.on_impact == OnImpact::stop) {
-      record_sample(time, theta, theta_dot);
+      record_sample(time, theta, theta_dot, ev.h);
       if (observer) observer->on_sample(sample);
       finish(EndReason::impact);
       return false;

@@ -1,0 +1,121 @@
+#include "local_commands.hpp"
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "exit_codes.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "report.hpp"
+
+namespace impactsim::client {
+
+namespace {
+
+int invalid(std::ostream& err, const std::string& what, const std::vector<schema::Issue>& issues) {
+  err << "error: " << what << " is invalid:\n";
+  for (const schema::Issue& i : issues)
+    err << "  " << (i.path.empty() ? "" : i.path + ": ") << i.message << "\n";
+  return kExitInvalidInput;
+}
+
+}  // namespace
+
+int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err) {
+  v1::Scenario proto;
+  core::Scenario scenario;
+  const auto issues = schema::load_scenario(o.file, proto, scenario);
+  if (!issues.empty()) return invalid(err, o.file, issues);
+
+  const core::Result result = core::simulate(scenario);
+  v1::Result message;
+  schema::to_proto(result, scenario.name, message, o.include_samples || !o.csv_path.empty());
+
+  if (!o.csv_path.empty()) {
+    std::ofstream csv(o.csv_path);
+    if (!csv) {
+      err << "error: cannot write " << o.csv_path << ": " << std::strerror(errno) << "\n";
+      return kExitInvalidInput;
+    }
+    write_samples_csv(message, csv);
+  }
+  if (o.json) {
+    if (!o.include_samples) message.clear_samples();
+    out << schema::to_json(message) << "\n";
+  } else {
+    out << format_summary(message.summary());
+    if (!o.csv_path.empty()) out << "samples         " << o.csv_path << "\n";
+  }
+  return result.summary.end_reason == core::EndReason::failed ? kExitJobFailed : kExitOk;
+}
+
+int run_eval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
+  v1::Scenario proto;
+  core::Scenario scenario;
+  auto issues = schema::load_scenario(o.file, proto, scenario);
+  if (!issues.empty()) return invalid(err, o.file, issues);
+
+  std::ifstream file;
+  std::istream* in = &std::cin;
+  if (o.states_path != "-") {
+    file.open(o.states_path);
+    if (!file) {
+      err << "error: cannot read " << o.states_path << ": " << std::strerror(errno) << "\n";
+      return kExitInvalidInput;
+    }
+    in = &file;
+  }
+  // Read and check every line before evaluating any, so that a bad line
+  // never leaves a partial output.
+  std::vector<core::StateQuery> queries;
+  std::string line;
+  int number = 0;
+  while (std::getline(*in, line)) {
+    ++number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::string where = "line " + std::to_string(number);
+    v1::StateQuery q;
+    auto line_issues = schema::parse_document(line, q);
+    core::StateQuery query;
+    if (line_issues.empty()) line_issues = schema::to_core(q, scenario, query);
+    for (auto& i : line_issues) issues.push_back({where + (i.path.empty() ? "" : ": " + i.path), i.message});
+    queries.push_back(query);
+  }
+  if (!issues.empty()) return invalid(err, o.states_path, issues);
+
+  for (const core::StateQuery& q : queries) {
+    v1::StateEvaluation ev;
+    schema::to_proto(core::evaluate_state(scenario, q), ev);
+    if (o.json) {
+      out << schema::to_json(ev, {0, true}) << "\n";
+    } else {
+      std::ostringstream terms;
+      for (int t : ev.terms_added()) terms << (t == v1::TERM_TORQUE ? "torque " : "impact ");
+      out << "H = " << ev.h() << "  kappa_max = "
+          << (ev.has_kappa_max() ? std::to_string(ev.kappa_max()) : std::string("none"))
+          << "  terms added: " << (terms.str().empty() ? "none" : terms.str()) << " tau = [";
+      for (int i = 0; i < ev.tau_size(); ++i) out << (i ? ", " : "") << ev.tau(i);
+      out << "]\n";
+    }
+  }
+  return kExitOk;
+}
+
+int run_print_default(bool json, std::ostream& out) {
+  const v1::Scenario s = schema::to_proto(core::paper_scenario(core::Preset::proposed));
+  if (json) {
+    out << schema::to_json(s) << "\n";
+    return kExitOk;
+  }
+  // YAML is a superset of JSON: the same document, commented for people.
+  out << "# impactsim scenario: the paper's proposed run with every default written out.\n"
+         "# Field reference: proto/impactsim/v1/scenario.proto. Angles in rad here;\n"
+         "# initial.theta_deg takes degrees instead. Enum values: their short names.\n"
+      << schema::to_json(s) << "\n";
+  return kExitOk;
+}
+
+}  // namespace impactsim::client

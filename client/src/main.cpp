@@ -1,0 +1,57 @@
+// impactctl: the thin command-line client of impactsim.
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+#include "exit_codes.hpp"
+#include "local_commands.hpp"
+
+using namespace impactsim::client;
+
+int main(int argc, char** argv) {
+  CLI::App app{"impactctl: impact-aware control of redundant arms (Chung et al.), "
+               "simulated in-process or on an impactsim server.\n"
+               "Exit codes: 0 ok, 1 simulation failed, 2 invalid input, 3 server unreachable, "
+               "4 expectation failed."};
+  app.require_subcommand(1);
+
+  SimulateOptions sim;
+  CLI::App* simulate = app.add_subcommand("simulate", "Run a scenario file in-process and print its summary");
+  simulate->add_option("FILE", sim.file, "Scenario file (YAML or JSON, '-' for stdin)")->required();
+  simulate->add_flag("--json", sim.json, "Print the whole Result as JSON (proto field names), samples included");
+  simulate->add_option("--csv", sim.csv_path, "Also write the samples as CSV to this file");
+  bool no_samples = false;
+  simulate->add_flag("--no-samples", no_samples, "With --json: leave the samples out");
+
+  EvalOptions ev;
+  CLI::App* eval = app.add_subcommand(
+      "eval", "Evaluate the scenario's controller at given states, without simulating");
+  eval->add_option("FILE", ev.file, "Scenario file (arm, walls and controller are used)")->required();
+  eval->add_option("--states", ev.states_path,
+                   "JSON Lines, one state per line: {\"theta\": [...], \"theta_dot\": [...], "
+                   "\"x_desired\": [...], \"xdot_desired\": [...], \"xddot_desired\": [...]} "
+                   "('-' for stdin)")
+      ->required();
+  eval->add_flag("--json", ev.json, "One JSON object per input line (M, N, J, H, grad H, kappa_max, terms, tau, ...)");
+
+  bool print_default = false, default_json = false;
+  CLI::App* scenario = app.add_subcommand("scenario", "Scenario helpers");
+  scenario->add_flag("--print-default", print_default,
+                     "Print a complete default scenario (the paper's proposed run)")
+      ->required();
+  scenario->add_flag("--json", default_json, "Print it as plain JSON instead of commented YAML");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitOk : kExitInvalidInput;
+  }
+  if (*simulate) {
+    sim.include_samples = !no_samples;
+    return run_simulate(sim, std::cout, std::cerr);
+  }
+  if (*eval) return run_eval(ev, std::cout, std::cerr);
+  if (*scenario) return run_print_default(default_json, std::cout);
+  return kExitInvalidInput;
+}

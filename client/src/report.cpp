@@ -1,0 +1,113 @@
+#include "report.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::client {
+
+namespace {
+
+std::string num(double v, const char* fmt = "%.6g") {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, fmt, v);
+  return buf;
+}
+
+template <typename Repeated>
+std::string list(const Repeated& values, const char* fmt = "%.6g") {
+  std::string s = "[";
+  for (int i = 0; i < values.size(); ++i) s += (i ? ", " : "") + num(values[i], fmt);
+  return s + "]";
+}
+
+void row(std::ostringstream& out, const char* label, const std::string& value) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%-16s", label);
+  out << buf << value << "\n";
+}
+
+}  // namespace
+
+std::string format_summary(const v1::Summary& s) {
+  std::ostringstream out;
+  const std::string reason = schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(s.end_reason()));
+  row(out, "scenario", (s.scenario_name().empty() ? std::string("(unnamed)") : s.scenario_name()) +
+                           " (" + std::to_string(s.dof()) + " joints" +
+                           (s.redundant() ? ", redundant)" : ", NOT redundant)"));
+  if (!s.note().empty()) row(out, "note", s.note());
+  if (s.end_reason() == v1::END_REASON_FAILED) {
+    row(out, "end", "FAILED: " + s.failure().message());
+    return out.str();
+  }
+  row(out, "end", reason + " at t = " + num(s.end_time(), "%.6f") + " s after " +
+                      std::to_string(s.steps()) + " control periods");
+  if (s.has_first_impact()) {
+    const v1::ImpactEvent& ev = s.first_impact();
+    row(out, "first impact", "t = " + num(ev.time(), "%.9f") + " s on wall " +
+                                 std::to_string(ev.wall()) + " at x = " + list(ev.x(), "%.6f") +
+                                 " m, tip velocity " + list(ev.xdot(), "%.4f") + " m/s");
+    row(out, "impulse", num(ev.impulse(), "%.3f") + " N*s (eq. 27)");
+    row(out, "H at impact", num(ev.h(), "%.6f") + " 1/kg (effective mass " +
+                                num(ev.effective_mass(), "%.3f") + " kg)");
+    if (s.impact_count() > 1) row(out, "impacts", std::to_string(s.impact_count()));
+  } else {
+    row(out, "first impact", "none");
+  }
+  row(out, "peak |tau|", list(s.peak_abs_tau(), "%.1f") + " N*m per joint, peak |tau| norm " +
+                             num(s.peak_tau_norm(), "%.1f") + " N*m (before the first impact)");
+  row(out, "torque limit", "|tauL| = " + num(s.torque_limit_norm(), "%.1f") +
+                               " N*m; periods over it: " +
+                               std::to_string(s.norm_limit_exceedances()) + " (norm), " +
+                               std::to_string(s.joint_limit_exceedances()) + " (some joint)");
+  row(out, "tracking", "max |x_d - x| = " + num(s.max_tracking_error(), "%.3g") + " m");
+  const v1::BranchCounts& b = s.branches();
+  row(out, "terms added", "none " + std::to_string(b.neither()) + ", torque only " +
+                              std::to_string(b.torque_only()) + ", impact only " +
+                              std::to_string(b.impact_only()) + ", both " +
+                              std::to_string(b.both()) + " (control periods)");
+  row(out, "kappa_max(t=0)",
+      s.has_kappa_max_initial() ? num(s.kappa_max_initial(), "%.1f")
+                                : std::string("no finite bound (grad H = 0 in the null space, or no admissible kappa)"));
+  return out.str();
+}
+
+void write_samples_csv(const v1::Result& result, std::ostream& out) {
+  const int n = result.summary().dof();
+  out << "t";
+  for (const char* name : {"theta", "theta_dot", "theta_ddot", "tau"})
+    for (int i = 1; i <= n; ++i) out << "," << name << i;
+  out << ",x,y,xdot,ydot,x_desired,y_desired,h,kappa,kappa_max,torque_added,impact_added,tau_norm\n";
+  char buf[32];
+  auto put = [&](double v) {
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    out << "," << buf;
+  };
+  for (const v1::Sample& s : result.samples()) {
+    std::snprintf(buf, sizeof buf, "%.17g", s.t());
+    out << buf;
+    for (const auto* field : {&s.theta(), &s.theta_dot(), &s.theta_ddot(), &s.tau()})
+      for (double v : *field) put(v);
+    for (const auto* field : {&s.x(), &s.xdot(), &s.x_desired()})
+      for (double v : *field) put(v);
+    put(s.h());
+    put(s.kappa());
+    if (s.has_kappa_max()) {
+      put(s.kappa_max());
+    } else {
+      out << ",";
+    }
+    bool torque = false, impact = false;
+    for (int t : s.terms_added()) {
+      torque = torque || t == v1::TERM_TORQUE;
+      impact = impact || t == v1::TERM_IMPACT;
+    }
+    out << "," << (torque ? 1 : 0) << "," << (impact ? 1 : 0);
+    put(s.tau_norm());
+    out << "\n";
+  }
+}
+
+}  // namespace impactsim::client

@@ -1,0 +1,20 @@
+# The wire and file schema (.proto) and the library that converts it to and
+# from core structs. No gRPC here: the server adds its service on top.
+set(IMPACTSIM_PROTOS
+  ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/scenario.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/result.proto
+)
+add_library(impactsim_proto ${IMPACTSIM_PROTOS})
+protobuf_generate(TARGET impactsim_proto LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+target_include_directories(impactsim_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(impactsim_proto PUBLIC protobuf::libprotobuf)
+target_compile_options(impactsim_proto PRIVATE -Wno-pedantic)
+
+add_library(impactsim_schema
+  src/document.cpp
+  src/convert.cpp
+)
+target_include_directories(impactsim_schema PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(impactsim_schema PUBLIC impactsim_core impactsim_proto PRIVATE yaml-cpp)

@@ -1,0 +1,40 @@
+// proto ⇄ core: the one place where a scenario's defaults are applied and
+// its file-level rules checked, so that a scenario means the same thing in
+// the CLI, the server and the tests.
+#pragma once
+
+#include <vector>
+
+#include "impactsim/core/simulate.hpp"
+#include "impactsim/v1/result.pb.h"
+#include "impactsim/v1/scenario.pb.h"
+
+namespace impactsim::schema {
+
+using Issue = core::ValidationIssue;
+
+// Applies the documented defaults, checks the proto-level rules and then
+// core::validate(). Returns every problem; `out` is usable only if empty.
+std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out);
+
+// A fully specified scenario: every default written out.
+v1::Scenario to_proto(const core::Scenario& in);
+
+// `sample_every` thins the stored samples further (1: all of them).
+void to_proto(const core::Result& in, const std::string& scenario_name, v1::Result& out,
+              bool include_samples = true, int sample_every = 1);
+void to_proto(const core::Summary& in, int dof, v1::Summary& out);
+void to_proto(const core::ImpactEvent& in, v1::ImpactEvent& out);
+void to_proto(const core::Sample& in, v1::Sample& out);
+
+// Checks a state query against the scenario's arm and fills the defaults
+// (x_desired = tip, ẋ_desired = Jθ̇, ẍ_desired = 0). `path` prefixes issues.
+std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scenario,
+                           core::StateQuery& out, const std::string& path = "");
+void to_proto(const core::StateEvaluation& in, v1::StateEvaluation& out);
+
+// Reads and converts a scenario file in one go (impactctl and tests).
+std::vector<Issue> load_scenario(const std::string& path, v1::Scenario& proto,
+                                 core::Scenario& scenario);
+
+}  // namespace impactsim::schema

@@ -1,0 +1,49 @@
+// Scenario and result documents: YAML or JSON text ⇄ protobuf messages, by
+// the messages' own field names (reflection), with every problem reported
+// by its field path.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <google/protobuf/message.h>
+
+#include "impactsim/core/simulate.hpp"
+
+namespace YAML {
+class Node;
+}
+
+namespace impactsim::schema {
+
+using Issue = core::ValidationIssue;
+
+// Largest document accepted, bytes.
+inline constexpr std::size_t kMaxDocumentBytes = 16u << 20;
+
+// Parses YAML (JSON is YAML) into `message`. Unknown fields, wrong types and
+// unknown enum names are errors; enum values are their short lower-case
+// names (TERM_MODE_SWITCHED ↔ "switched"), the full name is accepted too.
+// Returns every problem found; the message is filled as far as possible.
+std::vector<Issue> parse_document(std::string_view text, google::protobuf::Message& message);
+std::vector<Issue> parse_node(const YAML::Node& node, google::protobuf::Message& message);
+
+// Reads a file (or "-" for standard input) and parses it. A read failure is
+// reported with path "" and the reason.
+std::vector<Issue> load_document(const std::string& path, google::protobuf::Message& message);
+
+struct JsonOptions {
+  int indent = 2;                  // 0: one line
+  bool null_for_unset_optional = true;
+};
+// JSON with proto field names and short enum names; doubles round-trip
+// (%.17g); non-finite numbers become null.
+std::string to_json(const google::protobuf::Message& message, const JsonOptions& options = {});
+
+// "TERM_MODE_SWITCHED" of enum TermMode → "switched".
+std::string enum_short_name(const google::protobuf::EnumValueDescriptor& value);
+
+std::string format_issues(const std::vector<Issue>& issues);
+
+}  // namespace impactsim::schema

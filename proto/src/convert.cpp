@@ -1,0 +1,472 @@
+#include "impactsim/schema/convert.hpp"
+
+#include <cmath>
+
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::schema {
+
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+template <typename Repeated>
+bool read_vec2(const Repeated& in, const std::string& path, core::Vec2& out,
+               std::vector<Issue>& issues, bool required) {
+  if (in.size() == 0) {
+    if (required) issues.push_back({path, "is required: give 2 numbers [x, y]"});
+    return false;
+  }
+  if (in.size() != 2) {
+    issues.push_back({path, "must have 2 entries [x, y], got " + std::to_string(in.size())});
+    return false;
+  }
+  out = core::Vec2(in[0], in[1]);
+  return true;
+}
+
+template <typename Repeated>
+core::JointVec to_joint_vec(const Repeated& in, double scale) {
+  core::JointVec v(std::min<int>(in.size(), core::kMaxJoints));
+  for (int i = 0; i < v.size(); ++i) v[i] = in[i] * scale;
+  return v;
+}
+
+// Angles and rates may be given in radians or degrees, not both.
+void read_angles(const google::protobuf::RepeatedField<double>& rad,
+                 const google::protobuf::RepeatedField<double>& deg, const std::string& rad_path,
+                 const std::string& deg_path, core::JointVec& out, std::vector<Issue>& issues) {
+  if (rad.size() > 0 && deg.size() > 0) {
+    issues.push_back({deg_path, "give " + rad_path + " or " + deg_path + ", not both"});
+    return;
+  }
+  const auto& src = deg.size() > 0 ? deg : rad;
+  const std::string& path = deg.size() > 0 ? deg_path : rad_path;
+  if (src.size() > core::kMaxJoints) {
+    issues.push_back({path, "has " + std::to_string(src.size()) + " entries, more than the " +
+                                std::to_string(core::kMaxJoints) + " joints an arm may have"});
+    return;
+  }
+  out = to_joint_vec(src, deg.size() > 0 ? kDeg : 1.0);
+}
+
+template <typename E>
+bool enum_known(int value, std::vector<Issue>& issues, const std::string& path,
+                bool (*is_valid)(int)) {
+  if (is_valid(value)) return true;
+  issues.push_back({path, "unknown value " + std::to_string(value)});
+  return false;
+}
+
+core::TermMode term_mode(v1::TermMode m, core::TermMode fallback) {
+  switch (m) {
+    case v1::TERM_MODE_OFF: return core::TermMode::off;
+    case v1::TERM_MODE_SWITCHED: return core::TermMode::switched;
+    case v1::TERM_MODE_ALWAYS: return core::TermMode::always;
+    default: return fallback;
+  }
+}
+
+v1::TermMode term_mode(core::TermMode m) {
+  switch (m) {
+    case core::TermMode::off: return v1::TERM_MODE_OFF;
+    case core::TermMode::switched: return v1::TERM_MODE_SWITCHED;
+    case core::TermMode::always: return v1::TERM_MODE_ALWAYS;
+  }
+  return v1::TERM_MODE_UNSPECIFIED;
+}
+
+template <typename V>
+void put(google::protobuf::RepeatedField<double>* out, const V& v) {
+  out->Clear();
+  out->Reserve(static_cast<int>(v.size()));
+  for (Eigen::Index i = 0; i < v.size(); ++i) out->Add(v[i]);
+}
+
+}  // namespace
+
+std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
+  std::vector<Issue> issues;
+  out = core::Scenario{};
+  out.name = in.name();
+
+  // Arm.
+  const bool paper_arm = !in.has_arm() || in.arm().links_size() == 0;
+  if (!paper_arm) {
+    out.arm.links.clear();
+    if (in.arm().links_size() > core::kMaxJoints) {
+      issues.push_back({"arm.links", "must have between 2 and " + std::to_string(core::kMaxJoints) +
+                                         " links, got " + std::to_string(in.arm().links_size())});
+      return issues;
+    }
+    for (const v1::Link& l : in.arm().links()) {
+      core::Link link = core::Link::rod(l.has_length() ? l.length() : 1.0,
+                                        l.has_mass() ? l.mass() : 10.0);
+      if (l.has_com()) link.com = l.com();
+      if (l.has_inertia()) link.inertia = l.inertia();
+      out.arm.links.push_back(link);
+    }
+  }
+  if (in.has_arm()) read_vec2(in.arm().gravity(), "arm.gravity", out.arm.gravity, issues, false);
+  const int n = out.arm.dof();
+
+  // Initial state.
+  const v1::InitialState& init = in.initial();
+  const bool has_theta = init.theta_size() > 0 || init.theta_deg_size() > 0;
+  if (has_theta) {
+    read_angles(init.theta(), init.theta_deg(), "initial.theta", "initial.theta_deg", out.theta0,
+                issues);
+  } else if (paper_arm) {
+    out.theta0 = core::paper_scenario(core::Preset::proposed).theta0;
+  } else {
+    issues.push_back({"initial.theta", "is required for a custom arm: give theta or theta_deg, "
+                                       "one angle per joint (" + std::to_string(n) + ")"});
+  }
+  read_angles(init.theta_dot(), init.theta_dot_deg(), "initial.theta_dot",
+              "initial.theta_dot_deg", out.theta_dot0, issues);
+
+  // Trajectory.
+  switch (in.trajectory().kind_case()) {
+    case v1::Trajectory::kBangBang: {
+      const v1::BangBang& b = in.trajectory().bang_bang();
+      out.trajectory.kind = core::Trajectory::Kind::bang_bang;
+      read_vec2(b.acceleration(), "trajectory.bang_bang.acceleration", out.trajectory.acceleration,
+                issues, true);
+      out.trajectory.duration = b.has_duration() ? b.duration() : 2.0;
+      break;
+    }
+    case v1::Trajectory::kQuintic: {
+      const v1::Quintic& q = in.trajectory().quintic();
+      out.trajectory.kind = core::Trajectory::Kind::quintic;
+      read_vec2(q.end_point(), "trajectory.quintic.end_point", out.trajectory.end_point, issues,
+                true);
+      if (!q.has_duration())
+        issues.push_back({"trajectory.quintic.duration", "is required (seconds, >= 0)"});
+      out.trajectory.duration = q.duration();
+      break;
+    }
+    case v1::Trajectory::KIND_NOT_SET:
+      issues.push_back({"trajectory", "is required: set bang_bang or quintic"});
+      break;
+  }
+
+  // Walls.
+  for (int w = 0; w < in.walls_size(); ++w) {
+    const std::string path = "walls[" + std::to_string(w) + "]";
+    const v1::Wall& wall = in.walls(w);
+    core::Wall cw;
+    read_vec2(wall.point(), path + ".point", cw.point, issues, true);
+    read_vec2(wall.normal(), path + ".normal", cw.normal, issues, true);
+    cw.restitution = wall.has_restitution() ? wall.restitution() : 0.9;
+    out.walls.push_back(cw);
+  }
+
+  // Controller.
+  const v1::Controller& c = in.controller();
+  core::ControllerConfig& cc = out.controller;
+  if (enum_known<v1::Preset>(c.preset(), issues, "controller.preset", v1::Preset_IsValid)) {
+    switch (c.preset()) {
+      case v1::PRESET_MIN_NORM: core::apply_preset(core::Preset::min_norm, cc); break;
+      case v1::PRESET_BASELINE: core::apply_preset(core::Preset::baseline, cc); break;
+      default: core::apply_preset(core::Preset::proposed, cc); break;
+    }
+  }
+  if (enum_known<v1::TermMode>(c.torque_term(), issues, "controller.torque_term",
+                               v1::TermMode_IsValid))
+    cc.torque_term = term_mode(c.torque_term(), cc.torque_term);
+  if (enum_known<v1::TermMode>(c.impact_term(), issues, "controller.impact_term",
+                               v1::TermMode_IsValid))
+    cc.impact_term = term_mode(c.impact_term(), cc.impact_term);
+  if (c.has_kappa()) cc.kappa = c.kappa();
+  if (enum_known<v1::KappaMode>(c.kappa_mode(), issues, "controller.kappa_mode",
+                                v1::KappaMode_IsValid))
+    cc.kappa_mode = c.kappa_mode() == v1::KAPPA_MODE_BOUNDED ? core::KappaMode::bounded
+                                                             : core::KappaMode::fixed;
+  if (c.has_kappa_fraction()) cc.kappa_fraction = c.kappa_fraction();
+  read_vec2(c.kp(), "controller.kp", cc.kp, issues, false);
+  read_vec2(c.kv(), "controller.kv", cc.kv, issues, false);
+  if (c.torque_limit_size() > core::kMaxJoints) {
+    issues.push_back({"controller.torque_limit", "must have " + std::to_string(n) +
+                                                     " entries (one per joint), got " +
+                                                     std::to_string(c.torque_limit_size())});
+  } else if (c.torque_limit_size() > 0) {
+    cc.torque_limit = to_joint_vec(c.torque_limit(), 1.0);
+  } else {
+    cc.torque_limit = core::JointVec::Constant(n, 1000.0);
+  }
+  cc.saturate = c.saturate();
+  if (enum_known<v1::GeneralizedInverse>(c.inverse(), issues, "controller.inverse",
+                                         v1::GeneralizedInverse_IsValid))
+    cc.inverse = c.inverse() == v1::GENERALIZED_INVERSE_INERTIA_SQUARED
+                     ? core::GeneralizedInverse::inertia_squared
+                     : core::GeneralizedInverse::pseudoinverse;
+  if (c.has_impact_wall()) cc.impact_wall = c.impact_wall();
+
+  // Simulation.
+  const v1::Simulation& s = in.simulation();
+  core::SimulationConfig& sc = out.simulation;
+  if (s.has_dt()) sc.dt = s.dt();
+  if (enum_known<v1::Integrator>(s.integrator(), issues, "simulation.integrator",
+                                 v1::Integrator_IsValid))
+    sc.integrator = s.integrator() == v1::INTEGRATOR_SEMI_IMPLICIT_EULER
+                        ? core::Integrator::semi_implicit_euler
+                        : core::Integrator::rk4;
+  if (enum_known<v1::ControlHold>(s.control_hold(), issues, "simulation.control_hold",
+                                  v1::ControlHold_IsValid))
+    sc.control_hold = s.control_hold() == v1::CONTROL_HOLD_PER_STAGE ? core::ControlHold::per_stage
+                                                                     : core::ControlHold::zoh;
+  sc.duration = s.has_duration() ? s.duration() : out.trajectory.duration;
+  if (enum_known<v1::OnImpact>(s.on_impact(), issues, "simulation.on_impact",
+                               v1::OnImpact_IsValid))
+    sc.on_impact = s.on_impact() == v1::ON_IMPACT_REBOUND ? core::OnImpact::rebound
+                                                          : core::OnImpact::stop;
+  if (s.has_sample_every()) sc.sample_every = s.sample_every();
+  if (s.has_singular_threshold()) sc.singular_threshold = s.singular_threshold();
+  if (s.has_contact_speed()) sc.contact_speed = s.contact_speed();
+  if (s.has_max_impacts()) sc.max_impacts = s.max_impacts();
+
+  if (issues.empty()) {
+    issues = core::validate(out);
+  } else {
+    // Report the physical rules too, except those that only restate a
+    // missing or malformed field.
+    for (Issue& i : core::validate(out)) {
+      bool duplicate = false;
+      for (const Issue& j : issues)
+        duplicate = duplicate || i.path.rfind(j.path, 0) == 0 || j.path.rfind(i.path, 0) == 0;
+      if (!duplicate) issues.push_back(std::move(i));
+    }
+  }
+  return issues;
+}
+
+v1::Scenario to_proto(const core::Scenario& in) {
+  v1::Scenario out;
+  out.set_name(in.name);
+  for (const core::Link& l : in.arm.links) {
+    v1::Link* link = out.mutable_arm()->add_links();
+    link->set_length(l.length);
+    link->set_mass(l.mass);
+    link->set_com(l.com);
+    link->set_inertia(l.inertia);
+  }
+  put(out.mutable_arm()->mutable_gravity(), in.arm.gravity);
+  put(out.mutable_initial()->mutable_theta(), in.theta0);
+  if (in.theta_dot0.size() > 0) put(out.mutable_initial()->mutable_theta_dot(), in.theta_dot0);
+  if (in.trajectory.kind == core::Trajectory::Kind::bang_bang) {
+    put(out.mutable_trajectory()->mutable_bang_bang()->mutable_acceleration(),
+        in.trajectory.acceleration);
+    out.mutable_trajectory()->mutable_bang_bang()->set_duration(in.trajectory.duration);
+  } else {
+    put(out.mutable_trajectory()->mutable_quintic()->mutable_end_point(), in.trajectory.end_point);
+    out.mutable_trajectory()->mutable_quintic()->set_duration(in.trajectory.duration);
+  }
+  for (const core::Wall& w : in.walls) {
+    v1::Wall* wall = out.add_walls();
+    put(wall->mutable_point(), w.point);
+    put(wall->mutable_normal(), w.normal);
+    wall->set_restitution(w.restitution);
+  }
+  const core::ControllerConfig& c = in.controller;
+  v1::Controller* pc = out.mutable_controller();
+  pc->set_torque_term(term_mode(c.torque_term));
+  pc->set_impact_term(term_mode(c.impact_term));
+  pc->set_kappa(c.kappa);
+  pc->set_kappa_mode(c.kappa_mode == core::KappaMode::bounded ? v1::KAPPA_MODE_BOUNDED
+                                                              : v1::KAPPA_MODE_FIXED);
+  pc->set_kappa_fraction(c.kappa_fraction);
+  put(pc->mutable_kp(), c.kp);
+  put(pc->mutable_kv(), c.kv);
+  put(pc->mutable_torque_limit(), c.torque_limit.size() == in.arm.dof()
+                                      ? c.torque_limit
+                                      : core::JointVec::Constant(in.arm.dof(), 1000.0));
+  pc->set_saturate(c.saturate);
+  pc->set_inverse(c.inverse == core::GeneralizedInverse::inertia_squared
+                      ? v1::GENERALIZED_INVERSE_INERTIA_SQUARED
+                      : v1::GENERALIZED_INVERSE_PSEUDOINVERSE);
+  pc->set_impact_wall(c.impact_wall);
+  const core::SimulationConfig& s = in.simulation;
+  v1::Simulation* ps = out.mutable_simulation();
+  ps->set_dt(s.dt);
+  ps->set_integrator(s.integrator == core::Integrator::semi_implicit_euler
+                         ? v1::INTEGRATOR_SEMI_IMPLICIT_EULER
+                         : v1::INTEGRATOR_RK4);
+  ps->set_control_hold(s.control_hold == core::ControlHold::per_stage ? v1::CONTROL_HOLD_PER_STAGE
+                                                                      : v1::CONTROL_HOLD_ZOH);
+  ps->set_duration(s.duration);
+  ps->set_on_impact(s.on_impact == core::OnImpact::rebound ? v1::ON_IMPACT_REBOUND
+                                                           : v1::ON_IMPACT_STOP);
+  ps->set_sample_every(s.sample_every);
+  ps->set_singular_threshold(s.singular_threshold);
+  ps->set_contact_speed(s.contact_speed);
+  ps->set_max_impacts(s.max_impacts);
+  return out;
+}
+
+void to_proto(const core::ImpactEvent& in, v1::ImpactEvent& out) {
+  out.set_wall(in.wall);
+  out.set_step(in.step);
+  out.set_time(in.time);
+  put(out.mutable_theta(), in.theta);
+  put(out.mutable_theta_dot(), in.theta_dot);
+  put(out.mutable_delta_theta_dot(), in.delta_theta_dot);
+  put(out.mutable_x(), in.x);
+  put(out.mutable_xdot(), in.xdot);
+  out.set_h(in.h);
+  out.set_impulse(in.impulse);
+  out.set_effective_mass(in.effective_mass);
+}
+
+void to_proto(const core::Sample& in, v1::Sample& out) {
+  out.set_t(in.t);
+  put(out.mutable_theta(), in.theta);
+  put(out.mutable_theta_dot(), in.theta_dot);
+  put(out.mutable_theta_ddot(), in.theta_ddot);
+  put(out.mutable_tau(), in.tau);
+  put(out.mutable_x(), in.x);
+  put(out.mutable_xdot(), in.xdot);
+  put(out.mutable_x_desired(), in.x_desired);
+  out.set_h(in.h);
+  out.set_kappa(in.kappa);
+  if (in.kappa_max) out.set_kappa_max(*in.kappa_max);
+  if (in.torque_added) out.add_terms_added(v1::TERM_TORQUE);
+  if (in.impact_added) out.add_terms_added(v1::TERM_IMPACT);
+  out.set_tau_norm(in.tau_norm);
+}
+
+void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
+  switch (in.end_reason) {
+    case core::EndReason::impact: out.set_end_reason(v1::END_REASON_IMPACT); break;
+    case core::EndReason::duration: out.set_end_reason(v1::END_REASON_DURATION); break;
+    case core::EndReason::sustained_contact:
+      out.set_end_reason(v1::END_REASON_SUSTAINED_CONTACT);
+      break;
+    case core::EndReason::cancelled: out.set_end_reason(v1::END_REASON_CANCELLED); break;
+    case core::EndReason::failed: out.set_end_reason(v1::END_REASON_FAILED); break;
+  }
+  if (in.failure) {
+    v1::Failure* f = out.mutable_failure();
+    switch (in.failure->kind) {
+      case core::Failure::Kind::invalid_scenario:
+        f->set_kind(v1::FAILURE_KIND_INVALID_SCENARIO);
+        break;
+      case core::Failure::Kind::non_finite: f->set_kind(v1::FAILURE_KIND_NON_FINITE); break;
+      case core::Failure::Kind::singular: f->set_kind(v1::FAILURE_KIND_SINGULAR); break;
+    }
+    f->set_quantity(in.failure->quantity);
+    if (in.failure->joint >= 0) f->set_joint(in.failure->joint);
+    f->set_step(in.failure->step);
+    f->set_time(in.failure->time);
+    f->set_message(in.failure->message);
+  }
+  out.set_redundant(in.redundant);
+  out.set_note(in.note);
+  out.set_steps(in.steps);
+  out.set_end_time(in.end_time);
+  out.set_impact_count(in.impact_count);
+  if (in.first_impact) to_proto(*in.first_impact, *out.mutable_first_impact());
+  put(out.mutable_peak_abs_tau(), in.peak_abs_tau);
+  out.set_peak_tau_norm(in.peak_tau_norm);
+  out.set_torque_limit_norm(in.torque_limit_norm);
+  out.set_norm_limit_exceedances(in.norm_limit_exceedances);
+  out.set_joint_limit_exceedances(in.joint_limit_exceedances);
+  out.set_max_tracking_error(in.max_tracking_error);
+  v1::BranchCounts* b = out.mutable_branches();
+  b->set_neither(in.branches.neither);
+  b->set_torque_only(in.branches.torque_only);
+  b->set_impact_only(in.branches.impact_only);
+  b->set_both(in.branches.both);
+  if (in.kappa_max_initial) out.set_kappa_max_initial(*in.kappa_max_initial);
+  out.set_dof(dof);
+}
+
+void to_proto(const core::Result& in, const std::string& scenario_name, v1::Result& out,
+              bool include_samples, int sample_every) {
+  out.Clear();
+  to_proto(in.summary, in.samples.dof(), *out.mutable_summary());
+  out.mutable_summary()->set_scenario_name(scenario_name);
+  for (const core::ImpactEvent& ev : in.impacts) to_proto(ev, *out.add_impacts());
+  if (!include_samples) return;
+  const std::size_t every = static_cast<std::size_t>(std::max(1, sample_every));
+  const std::size_t count = in.samples.size();
+  out.mutable_samples()->Reserve(static_cast<int>(count / every + 1));
+  for (std::size_t i = 0; i < count; i += every) to_proto(in.samples.at(i), *out.add_samples());
+  // Keep the final sample (the impact instant) whatever the thinning.
+  if (count > 0 && (count - 1) % every != 0) to_proto(in.samples.at(count - 1), *out.add_samples());
+}
+
+std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scenario,
+                           core::StateQuery& out, const std::string& path) {
+  std::vector<Issue> issues;
+  const int n = scenario.arm.dof();
+  const std::string p = path.empty() ? "" : path + ".";
+  auto joint_field = [&](const google::protobuf::RepeatedField<double>& f, const char* name,
+                         bool required, core::JointVec& v) {
+    if (f.size() == 0 && !required) {
+      v = core::JointVec::Zero(n);
+      return;
+    }
+    if (f.size() != n) {
+      issues.push_back({p + name, "must have " + std::to_string(n) + " entries (one per joint), got " +
+                                      std::to_string(f.size())});
+      return;
+    }
+    v = to_joint_vec(f, 1.0);
+    for (int i = 0; i < n; ++i)
+      if (!std::isfinite(v[i]))
+        issues.push_back({p + name + "[" + std::to_string(i) + "]", "must be a finite number"});
+  };
+  joint_field(in.theta(), "theta", true, out.theta);
+  joint_field(in.theta_dot(), "theta_dot", false, out.theta_dot);
+  if (!issues.empty()) return issues;
+  core::ArmData data(scenario.arm);
+  core::kinematics(scenario.arm, data, out.theta);
+  out.target.x = data.joints.col(n);
+  out.target.xdot = data.jacobian * out.theta_dot;
+  out.target.xddot = core::Vec2::Zero();
+  auto task_field = [&](const google::protobuf::RepeatedField<double>& f, const char* name,
+                        core::Vec2& v) {
+    if (f.size() == 0) return;
+    if (read_vec2(f, p + name, v, issues, false) && !v.allFinite())
+      issues.push_back({p + name, "must be finite numbers"});
+  };
+  task_field(in.x_desired(), "x_desired", out.target.x);
+  task_field(in.xdot_desired(), "xdot_desired", out.target.xdot);
+  task_field(in.xddot_desired(), "xddot_desired", out.target.xddot);
+  return issues;
+}
+
+void to_proto(const core::StateEvaluation& in, v1::StateEvaluation& out) {
+  const int n = static_cast<int>(in.bias.size());
+  out.Clear();
+  for (int r = 0; r < n; ++r)
+    for (int c = 0; c < n; ++c) out.add_mass_matrix(in.mass(r, c));
+  put(out.mutable_bias(), in.bias);
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < n; ++c) out.add_jacobian(in.jacobian(r, c));
+  put(out.mutable_jdot_thetadot(), in.jdot_qdot);
+  const core::ControlOutput& c = in.control;
+  out.set_h(c.h);
+  put(out.mutable_grad_h(), c.grad_h);
+  if (auto k = c.kappa_bound.max()) out.set_kappa_max(*k);
+  out.set_kappa(c.kappa);
+  put(out.mutable_thdd_min_norm(), c.thdd_min_norm);
+  put(out.mutable_thdd_torque(), c.thdd_torque);
+  put(out.mutable_thdd_impact(), c.thdd_impact);
+  put(out.mutable_thetadot_null(), c.thetadot_null);
+  out.set_torque_switch_product(c.torque_switch_product);
+  out.set_impact_switch_product(c.impact_switch_product);
+  if (c.torque_added) out.add_terms_added(v1::TERM_TORQUE);
+  if (c.impact_added) out.add_terms_added(v1::TERM_IMPACT);
+  put(out.mutable_thdd_command(), c.thdd_command);
+  put(out.mutable_tau(), c.tau);
+}
+
+std::vector<Issue> load_scenario(const std::string& path, v1::Scenario& proto,
+                                 core::Scenario& scenario) {
+  std::vector<Issue> issues = load_document(path, proto);
+  if (!issues.empty()) return issues;
+  return to_core(proto, scenario);
+}
+
+}  // namespace impactsim::schema

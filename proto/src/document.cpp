@@ -1,0 +1,471 @@
+#include "impactsim/schema/document.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <limits>
+#include <sstream>
+
+#include <google/protobuf/descriptor.h>
+
+namespace impactsim::schema {
+
+namespace pb = google::protobuf;
+
+namespace {
+
+std::string upper_snake(const std::string& camel) {
+  std::string out;
+  for (std::size_t i = 0; i < camel.size(); ++i) {
+    const char c = camel[i];
+    if (std::isupper(static_cast<unsigned char>(c)) && i > 0) out += '_';
+    out += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  }
+  return out;
+}
+
+std::string lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::string join_path(const std::string& parent, const std::string& field) {
+  return parent.empty() ? field : parent + "." + field;
+}
+
+std::string describe(const YAML::Node& node) {
+  switch (node.Type()) {
+    case YAML::NodeType::Map: return "a mapping";
+    case YAML::NodeType::Sequence: return "a list";
+    case YAML::NodeType::Scalar: return "'" + node.Scalar() + "'";
+    case YAML::NodeType::Null: return "null";
+    default: return "nothing";
+  }
+}
+
+bool parse_double(const std::string& text, double& out) {
+  const std::string t = lower(text);
+  if (t == ".nan" || t == "nan") {
+    out = std::numeric_limits<double>::quiet_NaN();
+    return true;
+  }
+  if (t == ".inf" || t == "+.inf" || t == "inf" || t == "infinity") {
+    out = std::numeric_limits<double>::infinity();
+    return true;
+  }
+  if (t == "-.inf" || t == "-inf" || t == "-infinity") {
+    out = -std::numeric_limits<double>::infinity();
+    return true;
+  }
+  if (text.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  out = std::strtod(text.c_str(), &end);
+  return end == text.c_str() + text.size() && errno != ERANGE;
+}
+
+bool parse_integer(const std::string& text, long long lo, long long hi, long long& out) {
+  if (text.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  out = std::strtoll(text.c_str(), &end, 10);
+  return end == text.c_str() + text.size() && errno != ERANGE && out >= lo && out <= hi;
+}
+
+class Parser {
+ public:
+  explicit Parser(std::vector<Issue>& issues) : issues_(issues) {}
+
+  void message(const YAML::Node& node, pb::Message& msg, const std::string& path) {
+    if (node.IsNull()) return;
+    if (!node.IsMap()) {
+      fail(path, "must be a mapping of fields, got " + describe(node));
+      return;
+    }
+    const pb::Descriptor* d = msg.GetDescriptor();
+    for (const auto& kv : node) {
+      const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : "?";
+      const pb::FieldDescriptor* f = d->FindFieldByName(key);
+      const std::string field_path = join_path(path, key);
+      if (f == nullptr) {
+        std::string known;
+        for (int i = 0; i < d->field_count(); ++i)
+          known += (i ? ", " : "") + d->field(i)->name();
+        fail(field_path, "unknown field (known fields: " + known + ")");
+        continue;
+      }
+      if (kv.second.IsNull()) continue;  // "key: ~" leaves the default
+      if (const pb::OneofDescriptor* o = f->real_containing_oneof()) {
+        const pb::FieldDescriptor* set = msg.GetReflection()->GetOneofFieldDescriptor(msg, o);
+        if (set != nullptr && set != f) {
+          fail(field_path, "only one of " + oneof_names(o) + " may be set, and " + set->name() +
+                               " already is");
+          continue;
+        }
+      }
+      if (f->is_repeated()) {
+        repeated(kv.second, msg, f, field_path);
+      } else {
+        single(kv.second, msg, f, field_path);
+      }
+    }
+  }
+
+ private:
+  static std::string oneof_names(const pb::OneofDescriptor* o) {
+    std::string s;
+    for (int i = 0; i < o->field_count(); ++i) s += (i ? ", " : "") + o->field(i)->name();
+    return s;
+  }
+
+  void fail(const std::string& path, std::string msg) { issues_.push_back({path, std::move(msg)}); }
+
+  void repeated(const YAML::Node& node, pb::Message& msg, const pb::FieldDescriptor* f,
+                const std::string& path) {
+    if (!node.IsSequence()) {
+      fail(path, "must be a list, got " + describe(node));
+      return;
+    }
+    const pb::Reflection* r = msg.GetReflection();
+    std::size_t i = 0;
+    for (const auto& item : node) {
+      const std::string item_path = path + "[" + std::to_string(i++) + "]";
+      if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+        message(item, *r->AddMessage(&msg, f), item_path);
+        continue;
+      }
+      if (!item.IsScalar()) {
+        fail(item_path, "must be a " + type_name(f) + ", got " + describe(item));
+        continue;
+      }
+      scalar(item.Scalar(), msg, f, item_path, /*add=*/true);
+    }
+  }
+
+  void single(const YAML::Node& node, pb::Message& msg, const pb::FieldDescriptor* f,
+              const std::string& path) {
+    if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+      message(node, *msg.GetReflection()->MutableMessage(&msg, f), path);
+      return;
+    }
+    if (!node.IsScalar()) {
+      fail(path, "must be a " + type_name(f) + ", got " + describe(node));
+      return;
+    }
+    scalar(node.Scalar(), msg, f, path, /*add=*/false);
+  }
+
+  static std::string type_name(const pb::FieldDescriptor* f) {
+    switch (f->cpp_type()) {
+      case pb::FieldDescriptor::CPPTYPE_DOUBLE:
+      case pb::FieldDescriptor::CPPTYPE_FLOAT: return "number";
+      case pb::FieldDescriptor::CPPTYPE_INT32:
+      case pb::FieldDescriptor::CPPTYPE_INT64:
+      case pb::FieldDescriptor::CPPTYPE_UINT32:
+      case pb::FieldDescriptor::CPPTYPE_UINT64: return "whole number";
+      case pb::FieldDescriptor::CPPTYPE_BOOL: return "boolean (true or false)";
+      case pb::FieldDescriptor::CPPTYPE_ENUM: return "name";
+      case pb::FieldDescriptor::CPPTYPE_STRING: return "string";
+      case pb::FieldDescriptor::CPPTYPE_MESSAGE: return "mapping";
+    }
+    return "value";
+  }
+
+  void scalar(const std::string& text, pb::Message& msg, const pb::FieldDescriptor* f,
+              const std::string& path, bool add) {
+    const pb::Reflection* r = msg.GetReflection();
+    switch (f->cpp_type()) {
+      case pb::FieldDescriptor::CPPTYPE_DOUBLE:
+      case pb::FieldDescriptor::CPPTYPE_FLOAT: {
+        double v = 0;
+        if (!parse_double(text, v)) return fail(path, "must be a number, got '" + text + "'");
+        if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_FLOAT) {
+          add ? r->AddFloat(&msg, f, static_cast<float>(v)) : r->SetFloat(&msg, f, static_cast<float>(v));
+        } else {
+          add ? r->AddDouble(&msg, f, v) : r->SetDouble(&msg, f, v);
+        }
+        return;
+      }
+      case pb::FieldDescriptor::CPPTYPE_INT32:
+      case pb::FieldDescriptor::CPPTYPE_INT64: {
+        const bool is32 = f->cpp_type() == pb::FieldDescriptor::CPPTYPE_INT32;
+        const long long lo = is32 ? std::numeric_limits<std::int32_t>::min()
+                                  : std::numeric_limits<std::int64_t>::min();
+        const long long hi = is32 ? std::numeric_limits<std::int32_t>::max()
+                                  : std::numeric_limits<std::int64_t>::max();
+        long long v = 0;
+        if (!parse_integer(text, lo, hi, v))
+          return fail(path, "must be a whole number" + std::string(is32 ? " (32-bit)" : "") +
+                                ", got '" + text + "'");
+        if (is32) {
+          add ? r->AddInt32(&msg, f, static_cast<std::int32_t>(v))
+              : r->SetInt32(&msg, f, static_cast<std::int32_t>(v));
+        } else {
+          add ? r->AddInt64(&msg, f, v) : r->SetInt64(&msg, f, v);
+        }
+        return;
+      }
+      case pb::FieldDescriptor::CPPTYPE_UINT32:
+      case pb::FieldDescriptor::CPPTYPE_UINT64: {
+        long long v = 0;
+        if (!parse_integer(text, 0, std::numeric_limits<std::int64_t>::max(), v))
+          return fail(path, "must be a non-negative whole number, got '" + text + "'");
+        if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_UINT32) {
+          if (v > std::numeric_limits<std::uint32_t>::max())
+            return fail(path, "must fit in 32 bits, got '" + text + "'");
+          add ? r->AddUInt32(&msg, f, static_cast<std::uint32_t>(v))
+              : r->SetUInt32(&msg, f, static_cast<std::uint32_t>(v));
+        } else {
+          add ? r->AddUInt64(&msg, f, static_cast<std::uint64_t>(v))
+              : r->SetUInt64(&msg, f, static_cast<std::uint64_t>(v));
+        }
+        return;
+      }
+      case pb::FieldDescriptor::CPPTYPE_BOOL: {
+        const std::string t = lower(text);
+        if (t != "true" && t != "false")
+          return fail(path, "must be true or false, got '" + text + "'");
+        add ? r->AddBool(&msg, f, t == "true") : r->SetBool(&msg, f, t == "true");
+        return;
+      }
+      case pb::FieldDescriptor::CPPTYPE_STRING:
+        add ? r->AddString(&msg, f, text) : r->SetString(&msg, f, text);
+        return;
+      case pb::FieldDescriptor::CPPTYPE_ENUM: {
+        const pb::EnumDescriptor* e = f->enum_type();
+        const std::string wanted = lower(text);
+        std::string choices;
+        for (int i = 0; i < e->value_count(); ++i) {
+          const pb::EnumValueDescriptor* v = e->value(i);
+          if (v->number() == 0) continue;  // UNSPECIFIED: leave the field unset instead
+          const std::string name = enum_short_name(*v);
+          if (wanted == name || text == v->name()) {
+            add ? r->AddEnumValue(&msg, f, v->number()) : r->SetEnumValue(&msg, f, v->number());
+            return;
+          }
+          choices += (choices.empty() ? "" : ", ") + name;
+        }
+        return fail(path, "must be one of " + choices + ", got '" + text + "'");
+      }
+      case pb::FieldDescriptor::CPPTYPE_MESSAGE: break;
+    }
+  }
+
+  std::vector<Issue>& issues_;
+};
+
+// ---------------------------------------------------------------- writer
+
+class Writer {
+ public:
+  explicit Writer(const JsonOptions& o) : o_(o) {}
+
+  void message(const pb::Message& msg, int depth) {
+    const pb::Descriptor* d = msg.GetDescriptor();
+    const pb::Reflection* r = msg.GetReflection();
+    out_ += '{';
+    bool first = true;
+    for (int i = 0; i < d->field_count(); ++i) {
+      const pb::FieldDescriptor* f = d->field(i);
+      const bool is_message = f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE;
+      bool present = f->is_repeated() || r->HasField(msg, f);
+      bool null_value = false;
+      if (!present && !is_message && !f->real_containing_oneof()) {
+        if (f->has_presence()) {
+          if (!o_.null_for_unset_optional) continue;
+          null_value = true;
+        }
+        present = true;  // proto3 scalars: always written, defaults included
+      }
+      if (!present) continue;
+      out_ += first ? "" : ",";
+      first = false;
+      newline(depth + 1);
+      out_ += '"' + f->name() + "\":";
+      if (o_.indent > 0) out_ += ' ';
+      if (null_value) {
+        out_ += "null";
+      } else if (f->is_repeated()) {
+        repeated(msg, f, depth + 1);
+      } else {
+        value(msg, f, -1, depth + 1);
+      }
+    }
+    if (!first) newline(depth);
+    out_ += '}';
+  }
+
+  std::string take() { return std::move(out_); }
+
+ private:
+  void newline(int depth) {
+    if (o_.indent <= 0) return;
+    out_ += '\n';
+    out_.append(static_cast<std::size_t>(depth * o_.indent), ' ');
+  }
+
+  void repeated(const pb::Message& msg, const pb::FieldDescriptor* f, int depth) {
+    const int n = msg.GetReflection()->FieldSize(msg, f);
+    const bool is_message = f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE;
+    out_ += '[';
+    for (int i = 0; i < n; ++i) {
+      if (i) out_ += o_.indent > 0 && !is_message ? ", " : ",";
+      if (is_message) newline(depth + 1);
+      value(msg, f, i, depth + 1);
+    }
+    if (is_message && n > 0) newline(depth);
+    out_ += ']';
+  }
+
+  void number(double v) {
+    if (!std::isfinite(v)) {
+      out_ += "null";
+      return;
+    }
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    // Shortest form that round-trips.
+    for (int p = 1; p < 17; ++p) {
+      char shorter[32];
+      std::snprintf(shorter, sizeof shorter, "%.*g", p, v);
+      if (std::strtod(shorter, nullptr) == v) {
+        out_ += shorter;
+        return;
+      }
+    }
+    out_ += buf;
+  }
+
+  void string(const std::string& s) {
+    out_ += '"';
+    for (const char c : s) {
+      switch (c) {
+        case '"': out_ += "\\\""; break;
+        case '\\': out_ += "\\\\"; break;
+        case '\n': out_ += "\\n"; break;
+        case '\t': out_ += "\\t"; break;
+        case '\r': out_ += "\\r"; break;
+        default:
+          if (static_cast<unsigned char>(c) < 0x20) {
+            char buf[8];
+            std::snprintf(buf, sizeof buf, "\\u%04x", c);
+            out_ += buf;
+          } else {
+            out_ += c;
+          }
+      }
+    }
+    out_ += '"';
+  }
+
+  // index < 0: singular field.
+  void value(const pb::Message& msg, const pb::FieldDescriptor* f, int index, int depth) {
+    const pb::Reflection* r = msg.GetReflection();
+    const bool rep = index >= 0;
+    switch (f->cpp_type()) {
+      case pb::FieldDescriptor::CPPTYPE_DOUBLE:
+        number(rep ? r->GetRepeatedDouble(msg, f, index) : r->GetDouble(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_FLOAT:
+        number(rep ? r->GetRepeatedFloat(msg, f, index) : r->GetFloat(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_INT32:
+        out_ += std::to_string(rep ? r->GetRepeatedInt32(msg, f, index) : r->GetInt32(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_INT64:
+        out_ += std::to_string(rep ? r->GetRepeatedInt64(msg, f, index) : r->GetInt64(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_UINT32:
+        out_ += std::to_string(rep ? r->GetRepeatedUInt32(msg, f, index) : r->GetUInt32(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_UINT64:
+        out_ += std::to_string(rep ? r->GetRepeatedUInt64(msg, f, index) : r->GetUInt64(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_BOOL:
+        out_ += (rep ? r->GetRepeatedBool(msg, f, index) : r->GetBool(msg, f)) ? "true" : "false";
+        break;
+      case pb::FieldDescriptor::CPPTYPE_STRING:
+        string(rep ? r->GetRepeatedString(msg, f, index) : r->GetString(msg, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_ENUM: {
+        const pb::EnumValueDescriptor* v =
+            rep ? r->GetRepeatedEnum(msg, f, index) : r->GetEnum(msg, f);
+        string(v->number() == 0 ? std::string("unspecified") : enum_short_name(*v));
+        break;
+      }
+      case pb::FieldDescriptor::CPPTYPE_MESSAGE:
+        message(rep ? r->GetRepeatedMessage(msg, f, index) : r->GetMessage(msg, f), depth);
+        break;
+    }
+  }
+
+  const JsonOptions& o_;
+  std::string out_;
+};
+
+}  // namespace
+
+std::string enum_short_name(const pb::EnumValueDescriptor& value) {
+  const std::string prefix = upper_snake(value.type()->name()) + "_";
+  const std::string& name = value.name();
+  return lower(name.compare(0, prefix.size(), prefix) == 0 ? name.substr(prefix.size()) : name);
+}
+
+std::vector<Issue> parse_node(const YAML::Node& node, pb::Message& message) {
+  std::vector<Issue> issues;
+  Parser(issues).message(node, message, "");
+  return issues;
+}
+
+std::vector<Issue> parse_document(std::string_view text, pb::Message& message) {
+  if (text.size() > kMaxDocumentBytes)
+    return {{"", "document is " + std::to_string(text.size()) + " bytes, more than the limit of " +
+                     std::to_string(kMaxDocumentBytes)}};
+  YAML::Node root;
+  try {
+    root = YAML::Load(std::string(text));
+  } catch (const YAML::Exception& e) {
+    return {{"", "not valid YAML/JSON: " + std::string(e.what())}};
+  }
+  return parse_node(root, message);
+}
+
+std::vector<Issue> load_document(const std::string& path, pb::Message& message) {
+  std::string text;
+  if (path == "-") {
+    text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
+  } else {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return {{"", "cannot read " + path + ": " + std::strerror(errno)}};
+    in.seekg(0, std::ios::end);
+    const auto size = static_cast<std::size_t>(in.tellg());
+    if (size > kMaxDocumentBytes)
+      return {{"", path + " is " + std::to_string(size) + " bytes, more than the limit of " +
+                       std::to_string(kMaxDocumentBytes)}};
+    in.seekg(0);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  return parse_document(text, message);
+}
+
+std::string to_json(const pb::Message& message, const JsonOptions& options) {
+  Writer w(options);
+  w.message(message, 0);
+  return w.take();
+}
+
+std::string format_issues(const std::vector<Issue>& issues) {
+  std::string s;
+  for (const Issue& i : issues) s += (i.path.empty() ? "" : i.path + ": ") + i.message + "\n";
+  return s;
+}
+
+}  // namespace impactsim::schema
