@@ -11,3 +11,19 @@ endfunction()
 foreach(t arm impact trajectory controller root_finding simulate)
   impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core)
 endforeach()
+
+foreach(t document convert)
+  impactsim_test(${t}_test SOURCES proto/${t}_test.cpp LIBS impactsim_schema)
+endforeach()
+
+foreach(t report local_commands)
+  impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)
+  target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${t}_test PRIVATE IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+endforeach()
+impactsim_test(impactctl_test SOURCES client/impactctl_test.cpp)
+target_include_directories(impactctl_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(impactctl_test PRIVATE
+  IMPACTCTL_PATH="$<TARGET_FILE:impactctl>"
+  IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+add_dependencies(impactctl_test impactctl)

@@ -114,8 +114,9 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
   }
   arm_ok = check.all_finite("arm.gravity", s.arm.gravity) && arm_ok;
 
-  bool start_ok = arm_ok && check.size_is("initial.theta", s.theta0, n, "one per joint") &&
-                  check.all_finite("initial.theta", s.theta0);
+  const bool theta_finite = check.all_finite("initial.theta", s.theta0);
+  bool start_ok =
+      arm_ok && check.size_is("initial.theta", s.theta0, n, "one per joint") && theta_finite;
   if (s.theta_dot0.size() != 0) {
     start_ok = check.size_is("initial.theta_dot", s.theta_dot0, n, "one per joint") &&
                check.all_finite("initial.theta_dot", s.theta_dot0) && start_ok;

@@ -245,8 +245,15 @@ class Parser {
         std::string choices;
         for (int i = 0; i < e->value_count(); ++i) {
           const pb::EnumValueDescriptor* v = e->value(i);
-          if (v->number() == 0) continue;  // UNSPECIFIED: leave the field unset instead
           const std::string name = enum_short_name(*v);
+          if (v->number() == 0) {
+            // "unspecified" (as to_json writes it) means: the default.
+            if (wanted == "unspecified" || text == v->name()) {
+              add ? r->AddEnumValue(&msg, f, 0) : r->SetEnumValue(&msg, f, 0);
+              return;
+            }
+            continue;
+          }
           if (wanted == name || text == v->name()) {
             add ? r->AddEnumValue(&msg, f, v->number()) : r->SetEnumValue(&msg, f, v->number());
             return;

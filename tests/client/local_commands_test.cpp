@@ -1,0 +1,152 @@
+#include "local_commands.hpp"
+
+#include <gtest/gtest.h>
+
+#include <sstream>
+
+#include "exit_codes.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "support/process.hpp"
+
+namespace impactsim::client {
+namespace {
+
+using impactsim::testing::write_temp_file;
+
+const std::string kExamples = IMPACTSIM_EXAMPLES_DIR;
+
+TEST(LocalCommands, SimulatePrintsTheSummaryAndWritesCsv) {
+  SimulateOptions o;
+  o.file = kExamples + "/paper-baseline.yaml";
+  o.csv_path = write_temp_file("", ".csv");
+  std::ostringstream out, err;
+  EXPECT_EQ(run_simulate(o, out, err), kExitOk) << err.str();
+  EXPECT_NE(out.str().find("impulse         135.351"), std::string::npos) << out.str();
+  std::ifstream csv(o.csv_path);
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("t,theta1", 0), 0u);
+  std::remove(o.csv_path.c_str());
+}
+
+TEST(LocalCommands, SimulateJsonIsTheResultMessage) {
+  SimulateOptions o;
+  o.file = kExamples + "/paper-proposed.yaml";
+  o.json = true;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_simulate(o, out, err), kExitOk) << err.str();
+  v1::Result r;
+  const auto issues = schema::parse_document(out.str(), r);
+  ASSERT_TRUE(issues.empty()) << schema::format_issues(issues);
+  EXPECT_EQ(r.summary().end_reason(), v1::END_REASON_IMPACT);
+  EXPECT_GT(r.samples_size(), 1000);
+  // Same numbers as in-process core.
+  v1::Scenario proto;
+  core::Scenario s;
+  ASSERT_TRUE(schema::load_scenario(o.file, proto, s).empty());
+  EXPECT_EQ(r.summary().first_impact().impulse(), core::simulate(s).summary.first_impact->impulse);
+}
+
+TEST(LocalCommands, InvalidScenarioExitsTwoNamingEveryField) {
+  const std::string path = write_temp_file(R"(
+trajectory: {bang_bang: {acceleration: [3, -2]}}
+walls: [{point: [1, 0], normal: [-1, 0], restitution: 1.5}]
+arm: {links: [{length: 1}, {length: -1}, {length: 1}]}
+initial: {theta: [3, -1.5, .nan]}
+)", ".yaml");
+  SimulateOptions o;
+  o.file = path;
+  std::ostringstream out, err;
+  EXPECT_EQ(run_simulate(o, out, err), kExitInvalidInput);
+  EXPECT_NE(err.str().find("arm.links[1].length: must be > 0, got -1"), std::string::npos) << err.str();
+  EXPECT_NE(err.str().find("walls[0].restitution"), std::string::npos);
+  EXPECT_NE(err.str().find("initial.theta[2]: must be a finite number"), std::string::npos);
+  EXPECT_TRUE(out.str().empty());
+  std::remove(path.c_str());
+}
+
+TEST(LocalCommands, FailedSimulationExitsOne) {
+  const std::string path = write_temp_file(R"(
+trajectory: {bang_bang: {acceleration: [3, -2]}}
+initial: {theta: [0, 0, 0]}
+controller: {preset: baseline}
+)", ".yaml");
+  SimulateOptions o;
+  o.file = path;
+  std::ostringstream out, err;
+  EXPECT_EQ(run_simulate(o, out, err), kExitJobFailed);
+  EXPECT_NE(out.str().find("FAILED: singular pose"), std::string::npos) << out.str();
+  std::remove(path.c_str());
+}
+
+TEST(LocalCommands, MissingFileExitsTwo) {
+  SimulateOptions o;
+  o.file = "/nonexistent.yaml";
+  std::ostringstream out, err;
+  EXPECT_EQ(run_simulate(o, out, err), kExitInvalidInput);
+  EXPECT_NE(err.str().find("cannot read /nonexistent.yaml"), std::string::npos);
+}
+
+TEST(LocalCommands, EvalOneLinePerStateWithTheDocumentedKeys) {
+  const std::string states = write_temp_file(
+      "{\"theta\": [3.1066, -1.5533, -0.01745], \"xddot_desired\": [3, -2]}\n\n"
+      "{\"theta\": [3.0, -1.5, 0.1], \"theta_dot\": [0.1, 0.2, 0.3], \"x_desired\": [-1, 2], "
+      "\"xdot_desired\": [0, 0], \"xddot_desired\": [0, 0]}\n",
+      ".jsonl");
+  EvalOptions o;
+  o.file = kExamples + "/paper-proposed.yaml";
+  o.states_path = states;
+  o.json = true;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_eval(o, out, err), kExitOk) << err.str();
+  std::istringstream lines(out.str());
+  std::string line;
+  int count = 0;
+  while (std::getline(lines, line)) {
+    ++count;
+    for (const char* key : {"mass_matrix", "bias", "jacobian", "jdot_thetadot", "\"h\"", "grad_h",
+                            "kappa_max", "\"kappa\"", "thdd_min_norm", "thdd_torque",
+                            "thdd_impact", "thetadot_null", "torque_switch_product",
+                            "impact_switch_product", "terms_added", "thdd_command", "\"tau\""})
+      EXPECT_NE(line.find(key), std::string::npos) << key << " missing in " << line;
+    v1::StateEvaluation ev;
+    EXPECT_TRUE(schema::parse_document(line, ev).empty());
+    EXPECT_EQ(ev.mass_matrix_size(), 9);
+  }
+  EXPECT_EQ(count, 2);
+  std::remove(states.c_str());
+}
+
+TEST(LocalCommands, EvalRejectsBadLinesBeforePrintingAnything) {
+  const std::string states = write_temp_file(
+      "{\"theta\": [3.1, -1.5, 0.0]}\n{\"theta\": [1, 2]}\n{\"thetta\": [1, 2, 3]}\nnot json: [\n",
+      ".jsonl");
+  EvalOptions o;
+  o.file = kExamples + "/paper-proposed.yaml";
+  o.states_path = states;
+  std::ostringstream out, err;
+  EXPECT_EQ(run_eval(o, out, err), kExitInvalidInput);
+  EXPECT_TRUE(out.str().empty());
+  EXPECT_NE(err.str().find("line 2: theta: must have 3 entries"), std::string::npos) << err.str();
+  EXPECT_NE(err.str().find("line 3: thetta: unknown field"), std::string::npos) << err.str();
+  EXPECT_NE(err.str().find("line 4"), std::string::npos) << err.str();
+  std::remove(states.c_str());
+}
+
+TEST(LocalCommands, PrintedDefaultIsAValidCompleteScenario) {
+  for (bool json : {false, true}) {
+    std::ostringstream out;
+    EXPECT_EQ(run_print_default(json, out), kExitOk);
+    v1::Scenario proto;
+    core::Scenario s;
+    ASSERT_TRUE(schema::parse_document(out.str(), proto).empty());
+    const auto issues = schema::to_core(proto, s);
+    ASSERT_TRUE(issues.empty()) << schema::format_issues(issues);
+    EXPECT_EQ(core::simulate(s).summary.first_impact->impulse,
+              core::simulate(core::paper_scenario(core::Preset::proposed)).summary.first_impact->impulse);
+  }
+}
+
+}  // namespace
+}  // namespace impactsim::client

@@ -1,0 +1,67 @@
+#include "report.hpp"
+
+#include <gtest/gtest.h>
+
+#include <sstream>
+
+#include "impactsim/schema/convert.hpp"
+
+namespace impactsim::client {
+namespace {
+
+v1::Result paper_result(core::Preset preset) {
+  const core::Scenario s = core::paper_scenario(preset);
+  v1::Result r;
+  schema::to_proto(core::simulate(s), s.name, r);
+  return r;
+}
+
+TEST(Report, SummaryShowsTheImpactAndTheTorques) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  const std::string text = format_summary(r.summary());
+  EXPECT_NE(text.find("paper-baseline (3 joints, redundant)"), std::string::npos) << text;
+  EXPECT_NE(text.find("impact at t = 1.18"), std::string::npos) << text;
+  EXPECT_NE(text.find("impulse         135.351 N*s"), std::string::npos) << text;
+  EXPECT_NE(text.find("H at impact"), std::string::npos);
+  EXPECT_NE(text.find("[204.5, 48.9, 14.7] N*m"), std::string::npos) << text;
+  EXPECT_NE(text.find("torque only 450"), std::string::npos) << text;
+}
+
+TEST(Report, FailedRunShowsTheMessageOnly) {
+  v1::Summary s;
+  s.set_end_reason(v1::END_REASON_FAILED);
+  s.mutable_failure()->set_message("singular pose: sigma_min(J) = 0 at step 0 (t = 0 s)");
+  s.set_dof(3);
+  const std::string text = format_summary(s);
+  EXPECT_NE(text.find("FAILED: singular pose"), std::string::npos);
+  EXPECT_EQ(text.find("impulse"), std::string::npos);
+}
+
+TEST(Report, NotRedundantIsSaid) {
+  v1::Summary s;
+  s.set_dof(2);
+  s.set_redundant(false);
+  s.set_note("the arm is not redundant");
+  EXPECT_NE(format_summary(s).find("NOT redundant"), std::string::npos);
+}
+
+TEST(Report, CsvHasOneRowPerSampleAndAColumnPerQuantity) {
+  const v1::Result r = paper_result(core::Preset::proposed);
+  std::ostringstream csv;
+  write_samples_csv(r, csv);
+  std::istringstream lines(csv.str());
+  std::string header, row;
+  std::getline(lines, header);
+  EXPECT_EQ(header.rfind("t,theta1,theta2,theta3,theta_dot1", 0), 0u) << header;
+  const auto columns = std::count(header.begin(), header.end(), ',') + 1;
+  EXPECT_EQ(columns, 1 + 4 * 3 + 6 + 6);
+  int rows = 0;
+  while (std::getline(lines, row)) {
+    ++rows;
+    EXPECT_EQ(std::count(row.begin(), row.end(), ',') + 1, columns) << row;
+  }
+  EXPECT_EQ(rows, r.samples_size());
+}
+
+}  // namespace
+}  // namespace impactsim::client

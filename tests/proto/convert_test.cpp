@@ -1,0 +1,221 @@
+#include "impactsim/schema/convert.hpp"
+
+#include <gtest/gtest.h>
+
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::schema {
+namespace {
+
+std::vector<Issue> convert(const std::string& yaml, core::Scenario& out) {
+  v1::Scenario proto;
+  auto issues = parse_document(yaml, proto);
+  if (!issues.empty()) return issues;
+  return to_core(proto, out);
+}
+
+bool has(const std::vector<Issue>& issues, const std::string& path, const std::string& text) {
+  for (const auto& i : issues)
+    if (i.path == path && i.message.find(text) != std::string::npos) return true;
+  return false;
+}
+
+void expect_same(const core::Scenario& a, const core::Scenario& b) {
+  EXPECT_EQ(a.arm.dof(), b.arm.dof());
+  for (int i = 0; i < a.arm.dof(); ++i) {
+    EXPECT_DOUBLE_EQ(a.arm.links[i].length, b.arm.links[i].length);
+    EXPECT_DOUBLE_EQ(a.arm.links[i].mass, b.arm.links[i].mass);
+    EXPECT_DOUBLE_EQ(a.arm.links[i].com, b.arm.links[i].com);
+    EXPECT_DOUBLE_EQ(a.arm.links[i].inertia, b.arm.links[i].inertia);
+  }
+  EXPECT_TRUE(a.theta0.isApprox(b.theta0, 1e-15));
+  EXPECT_EQ(a.trajectory.kind, b.trajectory.kind);
+  EXPECT_EQ(a.trajectory.acceleration, b.trajectory.acceleration);
+  EXPECT_EQ(a.trajectory.duration, b.trajectory.duration);
+  ASSERT_EQ(a.walls.size(), b.walls.size());
+  for (std::size_t w = 0; w < a.walls.size(); ++w) {
+    EXPECT_EQ(a.walls[w].point, b.walls[w].point);
+    EXPECT_EQ(a.walls[w].normal, b.walls[w].normal);
+    EXPECT_EQ(a.walls[w].restitution, b.walls[w].restitution);
+  }
+  EXPECT_EQ(a.controller.torque_term, b.controller.torque_term);
+  EXPECT_EQ(a.controller.impact_term, b.controller.impact_term);
+  EXPECT_EQ(a.controller.kappa, b.controller.kappa);
+  EXPECT_EQ(a.controller.kappa_mode, b.controller.kappa_mode);
+  EXPECT_EQ(a.controller.kp, b.controller.kp);
+  EXPECT_EQ(a.controller.kv, b.controller.kv);
+  EXPECT_EQ(a.controller.torque_limit, b.controller.torque_limit);
+  EXPECT_EQ(a.simulation.dt, b.simulation.dt);
+  EXPECT_EQ(a.simulation.duration, b.simulation.duration);
+  EXPECT_EQ(a.simulation.integrator, b.simulation.integrator);
+  EXPECT_EQ(a.simulation.control_hold, b.simulation.control_hold);
+  EXPECT_EQ(a.simulation.on_impact, b.simulation.on_impact);
+}
+
+TEST(Convert, MinimalScenarioTakesThePaperDefaults) {
+  core::Scenario s;
+  const auto issues = convert(R"(
+trajectory: {bang_bang: {acceleration: [3, -2]}}
+walls: [{point: [1, 0], normal: [-1, 0]}]
+)", s);
+  ASSERT_TRUE(issues.empty()) << format_issues(issues);
+  core::Scenario paper = core::paper_scenario(core::Preset::proposed);
+  paper.name = s.name;
+  expect_same(s, paper);
+}
+
+TEST(Convert, ProposedWithoutAWallSaysWhatToDo) {
+  core::Scenario s;
+  const auto issues = convert("trajectory: {bang_bang: {acceleration: [3, -2]}}", s);
+  EXPECT_TRUE(has(issues, "controller.impact_wall", "needs a wall")) << format_issues(issues);
+  EXPECT_TRUE(convert("trajectory: {bang_bang: {acceleration: [3, -2]}}\ncontroller: {preset: baseline}", s).empty());
+}
+
+TEST(Convert, PresetThenExplicitTerms) {
+  core::Scenario s;
+  ASSERT_TRUE(convert(R"(
+trajectory: {bang_bang: {acceleration: [3, -2]}}
+walls: [{point: [1, 0], normal: [-1, 0]}]
+controller: {preset: baseline, impact_term: always, kappa_mode: bounded, inverse: inertia_squared}
+simulation: {integrator: semi_implicit_euler, control_hold: per_stage, on_impact: rebound, duration: 3}
+)", s).empty());
+  EXPECT_EQ(s.controller.torque_term, core::TermMode::switched);
+  EXPECT_EQ(s.controller.impact_term, core::TermMode::always);
+  EXPECT_EQ(s.controller.kappa_mode, core::KappaMode::bounded);
+  EXPECT_EQ(s.controller.inverse, core::GeneralizedInverse::inertia_squared);
+  EXPECT_EQ(s.simulation.integrator, core::Integrator::semi_implicit_euler);
+  EXPECT_EQ(s.simulation.control_hold, core::ControlHold::per_stage);
+  EXPECT_EQ(s.simulation.on_impact, core::OnImpact::rebound);
+  EXPECT_EQ(s.simulation.duration, 3.0);
+}
+
+TEST(Convert, FileLevelRulesAndPhysicalRulesAllReported) {
+  core::Scenario s;
+  const auto issues = convert(R"(
+arm: {links: [{length: 1}, {length: -2}, {mass: 3}]}
+initial: {theta: [0.1, 0.2, 0.3], theta_deg: [1, 2, 3]}
+trajectory: {bang_bang: {acceleration: [3, -2, 1]}}
+walls: [{point: [1], normal: [-1, 0], restitution: 2}]
+controller: {kp: [1, 2, 3], preset: baseline}
+simulation: {dt: -1}
+)", s);
+  EXPECT_TRUE(has(issues, "initial.theta_deg", "not both")) << format_issues(issues);
+  EXPECT_TRUE(has(issues, "trajectory.bang_bang.acceleration", "must have 2 entries"));
+  EXPECT_TRUE(has(issues, "walls[0].point", "must have 2 entries"));
+  EXPECT_TRUE(has(issues, "controller.kp", "must have 2 entries"));
+  EXPECT_TRUE(has(issues, "arm.links[1].length", "must be > 0, got -2"));
+  EXPECT_TRUE(has(issues, "walls[0].restitution", "[0, 1]"));
+  EXPECT_TRUE(has(issues, "simulation.dt", "must be > 0"));
+}
+
+TEST(Convert, RequiredFields) {
+  core::Scenario s;
+  auto issues = convert("arm: {links: [{}, {}, {}]}\ncontroller: {preset: baseline}", s);
+  EXPECT_TRUE(has(issues, "trajectory", "is required")) << format_issues(issues);
+  EXPECT_TRUE(has(issues, "initial.theta", "is required for a custom arm"));
+  issues = convert("trajectory: {quintic: {end_point: [1, 1]}}\ncontroller: {preset: baseline}", s);
+  EXPECT_TRUE(has(issues, "trajectory.quintic.duration", "is required"));
+  issues = convert("trajectory: {bang_bang: {}}\nwalls: [{}]\ncontroller: {preset: baseline}", s);
+  EXPECT_TRUE(has(issues, "trajectory.bang_bang.acceleration", "is required"));
+  EXPECT_TRUE(has(issues, "walls[0].point", "is required"));
+  EXPECT_TRUE(has(issues, "walls[0].normal", "is required"));
+}
+
+TEST(Convert, AbsurdSizesAreRejectedWithoutBuildingThem) {
+  core::Scenario s;
+  std::string links = "arm: {links: [";
+  for (int i = 0; i < 1000; ++i) links += "{},";
+  links += "{}]}\ntrajectory: {bang_bang: {acceleration: [1, 1]}}";
+  EXPECT_TRUE(has(convert(links, s), "arm.links", "between 2 and 32"));
+  std::string angles = "initial: {theta: [";
+  for (int i = 0; i < 100; ++i) angles += "0,";
+  angles += "0]}\ntrajectory: {bang_bang: {acceleration: [1, 1]}}\ncontroller: {preset: baseline}";
+  EXPECT_TRUE(has(convert(angles, s), "initial.theta", "more than the 32 joints"));
+}
+
+TEST(Convert, UnknownEnumNumbersFromTheWire) {
+  v1::Scenario proto;
+  ASSERT_TRUE(parse_document("trajectory: {bang_bang: {acceleration: [1, 1]}}", proto).empty());
+  proto.mutable_controller()->set_preset(static_cast<v1::Preset>(17));
+  proto.mutable_simulation()->set_integrator(static_cast<v1::Integrator>(-3));
+  core::Scenario s;
+  const auto issues = to_core(proto, s);
+  EXPECT_TRUE(has(issues, "controller.preset", "unknown value 17")) << format_issues(issues);
+  EXPECT_TRUE(has(issues, "simulation.integrator", "unknown value -3"));
+}
+
+TEST(Convert, CoreToProtoToCoreIsTheIdentity) {
+  for (core::Preset p : {core::Preset::min_norm, core::Preset::baseline, core::Preset::proposed}) {
+    core::Scenario original = core::paper_scenario(p);
+    original.arm.gravity = core::Vec2(0, -9.81);
+    original.arm.links[1].com = 0.3;
+    original.simulation.sample_every = 7;
+    core::Scenario back;
+    const auto issues = to_core(to_proto(original), back);
+    ASSERT_TRUE(issues.empty()) << format_issues(issues);
+    expect_same(original, back);
+    EXPECT_EQ(back.arm.gravity, original.arm.gravity);
+    EXPECT_EQ(back.simulation.sample_every, 7);
+  }
+}
+
+TEST(Convert, ResultCarriesSummaryImpactsAndThinnedSamples) {
+  const core::Scenario s = core::paper_scenario(core::Preset::baseline);
+  const core::Result r = core::simulate(s);
+  v1::Result all, thin, none;
+  to_proto(r, "x", all);
+  to_proto(r, "x", thin, true, 100);
+  to_proto(r, "x", none, false);
+  EXPECT_EQ(static_cast<std::size_t>(all.samples_size()), r.samples.size());
+  EXPECT_EQ(none.samples_size(), 0);
+  // Every 100th sample plus the impact instant.
+  EXPECT_EQ(thin.samples_size(), static_cast<int>((r.samples.size() - 1) / 100 + 1 +
+                                                  ((r.samples.size() - 1) % 100 != 0)));
+  EXPECT_EQ(thin.samples(thin.samples_size() - 1).t(), r.summary.first_impact->time);
+  EXPECT_EQ(all.summary().end_reason(), v1::END_REASON_IMPACT);
+  EXPECT_EQ(all.summary().first_impact().impulse(), r.summary.first_impact->impulse);
+  EXPECT_EQ(all.summary().dof(), 3);
+  EXPECT_EQ(all.impacts_size(), 1);
+  EXPECT_EQ(all.summary().scenario_name(), "x");
+  EXPECT_EQ(all.samples(0).terms_added(0), v1::TERM_TORQUE);
+}
+
+TEST(Convert, StateQueryDefaultsAndChecks) {
+  const core::Scenario s = core::paper_scenario(core::Preset::proposed);
+  v1::StateQuery q;
+  q.add_theta(3.0);
+  q.add_theta(-1.5);
+  q.add_theta(0.1);
+  core::StateQuery out;
+  ASSERT_TRUE(to_core(q, s, out).empty());
+  EXPECT_EQ(out.theta_dot, core::JointVec::Zero(3));
+  EXPECT_EQ(out.target.x, core::tip_position(s.arm, out.theta));
+  EXPECT_EQ(out.target.xddot, core::Vec2::Zero());
+  q.add_theta_dot(1.0);
+  q.add_x_desired(std::numeric_limits<double>::quiet_NaN());
+  q.add_x_desired(0.0);
+  auto issues = to_core(q, s, out, "line 3");
+  EXPECT_TRUE(has(issues, "line 3.theta_dot", "must have 3 entries")) << format_issues(issues);
+  q.clear_theta_dot();
+  issues = to_core(q, s, out);
+  EXPECT_TRUE(has(issues, "x_desired", "finite"));
+}
+
+TEST(Convert, EvaluationIsRowMajor) {
+  const core::Scenario s = core::paper_scenario(core::Preset::proposed);
+  core::StateQuery q;
+  q.theta = core::paper_scenario(core::Preset::proposed).theta0;
+  q.theta[2] = 0.2;
+  q.theta_dot = core::JointVec::Zero(3);
+  const core::StateEvaluation ev = core::evaluate_state(s, q);
+  v1::StateEvaluation out;
+  to_proto(ev, out);
+  ASSERT_EQ(out.mass_matrix_size(), 9);
+  ASSERT_EQ(out.jacobian_size(), 6);
+  EXPECT_EQ(out.mass_matrix(1), ev.mass(0, 1));
+  EXPECT_EQ(out.jacobian(1), ev.jacobian(0, 1));
+  EXPECT_EQ(out.jacobian(3), ev.jacobian(1, 0));
+}
+
+}  // namespace
+}  // namespace impactsim::schema

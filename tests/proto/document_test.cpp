@@ -1,0 +1,180 @@
+#include "impactsim/schema/document.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "impactsim/v1/result.pb.h"
+#include "impactsim/v1/scenario.pb.h"
+
+namespace impactsim::schema {
+namespace {
+
+// The scenario file from the issue, verbatim.
+constexpr const char* kPaperProposed = R"(
+name: paper-proposed
+arm:            # omitted → the paper's arm: 3 thin rods, 1 m, 10 kg, no gravity
+  links:
+    - {length: 1.0, mass: 10.0}
+    - {length: 1.0, mass: 10.0}
+    - {length: 1.0, mass: 10.0}
+initial: {theta_deg: [180, -90, 0]}
+trajectory:
+  bang_bang: {acceleration: [3, -2], duration: 2.0}
+walls:
+  - {point: [1, 0], normal: [-1, 0], restitution: 0.9}
+controller:
+  preset: proposed          # min_norm | baseline | proposed; or set the terms:
+  # torque_term: switched   # off | switched | always
+  # impact_term: switched
+  kappa: 1.0e4
+  kappa_mode: fixed         # fixed | bounded
+  kp: [256, 256]
+  kv: [32, 32]
+  torque_limit: [1000, 1000, 1000]
+simulation: {dt: 0.001, integrator: rk4, control_hold: zoh, duration: 2.0, on_impact: stop}
+)";
+
+std::string dump(const std::vector<Issue>& issues) { return format_issues(issues); }
+
+bool has(const std::vector<Issue>& issues, const std::string& path, const std::string& text) {
+  for (const auto& i : issues)
+    if (i.path == path && i.message.find(text) != std::string::npos) return true;
+  return false;
+}
+
+TEST(Document, ParsesTheIssueScenarioVerbatim) {
+  v1::Scenario s;
+  const auto issues = parse_document(kPaperProposed, s);
+  ASSERT_TRUE(issues.empty()) << dump(issues);
+  EXPECT_EQ(s.name(), "paper-proposed");
+  ASSERT_EQ(s.arm().links_size(), 3);
+  EXPECT_EQ(s.arm().links(2).mass(), 10.0);
+  EXPECT_FALSE(s.arm().links(0).has_com());
+  EXPECT_EQ(s.initial().theta_deg(1), -90.0);
+  EXPECT_EQ(s.trajectory().bang_bang().acceleration(1), -2.0);
+  EXPECT_EQ(s.walls(0).normal(0), -1.0);
+  EXPECT_EQ(s.controller().preset(), v1::PRESET_PROPOSED);
+  EXPECT_EQ(s.controller().kappa(), 1e4);
+  EXPECT_EQ(s.controller().kappa_mode(), v1::KAPPA_MODE_FIXED);
+  EXPECT_EQ(s.simulation().integrator(), v1::INTEGRATOR_RK4);
+  EXPECT_EQ(s.simulation().control_hold(), v1::CONTROL_HOLD_ZOH);
+  EXPECT_EQ(s.simulation().on_impact(), v1::ON_IMPACT_STOP);
+}
+
+TEST(Document, JsonIsAcceptedAndRoundTrips) {
+  v1::Scenario a;
+  ASSERT_TRUE(parse_document(kPaperProposed, a).empty());
+  const std::string json = to_json(a);
+  v1::Scenario b;
+  const auto issues = parse_document(json, b);
+  ASSERT_TRUE(issues.empty()) << dump(issues) << json;
+  EXPECT_EQ(a.SerializeAsString(), b.SerializeAsString());
+  // One-line form too.
+  const std::string compact = to_json(a, {0, true});
+  EXPECT_EQ(compact.find('\n'), std::string::npos);
+  v1::Scenario c;
+  ASSERT_TRUE(parse_document(compact, c).empty());
+  EXPECT_EQ(a.SerializeAsString(), c.SerializeAsString());
+}
+
+TEST(Document, DoublesRoundTripExactly) {
+  v1::Sample s;
+  for (double v : {0.1, 1.0 / 3.0, 1e-300, 6.02214076e23, -2.5e-7, 135.35146420675028})
+    s.add_theta(v);
+  v1::Sample back;
+  ASSERT_TRUE(parse_document(to_json(s), back).empty());
+  ASSERT_EQ(back.theta_size(), s.theta_size());
+  for (int i = 0; i < s.theta_size(); ++i) EXPECT_EQ(back.theta(i), s.theta(i));
+}
+
+TEST(Document, UnknownFieldsAreErrorsNamingThePathAndTheKnownFields) {
+  v1::Scenario s;
+  const auto issues = parse_document("controller: {kapa: 3}\nwals: []\n", s);
+  EXPECT_TRUE(has(issues, "controller.kapa", "unknown field")) << dump(issues);
+  EXPECT_TRUE(has(issues, "controller.kapa", "kappa"));
+  EXPECT_TRUE(has(issues, "wals", "unknown field"));
+  EXPECT_EQ(issues.size(), 2u);
+}
+
+TEST(Document, TypeErrorsNameTheFieldAndTheValue) {
+  v1::Scenario s;
+  const auto issues = parse_document(R"(
+arm: {links: [{length: abc}, {mass: [1, 2]}]}
+simulation: {sample_every: 2.5, max_impacts: 99999999999}
+controller: {saturate: maybe, kp: 3}
+walls: {point: [1, 0]}
+)",
+                                     s);
+  EXPECT_TRUE(has(issues, "arm.links[0].length", "must be a number, got 'abc'")) << dump(issues);
+  EXPECT_TRUE(has(issues, "arm.links[1].mass", "must be a number, got a list"));
+  EXPECT_TRUE(has(issues, "simulation.sample_every", "whole number"));
+  EXPECT_TRUE(has(issues, "simulation.max_impacts", "32-bit"));
+  EXPECT_TRUE(has(issues, "controller.saturate", "true or false"));
+  EXPECT_TRUE(has(issues, "controller.kp", "must be a list"));
+  EXPECT_TRUE(has(issues, "walls", "must be a list"));
+}
+
+TEST(Document, EnumsByShortOrFullNameAndUnknownNamesListTheChoices) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document("controller: {preset: MIN_NORM, torque_term: TERM_MODE_ALWAYS}", s).empty());
+  EXPECT_EQ(s.controller().preset(), v1::PRESET_MIN_NORM);
+  EXPECT_EQ(s.controller().torque_term(), v1::TERM_MODE_ALWAYS);
+  v1::Scenario t;
+  const auto issues = parse_document("controller: {preset: fast, inverse: pinv}", t);
+  EXPECT_TRUE(has(issues, "controller.preset", "must be one of min_norm, baseline, proposed, got 'fast'"))
+      << dump(issues);
+  EXPECT_TRUE(has(issues, "controller.inverse", "pseudoinverse, inertia_squared"));
+}
+
+TEST(Document, OneofAllowsOneKind) {
+  v1::Scenario s;
+  const auto issues = parse_document(
+      "trajectory: {bang_bang: {acceleration: [1, 1]}, quintic: {end_point: [1, 1], duration: 1}}", s);
+  EXPECT_TRUE(has(issues, "trajectory.quintic", "only one of bang_bang, quintic")) << dump(issues);
+}
+
+TEST(Document, NonFiniteNumbersParseSoThatValidationCanNameThem) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document("initial: {theta: [.nan, .inf, -.inf, NaN]}", s).empty());
+  EXPECT_TRUE(std::isnan(s.initial().theta(0)));
+  EXPECT_TRUE(std::isinf(s.initial().theta(1)));
+  EXPECT_LT(s.initial().theta(2), 0);
+  EXPECT_TRUE(std::isnan(s.initial().theta(3)));
+  // And they are written as null, which reads back as a type error, not a number.
+  EXPECT_NE(to_json(s).find("null"), std::string::npos);
+}
+
+TEST(Document, SyntaxErrorsAndNonMappingsAndHugeDocuments) {
+  v1::Scenario s;
+  auto issues = parse_document("arm: {links: [", s);
+  ASSERT_EQ(issues.size(), 1u);
+  EXPECT_NE(issues[0].message.find("not valid YAML/JSON"), std::string::npos);
+  issues = parse_document("[1, 2, 3]", s);
+  EXPECT_TRUE(has(issues, "", "must be a mapping"));
+  issues = parse_document(std::string(kMaxDocumentBytes + 1, ' '), s);
+  EXPECT_TRUE(has(issues, "", "more than the limit"));
+  issues = load_document("/nonexistent/file.yaml", s);
+  EXPECT_TRUE(has(issues, "", "cannot read /nonexistent/file.yaml"));
+}
+
+TEST(Document, NullLeavesTheDefaultAndUnsetOptionalsAreNullInJson) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document("controller: {kappa: ~}", s).empty());
+  EXPECT_FALSE(s.controller().has_kappa());
+  const std::string json = to_json(s.controller());
+  EXPECT_NE(json.find("\"kappa\": null"), std::string::npos) << json;
+  EXPECT_EQ(to_json(s.controller(), {2, false}).find("\"kappa\""), std::string::npos);
+}
+
+TEST(Document, EnumShortNames) {
+  EXPECT_EQ(enum_short_name(*v1::GeneralizedInverse_descriptor()->FindValueByNumber(2)),
+            "inertia_squared");
+  EXPECT_EQ(enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(3)),
+            "sustained_contact");
+  EXPECT_EQ(enum_short_name(*v1::Integrator_descriptor()->FindValueByNumber(2)),
+            "semi_implicit_euler");
+}
+
+}  // namespace
+}  // namespace impactsim::schema
