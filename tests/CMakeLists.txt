@@ -16,7 +16,7 @@ foreach(t document convert)
   impactsim_test(${t}_test SOURCES proto/${t}_test.cpp LIBS impactsim_schema)
 endforeach()
 
-foreach(t report local_commands)
+foreach(t report local_commands batch)
   impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${t}_test PRIVATE IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "batch.hpp"
 #include "exit_codes.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
@@ -27,7 +28,7 @@ int invalid(std::ostream& err, const std::string& what, const std::vector<schema
 int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err) {
   v1::Scenario proto;
   core::Scenario scenario;
-  const auto issues = schema::load_scenario(o.file, proto, scenario);
+  const auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
   if (!issues.empty()) return invalid(err, o.file, issues);
 
   const core::Result result = core::simulate(scenario);
@@ -55,7 +56,7 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
 int run_eval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
   v1::Scenario proto;
   core::Scenario scenario;
-  auto issues = schema::load_scenario(o.file, proto, scenario);
+  auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
   if (!issues.empty()) return invalid(err, o.file, issues);
 
   std::ifstream file;
@@ -102,6 +103,69 @@ int run_eval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
     }
   }
   return kExitOk;
+}
+
+namespace {
+
+int run_batch(const BatchOptions& o, const std::vector<std::string>& label_names,
+              const std::vector<BatchPoint>& points, std::ostream& out, std::ostream& err) {
+  v1::Scenario proto;
+  core::Scenario scenario;
+  const auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
+  if (!issues.empty()) return invalid(err, o.file, issues);
+  const std::vector<BatchRow> rows = run_local(proto, points, o.threads);
+  if (!o.csv_path.empty()) {
+    std::ofstream csv(o.csv_path);
+    if (!csv) {
+      err << "error: cannot write " << o.csv_path << ": " << std::strerror(errno) << "\n";
+      return kExitInvalidInput;
+    }
+    write_csv(label_names, rows, csv);
+  }
+  if (o.json) {
+    out << "[";
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      out << (i ? ",\n " : "\n ") << "{";
+      for (std::size_t l = 0; l < label_names.size(); ++l)
+        out << "\"" << label_names[l] << "\": \"" << rows[i].labels[l] << "\", ";
+      if (rows[i].valid) {
+        out << "\"summary\": " << schema::to_json(rows[i].summary, {0, true}) << "}";
+      } else {
+        out << "\"error\": \"" << rows[i].error << "\"}";
+      }
+    }
+    out << "\n]\n";
+  } else {
+    print_table(label_names, rows, out);
+  }
+  bool any_invalid = false, any_failed = false;
+  for (const BatchRow& r : rows) {
+    any_invalid = any_invalid || !r.valid;
+    any_failed = any_failed || r.summary.end_reason() == v1::END_REASON_FAILED;
+  }
+  return any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
+}
+
+}  // namespace
+
+int run_compare(const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  return run_batch(o, {"variant"}, variants(o.variants), out, err);
+}
+
+int run_sweep(const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  std::vector<Axis> axes;
+  std::vector<std::string> names;
+  for (const std::string& spec : o.axes) {
+    Axis axis;
+    std::string error;
+    if (!parse_axis(spec, axis, error)) {
+      err << "error: " << error << "\n";
+      return kExitInvalidInput;
+    }
+    names.push_back(axis.path);
+    axes.push_back(std::move(axis));
+  }
+  return run_batch(o, names, grid(axes), out, err);
 }
 
 int run_print_default(bool json, std::ostream& out) {

@@ -3,11 +3,13 @@
 
 #include <iosfwd>
 #include <string>
+#include <vector>
 
 namespace impactsim::client {
 
 struct SimulateOptions {
   std::string file;
+  std::vector<std::string> overrides;  // --set PATH=VALUE, in order
   bool json = false;
   std::string csv_path;  // empty: no CSV
   bool include_samples = true;
@@ -17,11 +19,26 @@ int run_simulate(const SimulateOptions& options, std::ostream& out, std::ostream
 
 struct EvalOptions {
   std::string file;
+  std::vector<std::string> overrides;
   std::string states_path;  // JSON Lines, "-" for standard input
   bool json = false;        // JSON Lines out (the default is a short table)
 };
 // impactctl eval FILE --states STATES.jsonl
 int run_eval(const EvalOptions& options, std::ostream& out, std::ostream& err);
+
+struct BatchOptions {
+  std::string file;
+  std::vector<std::string> overrides;
+  std::vector<std::string> variants;  // compare: preset[+PATH=VALUE...]
+  std::vector<std::string> axes;      // sweep: PATH=v1,v2 | PATH=start:stop:count
+  bool json = false;
+  std::string csv_path;
+  int threads = 0;  // 0: every core
+};
+// impactctl compare FILE --variants a,b,c (in-process)
+int run_compare(const BatchOptions& options, std::ostream& out, std::ostream& err);
+// impactctl sweep FILE --axis ... (in-process)
+int run_sweep(const BatchOptions& options, std::ostream& out, std::ostream& err);
 
 // impactctl scenario --print-default: the paper's proposed scenario with
 // every field written out.

@@ -463,8 +463,15 @@ void to_proto(const core::StateEvaluation& in, v1::StateEvaluation& out) {
 }
 
 std::vector<Issue> load_scenario(const std::string& path, v1::Scenario& proto,
-                                 core::Scenario& scenario) {
+                                 core::Scenario& scenario,
+                                 const std::vector<std::string>& overrides) {
   std::vector<Issue> issues = load_document(path, proto);
+  for (const std::string& o : overrides) {
+    for (Issue& i : apply_assignment(proto, o)) {
+      i.message = "--set " + o + ": " + i.message;
+      issues.push_back(std::move(i));
+    }
+  }
   if (!issues.empty()) return issues;
   return to_core(proto, scenario);
 }

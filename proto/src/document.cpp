@@ -80,6 +80,7 @@ bool parse_integer(const std::string& text, long long lo, long long hi, long lon
   return end == text.c_str() + text.size() && errno != ERANGE && out >= lo && out <= hi;
 }
 
+// Walks a YAML tree into a message. Its pieces are also used by set_path.
 class Parser {
  public:
   explicit Parser(std::vector<Issue>& issues) : issues_(issues) {}
@@ -119,7 +120,6 @@ class Parser {
     }
   }
 
- private:
   static std::string oneof_names(const pb::OneofDescriptor* o) {
     std::string s;
     for (int i = 0; i < o->field_count(); ++i) s += (i ? ", " : "") + o->field(i)->name();
@@ -424,6 +424,102 @@ std::string enum_short_name(const pb::EnumValueDescriptor& value) {
   const std::string prefix = upper_snake(value.type()->name()) + "_";
   const std::string& name = value.name();
   return lower(name.compare(0, prefix.size(), prefix) == 0 ? name.substr(prefix.size()) : name);
+}
+
+std::vector<Issue> set_path(pb::Message& root, std::string_view path_text,
+                            std::string_view value_text) {
+  const std::string path(path_text);
+  std::vector<Issue> issues;
+  YAML::Node value;
+  try {
+    value = YAML::Load(std::string(value_text));
+  } catch (const YAML::Exception& e) {
+    return {{path, "value '" + std::string(value_text) + "' is not valid YAML: " + e.what()}};
+  }
+  Parser parser(issues);
+  pb::Message* msg = &root;
+  std::size_t pos = 0;
+  std::string walked;
+  while (pos <= path.size()) {
+    const std::size_t dot = path.find('.', pos);
+    std::string segment = path.substr(pos, dot == std::string::npos ? std::string::npos : dot - pos);
+    const bool last = dot == std::string::npos;
+    pos = last ? path.size() + 1 : dot + 1;
+    long long index = -1;
+    const std::size_t bracket = segment.find('[');
+    if (bracket != std::string::npos) {
+      if (segment.back() != ']' ||
+          !parse_integer(segment.substr(bracket + 1, segment.size() - bracket - 2), 0,
+                         std::numeric_limits<int>::max(), index))
+        return {{path, "malformed index in '" + segment + "' (expected name[N])"}};
+      segment = segment.substr(0, bracket);
+    }
+    const pb::Descriptor* d = msg->GetDescriptor();
+    const pb::FieldDescriptor* f = d->FindFieldByName(segment);
+    walked = join_path(walked, segment);
+    if (f == nullptr) {
+      std::string known;
+      for (int i = 0; i < d->field_count(); ++i) known += (i ? ", " : "") + d->field(i)->name();
+      return {{walked, "unknown field (known fields: " + known + ")"}};
+    }
+    const pb::Reflection* r = msg->GetReflection();
+    if (index >= 0 && !f->is_repeated()) return {{walked, "is not a list, it takes no index"}};
+    const int size = f->is_repeated() ? r->FieldSize(*msg, f) : 0;
+    if (index > size)
+      return {{walked, "index " + std::to_string(index) + " is out of range (" +
+                           std::to_string(size) + " entries; " + std::to_string(size) +
+                           " appends)"}};
+    const std::string here = index >= 0 ? walked + "[" + std::to_string(index) + "]" : walked;
+    const bool is_message = f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE;
+    if (!last) {
+      if (!is_message) return {{here, "is a " + Parser::type_name(f) + ", it has no fields"}};
+      if (f->is_repeated() && index < 0) return {{walked, "is a list: give an index, " + walked + "[N]"}};
+      msg = f->is_repeated() ? (index == size ? r->AddMessage(msg, f)
+                                              : r->MutableRepeatedMessage(msg, f, static_cast<int>(index)))
+                             : r->MutableMessage(msg, f);
+      walked = here;
+      continue;
+    }
+    // The last segment: replace its value.
+    if (f->is_repeated() && index < 0) {
+      r->ClearField(msg, f);
+      parser.repeated(value, *msg, f, walked);
+    } else if (f->is_repeated()) {
+      pb::Message* target = nullptr;
+      if (is_message) {
+        target = index == size ? r->AddMessage(msg, f)
+                               : r->MutableRepeatedMessage(msg, f, static_cast<int>(index));
+        target->Clear();
+        parser.message(value, *target, here);
+      } else if (!value.IsScalar()) {
+        issues.push_back({here, "must be a " + Parser::type_name(f) + ", got " + describe(value)});
+      } else {
+        parser.scalar(value.Scalar(), *msg, f, here, /*add=*/true);
+        const int now = r->FieldSize(*msg, f);
+        if (issues.empty() && index < size) {
+          r->SwapElements(msg, f, static_cast<int>(index), now - 1);
+          r->RemoveLast(msg, f);
+        }
+      }
+    } else if (value.IsNull()) {
+      r->ClearField(msg, f);
+    } else if (is_message) {
+      pb::Message* target = r->MutableMessage(msg, f);
+      target->Clear();
+      parser.message(value, *target, here);
+    } else {
+      parser.single(value, *msg, f, here);
+    }
+    break;
+  }
+  return issues;
+}
+
+std::vector<Issue> apply_assignment(pb::Message& root, std::string_view assignment) {
+  const std::size_t eq = assignment.find('=');
+  if (eq == std::string_view::npos || eq == 0)
+    return {{"", "'" + std::string(assignment) + "' is not PATH=VALUE (e.g. simulation.dt=0.0005)"}};
+  return set_path(root, assignment.substr(0, eq), assignment.substr(eq + 1));
 }
 
 std::vector<Issue> parse_node(const YAML::Node& node, pb::Message& message) {

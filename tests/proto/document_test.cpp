@@ -178,3 +178,62 @@ TEST(Document, EnumShortNames) {
 
 }  // namespace
 }  // namespace impactsim::schema
+
+namespace impactsim::schema {
+namespace {
+
+TEST(SetPath, SetsScalarsListsElementsEnumsAndMessages) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document(kPaperProposed, s).empty());
+  auto ok = [&](const char* a) {
+    const auto issues = apply_assignment(s, a);
+    EXPECT_TRUE(issues.empty()) << a << ": " << format_issues(issues);
+  };
+  ok("simulation.dt=0.0005");
+  EXPECT_EQ(s.simulation().dt(), 0.0005);
+  ok("initial.theta_deg[2]=0.01");
+  EXPECT_EQ(s.initial().theta_deg(2), 0.01);
+  EXPECT_EQ(s.initial().theta_deg(0), 180.0);
+  ok("controller.preset=baseline");
+  EXPECT_EQ(s.controller().preset(), v1::PRESET_BASELINE);
+  ok("controller.kp=[100, 50]");
+  EXPECT_EQ(s.controller().kp(1), 50.0);
+  ok("walls[0].normal=[0, 1]");
+  EXPECT_EQ(s.walls(0).normal(1), 1.0);
+  ok("walls[1]={point: [0, -1], normal: [0, 1]}");
+  EXPECT_EQ(s.walls_size(), 2);
+  ok("arm.links[0].length=0.5");
+  EXPECT_EQ(s.arm().links(0).length(), 0.5);
+  EXPECT_EQ(s.arm().links(0).mass(), 10.0);
+  ok("trajectory.quintic={end_point: [1, 1], duration: 1}");
+  EXPECT_TRUE(s.trajectory().has_quintic());
+  EXPECT_FALSE(s.trajectory().has_bang_bang());
+  ok("controller.kappa=~");
+  EXPECT_FALSE(s.controller().has_kappa());
+}
+
+TEST(SetPath, ErrorsNameThePathAndTheRule) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document(kPaperProposed, s).empty());
+  auto first = [&](const char* a) {
+    const auto issues = apply_assignment(s, a);
+    return issues.empty() ? std::string("(no error)") : issues[0].path + ": " + issues[0].message;
+  };
+  EXPECT_NE(first("simulation.dtt=1").find("simulation.dtt: unknown field"), std::string::npos);
+  EXPECT_NE(first("initial.theta_deg[7]=1").find("out of range (3 entries"), std::string::npos);
+  EXPECT_NE(first("simulation.dt[0]=1").find("takes no index"), std::string::npos);
+  EXPECT_NE(first("walls.point=1").find("give an index"), std::string::npos);
+  EXPECT_NE(first("simulation.dt.x=1").find("has no fields"), std::string::npos);
+  EXPECT_NE(first("simulation.dt=fast").find("must be a number, got 'fast'"), std::string::npos);
+  EXPECT_NE(first("controller.preset=fast").find("must be one of"), std::string::npos);
+  EXPECT_NE(first("nonsense").find("is not PATH=VALUE"), std::string::npos);
+  EXPECT_NE(first("initial.theta_deg[x]=1").find("malformed index"), std::string::npos);
+  // A failed element assignment leaves the list as it was.
+  EXPECT_EQ(s.initial().theta_deg_size(), 3);
+  EXPECT_EQ(s.initial().theta_deg(1), -90.0);
+  (void)first("initial.theta_deg[1]=abc");
+  EXPECT_EQ(s.initial().theta_deg_size(), 3);
+}
+
+}  // namespace
+}  // namespace impactsim::schema

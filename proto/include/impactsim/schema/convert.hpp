@@ -33,8 +33,10 @@ std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scena
                            core::StateQuery& out, const std::string& path = "");
 void to_proto(const core::StateEvaluation& in, v1::StateEvaluation& out);
 
-// Reads and converts a scenario file in one go (impactctl and tests).
+// Reads a scenario file, applies "PATH=VALUE" overrides in order, and
+// converts it (impactctl and tests).
 std::vector<Issue> load_scenario(const std::string& path, v1::Scenario& proto,
-                                 core::Scenario& scenario);
+                                 core::Scenario& scenario,
+                                 const std::vector<std::string>& overrides = {});
 
 }  // namespace impactsim::schema

@@ -46,4 +46,14 @@ std::string enum_short_name(const google::protobuf::EnumValueDescriptor& value);
 
 std::string format_issues(const std::vector<Issue>& issues);
 
+// Sets one field of `root` by path, e.g. "simulation.dt", "initial.theta_deg[2]",
+// "walls[0].normal", "controller.preset". `value` is YAML: a scalar, a list
+// "[1, 2]" or a mapping "{a: 1}". An index may be the list's size (append).
+// Used by --set, sweep axes and the server's sweeps alike.
+std::vector<Issue> set_path(google::protobuf::Message& root, std::string_view path,
+                            std::string_view value);
+
+// "PATH=VALUE" → set_path(root, PATH, VALUE).
+std::vector<Issue> apply_assignment(google::protobuf::Message& root, std::string_view assignment);
+
 }  // namespace impactsim::schema

@@ -1,0 +1,243 @@
+#include "batch.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <ostream>
+#include <sstream>
+#include <thread>
+
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::client {
+
+namespace {
+
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> parts;
+  std::string cur;
+  std::istringstream in(s);
+  while (std::getline(in, cur, sep)) parts.push_back(cur);
+  if (!s.empty() && s.back() == sep) parts.emplace_back();
+  return parts;
+}
+
+bool to_double(const std::string& s, double& v) {
+  char* end = nullptr;
+  v = std::strtod(s.c_str(), &end);
+  return !s.empty() && end == s.c_str() + s.size();
+}
+
+std::string fmt(double v, const char* f = "%.6g") {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+// Table cells of one row, after the labels.
+std::vector<std::string> cells(const BatchRow& row, int dof) {
+  std::vector<std::string> c;
+  if (!row.valid) {
+    c.push_back("invalid");
+    return c;
+  }
+  const v1::Summary& s = row.summary;
+  c.push_back(schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(s.end_reason())));
+  if (s.has_first_impact()) {
+    c.push_back(fmt(s.first_impact().time(), "%.6f"));
+    c.push_back(fmt(s.first_impact().h(), "%.6f"));
+    c.push_back(fmt(s.first_impact().impulse(), "%.3f"));
+  } else {
+    c.insert(c.end(), {"-", "-", "-"});
+  }
+  for (int i = 0; i < dof; ++i)
+    c.push_back(i < s.peak_abs_tau_size() ? fmt(s.peak_abs_tau(i), "%.1f") : "-");
+  c.push_back(std::to_string(s.norm_limit_exceedances()) + "/" +
+              std::to_string(s.joint_limit_exceedances()));
+  return c;
+}
+
+int max_dof(const std::vector<BatchRow>& rows) {
+  int n = 0;
+  for (const BatchRow& r : rows) n = std::max(n, r.summary.peak_abs_tau_size());
+  return n;
+}
+
+std::vector<std::string> headers(const std::vector<std::string>& label_names, int dof) {
+  std::vector<std::string> h = label_names;
+  h.insert(h.end(), {"end", "t_impact [s]", "H [1/kg]", "impulse [N*s]"});
+  for (int i = 1; i <= dof; ++i) h.push_back("peak|tau" + std::to_string(i) + "| [N*m]");
+  h.push_back("over limit (norm/joint)");
+  return h;
+}
+
+}  // namespace
+
+bool parse_axis(const std::string& spec, Axis& axis, std::string& error) {
+  const std::size_t eq = spec.find('=');
+  if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size()) {
+    error = "axis '" + spec + "' is not PATH=v1,v2,... or PATH=start:stop:count";
+    return false;
+  }
+  axis.path = spec.substr(0, eq);
+  axis.values.clear();
+  const std::string values = spec.substr(eq + 1);
+  const std::vector<std::string> range = split(values, ':');
+  if (range.size() != 1 && range.size() != 3) {
+    error = "axis '" + spec + "': a range is start:stop:count (three parts)";
+    return false;
+  }
+  if (range.size() == 3) {
+    double start = 0, stop = 0, count = 0;
+    if (!to_double(range[0], start) || !to_double(range[1], stop) || !to_double(range[2], count) ||
+        count < 1 || count != std::floor(count) || count > 100000) {
+      error = "axis '" + spec + "': start:stop:count needs two numbers and a whole count in 1..100000";
+      return false;
+    }
+    const int n = static_cast<int>(count);
+    for (int i = 0; i < n; ++i) {
+      const double v = n == 1 ? start : start + (stop - start) * i / (n - 1);
+      axis.values.push_back(fmt(v, "%.15g"));
+    }
+    return true;
+  }
+  for (const std::string& v : split(values, ',')) {
+    if (v.empty()) {
+      error = "axis '" + spec + "' has an empty value";
+      return false;
+    }
+    axis.values.push_back(v);
+  }
+  return true;
+}
+
+std::vector<BatchPoint> grid(const std::vector<Axis>& axes) {
+  std::vector<BatchPoint> points(1);
+  for (const Axis& axis : axes) {
+    std::vector<BatchPoint> next;
+    for (const BatchPoint& p : points) {
+      for (const std::string& v : axis.values) {
+        BatchPoint q = p;
+        q.labels.push_back(v);
+        q.assignments.push_back(axis.path + "=" + v);
+        next.push_back(std::move(q));
+      }
+    }
+    points = std::move(next);
+  }
+  return points;
+}
+
+std::vector<BatchPoint> variants(const std::vector<std::string>& specs) {
+  std::vector<BatchPoint> points;
+  for (const std::string& spec : specs) {
+    BatchPoint p;
+    p.labels.push_back(spec);
+    const std::vector<std::string> parts = split(spec, '+');
+    // The variant's preset decides both terms unless the variant says otherwise.
+    p.assignments = {"controller.preset=" + parts[0], "controller.torque_term=unspecified",
+                     "controller.impact_term=unspecified"};
+    for (std::size_t i = 1; i < parts.size(); ++i) p.assignments.push_back(parts[i]);
+    points.push_back(std::move(p));
+  }
+  return points;
+}
+
+std::vector<BatchRow> run_local(const v1::Scenario& base, const std::vector<BatchPoint>& points,
+                                int threads) {
+  std::vector<BatchRow> rows(points.size());
+  std::atomic<std::size_t> next{0};
+  auto worker = [&] {
+    for (std::size_t i = next++; i < points.size(); i = next++) {
+      BatchRow& row = rows[i];
+      row.labels = points[i].labels;
+      v1::Scenario proto = base;
+      std::vector<schema::Issue> issues;
+      for (const std::string& a : points[i].assignments)
+        for (auto& issue : schema::apply_assignment(proto, a)) issues.push_back(issue);
+      core::Scenario scenario;
+      if (issues.empty()) issues = schema::to_core(proto, scenario);
+      if (!issues.empty()) {
+        row.error = schema::format_issues(issues);
+        continue;
+      }
+      row.valid = true;
+      schema::to_proto(core::simulate(scenario).summary, scenario.arm.dof(), row.summary);
+      row.summary.set_scenario_name(scenario.name);
+    }
+  };
+  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+  const std::size_t n = std::min<std::size_t>(points.size(), threads > 0 ? threads : hw);
+  std::vector<std::thread> pool;
+  for (std::size_t t = 1; t < n; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  return rows;
+}
+
+void print_table(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,
+                 std::ostream& out) {
+  const int dof = max_dof(rows);
+  std::vector<std::vector<std::string>> table{headers(label_names, dof)};
+  for (const BatchRow& r : rows) {
+    std::vector<std::string> line = r.labels;
+    for (std::string& c : cells(r, dof)) line.push_back(std::move(c));
+    table.push_back(std::move(line));
+  }
+  std::vector<std::size_t> width(table[0].size(), 0);
+  for (const auto& line : table)
+    for (std::size_t i = 0; i < line.size() && i < width.size(); ++i)
+      width[i] = std::max(width[i], line[i].size());
+  for (const auto& line : table) {
+    for (std::size_t i = 0; i < line.size(); ++i) {
+      const bool numeric = i >= label_names.size() + 1;
+      const std::string pad(width[i] - std::min(width[i], line[i].size()), ' ');
+      out << (i ? "  " : "") << (numeric ? pad + line[i] : line[i] + pad);
+    }
+    out << "\n";
+  }
+  for (const BatchRow& r : rows)
+    if (!r.valid) {
+      out << "invalid (";
+      for (std::size_t i = 0; i < r.labels.size(); ++i) out << (i ? ", " : "") << r.labels[i];
+      out << "):\n" << r.error;
+    }
+}
+
+void write_csv(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,
+               std::ostream& out) {
+  const int dof = max_dof(rows);
+  std::vector<std::string> head = label_names;
+  head.insert(head.end(), {"end_reason", "impact_time", "h_at_impact", "impulse"});
+  for (int i = 1; i <= dof; ++i) head.push_back("peak_abs_tau" + std::to_string(i));
+  head.insert(head.end(), {"norm_limit_exceedances", "joint_limit_exceedances", "error"});
+  for (std::size_t i = 0; i < head.size(); ++i) out << (i ? "," : "") << head[i];
+  out << "\n";
+  for (const BatchRow& r : rows) {
+    for (const std::string& l : r.labels) out << '"' << l << "\",";
+    const v1::Summary& s = r.summary;
+    if (!r.valid) {
+      out << "invalid,,,";
+      for (int i = 0; i < dof; ++i) out << ",";
+      std::string e = r.error;
+      std::replace(e.begin(), e.end(), '"', '\'');
+      std::replace(e.begin(), e.end(), '\n', ';');
+      out << ",,,\"" << e << "\"\n";
+      continue;
+    }
+    out << schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(s.end_reason()));
+    if (s.has_first_impact()) {
+      out << "," << fmt(s.first_impact().time(), "%.17g") << "," << fmt(s.first_impact().h(), "%.17g")
+          << "," << fmt(s.first_impact().impulse(), "%.17g");
+    } else {
+      out << ",,,";
+    }
+    for (int i = 0; i < dof; ++i)
+      out << "," << (i < s.peak_abs_tau_size() ? fmt(s.peak_abs_tau(i), "%.17g") : "");
+    out << "," << s.norm_limit_exceedances() << "," << s.joint_limit_exceedances() << ",\n";
+  }
+}
+
+}  // namespace impactsim::client

@@ -1,0 +1,52 @@
+// Many runs of one scenario: comparisons of controller variants and sweeps
+// over a grid of field values. The runs themselves are core::simulate.
+#pragma once
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "impactsim/v1/result.pb.h"
+#include "impactsim/v1/scenario.pb.h"
+
+namespace impactsim::client {
+
+// One sweep axis: a field path and its values (YAML scalars).
+struct Axis {
+  std::string path;
+  std::vector<std::string> values;
+};
+// "PATH=v1,v2,..." or "PATH=start:stop:count" (count evenly spaced values,
+// both ends included). Returns false and sets `error` if malformed.
+bool parse_axis(const std::string& spec, Axis& axis, std::string& error);
+
+// One run of the batch: a label per column and the PATH=VALUE overrides.
+struct BatchPoint {
+  std::vector<std::string> labels;
+  std::vector<std::string> assignments;
+};
+// The cartesian product of the axes, first axis slowest.
+std::vector<BatchPoint> grid(const std::vector<Axis>& axes);
+// One point per variant: a preset name, optionally followed by overrides
+// joined with '+', e.g. "proposed+controller.kappa_mode=bounded".
+std::vector<BatchPoint> variants(const std::vector<std::string>& specs);
+
+struct BatchRow {
+  std::vector<std::string> labels;
+  bool valid = false;
+  std::string error;  // the validation problems when !valid
+  v1::Summary summary;
+};
+
+// Runs every point in-process on `threads` threads (0: all cores).
+std::vector<BatchRow> run_local(const v1::Scenario& base, const std::vector<BatchPoint>& points,
+                                int threads = 0);
+
+// The paper-style table: labels, end reason, impact time, H, impulse, peak
+// |τ| per joint, torque-limit exceedances. Aligned, with units.
+void print_table(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,
+                 std::ostream& out);
+void write_csv(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,
+               std::ostream& out);
+
+}  // namespace impactsim::client
