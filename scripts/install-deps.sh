@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages impactsim needs to build, test and run.
 # Non-interactive; skips what is already installed. Needs root (or sudo).
+# --with-plots adds gnuplot, which the paper job uses for its SVG figures.
 set -euo pipefail
 
 PACKAGES=(
@@ -11,8 +12,8 @@ PACKAGES=(
   cyclonedds-dev cyclonedds-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
-  python3
 )
+if [ "${1:-}" = "--with-plots" ]; then PACKAGES+=(gnuplot-nox); fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

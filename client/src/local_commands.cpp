@@ -41,7 +41,7 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
       err << "error: cannot write " << o.csv_path << ": " << std::strerror(errno) << "\n";
       return kExitInvalidInput;
     }
-    write_samples_csv(message, csv);
+    write_samples_csv(message, csv, &scenario.arm);
   }
   if (o.json) {
     if (!o.include_samples) message.clear_samples();
@@ -89,7 +89,7 @@ int run_eval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
 
   for (const core::StateQuery& q : queries) {
     v1::StateEvaluation ev;
-    schema::to_proto(core::evaluate_state(scenario, q), ev);
+    schema::to_proto(*core::evaluate_state(scenario, q), ev);  // both checked above
     if (o.json) {
       out << schema::to_json(ev, {0, true}) << "\n";
     } else {

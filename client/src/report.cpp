@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <sstream>
 
 #include "impactsim/schema/document.hpp"
@@ -74,12 +75,18 @@ std::string format_summary(const v1::Summary& s) {
   return out.str();
 }
 
-void write_samples_csv(const v1::Result& result, std::ostream& out) {
+void write_samples_csv(const v1::Result& result, std::ostream& out, const core::ArmModel* arm) {
   const int n = result.summary().dof();
   out << "t";
   for (const char* name : {"theta", "theta_dot", "theta_ddot", "tau"})
     for (int i = 1; i <= n; ++i) out << "," << name << i;
-  out << ",x,y,xdot,ydot,x_desired,y_desired,h,kappa,kappa_max,torque_added,impact_added,tau_norm\n";
+  out << ",x,y,xdot,ydot,x_desired,y_desired,h,kappa,kappa_max,torque_added,impact_added,tau_norm";
+  const bool positions = arm != nullptr && arm->dof() == n;
+  if (positions)
+    for (int i = 0; i <= n; ++i) out << ",px" << i << ",py" << i;
+  out << "\n";
+  std::optional<core::ArmData> data;
+  if (positions) data.emplace(*arm);
   char buf[32];
   auto put = [&](double v) {
     std::snprintf(buf, sizeof buf, "%.17g", v);
@@ -106,6 +113,15 @@ void write_samples_csv(const v1::Result& result, std::ostream& out) {
     }
     out << "," << (torque ? 1 : 0) << "," << (impact ? 1 : 0);
     put(s.tau_norm());
+    if (positions) {
+      core::JointVec theta(n);
+      for (int i = 0; i < n; ++i) theta[i] = s.theta(i);
+      core::kinematics(*arm, *data, theta);
+      for (int i = 0; i <= n; ++i) {
+        put(data->joints(0, i));
+        put(data->joints(1, i));
+      }
+    }
     out << "\n";
   }
 }

@@ -67,6 +67,7 @@ KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVe
   }
   // eq. 35, the larger root.
   bound.value = (-bound.b + std::sqrt(discriminant)) / bound.a;
+  bound.lower = (-bound.b - std::sqrt(discriminant)) / bound.a;
   bound.status = bound.value > 0.0 ? KappaBound::Status::finite : KappaBound::Status::none;
   return bound;
 }
@@ -148,6 +149,7 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
     switch (out.kappa_bound.status) {
       case KappaBound::Status::finite:
         out.kappa = std::min(config_.kappa, config_.kappa_fraction * out.kappa_bound.value);
+        if (out.kappa_bound.lower > 0.0) out.kappa = std::max(out.kappa, out.kappa_bound.lower);
         break;
       case KappaBound::Status::unbounded: break;  // p = 0: κ has no effect
       case KappaBound::Status::none: out.kappa = 0.0; break;
@@ -161,8 +163,11 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   auto added = [](TermMode mode, double product) {
     return mode == TermMode::always || (mode == TermMode::switched && product <= 0.0);
   };
-  out.torque_added = added(config_.torque_term, out.torque_switch_product);
-  out.impact_added = normal_.has_value() && added(config_.impact_term, out.impact_switch_product);
+  // Without redundancy both terms are identically zero: never "added".
+  const bool redundant = model_->redundant();
+  out.torque_added = redundant && added(config_.torque_term, out.torque_switch_product);
+  out.impact_added =
+      redundant && normal_.has_value() && added(config_.impact_term, out.impact_switch_product);
 
   // eq. 37
   out.thdd_command = out.thdd_min_norm;

@@ -110,6 +110,9 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
     check.positive(path + ".mass", l.mass);
     check.finite(path + ".com", l.com);
     check.non_negative(path + ".inertia", l.inertia);
+    if (issues.size() == before && !(l.inertia + l.mass * l.com * l.com > 0.0))
+      check.fail(path, "moment of inertia about the joint (inertia + mass*com^2) must be > 0, "
+                       "or the mass matrix is singular");
     arm_ok = arm_ok && issues.size() == before;
   }
   arm_ok = check.all_finite("arm.gravity", s.arm.gravity) && arm_ok;
@@ -291,7 +294,23 @@ struct Simulator::Impl {
   }
 };
 
-Simulator::Impl::Impl(const Scenario& s) : sc(s), model(s.arm), n(s.arm.dof()), data(s.arm) {
+namespace {
+
+// The workspace is sized before validation; an arm too large for the
+// fixed-capacity types gets a stand-in and the run ends invalid before any step.
+const ArmModel& sizable(const ArmModel& arm) {
+  static const ArmModel stand_in = ArmModel::paper();
+  return arm.dof() <= kMaxJoints ? arm : stand_in;
+}
+
+// Samples reserved up front; longer runs grow the table (and allocate).
+constexpr std::size_t kMaxReservedSamples = 1u << 20;
+constexpr std::size_t kMaxReservedImpacts = 1024;
+
+}  // namespace
+
+Simulator::Impl::Impl(const Scenario& s)
+    : sc(s), model(s.arm), n(s.arm.dof()), data(sizable(s.arm)) {
   Summary& sum = result.summary;
   sum.redundant = model.redundant();
   if (!sum.redundant)
@@ -320,7 +339,10 @@ Simulator::Impl::Impl(const Scenario& s) : sc(s), model(s.arm), n(s.arm.dof()), 
   periods = static_cast<std::int64_t>(std::ceil(s.simulation.duration / s.simulation.dt - 1e-9));
   if (periods < 0) periods = 0;
   resting.assign(s.walls.size(), false);
-  result.samples.reset(n, static_cast<std::size_t>(periods / s.simulation.sample_every) + 3);
+  result.samples.reset(n, std::min(kMaxReservedSamples,
+                                   static_cast<std::size_t>(periods / s.simulation.sample_every) + 3));
+  result.impacts.reserve(std::min<std::size_t>(kMaxReservedImpacts,
+                                               static_cast<std::size_t>(s.simulation.max_impacts)));
   sum.peak_abs_tau = JointVec::Zero(n);
   sum.torque_limit_norm = controller->config().torque_limit.norm();
   for (JointVec* v : {&acc0, &acc, &th_stage, &thd_stage, &dth_sum, &dthd_sum, &th_new, &thd_new,
@@ -425,6 +447,10 @@ bool Simulator::Impl::step(Observer* observer) {
   Summary& sum = result.summary;
   if (!check_finite("theta", theta) || !check_finite("theta_dot", theta_dot)) return false;
   compute_all(model, data, theta, theta_dot);
+  if (data.mass_llt.info() != Eigen::Success) {
+    fail(Failure::Kind::non_finite, "mass_matrix", -1, "mass matrix not positive definite");
+    return false;
+  }
   const TaskTarget target = sc.trajectory.at(t, start_point);
   controller->compute(data, theta_dot, data.joints.col(n), target, out);
   if (out.sigma_min < cfg.singular_threshold) {
@@ -473,7 +499,9 @@ bool Simulator::Impl::step(Observer* observer) {
     advance(theta, theta_dot, acc0, time, remaining, th_new, thd_new);
     if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
 
-    // Earliest wall crossed during [time, time + remaining].
+    // Earliest wall crossed during [time, time + remaining]. A wall the tip
+    // was left on by a rebound is "resting": it must get out before it can
+    // hit again, and is judged only if no other wall cuts this interval short.
     int hit = -1;
     double hit_h = remaining;
     const Vec2 tip_start = tip_position(model, theta);
@@ -481,18 +509,7 @@ bool Simulator::Impl::step(Observer* observer) {
     for (std::size_t w = 0; w < sc.walls.size(); ++w) {
       const Wall& wall = sc.walls[w];
       const double d_end = wall.signed_distance(tip_end);
-      if (resting[w]) {
-        // Left on the wall by a rebound: it must get out before it can hit again.
-        if (d_end > 0.0) {
-          resting[w] = false;
-        } else if (d_end < -kContactTolerance) {
-          t = time;
-          finish(EndReason::sustained_contact);
-          return false;
-        }
-        continue;
-      }
-      if (d_end >= 0.0) continue;
+      if (resting[w] || d_end >= 0.0) continue;
       auto distance_at = [&](double h) {
         advance(theta, theta_dot, acc0, time, h, th_probe, thd_probe);
         return wall.signed_distance(tip_position(model, th_probe));
@@ -502,6 +519,19 @@ bool Simulator::Impl::step(Observer* observer) {
       if (hit < 0 || h < hit_h) {
         hit = static_cast<int>(w);
         hit_h = h;
+      }
+    }
+    if (hit < 0) {
+      for (std::size_t w = 0; w < sc.walls.size(); ++w) {
+        if (!resting[w]) continue;
+        const double d_end = sc.walls[w].signed_distance(tip_end);
+        if (d_end > 0.0) {
+          resting[w] = false;
+        } else if (d_end < -kContactTolerance) {
+          t = time;
+          finish(EndReason::sustained_contact);
+          return false;
+        }
       }
     }
     if (hit < 0) {
@@ -604,9 +634,12 @@ Scenario paper_scenario(Preset preset) {
   return s;
 }
 
-StateEvaluation evaluate_state(const Scenario& scenario, const StateQuery& query) {
+std::optional<StateEvaluation> evaluate_state(const Scenario& scenario, const StateQuery& query) {
   const ArmModel& model = scenario.arm;
   const int n = model.dof();
+  if (!validate(scenario).empty() || query.theta.size() != n ||
+      (query.theta_dot.size() != 0 && query.theta_dot.size() != n))
+    return std::nullopt;
   ArmData data(model);
   const JointVec theta_dot = query.theta_dot.size() == n ? query.theta_dot : JointVec::Zero(n);
   compute_all(model, data, query.theta, theta_dot);

@@ -416,8 +416,19 @@ std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scena
       if (!std::isfinite(v[i]))
         issues.push_back({p + name + "[" + std::to_string(i) + "]", "must be a finite number"});
   };
-  joint_field(in.theta(), "theta", true, out.theta);
-  joint_field(in.theta_dot(), "theta_dot", false, out.theta_dot);
+  auto angles = [&](const google::protobuf::RepeatedField<double>& rad,
+                    const google::protobuf::RepeatedField<double>& deg, const char* rad_name,
+                    const char* deg_name, bool required, core::JointVec& v) {
+    if (rad.size() > 0 && deg.size() > 0) {
+      issues.push_back({p + deg_name, std::string("give ") + rad_name + " or " + deg_name + ", not both"});
+      return;
+    }
+    if (deg.size() == 0) return joint_field(rad, rad_name, required, v);
+    joint_field(deg, deg_name, required, v);
+    if (v.size() == n) v *= kDeg;
+  };
+  angles(in.theta(), in.theta_deg(), "theta", "theta_deg", true, out.theta);
+  angles(in.theta_dot(), in.theta_dot_deg(), "theta_dot", "theta_dot_deg", false, out.theta_dot);
   if (!issues.empty()) return issues;
   core::ArmData data(scenario.arm);
   core::kinematics(scenario.arm, data, out.theta);

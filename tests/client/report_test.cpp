@@ -63,5 +63,22 @@ TEST(Report, CsvHasOneRowPerSampleAndAColumnPerQuantity) {
   EXPECT_EQ(rows, r.samples_size());
 }
 
+TEST(Report, CsvWithTheArmAddsJointPositions) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  const core::ArmModel arm = core::ArmModel::paper();
+  std::ostringstream csv;
+  write_samples_csv(r, csv, &arm);
+  std::istringstream lines(csv.str());
+  std::string header, first;
+  std::getline(lines, header);
+  std::getline(lines, first);
+  EXPECT_NE(header.find(",px0,py0,px1,py1,px2,py2,px3,py3"), std::string::npos) << header;
+  // At θ0 the tip (px3, py3) is at (−1, 2): the last two columns.
+  const auto last_comma = first.rfind(',');
+  const auto before = first.rfind(',', last_comma - 1);
+  EXPECT_NEAR(std::stod(first.substr(before + 1, last_comma - before - 1)), -1.0, 1e-12);
+  EXPECT_NEAR(std::stod(first.substr(last_comma + 1)), 2.0, 1e-12);
+}
+
 }  // namespace
 }  // namespace impactsim::client

@@ -4,6 +4,8 @@
 
 #include <set>
 
+#include <Eigen/LU>
+
 #include "test_arms.hpp"
 
 namespace impactsim::core {
@@ -63,6 +65,50 @@ TEST(Controller, HomogeneousAccelerationsLieInTheNullSpace) {
       // τ = M θ̈d + N
       const JointVec tau = e.data.mass * e.out.thdd_command + e.data.bias;
       EXPECT_LT((tau - e.out.tau).norm(), 1e-10 * (1 + tau.norm()));
+    }
+  }
+}
+
+TEST(Controller, EveryTermMatchesItsEquationComputedIndependently) {
+  // Dense Eigen algebra on plain matrices, independent of the controller's
+  // fixed-size path: eqs. 13/15 (inverse), 29, 30, 32/36, 41.
+  std::mt19937 rng(27);
+  for (auto inverse : {GeneralizedInverse::pseudoinverse, GeneralizedInverse::inertia_squared}) {
+    for (int n = 3; n <= 6; ++n) {
+      const ArmModel arm = random_arm(n, rng, true);
+      ControllerConfig cfg;
+      cfg.inverse = inverse;
+      cfg.kappa = 37.0;
+      const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0);
+      const TaskTarget target = random_target(rng);
+      const Vec2 normal(0.6, -0.8);
+      const Evaluated e = evaluate(arm, cfg, q, qd, target, normal);
+      const Eigen::MatrixXd M = e.data.mass, J = e.data.jacobian;
+      const Eigen::VectorXd N = e.data.bias, v = qd;
+      const Eigen::MatrixXd Minv = M.inverse();
+      const Eigen::MatrixXd W = inverse == GeneralizedInverse::pseudoinverse
+                                    ? Eigen::MatrixXd::Identity(n, n)
+                                    : Eigen::MatrixXd(Minv * Minv);
+      const Eigen::MatrixXd Jplus = W * J.transpose() * (J * W * J.transpose()).inverse();
+      const Eigen::MatrixXd P = Eigen::MatrixXd::Identity(n, n) - Jplus * J;
+      const Eigen::Vector2d x = e.data.joints.col(n);
+      const Eigen::Vector2d u = target.xddot + cfg.kv.cwiseProduct(target.xdot - J * v) +
+                                cfg.kp.cwiseProduct(target.x - x) - e.data.jdot_qdot;
+      ImpactModel im;
+      impact_model(arm, e.data, normal, im);
+      const Eigen::VectorXd grad = im.grad_h;
+      auto near = [](const Eigen::VectorXd& a, const JointVec& b) {
+        return (a - Eigen::VectorXd(b)).norm() <= 1e-9 * (1.0 + a.norm());
+      };
+      EXPECT_TRUE(near(Jplus * u, e.out.thdd_min_norm));               // eq. 29
+      EXPECT_TRUE(near(-P * Minv * N, e.out.thdd_torque));             // eq. 30
+      EXPECT_TRUE(near(P * Minv * grad, e.out.impact_direction));      // p
+      EXPECT_TRUE(near(37.0 * P * Minv * grad, e.out.thdd_impact));    // eq. 36
+      EXPECT_TRUE(near(P * v, e.out.thetadot_null));                   // eq. 41
+      EXPECT_NEAR(e.out.torque_switch_product, (P * v).dot(-P * Minv * N),
+                  1e-9 * (1 + std::abs(e.out.torque_switch_product)));
+      EXPECT_NEAR(e.out.impact_switch_product, (P * v).dot(37.0 * P * Minv * grad),
+                  1e-9 * (1 + std::abs(e.out.impact_switch_product)));
     }
   }
 }
@@ -139,11 +185,11 @@ TEST(Controller, KappaBoundIsTight) {
   int checked = 0;
   for (int trial = 0; trial < 50; ++trial) {
     const int n = 3 + trial % 4;
-    const ArmModel arm = random_arm(n, rng, false);
-    const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 0.5);
+    const ArmModel arm = random_arm(n, rng, true);
+    const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 1.0);
     const TaskTarget target = random_target(rng);
     ControllerConfig cfg;
-    cfg.torque_limit = JointVec::Constant(n, 2000.0);
+    cfg.torque_limit = JointVec::Constant(n, 3000.0);
     const Evaluated probe = evaluate(arm, cfg, q, qd, target);
     const auto kmax = probe.out.kappa_bound.max();
     if (!kmax) continue;
@@ -160,7 +206,7 @@ TEST(Controller, KappaBoundIsTight) {
 TEST(Controller, BoundedKappaNeverExceedsTheBound) {
   std::mt19937 rng(25);
   for (int trial = 0; trial < 50; ++trial) {
-    const ArmModel arm = random_arm(3, rng, false);
+    const ArmModel arm = random_arm(3, rng, true);
     ControllerConfig cfg;
     cfg.kappa_mode = KappaMode::bounded;
     cfg.kappa = 1e6;
@@ -171,9 +217,9 @@ TEST(Controller, BoundedKappaNeverExceedsTheBound) {
                                  random_target(rng));
     switch (e.out.kappa_bound.status) {
       case KappaBound::Status::finite:
-        EXPECT_LE(e.out.kappa, 0.9 * e.out.kappa_bound.value);
-        if (e.out.kappa_bound.c <= 0.0)  // within the limit at κ = 0, so also at 0.9·κmax
-          EXPECT_LE(e.out.tau_norm, JointVec::Constant(3, 1000.0).norm() * (1 + 1e-12));
+        // κ ∈ [lower, κmax]: within the limit by construction.
+        EXPECT_LE(e.out.kappa, std::max(0.9 * e.out.kappa_bound.value, e.out.kappa_bound.lower));
+        EXPECT_LE(e.out.tau_norm, JointVec::Constant(3, 1000.0).norm() * (1 + 1e-9));
         break;
       case KappaBound::Status::none: EXPECT_EQ(e.out.kappa, 0.0); break;
       case KappaBound::Status::unbounded: EXPECT_EQ(e.out.kappa, 1e6); break;

@@ -5,18 +5,46 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <tuple>
 
 #include "test_arms.hpp"
 
 // Counts heap allocations while `g_count_mallocs` is set (glibc interposition).
-#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || \
+    __has_feature(memory_sanitizer)
+#define IMPACTSIM_SANITIZED 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define IMPACTSIM_SANITIZED 1
+#endif
+#ifndef IMPACTSIM_SANITIZED
 #define IMPACTSIM_COUNT_MALLOC 1
 extern "C" void* __libc_malloc(std::size_t);
+extern "C" void* __libc_calloc(std::size_t, std::size_t);
+extern "C" void* __libc_realloc(void*, std::size_t);
+extern "C" void* __libc_memalign(std::size_t, std::size_t);
 static std::atomic<bool> g_count_mallocs{false};
 static std::atomic<long> g_mallocs{0};
-extern "C" void* malloc(std::size_t size) {
+static void count() {
   if (g_count_mallocs.load(std::memory_order_relaxed)) ++g_mallocs;
+}
+extern "C" void* malloc(std::size_t size) {
+  count();
   return __libc_malloc(size);
+}
+extern "C" void* calloc(std::size_t n, std::size_t size) {
+  count();
+  return __libc_calloc(n, size);
+}
+extern "C" void* realloc(void* p, std::size_t size) {
+  count();
+  return __libc_realloc(p, size);
+}
+extern "C" void* aligned_alloc(std::size_t alignment, std::size_t size) {
+  count();
+  return __libc_memalign(alignment, size);
 }
 #endif
 
@@ -54,6 +82,10 @@ TEST(Paper, BaselineImpulseAndPeakTorque) {
                std::to_string(r.summary.peak_abs_tau[2])).c_str());
   EXPECT_NEAR(ev.impulse, 135.95, 0.01 * 135.95);
   EXPECT_NEAR(peak, 210.0, 0.05 * 210.0);
+  // Regression pins on this implementation's own values (NOTES.md's
+  // re-derivation: ≈ 135.35 and ≈ 205 on joint 1).
+  EXPECT_NEAR(ev.impulse, 135.351, 0.002);
+  EXPECT_NEAR(r.summary.peak_abs_tau[0], 204.497, 0.002);
   // The tip reaches x = 1 during the deceleration phase (NOTES.md: t ≈ 1.18 s).
   EXPECT_GT(ev.time, 1.0);
   EXPECT_LT(ev.time, 1.4);
@@ -111,8 +143,8 @@ TEST(Simulate, ImpactIsLocatedInsideTheStep) {
       const Result r = simulate(s);
       ASSERT_EQ(r.summary.end_reason, EndReason::impact);
       const ImpactEvent& ev = *r.summary.first_impact;
-      // The located state is on the wall, and the time is strictly inside
-      // the control period, not at a sample instant.
+      // The located state is on the wall, and the time lies inside the
+      // control period it was found in.
       const double speed = std::abs(ev.xdot.x());
       EXPECT_LT(std::abs(s.walls[0].signed_distance(ev.x)), 1e-9 * speed + 1e-13);
       const double period_start = static_cast<double>(ev.step) * s.simulation.dt;
@@ -249,25 +281,101 @@ TEST(Simulate, ObserverSeesEverySampleAndCanCancel) {
 }
 
 #ifdef IMPACTSIM_COUNT_MALLOC
+long allocations_while_stepping(const Scenario& s, int max_steps, int* steps_done = nullptr) {
+  Simulator sim(s);
+  if (!sim.step()) return -1;  // warm-up
+  g_mallocs = 0;
+  g_count_mallocs = true;
+  int steps = 0;
+  while (steps < max_steps && sim.step()) ++steps;
+  g_count_mallocs = false;
+  if (steps_done) *steps_done = steps;
+  return g_mallocs.load();
+}
+
 TEST(Simulate, StepLoopDoesNotAllocate) {
   for (Preset p : {Preset::baseline, Preset::proposed}) {
     for (ControlHold hold : {ControlHold::zoh, ControlHold::per_stage}) {
       Scenario s = paper_scenario(p);
       s.simulation.control_hold = hold;
-      s.walls[0].point = Vec2(5.0, 0.0);  // never reached: no impact event to record
-      Simulator sim(s);
-      ASSERT_TRUE(sim.step());  // warm-up
-      g_mallocs = 0;
-      g_count_mallocs = true;
       int steps = 0;
-      while (sim.step() && steps < 1000) ++steps;
-      g_count_mallocs = false;
-      EXPECT_EQ(steps, 1000);
-      EXPECT_EQ(g_mallocs.load(), 0) << "preset " << to_string(p);
+      EXPECT_EQ(allocations_while_stepping(s, 3000, &steps), 0) << "preset " << to_string(p);
+      EXPECT_GT(steps, 1000);  // up to and including the impact
     }
   }
+  // Rebounds record impact events without allocating either.
+  Scenario rebound = paper_scenario(Preset::baseline);
+  rebound.simulation.on_impact = OnImpact::rebound;
+  rebound.simulation.duration = 3.0;
+  EXPECT_EQ(allocations_while_stepping(rebound, 3000), 0);
+  // And the largest arm.
+  Scenario big = paper_scenario(Preset::proposed);
+  big.arm.links.assign(kMaxJoints, Link::rod(0.1, 1.0));
+  big.theta0 = JointVec::Constant(kMaxJoints, 0.15);
+  big.controller.torque_limit = JointVec::Constant(kMaxJoints, 1000.0);
+  big.walls[0].point = Vec2(5, 0);
+  big.trajectory.acceleration = Vec2(0.2, -0.1);
+  int steps = 0;
+  EXPECT_EQ(allocations_while_stepping(big, 200, &steps), 0);
+  EXPECT_EQ(steps, 200);
 }
 #endif
+
+TEST(Simulate, IntegratorsConvergeAtTheirOrder) {
+  // With the controller evaluated at every stage the closed loop is a smooth
+  // ODE: RK4's error at t = 0.5 s falls ≈ 16× per halving of dt, semi-implicit
+  // Euler's ≈ 2×.
+  auto final_theta = [](Integrator integ, double dt) {
+    Scenario s = paper_scenario(Preset::min_norm);
+    s.walls.clear();
+    s.controller.impact_term = TermMode::off;
+    s.simulation.duration = 0.5;
+    s.simulation.dt = dt;
+    s.simulation.integrator = integ;
+    s.simulation.control_hold = ControlHold::per_stage;
+    const Result r = simulate(s);
+    return JointVec(r.samples.at(r.samples.size() - 1).theta);
+  };
+  for (auto [integ, lo, hi] : {std::tuple{Integrator::rk4, 12.0, 20.0},
+                               std::tuple{Integrator::semi_implicit_euler, 1.6, 2.5}}) {
+    const JointVec ref = final_theta(integ, 0.5e-3 / 4);
+    const double e1 = (final_theta(integ, 4e-3) - ref).norm();
+    const double e2 = (final_theta(integ, 2e-3) - ref).norm();
+    EXPECT_GT(e1 / e2, lo) << e1 << " " << e2;
+    EXPECT_LT(e1 / e2, hi) << e1 << " " << e2;
+  }
+}
+
+TEST(Simulate, TheFirstWallReachedIsHitWhateverItsIndex) {
+  Scenario s = paper_scenario(Preset::baseline);
+  const Wall floor{Vec2(0, 0.5), Vec2(0, 1), 0.5};  // reached later, at x = 1.25
+  s.walls.push_back(floor);
+  EXPECT_EQ(simulate(s).summary.first_impact->wall, 0);
+  std::swap(s.walls[0], s.walls[1]);
+  s.controller.impact_wall = 1;
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.first_impact->wall, 1);
+  EXPECT_NEAR(r.summary.first_impact->impulse, 135.351, 0.002);
+}
+
+TEST(Simulate, ArmsUpToTheLimitRunAndLargerOnesAreRejectedSafely) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.walls.clear();
+  s.simulation.duration = 0.05;
+  s.arm.links.assign(kMaxJoints, Link::rod(0.1, 1.0));
+  s.theta0 = JointVec::Constant(kMaxJoints, 0.15);
+  s.controller.torque_limit = JointVec::Constant(kMaxJoints, 1000.0);
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::duration)
+      << (r.summary.failure ? r.summary.failure->message : "");
+  s.arm.links.push_back(Link::rod(0.1, 1.0));  // 33: beyond the fixed capacity
+  const Result too_big = simulate(s);
+  EXPECT_EQ(too_big.summary.end_reason, EndReason::failed);
+  EXPECT_NE(too_big.summary.failure->message.find("arm.links"), std::string::npos);
+  StateQuery q;
+  q.theta = JointVec::Zero(3);
+  EXPECT_FALSE(evaluate_state(s, q).has_value());
+}
 
 // ---------------------------------------------------------------- validation
 
@@ -327,6 +435,11 @@ TEST(Validate, StartPoseAndWallsAndSizes) {
   EXPECT_TRUE(has_issue(validate(s), "arm.links", "between 2 and 32"));
   s.arm.links.assign(1, Link::rod(1.0, 1.0));
   EXPECT_TRUE(has_issue(validate(s), "arm.links", "between 2 and 32"));
+
+  s = paper_scenario(Preset::baseline);
+  s.arm.links[2].com = 0;
+  s.arm.links[2].inertia = 0;  // a point mass on the last joint: M singular
+  EXPECT_TRUE(has_issue(validate(s), "arm.links[2]", "about the joint"));
 
   s = paper_scenario(Preset::baseline);
   s.simulation.duration = 1e12;

@@ -207,7 +207,7 @@ TEST(Convert, EvaluationIsRowMajor) {
   q.theta = core::paper_scenario(core::Preset::proposed).theta0;
   q.theta[2] = 0.2;
   q.theta_dot = core::JointVec::Zero(3);
-  const core::StateEvaluation ev = core::evaluate_state(s, q);
+  const core::StateEvaluation ev = *core::evaluate_state(s, q);
   v1::StateEvaluation out;
   to_proto(ev, out);
   ASSERT_EQ(out.mass_matrix_size(), 9);

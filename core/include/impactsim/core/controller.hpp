@@ -22,7 +22,9 @@ enum class TermMode {
 
 enum class KappaMode {
   fixed,    // κ = kappa
-  bounded,  // κ = min(kappa, kappa_fraction·κmax(θ, θ̇)), every control period
+  // κ = min(kappa, kappa_fraction·κmax(θ, θ̇)) every control period, raised
+  // to the lower root when only [lower, κmax] is admissible; 0 if none is.
+  bounded,
 };
 
 enum class GeneralizedInverse {
@@ -63,7 +65,10 @@ struct KappaBound {
     none,       // no κ > 0 keeps ‖τ‖ ≤ ‖τL‖
   };
   Status status = Status::none;
-  double value = 0.0;
+  double value = 0.0;  // κmax, the larger root (eq. 35)
+  // The smaller root. When C > 0 (over the limit even at κ = 0) the
+  // admissible set is [lower, value], not (0, value].
+  double lower = 0.0;
   double a = 0.0, b = 0.0, c = 0.0;
   std::optional<double> max() const {
     return status == Status::finite ? std::optional<double>(value) : std::nullopt;

@@ -209,6 +209,8 @@ struct StateEvaluation {
   Vec2 x = Vec2::Zero();
   ControlOutput control;
 };
-StateEvaluation evaluate_state(const Scenario& scenario, const StateQuery& query);
+// nullopt unless validate(scenario) is empty and the query has one θ (and,
+// if given, one θ̇) per joint.
+std::optional<StateEvaluation> evaluate_state(const Scenario& scenario, const StateQuery& query);
 
 }  // namespace impactsim::core
