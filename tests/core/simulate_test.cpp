@@ -315,6 +315,7 @@ TEST(Simulate, StepLoopDoesNotAllocate) {
   big.controller.torque_limit = JointVec::Constant(kMaxJoints, 1000.0);
   big.walls[0].point = Vec2(5, 0);
   big.trajectory.acceleration = Vec2(0.2, -0.1);
+  big.controller.kappa = 1.0;  // 1e4 is far beyond this light arm's kappa bound: it blows up
   int steps = 0;
   EXPECT_EQ(allocations_while_stepping(big, 200, &steps), 0);
   EXPECT_EQ(steps, 200);
