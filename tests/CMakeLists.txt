@@ -27,3 +27,10 @@ target_compile_definitions(impactctl_test PRIVATE
   IMPACTCTL_PATH="$<TARGET_FILE:impactctl>"
   IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
 add_dependencies(impactctl_test impactctl)
+
+# Benchmarks: built with the tests, run by hand (numbers in BENCHMARKS.md).
+if(IMPACTSIM_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(core_bench bench/core_bench.cpp)
+  target_link_libraries(core_bench PRIVATE impactsim_core benchmark::benchmark)
+endif()

@@ -26,7 +26,7 @@ ArmData::ArmData(const ArmModel& model)
       com_vel(TaskJointMat::Zero(2, n)),
       mass(JointMat::Identity(n, n)),
       bias(JointVec::Zero(n)),
-      mass_llt(n),
+      mass_factor(n),
       scratch_acc(TaskJointMat::Zero(2, n)),
       scratch_force(TaskJointMat::Zero(2, n)) {}
 
@@ -144,7 +144,7 @@ void dynamics(const ArmModel& model, ArmData& data) {
       data.mass(j, i) = value;
     }
   }
-  data.mass_llt.compute(data.mass);
+  data.mass_factor.compute(data.mass);
 }
 
 void compute_all(const ArmModel& model, ArmData& data, const JointVec& theta,
@@ -156,7 +156,7 @@ void compute_all(const ArmModel& model, ArmData& data, const JointVec& theta,
 
 void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot) {
   theta_ddot = tau - data.bias;
-  data.mass_llt.solveInPlace(theta_ddot);
+  data.mass_factor.solve_in_place(theta_ddot);
 }
 
 Vec2 tip_position(const ArmModel& model, const JointVec& theta) {

@@ -51,8 +51,8 @@ KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVe
                        const JointVec& base_acceleration, double torque_limit_sq) {
   // eq. 33: ‖M(θ̈b + κp) + N‖² ≤ ‖τL‖², θ̈b = θ̈m + θ̈h1, expands to eq. 34.
   KappaBound bound;
-  const JointVec mp = mass * direction;
-  const JointVec base_torque = mass * base_acceleration + bias;
+  const JointVec mp = mass.lazyProduct(direction);
+  const JointVec base_torque = mass.lazyProduct(base_acceleration) + bias;
   bound.a = mp.squaredNorm();
   bound.b = mp.dot(base_torque);
   bound.c = base_torque.squaredNorm() - torque_limit_sq;
@@ -95,14 +95,15 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
     const Mat2 jjt = J * J.transpose();
     inverse_.noalias() = J.transpose() * jjt.inverse();
   } else {
-    JointTaskMat weighted = data.mass_llt.solve(J.transpose());  // M⁻¹Jᵀ
-    data.mass_llt.solveInPlace(weighted);                         // M⁻²Jᵀ
+    JointTaskMat weighted = J.transpose();
+    data.mass_factor.solve_in_place(weighted);  // M⁻¹Jᵀ
+    data.mass_factor.solve_in_place(weighted);  // M⁻²Jᵀ
     const Mat2 jwj = J * weighted;
     inverse_.noalias() = weighted * jwj.inverse();
   }
   if (model_->redundant()) {
     projector_.setIdentity(n, n);
-    projector_.noalias() -= inverse_ * J;
+    projector_.noalias() -= inverse_.lazyProduct(J);
   } else {
     projector_.setZero(n, n);  // n = 2: no null space
   }
@@ -115,8 +116,8 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   out.thdd_min_norm.noalias() = inverse_ * task_acc;
 
   // eq. 30: θ̈h1 = −(I − J⁺J)M⁻¹N
-  const JointVec inv_mass_bias = data.mass_llt.solve(data.bias);
-  out.thdd_torque.noalias() = -projector_ * inv_mass_bias;
+  const JointVec inv_mass_bias = data.mass_factor.solve(data.bias);
+  out.thdd_torque.noalias() = -projector_.lazyProduct(inv_mass_bias);
 
   // eqs. 28, 32, 36: p = (I − J⁺J)M⁻¹∇H
   if (normal_) {
@@ -128,8 +129,8 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
     if (impact_.grad_h.cwiseAbs().maxCoeff() <= kStationaryGradient * impact_.h) {
       out.impact_direction.setZero(n);
     } else {
-      const JointVec inv_mass_grad = data.mass_llt.solve(impact_.grad_h);
-      out.impact_direction.noalias() = projector_ * inv_mass_grad;
+      const JointVec inv_mass_grad = data.mass_factor.solve(impact_.grad_h);
+      out.impact_direction.noalias() = projector_.lazyProduct(inv_mass_grad);
     }
   } else {
     out.h = 0.0;
@@ -138,7 +139,7 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   }
 
   // eq. 41
-  out.thetadot_null.noalias() = projector_ * theta_dot;
+  out.thetadot_null.noalias() = projector_.lazyProduct(theta_dot);
 
   // eqs. 33-35, evaluated with θ̈m + θ̈h1 whatever branch is taken.
   const JointVec base_acc = out.thdd_min_norm + out.thdd_torque;
@@ -175,7 +176,7 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   if (out.impact_added) out.thdd_command += out.thdd_impact;
 
   // eq. 4: τ = M θ̈d + N
-  out.tau.noalias() = data.mass * out.thdd_command;
+  out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
   out.tau += data.bias;
   out.joints_over_limit = 0;
   for (int i = 0; i < n; ++i) {

@@ -4,7 +4,7 @@ namespace impactsim::core {
 
 double impact_measure(const ArmData& data, const Vec2& normal) {
   JointVec w = data.jacobian.transpose() * normal;
-  JointVec y = data.mass_llt.solve(w);
+  JointVec y = data.mass_factor.solve(w);
   return w.dot(y);
 }
 
@@ -12,7 +12,7 @@ void impact_model(const ArmModel& model, const ArmData& data, const Vec2& normal
                   ImpactModel& out) {
   const int n = data.n;
   const JointVec w = data.jacobian.transpose() * normal;  // Jᵀn
-  out.inv_inertia_normal = data.mass_llt.solve(w);        // y = M⁻¹Jᵀn
+  out.inv_inertia_normal = data.mass_factor.solve(w);        // y = M⁻¹Jᵀn
   const JointVec& y = out.inv_inertia_normal;
   out.h = w.dot(y);
 

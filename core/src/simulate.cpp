@@ -280,7 +280,7 @@ struct Simulator::Impl {
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
   bool check_finite(const char* quantity, const JointVec& v);
   // `h` overrides the period's H (the impact sample is not at the period start).
-  void record_sample(double time, const JointVec& th, const JointVec& thd,
+  void record_sample(double time, const JointVec& th, const JointVec& thd, const JointVec& thdd,
                      std::optional<double> h = std::nullopt);
   void plant_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
   // Integrates (θ, θ̇) from `time` over h; the acceleration at the start (a0)
@@ -419,11 +419,11 @@ void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const Joi
 }
 
 void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd,
-                                    std::optional<double> h) {
+                                    const JointVec& thdd, std::optional<double> h) {
   sample.t = time;
   sample.theta = th;
   sample.theta_dot = thd;
-  forward_dynamics(data, out.tau, sample.theta_ddot);
+  sample.theta_ddot = thdd;
   sample.tau = out.tau;
   sample.x = data.joints.col(n);
   sample.xdot = data.jacobian * thd;
@@ -447,7 +447,7 @@ bool Simulator::Impl::step(Observer* observer) {
   Summary& sum = result.summary;
   if (!check_finite("theta", theta) || !check_finite("theta_dot", theta_dot)) return false;
   compute_all(model, data, theta, theta_dot);
-  if (data.mass_llt.info() != Eigen::Success) {
+  if (!data.mass_factor.ok()) {
     fail(Failure::Kind::non_finite, "mass_matrix", -1, "mass matrix not positive definite");
     return false;
   }
@@ -466,9 +466,12 @@ bool Simulator::Impl::step(Observer* observer) {
   }
   if (k == 0) sum.kappa_max_initial = out.kappa_bound.max();
 
+  // θ̈ at the period start: the sample's and the integrator's first stage.
+  forward_dynamics(data, out.tau, acc0);
+  const Vec2 tip_at_start = data.joints.col(n);
   const bool last = k >= periods;
   if (k % cfg.sample_every == 0 || last) {
-    record_sample(t, theta, theta_dot);
+    record_sample(t, theta, theta_dot, acc0);
     if (observer) observer->on_sample(sample);
   }
   if (last) {
@@ -493,9 +496,13 @@ bool Simulator::Impl::step(Observer* observer) {
   double time = t;
   double remaining = cfg.dt;
   const double period_end = static_cast<double>(k + 1) * cfg.dt;
+  bool at_period_start = true;
+  Vec2 tip_now = tip_at_start;
   while (true) {
-    forward_dynamics(data, out.tau, acc0);
-    if (cfg.control_hold == ControlHold::per_stage) plant_acceleration(theta, theta_dot, time, acc0);
+    if (!at_period_start) forward_dynamics(data, out.tau, acc0);
+    if (cfg.control_hold == ControlHold::per_stage && !at_period_start)
+      plant_acceleration(theta, theta_dot, time, acc0);
+    at_period_start = false;
     advance(theta, theta_dot, acc0, time, remaining, th_new, thd_new);
     if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
 
@@ -504,7 +511,7 @@ bool Simulator::Impl::step(Observer* observer) {
     // hit again, and is judged only if no other wall cuts this interval short.
     int hit = -1;
     double hit_h = remaining;
-    const Vec2 tip_start = tip_position(model, theta);
+    const Vec2 tip_start = tip_now;
     const Vec2 tip_end = tip_position(model, th_new);
     for (std::size_t w = 0; w < sc.walls.size(); ++w) {
       const Wall& wall = sc.walls[w];
@@ -559,6 +566,7 @@ bool Simulator::Impl::step(Observer* observer) {
     ev.theta_dot = theta_dot;
     ev.x = data.joints.col(n);
     ev.xdot = data.jacobian * theta_dot;
+    tip_now = ev.x;
     ev.h = im.h;
     ev.impulse = impulse_magnitude(im.h, ev.xdot, wall);
     ev.effective_mass = 1.0 / im.h;
@@ -569,7 +577,8 @@ bool Simulator::Impl::step(Observer* observer) {
     if (observer) observer->on_impact(ev);
 
     if (cfg.on_impact == OnImpact::stop) {
-      record_sample(time, theta, theta_dot, ev.h);
+      forward_dynamics(data, out.tau, acc);
+      record_sample(time, theta, theta_dot, acc, ev.h);
       if (observer) observer->on_sample(sample);
       finish(EndReason::impact);
       return false;

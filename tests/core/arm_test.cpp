@@ -145,7 +145,7 @@ TEST_P(RandomArms, MassMatrixSymmetricPositiveDefinite) {
     EXPECT_EQ((m - m.transpose()).cwiseAbs().maxCoeff(), 0.0);
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(m);
     EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
-    EXPECT_EQ(data.mass_llt.info(), Eigen::Success);
+    EXPECT_TRUE(data.mass_factor.ok());
   }
 }
 

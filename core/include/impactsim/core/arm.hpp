@@ -8,8 +8,7 @@
 
 #include <vector>
 
-#include <Eigen/Cholesky>
-
+#include "impactsim/core/cholesky.hpp"
 #include "impactsim/core/types.hpp"
 
 namespace impactsim::core {
@@ -52,7 +51,7 @@ struct ArmData {
   // Dynamics (dynamics()).
   JointMat mass;  // M(θ), eq. 4
   JointVec bias;  // N(θ, θ̇): Coriolis, centripetal and gravity torques
-  Eigen::LLT<JointMat> mass_llt;
+  CholeskyFactor mass_factor;  // M = L Lᵀ
 
   // Scratch for the recursive algorithms.
   TaskJointMat scratch_acc;  // linear acceleration of each centre of mass

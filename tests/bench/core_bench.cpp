@@ -1,0 +1,90 @@
+// Google Benchmark for the core: ns per control step for each preset, µs per
+// whole paper scenario (to impact), and the cost against the number of joints.
+//   build/tests/core_bench --benchmark_min_time=0.5
+#include <benchmark/benchmark.h>
+
+#include "impactsim/core/simulate.hpp"
+
+namespace {
+
+using namespace impactsim::core;
+
+const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed};
+
+// One control period of the paper scenario; the run restarts at its end.
+void control_step(benchmark::State& state, Preset preset) {
+  const Scenario s = paper_scenario(preset);
+  auto sim = std::make_unique<Simulator>(s);
+  for (auto _ : state) {
+    if (!sim->step()) {
+      state.PauseTiming();
+      sim = std::make_unique<Simulator>(s);
+      state.ResumeTiming();
+    }
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
+// The whole paper scenario, from θ0 to the impact (≈ 1184 periods).
+void paper_scenario_run(benchmark::State& state, Preset preset) {
+  const Scenario s = paper_scenario(preset);
+  std::int64_t steps = 0;
+  for (auto _ : state) {
+    const Result r = simulate(s);
+    steps = r.summary.steps;
+    benchmark::DoNotOptimize(r.summary.first_impact);
+  }
+  state.counters["periods"] = static_cast<double>(steps);
+}
+
+// Control step cost against n: a chain of n links of total length 3 m,
+// proposed controller, wall out of reach.
+void control_step_dof(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  Scenario s = paper_scenario(Preset::proposed);
+  s.arm.links.assign(n, Link::rod(3.0 / n, 30.0 / n));
+  s.theta0 = JointVec::Constant(n, 2.0 / n);
+  s.theta0[0] = 1.5;
+  s.controller.torque_limit = JointVec::Constant(n, 1000.0);
+  s.controller.kappa = 1.0;
+  s.trajectory.acceleration = Vec2(0.1, -0.1);
+  s.walls[0].point = Vec2(10.0, 0.0);
+  auto sim = std::make_unique<Simulator>(s);
+  for (auto _ : state) {
+    if (!sim->step()) {
+      state.PauseTiming();
+      sim = std::make_unique<Simulator>(s);
+      state.ResumeTiming();
+    }
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
+// The dynamics alone: kinematics, velocities, M, N and its factorization.
+void compute_all_dof(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  ArmModel arm;
+  arm.links.assign(n, Link::rod(1.0, 10.0));
+  ArmData data(arm);
+  const JointVec q = JointVec::Constant(n, 0.3), v = JointVec::Constant(n, 0.1);
+  for (auto _ : state) {
+    compute_all(arm, data, q, v);
+    benchmark::DoNotOptimize(data.bias.data());
+  }
+}
+
+int register_all = [] {
+  for (Preset p : kPresets) {
+    const std::string name(to_string(p));
+    benchmark::RegisterBenchmark(("BM_ControlStep/" + name).c_str(), control_step, p);
+    benchmark::RegisterBenchmark(("BM_PaperScenario/" + name).c_str(), paper_scenario_run, p)
+        ->Unit(benchmark::kMicrosecond);
+  }
+  benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
+  benchmark::RegisterBenchmark("BM_ComputeAllDof", compute_all_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
+  return 0;
+}();
+
+}  // namespace
+
+BENCHMARK_MAIN();
