@@ -15,6 +15,7 @@ target_compile_options(impactsim_proto PRIVATE -Wno-pedantic)
 add_library(impactsim_schema
   src/document.cpp
   src/convert.cpp
+  src/grid.cpp
 )
 target_include_directories(impactsim_schema PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(impactsim_schema PUBLIC impactsim_core impactsim_proto PRIVATE yaml-cpp)

@@ -12,7 +12,7 @@ foreach(t arm impact trajectory controller root_finding simulate)
   impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core)
 endforeach()
 
-foreach(t document convert)
+foreach(t document convert grid)
   impactsim_test(${t}_test SOURCES proto/${t}_test.cpp LIBS impactsim_schema)
 endforeach()
 

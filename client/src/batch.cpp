@@ -24,12 +24,6 @@ std::vector<std::string> split(const std::string& s, char sep) {
   return parts;
 }
 
-bool to_double(const std::string& s, double& v) {
-  char* end = nullptr;
-  v = std::strtod(s.c_str(), &end);
-  return !s.empty() && end == s.c_str() + s.size();
-}
-
 std::string fmt(double v, const char* f = "%.6g") {
   char buf[64];
   std::snprintf(buf, sizeof buf, f, v);
@@ -74,61 +68,6 @@ std::vector<std::string> headers(const std::vector<std::string>& label_names, in
 }
 
 }  // namespace
-
-bool parse_axis(const std::string& spec, Axis& axis, std::string& error) {
-  const std::size_t eq = spec.find('=');
-  if (eq == std::string::npos || eq == 0 || eq + 1 == spec.size()) {
-    error = "axis '" + spec + "' is not PATH=v1,v2,... or PATH=start:stop:count";
-    return false;
-  }
-  axis.path = spec.substr(0, eq);
-  axis.values.clear();
-  const std::string values = spec.substr(eq + 1);
-  const std::vector<std::string> range = split(values, ':');
-  if (range.size() != 1 && range.size() != 3) {
-    error = "axis '" + spec + "': a range is start:stop:count (three parts)";
-    return false;
-  }
-  if (range.size() == 3) {
-    double start = 0, stop = 0, count = 0;
-    if (!to_double(range[0], start) || !to_double(range[1], stop) || !to_double(range[2], count) ||
-        count < 1 || count != std::floor(count) || count > 100000) {
-      error = "axis '" + spec + "': start:stop:count needs two numbers and a whole count in 1..100000";
-      return false;
-    }
-    const int n = static_cast<int>(count);
-    for (int i = 0; i < n; ++i) {
-      const double v = n == 1 ? start : start + (stop - start) * i / (n - 1);
-      axis.values.push_back(fmt(v, "%.15g"));
-    }
-    return true;
-  }
-  for (const std::string& v : split(values, ',')) {
-    if (v.empty()) {
-      error = "axis '" + spec + "' has an empty value";
-      return false;
-    }
-    axis.values.push_back(v);
-  }
-  return true;
-}
-
-std::vector<BatchPoint> grid(const std::vector<Axis>& axes) {
-  std::vector<BatchPoint> points(1);
-  for (const Axis& axis : axes) {
-    std::vector<BatchPoint> next;
-    for (const BatchPoint& p : points) {
-      for (const std::string& v : axis.values) {
-        BatchPoint q = p;
-        q.labels.push_back(v);
-        q.assignments.push_back(axis.path + "=" + v);
-        next.push_back(std::move(q));
-      }
-    }
-    points = std::move(next);
-  }
-  return points;
-}
 
 std::vector<BatchPoint> variants(const std::vector<std::string>& specs) {
   std::vector<BatchPoint> points;

@@ -6,27 +6,17 @@
 #include <string>
 #include <vector>
 
+#include "impactsim/schema/grid.hpp"
 #include "impactsim/v1/result.pb.h"
 #include "impactsim/v1/scenario.pb.h"
 
 namespace impactsim::client {
 
-// One sweep axis: a field path and its values (YAML scalars).
-struct Axis {
-  std::string path;
-  std::vector<std::string> values;
-};
-// "PATH=v1,v2,..." or "PATH=start:stop:count" (count evenly spaced values,
-// both ends included). Returns false and sets `error` if malformed.
-bool parse_axis(const std::string& spec, Axis& axis, std::string& error);
-
+using schema::Axis;
+using schema::grid;
+using schema::parse_axis;
 // One run of the batch: a label per column and the PATH=VALUE overrides.
-struct BatchPoint {
-  std::vector<std::string> labels;
-  std::vector<std::string> assignments;
-};
-// The cartesian product of the axes, first axis slowest.
-std::vector<BatchPoint> grid(const std::vector<Axis>& axes);
+using BatchPoint = schema::GridPoint;
 // One point per variant: a preset name, optionally followed by overrides
 // joined with '+', e.g. "proposed+controller.kappa_mode=bounded".
 std::vector<BatchPoint> variants(const std::vector<std::string>& specs);

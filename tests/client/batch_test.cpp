@@ -14,31 +14,6 @@ v1::Scenario paper() {
   return schema::to_proto(core::paper_scenario(core::Preset::proposed));
 }
 
-TEST(Batch, AxisForms) {
-  Axis a;
-  std::string error;
-  ASSERT_TRUE(parse_axis("controller.kappa=0:20000:11", a, error)) << error;
-  EXPECT_EQ(a.path, "controller.kappa");
-  ASSERT_EQ(a.values.size(), 11u);
-  EXPECT_EQ(a.values.front(), "0");
-  EXPECT_EQ(a.values[1], "2000");
-  EXPECT_EQ(a.values.back(), "20000");
-  ASSERT_TRUE(parse_axis("initial.theta_deg[2]=-0.01:0.01:21", a, error));
-  EXPECT_EQ(a.values.size(), 21u);
-  EXPECT_EQ(a.values[10], "0");
-  ASSERT_TRUE(parse_axis("simulation.integrator=rk4,semi_implicit_euler", a, error));
-  EXPECT_EQ(a.values, (std::vector<std::string>{"rk4", "semi_implicit_euler"}));
-  for (const char* bad : {"kappa", "=1,2", "a=", "a=1:2", "a=1:2:0", "a=1:2:1.5", "a=1,,2"})
-    EXPECT_FALSE(parse_axis(bad, a, error)) << bad;
-}
-
-TEST(Batch, GridIsTheCartesianProductFirstAxisSlowest) {
-  const auto points = grid({{"a", {"1", "2"}}, {"b", {"x", "y", "z"}}});
-  ASSERT_EQ(points.size(), 6u);
-  EXPECT_EQ(points[0].assignments, (std::vector<std::string>{"a=1", "b=x"}));
-  EXPECT_EQ(points[5].labels, (std::vector<std::string>{"2", "z"}));
-}
-
 TEST(Batch, VariantsResetTheTermsToThePresets) {
   const auto points = variants({"baseline", "proposed+controller.kappa_mode=bounded"});
   ASSERT_EQ(points.size(), 2u);

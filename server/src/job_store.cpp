@@ -1,0 +1,235 @@
+#include "job_store.hpp"
+
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <random>
+
+namespace impactsim::server {
+
+namespace {
+
+// RAII prepared statement.
+class Statement {
+ public:
+  Statement(sqlite3* db, const char* sql) { sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
+  ~Statement() { sqlite3_finalize(stmt_); }
+  Statement(const Statement&) = delete;
+  Statement& operator=(const Statement&) = delete;
+  sqlite3_stmt* get() const { return stmt_; }
+  bool ok() const { return stmt_ != nullptr; }
+  void bind(int i, std::int64_t v) { sqlite3_bind_int64(stmt_, i, v); }
+  void bind(int i, const std::string& v) {
+    sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+  void bind_blob(int i, const std::string& v) {
+    sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+  void bind_null(int i) { sqlite3_bind_null(stmt_, i); }
+  int step() { return sqlite3_step(stmt_); }
+  std::string blob(int col) const {
+    const void* p = sqlite3_column_blob(stmt_, col);
+    const int n = sqlite3_column_bytes(stmt_, col);
+    return p ? std::string(static_cast<const char*>(p), static_cast<std::size_t>(n)) : std::string();
+  }
+  std::string text(int col) const {
+    const unsigned char* p = sqlite3_column_text(stmt_, col);
+    return p ? std::string(reinterpret_cast<const char*>(p)) : std::string();
+  }
+  std::int64_t integer(int col) const { return sqlite3_column_int64(stmt_, col); }
+
+ private:
+  sqlite3_stmt* stmt_ = nullptr;
+};
+
+constexpr const char* kSchema = R"sql(
+CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS jobs(
+  seq INTEGER PRIMARY KEY,
+  job_id TEXT NOT NULL UNIQUE,
+  state INTEGER NOT NULL,
+  idempotency_key TEXT,
+  job BLOB NOT NULL,
+  scenario BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS results(job_id TEXT PRIMARY KEY, result BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL);
+)sql";
+
+std::string random_id() {
+  std::random_device rd;
+  std::uniform_int_distribution<int> hex(0, 15);
+  std::string s;
+  for (int i = 0; i < 6; ++i) s += "0123456789abcdef"[hex(rd)];
+  return s;
+}
+
+}  // namespace
+
+std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& error) {
+  std::unique_ptr<JobStore> store(new JobStore());
+  if (path != ":memory:") {
+    const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+    std::error_code ec;
+    if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+    if (ec) {
+      error = "cannot create the store directory " + parent.string() + ": " + ec.message();
+      return nullptr;
+    }
+  }
+  if (sqlite3_open_v2(path.c_str(), &store->db_,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+                      nullptr) != SQLITE_OK) {
+    error = "cannot open the store " + path + ": " + store->sqlite_error();
+    return nullptr;
+  }
+  sqlite3_busy_timeout(store->db_, 5000);
+  // WAL: readers never wait for the writer; NORMAL: a committed transaction
+  // survives a crash of this process (not necessarily a power cut).
+  if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {
+    error = "cannot use the store " + path + ": " + store->last_error_;
+    return nullptr;
+  }
+  if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {
+    error = "cannot initialise the store " + path + ": " + store->last_error_;
+    return nullptr;
+  }
+  {
+    Statement get(store->db_, "SELECT value FROM meta WHERE key = 'server_id'");
+    if (get.ok() && get.step() == SQLITE_ROW) store->server_id_ = get.text(0);
+  }
+  if (store->server_id_.empty()) {
+    store->server_id_ = random_id();
+    Statement put(store->db_, "INSERT INTO meta(key, value) VALUES('server_id', ?1)");
+    put.bind(1, store->server_id_);
+    if (!put.ok() || put.step() != SQLITE_DONE) {
+      error = "cannot write to the store " + path + ": " + store->sqlite_error();
+      return nullptr;
+    }
+  }
+  Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
+  if (max.ok() && max.step() == SQLITE_ROW) store->max_seq_ = max.integer(0);
+  return store;
+}
+
+JobStore::~JobStore() { sqlite3_close_v2(db_); }
+
+bool JobStore::exec(const char* sql) {
+  char* msg = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) == SQLITE_OK) return true;
+  last_error_ = msg ? msg : sqlite_error();
+  sqlite3_free(msg);
+  return false;
+}
+
+std::string JobStore::sqlite_error() const { return db_ ? sqlite3_errmsg(db_) : "out of memory"; }
+
+std::string JobStore::last_error() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_error_;
+}
+
+std::vector<StoredJob> JobStore::load_jobs() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<StoredJob> jobs;
+  Statement q(db_, "SELECT seq, job, scenario FROM jobs ORDER BY seq");
+  while (q.ok() && q.step() == SQLITE_ROW) {
+    StoredJob j;
+    j.seq = q.integer(0);
+    if (!j.job.ParseFromString(q.blob(1)) || !j.scenario.ParseFromString(q.blob(2))) continue;
+    jobs.push_back(std::move(j));
+  }
+  return jobs;
+}
+
+std::vector<v1::Sweep> JobStore::load_sweeps() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<v1::Sweep> sweeps;
+  Statement q(db_, "SELECT sweep FROM sweeps ORDER BY rowid");
+  while (q.ok() && q.step() == SQLITE_ROW) {
+    v1::Sweep s;
+    if (s.ParseFromString(q.blob(0))) sweeps.push_back(std::move(s));
+  }
+  return sweeps;
+}
+
+std::optional<v1::Result> JobStore::get_result(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  Statement q(db_, "SELECT result FROM results WHERE job_id = ?1");
+  q.bind(1, job_id);
+  if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
+  v1::Result r;
+  if (!r.ParseFromString(q.blob(0))) return std::nullopt;
+  return r;
+}
+
+JobStore::Transaction::Transaction(JobStore& store) : store_(store), lock_(store.mutex_) {
+  open_ = store_.exec("BEGIN IMMEDIATE");
+}
+
+JobStore::Transaction::~Transaction() {
+  if (open_) store_.exec("ROLLBACK");
+}
+
+bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
+                                    const v1::Scenario* scenario) {
+  if (!open_) return false;
+  std::string job_blob, scenario_blob;
+  job.SerializeToString(&job_blob);
+  bool ok;
+  if (scenario != nullptr) {
+    scenario->SerializeToString(&scenario_blob);
+    Statement s(store_.db_,
+                "INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
+                "VALUES(?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT(seq) DO UPDATE SET "
+                "state = excluded.state, job = excluded.job");
+    s.bind(1, seq);
+    s.bind(2, job.job_id());
+    s.bind(3, static_cast<std::int64_t>(job.state()));
+    if (job.idempotency_key().empty()) s.bind_null(4); else s.bind(4, job.idempotency_key());
+    s.bind_blob(5, job_blob);
+    s.bind_blob(6, scenario_blob);
+    ok = s.ok() && s.step() == SQLITE_DONE;
+  } else {
+    Statement s(store_.db_, "UPDATE jobs SET state = ?2, job = ?3 WHERE seq = ?1");
+    s.bind(1, seq);
+    s.bind(2, static_cast<std::int64_t>(job.state()));
+    s.bind_blob(3, job_blob);
+    ok = s.ok() && s.step() == SQLITE_DONE;
+  }
+  if (!ok) store_.last_error_ = store_.sqlite_error();
+  return ok;
+}
+
+bool JobStore::Transaction::put_result(const std::string& job_id, const v1::Result& result) {
+  if (!open_) return false;
+  std::string blob;
+  result.SerializeToString(&blob);
+  Statement s(store_.db_, "INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)");
+  s.bind(1, job_id);
+  s.bind_blob(2, blob);
+  const bool ok = s.ok() && s.step() == SQLITE_DONE;
+  if (!ok) store_.last_error_ = store_.sqlite_error();
+  return ok;
+}
+
+bool JobStore::Transaction::put_sweep(const v1::Sweep& sweep) {
+  if (!open_) return false;
+  std::string blob;
+  sweep.SerializeToString(&blob);
+  Statement s(store_.db_, "INSERT OR REPLACE INTO sweeps(sweep_id, sweep) VALUES(?1, ?2)");
+  s.bind(1, sweep.sweep_id());
+  s.bind_blob(2, blob);
+  const bool ok = s.ok() && s.step() == SQLITE_DONE;
+  if (!ok) store_.last_error_ = store_.sqlite_error();
+  return ok;
+}
+
+bool JobStore::Transaction::commit() {
+  if (!open_) return false;
+  open_ = false;
+  if (store_.exec("COMMIT")) return true;
+  store_.exec("ROLLBACK");
+  return false;
+}
+
+}  // namespace impactsim::server

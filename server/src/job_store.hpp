@@ -1,0 +1,74 @@
+// The job store: jobs, their scenarios and results in SQLite (WAL mode), so
+// that finished results survive a restart unchanged and interrupted jobs are
+// found again. One connection, serialized by a mutex; the job manager does
+// its writes from a single writer thread.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "impactsim/v1/service.pb.h"
+
+struct sqlite3;
+
+namespace impactsim::server {
+
+struct StoredJob {
+  std::int64_t seq = 0;
+  v1::Job job;
+  v1::Scenario scenario;
+};
+
+class JobStore {
+ public:
+  // `path` is a file (its directory is created) or ":memory:". Returns
+  // nullptr and sets `error` if the store cannot be opened or written.
+  static std::unique_ptr<JobStore> open(const std::string& path, std::string& error);
+  ~JobStore();
+  JobStore(const JobStore&) = delete;
+  JobStore& operator=(const JobStore&) = delete;
+
+  // Stable per store: chosen at creation, part of every job id.
+  const std::string& server_id() const { return server_id_; }
+  std::int64_t max_seq() const { return max_seq_; }
+
+  std::vector<StoredJob> load_jobs();
+  std::vector<v1::Sweep> load_sweeps();
+
+  // Several writes in one transaction (group commit). The callbacks run with
+  // the store locked; each returns false on an SQLite error (see last_error()).
+  class Transaction {
+   public:
+    explicit Transaction(JobStore& store);
+    ~Transaction();  // rolls back unless committed
+    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario);
+    bool put_result(const std::string& job_id, const v1::Result& result);
+    bool put_sweep(const v1::Sweep& sweep);
+    bool commit();
+
+   private:
+    JobStore& store_;
+    std::unique_lock<std::mutex> lock_;
+    bool open_ = false;
+  };
+
+  std::optional<v1::Result> get_result(const std::string& job_id);
+  std::string last_error() const;
+
+ private:
+  JobStore() = default;
+  bool exec(const char* sql);
+  std::string sqlite_error() const;
+
+  sqlite3* db_ = nullptr;
+  mutable std::mutex mutex_;
+  std::string server_id_;
+  std::int64_t max_seq_ = 0;
+  std::string last_error_;
+};
+
+}  // namespace impactsim::server
