@@ -7,5 +7,9 @@ add_library(impactctl_lib
 target_include_directories(impactctl_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(impactctl_lib PUBLIC impactsim_schema)
 
+# The commands that talk to a server: the only client code that sees gRPC.
+add_library(impactctl_remote src/remote.cpp)
+target_link_libraries(impactctl_remote PUBLIC impactctl_lib impactsim_grpc)
+
 add_executable(impactctl src/main.cpp)
-target_link_libraries(impactctl PRIVATE impactctl_lib CLI11::CLI11)
+target_link_libraries(impactctl PRIVATE impactctl_remote CLI11::CLI11)

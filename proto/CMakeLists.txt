@@ -19,3 +19,22 @@ add_library(impactsim_schema
 )
 target_include_directories(impactsim_schema PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(impactsim_schema PUBLIC impactsim_core impactsim_proto PRIVATE yaml-cpp)
+
+# The service: messages (impactsim_service_proto, protobuf only) and the gRPC
+# stubs (impactsim_grpc), kept apart so that only the server and the client's
+# remote commands see gRPC headers.
+add_library(impactsim_service_proto ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/service.proto)
+protobuf_generate(TARGET impactsim_service_proto LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(impactsim_service_proto PUBLIC impactsim_proto)
+target_compile_options(impactsim_service_proto PRIVATE -Wno-pedantic)
+
+add_library(impactsim_grpc ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/service.proto)
+protobuf_generate(TARGET impactsim_grpc LANGUAGE grpc
+  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(impactsim_grpc PUBLIC impactsim_service_proto gRPC::grpc++)
+target_compile_options(impactsim_grpc PRIVATE -Wno-pedantic)

@@ -113,7 +113,13 @@ int run_batch(const BatchOptions& o, const std::vector<std::string>& label_names
   core::Scenario scenario;
   const auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
   if (!issues.empty()) return invalid(err, o.file, issues);
-  const std::vector<BatchRow> rows = run_local(proto, points, o.threads);
+  return finish_batch(o, label_names, run_local(proto, points, o.threads), out, err);
+}
+
+}  // namespace
+
+int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_names,
+                 const std::vector<BatchRow>& rows, std::ostream& out, std::ostream& err) {
   if (!o.csv_path.empty()) {
     std::ofstream csv(o.csv_path);
     if (!csv) {
@@ -131,7 +137,12 @@ int run_batch(const BatchOptions& o, const std::vector<std::string>& label_names
       if (rows[i].valid) {
         out << "\"summary\": " << schema::to_json(rows[i].summary, {0, true}) << "}";
       } else {
-        out << "\"error\": \"" << rows[i].error << "\"}";
+        std::string e;
+        for (char ch : rows[i].error) {
+          if (ch == '"' || ch == '\\') e += '\\';
+          e += ch == '\n' ? ' ' : ch;
+        }
+        out << "\"error\": \"" << e << "\"}";
       }
     }
     out << "\n]\n";
@@ -145,8 +156,6 @@ int run_batch(const BatchOptions& o, const std::vector<std::string>& label_names
   }
   return any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
 }
-
-}  // namespace
 
 int run_compare(const BatchOptions& o, std::ostream& out, std::ostream& err) {
   return run_batch(o, {"variant"}, variants(o.variants), out, err);

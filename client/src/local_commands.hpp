@@ -40,6 +40,11 @@ int run_compare(const BatchOptions& options, std::ostream& out, std::ostream& er
 // impactctl sweep FILE --axis ... (in-process)
 int run_sweep(const BatchOptions& options, std::ostream& out, std::ostream& err);
 
+struct BatchRow;
+// Writes the CSV, prints the table or JSON and returns the exit code of a batch.
+int finish_batch(const BatchOptions& options, const std::vector<std::string>& label_names,
+                 const std::vector<BatchRow>& rows, std::ostream& out, std::ostream& err);
+
 // impactctl scenario --print-default: the paper's proposed scenario with
 // every field written out.
 int run_print_default(bool json, std::ostream& out);

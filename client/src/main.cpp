@@ -5,22 +5,36 @@
 
 #include "exit_codes.hpp"
 #include "local_commands.hpp"
+#include "remote.hpp"
 
 using namespace impactsim::client;
 
 int main(int argc, char** argv) {
   CLI::App app{"impactctl: impact-aware control of redundant arms (Chung et al.), "
                "simulated in-process or on an impactsim server.\n"
-               "Exit codes: 0 ok, 1 simulation failed, 2 invalid input, 3 server unreachable, "
-               "4 expectation failed."};
+               "Exit codes: 0 ok, 1 simulation/job failed, 2 invalid input, 3 server unreachable "
+               "or timed out, 4 expectation failed."};
   app.require_subcommand(1);
 
+  Connection conn;
+  app.add_option("--server", conn.server, "impactsim-server address (host:port, or a gRPC target)")
+      ->envname("IMPACTSIM_SERVER")->capture_default_str();
+  app.add_option("--token", conn.token, "Bearer token for a server started with --token")
+      ->envname("IMPACTSIM_TOKEN");
+  app.add_option("--tls-ca", conn.tls_ca, "PEM CA that signed the server's certificate (enables TLS)")
+      ->envname("IMPACTSIM_TLS_CA");
+  app.add_option("--tls-cert", conn.tls_cert, "PEM client certificate (mTLS)")->envname("IMPACTSIM_TLS_CERT");
+  app.add_option("--tls-key", conn.tls_key, "PEM key of --tls-cert")->envname("IMPACTSIM_TLS_KEY");
+  app.add_option("--rpc-timeout", conn.timeout, "Deadline of each unary call, s")->capture_default_str();
+  app.add_option("--retries", conn.retries, "Retries on UNAVAILABLE, with backoff")->capture_default_str();
+
+  // ---- in-process
   SimulateOptions sim;
+  bool no_samples = false;
   CLI::App* simulate = app.add_subcommand("simulate", "Run a scenario file in-process and print its summary");
   simulate->add_option("FILE", sim.file, "Scenario file (YAML or JSON, '-' for stdin)")->required();
   simulate->add_flag("--json", sim.json, "Print the whole Result as JSON (proto field names), samples included");
   simulate->add_option("--csv", sim.csv_path, "Also write the samples as CSV to this file");
-  bool no_samples = false;
   simulate->add_flag("--no-samples", no_samples, "With --json: leave the samples out");
   simulate->add_option("--set", sim.overrides,
                        "Override a scenario field: PATH=VALUE, e.g. simulation.dt=0.0005, "
@@ -31,31 +45,34 @@ int main(int argc, char** argv) {
       "eval", "Evaluate the scenario's controller at given states, without simulating");
   eval->add_option("FILE", ev.file, "Scenario file (arm, walls and controller are used)")->required();
   eval->add_option("--states", ev.states_path,
-                   "JSON Lines, one state per line: {\"theta\": [...], \"theta_dot\": [...], "
-                   "\"x_desired\": [...], \"xdot_desired\": [...], \"xddot_desired\": [...]} "
-                   "('-' for stdin)")
+                   "JSON Lines, one state per line: {\"theta\": [...] or \"theta_deg\", "
+                   "\"theta_dot\", \"x_desired\", \"xdot_desired\", \"xddot_desired\"} ('-' for stdin)")
       ->required();
   eval->add_option("--set", ev.overrides, "Override a scenario field: PATH=VALUE (repeatable)");
   eval->add_flag("--json", ev.json, "One JSON object per input line (M, N, J, H, grad H, kappa_max, terms, tau, ...)");
 
+  // ---- batches: on the server, or --local
+  auto batch_options = [](CLI::App* cmd, BatchOptions& o, bool& local) {
+    cmd->add_option("--set", o.overrides, "Override a scenario field for every run: PATH=VALUE (repeatable)");
+    cmd->add_flag("--local", local, "Run in-process on every core instead of on the server");
+    cmd->add_flag("--json", o.json, "Print the rows as a JSON array of summaries");
+    cmd->add_option("--csv", o.csv_path, "Also write the table as CSV");
+    cmd->add_option("--threads", o.threads, "With --local: worker threads (0: every core)")->capture_default_str();
+  };
   BatchOptions cmp;
+  bool cmp_local = false;
   cmp.variants = {"min_norm", "baseline", "proposed"};
   CLI::App* compare = app.add_subcommand(
       "compare", "Run one scenario under several controller variants and print the paper-style table");
   compare->add_option("FILE", cmp.file, "Scenario file")->required();
   compare->add_option("--variants", cmp.variants,
                       "Comma-separated variants: a preset (min_norm, baseline, proposed), "
-                      "optionally with overrides joined by '+', e.g. "
-                      "proposed+controller.kappa_mode=bounded")
-      ->delimiter(',')
-      ->capture_default_str();
-  compare->add_option("--set", cmp.overrides, "Override a scenario field for every variant: PATH=VALUE (repeatable)");
-  compare->add_flag("--local", "Run in-process (the only mode until a server is configured)");
-  compare->add_flag("--json", cmp.json, "Print the rows as a JSON array of summaries");
-  compare->add_option("--csv", cmp.csv_path, "Also write the table as CSV");
-  compare->add_option("--threads", cmp.threads, "Worker threads (0: every core)")->capture_default_str();
+                      "optionally with overrides joined by '+', e.g. proposed+controller.kappa_mode=bounded")
+      ->delimiter(',')->capture_default_str();
+  batch_options(compare, cmp, cmp_local);
 
   BatchOptions swp;
+  bool swp_local = false;
   CLI::App* sweep = app.add_subcommand(
       "sweep", "Run a scenario over a grid of field values (the cartesian product of the axes)");
   sweep->add_option("FILE", swp.file, "Scenario file")->required();
@@ -63,11 +80,53 @@ int main(int argc, char** argv) {
                     "PATH=v1,v2,... or PATH=start:stop:count (count values, both ends included), "
                     "e.g. controller.kappa=0:20000:11 or simulation.dt=0.0005,0.001,0.002 (repeatable)")
       ->required();
-  sweep->add_option("--set", swp.overrides, "Override a scenario field for every point: PATH=VALUE (repeatable)");
-  sweep->add_flag("--local", "Run in-process (the only mode until a server is configured)");
-  sweep->add_flag("--json", swp.json, "Print the rows as a JSON array of summaries");
-  sweep->add_option("--csv", swp.csv_path, "Also write the table as CSV");
-  sweep->add_option("--threads", swp.threads, "Worker threads (0: every core)")->capture_default_str();
+  batch_options(sweep, swp, swp_local);
+
+  // ---- server jobs
+  RemoteOptions ro;
+  auto scenario_options = [&](CLI::App* cmd) {
+    cmd->add_option("FILE", ro.file, "Scenario file (YAML or JSON, '-' for stdin)")->required();
+    cmd->add_option("--set", ro.overrides, "Override a scenario field: PATH=VALUE (repeatable)");
+    cmd->add_option("--idempotency-key", ro.idempotency_key,
+                    "Retrying with the same key returns the same job (default: a fresh key per call)");
+  };
+  auto job_argument = [&](CLI::App* cmd) { cmd->add_option("JOB", ro.job_id, "Job id")->required(); };
+  CLI::App* submit = app.add_subcommand("submit", "Submit a scenario to the server and print the job id");
+  scenario_options(submit);
+  submit->add_flag("--json", ro.json, "Print the Job as JSON");
+  CLI::App* status = app.add_subcommand("status", "Show a job's state");
+  job_argument(status);
+  status->add_flag("--json", ro.json, "Print the Job as JSON (summary included once finished)");
+  CLI::App* wait = app.add_subcommand("wait", "Wait for a job to finish (progress bar on a terminal)");
+  job_argument(wait);
+  wait->add_option("--timeout", ro.wait_timeout, "Give up after this many seconds (exit 3); 0: never")
+      ->capture_default_str();
+  wait->add_flag("--json", ro.json, "Print the final Job as JSON");
+  wait->add_flag("--quiet", ro.quiet, "No progress bar");
+  CLI::App* result = app.add_subcommand("result", "Fetch a finished job's result");
+  job_argument(result);
+  result->add_flag("--json", ro.json, "Print the Result as JSON");
+  result->add_option("--csv", ro.csv_path, "Write the samples as CSV");
+  bool result_no_samples = false;
+  result->add_flag("--no-samples", result_no_samples, "Summary and impacts only");
+  result->add_option("--sample-every", ro.sample_every, "Every k-th sample (the last always)")
+      ->capture_default_str();
+  CLI::App* cancel = app.add_subcommand("cancel", "Cancel a queued or running job");
+  job_argument(cancel);
+  cancel->add_flag("--json", ro.json, "Print the Job as JSON");
+  CLI::App* list = app.add_subcommand("list", "List the server's jobs, oldest first");
+  list->add_option("--state", ro.state, "Only jobs in this state (queued, running, succeeded, failed, cancelled)");
+  list->add_option("--limit", ro.limit, "At most this many")->capture_default_str();
+  list->add_flag("--json", ro.json, "One Job as JSON per line");
+  CLI::App* run = app.add_subcommand("run", "Submit a scenario, wait for it, print the summary (as simulate)");
+  scenario_options(run);
+  run->add_flag("--json", ro.json, "Print the whole Result as JSON");
+  run->add_option("--csv", ro.csv_path, "Also write the samples as CSV");
+  bool run_no_samples = false;
+  run->add_flag("--no-samples", run_no_samples, "With --json: leave the samples out");
+  run->add_option("--timeout", ro.wait_timeout, "Give up waiting after this many seconds (exit 3); 0: never")
+      ->capture_default_str();
+  run->add_flag("--quiet", ro.quiet, "No progress bar");
 
   bool print_default = false, default_json = false;
   CLI::App* scenario = app.add_subcommand("scenario", "Scenario helpers");
@@ -82,13 +141,28 @@ int main(int argc, char** argv) {
     const int code = app.exit(e);
     return code == 0 ? kExitOk : kExitInvalidInput;
   }
+  std::ostream& out = std::cout;
+  std::ostream& err = std::cerr;
   if (*simulate) {
     sim.include_samples = !no_samples;
-    return run_simulate(sim, std::cout, std::cerr);
+    return run_simulate(sim, out, err);
   }
-  if (*eval) return run_eval(ev, std::cout, std::cerr);
-  if (*compare) return run_compare(cmp, std::cout, std::cerr);
-  if (*sweep) return run_sweep(swp, std::cout, std::cerr);
-  if (*scenario) return run_print_default(default_json, std::cout);
+  if (*eval) return run_eval(ev, out, err);
+  if (*compare) return cmp_local ? run_compare(cmp, out, err) : run_remote_compare(conn, cmp, out, err);
+  if (*sweep) return swp_local ? run_sweep(swp, out, err) : run_remote_sweep(conn, swp, out, err);
+  if (*scenario) return run_print_default(default_json, out);
+  if (*submit) return run_submit(conn, ro, out, err);
+  if (*status) return run_status(conn, ro, out, err);
+  if (*wait) return run_wait(conn, ro, out, err);
+  if (*result) {
+    ro.include_samples = !result_no_samples;
+    return run_result(conn, ro, out, err);
+  }
+  if (*cancel) return run_cancel(conn, ro, out, err);
+  if (*list) return run_list(conn, ro, out, err);
+  if (*run) {
+    ro.include_samples = !run_no_samples;
+    return run_remote(conn, ro, out, err);
+  }
   return kExitInvalidInput;
 }

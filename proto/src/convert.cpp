@@ -203,7 +203,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
   if (c.has_impact_wall()) cc.impact_wall = c.impact_wall();
 
   // Simulation.
-  const v1::Simulation& s = in.simulation();
+  const v1::SimulationSettings& s = in.simulation();
   core::SimulationConfig& sc = out.simulation;
   if (s.has_dt()) sc.dt = s.dt();
   if (enum_known<v1::Integrator>(s.integrator(), issues, "simulation.integrator",
@@ -286,7 +286,7 @@ v1::Scenario to_proto(const core::Scenario& in) {
                       : v1::GENERALIZED_INVERSE_PSEUDOINVERSE);
   pc->set_impact_wall(c.impact_wall);
   const core::SimulationConfig& s = in.simulation;
-  v1::Simulation* ps = out.mutable_simulation();
+  v1::SimulationSettings* ps = out.mutable_simulation();
   ps->set_dt(s.dt);
   ps->set_integrator(s.integrator == core::Integrator::semi_implicit_euler
                          ? v1::INTEGRATOR_SEMI_IMPLICIT_EULER

@@ -1,0 +1,471 @@
+#include "remote.hpp"
+
+#include <grpcpp/grpcpp.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+#include "batch.hpp"
+#include "exit_codes.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "impactsim/v1/service.grpc.pb.h"
+#include "report.hpp"
+
+namespace impactsim::client {
+
+namespace {
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+class Client {
+ public:
+  explicit Client(const Connection& c) : c_(c) {
+    std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+    if (!c.tls_ca.empty()) {
+      grpc::SslCredentialsOptions ssl;
+      ssl.pem_root_certs = read_file(c.tls_ca);
+      if (!c.tls_cert.empty()) {
+        ssl.pem_cert_chain = read_file(c.tls_cert);
+        ssl.pem_private_key = read_file(c.tls_key);
+      }
+      creds = grpc::SslCredentials(ssl);
+    }
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(64 << 20);
+    args.SetMaxSendMessageSize(64 << 20);
+    args.SetLoadBalancingPolicyName("round_robin");
+    stub_ = v1::Simulation::NewStub(grpc::CreateCustomChannel(c.server, creds, args));
+  }
+
+  void prepare(grpc::ClientContext& ctx, double timeout) const {
+    if (timeout > 0)
+      ctx.set_deadline(std::chrono::system_clock::now() +
+                       std::chrono::microseconds(static_cast<long long>(timeout * 1e6)));
+    if (!c_.token.empty()) ctx.AddMetadata("authorization", "Bearer " + c_.token);
+  }
+
+  // A unary call with bounded retries on UNAVAILABLE (exponential backoff).
+  template <typename Req, typename Resp, typename Method>
+  grpc::Status call(Method method, const Req& req, Resp* resp) const {
+    grpc::Status st;
+    double backoff = 0.1;
+    for (int attempt = 0; attempt <= c_.retries; ++attempt) {
+      grpc::ClientContext ctx;
+      prepare(ctx, c_.timeout);
+      st = (stub_.get()->*method)(&ctx, req, resp);
+      if (st.error_code() != grpc::StatusCode::UNAVAILABLE) return st;
+      if (st.error_message().find("shutting down") != std::string::npos) return st;
+      std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(backoff * 1000)));
+      backoff = std::min(backoff * 2, 2.0);
+    }
+    return st;
+  }
+
+  v1::Simulation::Stub& stub() { return *stub_; }
+  const Connection& connection() const { return c_; }
+
+ private:
+  const Connection& c_;
+  std::unique_ptr<v1::Simulation::Stub> stub_;
+};
+
+// gRPC failure → message and exit code, saying what to do next.
+int report(const grpc::Status& st, const Connection& c, std::ostream& err) {
+  switch (st.error_code()) {
+    case grpc::StatusCode::UNAVAILABLE:
+      err << "error: no server at " << c.server << " (" << st.error_message()
+          << ") — start impactsim-server, pass --server, or use --local\n";
+      return kExitUnreachable;
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      err << "error: " << c.server << " did not answer within " << c.timeout
+          << " s (--timeout)\n";
+      return kExitUnreachable;
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      err << "error: " << st.error_message() << "\n";
+      return kExitInvalidInput;
+    case grpc::StatusCode::UNAUTHENTICATED:
+      err << "error: " << st.error_message() << "\n";
+      return kExitInvalidInput;
+    case grpc::StatusCode::NOT_FOUND:
+      err << "error: " << st.error_message() << "\n";
+      return kExitInvalidInput;
+    default:
+      err << "error: " << st.error_message() << " (" << static_cast<int>(st.error_code()) << ")\n";
+      return kExitJobFailed;
+  }
+}
+
+std::string state_name(v1::JobState s) {
+  return schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(s));
+}
+
+bool terminal(v1::JobState s) {
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
+int job_exit(const v1::Job& job) { return job.state() == v1::JOB_STATE_SUCCEEDED ? kExitOk : kExitJobFailed; }
+
+std::string random_key() {
+  std::random_device rd;
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "impactctl-%08x%08x", rd(), rd());
+  return buf;
+}
+
+bool load(const std::string& file, const std::vector<std::string>& overrides, v1::Scenario& proto,
+          std::ostream& err) {
+  core::Scenario scenario;
+  const auto issues = schema::load_scenario(file, proto, scenario, overrides);
+  if (issues.empty()) return true;
+  err << "error: " << file << " is invalid:\n";
+  for (const auto& i : issues) err << "  " << (i.path.empty() ? "" : i.path + ": ") << i.message << "\n";
+  return false;
+}
+
+void print_job(const v1::Job& job, bool json, std::ostream& out) {
+  if (json) {
+    out << schema::to_json(job) << "\n";
+    return;
+  }
+  out << job.job_id() << "  " << state_name(job.state());
+  if (job.state() == v1::JOB_STATE_RUNNING) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "  %.0f%%  t = %.3f s", job.progress() * 100, job.sim_time());
+    out << buf;
+  }
+  if (!job.scenario_name().empty()) out << "  " << job.scenario_name();
+  if (!job.error().empty()) out << "  (" << job.error() << ")";
+  out << "\n";
+}
+
+void progress_bar(const v1::Job& job, std::ostream& err) {
+  const int width = 30;
+  const int filled = static_cast<int>(std::round(job.progress() * width));
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "\r%s [%.*s%*s] %3.0f%%  t = %.3f s  %-9s", job.job_id().c_str(),
+                filled, "##############################", width - filled, "", job.progress() * 100,
+                job.sim_time(), state_name(job.state()).c_str());
+  err << buf << std::flush;
+}
+
+// Follows WatchJob until the job ends; false with an exit code on failure.
+bool watch(Client& client, const std::string& job_id, double timeout, bool quiet, v1::Job& last,
+           std::ostream& err, int& code) {
+  const bool tty = !quiet && isatty(STDERR_FILENO);
+  grpc::ClientContext ctx;
+  client.prepare(ctx, timeout);
+  v1::WatchJobRequest req;
+  req.set_job_id(job_id);
+  auto reader = client.stub().WatchJob(&ctx, req);
+  v1::JobUpdate update;
+  while (reader->Read(&update)) {
+    last = update.job();
+    if (tty) progress_bar(last, err);
+  }
+  if (tty) err << "\n";
+  const grpc::Status st = reader->Finish();
+  if (!st.ok()) {
+    if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+      err << "error: job " << job_id << " did not finish within " << timeout << " s (--timeout)\n";
+      code = kExitUnreachable;
+    } else {
+      code = report(st, client.connection(), err);
+    }
+    return false;
+  }
+  return true;
+}
+
+bool fetch_result(Client& client, const std::string& job_id, bool samples, int every,
+                  v1::Result& result, std::ostream& err, int& code) {
+  grpc::ClientContext ctx;
+  client.prepare(ctx, client.connection().timeout * 10);
+  v1::GetResultRequest req;
+  req.set_job_id(job_id);
+  req.set_include_samples(samples);
+  req.set_sample_every(every);
+  auto reader = client.stub().GetResult(&ctx, req);
+  v1::ResultChunk chunk;
+  while (reader->Read(&chunk)) {
+    switch (chunk.chunk_case()) {
+      case v1::ResultChunk::kSummary: *result.mutable_summary() = chunk.summary(); break;
+      case v1::ResultChunk::kImpacts: *result.mutable_impacts() = chunk.impacts().events(); break;
+      case v1::ResultChunk::kSamples:
+        for (auto& s : *chunk.mutable_samples()->mutable_samples()) *result.add_samples() = std::move(s);
+        break;
+      default: break;
+    }
+  }
+  const grpc::Status st = reader->Finish();
+  if (!st.ok()) {
+    code = report(st, client.connection(), err);
+    return false;
+  }
+  return true;
+}
+
+int print_result(const v1::Result& result, const v1::Scenario* scenario, const RemoteOptions& o,
+                 std::ostream& out, std::ostream& err) {
+  if (!o.csv_path.empty()) {
+    std::ofstream csv(o.csv_path);
+    if (!csv) {
+      err << "error: cannot write " << o.csv_path << ": " << std::strerror(errno) << "\n";
+      return kExitInvalidInput;
+    }
+    core::Scenario s;
+    if (scenario && schema::to_core(*scenario, s).empty()) {
+      write_samples_csv(result, csv, &s.arm);
+    } else {
+      write_samples_csv(result, csv);
+    }
+  }
+  if (o.json) {
+    out << schema::to_json(result) << "\n";
+  } else {
+    out << format_summary(result.summary());
+    if (!o.csv_path.empty()) out << "samples         " << o.csv_path << "\n";
+  }
+  return result.summary().end_reason() == v1::END_REASON_FAILED ? kExitJobFailed : kExitOk;
+}
+
+bool submit(Client& client, const v1::Scenario& scenario, const std::string& key, v1::Job& job,
+            std::ostream& err, int& code) {
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = scenario;
+  // Retries are safe: with a key, a repeated submission returns the same job.
+  req.set_idempotency_key(key.empty() ? random_key() : key);
+  const grpc::Status st = client.call(&v1::Simulation::Stub::SubmitScenario, req, &job);
+  if (!st.ok()) {
+    code = report(st, client.connection(), err);
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+int run_submit(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  v1::Scenario scenario;
+  if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
+  Client client(c);
+  v1::Job job;
+  int code = 0;
+  if (!submit(client, scenario, o.idempotency_key, job, err, code)) return code;
+  if (o.json) {
+    out << schema::to_json(job) << "\n";
+  } else {
+    out << job.job_id() << "\n";
+  }
+  return kExitOk;
+}
+
+int run_status(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  Client client(c);
+  v1::GetJobRequest req;
+  req.set_job_id(o.job_id);
+  v1::Job job;
+  const grpc::Status st = client.call(&v1::Simulation::Stub::GetJob, req, &job);
+  if (!st.ok()) return report(st, c, err);
+  print_job(job, o.json, out);
+  return kExitOk;
+}
+
+int run_wait(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  Client client(c);
+  v1::Job job;
+  int code = 0;
+  if (!watch(client, o.job_id, o.wait_timeout, o.quiet, job, err, code)) return code;
+  print_job(job, o.json, out);
+  return job_exit(job);
+}
+
+int run_result(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  Client client(c);
+  v1::Result result;
+  int code = 0;
+  if (!fetch_result(client, o.job_id, o.include_samples || !o.csv_path.empty(), o.sample_every,
+                    result, err, code))
+    return code;
+  if (!o.include_samples) result.clear_samples();
+  return print_result(result, nullptr, o, out, err);
+}
+
+int run_cancel(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  Client client(c);
+  v1::CancelJobRequest req;
+  req.set_job_id(o.job_id);
+  v1::Job job;
+  const grpc::Status st = client.call(&v1::Simulation::Stub::CancelJob, req, &job);
+  if (!st.ok()) return report(st, c, err);
+  print_job(job, o.json, out);
+  return kExitOk;
+}
+
+int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  v1::ListJobsRequest req;
+  if (!o.state.empty()) {
+    const auto* value = v1::JobState_descriptor()->FindValueByName("JOB_STATE_" + [&] {
+      std::string s = o.state;
+      for (char& ch : s) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+      return s;
+    }());
+    if (value == nullptr || value->number() == 0) {
+      err << "error: --state must be one of queued, running, succeeded, failed, cancelled, got '"
+          << o.state << "'\n";
+      return kExitInvalidInput;
+    }
+    req.set_state(static_cast<v1::JobState>(value->number()));
+  }
+  req.set_page_size(std::min(std::max(o.limit, 1), 1000));
+  Client client(c);
+  int shown = 0;
+  do {
+    v1::ListJobsResponse resp;
+    const grpc::Status st = client.call(&v1::Simulation::Stub::ListJobs, req, &resp);
+    if (!st.ok()) return report(st, c, err);
+    for (const v1::Job& j : resp.jobs()) {
+      if (shown++ >= o.limit) break;
+      print_job(j, o.json, out);
+    }
+    req.set_page_token(resp.next_page_token());
+  } while (!req.page_token().empty() && shown < o.limit);
+  return kExitOk;
+}
+
+int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+  v1::Scenario scenario;
+  if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
+  Client client(c);
+  v1::Job job;
+  int code = 0;
+  if (!submit(client, scenario, o.idempotency_key, job, err, code)) return code;
+  if (!watch(client, job.job_id(), o.wait_timeout, o.quiet, job, err, code)) return code;
+  v1::Result result;
+  if (!fetch_result(client, job.job_id(), o.include_samples || !o.csv_path.empty(), 1, result, err, code))
+    return code;
+  if (!o.json) out << "job             " << job.job_id() << " (" << state_name(job.state()) << ")\n";
+  if (!o.include_samples) result.clear_samples();
+  const int rc = print_result(result, &scenario, o, out, err);
+  return job.state() == v1::JOB_STATE_CANCELLED ? kExitJobFailed : rc;
+}
+
+namespace {
+
+// Submits the points as a sweep, follows it, and prints the table.
+int remote_batch(const Connection& c, const BatchOptions& o, const std::vector<std::string>& names,
+                 const std::vector<v1::SweepAxis>& axes, std::ostream& out, std::ostream& err) {
+  v1::Scenario scenario;
+  if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
+  Client client(c);
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = scenario;
+  *req.mutable_axes() = {axes.begin(), axes.end()};
+  req.set_idempotency_key(random_key());
+  v1::Sweep sweep;
+  grpc::Status st = client.call(&v1::Simulation::Stub::SubmitSweep, req, &sweep);
+  if (!st.ok()) return report(st, c, err);
+  const bool tty = isatty(STDERR_FILENO);
+  while (sweep.finished() < sweep.total()) {
+    if (tty) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "\rsweep %s: %d/%d jobs done", sweep.sweep_id().c_str(),
+                    sweep.finished(), sweep.total());
+      err << buf << std::flush;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    v1::GetSweepRequest get;
+    get.set_sweep_id(sweep.sweep_id());
+    st = client.call(&v1::Simulation::Stub::GetSweep, get, &sweep);
+    if (!st.ok()) return report(st, c, err);
+  }
+  if (tty) err << "\n";
+  std::vector<BatchRow> rows;
+  for (const v1::SweepRow& r : sweep.rows()) {
+    BatchRow row;
+    row.labels.assign(r.values().begin(), r.values().end());
+    v1::GetJobRequest get;
+    get.set_job_id(r.job_id());
+    v1::Job job;
+    st = client.call(&v1::Simulation::Stub::GetJob, get, &job);
+    if (!st.ok()) return report(st, c, err);
+    row.valid = true;
+    row.summary = job.summary();
+    rows.push_back(std::move(row));
+  }
+  return finish_batch(o, names, rows, out, err);
+}
+
+}  // namespace
+
+int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  std::vector<v1::SweepAxis> axes;
+  std::vector<std::string> names;
+  for (const std::string& spec : o.axes) {
+    Axis axis;
+    std::string error;
+    if (!parse_axis(spec, axis, error)) {
+      err << "error: " << error << "\n";
+      return kExitInvalidInput;
+    }
+    v1::SweepAxis a;
+    a.set_path(axis.path);
+    for (const std::string& v : axis.values) a.add_values(v);
+    names.push_back(axis.path);
+    axes.push_back(std::move(a));
+  }
+  return remote_batch(c, o, names, axes, out, err);
+}
+
+int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  // Each variant is a set of overrides: one job per variant, submitted as a
+  // one-axis sweep would not fit (the overrides differ in their paths).
+  v1::Scenario base;
+  if (!load(o.file, o.overrides, base, err)) return kExitInvalidInput;
+  Client client(c);
+  std::vector<BatchRow> rows;
+  std::vector<std::string> ids;
+  for (const BatchPoint& p : variants(o.variants)) {
+    BatchRow row;
+    row.labels = p.labels;
+    v1::Scenario s = base;
+    std::vector<schema::Issue> issues;
+    for (const std::string& a : p.assignments)
+      for (auto& i : schema::apply_assignment(s, a)) issues.push_back(i);
+    v1::Job job;
+    int code = 0;
+    if (!issues.empty()) {
+      row.error = schema::format_issues(issues);
+    } else if (!submit(client, s, "", job, err, code)) {
+      if (code != kExitInvalidInput) return code;
+      row.error = "rejected by the server";
+    } else {
+      row.valid = true;
+    }
+    ids.push_back(job.job_id());
+    rows.push_back(std::move(row));
+  }
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    if (!rows[i].valid) continue;
+    v1::Job job;
+    int code = 0;
+    if (!watch(client, ids[i], 0, true, job, err, code)) return code;
+    rows[i].summary = job.summary();
+  }
+  return finish_batch(o, {"variant"}, rows, out, err);
+}
+
+}  // namespace impactsim::client

@@ -1,0 +1,48 @@
+// Commands that talk to an impactsim-server over gRPC.
+#pragma once
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "local_commands.hpp"
+
+namespace impactsim::client {
+
+struct Connection {
+  std::string server = "127.0.0.1:50051";  // --server / IMPACTSIM_SERVER
+  std::string token;                       // --token / IMPACTSIM_TOKEN
+  std::string tls_ca;                      // --tls-ca: verify the server with this CA (enables TLS)
+  std::string tls_cert, tls_key;           // --tls-cert/--tls-key: client certificate (mTLS)
+  double timeout = 30.0;                   // per call, s
+  int retries = 5;                         // on UNAVAILABLE, with exponential backoff
+};
+
+struct RemoteOptions {
+  std::string file;
+  std::vector<std::string> overrides;
+  std::string job_id;
+  std::string idempotency_key;
+  bool json = false;
+  std::string csv_path;
+  bool include_samples = true;
+  int sample_every = 1;
+  double wait_timeout = 0;  // wait: give up after this many seconds (0: never)
+  std::string state;        // list: filter
+  int limit = 50;           // list: page size
+  bool quiet = false;
+};
+
+int run_submit(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+int run_status(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+int run_wait(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+int run_result(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+int run_cancel(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+// submit, wait, then print the same summary as `simulate`.
+int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+// compare and sweep through the server (SubmitSweep / one job per variant).
+int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);
+int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);
+
+}  // namespace impactsim::client

@@ -1,0 +1,17 @@
+# impactsim-server: gRPC service, job manager, SQLite job store. Thin: the
+# physics is core's.
+find_package(SQLite3 REQUIRED)
+
+# No gRPC in these two: the job manager and the store are tested without it.
+add_library(impactsim_jobs
+  src/job_store.cpp
+  src/job_manager.cpp
+)
+target_include_directories(impactsim_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_proto SQLite::SQLite3 Threads::Threads)
+
+add_library(impactsim_service src/service.cpp)
+target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)
+
+add_executable(impactsim-server src/main.cpp)
+target_link_libraries(impactsim-server PRIVATE impactsim_service gRPC::grpc++_reflection CLI11::CLI11)

@@ -1,0 +1,158 @@
+// The job manager: a bounded FIFO queue, a pool of workers that run
+// core::Simulator, the job state machine (QUEUED → RUNNING → SUCCEEDED |
+// FAILED | CANCELLED), cancellation through the core's observer, sweeps, and
+// a single writer thread that persists to the JobStore with group commits so
+// that store writes never stall the workers. No gRPC here.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include "impactsim/core/simulate.hpp"
+#include "impactsim/schema/document.hpp"
+#include "impactsim/v1/service.pb.h"
+#include "job_store.hpp"
+
+namespace impactsim::server {
+
+enum class Code { ok, invalid_argument, not_found, resource_exhausted, failed_precondition, unavailable, internal };
+
+struct Status {
+  Code code = Code::ok;
+  std::string message;
+  std::vector<schema::Issue> issues;  // INVALID_ARGUMENT: every problem
+  bool ok() const { return code == Code::ok; }
+  static Status error(Code c, std::string m) { return {c, std::move(m), {}}; }
+};
+
+// Server-side limits on what one request may ask for.
+struct Limits {
+  double max_duration = 600.0;       // simulated seconds per job
+  double max_steps = 1.0e7;          // control periods per job
+  double max_samples = 2.0e6;        // stored samples per job
+  std::size_t max_sweep_points = 10000;
+  std::size_t max_eval_states = 10000;
+};
+
+enum class OnRestart {
+  requeue,  // jobs that were QUEUED or RUNNING when the server died run again
+  fail,     // they end FAILED with error "interrupted"
+};
+
+struct JobManagerOptions {
+  int workers = 0;  // 0: hardware threads
+  std::size_t queue_capacity = 1000;
+  Limits limits;
+  OnRestart on_restart = OnRestart::requeue;
+};
+
+// Hooks for live state (the DDS publisher). Called on worker threads; must
+// not block.
+class JobListener {
+ public:
+  virtual ~JobListener() = default;
+  virtual void on_job(const v1::Job& /*job*/) {}  // every state change
+  virtual void on_sample(const std::string& /*job_id*/, const v1::Scenario& /*scenario*/,
+                         std::int64_t /*sequence*/, const core::Sample& /*sample*/,
+                         double /*progress*/) {}
+  virtual void on_impact(const std::string& /*job_id*/, const core::ImpactEvent& /*event*/) {}
+};
+
+class JobManager {
+ public:
+  JobManager(JobStore& store, JobManagerOptions options, JobListener* listener = nullptr);
+  ~JobManager();
+  JobManager(const JobManager&) = delete;
+  JobManager& operator=(const JobManager&) = delete;
+
+  // Loads the store (re-queueing or failing interrupted jobs) and starts the
+  // workers. Returns a message for the log.
+  std::string start();
+
+  Status submit(const v1::Scenario& scenario, const std::string& idempotency_key, v1::Job& job);
+  Status get(const std::string& job_id, v1::Job& job) const;
+  Status cancel(const std::string& job_id, v1::Job& job);
+  Status list(v1::JobState state, int page_size, const std::string& page_token,
+              v1::ListJobsResponse& out) const;
+  // The finished job's result (samples included), from memory or the store.
+  Status result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
+
+  // Blocks until the job changes after `version` or `timeout` passes. Fills
+  // `job`, the impacts after `impacts_seen` and the new version. Returns
+  // false if the job is unknown.
+  bool wait_for_change(const std::string& job_id, std::uint64_t& version,
+                       std::size_t& impacts_seen, std::chrono::milliseconds timeout,
+                       v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts) const;
+
+  Status submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep);
+  Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const;
+
+  // Validation and the server limits, without submitting.
+  Status check(const v1::Scenario& scenario, core::Scenario* converted = nullptr) const;
+
+  // Graceful shutdown: refuse new work, give running jobs `grace` to finish,
+  // cancel the rest, persist everything, stop the threads.
+  void drain(std::chrono::milliseconds grace);
+  bool draining() const { return draining_.load(); }
+
+  std::size_t queued() const;
+  std::size_t running() const;
+
+ private:
+  struct Record;
+  struct Write;
+
+  // submit() without waiting for the store when `wait` is false (sweeps
+  // wait once for all their jobs).
+  Status enqueue(const v1::Scenario& scenario, const std::string& key, bool wait, v1::Job& job);
+  void worker_loop();
+  void writer_loop();
+  void run(const std::shared_ptr<Record>& rec);
+  // Queues a store write; with `wait`, blocks until it is committed.
+  bool persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
+               std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait);
+  void bump(Record& rec);  // mu_ held: new version, wake watchers
+  std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
+  void fill_row(const v1::Job& job, v1::SweepRow& row) const;
+
+  JobStore& store_;
+  JobManagerOptions options_;
+  JobListener* listener_;
+
+  mutable std::mutex mu_;
+  mutable std::condition_variable changed_;
+  std::condition_variable work_;
+  std::unordered_map<std::string, std::shared_ptr<Record>> by_id_;
+  std::map<std::int64_t, std::shared_ptr<Record>> by_seq_;
+  std::unordered_map<std::string, std::shared_ptr<Record>> by_key_;
+  std::deque<std::shared_ptr<Record>> queue_;
+  std::map<std::string, v1::Sweep> sweeps_;
+  std::int64_t next_seq_ = 1;
+  std::size_t running_ = 0;
+  bool stopping_ = false;
+  std::atomic<bool> draining_{false};
+  std::vector<std::thread> workers_;
+
+  std::mutex write_mu_;
+  std::condition_variable write_cv_;
+  std::deque<std::shared_ptr<Write>> writes_;
+  bool writer_stop_ = false;
+  std::thread writer_;
+};
+
+// FNV-1a 64 of the fully specified scenario's deterministic serialization.
+std::string scenario_hash(const core::Scenario& scenario);
+
+}  // namespace impactsim::server

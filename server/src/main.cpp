@@ -1,0 +1,190 @@
+// impactsim-server: the gRPC job server. `impactsim-server --help` lists
+// every flag and its environment variable.
+#include <CLI/CLI.hpp>
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <pthread.h>
+#include <sstream>
+#include <thread>
+
+#include "job_manager.hpp"
+#include "job_store.hpp"
+#include "service.hpp"
+
+namespace {
+
+std::string read_file(const std::string& path, std::string& error) {
+  std::ifstream in(path);
+  if (!in) {
+    error = "cannot read " + path;
+    return {};
+  }
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace impactsim::server;
+  CLI::App app{"impactsim-server: runs impactsim scenarios submitted over gRPC "
+               "(impactsim.v1.Simulation), with a persistent SQLite job store."};
+  std::string listen = "127.0.0.1:50051";
+  JobManagerOptions opts;
+  std::string store_path = "impactsim-data/jobs.db";
+  std::string on_restart = "requeue";
+  double grace = 10.0;
+  int max_message = 16 << 20;
+  std::string tls_cert, tls_key, tls_client_ca, token, token_file, port_file, log_level = "info";
+  double max_sweep_points = static_cast<double>(opts.limits.max_sweep_points);
+  double max_eval_states = static_cast<double>(opts.limits.max_eval_states);
+
+  app.add_option("--listen", listen,
+                 "Address to listen on. Loopback by default; anything else only when given here")
+      ->envname("IMPACTSIM_LISTEN")->capture_default_str();
+  app.add_option("--workers", opts.workers, "Simulation worker threads (0: one per hardware thread)")
+      ->envname("IMPACTSIM_WORKERS")->capture_default_str();
+  app.add_option("--queue-capacity", opts.queue_capacity,
+                 "Jobs that may wait in the queue; beyond it SubmitScenario fails RESOURCE_EXHAUSTED")
+      ->envname("IMPACTSIM_QUEUE_CAPACITY")->capture_default_str();
+  app.add_option("--max-duration", opts.limits.max_duration, "Longest simulated time per job, s")
+      ->envname("IMPACTSIM_MAX_DURATION")->capture_default_str();
+  app.add_option("--max-steps", opts.limits.max_steps, "Most control periods per job")
+      ->envname("IMPACTSIM_MAX_STEPS")->capture_default_str();
+  app.add_option("--max-samples", opts.limits.max_samples, "Most stored samples per job")
+      ->envname("IMPACTSIM_MAX_SAMPLES")->capture_default_str();
+  app.add_option("--max-sweep-points", max_sweep_points, "Most grid points per sweep")
+      ->envname("IMPACTSIM_MAX_SWEEP_POINTS")->capture_default_str();
+  app.add_option("--max-eval-states", max_eval_states, "Most states per EvaluateState request")
+      ->envname("IMPACTSIM_MAX_EVAL_STATES")->capture_default_str();
+  app.add_option("--max-message-bytes", max_message, "Largest request or response message, bytes")
+      ->envname("IMPACTSIM_MAX_MESSAGE_BYTES")->capture_default_str();
+  app.add_option("--store", store_path,
+                 "SQLite job store: a file (its directory is created) or :memory:")
+      ->envname("IMPACTSIM_STORE")->capture_default_str();
+  app.add_option("--on-restart", on_restart,
+                 "What happens to jobs found QUEUED or RUNNING at start: requeue, or fail "
+                 "(FAILED, error 'interrupted')")
+      ->envname("IMPACTSIM_ON_RESTART")->check(CLI::IsMember({"requeue", "fail"}))->capture_default_str();
+  app.add_option("--grace-period", grace,
+                 "On SIGTERM/SIGINT: seconds running jobs get to finish before they are cancelled")
+      ->envname("IMPACTSIM_GRACE_PERIOD")->capture_default_str();
+  app.add_option("--tls-cert", tls_cert, "PEM server certificate (enables TLS, with --tls-key)")
+      ->envname("IMPACTSIM_TLS_CERT");
+  app.add_option("--tls-key", tls_key, "PEM private key of --tls-cert")->envname("IMPACTSIM_TLS_KEY");
+  app.add_option("--tls-client-ca", tls_client_ca,
+                 "PEM CA bundle: clients must present a certificate it signed (mTLS)")
+      ->envname("IMPACTSIM_TLS_CLIENT_CA");
+  app.add_option("--token", token,
+                 "Bearer token every Simulation RPC must carry (UNAUTHENTICATED otherwise); "
+                 "health checks need none")
+      ->envname("IMPACTSIM_TOKEN");
+  app.add_option("--token-file", token_file, "Read the token from this file instead")
+      ->envname("IMPACTSIM_TOKEN_FILE");
+  app.add_option("--port-file", port_file,
+                 "Write the bound port here once serving (useful with --listen 127.0.0.1:0)");
+  app.add_option("--log-level", log_level, "error, warn, info or debug")
+      ->check(CLI::IsMember({"error", "warn", "info", "debug"}))->envname("IMPACTSIM_LOG_LEVEL")
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  const bool info = log_level == "info" || log_level == "debug";
+  opts.on_restart = on_restart == "fail" ? OnRestart::fail : OnRestart::requeue;
+  opts.limits.max_sweep_points = static_cast<std::size_t>(max_sweep_points);
+  opts.limits.max_eval_states = static_cast<std::size_t>(max_eval_states);
+
+  std::string error;
+  if (!token_file.empty()) {
+    token = read_file(token_file, error);
+    while (!token.empty() && (token.back() == '\n' || token.back() == '\r')) token.pop_back();
+    if (!error.empty() || token.empty()) {
+      std::cerr << "impactsim-server: --token-file: " << (error.empty() ? "empty file" : error) << "\n";
+      return 2;
+    }
+  }
+  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
+  if (!tls_cert.empty() || !tls_key.empty()) {
+    if (tls_cert.empty() || tls_key.empty()) {
+      std::cerr << "impactsim-server: --tls-cert and --tls-key go together\n";
+      return 2;
+    }
+    grpc::SslServerCredentialsOptions ssl;
+    const std::string cert = read_file(tls_cert, error), key = read_file(tls_key, error);
+    if (!error.empty()) {
+      std::cerr << "impactsim-server: " << error << "\n";
+      return 2;
+    }
+    ssl.pem_key_cert_pairs.push_back({key, cert});
+    if (!tls_client_ca.empty()) {
+      ssl.pem_root_certs = read_file(tls_client_ca, error);
+      if (!error.empty()) {
+        std::cerr << "impactsim-server: " << error << "\n";
+        return 2;
+      }
+      ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    creds = grpc::SslServerCredentials(ssl);
+  }
+
+  std::unique_ptr<JobStore> store = JobStore::open(store_path, error);
+  if (!store) {
+    std::cerr << "impactsim-server: " << error << "\n";
+    return 1;
+  }
+
+  // SIGTERM/SIGINT are taken by one thread (sigwait), never by the workers.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  JobManager jobs(*store, opts);
+  const std::string loaded = jobs.start();
+  SimulationService service(jobs, token, opts.limits);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(listen, creds, &port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(max_message);
+  builder.SetMaxSendMessageSize(max_message);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    std::cerr << "impactsim-server: cannot listen on " << listen << "\n";
+    return 1;
+  }
+  server->GetHealthCheckService()->SetServingStatus(true);
+  if (info) {
+    std::cerr << "impactsim-server: " << loaded << "\n";
+    std::cerr << "impactsim-server: listening on " << listen.substr(0, listen.rfind(':')) << ":" << port
+              << (tls_cert.empty() ? "" : " (TLS)") << (token.empty() ? "" : " (token required)")
+              << ", store " << store_path << "\n";
+  }
+  if (!port_file.empty()) {
+    const std::string tmp = port_file + ".tmp";
+    std::ofstream(tmp) << port << "\n";
+    std::rename(tmp.c_str(), port_file.c_str());
+  }
+
+  std::thread waiter([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    if (info) std::cerr << "impactsim-server: signal " << sig << ", draining (grace " << grace << " s)\n";
+    server->GetHealthCheckService()->SetServingStatus(false);
+    jobs.drain(std::chrono::milliseconds(static_cast<long long>(grace * 1000)));
+    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  });
+  server->Wait();
+  waiter.join();
+  if (info) std::cerr << "impactsim-server: stopped\n";
+  return 0;
+}

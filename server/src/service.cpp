@@ -1,0 +1,220 @@
+#include "service.hpp"
+
+#include <chrono>
+
+#include "impactsim/schema/convert.hpp"
+
+namespace impactsim::server {
+
+namespace {
+
+constexpr auto kWatchInterval = std::chrono::milliseconds(100);  // at most 10 updates/s
+constexpr std::size_t kChunkBytes = 1u << 20;                    // sample batches ≲ 1 MiB
+
+bool terminal(v1::JobState s) {
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
+bool constant_time_equal(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+grpc::Status missing(const std::string& field) {
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, field + ": is required");
+}
+
+}  // namespace
+
+grpc::Status to_grpc(const Status& s) {
+  grpc::StatusCode code = grpc::StatusCode::OK;
+  switch (s.code) {
+    case Code::ok: return grpc::Status::OK;
+    case Code::invalid_argument: code = grpc::StatusCode::INVALID_ARGUMENT; break;
+    case Code::not_found: code = grpc::StatusCode::NOT_FOUND; break;
+    case Code::resource_exhausted: code = grpc::StatusCode::RESOURCE_EXHAUSTED; break;
+    case Code::failed_precondition: code = grpc::StatusCode::FAILED_PRECONDITION; break;
+    case Code::unavailable: code = grpc::StatusCode::UNAVAILABLE; break;
+    case Code::internal: code = grpc::StatusCode::INTERNAL; break;
+  }
+  std::string message = s.message;
+  if (!s.issues.empty()) {
+    message += ":";
+    for (const auto& i : s.issues) message += "\n" + (i.path.empty() ? "" : i.path + ": ") + i.message;
+  }
+  return grpc::Status(code, message);
+}
+
+grpc::Status SimulationService::authorize(const grpc::ServerContext* ctx) const {
+  if (token_.empty()) return grpc::Status::OK;
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find("authorization");
+  if (it == md.end())
+    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                        "this server needs a token: send 'authorization: Bearer <token>' "
+                        "(impactctl --token or IMPACTSIM_TOKEN)");
+  if (!constant_time_equal(std::string(it->second.data(), it->second.size()), "Bearer " + token_))
+    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "wrong token");
+  return grpc::Status::OK;
+}
+
+grpc::Status SimulationService::SubmitScenario(grpc::ServerContext* ctx,
+                                               const v1::SubmitScenarioRequest* req, v1::Job* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (!req->has_scenario()) return missing("scenario");
+  return to_grpc(jobs_.submit(req->scenario(), req->idempotency_key(), *out));
+}
+
+grpc::Status SimulationService::GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req,
+                                       v1::Job* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (req->job_id().empty()) return missing("job_id");
+  return to_grpc(jobs_.get(req->job_id(), *out));
+}
+
+grpc::Status SimulationService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
+                                         grpc::ServerWriter<v1::JobUpdate>* writer) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (req->job_id().empty()) return missing("job_id");
+  std::uint64_t version = 0, sent_version = 0;
+  std::size_t impacts = 0;
+  auto last_sent = std::chrono::steady_clock::now() - kWatchInterval;
+  while (!ctx->IsCancelled()) {
+    v1::Job job;
+    std::vector<v1::ImpactEvent> new_impacts;
+    if (!jobs_.wait_for_change(req->job_id(), version, impacts, kWatchInterval, job, new_impacts))
+      return grpc::Status(grpc::StatusCode::NOT_FOUND, "no job '" + req->job_id() + "'");
+    for (const v1::ImpactEvent& ev : new_impacts) {
+      v1::JobUpdate u;
+      *u.mutable_job() = job;
+      *u.mutable_impact() = ev;
+      if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    }
+    const auto now = std::chrono::steady_clock::now();
+    const bool done = terminal(job.state());
+    if (version != sent_version && (done || !new_impacts.empty() || now - last_sent >= kWatchInterval)) {
+      v1::JobUpdate u;
+      *u.mutable_job() = job;
+      if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+      sent_version = version;
+      last_sent = now;
+    }
+    if (done) return grpc::Status::OK;
+  }
+  return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+}
+
+grpc::Status SimulationService::GetResult(grpc::ServerContext* ctx, const v1::GetResultRequest* req,
+                                          grpc::ServerWriter<v1::ResultChunk>* writer) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (req->job_id().empty()) return missing("job_id");
+  if (req->sample_every() < 0)
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "sample_every: must be >= 1 (or 0 for 1), got " + std::to_string(req->sample_every()));
+  std::shared_ptr<const v1::Result> result;
+  if (Status s = jobs_.result(req->job_id(), result); !s.ok()) return to_grpc(s);
+  v1::ResultChunk chunk;
+  *chunk.mutable_summary() = result->summary();
+  if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  if (result->impacts_size() > 0) {
+    chunk.Clear();
+    *chunk.mutable_impacts()->mutable_events() = result->impacts();
+    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  }
+  if (!req->include_samples()) return grpc::Status::OK;
+  const int every = std::max(1, req->sample_every());
+  const int n = result->samples_size();
+  chunk.Clear();
+  std::size_t bytes = 0;
+  int index = 0;
+  for (int i = 0; i < n; ++i) {
+    if (i % every != 0 && i != n - 1) continue;  // thinned, the last sample always kept
+    if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    if (!chunk.has_samples()) chunk.mutable_samples()->set_first_index(index);
+    const v1::Sample& s = result->samples(i);
+    *chunk.mutable_samples()->add_samples() = s;
+    bytes += s.ByteSizeLong();
+    ++index;
+    if (bytes >= kChunkBytes) {
+      if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+      chunk.Clear();
+      bytes = 0;
+    }
+  }
+  if (chunk.has_samples() && !writer->Write(chunk))
+    return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  return grpc::Status::OK;
+}
+
+grpc::Status SimulationService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,
+                                          v1::Job* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (req->job_id().empty()) return missing("job_id");
+  return to_grpc(jobs_.cancel(req->job_id(), *out));
+}
+
+grpc::Status SimulationService::ListJobs(grpc::ServerContext* ctx, const v1::ListJobsRequest* req,
+                                         v1::ListJobsResponse* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  return to_grpc(jobs_.list(req->state(), req->page_size(), req->page_token(), *out));
+}
+
+grpc::Status SimulationService::ValidateScenario(grpc::ServerContext* ctx, const v1::Scenario* req,
+                                                 v1::ValidationReport* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  core::Scenario converted;
+  const Status s = jobs_.check(*req, &converted);
+  out->set_valid(s.ok());
+  for (const auto& i : s.issues) {
+    v1::ValidationIssue* issue = out->add_issues();
+    issue->set_path(i.path);
+    issue->set_message(i.message);
+  }
+  if (s.ok()) out->set_scenario_hash(scenario_hash(converted));
+  return grpc::Status::OK;
+}
+
+grpc::Status SimulationService::EvaluateState(grpc::ServerContext* ctx,
+                                              const v1::EvaluateStateRequest* req,
+                                              v1::EvaluateStateResponse* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (static_cast<std::size_t>(req->states_size()) > limits_.max_eval_states)
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "states: " + std::to_string(req->states_size()) +
+                            " states, more than this server's limit of " +
+                            std::to_string(limits_.max_eval_states));
+  core::Scenario scenario;
+  std::vector<schema::Issue> issues = schema::to_core(req->scenario(), scenario);
+  for (auto& i : issues) i.path = "scenario." + i.path;
+  std::vector<core::StateQuery> queries(static_cast<std::size_t>(req->states_size()));
+  if (issues.empty()) {
+    for (int i = 0; i < req->states_size(); ++i)
+      for (auto& issue : schema::to_core(req->states(i), scenario, queries[static_cast<std::size_t>(i)],
+                                         "states[" + std::to_string(i) + "]"))
+        issues.push_back(issue);
+  }
+  if (!issues.empty()) return to_grpc({Code::invalid_argument, "invalid request", std::move(issues)});
+  for (const core::StateQuery& q : queries) {
+    if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    schema::to_proto(*core::evaluate_state(scenario, q), *out->add_evaluations());
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status SimulationService::SubmitSweep(grpc::ServerContext* ctx,
+                                            const v1::SubmitSweepRequest* req, v1::Sweep* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (!req->has_scenario()) return missing("scenario");
+  return to_grpc(jobs_.submit_sweep(*req, *out));
+}
+
+grpc::Status SimulationService::GetSweep(grpc::ServerContext* ctx, const v1::GetSweepRequest* req,
+                                         v1::Sweep* out) {
+  if (auto a = authorize(ctx); !a.ok()) return a;
+  if (req->sweep_id().empty()) return missing("sweep_id");
+  return to_grpc(jobs_.get_sweep(req->sweep_id(), *out));
+}
+
+}  // namespace impactsim::server

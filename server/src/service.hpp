@@ -1,0 +1,42 @@
+// The gRPC face of the job manager: impactsim.v1.Simulation, sync API.
+#pragma once
+
+#include <string>
+
+#include "impactsim/v1/service.grpc.pb.h"
+#include "job_manager.hpp"
+
+namespace impactsim::server {
+
+class SimulationService final : public v1::Simulation::Service {
+ public:
+  // An empty token disables authentication.
+  SimulationService(JobManager& jobs, std::string token, Limits limits)
+      : jobs_(jobs), token_(std::move(token)), limits_(limits) {}
+
+  grpc::Status SubmitScenario(grpc::ServerContext*, const v1::SubmitScenarioRequest*, v1::Job*) override;
+  grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest*, v1::Job*) override;
+  grpc::Status WatchJob(grpc::ServerContext*, const v1::WatchJobRequest*,
+                        grpc::ServerWriter<v1::JobUpdate>*) override;
+  grpc::Status GetResult(grpc::ServerContext*, const v1::GetResultRequest*,
+                         grpc::ServerWriter<v1::ResultChunk>*) override;
+  grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest*, v1::Job*) override;
+  grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest*, v1::ListJobsResponse*) override;
+  grpc::Status ValidateScenario(grpc::ServerContext*, const v1::Scenario*, v1::ValidationReport*) override;
+  grpc::Status EvaluateState(grpc::ServerContext*, const v1::EvaluateStateRequest*,
+                             v1::EvaluateStateResponse*) override;
+  grpc::Status SubmitSweep(grpc::ServerContext*, const v1::SubmitSweepRequest*, v1::Sweep*) override;
+  grpc::Status GetSweep(grpc::ServerContext*, const v1::GetSweepRequest*, v1::Sweep*) override;
+
+ private:
+  grpc::Status authorize(const grpc::ServerContext* ctx) const;
+
+  JobManager& jobs_;
+  std::string token_;
+  Limits limits_;
+};
+
+// Job manager status → gRPC status; INVALID_ARGUMENT lists every issue.
+grpc::Status to_grpc(const Status& status);
+
+}  // namespace impactsim::server
