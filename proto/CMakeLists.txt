@@ -30,7 +30,14 @@ protobuf_generate(TARGET impactsim_service_proto LANGUAGE cpp
 target_link_libraries(impactsim_service_proto PUBLIC impactsim_proto)
 target_compile_options(impactsim_service_proto PRIVATE -Wno-pedantic)
 
-add_library(impactsim_grpc ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/service.proto)
+add_library(impactsim_grpc
+  ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/service.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto)
+# health.proto's messages live here too (service.proto's are in impactsim_service_proto).
+protobuf_generate(TARGET impactsim_grpc LANGUAGE cpp
+  PROTOS ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto
+  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 protobuf_generate(TARGET impactsim_grpc LANGUAGE grpc
   GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
   PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"

@@ -269,8 +269,26 @@ v1::Scenario to_proto(const core::Scenario& in) {
   }
   const core::ControllerConfig& c = in.controller;
   v1::Controller* pc = out.mutable_controller();
-  pc->set_torque_term(term_mode(c.torque_term));
-  pc->set_impact_term(term_mode(c.impact_term));
+  // The preset when one matches (so that a later preset override takes
+  // effect), the explicit terms otherwise.
+  const std::pair<core::Preset, v1::Preset> presets[] = {
+      {core::Preset::min_norm, v1::PRESET_MIN_NORM},
+      {core::Preset::baseline, v1::PRESET_BASELINE},
+      {core::Preset::proposed, v1::PRESET_PROPOSED}};
+  bool matched = false;
+  for (const auto& [core_preset, proto_preset] : presets) {
+    core::ControllerConfig probe;
+    core::apply_preset(core_preset, probe);
+    if (probe.torque_term == c.torque_term && probe.impact_term == c.impact_term) {
+      pc->set_preset(proto_preset);
+      matched = true;
+      break;
+    }
+  }
+  if (!matched) {
+    pc->set_torque_term(term_mode(c.torque_term));
+    pc->set_impact_term(term_mode(c.impact_term));
+  }
   pc->set_kappa(c.kappa);
   pc->set_kappa_mode(c.kappa_mode == core::KappaMode::bounded ? v1::KAPPA_MODE_BOUNDED
                                                               : v1::KAPPA_MODE_FIXED);

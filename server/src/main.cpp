@@ -9,7 +9,9 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <pthread.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <sstream>
 #include <thread>
 
@@ -18,6 +20,17 @@
 #include "service.hpp"
 
 namespace {
+
+// SIGTERM/SIGINT → a byte on this pipe; the shutdown thread reads it. (A
+// handler works whichever thread the signal lands on, including threads that
+// libraries start before main.)
+int g_signal_pipe[2] = {-1, -1};
+
+extern "C" void on_signal(int sig) {
+  const char byte = static_cast<char>(sig);
+  const ssize_t n = write(g_signal_pipe[1], &byte, 1);
+  (void)n;
+}
 
 std::string read_file(const std::string& path, std::string& error) {
   std::ifstream in(path);
@@ -138,12 +151,17 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  // SIGTERM/SIGINT are taken by one thread (sigwait), never by the workers.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  if (pipe(g_signal_pipe) != 0) {
+    std::cerr << "impactsim-server: cannot create the signal pipe\n";
+    return 1;
+  }
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESTART;
+  sigaction(SIGTERM, &action, nullptr);
+  sigaction(SIGINT, &action, nullptr);
+  signal(SIGPIPE, SIG_IGN);
 
   JobManager jobs(*store, opts);
   const std::string loaded = jobs.start();
@@ -176,8 +194,10 @@ int main(int argc, char** argv) {
   }
 
   std::thread waiter([&] {
-    int sig = 0;
-    sigwait(&signals, &sig);
+    char byte = 0;
+    while (read(g_signal_pipe[0], &byte, 1) < 0 && errno == EINTR) {
+    }
+    const int sig = byte;
     if (info) std::cerr << "impactsim-server: signal " << sig << ", draining (grace " << grace << " s)\n";
     server->GetHealthCheckService()->SetServingStatus(false);
     jobs.drain(std::chrono::milliseconds(static_cast<long long>(grace * 1000)));

@@ -1,0 +1,510 @@
+// impactsim-server as a process: every RPC, its errors, cancellation,
+// SIGKILL and restart, deadlines, tokens, health and draining. Each test
+// starts its own server on an ephemeral loopback port with a fresh store.
+#include <gtest/gtest.h>
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <thread>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "impactsim/v1/service.grpc.pb.h"
+#include "support/server_process.hpp"
+
+namespace impactsim {
+namespace {
+
+using testing::ServerProcess;
+using namespace std::chrono_literals;
+
+const std::string kServer = IMPACTSIM_SERVER_PATH;
+
+// Long-running jobs need the limits raised; they are always cancelled.
+const std::vector<std::string> kLongJobs = {"--max-duration", "100000", "--max-steps", "1e9"};
+
+v1::Scenario paper(core::Preset preset) { return schema::to_proto(core::paper_scenario(preset)); }
+
+// Runs for minutes unless cancelled: no wall, 20000 s, few samples.
+v1::Scenario long_job() {
+  core::Scenario s = core::paper_scenario(core::Preset::baseline);
+  s.walls.clear();
+  s.simulation.duration = 20000;
+  s.simulation.sample_every = 10000;
+  return schema::to_proto(s);
+}
+
+class Fixture : public ::testing::Test {
+ protected:
+  void start(std::vector<std::string> args = {}) {
+    if (dir_.empty()) dir_ = testing::make_temp_dir();
+    server_ = std::make_unique<ServerProcess>(kServer, dir_, std::move(args));
+    ASSERT_TRUE(server_->started()) << server_->log();
+    channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::Simulation::NewStub(channel_);
+    health_ = grpc::health::v1::Health::NewStub(channel_);
+  }
+  void TearDown() override {
+    server_.reset();
+    if (!dir_.empty()) std::filesystem::remove_all(dir_);
+  }
+
+  std::unique_ptr<grpc::ClientContext> ctx(std::chrono::milliseconds deadline = 60s) {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + deadline);
+    if (!token_.empty()) c->AddMetadata("authorization", "Bearer " + token_);
+    return c;
+  }
+
+  v1::Job submit(const v1::Scenario& s, const std::string& key = "") {
+    v1::SubmitScenarioRequest req;
+    *req.mutable_scenario() = s;
+    req.set_idempotency_key(key);
+    v1::Job job;
+    const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return job;
+  }
+
+  v1::Job get(const std::string& id) {
+    v1::GetJobRequest req;
+    req.set_job_id(id);
+    v1::Job job;
+    EXPECT_TRUE(stub_->GetJob(ctx().get(), req, &job).ok());
+    return job;
+  }
+
+  // Polls until the job reaches `state` (bounded: 120 s).
+  v1::Job wait_for(const std::string& id, v1::JobState state) {
+    v1::Job job;
+    for (int i = 0; i < 12000; ++i) {
+      job = get(id);
+      if (job.state() == state) return job;
+      std::this_thread::sleep_for(10ms);
+    }
+    ADD_FAILURE() << "job " << id << " never reached state " << state << ", is " << job.state();
+    return job;
+  }
+
+  v1::Job watch_to_end(const std::string& id, std::vector<v1::JobUpdate>* updates = nullptr) {
+    auto c = ctx(120s);
+    v1::WatchJobRequest req;
+    req.set_job_id(id);
+    auto reader = stub_->WatchJob(c.get(), req);
+    v1::JobUpdate u;
+    v1::Job last;
+    while (reader->Read(&u)) {
+      last = u.job();
+      if (updates) updates->push_back(u);
+    }
+    EXPECT_TRUE(reader->Finish().ok());
+    return last;
+  }
+
+  v1::Result result(const std::string& id, bool samples, int every = 1,
+                    std::vector<std::size_t>* chunk_bytes = nullptr) {
+    auto c = ctx(120s);
+    v1::GetResultRequest req;
+    req.set_job_id(id);
+    req.set_include_samples(samples);
+    req.set_sample_every(every);
+    auto reader = stub_->GetResult(c.get(), req);
+    v1::ResultChunk chunk;
+    v1::Result r;
+    bool first = true;
+    while (reader->Read(&chunk)) {
+      if (chunk_bytes) chunk_bytes->push_back(chunk.ByteSizeLong());
+      if (first) EXPECT_TRUE(chunk.has_summary()) << "the summary comes first";
+      first = false;
+      if (chunk.has_summary()) *r.mutable_summary() = chunk.summary();
+      if (chunk.has_impacts()) *r.mutable_impacts() = chunk.impacts().events();
+      if (chunk.has_samples())
+        for (const auto& s : chunk.samples().samples()) *r.add_samples() = s;
+    }
+    const grpc::Status st = reader->Finish();
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return r;
+  }
+
+  grpc::health::v1::HealthCheckResponse::ServingStatus health() {
+    grpc::health::v1::HealthCheckRequest req;
+    grpc::health::v1::HealthCheckResponse resp;
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + 10s);
+    const grpc::Status st = health_->Check(&c, req, &resp);
+    return st.ok() ? resp.status() : grpc::health::v1::HealthCheckResponse::UNKNOWN;
+  }
+
+  std::string dir_;
+  std::string token_;
+  std::unique_ptr<ServerProcess> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Simulation::Stub> stub_;
+  std::unique_ptr<grpc::health::v1::Health::Stub> health_;
+};
+
+v1::Result in_process(const v1::Scenario& proto) {
+  core::Scenario s;
+  EXPECT_TRUE(schema::to_core(proto, s).empty());
+  v1::Result r;
+  schema::to_proto(core::simulate(s), s.name, r);
+  return r;
+}
+
+TEST_F(Fixture, EveryRpcHappyPathAndResultsBitIdenticalToInProcess) {
+  start();
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
+
+  // ValidateScenario
+  v1::ValidationReport report;
+  ASSERT_TRUE(stub_->ValidateScenario(ctx().get(), paper(core::Preset::proposed), &report).ok());
+  EXPECT_TRUE(report.valid());
+  EXPECT_FALSE(report.scenario_hash().empty());
+
+  // SubmitScenario, WatchJob, GetJob, GetResult
+  const v1::Scenario scenario = paper(core::Preset::proposed);
+  const v1::Job submitted = submit(scenario);
+  EXPECT_EQ(submitted.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(submitted.scenario_hash(), report.scenario_hash());
+  std::vector<v1::JobUpdate> updates;
+  const v1::Job done = watch_to_end(submitted.job_id(), &updates);
+  EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+  ASSERT_FALSE(updates.empty());
+  bool saw_impact = false;
+  for (const auto& u : updates) saw_impact = saw_impact || u.has_impact();
+  EXPECT_TRUE(saw_impact) << "the impact event is streamed";
+  const v1::Job fetched = get(submitted.job_id());
+  EXPECT_EQ(fetched.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(fetched.has_submitted_at() && fetched.has_started_at() && fetched.has_finished_at());
+  EXPECT_DOUBLE_EQ(fetched.progress(), 1.0);
+
+  const v1::Result remote = result(submitted.job_id(), true);
+  const v1::Result local = in_process(scenario);
+  EXPECT_EQ(remote.summary().SerializeAsString(), local.summary().SerializeAsString());
+  ASSERT_EQ(remote.samples_size(), local.samples_size());
+  for (int i = 0; i < local.samples_size(); ++i)
+    ASSERT_EQ(remote.samples(i).SerializeAsString(), local.samples(i).SerializeAsString()) << i;
+  EXPECT_EQ(remote.impacts_size(), 1);
+  // Thinned: every 100th and the last.
+  const v1::Result thin = result(submitted.job_id(), true, 100);
+  EXPECT_EQ(thin.samples_size(), (local.samples_size() - 1) / 100 + 1 + ((local.samples_size() - 1) % 100 != 0));
+  EXPECT_EQ(result(submitted.job_id(), false).samples_size(), 0);
+
+  // ListJobs
+  submit(paper(core::Preset::baseline));
+  v1::ListJobsRequest list;
+  list.set_page_size(1);
+  v1::ListJobsResponse page;
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &page).ok());
+  ASSERT_EQ(page.jobs_size(), 1);
+  EXPECT_EQ(page.jobs(0).job_id(), submitted.job_id());
+  EXPECT_FALSE(page.next_page_token().empty());
+  list.set_page_token(page.next_page_token());
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &page).ok());
+  ASSERT_EQ(page.jobs_size(), 1);
+  EXPECT_NE(page.jobs(0).job_id(), submitted.job_id());
+
+  // CancelJob of a finished job leaves it as it is.
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(submitted.job_id());
+  v1::Job after;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &after).ok());
+  EXPECT_EQ(after.state(), v1::JOB_STATE_SUCCEEDED);
+
+  // EvaluateState
+  v1::EvaluateStateRequest eval;
+  *eval.mutable_scenario() = scenario;
+  v1::StateQuery* q = eval.add_states();
+  for (double d : {178.0, -89.0, -1.0}) q->add_theta_deg(d);
+  q->add_xddot_desired(3);
+  q->add_xddot_desired(-2);
+  v1::EvaluateStateResponse evals;
+  ASSERT_TRUE(stub_->EvaluateState(ctx().get(), eval, &evals).ok());
+  ASSERT_EQ(evals.evaluations_size(), 1);
+  EXPECT_NEAR(evals.evaluations(0).kappa_max(), 10431.1, 0.1);
+
+  // SubmitSweep, GetSweep
+  v1::SubmitSweepRequest sweep_req;
+  *sweep_req.mutable_scenario() = scenario;
+  v1::SweepAxis* axis = sweep_req.add_axes();
+  axis->set_path("controller.preset");
+  axis->add_values("baseline");
+  axis->add_values("min_norm");
+  v1::SweepAxis* kappa = sweep_req.add_axes();
+  kappa->set_path("simulation.dt");
+  kappa->set_start(0.0005);
+  kappa->set_stop(0.001);
+  kappa->set_count(2);
+  v1::Sweep sweep;
+  ASSERT_TRUE(stub_->SubmitSweep(ctx().get(), sweep_req, &sweep).ok());
+  EXPECT_EQ(sweep.total(), 4);
+  for (int i = 0; i < 1000 && sweep.finished() < sweep.total(); ++i) {
+    std::this_thread::sleep_for(20ms);
+    v1::GetSweepRequest g;
+    g.set_sweep_id(sweep.sweep_id());
+    ASSERT_TRUE(stub_->GetSweep(ctx().get(), g, &sweep).ok());
+  }
+  ASSERT_EQ(sweep.finished(), 4);
+  EXPECT_EQ(sweep.rows(0).values(0), "baseline");
+  EXPECT_EQ(sweep.rows(1).values(1), "0.001");
+  EXPECT_NEAR(sweep.rows(1).impulse(), 135.351, 0.001);  // baseline at 1 ms
+}
+
+TEST_F(Fixture, ErrorCodesNameTheProblem) {
+  start({"--max-duration", "10"});
+  v1::SubmitScenarioRequest req;
+  v1::Job job;
+  // INVALID_ARGUMENT, naming every field.
+  v1::Scenario bad = paper(core::Preset::proposed);
+  bad.mutable_simulation()->set_dt(-1);
+  bad.mutable_arm()->mutable_links(1)->set_length(0);
+  *req.mutable_scenario() = bad;
+  grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("simulation.dt: must be > 0"), std::string::npos) << st.error_message();
+  EXPECT_NE(st.error_message().find("arm.links[1].length"), std::string::npos);
+  // ... a server limit, with the limit.
+  v1::Scenario too_long = paper(core::Preset::baseline);
+  too_long.mutable_simulation()->set_duration(20);
+  *req.mutable_scenario() = too_long;
+  st = stub_->SubmitScenario(ctx().get(), req, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("simulation.duration: 20 s exceeds this server's limit of 10 s"),
+            std::string::npos) << st.error_message();
+  // ... a missing scenario, NaN.
+  req.clear_scenario();
+  EXPECT_EQ(stub_->SubmitScenario(ctx().get(), req, &job).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  v1::Scenario nan = paper(core::Preset::baseline);
+  nan.mutable_initial()->set_theta(0, std::numeric_limits<double>::quiet_NaN());
+  *req.mutable_scenario() = nan;
+  st = stub_->SubmitScenario(ctx().get(), req, &job);
+  EXPECT_NE(st.error_message().find("initial.theta[0]: must be a finite number"), std::string::npos);
+  // ValidateScenario reports the same problems as data.
+  v1::ValidationReport report;
+  ASSERT_TRUE(stub_->ValidateScenario(ctx().get(), bad, &report).ok());
+  EXPECT_FALSE(report.valid());
+  EXPECT_GE(report.issues_size(), 2);
+  // NOT_FOUND
+  v1::GetJobRequest g;
+  g.set_job_id("nope");
+  EXPECT_EQ(stub_->GetJob(ctx().get(), g, &job).error_code(), grpc::StatusCode::NOT_FOUND);
+  v1::GetSweepRequest gs;
+  gs.set_sweep_id("nope");
+  v1::Sweep sweep;
+  EXPECT_EQ(stub_->GetSweep(ctx().get(), gs, &sweep).error_code(), grpc::StatusCode::NOT_FOUND);
+  // FAILED_PRECONDITION: an idempotency key reused with another scenario.
+  const v1::Job first = submit(paper(core::Preset::baseline), "key-1");
+  EXPECT_EQ(submit(paper(core::Preset::baseline), "key-1").job_id(), first.job_id());
+  req.set_idempotency_key("key-1");
+  *req.mutable_scenario() = paper(core::Preset::min_norm);
+  EXPECT_EQ(stub_->SubmitScenario(ctx().get(), req, &job).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  // Bad list requests.
+  v1::ListJobsRequest list;
+  list.set_page_size(5000);
+  v1::ListJobsResponse page;
+  EXPECT_EQ(stub_->ListJobs(ctx().get(), list, &page).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(Fixture, CancelMidRunAndResultOfARunningJob) {
+  start(kLongJobs);
+  const v1::Job job = submit(long_job());
+  wait_for(job.job_id(), v1::JOB_STATE_RUNNING);
+  // FAILED_PRECONDITION while running.
+  auto c = ctx();
+  v1::GetResultRequest rr;
+  rr.set_job_id(job.job_id());
+  auto reader = stub_->GetResult(c.get(), rr);
+  v1::ResultChunk chunk;
+  while (reader->Read(&chunk)) {
+  }
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.job_id());
+  v1::Job resp;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  const v1::Job end = watch_to_end(job.job_id());
+  EXPECT_EQ(end.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(end.summary().end_reason(), v1::END_REASON_CANCELLED);
+  EXPECT_LT(end.sim_time(), 20000);
+  EXPECT_GT(result(job.job_id(), true).samples_size(), 0) << "the partial result is kept";
+}
+
+TEST_F(Fixture, QueueFullIsResourceExhausted) {
+  start({"--workers", "1", "--queue-capacity", "2", "--max-duration", "100000", "--max-steps", "1e9"});
+  const v1::Job running = submit(long_job());
+  wait_for(running.job_id(), v1::JOB_STATE_RUNNING);
+  const v1::Job q1 = submit(long_job()), q2 = submit(long_job());
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = long_job();
+  v1::Job job;
+  const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(st.error_message().find("queue is full (2 queued"), std::string::npos) << st.error_message();
+  for (const auto& id : {q1.job_id(), q2.job_id(), running.job_id()}) {
+    v1::CancelJobRequest cancel;
+    cancel.set_job_id(id);
+    v1::Job resp;
+    ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  }
+  EXPECT_EQ(get(q1.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  wait_for(running.job_id(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(Fixture, DeadlinesAreHonoured) {
+  start(kLongJobs);
+  const v1::Job job = submit(long_job());
+  auto c = ctx(300ms);
+  v1::WatchJobRequest req;
+  req.set_job_id(job.job_id());
+  auto reader = stub_->WatchJob(c.get(), req);
+  v1::JobUpdate u;
+  while (reader->Read(&u)) {
+  }
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  // The server is unaffected and the job goes on until cancelled.
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
+  EXPECT_NE(get(job.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.job_id());
+  v1::Job resp;
+  EXPECT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  wait_for(job.job_id(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(Fixture, TokenRequiredWhenConfigured) {
+  start({"--token", "s3cret"});
+  v1::GetJobRequest g;
+  g.set_job_id("x");
+  v1::Job job;
+  grpc::Status st = stub_->GetJob(ctx().get(), g, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_NE(st.error_message().find("needs a token"), std::string::npos);
+  token_ = "wrong";
+  EXPECT_EQ(stub_->GetJob(ctx().get(), g, &job).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  token_ = "s3cret";
+  EXPECT_EQ(stub_->GetJob(ctx().get(), g, &job).error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(submit(paper(core::Preset::baseline)).state(), v1::JOB_STATE_QUEUED);
+  // Health checks need none.
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
+}
+
+TEST_F(Fixture, NoTokenConfiguredMeansNoneNeeded) {
+  start();
+  token_ = "anything";
+  EXPECT_EQ(submit(paper(core::Preset::baseline)).state(), v1::JOB_STATE_QUEUED);
+}
+
+TEST_F(Fixture, SigkillThenRestartKeepsResultsAndRequeuesInterruptedJobs) {
+  start(kLongJobs);
+  const v1::Job finished = submit(paper(core::Preset::proposed));
+  watch_to_end(finished.job_id());
+  const std::string before = result(finished.job_id(), true).SerializeAsString();
+  const v1::Job interrupted = submit(long_job());
+  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+
+  start(kLongJobs);  // same directory, same store
+  EXPECT_EQ(result(finished.job_id(), true).SerializeAsString(), before);
+  EXPECT_EQ(get(finished.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  // Re-queued (default --on-restart requeue): it runs again.
+  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(interrupted.job_id());
+  v1::Job resp;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  wait_for(interrupted.job_id(), v1::JOB_STATE_CANCELLED);
+  // New ids do not collide with the old ones.
+  EXPECT_NE(submit(paper(core::Preset::baseline)).job_id(), finished.job_id());
+}
+
+TEST_F(Fixture, SigkillThenRestartWithOnRestartFailMarksInterrupted) {
+  std::vector<std::string> args = kLongJobs;
+  start(args);
+  const v1::Job interrupted = submit(long_job());
+  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);
+  server_->stop(SIGKILL);
+  args.insert(args.end(), {"--on-restart", "fail"});
+  start(args);
+  const v1::Job j = get(interrupted.job_id());
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.error().rfind("interrupted", 0), 0u) << j.error();
+}
+
+TEST_F(Fixture, SigtermDrainsHealthTurnsNotServingAndSubmissionsAreRefused) {
+  std::vector<std::string> args = kLongJobs;
+  args.insert(args.end(), {"--grace-period", "60"});
+  start(args);
+  const v1::Job job = submit(long_job());
+  wait_for(job.job_id(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
+  ::kill(server_->pid(), SIGTERM);
+  auto status = health();
+  for (int i = 0; i < 1000 && status == grpc::health::v1::HealthCheckResponse::SERVING; ++i) {
+    std::this_thread::sleep_for(10ms);
+    status = health();
+  }
+  EXPECT_EQ(status, grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = paper(core::Preset::baseline);
+  v1::Job refused;
+  EXPECT_EQ(stub_->SubmitScenario(ctx().get(), req, &refused).error_code(), grpc::StatusCode::UNAVAILABLE);
+  // The running job is within its grace period; cancelling it lets the drain end.
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.job_id());
+  v1::Job resp;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  EXPECT_EQ(server_->stop(SIGTERM), 0) << server_->log();
+  // Persisted as cancelled.
+  start(kLongJobs);
+  EXPECT_EQ(get(job.job_id()).state(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(Fixture, LongResultsAreChunkedUnderTheMessageLimit) {
+  start();
+  v1::Scenario s = paper(core::Preset::baseline);
+  s.clear_walls();
+  s.mutable_simulation()->set_duration(40);  // 40001 samples
+  const v1::Job job = submit(s);
+  EXPECT_EQ(watch_to_end(job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  std::vector<std::size_t> sizes;
+  const v1::Result r = result(job.job_id(), true, 1, &sizes);
+  EXPECT_EQ(r.samples_size(), 40001);
+  EXPECT_GT(sizes.size(), 3u);
+  for (std::size_t b : sizes) EXPECT_LT(b, 2u << 20);
+}
+
+TEST_F(Fixture, ClientGoingAwayMidStreamLeavesTheServerAndJobAlone) {
+  start(kLongJobs);
+  const v1::Job job = submit(long_job());
+  {
+    auto c = ctx();
+    v1::WatchJobRequest req;
+    req.set_job_id(job.job_id());
+    auto reader = stub_->WatchJob(c.get(), req);
+    v1::JobUpdate u;
+    ASSERT_TRUE(reader->Read(&u));
+    c->TryCancel();
+    while (reader->Read(&u)) {
+    }
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
+  const v1::Job still = get(job.job_id());
+  EXPECT_TRUE(still.state() == v1::JOB_STATE_RUNNING || still.state() == v1::JOB_STATE_QUEUED);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.job_id());
+  v1::Job resp;
+  EXPECT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+}
+
+TEST_F(Fixture, RefusesToStartOnAnUnusableStore) {
+  dir_ = testing::make_temp_dir();
+  ServerProcess bad(kServer, dir_, {"--store", "/proc/impactsim/jobs.db"});
+  EXPECT_FALSE(bad.started());
+  EXPECT_EQ(bad.stop(), 1);
+  EXPECT_NE(bad.log().find("store"), std::string::npos) << bad.log();
+}
+
+}  // namespace
+}  // namespace impactsim
