@@ -1,0 +1,129 @@
+// impactctl's server commands as processes against a real impactsim-server.
+#include <gtest/gtest.h>
+
+#include "support/process.hpp"
+#include "support/server_process.hpp"
+
+namespace {
+
+using impactsim::testing::run_command;
+using impactsim::testing::ServerProcess;
+
+const std::string kServer = IMPACTSIM_SERVER_PATH;
+const std::string kCtl = IMPACTCTL_PATH;
+const std::string kExamples = IMPACTSIM_EXAMPLES_DIR;
+
+class Remote : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = impactsim::testing::make_temp_dir();
+    server_ = std::make_unique<ServerProcess>(
+        kServer, dir_, std::vector<std::string>{"--max-duration", "100000", "--max-steps", "1e9"});
+    ASSERT_TRUE(server_->started()) << server_->log();
+  }
+  void TearDown() override {
+    server_.reset();
+    std::filesystem::remove_all(dir_);
+  }
+  impactsim::testing::ProcessResult ctl(const std::string& args, const std::string& input = "") {
+    return run_command(kCtl + " --server " + server_->address() + " " + args, input);
+  }
+  std::string dir_;
+  std::unique_ptr<ServerProcess> server_;
+};
+
+TEST_F(Remote, RunPrintsTheSameSummaryAsSimulate) {
+  const auto local = run_command(kCtl + " simulate " + kExamples + "/paper-proposed.yaml");
+  const auto remote = ctl("run " + kExamples + "/paper-proposed.yaml");
+  ASSERT_EQ(remote.exit_code, 0) << remote.err;
+  // The remote summary is the local one with a job line in front.
+  EXPECT_NE(remote.out.find(local.out), std::string::npos) << remote.out << "\n---\n" << local.out;
+  EXPECT_NE(remote.out.find("job "), std::string::npos);
+}
+
+TEST_F(Remote, SubmitStatusWaitResultListCancel) {
+  const auto submitted = ctl("submit " + kExamples + "/paper-baseline.yaml");
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string id = submitted.out.substr(0, submitted.out.find('\n'));
+  ASSERT_FALSE(id.empty());
+  const auto waited = ctl("wait " + id + " --quiet");
+  EXPECT_EQ(waited.exit_code, 0) << waited.err;
+  EXPECT_NE(waited.out.find("succeeded"), std::string::npos);
+  EXPECT_NE(ctl("status " + id).out.find("succeeded"), std::string::npos);
+  const auto result = ctl("result " + id);
+  EXPECT_EQ(result.exit_code, 0);
+  EXPECT_NE(result.out.find("135.351"), std::string::npos) << result.out;
+  const auto json = ctl("result " + id + " --json --no-samples");
+  EXPECT_NE(json.out.find("\"impulse\": 135.35"), std::string::npos) << json.out.substr(0, 400);
+  EXPECT_NE(ctl("list").out.find(id), std::string::npos);
+  EXPECT_NE(ctl("list --state succeeded").out.find(id), std::string::npos);
+  EXPECT_EQ(ctl("list --state failed").out.find(id), std::string::npos);
+  EXPECT_EQ(ctl("list --state bogus").exit_code, 2);
+
+  // A long job, cancelled while it runs: wait exits 1.
+  const auto long_job = ctl("submit - --set simulation.duration=20000 --set simulation.sample_every=10000",
+                            "trajectory: {bang_bang: {acceleration: [3, -2]}}\ncontroller: {preset: baseline}\n");
+  ASSERT_EQ(long_job.exit_code, 0) << long_job.err;
+  const std::string long_id = long_job.out.substr(0, long_job.out.find('\n'));
+  EXPECT_EQ(ctl("cancel " + long_id).exit_code, 0);
+  const auto cancelled = ctl("wait " + long_id + " --quiet");
+  EXPECT_EQ(cancelled.exit_code, 1);
+  EXPECT_NE(cancelled.out.find("cancelled"), std::string::npos);
+}
+
+TEST_F(Remote, WaitTimesOutWithExitThree) {
+  const auto long_job = ctl("submit - --set simulation.duration=20000 --set simulation.sample_every=10000",
+                            "trajectory: {bang_bang: {acceleration: [3, -2]}}\ncontroller: {preset: baseline}\n");
+  const std::string id = long_job.out.substr(0, long_job.out.find('\n'));
+  const auto r = ctl("wait " + id + " --quiet --timeout 0.3");
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("did not finish within"), std::string::npos) << r.err;
+  ctl("cancel " + id);
+}
+
+TEST_F(Remote, InvalidScenarioIsRejectedLocallyAndByTheServer) {
+  auto r = ctl("submit -", "controller: {kappa: -1}\n");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("controller.kappa: must be >= 0"), std::string::npos) << r.err;
+  // Over a server limit that the file itself does not break.
+  std::filesystem::create_directories(dir_ + "/strict");
+  ServerProcess strict2(kServer, dir_ + "/strict", {"--max-duration", "1"});
+  ASSERT_TRUE(strict2.started()) << strict2.log();
+  r = run_command(kCtl + " --server " + strict2.address() + " submit " + kExamples + "/paper-baseline.yaml");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("exceeds this server's limit of 1 s"), std::string::npos) << r.err;
+}
+
+TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
+  const auto local = run_command(kCtl + " compare --local " + kExamples + "/paper-proposed.yaml");
+  const auto remote = ctl("compare " + kExamples + "/paper-proposed.yaml");
+  ASSERT_EQ(remote.exit_code, 0) << remote.err;
+  EXPECT_EQ(remote.out, local.out);
+  const std::string axes = " --axis simulation.dt=0.0005,0.001 --axis controller.kappa=0:10000:3";
+  const auto local_sweep = run_command(kCtl + " sweep --local " + kExamples + "/paper-proposed.yaml" + axes);
+  const auto remote_sweep = ctl("sweep " + kExamples + "/paper-proposed.yaml" + axes);
+  ASSERT_EQ(remote_sweep.exit_code, 0) << remote_sweep.err;
+  EXPECT_EQ(remote_sweep.out, local_sweep.out);
+}
+
+TEST(RemoteUnreachable, NoServerExitsThreeAndSaysWhatToDo) {
+  // Port 1 on loopback: nothing listens there.
+  const auto r = run_command(kCtl + " --server 127.0.0.1:1 --retries 1 status x");
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("no server at 127.0.0.1:1"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("start impactsim-server"), std::string::npos);
+}
+
+TEST(RemoteUnreachable, TokenErrorsExitTwo) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  ServerProcess server(kServer, dir, {"--token", "t0k"});
+  ASSERT_TRUE(server.started());
+  auto r = run_command(kCtl + " --server " + server.address() + " list");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("needs a token"), std::string::npos) << r.err;
+  r = run_command("IMPACTSIM_TOKEN=t0k " + kCtl + " --server " + server.address() + " list");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
