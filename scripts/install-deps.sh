@@ -12,6 +12,7 @@ PACKAGES=(
   cyclonedds-dev cyclonedds-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
+  openssl
 )
 if [ "${1:-}" = "--with-plots" ]; then PACKAGES+=(gnuplot-nox); fi
 

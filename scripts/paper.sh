@@ -1,43 +1,55 @@
 #!/usr/bin/env bash
 # The main job, from a fresh Debian 12 machine: installs the packages,
-# builds, runs the paper's scenarios (Chung et al., Section 5), prints the
-# comparison with the paper's figures and the proposed variant's
-# sensitivity, and writes the plots to out/paper/.
+# builds, starts impactsim-server on loopback, runs the paper's scenarios
+# (Chung et al., Section 5) through it, prints the comparison with the
+# paper's figures and the proposed variant's sensitivity, writes the plots
+# to out/paper/, and stops the server.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh --with-plots
 bash scripts/build.sh
 OUT=${OUT:-out/paper}
 mkdir -p "$OUT"
-ctl=${BUILD_DIR:-build}/client/impactctl
+build=${BUILD_DIR:-build}
 scenario=examples/paper-proposed.yaml
+
+# The server: loopback, an ephemeral port, a store of its own under $OUT.
+rm -f "$OUT/server.port"
+"$build/server/impactsim-server" --listen 127.0.0.1:0 --port-file "$OUT/server.port" \
+  --store "$OUT/store/jobs.db" --log-level warn 2> "$OUT/server.log" &
+server_pid=$!
+trap 'kill -TERM $server_pid 2>/dev/null; wait $server_pid 2>/dev/null' EXIT
+for _ in $(seq 1 600); do [ -s "$OUT/server.port" ] && break; sleep 0.1; done
+[ -s "$OUT/server.port" ] || { echo "impactsim-server did not start:" >&2; cat "$OUT/server.log" >&2; exit 1; }
+ctl="$build/client/impactctl --server 127.0.0.1:$(cat "$OUT/server.port")"
+echo "impactsim-server is up at 127.0.0.1:$(cat "$OUT/server.port") (log: $OUT/server.log)"
 
 echo
 echo "== Section 5: the three controller variants (paper: baseline 135.95 N*s, ~210 N*m;"
 echo "   proposed 63.95 N*s, ~320 N*m)"
-"$ctl" compare "$scenario" --variants min_norm,baseline,proposed --csv "$OUT/compare.csv"
+$ctl compare "$scenario" --variants min_norm,baseline,proposed --csv "$OUT/compare.csv"
 
 echo
 echo "== eq. 35: kappa bound at theta = [178, -89, -1] deg, theta_dot = 0, tauL = 1000 N*m each,"
 echo "   xdd_d = [3, -2], e = 0 (paper: 18112; NOTES.md: 10431 as eq. 33 is written)"
 echo '{"theta_deg": [178, -89, -1], "xddot_desired": [3, -2]}' |
-  "$ctl" eval "$scenario" --states - | sed 's/^/  /'
+  $ctl eval "$scenario" --states - | sed 's/^/  /'
 
 echo
 echo "== The proposed variant's sensitivity to the discretisation (NOTES.md)"
-"$ctl" sweep "$scenario" --axis simulation.dt=0.0005,0.001,0.002 \
+$ctl sweep "$scenario" --axis simulation.dt=0.0005,0.001,0.002 \
   --axis simulation.integrator=rk4,semi_implicit_euler --axis simulation.control_hold=zoh,per_stage \
   --csv "$OUT/sensitivity-discretisation.csv"
 
 echo
 echo "== ... and to the start pose: theta0[2] within +-1e-4 deg (21 runs)"
-"$ctl" sweep "$scenario" --axis 'initial.theta_deg[2]=-0.0001:0.0001:21' \
+$ctl sweep "$scenario" --axis 'initial.theta_deg[2]=-0.0001:0.0001:21' \
   --csv "$OUT/sensitivity-start.csv"
 
 echo
 echo "== Plots"
 for variant in baseline proposed; do
-  "$ctl" simulate "$scenario" --set controller.preset=$variant --csv "$OUT/$variant.csv" > /dev/null
+  $ctl run "$scenario" --quiet --set controller.preset=$variant --csv "$OUT/$variant.csv" > /dev/null
   bash scripts/plot-run.sh "$OUT/$variant.csv" "$OUT/$variant" "$variant" 3 1.0 1000
 done
 echo

@@ -38,6 +38,7 @@ set output "${out}-arm.svg"
 set title "${title}: arm motion (every 0.1 s) and the pose at impact"
 set xlabel "x [m]"; set ylabel "y [m]"
 set size ratio -1
+set offsets 0.1, 0.3, 0.1, 0.1
 set key outside right top
 set arrow 1 from ${wall_x}, graph 0 to ${wall_x}, graph 1 nohead lw 3 lc rgb "#444444"
 set label 1 "wall" at ${wall_x}, graph 0.95 offset 0.5,0

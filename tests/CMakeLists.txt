@@ -34,3 +34,30 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   add_executable(core_bench bench/core_bench.cpp)
   target_link_libraries(core_bench PRIVATE impactsim_core benchmark::benchmark)
 endif()
+
+# Server: the job store and manager without gRPC, then the service through a
+# real impactsim-server process.
+foreach(t job_store job_manager)
+  impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs)
+  target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endforeach()
+impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema)
+target_include_directories(service_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(service_test PRIVATE
+  IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
+  IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+add_dependencies(service_test impactsim-server)
+impactsim_test(remote_test SOURCES client/remote_test.cpp LIBS impactsim_schema)
+target_include_directories(remote_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(remote_test PRIVATE
+  IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
+  IMPACTCTL_PATH="$<TARGET_FILE:impactctl>"
+  IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
+add_dependencies(remote_test impactsim-server impactctl)
+if(IMPACTSIM_BUILD_BENCHMARKS)
+  add_executable(load_bench bench/load_bench.cpp)
+  target_link_libraries(load_bench PRIVATE impactsim_grpc impactsim_schema CLI11::CLI11)
+  target_include_directories(load_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(load_bench PRIVATE IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>")
+  add_dependencies(load_bench impactsim-server)
+endif()

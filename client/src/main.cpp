@@ -22,9 +22,9 @@ int main(int argc, char** argv) {
   app.add_option("--token", conn.token, "Bearer token for a server started with --token")
       ->envname("IMPACTSIM_TOKEN");
   app.add_option("--tls-ca", conn.tls_ca, "PEM CA that signed the server's certificate (enables TLS)")
-      ->envname("IMPACTSIM_TLS_CA");
-  app.add_option("--tls-cert", conn.tls_cert, "PEM client certificate (mTLS)")->envname("IMPACTSIM_TLS_CERT");
-  app.add_option("--tls-key", conn.tls_key, "PEM key of --tls-cert")->envname("IMPACTSIM_TLS_KEY");
+      ->envname("IMPACTCTL_TLS_CA");
+  app.add_option("--tls-cert", conn.tls_cert, "PEM client certificate (mTLS)")->envname("IMPACTCTL_TLS_CERT");
+  app.add_option("--tls-key", conn.tls_key, "PEM key of --tls-cert")->envname("IMPACTCTL_TLS_KEY");
   app.add_option("--rpc-timeout", conn.timeout, "Deadline of each unary call, s")->capture_default_str();
   app.add_option("--retries", conn.retries, "Retries on UNAVAILABLE, with backoff")->capture_default_str();
 

@@ -204,9 +204,7 @@ bool fetch_result(Client& client, const std::string& job_id, bool samples, int e
     switch (chunk.chunk_case()) {
       case v1::ResultChunk::kSummary: *result.mutable_summary() = chunk.summary(); break;
       case v1::ResultChunk::kImpacts: *result.mutable_impacts() = chunk.impacts().events(); break;
-      case v1::ResultChunk::kSamples:
-        for (auto& s : *chunk.mutable_samples()->mutable_samples()) *result.add_samples() = std::move(s);
-        break;
+      case v1::ResultChunk::kSamples: schema::append_samples(chunk.samples(), result); break;
       default: break;
     }
   }

@@ -1,6 +1,7 @@
 #include "impactsim/schema/convert.hpp"
 
 #include <cmath>
+#include <limits>
 
 #include "impactsim/schema/document.hpp"
 
@@ -411,6 +412,117 @@ void to_proto(const core::Result& in, const std::string& scenario_name, v1::Resu
   for (std::size_t i = 0; i < count; i += every) to_proto(in.samples.at(i), *out.add_samples());
   // Keep the final sample (the impact instant) whatever the thinning.
   if (count > 0 && (count - 1) % every != 0) to_proto(in.samples.at(count - 1), *out.add_samples());
+}
+
+void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns& out) {
+  out.Clear();
+  const int n = in.dof();
+  out.set_dof(n);
+  const std::size_t count = in.size();
+  const std::size_t every = static_cast<std::size_t>(std::max(1, sample_every));
+  const int rows = static_cast<int>(count == 0 ? 0 : (count - 1) / every + 1 + ((count - 1) % every != 0));
+  for (auto* f : {out.mutable_t(), out.mutable_h(), out.mutable_kappa(), out.mutable_kappa_max(),
+                  out.mutable_tau_norm()})
+    f->Reserve(rows);
+  for (auto* f : {out.mutable_theta(), out.mutable_theta_dot(), out.mutable_theta_ddot(), out.mutable_tau()})
+    f->Reserve(rows * n);
+  for (auto* f : {out.mutable_x(), out.mutable_xdot(), out.mutable_x_desired()}) f->Reserve(rows * 2);
+  out.mutable_terms_added()->Reserve(rows);
+  auto emit = [&](std::size_t i) {
+    const core::Sample s = in.at(i);
+    out.add_t(s.t);
+    for (int j = 0; j < n; ++j) out.add_theta(s.theta[j]);
+    for (int j = 0; j < n; ++j) out.add_theta_dot(s.theta_dot[j]);
+    for (int j = 0; j < n; ++j) out.add_theta_ddot(s.theta_ddot[j]);
+    for (int j = 0; j < n; ++j) out.add_tau(s.tau[j]);
+    out.add_x(s.x.x());
+    out.add_x(s.x.y());
+    out.add_xdot(s.xdot.x());
+    out.add_xdot(s.xdot.y());
+    out.add_x_desired(s.x_desired.x());
+    out.add_x_desired(s.x_desired.y());
+    out.add_h(s.h);
+    out.add_kappa(s.kappa);
+    out.add_kappa_max(s.kappa_max.value_or(std::numeric_limits<double>::quiet_NaN()));
+    out.add_terms_added((s.torque_added ? 1u : 0u) | (s.impact_added ? 2u : 0u));
+    out.add_tau_norm(s.tau_norm);
+  };
+  for (std::size_t i = 0; i < count; i += every) emit(i);
+  // Keep the final sample (the impact instant) whatever the thinning.
+  if (count > 0 && (count - 1) % every != 0) emit(count - 1);
+}
+
+int rows(const v1::SampleColumns& c) { return c.t_size(); }
+
+void slice(const v1::SampleColumns& in, int begin, int end, v1::SampleColumns& out) {
+  out.Clear();
+  const int n = in.dof();
+  out.set_dof(n);
+  out.set_first_index(in.first_index() + begin);
+  auto copy = [&](const google::protobuf::RepeatedField<double>& from,
+                  google::protobuf::RepeatedField<double>* to, int width) {
+    to->Reserve((end - begin) * width);
+    to->Add(from.begin() + begin * width, from.begin() + end * width);
+  };
+  copy(in.t(), out.mutable_t(), 1);
+  copy(in.theta(), out.mutable_theta(), n);
+  copy(in.theta_dot(), out.mutable_theta_dot(), n);
+  copy(in.theta_ddot(), out.mutable_theta_ddot(), n);
+  copy(in.tau(), out.mutable_tau(), n);
+  copy(in.x(), out.mutable_x(), 2);
+  copy(in.xdot(), out.mutable_xdot(), 2);
+  copy(in.x_desired(), out.mutable_x_desired(), 2);
+  copy(in.h(), out.mutable_h(), 1);
+  copy(in.kappa(), out.mutable_kappa(), 1);
+  copy(in.kappa_max(), out.mutable_kappa_max(), 1);
+  out.mutable_terms_added()->Add(in.terms_added().begin() + begin, in.terms_added().begin() + end);
+  copy(in.tau_norm(), out.mutable_tau_norm(), 1);
+}
+
+void thin(const v1::SampleColumns& in, int every, v1::SampleColumns& out) {
+  const int count = rows(in);
+  every = std::max(1, every);
+  if (every == 1) {
+    out = in;
+    return;
+  }
+  out.Clear();
+  out.set_dof(in.dof());
+  v1::SampleColumns row;
+  auto take = [&](int r) {
+    slice(in, r, r + 1, row);
+    out.MergeFrom(row);
+  };
+  for (int r = 0; r < count; r += every) take(r);
+  if (count > 0 && (count - 1) % every != 0) take(count - 1);
+  out.set_first_index(0);
+}
+
+void append_samples(const v1::SampleColumns& in, v1::Result& out) {
+  const int n = in.dof();
+  const int count = rows(in);
+  out.mutable_samples()->Reserve(out.samples_size() + count);
+  auto part = [&](const google::protobuf::RepeatedField<double>& from,
+                  google::protobuf::RepeatedField<double>* to, int r, int width) {
+    to->Add(from.begin() + r * width, from.begin() + (r + 1) * width);
+  };
+  for (int r = 0; r < count; ++r) {
+    v1::Sample* s = out.add_samples();
+    s->set_t(in.t(r));
+    part(in.theta(), s->mutable_theta(), r, n);
+    part(in.theta_dot(), s->mutable_theta_dot(), r, n);
+    part(in.theta_ddot(), s->mutable_theta_ddot(), r, n);
+    part(in.tau(), s->mutable_tau(), r, n);
+    part(in.x(), s->mutable_x(), r, 2);
+    part(in.xdot(), s->mutable_xdot(), r, 2);
+    part(in.x_desired(), s->mutable_x_desired(), r, 2);
+    s->set_h(in.h(r));
+    s->set_kappa(in.kappa(r));
+    if (!std::isnan(in.kappa_max(r))) s->set_kappa_max(in.kappa_max(r));
+    if (in.terms_added(r) & 1u) s->add_terms_added(v1::TERM_TORQUE);
+    if (in.terms_added(r) & 2u) s->add_terms_added(v1::TERM_IMPACT);
+    s->set_tau_norm(in.tau_norm(r));
+  }
 }
 
 std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scenario,

@@ -17,6 +17,8 @@ using google::protobuf::util::TimeUtil;
 namespace {
 
 constexpr std::size_t kMaxIdempotencyKey = 128;
+// Finished results kept in memory once persisted.
+constexpr std::size_t kCachedResults = 64;
 // Watchers are woken for progress at most this often per job.
 constexpr auto kProgressInterval = std::chrono::milliseconds(50);
 
@@ -71,7 +73,7 @@ struct JobManager::Write {
   std::optional<v1::Scenario> scenario;  // set: insert
   std::shared_ptr<const v1::Result> result;
   std::optional<v1::Sweep> sweep;
-  std::shared_ptr<Record> record;  // whose cached result may be dropped once written
+  std::shared_ptr<Record> record;  // whose result is cached
   std::promise<bool> done;
 };
 
@@ -106,6 +108,7 @@ std::string JobManager::start() {
     std::lock_guard<std::mutex> lock(mu_);
     next_seq_ = store_.max_seq() + 1;
     for (StoredJob& s : stored) {
+      next_seq_ = std::max(next_seq_, s.seq + 1);
       auto rec = std::make_shared<Record>();
       rec->seq = s.seq;
       rec->job = std::move(s.job);
@@ -133,7 +136,11 @@ std::string JobManager::start() {
     }
   }
   for (const auto& rec : changed) persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
-  for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
+    next_sweep_ = static_cast<std::int64_t>(sweeps_.size()) + 1;
+  }
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { worker_loop(); });
   work_.notify_all();
   return "store: " + std::to_string(stored.size()) + " job(s), " + std::to_string(requeued) +
@@ -172,11 +179,11 @@ Status JobManager::check(const v1::Scenario& scenario, core::Scenario* converted
 // ---------------------------------------------------------------- submit
 
 Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, v1::Job& job) {
-  return enqueue(scenario, key, /*wait=*/true, job);
+  return enqueue(scenario, key, /*wait=*/true, "", job);
 }
 
 Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
-                           v1::Job& job) {
+                           const std::string& sweep_id, v1::Job& job) {
   if (draining_) return Status::error(Code::unavailable, "the server is shutting down");
   if (key.size() > kMaxIdempotencyKey)
     return {Code::invalid_argument, "invalid request",
@@ -216,6 +223,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     rec->job.set_scenario_hash(hash);
     rec->job.set_scenario_name(converted.name);
     rec->job.set_idempotency_key(key);
+    rec->job.set_sweep_id(sweep_id);
     by_id_[rec->job.job_id()] = rec;
     by_seq_[rec->seq] = rec;
     if (!key.empty()) by_key_[key] = rec;
@@ -228,13 +236,29 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     if (!key.empty()) by_key_.erase(key);
     return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
   }
+  // Announced before a worker can take it, so listeners see states in order.
+  if (listener_) listener_->on_job(rec->job);
   {
     std::lock_guard<std::mutex> lock(mu_);
-    queue_.push_back(rec);
-    job = rec->job;
+    if (draining_) {
+      // drain() has emptied the queue already: this one would never run.
+      rec->job.set_state(v1::JOB_STATE_CANCELLED);
+      rec->job.set_error("cancelled: the server shut down before it started");
+      rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
+      *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      bump(*rec);
+      job = rec->job;
+    } else {
+      queue_.push_back(rec);
+      job = rec->job;
+    }
+  }
+  if (job.state() == v1::JOB_STATE_CANCELLED) {
+    persist(rec->seq, job, nullptr, nullptr, nullptr, false);
+    if (listener_) listener_->on_job(job);
+    return Status::error(Code::unavailable, "the server is shutting down");
   }
   work_.notify_one();
-  if (listener_) listener_->on_job(job);
   return {};
 }
 
@@ -413,6 +437,7 @@ class JobObserver : public core::Observer {
 void JobManager::worker_loop() {
   while (true) {
     std::shared_ptr<Record> rec;
+    v1::Job snapshot;
     {
       std::unique_lock<std::mutex> lock(mu_);
       work_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
@@ -423,9 +448,10 @@ void JobManager::worker_loop() {
       *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
       ++running_;
       bump(*rec);
+      snapshot = rec->job;
     }
-    persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
-    if (listener_) listener_->on_job(rec->job);
+    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false);
+    if (listener_) listener_->on_job(snapshot);
     run(rec);
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -467,7 +493,10 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     core::Simulator sim(scenario);
     while (sim.step(&observer)) {
     }
-    schema::to_proto(sim.take_result(), scenario.name, *result);
+    // Samples column by column: one message, not one per sample.
+    const core::Result finished = sim.take_result();
+    schema::to_proto(finished, scenario.name, *result, /*include_samples=*/false);
+    schema::to_columns(finished.samples, 1, *result->mutable_columns());
   } else {
     // Validated at submission; only a store from another version gets here.
     result->mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
@@ -548,8 +577,14 @@ void JobManager::writer_loop() {
     if (!ok) std::fprintf(stderr, "impactsim-server: store write failed: %s\n", store_.last_error().c_str());
     for (const auto& w : batch) {
       if (ok && w->record) {
+        // Persisted: the most recent results stay in memory, older ones
+        // are read back from the store when asked for.
         std::lock_guard<std::mutex> lock(mu_);
-        if (w->record->result == w->result) w->record->result.reset();  // served from the store now
+        cached_.push_back(w->record);
+        while (cached_.size() > kCachedResults) {
+          cached_.front()->result.reset();
+          cached_.pop_front();
+        }
       }
       w->done.set_value(ok);
     }
@@ -629,8 +664,8 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   {
     std::lock_guard<std::mutex> lock(mu_);
     char id[64];
-    std::snprintf(id, sizeof id, "%s-s%08lld", store_.server_id().c_str(),
-                  static_cast<long long>(next_seq_));
+    std::snprintf(id, sizeof id, "%s-s%06lld", store_.server_id().c_str(),
+                  static_cast<long long>(next_sweep_++));
     s.set_sweep_id(id);
   }
   for (const schema::Axis& a : axes) s.add_axis_paths(a.path);
@@ -639,7 +674,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     const std::string key = request.idempotency_key().empty()
                                 ? std::string()
                                 : request.idempotency_key() + "/" + std::to_string(p);
-    Status st = enqueue(scenarios[p], key, /*wait=*/false, job);
+    Status st = enqueue(scenarios[p], key, /*wait=*/false, s.sweep_id(), job);
     if (!st.ok()) return st;  // jobs already queued stay; the sweep is not recorded
     v1::SweepRow* row = s.add_rows();
     for (const std::string& l : grid[p].labels) row->add_values(l);
@@ -652,10 +687,6 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   {
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;
-    for (const v1::SweepRow& row : s.rows()) {
-      auto rec = find(row.job_id());
-      if (rec) rec->job.set_sweep_id(s.sweep_id());
-    }
   }
   return get_sweep(s.sweep_id(), sweep);
 }

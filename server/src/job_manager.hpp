@@ -86,7 +86,8 @@ class JobManager {
   Status cancel(const std::string& job_id, v1::Job& job);
   Status list(v1::JobState state, int page_size, const std::string& page_token,
               v1::ListJobsResponse& out) const;
-  // The finished job's result (samples included), from memory or the store.
+  // The finished job's result, from memory or the store: summary, impacts
+  // and the samples as `columns`.
   Status result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
 
   // Blocks until the job changes after `version` or `timeout` passes. Fills
@@ -116,7 +117,8 @@ class JobManager {
 
   // submit() without waiting for the store when `wait` is false (sweeps
   // wait once for all their jobs).
-  Status enqueue(const v1::Scenario& scenario, const std::string& key, bool wait, v1::Job& job);
+  Status enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
+                 const std::string& sweep_id, v1::Job& job);
   void worker_loop();
   void writer_loop();
   void run(const std::shared_ptr<Record>& rec);
@@ -139,7 +141,9 @@ class JobManager {
   std::unordered_map<std::string, std::shared_ptr<Record>> by_key_;
   std::deque<std::shared_ptr<Record>> queue_;
   std::map<std::string, v1::Sweep> sweeps_;
+  std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::int64_t next_seq_ = 1;
+  std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;
   bool stopping_ = false;
   std::atomic<bool> draining_{false};

@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <random>
 
@@ -86,11 +87,11 @@ std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& e
   // WAL: readers never wait for the writer; NORMAL: a committed transaction
   // survives a crash of this process (not necessarily a power cut).
   if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {
-    error = "cannot use the store " + path + ": " + store->last_error_;
+    error = "cannot use the store " + path + ": " + store->last_error();
     return nullptr;
   }
   if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {
-    error = "cannot initialise the store " + path + ": " + store->last_error_;
+    error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
   {
@@ -116,15 +117,20 @@ JobStore::~JobStore() { sqlite3_close_v2(db_); }
 bool JobStore::exec(const char* sql) {
   char* msg = nullptr;
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) == SQLITE_OK) return true;
-  last_error_ = msg ? msg : sqlite_error();
+  set_error(msg ? msg : sqlite_error());
   sqlite3_free(msg);
   return false;
+}
+
+void JobStore::set_error(std::string e) {
+  std::lock_guard<std::mutex> lock(error_mutex_);
+  last_error_ = std::move(e);
 }
 
 std::string JobStore::sqlite_error() const { return db_ ? sqlite3_errmsg(db_) : "out of memory"; }
 
 std::string JobStore::last_error() const {
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard<std::mutex> lock(error_mutex_);
   return last_error_;
 }
 
@@ -180,8 +186,7 @@ bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
     scenario->SerializeToString(&scenario_blob);
     Statement s(store_.db_,
                 "INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
-                "VALUES(?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT(seq) DO UPDATE SET "
-                "state = excluded.state, job = excluded.job");
+                "VALUES(?1, ?2, ?3, ?4, ?5, ?6)");
     s.bind(1, seq);
     s.bind(2, job.job_id());
     s.bind(3, static_cast<std::int64_t>(job.state()));
@@ -189,14 +194,19 @@ bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
     s.bind_blob(5, job_blob);
     s.bind_blob(6, scenario_blob);
     ok = s.ok() && s.step() == SQLITE_DONE;
+    if (ok) store_.max_seq_ = std::max(store_.max_seq_, seq);
   } else {
     Statement s(store_.db_, "UPDATE jobs SET state = ?2, job = ?3 WHERE seq = ?1");
     s.bind(1, seq);
     s.bind(2, static_cast<std::int64_t>(job.state()));
     s.bind_blob(3, job_blob);
     ok = s.ok() && s.step() == SQLITE_DONE;
+    if (ok && sqlite3_changes(store_.db_) != 1) {
+      store_.set_error("no job with sequence number " + std::to_string(seq) + " to update");
+      return false;
+    }
   }
-  if (!ok) store_.last_error_ = store_.sqlite_error();
+  if (!ok) store_.set_error(store_.sqlite_error());
   return ok;
 }
 
@@ -208,7 +218,7 @@ bool JobStore::Transaction::put_result(const std::string& job_id, const v1::Resu
   s.bind(1, job_id);
   s.bind_blob(2, blob);
   const bool ok = s.ok() && s.step() == SQLITE_DONE;
-  if (!ok) store_.last_error_ = store_.sqlite_error();
+  if (!ok) store_.set_error(store_.sqlite_error());
   return ok;
 }
 
@@ -220,7 +230,7 @@ bool JobStore::Transaction::put_sweep(const v1::Sweep& sweep) {
   s.bind(1, sweep.sweep_id());
   s.bind_blob(2, blob);
   const bool ok = s.ok() && s.step() == SQLITE_DONE;
-  if (!ok) store_.last_error_ = store_.sqlite_error();
+  if (!ok) store_.set_error(store_.sqlite_error());
   return ok;
 }
 

@@ -57,17 +57,20 @@ class JobStore {
   };
 
   std::optional<v1::Result> get_result(const std::string& job_id);
+  // The last SQLite error; safe to call at any time, also inside a Transaction.
   std::string last_error() const;
 
  private:
   JobStore() = default;
   bool exec(const char* sql);
   std::string sqlite_error() const;
+  void set_error(std::string e);
 
   sqlite3* db_ = nullptr;
   mutable std::mutex mutex_;
   std::string server_id_;
   std::int64_t max_seq_ = 0;
+  mutable std::mutex error_mutex_;  // apart from mutex_: readable inside a Transaction
   std::string last_error_;
 };
 

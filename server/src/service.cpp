@@ -124,27 +124,17 @@ grpc::Status SimulationService::GetResult(grpc::ServerContext* ctx, const v1::Ge
     if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
   }
   if (!req->include_samples()) return grpc::Status::OK;
-  const int every = std::max(1, req->sample_every());
-  const int n = result->samples_size();
-  chunk.Clear();
-  std::size_t bytes = 0;
-  int index = 0;
-  for (int i = 0; i < n; ++i) {
-    if (i % every != 0 && i != n - 1) continue;  // thinned, the last sample always kept
+  v1::SampleColumns thinned;
+  schema::thin(result->columns(), req->sample_every(), thinned);
+  const int n = schema::rows(thinned);
+  const std::size_t row_bytes = (4 * static_cast<std::size_t>(thinned.dof()) + 10) * sizeof(double);
+  const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
+  for (int begin = 0; begin < n; begin += per_chunk) {
     if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-    if (!chunk.has_samples()) chunk.mutable_samples()->set_first_index(index);
-    const v1::Sample& s = result->samples(i);
-    *chunk.mutable_samples()->add_samples() = s;
-    bytes += s.ByteSizeLong();
-    ++index;
-    if (bytes >= kChunkBytes) {
-      if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-      chunk.Clear();
-      bytes = 0;
-    }
+    chunk.Clear();
+    schema::slice(thinned, begin, std::min(n, begin + per_chunk), *chunk.mutable_samples());
+    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
   }
-  if (chunk.has_samples() && !writer->Write(chunk))
-    return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
   return grpc::Status::OK;
 }
 

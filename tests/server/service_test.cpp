@@ -5,12 +5,15 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
+#include "support/process.hpp"
 #include "support/server_process.hpp"
 
 namespace impactsim {
@@ -119,8 +122,7 @@ class Fixture : public ::testing::Test {
       first = false;
       if (chunk.has_summary()) *r.mutable_summary() = chunk.summary();
       if (chunk.has_impacts()) *r.mutable_impacts() = chunk.impacts().events();
-      if (chunk.has_samples())
-        for (const auto& s : chunk.samples().samples()) *r.add_samples() = s;
+      if (chunk.has_samples()) schema::append_samples(chunk.samples(), r);
     }
     const grpc::Status st = reader->Finish();
     EXPECT_TRUE(st.ok()) << st.error_message();
@@ -504,6 +506,58 @@ TEST_F(Fixture, RefusesToStartOnAnUnusableStore) {
   EXPECT_FALSE(bad.started());
   EXPECT_EQ(bad.stop(), 1);
   EXPECT_NE(bad.log().find("store"), std::string::npos) << bad.log();
+}
+
+// A throw-away CA, a server certificate for 127.0.0.1 and a client
+// certificate, made with openssl in `dir`.
+void make_certificates(const std::string& dir) {
+  const std::string d = " -days 2 2>/dev/null";
+  const std::string cmd =
+      "cd " + dir + " && openssl req -x509 -newkey rsa:2048 -nodes -keyout ca.key -out ca.pem"
+      " -subj /CN=impactsim-test-ca" + d +
+      " && openssl req -newkey rsa:2048 -nodes -keyout srv.key -out srv.csr -subj /CN=localhost 2>/dev/null"
+      " && printf 'subjectAltName=IP:127.0.0.1,DNS:localhost\\n' > ext.cnf"
+      " && openssl x509 -req -in srv.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out srv.pem"
+      " -extfile ext.cnf" + d +
+      " && openssl req -newkey rsa:2048 -nodes -keyout cli.key -out cli.csr -subj /CN=client 2>/dev/null"
+      " && openssl x509 -req -in cli.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out cli.pem" + d;
+  ASSERT_EQ(testing::run_command(cmd).exit_code, 0);
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST_F(Fixture, TlsAndMutualTls) {
+  dir_ = testing::make_temp_dir();
+  make_certificates(dir_);
+  start({"--tls-cert", dir_ + "/srv.pem", "--tls-key", dir_ + "/srv.key", "--tls-client-ca",
+         dir_ + "/ca.pem"});
+  auto call = [&](std::shared_ptr<grpc::ChannelCredentials> creds) {
+    auto stub = v1::Simulation::NewStub(grpc::CreateChannel(server_->address(), creds));
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + 10s);
+    v1::GetJobRequest req;
+    req.set_job_id("x");
+    v1::Job job;
+    return stub->GetJob(&c, req, &job).error_code();
+  };
+  grpc::SslCredentialsOptions with_cert;
+  with_cert.pem_root_certs = slurp(dir_ + "/ca.pem");
+  with_cert.pem_cert_chain = slurp(dir_ + "/cli.pem");
+  with_cert.pem_private_key = slurp(dir_ + "/cli.key");
+  EXPECT_EQ(call(grpc::SslCredentials(with_cert)), grpc::StatusCode::NOT_FOUND);  // through
+  grpc::SslCredentialsOptions no_cert;
+  no_cert.pem_root_certs = with_cert.pem_root_certs;
+  EXPECT_EQ(call(grpc::SslCredentials(no_cert)), grpc::StatusCode::UNAVAILABLE);  // mTLS refuses
+  EXPECT_EQ(call(grpc::InsecureChannelCredentials()), grpc::StatusCode::UNAVAILABLE);
+  grpc::SslCredentialsOptions wrong_ca;  // trusts the system CAs, not ours
+  wrong_ca.pem_cert_chain = with_cert.pem_cert_chain;
+  wrong_ca.pem_private_key = with_cert.pem_private_key;
+  EXPECT_EQ(call(grpc::SslCredentials(wrong_ca)), grpc::StatusCode::UNAVAILABLE);
 }
 
 }  // namespace

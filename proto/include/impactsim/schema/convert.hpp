@@ -27,6 +27,16 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out);
 void to_proto(const core::ImpactEvent& in, v1::ImpactEvent& out);
 void to_proto(const core::Sample& in, v1::Sample& out);
 
+// The samples (every k-th, the last always) as columns.
+void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns& out);
+// Every k-th row of `in` and its last.
+void thin(const v1::SampleColumns& in, int every, v1::SampleColumns& out);
+// Rows [begin, end) of `in` as a batch of their own.
+void slice(const v1::SampleColumns& in, int begin, int end, v1::SampleColumns& out);
+int rows(const v1::SampleColumns& columns);
+// Appends the rows as Sample messages (for JSON and CSV).
+void append_samples(const v1::SampleColumns& in, v1::Result& out);
+
 // Checks a state query against the scenario's arm and fills the defaults
 // (x_desired = tip, ẋ_desired = Jθ̇, ẍ_desired = 0). `path` prefixes issues.
 std::vector<Issue> to_core(const v1::StateQuery& in, const core::Scenario& scenario,

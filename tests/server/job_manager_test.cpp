@@ -1,0 +1,1209 @@
+// The job manager without gRPC: submissions run to the same numbers as the
+// in-process core, validation and server limits name field paths,
+// idempotency, the bounded queue, cancellation (queued and running), the
+// queries and their errors, pagination, watching, sweeps, what a restart does
+// to interrupted and finished jobs, and drain.
+//
+// No test asserts wall-clock time: waiting for a state polls with a generous
+// bound (60 s) and a "long" job is one that is always cancelled or drained.
+#include "job_manager.hpp"
+
+#include <gtest/gtest.h>
+
+#include <google/protobuf/util/time_util.h>
+#include <stdlib.h>
+
+#include <algorithm>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "impactsim/core/simulate.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::server {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+constexpr auto kPatience = 60s;  // bound on every wait for a state; never a timing assertion
+
+// ---------------------------------------------------------------- helpers
+
+class TempDir {
+ public:
+  TempDir() {
+    char tmpl[] = "/tmp/impactsim-job-manager-test-XXXXXX";
+    const char* p = mkdtemp(tmpl);
+    if (p != nullptr) path_ = p;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    if (!path_.empty()) fs::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+  bool ok() const { return !path_.empty(); }
+
+ private:
+  fs::path path_;
+};
+
+std::unique_ptr<JobStore> open_store(const std::string& path) {
+  std::string error;
+  auto store = JobStore::open(path, error);
+  EXPECT_NE(store, nullptr) << error;
+  return store;
+}
+
+v1::Scenario paper_proto(core::Preset preset) {
+  return schema::to_proto(core::paper_scenario(preset));
+}
+
+// Runs until cancelled: no wall (so no impact and baseline, whose impact term
+// is off) and 500 s of simulated time at 1 kHz. Thinned samples keep a
+// partial result small.
+v1::Scenario long_proto() {
+  v1::Scenario s = paper_proto(core::Preset::baseline);
+  s.set_name("long");
+  s.clear_walls();
+  s.mutable_simulation()->set_duration(500.0);
+  s.mutable_simulation()->set_sample_every(100);
+  return s;
+}
+
+core::Result simulate_proto(const v1::Scenario& proto) {
+  core::Scenario s;
+  const auto issues = schema::to_core(proto, s);
+  EXPECT_TRUE(issues.empty()) << schema::format_issues(issues);
+  return core::simulate(s);
+}
+
+bool has_issue(const Status& st, const std::string& path_fragment,
+               const std::string& message_fragment = "") {
+  for (const auto& i : st.issues)
+    if (i.path.find(path_fragment) != std::string::npos &&
+        i.message.find(message_fragment) != std::string::npos)
+      return true;
+  return false;
+}
+
+std::string dump(const Status& st) {
+  std::string s = st.message + "\n";
+  for (const auto& i : st.issues) s += "  " + i.path + ": " + i.message + "\n";
+  return s;
+}
+
+// A result carries its samples either as Sample messages or column by
+// column (the server's stored form); these read either.
+int sample_rows(const v1::Result& r) { return r.samples_size() + r.columns().t_size(); }
+double last_sample_time(const v1::Result& r) {
+  if (r.columns().t_size() > 0) return r.columns().t(r.columns().t_size() - 1);
+  return r.samples(r.samples_size() - 1).t();
+}
+
+bool terminal(v1::JobState s) {
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
+// Polls get() until `done` holds or kPatience passes; returns the last job seen.
+v1::Job wait_until(const JobManager& m, const std::string& id,
+                   const std::function<bool(const v1::Job&)>& done) {
+  v1::Job job;
+  const auto deadline = std::chrono::steady_clock::now() + kPatience;
+  while (true) {
+    const Status st = m.get(id, job);
+    if (!st.ok()) {
+      ADD_FAILURE() << "get(" << id << "): " << st.message;
+      return job;
+    }
+    if (done(job) || std::chrono::steady_clock::now() > deadline) return job;
+    std::this_thread::sleep_for(2ms);
+  }
+}
+
+v1::Job wait_terminal(const JobManager& m, const std::string& id) {
+  return wait_until(m, id, [](const v1::Job& j) { return terminal(j.state()); });
+}
+
+// Running and past its first progress update, so some samples exist.
+v1::Job wait_running_with_progress(const JobManager& m, const std::string& id) {
+  return wait_until(m, id, [](const v1::Job& j) {
+    return terminal(j.state()) || (j.state() == v1::JOB_STATE_RUNNING && j.sim_time() > 0.0);
+  });
+}
+
+v1::Job wait_running(const JobManager& m, const std::string& id) {
+  return wait_until(m, id, [](const v1::Job& j) { return j.state() != v1::JOB_STATE_QUEUED; });
+}
+
+JobManagerOptions options(int workers, std::size_t queue_capacity = 1000) {
+  JobManagerOptions o;
+  o.workers = workers;
+  o.queue_capacity = queue_capacity;
+  return o;
+}
+
+// A manager on an in-memory store, started.
+class JobManagerTest : public ::testing::Test {
+ protected:
+  void start(JobManagerOptions o) {
+    store_ = open_store(":memory:");
+    ASSERT_NE(store_, nullptr);
+    manager_ = std::make_unique<JobManager>(*store_, o);
+    manager_->start();
+  }
+  void TearDown() override {
+    manager_.reset();  // cancels whatever still runs
+    store_.reset();
+  }
+  JobManager& m() { return *manager_; }
+
+  std::unique_ptr<JobStore> store_;
+  std::unique_ptr<JobManager> manager_;
+};
+
+// ---------------------------------------------------------------- runs
+
+TEST_F(JobManagerTest, PaperScenarioRunsToTheInProcessResult) {
+  ASSERT_NO_FATAL_FAILURE(start(options(2)));
+  for (core::Preset preset : {core::Preset::baseline, core::Preset::proposed}) {
+    const core::Result expected = core::simulate(core::paper_scenario(preset));
+    ASSERT_TRUE(expected.summary.first_impact.has_value());
+
+    v1::Job job;
+    const Status st = m().submit(paper_proto(preset), "", job);
+    ASSERT_TRUE(st.ok()) << dump(st);
+    EXPECT_EQ(job.state(), v1::JOB_STATE_QUEUED);
+    EXPECT_EQ(job.job_id().rfind(store_->server_id() + "-", 0), 0u) << job.job_id();
+    EXPECT_EQ(job.scenario_hash().size(), 16u);
+
+    const v1::Job done = wait_terminal(m(), job.job_id());
+    ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
+    EXPECT_EQ(done.progress(), 1.0);
+    EXPECT_EQ(done.summary().end_reason(), v1::END_REASON_IMPACT);
+    EXPECT_TRUE(done.has_started_at());
+    EXPECT_TRUE(done.has_finished_at());
+
+    std::shared_ptr<const v1::Result> result;
+    const Status rs = m().result(job.job_id(), result);
+    ASSERT_TRUE(rs.ok()) << rs.message;
+    ASSERT_NE(result, nullptr);
+    ASSERT_TRUE(result->summary().has_first_impact());
+    // Exactly the same run: same doubles, same number of samples.
+    EXPECT_EQ(result->summary().first_impact().impulse(), expected.summary.first_impact->impulse);
+    EXPECT_EQ(result->summary().first_impact().time(), expected.summary.first_impact->time);
+    EXPECT_EQ(static_cast<std::size_t>(sample_rows(*result)), expected.samples.size());
+    EXPECT_EQ(result->impacts_size(), 1);
+    EXPECT_EQ(result->summary().steps(), expected.summary.steps);
+    EXPECT_EQ(done.summary().first_impact().impulse(), expected.summary.first_impact->impulse);
+  }
+}
+
+// The hooks for live state see every sample and the impact of a run.
+class RecordingListener : public JobListener {
+ public:
+  void on_job(const v1::Job& job) override {
+    std::lock_guard<std::mutex> lock(mu);
+    states.push_back(job.state());
+  }
+  void on_sample(const std::string&, const v1::Scenario&, std::int64_t sequence,
+                 const core::Sample&, double progress) override {
+    std::lock_guard<std::mutex> lock(mu);
+    if (sequence != samples) sequence_gaps++;
+    samples++;
+    if (progress < 0.0 || progress > 1.0) bad_progress++;
+  }
+  void on_impact(const std::string&, const core::ImpactEvent& ev) override {
+    std::lock_guard<std::mutex> lock(mu);
+    impulses.push_back(ev.impulse);
+  }
+  std::mutex mu;
+  std::vector<v1::JobState> states;
+  std::int64_t samples = 0, sequence_gaps = 0, bad_progress = 0;
+  std::vector<double> impulses;
+};
+
+TEST(JobManagerListener, SeesEverySampleTheImpactAndTheFinalState) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  RecordingListener listener;
+  const core::Result expected = core::simulate(core::paper_scenario(core::Preset::baseline));
+  std::string id;
+  {
+    JobManager m(*store, options(1), &listener);
+    m.start();
+    v1::Job job;
+    ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+    id = job.job_id();
+    ASSERT_EQ(wait_terminal(m, id).state(), v1::JOB_STATE_SUCCEEDED);
+    m.drain(0ms);
+  }
+  std::lock_guard<std::mutex> lock(listener.mu);
+  EXPECT_EQ(listener.samples, static_cast<std::int64_t>(expected.samples.size()));
+  EXPECT_EQ(listener.sequence_gaps, 0);
+  EXPECT_EQ(listener.bad_progress, 0);
+  ASSERT_EQ(listener.impulses.size(), 1u);
+  EXPECT_EQ(listener.impulses[0], expected.summary.first_impact->impulse);
+  // Every state was announced (their order across threads is not asserted).
+  auto count = [&](v1::JobState s) {
+    return std::count(listener.states.begin(), listener.states.end(), s);
+  };
+  EXPECT_EQ(count(v1::JOB_STATE_QUEUED), 1);
+  EXPECT_EQ(count(v1::JOB_STATE_RUNNING), 1);
+  EXPECT_EQ(count(v1::JOB_STATE_SUCCEEDED), 1);
+  EXPECT_EQ(listener.states.size(), 3u);
+}
+
+// ---------------------------------------------------------------- validation
+
+TEST_F(JobManagerTest, InvalidScenarioNamesEveryFieldPath) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Scenario s = paper_proto(core::Preset::baseline);
+  s.mutable_simulation()->set_dt(-1.0);
+  s.mutable_walls(0)->set_restitution(2.0);
+  v1::Job job;
+  const Status st = m().submit(s, "", job);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "simulation.dt")) << dump(st);
+  EXPECT_TRUE(has_issue(st, "walls[0].restitution")) << dump(st);
+  // Nothing was queued.
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+  // check() says the same without submitting.
+  const Status chk = m().check(s);
+  EXPECT_EQ(chk.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(chk, "simulation.dt")) << dump(chk);
+  EXPECT_TRUE(m().check(paper_proto(core::Preset::baseline)).ok());
+}
+
+TEST_F(JobManagerTest, MissingTrajectoryIsInvalid) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Scenario s = paper_proto(core::Preset::baseline);
+  s.clear_trajectory();
+  v1::Job job;
+  const Status st = m().submit(s, "", job);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "trajectory")) << dump(st);
+}
+
+TEST_F(JobManagerTest, DurationOverTheServerLimitIsInvalid) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Scenario s = long_proto();
+  s.mutable_simulation()->set_duration(601.0);  // Limits.max_duration defaults to 600 s
+  v1::Job job;
+  const Status st = m().submit(s, "", job);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "simulation.duration", "600")) << dump(st);
+  EXPECT_FALSE(has_issue(st, "simulation.dt")) << dump(st);
+  // At the limit it is accepted (then cancelled at once).
+  s.mutable_simulation()->set_duration(600.0);
+  const Status ok = m().check(s);
+  EXPECT_TRUE(ok.ok()) << dump(ok);
+}
+
+TEST(JobManagerLimits, ConfiguredLimitsNameTheirFields) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.limits.max_duration = 1.0;
+  o.limits.max_steps = 500;
+  o.limits.max_samples = 100;
+  JobManager m(*store, o);
+  m.start();
+  v1::Job job;
+  // The paper's 2 s at 1 kHz, every period sampled: all three limits.
+  const Status st = m.submit(paper_proto(core::Preset::baseline), "", job);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "simulation.duration")) << dump(st);
+  EXPECT_TRUE(has_issue(st, "simulation.dt")) << dump(st);
+  EXPECT_TRUE(has_issue(st, "simulation.sample_every")) << dump(st);
+  // Within them it runs.
+  v1::Scenario small = paper_proto(core::Preset::baseline);
+  small.mutable_simulation()->set_duration(0.2);
+  small.mutable_simulation()->set_sample_every(10);
+  const Status ok = m.submit(small, "", job);
+  ASSERT_TRUE(ok.ok()) << dump(ok);
+  const v1::Job done = wait_terminal(m, job.job_id());
+  EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
+  EXPECT_EQ(done.summary().end_reason(), v1::END_REASON_DURATION);
+}
+
+// ---------------------------------------------------------------- idempotency
+
+TEST_F(JobManagerTest, IdempotencyKeyReturnsTheSameJob) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  const v1::Scenario s = paper_proto(core::Preset::baseline);
+  v1::Job first, again, other;
+  ASSERT_TRUE(m().submit(s, "retry-1", first).ok());
+  ASSERT_TRUE(m().submit(s, "retry-1", again).ok());
+  EXPECT_EQ(again.job_id(), first.job_id());
+  EXPECT_EQ(again.idempotency_key(), "retry-1");
+  // The hash is of the fully specified scenario: leaving a default out is
+  // the same scenario.
+  v1::Scenario implicit = s;
+  implicit.mutable_simulation()->clear_dt();  // default 0.001, the paper's
+  ASSERT_TRUE(m().submit(implicit, "retry-1", again).ok());
+  EXPECT_EQ(again.job_id(), first.job_id());
+  // Another key is another job.
+  ASSERT_TRUE(m().submit(s, "retry-2", other).ok());
+  EXPECT_NE(other.job_id(), first.job_id());
+  EXPECT_EQ(other.scenario_hash(), first.scenario_hash());
+  // No key: always a new job.
+  v1::Job n1, n2;
+  ASSERT_TRUE(m().submit(s, "", n1).ok());
+  ASSERT_TRUE(m().submit(s, "", n2).ok());
+  EXPECT_NE(n1.job_id(), n2.job_id());
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 4);
+}
+
+TEST_F(JobManagerTest, IdempotencyKeyWithAnotherScenarioIsAPreconditionFailure) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job first, second;
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "k", first).ok());
+  const Status st = m().submit(paper_proto(core::Preset::proposed), "k", second);
+  EXPECT_EQ(st.code, Code::failed_precondition);
+  EXPECT_NE(st.message.find("'k'"), std::string::npos) << st.message;
+  EXPECT_NE(st.message.find(first.job_id()), std::string::npos) << st.message;
+}
+
+TEST_F(JobManagerTest, OverlongIdempotencyKeyIsInvalid) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job job;
+  const Status st = m().submit(paper_proto(core::Preset::baseline), std::string(129, 'k'), job);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "idempotency_key", "128")) << dump(st);
+  EXPECT_TRUE(m().submit(paper_proto(core::Preset::baseline), std::string(128, 'k'), job).ok());
+}
+
+// ---------------------------------------------------------------- queue and cancel
+
+TEST_F(JobManagerTest, FullQueueIsResourceExhausted) {
+  ASSERT_NO_FATAL_FAILURE(start(options(/*workers=*/1, /*queue_capacity=*/1)));
+  v1::Job running, queued, rejected;
+  ASSERT_TRUE(m().submit(long_proto(), "", running).ok());
+  ASSERT_EQ(wait_running(m(), running.job_id()).state(), v1::JOB_STATE_RUNNING);
+  ASSERT_TRUE(m().submit(long_proto(), "", queued).ok());
+  EXPECT_EQ(m().queued(), 1u);
+  EXPECT_EQ(m().running(), 1u);
+  const Status st = m().submit(paper_proto(core::Preset::baseline), "", rejected);
+  EXPECT_EQ(st.code, Code::resource_exhausted);
+  EXPECT_NE(st.message.find("(1 queued"), std::string::npos) << st.message;  // the capacity
+
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(queued.job_id(), c).ok());
+  EXPECT_EQ(c.state(), v1::JOB_STATE_CANCELLED);
+  ASSERT_TRUE(m().cancel(running.job_id(), c).ok());
+  EXPECT_EQ(wait_terminal(m(), running.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  // Room again.
+  EXPECT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", rejected).ok());
+}
+
+TEST_F(JobManagerTest, CancelQueuedJobIsImmediate) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job running, queued;
+  ASSERT_TRUE(m().submit(long_proto(), "", running).ok());
+  ASSERT_EQ(wait_running(m(), running.job_id()).state(), v1::JOB_STATE_RUNNING);
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", queued).ok());
+  ASSERT_EQ(queued.state(), v1::JOB_STATE_QUEUED);
+
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(queued.job_id(), c).ok());
+  EXPECT_EQ(c.state(), v1::JOB_STATE_CANCELLED);  // at once, in the reply
+  EXPECT_EQ(c.summary().end_reason(), v1::END_REASON_CANCELLED);
+  EXPECT_FALSE(c.error().empty());
+  EXPECT_TRUE(c.has_finished_at());
+  EXPECT_FALSE(c.has_started_at());
+  v1::Job got;
+  ASSERT_TRUE(m().get(queued.job_id(), got).ok());
+  EXPECT_EQ(got.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(m().queued(), 0u);
+  // Its result: empty, with the job's summary.
+  std::shared_ptr<const v1::Result> result;
+  ASSERT_TRUE(m().result(queued.job_id(), result).ok());
+  ASSERT_NE(result, nullptr);
+  EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_CANCELLED);
+  EXPECT_EQ(sample_rows(*result), 0);
+  // Cancelling again changes nothing.
+  ASSERT_TRUE(m().cancel(queued.job_id(), c).ok());
+  EXPECT_EQ(c.state(), v1::JOB_STATE_CANCELLED);
+
+  ASSERT_TRUE(m().cancel(running.job_id(), c).ok());
+  EXPECT_EQ(wait_terminal(m(), running.job_id()).state(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(JobManagerTest, CancelRunningJobKeepsAPartialResult) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job job;
+  ASSERT_TRUE(m().submit(long_proto(), "", job).ok());
+  const v1::Job running = wait_running_with_progress(m(), job.job_id());
+  ASSERT_EQ(running.state(), v1::JOB_STATE_RUNNING);
+  ASSERT_GT(running.progress(), 0.0);
+  ASSERT_LT(running.progress(), 1.0);
+
+  std::shared_ptr<const v1::Result> result;
+  EXPECT_EQ(m().result(job.job_id(), result).code, Code::failed_precondition);
+
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(job.job_id(), c).ok());
+  const v1::Job done = wait_terminal(m(), job.job_id());
+  ASSERT_EQ(done.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(done.error(), "cancelled by request");
+  EXPECT_EQ(done.summary().end_reason(), v1::END_REASON_CANCELLED);
+  EXPECT_GT(done.sim_time(), 0.0);
+  EXPECT_LT(done.sim_time(), 500.0);
+
+  ASSERT_TRUE(m().result(job.job_id(), result).ok());
+  ASSERT_NE(result, nullptr);
+  EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_CANCELLED);
+  ASSERT_GT(sample_rows(*result), 0);  // progress was reported, so samples were taken
+  EXPECT_LT(last_sample_time(*result), 500.0);
+  EXPECT_LT(result->summary().end_time(), 500.0);
+  EXPECT_EQ(result->summary().end_time(), done.sim_time());
+  EXPECT_EQ(m().running(), 0u);
+}
+
+TEST_F(JobManagerTest, CancelFinishedJobChangesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job job;
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", job).ok());
+  const v1::Job done = wait_terminal(m(), job.job_id());
+  ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(job.job_id(), c).ok());
+  EXPECT_EQ(c.SerializeAsString(), done.SerializeAsString());
+}
+
+// ---------------------------------------------------------------- queries
+
+TEST_F(JobManagerTest, UnknownIdsAreNotFound) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  const std::string id = store_->server_id() + "-00000042";
+  v1::Job job;
+  std::shared_ptr<const v1::Result> result;
+  v1::Sweep sweep;
+  EXPECT_EQ(m().get(id, job).code, Code::not_found);
+  EXPECT_EQ(m().cancel(id, job).code, Code::not_found);
+  EXPECT_EQ(m().result(id, result).code, Code::not_found);
+  EXPECT_EQ(m().get_sweep(id, sweep).code, Code::not_found);
+  EXPECT_NE(m().get(id, job).message.find(id), std::string::npos);
+  std::uint64_t version = 0;
+  std::size_t impacts = 0;
+  std::vector<v1::ImpactEvent> events;
+  EXPECT_FALSE(m().wait_for_change(id, version, impacts, 0ms, job, events));
+}
+
+TEST_F(JobManagerTest, ResultBeforeFinishIsAPreconditionFailure) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job running, queued;
+  ASSERT_TRUE(m().submit(long_proto(), "", running).ok());
+  ASSERT_EQ(wait_running(m(), running.job_id()).state(), v1::JOB_STATE_RUNNING);
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", queued).ok());
+  std::shared_ptr<const v1::Result> result;
+  const Status r1 = m().result(running.job_id(), result);
+  EXPECT_EQ(r1.code, Code::failed_precondition);
+  EXPECT_NE(r1.message.find("running"), std::string::npos) << r1.message;
+  const Status r2 = m().result(queued.job_id(), result);
+  EXPECT_EQ(r2.code, Code::failed_precondition);
+  EXPECT_NE(r2.message.find("queued"), std::string::npos) << r2.message;
+  EXPECT_EQ(result, nullptr);
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(running.job_id(), c).ok());
+  // The queued one then runs to the end.
+  EXPECT_EQ(wait_terminal(m(), queued.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(m().result(queued.job_id(), result).ok());
+}
+
+TEST_F(JobManagerTest, ListFiltersByStateAndPagesOldestFirst) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  // One running, then four queued behind it; two of those cancelled.
+  std::vector<std::string> ids;
+  v1::Job job;
+  ASSERT_TRUE(m().submit(long_proto(), "", job).ok());
+  ids.push_back(job.job_id());
+  ASSERT_EQ(wait_running(m(), ids[0]).state(), v1::JOB_STATE_RUNNING);
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", job).ok());
+    ids.push_back(job.job_id());
+  }
+  ASSERT_TRUE(m().cancel(ids[2], job).ok());
+  ASSERT_TRUE(m().cancel(ids[4], job).ok());
+
+  auto list_ids = [&](v1::JobState state) {
+    v1::ListJobsResponse r;
+    const Status st = m().list(state, 0, "", r);
+    EXPECT_TRUE(st.ok()) << dump(st);
+    EXPECT_TRUE(r.next_page_token().empty());
+    std::vector<std::string> out;
+    for (const auto& j : r.jobs()) {
+      EXPECT_EQ(j.state(), state == v1::JOB_STATE_UNSPECIFIED ? j.state() : state);
+      out.push_back(j.job_id());
+    }
+    return out;
+  };
+  EXPECT_EQ(list_ids(v1::JOB_STATE_RUNNING), std::vector<std::string>({ids[0]}));
+  EXPECT_EQ(list_ids(v1::JOB_STATE_QUEUED), std::vector<std::string>({ids[1], ids[3]}));
+  EXPECT_EQ(list_ids(v1::JOB_STATE_CANCELLED), std::vector<std::string>({ids[2], ids[4]}));
+  EXPECT_TRUE(list_ids(v1::JOB_STATE_SUCCEEDED).empty());
+  EXPECT_EQ(list_ids(v1::JOB_STATE_UNSPECIFIED), ids);
+
+  // Pages of 2 over the 5: 2, 2, 1, oldest first, no token after the last.
+  std::vector<std::string> paged;
+  std::vector<int> sizes;
+  std::string token;
+  for (int page = 0; page < 10; ++page) {
+    v1::ListJobsResponse r;
+    const Status st = m().list(v1::JOB_STATE_UNSPECIFIED, 2, token, r);
+    ASSERT_TRUE(st.ok()) << dump(st);
+    sizes.push_back(r.jobs_size());
+    for (const auto& j : r.jobs()) {
+      paged.push_back(j.job_id());
+      EXPECT_FALSE(j.has_summary());
+    }
+    token = r.next_page_token();
+    if (token.empty()) break;
+  }
+  EXPECT_EQ(sizes, std::vector<int>({2, 2, 1}));
+  EXPECT_EQ(paged, ids);
+
+  // A filtered page: the queued ones, one per page.
+  v1::ListJobsResponse q1, q2;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_QUEUED, 1, "", q1).ok());
+  ASSERT_EQ(q1.jobs_size(), 1);
+  EXPECT_EQ(q1.jobs(0).job_id(), ids[1]);
+  ASSERT_FALSE(q1.next_page_token().empty());
+  ASSERT_TRUE(m().list(v1::JOB_STATE_QUEUED, 1, q1.next_page_token(), q2).ok());
+  ASSERT_EQ(q2.jobs_size(), 1);
+  EXPECT_EQ(q2.jobs(0).job_id(), ids[3]);
+  EXPECT_TRUE(q2.next_page_token().empty());
+
+  // Bad requests name their field.
+  v1::ListJobsResponse bad;
+  EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, 1001, "", bad), "page_size"));
+  EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, -1, "", bad), "page_size"));
+  EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, 2, "abc", bad), "page_token"));
+  EXPECT_TRUE(has_issue(m().list(static_cast<v1::JobState>(99), 2, "", bad), "state"));
+
+  ASSERT_TRUE(m().cancel(ids[0], job).ok());
+  ASSERT_EQ(wait_terminal(m(), ids[0]).state(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(JobManagerTest, WaitForChangeReturnsANewVersion) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job running, queued, job;
+  ASSERT_TRUE(m().submit(long_proto(), "", running).ok());
+  ASSERT_EQ(wait_running(m(), running.job_id()).state(), v1::JOB_STATE_RUNNING);
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", queued).ok());
+
+  // The current version of the queued job.
+  std::uint64_t version = 0;
+  std::size_t impacts = 0;
+  std::vector<v1::ImpactEvent> events;
+  ASSERT_TRUE(m().wait_for_change(queued.job_id(), version, impacts, 0ms, job, events));
+  ASSERT_NE(version, 0u);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_QUEUED);
+  // Nothing happens to it: the wait times out with the same version.
+  const std::uint64_t queued_version = version;
+  ASSERT_TRUE(m().wait_for_change(queued.job_id(), version, impacts, 20ms, job, events));
+  EXPECT_EQ(version, queued_version);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_QUEUED);
+
+  // A watcher on another thread wakes when it is cancelled.
+  std::atomic<bool> woke{false};
+  std::uint64_t seen_version = queued_version;
+  v1::Job seen;
+  std::thread watcher([&] {
+    std::size_t n = 0;
+    std::vector<v1::ImpactEvent> ev;
+    woke = m().wait_for_change(queued.job_id(), seen_version, n, kPatience, seen, ev);
+  });
+  // Cancel once the watcher is (very likely) waiting; either way it must see
+  // a version after queued_version.
+  std::this_thread::sleep_for(10ms);
+  v1::Job c;
+  ASSERT_TRUE(m().cancel(queued.job_id(), c).ok());
+  watcher.join();
+  EXPECT_TRUE(woke);
+  EXPECT_NE(seen_version, queued_version);
+  EXPECT_EQ(seen.state(), v1::JOB_STATE_CANCELLED);
+
+  // A running job changes by itself (progress).
+  std::uint64_t rv = 0;
+  ASSERT_TRUE(m().wait_for_change(running.job_id(), rv, impacts, 0ms, job, events));
+  const std::uint64_t before = rv;
+  ASSERT_TRUE(m().wait_for_change(running.job_id(), rv, impacts, kPatience, job, events));
+  EXPECT_NE(rv, before);
+  ASSERT_TRUE(m().cancel(running.job_id(), c).ok());
+  // Watch it to the end.
+  for (int i = 0; i < 100000 && !terminal(job.state()); ++i)
+    ASSERT_TRUE(m().wait_for_change(running.job_id(), rv, impacts, kPatience, job, events));
+  EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(JobManagerTest, WaitForChangeDeliversImpactsOnce) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  const core::Result expected = core::simulate(core::paper_scenario(core::Preset::baseline));
+  v1::Job job;
+  ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", job).ok());
+  // Watch from the start until it is finished, collecting impacts.
+  std::uint64_t version = 0;
+  std::size_t seen = 0;
+  std::vector<v1::ImpactEvent> events;
+  for (int i = 0; i < 100000 && !terminal(job.state()); ++i)
+    ASSERT_TRUE(m().wait_for_change(job.job_id(), version, seen, kPatience, job, events));
+  ASSERT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED);
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(seen, 1u);
+  EXPECT_EQ(events[0].impulse(), expected.summary.first_impact->impulse);
+  // Nothing new after that.
+  events.clear();
+  ASSERT_TRUE(m().wait_for_change(job.job_id(), version, seen, 0ms, job, events));
+  EXPECT_TRUE(events.empty());
+  // From scratch, the impact again.
+  std::uint64_t v0 = 0;
+  std::size_t s0 = 0;
+  ASSERT_TRUE(m().wait_for_change(job.job_id(), v0, s0, 0ms, job, events));
+  EXPECT_EQ(events.size(), 1u);
+}
+
+// ---------------------------------------------------------------- sweeps
+
+// The paper's scenario with the null-space terms left to the preset.
+v1::Scenario preset_driven_paper() {
+  v1::Scenario s = paper_proto(core::Preset::proposed);
+  s.mutable_controller()->set_torque_term(v1::TERM_MODE_UNSPECIFIED);
+  s.mutable_controller()->set_impact_term(v1::TERM_MODE_UNSPECIFIED);
+  return s;
+}
+
+v1::SubmitSweepRequest dt_by_preset_sweep() {
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = preset_driven_paper();
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  dt->add_values("0.0005");
+  dt->add_values("0.001");
+  v1::SweepAxis* preset = req.add_axes();
+  preset->set_path("controller.preset");
+  preset->add_values("baseline");
+  preset->add_values("proposed");
+  return req;
+}
+
+TEST_F(JobManagerTest, SweepRowsMatchInProcessRuns) {
+  ASSERT_NO_FATAL_FAILURE(start(options(2)));
+  const v1::SubmitSweepRequest req = dt_by_preset_sweep();
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  ASSERT_TRUE(st.ok()) << dump(st);
+  ASSERT_EQ(sweep.rows_size(), 4);
+  EXPECT_EQ(sweep.total(), 4);
+  EXPECT_EQ(sweep.axis_paths_size(), 2);
+  EXPECT_FALSE(sweep.sweep_id().empty());
+
+  const auto deadline = std::chrono::steady_clock::now() + kPatience;
+  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(5ms);
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), sweep).ok());
+  }
+  ASSERT_EQ(sweep.finished(), sweep.total());
+  ASSERT_EQ(sweep.total(), 4);
+
+  // First axis slowest.
+  const std::vector<std::vector<std::string>> labels = {
+      {"0.0005", "baseline"}, {"0.0005", "proposed"}, {"0.001", "baseline"}, {"0.001", "proposed"}};
+  std::vector<double> impulses;
+  for (int r = 0; r < 4; ++r) {
+    const v1::SweepRow& row = sweep.rows(r);
+    ASSERT_EQ(row.values_size(), 2);
+    EXPECT_EQ(row.values(0), labels[r][0]);
+    EXPECT_EQ(row.values(1), labels[r][1]);
+    EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(row.end_reason(), v1::END_REASON_IMPACT);
+    ASSERT_TRUE(row.has_impact());
+
+    v1::Scenario s = req.scenario();
+    ASSERT_TRUE(schema::apply_assignment(s, "simulation.dt=" + labels[r][0]).empty());
+    ASSERT_TRUE(schema::apply_assignment(s, "controller.preset=" + labels[r][1]).empty());
+    const core::Result expected = simulate_proto(s);
+    ASSERT_TRUE(expected.summary.first_impact.has_value());
+    EXPECT_EQ(row.impulse(), expected.summary.first_impact->impulse) << "row " << r;
+    EXPECT_EQ(row.impact_time(), expected.summary.first_impact->time) << "row " << r;
+    impulses.push_back(row.impulse());
+
+    v1::Job job;
+    ASSERT_TRUE(m().get(row.job_id(), job).ok());
+    EXPECT_EQ(job.sweep_id(), sweep.sweep_id());
+  }
+  // The axes took effect: the baseline at 1 kHz is the paper scenario itself,
+  // and the presets differ.
+  EXPECT_EQ(impulses[2], core::simulate(core::paper_scenario(core::Preset::baseline))
+                             .summary.first_impact->impulse);
+  EXPECT_NE(impulses[0], impulses[1]);
+  EXPECT_NE(impulses[2], impulses[3]);
+  EXPECT_NE(impulses[0], impulses[2]);
+}
+
+TEST_F(JobManagerTest, SweepWithAnInvalidPointQueuesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  dt->add_values("0.001");
+  dt->add_values("-1");
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 1u) << dump(st);
+  EXPECT_TRUE(has_issue(st, "point 1 (simulation.dt=-1): simulation.dt")) << dump(st);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+}
+
+TEST_F(JobManagerTest, MalformedSweepsNameTheirAxes) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Sweep sweep;
+  v1::SubmitSweepRequest none;
+  *none.mutable_scenario() = paper_proto(core::Preset::baseline);
+  EXPECT_TRUE(has_issue(m().submit_sweep(none, sweep), "axes"));
+
+  v1::SubmitSweepRequest both = none;
+  v1::SweepAxis* a = both.add_axes();
+  a->set_path("simulation.dt");
+  a->add_values("0.001");
+  a->set_count(3);
+  const Status st = m().submit_sweep(both, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes[0]", "not both")) << dump(st);
+
+  v1::SubmitSweepRequest unknown = none;
+  v1::SweepAxis* u = unknown.add_axes();
+  u->set_path("simulation.no_such_field");
+  u->add_values("1");
+  EXPECT_EQ(m().submit_sweep(unknown, sweep).code, Code::invalid_argument);
+
+  JobManagerOptions o = options(1);
+  o.limits.max_sweep_points = 3;
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  JobManager small(*store, o);
+  small.start();
+  const Status big = small.submit_sweep(dt_by_preset_sweep(), sweep);  // 4 points
+  EXPECT_EQ(big.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(big, "axes", "3")) << dump(big);
+}
+
+TEST_F(JobManagerTest, SweepThatDoesNotFitTheQueueIsResourceExhausted) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1, /*queue_capacity=*/3)));
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(dt_by_preset_sweep(), sweep);  // 4 points
+  EXPECT_EQ(st.code, Code::resource_exhausted);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+}
+
+// ---------------------------------------------------------------- restart
+
+// A job as the manager writes it, for seeding a store directly.
+v1::Job stored_job(const std::string& id, v1::JobState state, const v1::Scenario& scenario) {
+  core::Scenario converted;
+  EXPECT_TRUE(schema::to_core(scenario, converted).empty());
+  v1::Job job;
+  job.set_job_id(id);
+  job.set_state(state);
+  job.set_scenario_hash(scenario_hash(converted));
+  job.set_scenario_name(converted.name);
+  *job.mutable_submitted_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+  if (state == v1::JOB_STATE_RUNNING) {
+    *job.mutable_started_at() = job.submitted_at();
+    job.set_progress(0.25);
+    job.set_sim_time(0.3);
+  }
+  return job;
+}
+
+// A file store holding one RUNNING and one QUEUED job, as a server that died leaves it.
+class RestartTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(tmp_.ok());
+    path_ = tmp_.file("jobs.db");
+    auto store = open_store(path_);
+    ASSERT_NE(store, nullptr);
+    sid_ = store->server_id();
+    running_id_ = sid_ + "-00000001";
+    queued_id_ = sid_ + "-00000002";
+    const v1::Scenario a = paper_proto(core::Preset::baseline);
+    const v1::Scenario b = paper_proto(core::Preset::proposed);
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, stored_job(running_id_, v1::JOB_STATE_RUNNING, a), &a));
+    ASSERT_TRUE(tx.put_job(2, stored_job(queued_id_, v1::JOB_STATE_QUEUED, b), &b));
+    ASSERT_TRUE(tx.commit());
+  }
+
+  TempDir tmp_;
+  std::string path_, sid_, running_id_, queued_id_;
+};
+
+TEST_F(RestartTest, RequeueRunsInterruptedJobsAgain) {
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  ASSERT_EQ(store->server_id(), sid_);
+  {
+    JobManagerOptions o = options(2);
+    o.on_restart = OnRestart::requeue;
+    JobManager m(*store, o);
+    const std::string log = m.start();
+    EXPECT_NE(log.find("2 re-queued"), std::string::npos) << log;
+    const core::Preset presets[] = {core::Preset::baseline, core::Preset::proposed};
+    const std::string ids[] = {running_id_, queued_id_};
+    for (int i = 0; i < 2; ++i) {
+      const v1::Job done = wait_terminal(m, ids[i]);
+      EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << done.error();
+      std::shared_ptr<const v1::Result> result;
+      ASSERT_TRUE(m.result(ids[i], result).ok());
+      ASSERT_TRUE(result->summary().has_first_impact());
+      EXPECT_EQ(result->summary().first_impact().impulse(),
+                core::simulate(core::paper_scenario(presets[i])).summary.first_impact->impulse);
+    }
+    // New jobs continue the numbering.
+    v1::Job next;
+    ASSERT_TRUE(m.submit(paper_proto(core::Preset::min_norm), "", next).ok());
+    EXPECT_EQ(next.job_id(), sid_ + "-00000003");
+    EXPECT_EQ(wait_terminal(m, next.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  }
+  // And the store has their final states.
+  store.reset();
+  store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  const auto jobs = store->load_jobs();
+  ASSERT_EQ(jobs.size(), 3u);
+  for (const auto& j : jobs) {
+    EXPECT_EQ(j.job.state(), v1::JOB_STATE_SUCCEEDED) << j.job.job_id();
+    EXPECT_TRUE(store->get_result(j.job.job_id()).has_value()) << j.job.job_id();
+  }
+}
+
+TEST_F(RestartTest, FailMarksInterruptedJobs) {
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  {
+    JobManagerOptions o = options(1);
+    o.on_restart = OnRestart::fail;
+    JobManager m(*store, o);
+    const std::string log = m.start();
+    EXPECT_NE(log.find("2 marked interrupted"), std::string::npos) << log;
+    for (const std::string& id : {running_id_, queued_id_}) {
+      v1::Job job;
+      ASSERT_TRUE(m.get(id, job).ok());
+      EXPECT_EQ(job.state(), v1::JOB_STATE_FAILED);
+      EXPECT_EQ(job.error().rfind("interrupted", 0), 0u) << job.error();
+      EXPECT_EQ(job.summary().end_reason(), v1::END_REASON_FAILED);
+      std::shared_ptr<const v1::Result> result;
+      ASSERT_TRUE(m.result(id, result).ok());
+      EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_FAILED);
+      EXPECT_EQ(sample_rows(*result), 0);
+    }
+    EXPECT_EQ(m.queued(), 0u);
+  }
+  store.reset();
+  store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  const auto jobs = store->load_jobs();
+  ASSERT_EQ(jobs.size(), 2u);
+  for (const auto& j : jobs) {
+    EXPECT_EQ(j.job.state(), v1::JOB_STATE_FAILED);
+    EXPECT_EQ(j.job.error().rfind("interrupted", 0), 0u) << j.job.error();
+  }
+}
+
+TEST(JobManagerRestart, FinishedJobsAndResultsAreServedUnchanged) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("state/jobs.db");
+  std::string done_id, cancelled_id, sweep_id;
+  std::string done_bytes, done_result_bytes, cancelled_bytes, cancelled_result_bytes, sweep_bytes;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(1));
+    m.start();
+    v1::Job job;
+    ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "once", job).ok());
+    done_id = job.job_id();
+    const v1::Job done = wait_terminal(m, done_id);
+    ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+    done_bytes = done.SerializeAsString();
+    std::shared_ptr<const v1::Result> result;
+    ASSERT_TRUE(m.result(done_id, result).ok());
+    done_result_bytes = result->SerializeAsString();
+
+    // A long one, cancelled while running.
+    ASSERT_TRUE(m.submit(long_proto(), "", job).ok());
+    cancelled_id = job.job_id();
+    ASSERT_EQ(wait_running(m, cancelled_id).state(), v1::JOB_STATE_RUNNING);
+    ASSERT_TRUE(m.cancel(cancelled_id, job).ok());
+    const v1::Job cancelled = wait_terminal(m, cancelled_id);
+    ASSERT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
+    cancelled_bytes = cancelled.SerializeAsString();
+    ASSERT_TRUE(m.result(cancelled_id, result).ok());
+    cancelled_result_bytes = result->SerializeAsString();
+
+    v1::SubmitSweepRequest req;
+    *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+    v1::SweepAxis* dt = req.add_axes();
+    dt->set_path("simulation.dt");
+    dt->add_values("0.001");
+    dt->add_values("0.002");
+    v1::Sweep sweep;
+    ASSERT_TRUE(m.submit_sweep(req, sweep).ok());
+    sweep_id = sweep.sweep_id();
+    const auto deadline = std::chrono::steady_clock::now() + kPatience;
+    while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(5ms);
+      ASSERT_TRUE(m.get_sweep(sweep_id, sweep).ok());
+    }
+    ASSERT_EQ(sweep.finished(), 2);
+    sweep_bytes = sweep.SerializeAsString();
+  }
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));
+  const std::string log = m.start();
+  EXPECT_NE(log.find("0 re-queued"), std::string::npos) << log;
+  v1::Job job;
+  ASSERT_TRUE(m.get(done_id, job).ok());
+  EXPECT_EQ(job.SerializeAsString(), done_bytes);
+  std::shared_ptr<const v1::Result> result;
+  ASSERT_TRUE(m.result(done_id, result).ok());
+  EXPECT_EQ(result->SerializeAsString(), done_result_bytes);
+  ASSERT_TRUE(m.get(cancelled_id, job).ok());
+  EXPECT_EQ(job.SerializeAsString(), cancelled_bytes);
+  ASSERT_TRUE(m.result(cancelled_id, result).ok());
+  EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_CANCELLED);
+  EXPECT_EQ(result->SerializeAsString(), cancelled_result_bytes);
+  v1::Sweep sweep;
+  ASSERT_TRUE(m.get_sweep(sweep_id, sweep).ok());
+  EXPECT_EQ(sweep.SerializeAsString(), sweep_bytes);
+  // The idempotency key survives too.
+  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "once", job).ok());
+  EXPECT_EQ(job.job_id(), done_id);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(m.submit(paper_proto(core::Preset::proposed), "once", job).code,
+            Code::failed_precondition);
+}
+
+// ---------------------------------------------------------------- drain
+
+TEST(JobManagerDrain, CancelsRunningAndQueuedJobsAndRefusesNewWork) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("jobs.db");
+  std::string running_id, queued_id;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(1));
+    m.start();
+    v1::Job job;
+    ASSERT_TRUE(m.submit(long_proto(), "", job).ok());
+    running_id = job.job_id();
+    ASSERT_EQ(wait_running(m, running_id).state(), v1::JOB_STATE_RUNNING);
+    ASSERT_TRUE(m.submit(long_proto(), "", job).ok());
+    queued_id = job.job_id();
+    EXPECT_FALSE(m.draining());
+
+    m.drain(0ms);  // no grace: cancel at once
+
+    EXPECT_TRUE(m.draining());
+    EXPECT_EQ(m.running(), 0u);
+    EXPECT_EQ(m.queued(), 0u);
+    ASSERT_TRUE(m.get(running_id, job).ok());
+    EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
+    EXPECT_NE(job.error().find("shut down"), std::string::npos) << job.error();
+    std::shared_ptr<const v1::Result> result;
+    ASSERT_TRUE(m.result(running_id, result).ok());
+    EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_CANCELLED);
+    ASSERT_TRUE(m.get(queued_id, job).ok());
+    EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
+    EXPECT_NE(job.error().find("before it started"), std::string::npos) << job.error();
+
+    const Status st = m.submit(paper_proto(core::Preset::baseline), "", job);
+    EXPECT_EQ(st.code, Code::unavailable);
+    v1::Sweep sweep;
+    EXPECT_EQ(m.submit_sweep(dt_by_preset_sweep(), sweep).code, Code::unavailable);
+    // Queries still answer.
+    v1::ListJobsResponse all;
+    ASSERT_TRUE(m.list(v1::JOB_STATE_CANCELLED, 0, "", all).ok());
+    EXPECT_EQ(all.jobs_size(), 2);
+  }
+  // Everything was persisted.
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  const auto jobs = store->load_jobs();
+  ASSERT_EQ(jobs.size(), 2u);
+  for (const auto& j : jobs) EXPECT_EQ(j.job.state(), v1::JOB_STATE_CANCELLED) << j.job.job_id();
+  const auto stored = store->get_result(running_id);
+  ASSERT_TRUE(stored.has_value());
+  EXPECT_EQ(stored->summary().end_reason(), v1::END_REASON_CANCELLED);
+}
+
+TEST(JobManagerDrain, GraceLetsARunningJobFinish) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));
+  m.start();
+  v1::Job job;
+  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+  ASSERT_NE(wait_running(m, job.job_id()).state(), v1::JOB_STATE_QUEUED);
+  m.drain(kPatience);  // the paper run needs far less
+  ASSERT_TRUE(m.get(job.job_id(), job).ok());
+  EXPECT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED) << job.error();
+  EXPECT_EQ(m.submit(paper_proto(core::Preset::baseline), "", job).code, Code::unavailable);
+}
+
+// ---------------------------------------------------------------- known bugs
+//
+// Each of these fails against the current job manager (see the comments);
+// they are disabled so that the suite stays green, and are meant to be
+// enabled together with the fix. Run them with --gtest_also_run_disabled_tests.
+
+// A second JobManager on the same (still open) JobStore numbers its jobs from
+// JobStore::max_seq(), which is only read when the store is opened: it hands
+// out job ids that already exist, and the store's upsert on seq then keeps
+// the old job's scenario under the new job.
+TEST(JobManagerFixedBugs, SecondManagerOnTheSameStoreContinuesTheNumbering) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  std::string first;
+  {
+    JobManager m(*store, options(1));
+    m.start();
+    v1::Job job;
+    ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+    first = job.job_id();
+    ASSERT_EQ(wait_terminal(m, first).state(), v1::JOB_STATE_SUCCEEDED);
+  }
+  std::string second;
+  {
+    JobManager m(*store, options(1));
+    m.start();
+    v1::Job job;
+    ASSERT_TRUE(m.submit(paper_proto(core::Preset::proposed), "", job).ok());
+    second = job.job_id();
+    EXPECT_NE(second, first);
+    ASSERT_TRUE(terminal(wait_terminal(m, second).state()));
+  }
+  // Both jobs are in the store, each with its own scenario.
+  const auto jobs = store->load_jobs();
+  EXPECT_EQ(jobs.size(), 2u);
+  for (const auto& j : jobs) {
+    core::Scenario c;
+    ASSERT_TRUE(schema::to_core(j.scenario, c).empty());
+    EXPECT_EQ(j.job.scenario_hash(), scenario_hash(c)) << j.job.job_id();
+  }
+}
+
+// submit_sweep queues the points before it sets their sweep_id, and sets it
+// in memory only: a point that has already finished (and been persisted) by
+// then keeps no sweep_id after a restart. Zero-duration points finish at once.
+TEST(JobManagerFixedBugs, SweepIdOfFinishedPointsSurvivesARestart) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("jobs.db");
+  v1::Sweep sweep;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(2));
+    m.start();
+    v1::SubmitSweepRequest req;
+    *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+    req.mutable_scenario()->mutable_simulation()->set_duration(0.0);
+    v1::SweepAxis* dt = req.add_axes();
+    dt->set_path("simulation.dt");
+    dt->set_start(0.001);
+    dt->set_stop(0.002);
+    dt->set_count(200);
+    const Status st = m.submit_sweep(req, sweep);
+    ASSERT_TRUE(st.ok()) << dump(st);
+    const auto deadline = std::chrono::steady_clock::now() + kPatience;
+    while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(5ms);
+      ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), sweep).ok());
+    }
+    ASSERT_EQ(sweep.finished(), 200);
+  }
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));
+  m.start();
+  int without = 0;
+  for (const v1::SweepRow& row : sweep.rows()) {
+    v1::Job job;
+    ASSERT_TRUE(m.get(row.job_id(), job).ok());
+    if (job.sweep_id() != sweep.sweep_id()) ++without;
+  }
+  EXPECT_EQ(without, 0) << "of " << sweep.rows_size() << " points lost their sweep_id";
+}
+
+// enqueue() announces QUEUED to the listener after the job is on the queue,
+// so a worker can announce RUNNING and even SUCCEEDED first: the live state
+// then ends on QUEUED for a finished job. A race: with 300 zero-duration jobs
+// it fails in most runs, not all.
+class OrderListener : public JobListener {
+ public:
+  void on_job(const v1::Job& job) override {
+    std::lock_guard<std::mutex> lock(mu);
+    states[job.job_id()].push_back(job.state());
+  }
+  std::mutex mu;
+  std::map<std::string, std::vector<v1::JobState>> states;
+};
+
+TEST(JobManagerFixedBugs, ListenerSeesStatesInOrder) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  OrderListener listener;
+  {
+    JobManager m(*store, options(2), &listener);
+    m.start();
+    v1::Scenario s = paper_proto(core::Preset::baseline);
+    s.mutable_simulation()->set_duration(0.0);
+    std::vector<std::string> ids;
+    for (int i = 0; i < 300; ++i) {
+      v1::Job job;
+      ASSERT_TRUE(m.submit(s, "", job).ok());
+      ids.push_back(job.job_id());
+    }
+    for (const auto& id : ids) ASSERT_TRUE(terminal(wait_terminal(m, id).state()));
+    m.drain(kPatience);
+  }
+  std::lock_guard<std::mutex> lock(listener.mu);
+  ASSERT_EQ(listener.states.size(), 300u);
+  int out_of_order = 0;
+  const std::vector<v1::JobState> expected = {v1::JOB_STATE_QUEUED, v1::JOB_STATE_RUNNING,
+                                              v1::JOB_STATE_SUCCEEDED};
+  for (const auto& [id, seen] : listener.states)
+    if (seen != expected) ++out_of_order;
+  EXPECT_EQ(out_of_order, 0) << "of 300 jobs were announced out of order";
+}
+
+}  // namespace
+}  // namespace impactsim::server
