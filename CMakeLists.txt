@@ -20,6 +20,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+find_package(CycloneDDS CONFIG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)

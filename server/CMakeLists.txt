@@ -10,8 +10,12 @@ add_library(impactsim_jobs
 target_include_directories(impactsim_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_proto SQLite::SQLite3 Threads::Threads)
 
+# The DDS side: a JobListener that publishes live state.
+add_library(impactsim_live src/live_publisher.cpp)
+target_link_libraries(impactsim_live PUBLIC impactsim_jobs impactsim_dds)
+
 add_library(impactsim_service src/service.cpp)
 target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)
 
 add_executable(impactsim-server src/main.cpp)
-target_link_libraries(impactsim-server PRIVATE impactsim_service gRPC::grpc++_reflection CLI11::CLI11)
+target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_live gRPC::grpc++_reflection CLI11::CLI11)

@@ -15,6 +15,7 @@ endforeach()
 foreach(t document convert grid)
   impactsim_test(${t}_test SOURCES proto/${t}_test.cpp LIBS impactsim_schema)
 endforeach()
+impactsim_test(live_state_test SOURCES proto/live_state_test.cpp LIBS impactsim_dds)
 
 foreach(t report local_commands batch)
   impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)
@@ -61,3 +62,9 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   target_compile_definitions(load_bench PRIVATE IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>")
   add_dependencies(load_bench impactsim-server)
 endif()
+impactsim_test(live_test SOURCES server/live_test.cpp LIBS impactsim_grpc impactsim_schema)
+target_include_directories(live_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(live_test PRIVATE
+  IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
+  IMPACTCTL_PATH="$<TARGET_FILE:impactctl>")
+add_dependencies(live_test impactsim-server impactctl)

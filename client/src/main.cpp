@@ -6,6 +6,7 @@
 #include "exit_codes.hpp"
 #include "local_commands.hpp"
 #include "remote.hpp"
+#include "watch.hpp"
 
 using namespace impactsim::client;
 
@@ -128,6 +129,22 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   run->add_flag("--quiet", ro.quiet, "No progress bar");
 
+  WatchOptions wo;
+  CLI::App* watch = app.add_subcommand("watch", "Follow jobs' live state over DDS (progress, H, kappa, terms, torque)");
+  watch->add_option("JOB", wo.job_id, "Job id to follow until it ends");
+  watch->add_flag("--all", wo.all, "Follow every job until interrupted (or --jobs / --timeout)");
+  watch->add_flag("--raw", wo.raw, "One line per sample instead of a progress bar");
+  watch->add_option("--csv", wo.csv_path, "Write every received sample as CSV");
+  watch->add_option("--dds-domain", wo.domain, "DDS domain id (the server's --dds-domain)")
+      ->envname("IMPACTSIM_DDS_DOMAIN")->capture_default_str();
+  watch->add_flag("--best-effort", wo.best_effort, "Subscribe BEST_EFFORT (for a server with --dds-state-reliability best_effort)");
+  watch->add_option("--jobs", wo.jobs, "With --all: exit once this many jobs have finished")->capture_default_str();
+  watch->add_option("--timeout", wo.timeout, "Give up after this many seconds (exit 3); 0: never")->capture_default_str();
+  watch->add_flag("--quiet", wo.quiet, "No progress bar or subscription message");
+  bool run_watch_flag = false;
+  run->add_flag("--watch", run_watch_flag, "Follow the job's live state over DDS while it runs");
+  run->add_option("--dds-domain", wo.domain, "DDS domain id for --watch")->envname("IMPACTSIM_DDS_DOMAIN");
+
   bool print_default = false, default_json = false;
   CLI::App* scenario = app.add_subcommand("scenario", "Scenario helpers");
   scenario->add_flag("--print-default", print_default,
@@ -160,9 +177,16 @@ int main(int argc, char** argv) {
   }
   if (*cancel) return run_cancel(conn, ro, out, err);
   if (*list) return run_list(conn, ro, out, err);
+  if (*watch) return run_watch(wo, out, err);
   if (*run) {
     ro.include_samples = !run_no_samples;
-    return run_remote(conn, ro, out, err);
+    if (!run_watch_flag) return run_remote(conn, ro, out, err);
+    wo.timeout = ro.wait_timeout;
+    wo.quiet = ro.quiet;
+    return run_remote(conn, ro, out, err, [&](const std::string& job_id) {
+      wo.job_id = job_id;
+      return run_watch(wo, err, err);  // live lines on stderr; the summary on stdout
+    });
   }
   return kExitInvalidInput;
 }

@@ -344,14 +344,19 @@ int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std
   return kExitOk;
 }
 
-int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err) {
+int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err,
+               const std::function<int(const std::string& job_id)>& follow) {
   v1::Scenario scenario;
   if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
   Client client(c);
   v1::Job job;
   int code = 0;
   if (!submit(client, scenario, o.idempotency_key, job, err, code)) return code;
-  if (!watch(client, job.job_id(), o.wait_timeout, o.quiet, job, err, code)) return code;
+  if (follow) {
+    code = follow(job.job_id());
+    if (code == kExitUnreachable || code == kExitInvalidInput) return code;
+  }
+  if (!watch(client, job.job_id(), o.wait_timeout, follow ? true : o.quiet, job, err, code)) return code;
   v1::Result result;
   if (!fetch_result(client, job.job_id(), o.include_samples || !o.csv_path.empty(), 1, result, err, code))
     return code;

@@ -1,6 +1,7 @@
 // Commands that talk to an impactsim-server over gRPC.
 #pragma once
 
+#include <functional>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -39,8 +40,10 @@ int run_wait(const Connection& c, const RemoteOptions& o, std::ostream& out, std
 int run_result(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
 int run_cancel(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
 int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
-// submit, wait, then print the same summary as `simulate`.
-int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
+// submit, wait, then print the same summary as `simulate`. With `follow`,
+// the job is followed by it (e.g. over DDS) instead of WatchJob.
+int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err,
+               const std::function<int(const std::string& job_id)>& follow = nullptr);
 // compare and sweep through the server (SubmitSweep / one job per variant).
 int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);
 int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);

@@ -226,6 +226,13 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
   if (s.has_contact_speed()) sc.contact_speed = s.contact_speed();
   if (s.has_max_impacts()) sc.max_impacts = s.max_impacts();
 
+  // Stream options (used by the server only; checked everywhere).
+  const v1::StreamOptions& st = in.stream();
+  if (st.has_publish_every() && st.publish_every() < 1)
+    issues.push_back({"stream.publish_every", "must be >= 1, got " + std::to_string(st.publish_every())});
+  if (st.has_realtime_factor() && !(std::isfinite(st.realtime_factor()) && st.realtime_factor() >= 0))
+    issues.push_back({"stream.realtime_factor", "must be a finite number >= 0 (0: as fast as possible)"});
+
   if (issues.empty()) {
     issues = core::validate(out);
   } else {

@@ -401,13 +401,23 @@ namespace {
 
 class JobObserver : public core::Observer {
  public:
-  JobObserver(std::atomic<bool>& cancel, double duration, std::function<void(double, double)> progress,
+  // realtime_factor > 0 paces the run: sim time t is reached no sooner than
+  // t / realtime_factor of wall time after the start.
+  JobObserver(std::atomic<bool>& cancel, double duration, double realtime_factor,
+              std::function<void(double, double)> progress,
               std::function<void(const core::Sample&, std::int64_t, double)> sample,
               std::function<void(const core::ImpactEvent&)> impact)
-      : cancel_(cancel), duration_(duration), progress_(std::move(progress)),
-        sample_(std::move(sample)), impact_(std::move(impact)) {}
+      : cancel_(cancel), duration_(duration), realtime_factor_(realtime_factor),
+        progress_(std::move(progress)), sample_(std::move(sample)), impact_(std::move(impact)) {}
 
   void on_sample(const core::Sample& s) override {
+    if (realtime_factor_ > 0) {
+      const auto due = start_ + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                    std::chrono::duration<double>(s.t / realtime_factor_));
+      while (std::chrono::steady_clock::now() < due && !cancel_.load(std::memory_order_relaxed))
+        std::this_thread::sleep_until(std::min(due, std::chrono::steady_clock::now() +
+                                                        std::chrono::milliseconds(20)));
+    }
     const double p = duration_ > 0 ? std::min(1.0, s.t / duration_) : 1.0;
     if (sample_) sample_(s, sequence_, p);
     ++sequence_;
@@ -425,6 +435,8 @@ class JobObserver : public core::Observer {
  private:
   std::atomic<bool>& cancel_;
   double duration_;
+  double realtime_factor_;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
   std::function<void(double, double)> progress_;
   std::function<void(const core::Sample&, std::int64_t, double)> sample_;
   std::function<void(const core::ImpactEvent&)> impact_;
@@ -468,12 +480,17 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
   if (issues.empty()) {
     const std::string id = rec->job.job_id();
     JobObserver observer(
-        rec->cancel, scenario.simulation.duration,
+        rec->cancel, scenario.simulation.duration, rec->scenario.stream().realtime_factor(),
         [&](double progress, double t) {
-          std::lock_guard<std::mutex> lock(mu_);
-          rec->job.set_progress(progress);
-          rec->job.set_sim_time(t);
-          bump(*rec);
+          v1::Job snapshot;
+          {
+            std::lock_guard<std::mutex> lock(mu_);
+            rec->job.set_progress(progress);
+            rec->job.set_sim_time(t);
+            bump(*rec);
+            snapshot = rec->job;
+          }
+          if (listener_) listener_->on_job(snapshot);
         },
         listener_ ? std::function<void(const core::Sample&, std::int64_t, double)>(
                         [&](const core::Sample& s, std::int64_t seq, double p) {

@@ -63,7 +63,7 @@ struct JobManagerOptions {
 class JobListener {
  public:
   virtual ~JobListener() = default;
-  virtual void on_job(const v1::Job& /*job*/) {}  // every state change
+  virtual void on_job(const v1::Job& /*job*/) {}  // every state change and progress update
   virtual void on_sample(const std::string& /*job_id*/, const v1::Scenario& /*scenario*/,
                          std::int64_t /*sequence*/, const core::Sample& /*sample*/,
                          double /*progress*/) {}

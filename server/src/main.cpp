@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "job_manager.hpp"
+#include "live_publisher.hpp"
 #include "job_store.hpp"
 #include "service.hpp"
 
@@ -56,6 +57,9 @@ int main(int argc, char** argv) {
   double grace = 10.0;
   int max_message = 16 << 20;
   std::string tls_cert, tls_key, tls_client_ca, token, token_file, port_file, log_level = "info";
+  impactsim::dds::Options dds_opts;
+  bool no_dds = false;
+  std::string dds_reliability = "reliable";
   double max_sweep_points = static_cast<double>(opts.limits.max_sweep_points);
   double max_eval_states = static_cast<double>(opts.limits.max_eval_states);
 
@@ -103,6 +107,16 @@ int main(int argc, char** argv) {
       ->envname("IMPACTSIM_TOKEN_FILE");
   app.add_option("--port-file", port_file,
                  "Write the bound port here once serving (useful with --listen 127.0.0.1:0)");
+  app.add_flag("--no-dds", no_dds, "Do not publish live state over DDS")->envname("IMPACTSIM_NO_DDS");
+  app.add_option("--dds-domain", dds_opts.domain, "DDS domain id of the live-state topics")
+      ->envname("IMPACTSIM_DDS_DOMAIN")->check(CLI::Range(0, 232))->capture_default_str();
+  app.add_option("--dds-state-reliability", dds_reliability,
+                 "QoS of the joint-state topics: reliable or best_effort (job status is always reliable)")
+      ->envname("IMPACTSIM_DDS_STATE_RELIABILITY")->check(CLI::IsMember({"reliable", "best_effort"}))
+      ->capture_default_str();
+  app.add_option("--dds-state-depth", dds_opts.state_depth,
+                 "KEEP_LAST depth of the joint-state writers, per job (samples a slow reader may lag)")
+      ->envname("IMPACTSIM_DDS_STATE_DEPTH")->check(CLI::Range(1, 1000000))->capture_default_str();
   app.add_option("--log-level", log_level, "error, warn, info or debug")
       ->check(CLI::IsMember({"error", "warn", "info", "debug"}))->envname("IMPACTSIM_LOG_LEVEL")
       ->capture_default_str();
@@ -163,7 +177,20 @@ int main(int argc, char** argv) {
   sigaction(SIGINT, &action, nullptr);
   signal(SIGPIPE, SIG_IGN);
 
-  JobManager jobs(*store, opts);
+  // Live state: one DDS participant for the whole server, loopback unless
+  // CYCLONEDDS_URI says otherwise.
+  std::unique_ptr<LivePublisher> live;
+  if (!no_dds) {
+    dds_opts.best_effort_state = dds_reliability == "best_effort";
+    auto publisher = impactsim::dds::Publisher::create(dds_opts, error);
+    if (!publisher) {
+      std::cerr << "impactsim-server: DDS cannot start (" << error << ", with "
+                << impactsim::dds::config_source() << "); fix it or pass --no-dds\n";
+      return 1;
+    }
+    live = std::make_unique<LivePublisher>(std::move(publisher));
+  }
+  JobManager jobs(*store, opts, live.get());
   const std::string loaded = jobs.start();
   SimulationService service(jobs, token, opts.limits);
 
@@ -186,6 +213,11 @@ int main(int argc, char** argv) {
     std::cerr << "impactsim-server: listening on " << listen.substr(0, listen.rfind(':')) << ":" << port
               << (tls_cert.empty() ? "" : " (TLS)") << (token.empty() ? "" : " (token required)")
               << ", store " << store_path << "\n";
+    std::cerr << "impactsim-server: live state "
+              << (live ? "on DDS domain " + std::to_string(dds_opts.domain) + " with " +
+                             impactsim::dds::config_source()
+                       : std::string("off (--no-dds)"))
+              << "\n";
   }
   if (!port_file.empty()) {
     const std::string tmp = port_file + ".tmp";

@@ -1,0 +1,177 @@
+#include "watch.hpp"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <ostream>
+
+#include "exit_codes.hpp"
+#include "impactsim/dds/live_state.hpp"
+
+namespace impactsim::client {
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int) { g_interrupted = true; }
+
+struct JobView {
+  std::int64_t states = 0;  // received
+  double progress = 0, sim_time = 0, h = 0, kappa = 0, peak_tau = 0;
+  bool torque = false, impact = false;
+  std::string state = "queued";
+};
+
+void write_csv_header(std::ostream& csv) {
+  csv << "job_id,sample_index,t,wall_time_ns,theta,theta_dot,tau,x,y,xdot,ydot,h,kappa,torque_added,impact_added,progress\n";
+}
+
+std::string joined(const std::vector<double>& v) {
+  std::string s;
+  char buf[32];
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    std::snprintf(buf, sizeof buf, "%.17g", v[i]);
+    s += (i ? ";" : "") + std::string(buf);
+  }
+  return s;
+}
+
+}  // namespace
+
+int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
+  if (o.job_id.empty() && !o.all) {
+    err << "error: give a JOB id, or --all to follow every job\n";
+    return kExitInvalidInput;
+  }
+  dds::Options opts;
+  opts.domain = o.domain;
+  opts.best_effort_state = o.best_effort;
+  std::string error;
+  auto sub = dds::Subscriber::create(opts, error);
+  if (!sub) {
+    err << "error: DDS cannot start: " << error << " (" << dds::config_source() << ")\n";
+    return kExitInvalidInput;
+  }
+  std::ofstream csv;
+  if (!o.csv_path.empty()) {
+    csv.open(o.csv_path);
+    if (!csv) {
+      err << "error: cannot write " << o.csv_path << ": " << std::strerror(errno) << "\n";
+      return kExitInvalidInput;
+    }
+    write_csv_header(csv);
+  }
+  std::signal(SIGINT, on_interrupt);
+  std::signal(SIGTERM, on_interrupt);
+  const bool tty = !o.quiet && !o.raw && isatty(STDERR_FILENO);
+  const auto start = std::chrono::steady_clock::now();
+  // Say when a server's writers have been matched (tests and scripts wait for it).
+  bool announced = false;
+  std::map<std::string, JobView> views;
+  int finished = 0, failed = 0;
+  // Finished jobs whose last joint states may still be on their way.
+  std::map<std::string, std::pair<dds::StatusRecord, std::chrono::steady_clock::time_point>> ending;
+  auto report_end = [&](const dds::StatusRecord& st) {
+    if (tty) err << "\n";
+    out << st.job_id << " " << st.state_name;
+    if (!st.end_reason.empty()) out << " (" << st.end_reason << ")";
+    if (st.has_impact) {
+      char buf[120];
+      std::snprintf(buf, sizeof buf, ": impact at t = %.6f s, impulse %.3f N*s, H %.6f", st.impact_time,
+                    st.impulse, st.h_at_impact);
+      out << buf;
+    }
+    if (!st.error.empty()) out << " — " << st.error;
+    out << "\n" << std::flush;
+    ++finished;
+    if (st.state_name != "succeeded") ++failed;
+    return !o.job_id.empty() || (o.jobs > 0 && finished >= o.jobs);
+  };
+  while (!g_interrupted) {
+    if (o.timeout > 0 && std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o.timeout)) {
+      if (tty) err << "\n";
+      err << "error: no end within " << o.timeout << " s (--timeout)\n";
+      return kExitUnreachable;
+    }
+    sub->wait(std::chrono::milliseconds(100));
+    if (!announced && sub->matched_publishers() > 0) {
+      announced = true;
+      if (!o.quiet)
+        err << "impactctl watch: subscribed on DDS domain " << o.domain << ", "
+            << sub->matched_publishers() << " publisher(s) matched\n";
+    }
+    for (const dds::StateRecord& s : sub->take_states()) {
+      if (!o.job_id.empty() && s.job_id != o.job_id) continue;
+      JobView& v = views[s.job_id];
+      ++v.states;
+      v.progress = s.progress;
+      v.sim_time = s.sim_time;
+      v.h = s.h;
+      v.kappa = s.kappa;
+      v.torque = s.torque_added;
+      v.impact = s.impact_added;
+      v.state = "running";
+      for (double t : s.tau) v.peak_tau = std::max(v.peak_tau, std::abs(t));
+      if (o.raw) {
+        out << s.job_id << " " << s.sample_index << " t=" << s.sim_time << " theta=" << joined(s.theta)
+            << " tau=" << joined(s.tau) << " H=" << s.h << " kappa=" << s.kappa << " terms="
+            << (s.torque_added ? "torque" : "") << (s.torque_added && s.impact_added ? "+" : "")
+            << (s.impact_added ? "impact" : "") << (!s.torque_added && !s.impact_added ? "none" : "")
+            << "\n";
+      }
+      if (csv) {
+        char buf[64];
+        csv << s.job_id << "," << s.sample_index << ",";
+        std::snprintf(buf, sizeof buf, "%.17g", s.sim_time);
+        csv << buf << "," << s.wall_time_ns << "," << joined(s.theta) << "," << joined(s.theta_dot)
+            << "," << joined(s.tau);
+        for (double x : {s.x[0], s.x[1], s.xdot[0], s.xdot[1], s.h, s.kappa}) {
+          std::snprintf(buf, sizeof buf, ",%.17g", x);
+          csv << buf;
+        }
+        csv << "," << s.torque_added << "," << s.impact_added << "," << s.progress << "\n";
+      }
+      if (tty) {
+        char line[200];
+        std::snprintf(line, sizeof line, "\r%s %3.0f%% t=%.3f s H=%.4f kappa=%.3g terms=%s%s peak|tau|=%.1f N*m   ",
+                      s.job_id.c_str(), v.progress * 100, v.sim_time, v.h, v.kappa,
+                      v.torque ? "T" : "-", v.impact ? "I" : "-", v.peak_tau);
+        err << line << std::flush;
+      }
+    }
+    sub->take_ros_states();  // not shown; drained so the reader does not grow
+    for (const dds::StatusRecord& st : sub->take_statuses()) {
+      if (!o.job_id.empty() && st.job_id != o.job_id) continue;
+      JobView& v = views[st.job_id];
+      if (st.state_name.empty()) continue;  // an impact-only update
+      v.state = st.state_name;
+      if (!st.finished || ending.count(st.job_id)) continue;
+      ending[st.job_id] = {st, std::chrono::steady_clock::now()};
+    }
+    // A job has ended once its last states are in (reliable), or after a
+    // grace period (best effort, or a subscriber that joined late).
+    for (auto it = ending.begin(); it != ending.end();) {
+      const JobView& v = views[it->first];
+      const bool complete = v.states >= it->second.first.states_published;
+      // A subscriber that saw no state of the job at all most likely joined late.
+      const auto grace = v.states == 0 ? std::chrono::milliseconds(300) : std::chrono::milliseconds(2000);
+      const bool waited = std::chrono::steady_clock::now() - it->second.second > grace;
+      if (!complete && !waited) {
+        ++it;
+        continue;
+      }
+      if (report_end(it->second.first)) return failed > 0 ? kExitJobFailed : kExitOk;
+      it = ending.erase(it);
+    }
+  }
+  return failed > 0 ? kExitJobFailed : kExitOk;
+}
+
+}  // namespace impactsim::client

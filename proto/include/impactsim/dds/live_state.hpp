@@ -1,0 +1,121 @@
+// Live state over Cyclone DDS: the topics, their QoS, and a publisher and a
+// subscriber that speak plain C++ (no DDS types leak out of this library).
+//
+//   impactsim/joint_state      impactsim::dds::JointState   RELIABLE (or BEST_EFFORT),
+//                                                           KEEP_LAST depth, keyed by job_id
+//   impactsim/job_status       impactsim::dds::JobStatus    RELIABLE, TRANSIENT_LOCAL,
+//                                                           KEEP_LAST 1 per job
+//   rt/impactsim/joint_states  sensor_msgs::msg::dds_::JointState_  (ROS 2), as joint_state
+//
+// Loopback only unless CYCLONEDDS_URI says otherwise: the participant is
+// created with deploy/dds/cyclonedds-loopback.xml (compiled in).
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "impactsim/core/simulate.hpp"
+#include "impactsim/v1/service.pb.h"
+
+namespace impactsim::dds {
+
+inline constexpr const char* kStateTopic = "impactsim/joint_state";
+inline constexpr const char* kStatusTopic = "impactsim/job_status";
+inline constexpr const char* kRosStateTopic = "rt/impactsim/joint_states";
+
+struct Options {
+  int domain = 0;
+  bool best_effort_state = false;  // state topic BEST_EFFORT instead of RELIABLE
+  int state_depth = 10000;         // KEEP_LAST depth of the state topic, per job
+};
+
+// The loopback configuration used when CYCLONEDDS_URI is unset.
+const char* loopback_config();
+// Where the configuration comes from, for logs: the loopback default or $CYCLONEDDS_URI.
+std::string config_source();
+
+struct StateRecord {
+  std::string job_id;
+  std::vector<std::string> names;  // ROS 2 samples only: joint1..jointN
+  std::int64_t sample_index = 0;
+  double sim_time = 0;
+  std::int64_t wall_time_ns = 0;
+  std::vector<double> theta, theta_dot, tau;
+  double x[2] = {0, 0}, xdot[2] = {0, 0};
+  double h = 0, kappa = 0, progress = 0;
+  bool torque_added = false, impact_added = false;
+};
+
+struct ImpactRecord {
+  double time = 0, impulse = 0, h = 0;
+  int wall = 0;
+};
+
+struct StatusRecord {
+  std::string job_id;
+  int state = 0;
+  std::string state_name;
+  double progress = 0, sim_time = 0;
+  std::string error;
+  std::vector<ImpactRecord> impacts;
+  bool finished = false;
+  std::string end_reason;
+  bool has_impact = false;
+  double impact_time = 0, impulse = 0, h_at_impact = 0;
+  std::vector<double> peak_abs_tau;
+  std::int64_t wall_time_ns = 0;
+  // Joint states published for the job so far: a reliable subscriber that
+  // sees `finished` waits until it has this many (statuses and states travel
+  // on different topics, so the status may arrive first).
+  std::int64_t states_published = 0;
+};
+
+std::int64_t now_ns();
+
+// One participant per process: writers for the three topics.
+class Publisher {
+ public:
+  static std::unique_ptr<Publisher> create(const Options& options, std::string& error);
+  ~Publisher();
+  Publisher(const Publisher&) = delete;
+  Publisher& operator=(const Publisher&) = delete;
+
+  // Never blocks beyond Cyclone's own queueing (KEEP_LAST writers).
+  void publish_state(const std::string& job_id, std::int64_t index, const core::Sample& sample,
+                     double progress);
+  void publish_status(const StatusRecord& status);
+  // Status from a job and the impacts seen so far.
+  static StatusRecord status_of(const v1::Job& job, const std::vector<ImpactRecord>& impacts);
+
+ private:
+  Publisher() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+class Subscriber {
+ public:
+  static std::unique_ptr<Subscriber> create(const Options& options, std::string& error);
+  ~Subscriber();
+  Subscriber(const Subscriber&) = delete;
+  Subscriber& operator=(const Subscriber&) = delete;
+
+  // Blocks until data arrives or `timeout` passes; true if there is data.
+  bool wait(std::chrono::milliseconds timeout);
+  // Takes (removes) what has arrived, in arrival order.
+  std::vector<StateRecord> take_states();
+  std::vector<StatusRecord> take_statuses();
+  std::vector<StateRecord> take_ros_states();  // ROS 2 JointState_, mapped
+  // Writers this subscriber's state reader has matched (server processes).
+  int matched_publishers() const;
+
+ private:
+  Subscriber() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace impactsim::dds

@@ -1,0 +1,368 @@
+#include "impactsim/dds/live_state.hpp"
+
+#include <dds/dds.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <mutex>
+#include <set>
+
+#include "impactsim/schema/document.hpp"
+#include "impactsim_live.h"
+#include "loopback_config.h"  // kLoopbackConfigXml, from deploy/dds/cyclonedds-loopback.xml
+#include "ros2_joint_state.h"
+
+namespace impactsim::dds {
+
+namespace {
+
+std::string dds_error(const char* what, dds_return_t rc) {
+  return std::string(what) + ": " + dds_strretcode(rc);
+}
+
+// The domain entity, created once per process with the loopback
+// configuration unless CYCLONEDDS_URI is set.
+dds_entity_t participant(int domain, std::string& error) {
+  static std::mutex mutex;
+  static std::set<int> configured;  // domains created here with the loopback configuration
+  std::lock_guard<std::mutex> lock(mutex);
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  if ((uri == nullptr || *uri == '\0') && configured.count(domain) == 0) {
+    const dds_entity_t d = dds_create_domain(static_cast<dds_domainid_t>(domain), loopback_config());
+    if (d < 0) {
+      error = dds_error("cannot create the DDS domain with the loopback configuration", d);
+      return d;
+    }
+    configured.insert(domain);
+  }
+  const dds_entity_t p = dds_create_participant(static_cast<dds_domainid_t>(domain), nullptr, nullptr);
+  if (p < 0) error = dds_error("cannot create a DDS participant", p);
+  return p;
+}
+
+dds_qos_t* state_qos(const Options& o, bool writer) {
+  dds_qos_t* q = dds_create_qos();
+  dds_qset_reliability(q, o.best_effort_state ? DDS_RELIABILITY_BEST_EFFORT : DDS_RELIABILITY_RELIABLE,
+                       DDS_MSECS(100));
+  dds_qset_durability(q, DDS_DURABILITY_VOLATILE);
+  if (writer) {
+    dds_qset_history(q, DDS_HISTORY_KEEP_LAST, o.state_depth);
+  } else {
+    dds_qset_history(q, DDS_HISTORY_KEEP_ALL, 0);
+  }
+  return q;
+}
+
+dds_qos_t* status_qos() {
+  dds_qos_t* q = dds_create_qos();
+  dds_qset_reliability(q, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
+  dds_qset_durability(q, DDS_DURABILITY_TRANSIENT_LOCAL);
+  dds_qset_history(q, DDS_HISTORY_KEEP_LAST, 1);  // the latest status of each job
+  // What a late joiner gets: the latest sample of every instance.
+  dds_qset_durability_service(q, 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED,
+                              DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  return q;
+}
+
+
+template <typename V>
+dds_sequence_double seq_of(const V& v, int n, std::vector<double>& storage) {
+  storage.assign(v.data(), v.data() + n);
+  dds_sequence_double s;
+  s._maximum = s._length = static_cast<uint32_t>(n);
+  s._buffer = storage.data();
+  s._release = false;
+  return s;
+}
+
+std::vector<double> vec_of(const dds_sequence_double& s) {
+  return std::vector<double>(s._buffer, s._buffer + s._length);
+}
+
+}  // namespace
+
+const char* loopback_config() { return kLoopbackConfigXml; }
+
+std::string config_source() {
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  return uri && *uri ? std::string("CYCLONEDDS_URI=") + uri : "the loopback configuration (deploy/dds/cyclonedds-loopback.xml)";
+}
+
+std::int64_t now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// ---------------------------------------------------------------- publisher
+
+struct Publisher::Impl {
+  dds_entity_t participant = 0, state = 0, status = 0, ros = 0;
+  std::mutex mutex;  // workers publish concurrently; one sample buffer set each call
+  ~Impl() {
+    if (participant > 0) dds_delete(participant);
+  }
+};
+
+std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& error) {
+  std::unique_ptr<Publisher> p(new Publisher());
+  p->impl_ = std::make_unique<Impl>();
+  Impl& d = *p->impl_;
+  d.participant = participant(o.domain, error);
+  if (d.participant < 0) return nullptr;
+  const dds_entity_t t_state = dds_create_topic(d.participant, &impactsim_dds_JointState_desc, kStateTopic, nullptr, nullptr);
+  const dds_entity_t t_status = dds_create_topic(d.participant, &impactsim_dds_JobStatus_desc, kStatusTopic, nullptr, nullptr);
+  const dds_entity_t t_ros = dds_create_topic(d.participant, &sensor_msgs_msg_dds__JointState__desc, kRosStateTopic, nullptr, nullptr);
+  if (t_state < 0 || t_status < 0 || t_ros < 0) {
+    error = dds_error("cannot create the DDS topics", t_state < 0 ? t_state : t_status < 0 ? t_status : t_ros);
+    return nullptr;
+  }
+  dds_qos_t* sq = state_qos(o, true);
+  dds_qos_t* jq = status_qos();
+  d.state = dds_create_writer(d.participant, t_state, sq, nullptr);
+  d.ros = dds_create_writer(d.participant, t_ros, sq, nullptr);
+  d.status = dds_create_writer(d.participant, t_status, jq, nullptr);
+  dds_delete_qos(sq);
+  dds_delete_qos(jq);
+  if (d.state < 0 || d.status < 0 || d.ros < 0) {
+    error = dds_error("cannot create the DDS writers", d.state < 0 ? d.state : d.status < 0 ? d.status : d.ros);
+    return nullptr;
+  }
+  return p;
+}
+
+Publisher::~Publisher() = default;
+
+void Publisher::publish_state(const std::string& job_id, std::int64_t index, const core::Sample& s,
+                              double progress) {
+  const int n = static_cast<int>(s.theta.size());
+  std::vector<double> b_theta, b_theta_dot, b_tau;
+  impactsim_dds_JointState msg{};
+  msg.job_id = const_cast<char*>(job_id.c_str());
+  msg.sample_index = index;
+  msg.sim_time = s.t;
+  msg.wall_time_ns = now_ns();
+  msg.theta = seq_of(s.theta, n, b_theta);
+  msg.theta_dot = seq_of(s.theta_dot, n, b_theta_dot);
+  msg.tau = seq_of(s.tau, n, b_tau);
+  msg.x[0] = s.x.x();
+  msg.x[1] = s.x.y();
+  msg.xdot[0] = s.xdot.x();
+  msg.xdot[1] = s.xdot.y();
+  msg.h = s.h;
+  msg.kappa = s.kappa;
+  msg.torque_added = s.torque_added;
+  msg.impact_added = s.impact_added;
+  msg.progress = progress;
+  dds_write(impl_->state, &msg);
+
+  // ROS 2 sensor_msgs/JointState: frame_id carries the job id.
+  std::vector<std::string> names(static_cast<std::size_t>(n));
+  std::vector<char*> name_ptrs(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    names[static_cast<std::size_t>(i)] = "joint" + std::to_string(i + 1);
+    name_ptrs[static_cast<std::size_t>(i)] = names[static_cast<std::size_t>(i)].data();
+  }
+  sensor_msgs_msg_dds__JointState_ ros{};
+  ros.header.stamp.sec = static_cast<int32_t>(msg.wall_time_ns / 1000000000);
+  ros.header.stamp.nanosec = static_cast<uint32_t>(msg.wall_time_ns % 1000000000);
+  ros.header.frame_id = const_cast<char*>(job_id.c_str());
+  ros.name._maximum = ros.name._length = static_cast<uint32_t>(n);
+  ros.name._buffer = name_ptrs.data();
+  ros.name._release = false;
+  ros.position = msg.theta;
+  ros.velocity = msg.theta_dot;
+  ros.effort = msg.tau;
+  dds_write(impl_->ros, &ros);
+}
+
+StatusRecord Publisher::status_of(const v1::Job& job, const std::vector<ImpactRecord>& impacts) {
+  StatusRecord s;
+  s.job_id = job.job_id();
+  s.state = job.state();
+  s.state_name = schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(job.state()));
+  s.progress = job.progress();
+  s.sim_time = job.sim_time();
+  s.error = job.error();
+  s.impacts = impacts;
+  s.finished = job.state() == v1::JOB_STATE_SUCCEEDED || job.state() == v1::JOB_STATE_FAILED ||
+               job.state() == v1::JOB_STATE_CANCELLED;
+  if (s.finished) {
+    const v1::Summary& sum = job.summary();
+    s.end_reason = schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(sum.end_reason()));
+    s.has_impact = sum.has_first_impact();
+    s.impact_time = sum.first_impact().time();
+    s.impulse = sum.first_impact().impulse();
+    s.h_at_impact = sum.first_impact().h();
+    s.peak_abs_tau.assign(sum.peak_abs_tau().begin(), sum.peak_abs_tau().end());
+  }
+  s.wall_time_ns = now_ns();
+  return s;
+}
+
+void Publisher::publish_status(const StatusRecord& s) {
+  std::vector<impactsim_dds_ImpactInfo> impacts(s.impacts.size());
+  for (std::size_t i = 0; i < s.impacts.size(); ++i)
+    impacts[i] = {s.impacts[i].time, s.impacts[i].impulse, s.impacts[i].h, s.impacts[i].wall};
+  std::vector<double> peaks = s.peak_abs_tau;
+  impactsim_dds_JobStatus msg{};
+  msg.job_id = const_cast<char*>(s.job_id.c_str());
+  msg.state = s.state;
+  msg.state_name = const_cast<char*>(s.state_name.c_str());
+  msg.progress = s.progress;
+  msg.sim_time = s.sim_time;
+  msg.error = const_cast<char*>(s.error.c_str());
+  msg.impacts._maximum = msg.impacts._length = static_cast<uint32_t>(impacts.size());
+  msg.impacts._buffer = impacts.data();
+  msg.impacts._release = false;
+  msg.finished = s.finished;
+  msg.end_reason = const_cast<char*>(s.end_reason.c_str());
+  msg.has_impact = s.has_impact;
+  msg.impact_time = s.impact_time;
+  msg.impulse = s.impulse;
+  msg.h_at_impact = s.h_at_impact;
+  msg.peak_abs_tau._maximum = msg.peak_abs_tau._length = static_cast<uint32_t>(peaks.size());
+  msg.peak_abs_tau._buffer = peaks.data();
+  msg.peak_abs_tau._release = false;
+  msg.wall_time_ns = s.wall_time_ns;
+  msg.states_published = s.states_published;
+  dds_write(impl_->status, &msg);
+}
+
+// ---------------------------------------------------------------- subscriber
+
+struct Subscriber::Impl {
+  dds_entity_t participant = 0, state = 0, status = 0, ros = 0, waitset = 0;
+  ~Impl() {
+    if (participant > 0) dds_delete(participant);
+  }
+};
+
+std::unique_ptr<Subscriber> Subscriber::create(const Options& o, std::string& error) {
+  std::unique_ptr<Subscriber> s(new Subscriber());
+  s->impl_ = std::make_unique<Impl>();
+  Impl& d = *s->impl_;
+  d.participant = participant(o.domain, error);
+  if (d.participant < 0) return nullptr;
+  const dds_entity_t t_state = dds_create_topic(d.participant, &impactsim_dds_JointState_desc, kStateTopic, nullptr, nullptr);
+  const dds_entity_t t_status = dds_create_topic(d.participant, &impactsim_dds_JobStatus_desc, kStatusTopic, nullptr, nullptr);
+  const dds_entity_t t_ros = dds_create_topic(d.participant, &sensor_msgs_msg_dds__JointState__desc, kRosStateTopic, nullptr, nullptr);
+  dds_qos_t* sq = state_qos(o, false);
+  dds_qos_t* jq = status_qos();
+  d.state = dds_create_reader(d.participant, t_state, sq, nullptr);
+  d.ros = dds_create_reader(d.participant, t_ros, sq, nullptr);
+  d.status = dds_create_reader(d.participant, t_status, jq, nullptr);
+  dds_delete_qos(sq);
+  dds_delete_qos(jq);
+  if (d.state < 0 || d.status < 0 || d.ros < 0) {
+    error = dds_error("cannot create the DDS readers", d.state < 0 ? d.state : d.status < 0 ? d.status : d.ros);
+    return nullptr;
+  }
+  d.waitset = dds_create_waitset(d.participant);
+  for (dds_entity_t r : {d.state, d.status, d.ros}) {
+    const dds_entity_t cond = dds_create_readcondition(r, DDS_ANY_STATE);
+    dds_waitset_attach(d.waitset, cond, r);
+  }
+  return s;
+}
+
+Subscriber::~Subscriber() = default;
+
+bool Subscriber::wait(std::chrono::milliseconds timeout) {
+  dds_attach_t triggered[3];
+  return dds_waitset_wait(impl_->waitset, triggered, 3, DDS_MSECS(timeout.count())) > 0;
+}
+
+int Subscriber::matched_publishers() const {
+  dds_subscription_matched_status_t st{};
+  dds_get_subscription_matched_status(impl_->state, &st);
+  return static_cast<int>(st.current_count);
+}
+
+namespace {
+
+template <typename T, typename F>
+void take_all(dds_entity_t reader, F&& each) {
+  constexpr int kBatch = 64;
+  void* samples[kBatch] = {nullptr};
+  dds_sample_info_t infos[kBatch];
+  while (true) {
+    const dds_return_t n = dds_take(reader, samples, infos, kBatch, kBatch);
+    if (n <= 0) break;
+    for (int i = 0; i < n; ++i)
+      if (infos[i].valid_data) each(*static_cast<const T*>(samples[i]));
+    dds_return_loan(reader, samples, n);
+  }
+}
+
+}  // namespace
+
+std::vector<StateRecord> Subscriber::take_states() {
+  std::vector<StateRecord> out;
+  take_all<impactsim_dds_JointState>(impl_->state, [&](const impactsim_dds_JointState& m) {
+    StateRecord r;
+    r.job_id = m.job_id;
+    r.sample_index = m.sample_index;
+    r.sim_time = m.sim_time;
+    r.wall_time_ns = m.wall_time_ns;
+    r.theta = vec_of(m.theta);
+    r.theta_dot = vec_of(m.theta_dot);
+    r.tau = vec_of(m.tau);
+    r.x[0] = m.x[0];
+    r.x[1] = m.x[1];
+    r.xdot[0] = m.xdot[0];
+    r.xdot[1] = m.xdot[1];
+    r.h = m.h;
+    r.kappa = m.kappa;
+    r.progress = m.progress;
+    r.torque_added = m.torque_added;
+    r.impact_added = m.impact_added;
+    out.push_back(std::move(r));
+  });
+  return out;
+}
+
+std::vector<StateRecord> Subscriber::take_ros_states() {
+  std::vector<StateRecord> out;
+  take_all<sensor_msgs_msg_dds__JointState_>(impl_->ros, [&](const sensor_msgs_msg_dds__JointState_& m) {
+    StateRecord r;
+    r.job_id = m.header.frame_id;
+    for (uint32_t i = 0; i < m.name._length; ++i) r.names.emplace_back(m.name._buffer[i]);
+    r.wall_time_ns = static_cast<std::int64_t>(m.header.stamp.sec) * 1000000000 + m.header.stamp.nanosec;
+    r.theta = vec_of(m.position);
+    r.theta_dot = vec_of(m.velocity);
+    r.tau = vec_of(m.effort);
+    out.push_back(std::move(r));
+  });
+  return out;
+}
+
+std::vector<StatusRecord> Subscriber::take_statuses() {
+  std::vector<StatusRecord> out;
+  take_all<impactsim_dds_JobStatus>(impl_->status, [&](const impactsim_dds_JobStatus& m) {
+    StatusRecord r;
+    r.job_id = m.job_id;
+    r.state = m.state;
+    r.state_name = m.state_name;
+    r.progress = m.progress;
+    r.sim_time = m.sim_time;
+    r.error = m.error;
+    for (uint32_t i = 0; i < m.impacts._length; ++i) {
+      const auto& ev = m.impacts._buffer[i];
+      r.impacts.push_back({ev.time, ev.impulse, ev.h, ev.wall});
+    }
+    r.finished = m.finished;
+    r.end_reason = m.end_reason;
+    r.has_impact = m.has_impact;
+    r.impact_time = m.impact_time;
+    r.impulse = m.impulse;
+    r.h_at_impact = m.h_at_impact;
+    r.peak_abs_tau = vec_of(m.peak_abs_tau);
+    r.wall_time_ns = m.wall_time_ns;
+    r.states_published = m.states_published;
+    out.push_back(std::move(r));
+  });
+  return out;
+}
+
+}  // namespace impactsim::dds

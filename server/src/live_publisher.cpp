@@ -1,0 +1,49 @@
+#include "live_publisher.hpp"
+
+namespace impactsim::server {
+
+void LivePublisher::on_job(const v1::Job& job) {
+  dds::StatusRecord status;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = live_.find(job.job_id());
+    const std::vector<dds::ImpactRecord> impacts =
+        it == live_.end() ? std::vector<dds::ImpactRecord>{} : it->second.impacts;
+    status = dds::Publisher::status_of(job, impacts);
+    status.states_published = published_[job.job_id()];
+    if (status.finished) {
+      if (it != live_.end()) live_.erase(it);
+      published_.erase(job.job_id());
+    } else {
+      live_[job.job_id()] = status;
+    }
+  }
+  publisher_->publish_status(status);
+}
+
+void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& scenario,
+                              std::int64_t sequence, const core::Sample& sample, double progress) {
+  const v1::StreamOptions& stream = scenario.stream();
+  if (stream.has_enabled() && !stream.enabled()) return;
+  const std::int64_t every = stream.has_publish_every() ? stream.publish_every() : 10;
+  if (sequence % every != 0) return;
+  publisher_->publish_state(job_id, sequence, sample, progress);
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++published_[job_id];
+}
+
+void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent& event) {
+  dds::StatusRecord status;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    dds::StatusRecord& s = live_[job_id];
+    s.job_id = job_id;
+    s.impacts.push_back({event.time, (event.impulse), event.h, event.wall});
+    s.wall_time_ns = dds::now_ns();
+    s.states_published = published_[job_id];
+    status = s;
+  }
+  publisher_->publish_status(status);
+}
+
+}  // namespace impactsim::server

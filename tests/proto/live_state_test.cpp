@@ -1,0 +1,147 @@
+// The DDS publisher and subscriber in one process, on a domain of their own.
+#include "impactsim/dds/live_state.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+namespace impactsim::dds {
+namespace {
+
+using namespace std::chrono_literals;
+
+int test_domain(int offset) { return 100 + (getpid() * 7 + offset) % 120; }
+
+core::Sample sample(double t, int n) {
+  core::Sample s;
+  s.t = t;
+  s.theta = core::JointVec::Constant(n, t);
+  s.theta_dot = core::JointVec::Constant(n, 2 * t);
+  s.tau = core::JointVec::Constant(n, -t);
+  s.x = core::Vec2(1, t);
+  s.h = 0.5;
+  s.kappa = 3;
+  s.torque_added = true;
+  return s;
+}
+
+// Waits (bounded) until `pred` holds while draining the subscriber.
+template <typename F>
+bool eventually(F&& pred) {
+  for (int i = 0; i < 300; ++i) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return pred();
+}
+
+TEST(LiveState, LoopbackConfigPinsLoopback) {
+  const std::string xml = loopback_config();
+  EXPECT_NE(xml.find("<NetworkInterface name=\"lo\"/>"), std::string::npos);
+  EXPECT_NE(xml.find("<AllowMulticast>false</AllowMulticast>"), std::string::npos);
+  EXPECT_NE(xml.find("<Peer Address=\"127.0.0.1\"/>"), std::string::npos);
+  EXPECT_NE(xml.find("<ParticipantIndex>auto</ParticipantIndex>"), std::string::npos);
+  EXPECT_NE(xml.find("MaxAutoParticipantIndex"), std::string::npos);
+  if (std::getenv("CYCLONEDDS_URI") == nullptr)
+    EXPECT_NE(config_source().find("loopback"), std::string::npos);
+}
+
+TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
+  Options o;
+  o.domain = test_domain(1);
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  auto sub = Subscriber::create(o, error);
+  ASSERT_TRUE(sub) << error;
+  ASSERT_TRUE(eventually([&] { return sub->matched_publishers() > 0; }));
+  std::this_thread::sleep_for(200ms);  // let the writer match the reader back
+  for (int i = 0; i < 500; ++i) pub->publish_state(i % 2 ? "job-b" : "job-a", i / 2, sample(i * 1e-3, 3), 0.1);
+  StatusRecord st;
+  st.job_id = "job-a";
+  st.state = 3;
+  st.state_name = "succeeded";
+  st.finished = true;
+  st.impacts = {{1.18, 135.35, 0.034, 0}};
+  pub->publish_status(st);
+
+  std::vector<StateRecord> states, ros;
+  std::vector<StatusRecord> statuses;
+  ASSERT_TRUE(eventually([&] {
+    sub->wait(10ms);
+    for (auto& s : sub->take_states()) states.push_back(std::move(s));
+    for (auto& s : sub->take_ros_states()) ros.push_back(std::move(s));
+    for (auto& s : sub->take_statuses()) statuses.push_back(std::move(s));
+    return states.size() == 500 && ros.size() == 500 && !statuses.empty();
+  })) << states.size() << " states, " << ros.size() << " ROS states, " << statuses.size() << " statuses";
+  // Per job: every index exactly once, in order; the keys keep them apart.
+  std::int64_t next_a = 0, next_b = 0;
+  for (const auto& s : states) {
+    std::int64_t& next = s.job_id == "job-a" ? next_a : next_b;
+    EXPECT_EQ(s.sample_index, next++);
+    ASSERT_EQ(s.theta.size(), 3u);
+    EXPECT_EQ(s.theta[0], s.sim_time);
+    EXPECT_EQ(s.tau[2], -s.sim_time);
+  }
+  EXPECT_EQ(next_a, 250);
+  EXPECT_EQ(next_b, 250);
+  EXPECT_EQ(ros[0].names, (std::vector<std::string>{"joint1", "joint2", "joint3"}));
+  EXPECT_TRUE(ros[0].job_id == "job-a" || ros[0].job_id == "job-b");  // header.frame_id
+  EXPECT_EQ(statuses.back().state_name, "succeeded");
+  ASSERT_EQ(statuses.back().impacts.size(), 1u);
+  EXPECT_EQ(statuses.back().impacts[0].impulse, 135.35);
+}
+
+TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
+  Options o;
+  o.domain = test_domain(2);
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  for (const char* id : {"j1", "j2", "j3"}) {
+    for (const char* state : {"queued", "running", "succeeded"}) {
+      StatusRecord st;
+      st.job_id = id;
+      st.state_name = state;
+      st.finished = std::string(state) == "succeeded";
+      pub->publish_status(st);
+    }
+  }
+  auto late = Subscriber::create(o, error);
+  ASSERT_TRUE(late) << error;
+  std::vector<StatusRecord> got;
+  ASSERT_TRUE(eventually([&] {
+    late->wait(10ms);
+    for (auto& s : late->take_statuses()) got.push_back(std::move(s));
+    return got.size() >= 3;
+  }));
+  std::this_thread::sleep_for(100ms);
+  for (auto& s : late->take_statuses()) got.push_back(std::move(s));
+  ASSERT_EQ(got.size(), 3u) << "one status per job: the latest";
+  for (const auto& s : got) {
+    EXPECT_EQ(s.state_name, "succeeded");
+    EXPECT_TRUE(s.finished);
+  }
+}
+
+TEST(LiveState, StatusOfAJob) {
+  v1::Job job;
+  job.set_job_id("x-1");
+  job.set_state(v1::JOB_STATE_SUCCEEDED);
+  job.mutable_summary()->set_end_reason(v1::END_REASON_IMPACT);
+  job.mutable_summary()->mutable_first_impact()->set_impulse(67.8);
+  job.mutable_summary()->add_peak_abs_tau(1.0);
+  const StatusRecord s = Publisher::status_of(job, {});
+  EXPECT_EQ(s.state_name, "succeeded");
+  EXPECT_TRUE(s.finished);
+  EXPECT_EQ(s.end_reason, "impact");
+  EXPECT_TRUE(s.has_impact);
+  EXPECT_EQ(s.impulse, 67.8);
+  job.set_state(v1::JOB_STATE_RUNNING);
+  EXPECT_FALSE(Publisher::status_of(job, {}).finished);
+}
+
+}  // namespace
+}  // namespace impactsim::dds
