@@ -68,3 +68,7 @@ target_compile_definitions(live_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
   IMPACTCTL_PATH="$<TARGET_FILE:impactctl>")
 add_dependencies(live_test impactsim-server impactctl)
+if(IMPACTSIM_BUILD_BENCHMARKS)
+  add_executable(dds_bench bench/dds_bench.cpp)
+  target_link_libraries(dds_bench PRIVATE impactsim_dds CLI11::CLI11)
+endif()

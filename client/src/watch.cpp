@@ -146,7 +146,6 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
         err << line << std::flush;
       }
     }
-    sub->take_ros_states();  // not shown; drained so the reader does not grow
     for (const dds::StatusRecord& st : sub->take_statuses()) {
       if (!o.job_id.empty() && st.job_id != o.job_id) continue;
       JobView& v = views[st.job_id];

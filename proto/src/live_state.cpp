@@ -98,7 +98,13 @@ std::int64_t now_ns() {
 
 struct Publisher::Impl {
   dds_entity_t participant = 0, state = 0, status = 0, ros = 0;
-  std::mutex mutex;  // workers publish concurrently; one sample buffer set each call
+  // "joint1" … "joint32", built once: ROS 2 JointState names.
+  std::vector<std::string> names;
+  std::vector<char*> name_ptrs;
+  Impl() {
+    for (int i = 0; i < core::kMaxJoints; ++i) names.push_back("joint" + std::to_string(i + 1));
+    for (auto& n : names) name_ptrs.push_back(n.data());
+  }
   ~Impl() {
     if (participant > 0) dds_delete(participant);
   }
@@ -120,7 +126,7 @@ std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& erro
   dds_qos_t* sq = state_qos(o, true);
   dds_qos_t* jq = status_qos();
   d.state = dds_create_writer(d.participant, t_state, sq, nullptr);
-  d.ros = dds_create_writer(d.participant, t_ros, sq, nullptr);
+  d.ros = o.ros_writer ? dds_create_writer(d.participant, t_ros, sq, nullptr) : 0;
   d.status = dds_create_writer(d.participant, t_status, jq, nullptr);
   dds_delete_qos(sq);
   dds_delete_qos(jq);
@@ -155,20 +161,15 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   msg.impact_added = s.impact_added;
   msg.progress = progress;
   dds_write(impl_->state, &msg);
+  if (impl_->ros == 0) return;
 
   // ROS 2 sensor_msgs/JointState: frame_id carries the job id.
-  std::vector<std::string> names(static_cast<std::size_t>(n));
-  std::vector<char*> name_ptrs(static_cast<std::size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    names[static_cast<std::size_t>(i)] = "joint" + std::to_string(i + 1);
-    name_ptrs[static_cast<std::size_t>(i)] = names[static_cast<std::size_t>(i)].data();
-  }
   sensor_msgs_msg_dds__JointState_ ros{};
   ros.header.stamp.sec = static_cast<int32_t>(msg.wall_time_ns / 1000000000);
   ros.header.stamp.nanosec = static_cast<uint32_t>(msg.wall_time_ns % 1000000000);
   ros.header.frame_id = const_cast<char*>(job_id.c_str());
   ros.name._maximum = ros.name._length = static_cast<uint32_t>(n);
-  ros.name._buffer = name_ptrs.data();
+  ros.name._buffer = impl_->name_ptrs.data();
   ros.name._release = false;
   ros.position = msg.theta;
   ros.velocity = msg.theta_dot;
@@ -250,7 +251,7 @@ std::unique_ptr<Subscriber> Subscriber::create(const Options& o, std::string& er
   dds_qos_t* sq = state_qos(o, false);
   dds_qos_t* jq = status_qos();
   d.state = dds_create_reader(d.participant, t_state, sq, nullptr);
-  d.ros = dds_create_reader(d.participant, t_ros, sq, nullptr);
+  d.ros = o.ros_reader ? dds_create_reader(d.participant, t_ros, sq, nullptr) : 0;
   d.status = dds_create_reader(d.participant, t_status, jq, nullptr);
   dds_delete_qos(sq);
   dds_delete_qos(jq);
@@ -260,6 +261,7 @@ std::unique_ptr<Subscriber> Subscriber::create(const Options& o, std::string& er
   }
   d.waitset = dds_create_waitset(d.participant);
   for (dds_entity_t r : {d.state, d.status, d.ros}) {
+    if (r == 0) continue;
     const dds_entity_t cond = dds_create_readcondition(r, DDS_ANY_STATE);
     dds_waitset_attach(d.waitset, cond, r);
   }
@@ -324,6 +326,7 @@ std::vector<StateRecord> Subscriber::take_states() {
 
 std::vector<StateRecord> Subscriber::take_ros_states() {
   std::vector<StateRecord> out;
+  if (impl_->ros == 0) return out;
   take_all<sensor_msgs_msg_dds__JointState_>(impl_->ros, [&](const sensor_msgs_msg_dds__JointState_& m) {
     StateRecord r;
     r.job_id = m.header.frame_id;

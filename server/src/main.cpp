@@ -114,6 +114,10 @@ int main(int argc, char** argv) {
                  "QoS of the joint-state topics: reliable or best_effort (job status is always reliable)")
       ->envname("IMPACTSIM_DDS_STATE_RELIABILITY")->check(CLI::IsMember({"reliable", "best_effort"}))
       ->capture_default_str();
+  bool no_dds_ros = false;
+  app.add_flag("--no-dds-ros", no_dds_ros,
+               "Do not mirror joint states to the ROS 2 topic rt/impactsim/joint_states")
+      ->envname("IMPACTSIM_NO_DDS_ROS");
   app.add_option("--dds-state-depth", dds_opts.state_depth,
                  "KEEP_LAST depth of the joint-state writers, per job (samples a slow reader may lag)")
       ->envname("IMPACTSIM_DDS_STATE_DEPTH")->check(CLI::Range(1, 1000000))->capture_default_str();
@@ -182,6 +186,7 @@ int main(int argc, char** argv) {
   std::unique_ptr<LivePublisher> live;
   if (!no_dds) {
     dds_opts.best_effort_state = dds_reliability == "best_effort";
+    dds_opts.ros_writer = !no_dds_ros;
     auto publisher = impactsim::dds::Publisher::create(dds_opts, error);
     if (!publisher) {
       std::cerr << "impactsim-server: DDS cannot start (" << error << ", with "

@@ -52,6 +52,7 @@ TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
   Options o;
   o.domain = test_domain(1);
   std::string error;
+  o.ros_reader = true;
   auto pub = Publisher::create(o, error);
   ASSERT_TRUE(pub) << error;
   auto sub = Subscriber::create(o, error);

@@ -30,6 +30,8 @@ struct Options {
   int domain = 0;
   bool best_effort_state = false;  // state topic BEST_EFFORT instead of RELIABLE
   int state_depth = 10000;         // KEEP_LAST depth of the state topic, per job
+  bool ros_reader = false;         // Subscriber: also read the ROS 2 topic
+  bool ros_writer = true;          // Publisher: mirror states to the ROS 2 topic (a second write each)
 };
 
 // The loopback configuration used when CYCLONEDDS_URI is unset.
@@ -108,7 +110,7 @@ class Subscriber {
   // Takes (removes) what has arrived, in arrival order.
   std::vector<StateRecord> take_states();
   std::vector<StatusRecord> take_statuses();
-  std::vector<StateRecord> take_ros_states();  // ROS 2 JointState_, mapped
+  std::vector<StateRecord> take_ros_states();  // ROS 2 JointState_ (with Options::ros_reader)
   // Writers this subscriber's state reader has matched (server processes).
   int matched_publishers() const;
 
