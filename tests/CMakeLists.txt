@@ -62,7 +62,7 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   target_compile_definitions(load_bench PRIVATE IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>")
   add_dependencies(load_bench impactsim-server)
 endif()
-impactsim_test(live_test SOURCES server/live_test.cpp LIBS impactsim_grpc impactsim_schema)
+impactsim_test(live_test SOURCES server/live_test.cpp LIBS impactsim_grpc impactsim_schema impactsim_dds)
 target_include_directories(live_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(live_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"

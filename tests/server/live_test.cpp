@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "impactsim/dds/live_state.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
 #include "support/process.hpp"
@@ -172,11 +173,17 @@ std::string joined(const google::protobuf::RepeatedField<double>& v) {
   return s;
 }
 
+std::string joined_vec(const std::vector<double>& v) {
+  google::protobuf::RepeatedField<double> f(v.begin(), v.end());
+  return joined(f);
+}
+
 TEST_F(Live, ReliableStreamDeliversEverySampleOnceInOrderEqualToTheStoredResult) {
   start(domain_for(1));
   Watcher w(dir_, watch_args("--all --jobs 1 --quiet --csv " + dir_ + "/samples.csv"));
   // --quiet hides the ready message; use a second, chatty watcher to know when DDS matched.
-  Watcher probe(dir_ + "/..", watch_args("--all --jobs 1"));
+  std::filesystem::create_directories(dir_ + "/probe");
+  Watcher probe(dir_ + "/probe", watch_args("--all --jobs 1"));
   ASSERT_TRUE(probe.ready()) << probe.err();
   const std::string id = submit(paper(core::Preset::proposed, 1));
   EXPECT_EQ(w.wait_exit(), 0) << w.err();
@@ -252,6 +259,36 @@ TEST_F(Live, DisabledStreamStillPublishesStatus) {
   EXPECT_EQ(w.wait_exit(), 0);
   EXPECT_EQ(w.out().find(id + " 0 t="), std::string::npos) << "no samples";
   EXPECT_NE(w.out().find(id + " succeeded"), std::string::npos);
+}
+
+TEST_F(Live, Ros2JointStatesArriveWithTheirTopicTypeAndNames) {
+  start(domain_for(6));
+  dds::Options o;
+  o.domain = domain_;
+  o.ros_reader = true;
+  std::string error;
+  auto sub = dds::Subscriber::create(o, error);  // this test process is the ROS-side subscriber
+  ASSERT_TRUE(sub) << error;
+  for (int i = 0; i < 500 && sub->matched_publishers() == 0; ++i) sub->wait(20ms);
+  ASSERT_GT(sub->matched_publishers(), 0);
+  std::this_thread::sleep_for(300ms);
+  const std::string id = submit(paper(core::Preset::baseline, 1));
+  const v1::Result r = result(id);
+  std::vector<dds::StateRecord> ros;
+  for (int i = 0; i < 200 && static_cast<int>(ros.size()) < r.samples_size(); ++i) {
+    sub->wait(20ms);
+    for (auto& s : sub->take_ros_states()) ros.push_back(std::move(s));
+    sub->take_states();
+    sub->take_statuses();
+  }
+  // The reader of type sensor_msgs::msg::dds_::JointState_ on topic
+  // rt/impactsim/joint_states matched and received the job's samples.
+  ASSERT_EQ(static_cast<int>(ros.size()), r.samples_size());
+  EXPECT_EQ(ros[0].job_id, id);  // header.frame_id
+  EXPECT_EQ(ros[0].names, (std::vector<std::string>{"joint1", "joint2", "joint3"}));
+  EXPECT_EQ(joined_vec(ros[5].theta), joined(r.samples(5).theta()));  // position
+  EXPECT_EQ(joined_vec(ros[5].tau), joined(r.samples(5).tau()));      // effort
+  EXPECT_STREQ(dds::kRosStateTopic, "rt/impactsim/joint_states");
 }
 
 TEST(LiveStartup, ServerWithoutDdsAndServerWhoseDdsCannotStart) {
