@@ -75,9 +75,11 @@ std::vector<BatchPoint> variants(const std::vector<std::string>& specs) {
     BatchPoint p;
     p.labels.push_back(spec);
     const std::vector<std::string> parts = split(spec, '+');
-    // The variant's preset decides both terms unless the variant says otherwise.
+    // The variant's preset decides what presets decide (terms, κ mode and
+    // fraction, damping) unless the variant itself says otherwise.
     p.assignments = {"controller.preset=" + parts[0], "controller.torque_term=unspecified",
-                     "controller.impact_term=unspecified"};
+                     "controller.impact_term=unspecified", "controller.kappa_mode=unspecified",
+                     "controller.kappa_fraction=~", "controller.null_damping=~"};
     for (std::size_t i = 1; i < parts.size(); ++i) p.assignments.push_back(parts[i]);
     points.push_back(std::move(p));
   }
@@ -151,7 +153,8 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
   std::vector<std::string> head = label_names;
   head.insert(head.end(), {"end_reason", "impact_time", "h_at_impact", "impulse"});
   for (int i = 1; i <= dof; ++i) head.push_back("peak_abs_tau" + std::to_string(i));
-  head.insert(head.end(), {"norm_limit_exceedances", "joint_limit_exceedances", "error"});
+  head.insert(head.end(), {"norm_limit_exceedances", "joint_limit_exceedances", "max_tracking_error",
+                           "max_null_speed", "peak_tau_norm", "error"});
   for (std::size_t i = 0; i < head.size(); ++i) out << (i ? "," : "") << head[i];
   out << "\n";
   for (const BatchRow& r : rows) {
@@ -163,7 +166,7 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
       std::string e = r.error;
       std::replace(e.begin(), e.end(), '"', '\'');
       std::replace(e.begin(), e.end(), '\n', ';');
-      out << ",,,\"" << e << "\"\n";
+      out << ",,,,,,\"" << e << "\"\n";
       continue;
     }
     out << schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(s.end_reason()));
@@ -175,7 +178,9 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
     }
     for (int i = 0; i < dof; ++i)
       out << "," << (i < s.peak_abs_tau_size() ? fmt(s.peak_abs_tau(i), "%.17g") : "");
-    out << "," << s.norm_limit_exceedances() << "," << s.joint_limit_exceedances() << ",\n";
+    out << "," << s.norm_limit_exceedances() << "," << s.joint_limit_exceedances() << ","
+        << fmt(s.max_tracking_error(), "%.17g") << "," << fmt(s.max_null_speed(), "%.17g") << ","
+        << fmt(s.peak_tau_norm(), "%.17g") << ",\n";
   }
 }
 

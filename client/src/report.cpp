@@ -63,7 +63,8 @@ std::string format_summary(const v1::Summary& s) {
                                " N*m; periods over it: " +
                                std::to_string(s.norm_limit_exceedances()) + " (norm), " +
                                std::to_string(s.joint_limit_exceedances()) + " (some joint)");
-  row(out, "tracking", "max |x_d - x| = " + num(s.max_tracking_error(), "%.3g") + " m");
+  row(out, "tracking", "max |x_d - x| = " + num(s.max_tracking_error(), "%.3g") + " m; max null-space speed " +
+                           num(s.max_null_speed(), "%.3g") + " rad/s");
   const v1::BranchCounts& b = s.branches();
   row(out, "terms added", "none " + std::to_string(b.neither()) + ", torque only " +
                               std::to_string(b.torque_only()) + ", impact only " +

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/LU>
 
@@ -26,6 +27,13 @@ void apply_preset(Preset preset, ControllerConfig& config) {
       config.torque_term = TermMode::switched;
       config.impact_term = TermMode::switched;
       break;
+    case Preset::robust:
+      config.torque_term = TermMode::switched;
+      config.impact_term = TermMode::always;
+      config.kappa_mode = KappaMode::bounded;
+      config.kappa_fraction = 0.5;
+      config.null_damping = 20.0;
+      break;
   }
 }
 
@@ -34,6 +42,7 @@ std::string_view to_string(Preset preset) {
     case Preset::min_norm: return "min_norm";
     case Preset::baseline: return "baseline";
     case Preset::proposed: return "proposed";
+    case Preset::robust: return "robust";
   }
   return "?";
 }
@@ -141,39 +150,77 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   // eq. 41
   out.thetadot_null.noalias() = projector_.lazyProduct(theta_dot);
 
-  // eqs. 33-35, evaluated with θ̈m + θ̈h1 whatever branch is taken.
-  const JointVec base_acc = out.thdd_min_norm + out.thdd_torque;
-  out.kappa_bound =
-      kappa_bound(data.mass, data.bias, out.impact_direction, base_acc, torque_limit_sq_);
-  out.kappa = config_.kappa;
-  if (config_.kappa_mode == KappaMode::bounded) {
-    switch (out.kappa_bound.status) {
-      case KappaBound::Status::finite:
-        out.kappa = std::min(config_.kappa, config_.kappa_fraction * out.kappa_bound.value);
-        if (out.kappa_bound.lower > 0.0) out.kappa = std::max(out.kappa, out.kappa_bound.lower);
-        break;
-      case KappaBound::Status::unbounded: break;  // p = 0: κ has no effect
-      case KappaBound::Status::none: out.kappa = 0.0; break;
-    }
-  }
-  out.thdd_impact = out.kappa * out.impact_direction;
-
-  // eqs. 39-40: each term is added iff θ̇h·θ̈h ≤ 0.
+  // eq. 41 and the switching product of the torque term (eq. 39), which does
+  // not depend on κ.
   out.torque_switch_product = out.thetadot_null.dot(out.thdd_torque);
-  out.impact_switch_product = out.thetadot_null.dot(out.thdd_impact);
   auto added = [](TermMode mode, double product) {
     return mode == TermMode::always || (mode == TermMode::switched && product <= 0.0);
   };
   // Without redundancy both terms are identically zero: never "added".
   const bool redundant = model_->redundant();
   out.torque_added = redundant && added(config_.torque_term, out.torque_switch_product);
+  out.thdd_damping = -config_.null_damping * out.thetadot_null;
+
+  // eqs. 33-35 as printed: with θ̈m + θ̈h1 whatever branch is taken (reported).
+  const JointVec base_acc = out.thdd_min_norm + out.thdd_torque;
+  out.kappa_bound =
+      kappa_bound(data.mass, data.bias, out.impact_direction, base_acc, torque_limit_sq_);
+  out.kappa = config_.kappa;
+  if (config_.kappa_mode == KappaMode::bounded) {
+    // The bound that holds by construction: the acceleration actually
+    // commanded besides the impact term (torque term as decided, damping),
+    // the norm limit of eq. 33 and, per joint, |τ_i| ≤ τL_i.
+    JointVec actual_base = out.thdd_min_norm + out.thdd_damping;
+    if (out.torque_added) actual_base += out.thdd_torque;
+    const KappaBound norm = kappa_bound(data.mass, data.bias, out.impact_direction, actual_base,
+                                        torque_limit_sq_);
+    const JointVec a = data.mass.lazyProduct(actual_base) + data.bias;  // τ(κ) = a + κ b
+    const JointVec b = data.mass.lazyProduct(out.impact_direction);
+    double lo = 0.0, hi = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < n; ++i) {
+      const double L = config_.torque_limit[i];
+      if (b[i] > 0.0) {
+        hi = std::min(hi, (L - a[i]) / b[i]);
+        lo = std::max(lo, (-L - a[i]) / b[i]);
+      } else if (b[i] < 0.0) {
+        hi = std::min(hi, (-L - a[i]) / b[i]);
+        lo = std::max(lo, (L - a[i]) / b[i]);
+      } else if (std::abs(a[i]) > L) {
+        hi = -1.0;  // over the limit whatever κ
+      }
+    }
+    switch (norm.status) {
+      case KappaBound::Status::finite:
+        hi = std::min(hi, norm.value);
+        if (norm.lower > 0.0) lo = std::max(lo, norm.lower);
+        break;
+      case KappaBound::Status::unbounded: break;  // p = 0: κ has no effect
+      case KappaBound::Status::none: hi = -1.0; break;
+    }
+    if (norm.status == KappaBound::Status::unbounded) {
+      out.kappa = config_.kappa;
+    } else if (hi < lo || hi <= 0.0) {
+      out.kappa = 0.0;  // no admissible κ: the impact term is left out
+    } else {
+      out.kappa = std::min(config_.kappa, config_.kappa_fraction * hi);
+      // Over the limit even at κ = 0: only [lo, hi] is admissible. Take lo if
+      // the requested κ allows it, else leave the impact term out.
+      const double inside = lo + 1e-6 * (hi - lo);  // off the boundary, away from round-off
+      if (out.kappa < lo) out.kappa = inside <= config_.kappa ? inside : 0.0;
+    }
+  }
+  out.thdd_impact = out.kappa * out.impact_direction;
+
+  // eq. 40
+  out.impact_switch_product = out.thetadot_null.dot(out.thdd_impact);
   out.impact_added =
       redundant && normal_.has_value() && added(config_.impact_term, out.impact_switch_product);
 
-  // eq. 37
+  // eq. 37, plus the optional null-space damping.
   out.thdd_command = out.thdd_min_norm;
   if (out.torque_added) out.thdd_command += out.thdd_torque;
   if (out.impact_added) out.thdd_command += out.thdd_impact;
+  if (config_.null_damping > 0.0) out.thdd_command += out.thdd_damping;
 
   // eq. 4: τ = M θ̈d + N
   out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);

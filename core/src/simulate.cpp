@@ -159,6 +159,7 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
 
   const ControllerConfig& c = s.controller;
   check.non_negative("controller.kappa", c.kappa);
+  check.non_negative("controller.null_damping", c.null_damping);
   if (c.kappa_fraction <= 0.0 || c.kappa_fraction > 1.0 || !std::isfinite(c.kappa_fraction))
     check.fail("controller.kappa_fraction", "must be in (0, 1], got " + fmt(c.kappa_fraction));
   for (int i = 0; i < 2; ++i) {
@@ -485,6 +486,7 @@ bool Simulator::Impl::step(Observer* observer) {
     sum.peak_abs_tau = sum.peak_abs_tau.cwiseMax(out.tau.cwiseAbs());
     sum.peak_tau_norm = std::max(sum.peak_tau_norm, out.tau_norm);
     sum.max_tracking_error = std::max(sum.max_tracking_error, out.tracking_error.norm());
+    sum.max_null_speed = std::max(sum.max_null_speed, out.thetadot_null.norm());
   }
   if (out.exceeds_norm_limit) ++sum.norm_limit_exceedances;
   if (out.joints_over_limit > 0) ++sum.joint_limit_exceedances;

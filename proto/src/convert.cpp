@@ -169,6 +169,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
     switch (c.preset()) {
       case v1::PRESET_MIN_NORM: core::apply_preset(core::Preset::min_norm, cc); break;
       case v1::PRESET_BASELINE: core::apply_preset(core::Preset::baseline, cc); break;
+      case v1::PRESET_ROBUST: core::apply_preset(core::Preset::robust, cc); break;
       default: core::apply_preset(core::Preset::proposed, cc); break;
     }
   }
@@ -180,7 +181,8 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
     cc.impact_term = term_mode(c.impact_term(), cc.impact_term);
   if (c.has_kappa()) cc.kappa = c.kappa();
   if (enum_known<v1::KappaMode>(c.kappa_mode(), issues, "controller.kappa_mode",
-                                v1::KappaMode_IsValid))
+                                v1::KappaMode_IsValid) &&
+      c.kappa_mode() != v1::KAPPA_MODE_UNSPECIFIED)
     cc.kappa_mode = c.kappa_mode() == v1::KAPPA_MODE_BOUNDED ? core::KappaMode::bounded
                                                              : core::KappaMode::fixed;
   if (c.has_kappa_fraction()) cc.kappa_fraction = c.kappa_fraction();
@@ -202,6 +204,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
                      ? core::GeneralizedInverse::inertia_squared
                      : core::GeneralizedInverse::pseudoinverse;
   if (c.has_impact_wall()) cc.impact_wall = c.impact_wall();
+  if (c.has_null_damping()) cc.null_damping = c.null_damping();
 
   // Simulation.
   const v1::SimulationSettings& s = in.simulation();
@@ -282,7 +285,8 @@ v1::Scenario to_proto(const core::Scenario& in) {
   const std::pair<core::Preset, v1::Preset> presets[] = {
       {core::Preset::min_norm, v1::PRESET_MIN_NORM},
       {core::Preset::baseline, v1::PRESET_BASELINE},
-      {core::Preset::proposed, v1::PRESET_PROPOSED}};
+      {core::Preset::proposed, v1::PRESET_PROPOSED},
+      {core::Preset::robust, v1::PRESET_ROBUST}};
   bool matched = false;
   for (const auto& [core_preset, proto_preset] : presets) {
     core::ControllerConfig probe;
@@ -311,6 +315,7 @@ v1::Scenario to_proto(const core::Scenario& in) {
                       ? v1::GENERALIZED_INVERSE_INERTIA_SQUARED
                       : v1::GENERALIZED_INVERSE_PSEUDOINVERSE);
   pc->set_impact_wall(c.impact_wall);
+  pc->set_null_damping(c.null_damping);
   const core::SimulationConfig& s = in.simulation;
   v1::SimulationSettings* ps = out.mutable_simulation();
   ps->set_dt(s.dt);
@@ -397,6 +402,7 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
   out.set_norm_limit_exceedances(in.norm_limit_exceedances);
   out.set_joint_limit_exceedances(in.joint_limit_exceedances);
   out.set_max_tracking_error(in.max_tracking_error);
+  out.set_max_null_speed(in.max_null_speed);
   v1::BranchCounts* b = out.mutable_branches();
   b->set_neither(in.branches.neither);
   b->set_torque_only(in.branches.torque_only);

@@ -203,28 +203,63 @@ TEST(Controller, KappaBoundIsTight) {
   EXPECT_GT(checked, 10);
 }
 
-TEST(Controller, BoundedKappaNeverExceedsTheBound) {
+TEST(Controller, BoundedKappaKeepsEveryJointWithinItsLimit) {
+  // Bounded mode: whenever the impact term gets a κ > 0, the commanded torque
+  // is within ‖τL‖ and every |τ_i| ≤ τL_i, by construction; κ never exceeds
+  // the requested value and, where no κ is admissible, it is 0.
   std::mt19937 rng(25);
-  for (int trial = 0; trial < 50; ++trial) {
+  int positive = 0, zero = 0;
+  for (int trial = 0; trial < 200; ++trial) {
     const ArmModel arm = random_arm(3, rng, true);
     ControllerConfig cfg;
     cfg.kappa_mode = KappaMode::bounded;
     cfg.kappa = 1e6;
     cfg.kappa_fraction = 0.9;
-    cfg.torque_term = TermMode::always;
+    cfg.torque_term = trial % 2 ? TermMode::always : TermMode::switched;
     cfg.impact_term = TermMode::always;
+    cfg.null_damping = trial % 3 == 0 ? 10.0 : 0.0;
+    cfg.torque_limit = JointVec::Constant(3, 3000.0);
     const Evaluated e = evaluate(arm, cfg, random_vec(3, rng, 3), random_vec(3, rng, 0.5),
                                  random_target(rng));
-    switch (e.out.kappa_bound.status) {
-      case KappaBound::Status::finite:
-        // κ ∈ [lower, κmax]: within the limit by construction.
-        EXPECT_LE(e.out.kappa, std::max(0.9 * e.out.kappa_bound.value, e.out.kappa_bound.lower));
-        EXPECT_LE(e.out.tau_norm, JointVec::Constant(3, 1000.0).norm() * (1 + 1e-9));
-        break;
-      case KappaBound::Status::none: EXPECT_EQ(e.out.kappa, 0.0); break;
-      case KappaBound::Status::unbounded: EXPECT_EQ(e.out.kappa, 1e6); break;
+    EXPECT_LE(e.out.kappa, 1e6);
+    if (e.out.kappa_bound.status == KappaBound::Status::unbounded) continue;
+    if (e.out.kappa > 0.0) {
+      ++positive;
+      EXPECT_LE(e.out.tau_norm, cfg.torque_limit.norm() * (1 + 1e-9));
+      EXPECT_LE(e.out.tau.cwiseAbs().maxCoeff(), 3000.0 * (1 + 1e-9));
+      EXPECT_EQ(e.out.joints_over_limit, 0);
+    } else {
+      ++zero;
     }
   }
+  EXPECT_GT(positive, 20);
+  EXPECT_GT(zero, 0);
+}
+
+TEST(Controller, NullSpaceDampingIsInTheNullSpaceAndOpposesTheNullVelocity) {
+  std::mt19937 rng(28);
+  const ArmModel arm = random_arm(4, rng, false);
+  ControllerConfig cfg;
+  cfg.null_damping = 7.0;
+  const JointVec qd = random_vec(4, rng, 1.0);
+  const Evaluated e = evaluate(arm, cfg, random_vec(4, rng, 3), qd, random_target(rng));
+  EXPECT_LT((e.data.jacobian * e.out.thdd_damping).norm(), 1e-10);
+  EXPECT_LT((e.out.thdd_damping + 7.0 * e.out.thetadot_null).norm(), 1e-12);
+  EXPECT_LT(e.out.thdd_damping.dot(e.out.thetadot_null), 0.0);
+  ControllerConfig none;
+  const Evaluated plain = evaluate(arm, none, random_vec(4, rng, 3), qd, random_target(rng));
+  EXPECT_EQ(plain.out.thdd_damping.norm(), 0.0);
+}
+
+TEST(Controller, RobustPresetSetsItsIngredients) {
+  ControllerConfig cfg;
+  apply_preset(Preset::robust, cfg);
+  EXPECT_EQ(cfg.torque_term, TermMode::switched);
+  EXPECT_EQ(cfg.impact_term, TermMode::always);
+  EXPECT_EQ(cfg.kappa_mode, KappaMode::bounded);
+  EXPECT_EQ(cfg.kappa_fraction, 0.5);
+  EXPECT_EQ(cfg.null_damping, 20.0);
+  EXPECT_EQ(to_string(Preset::robust), "robust");
 }
 
 TEST(Controller, PaperKappaBound) {

@@ -122,7 +122,7 @@ TEST(Document, EnumsByShortOrFullNameAndUnknownNamesListTheChoices) {
   EXPECT_EQ(s.controller().torque_term(), v1::TERM_MODE_ALWAYS);
   v1::Scenario t;
   const auto issues = parse_document("controller: {preset: fast, inverse: pinv}", t);
-  EXPECT_TRUE(has(issues, "controller.preset", "must be one of min_norm, baseline, proposed, got 'fast'"))
+  EXPECT_TRUE(has(issues, "controller.preset", "must be one of min_norm, baseline, proposed, robust, got 'fast'"))
       << dump(issues);
   EXPECT_TRUE(has(issues, "controller.inverse", "pseudoinverse, inertia_squared"));
 }

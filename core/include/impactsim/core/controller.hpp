@@ -22,8 +22,10 @@ enum class TermMode {
 
 enum class KappaMode {
   fixed,    // κ = kappa
-  // κ = min(kappa, kappa_fraction·κmax(θ, θ̇)) every control period, raised
-  // to the lower root when only [lower, κmax] is admissible; 0 if none is.
+  // κ = min(kappa, kappa_fraction·κmax) every control period, where κmax
+  // bounds ‖τ‖ ≤ ‖τL‖ (eq. 33 with the acceleration actually commanded) and
+  // every |τ_i| ≤ τL_i; raised to the smallest admissible κ when κ = 0 is
+  // over the limit (if kappa allows); 0 if no κ is admissible.
   bounded,
 };
 
@@ -36,6 +38,10 @@ enum class Preset {
   min_norm,  // both terms off: θ̈d = θ̈m
   baseline,  // torque term switched, impact term off: Chung et al. [9]
   proposed,  // both switched: the paper's algorithm
+  // Not the paper's: torque term switched, impact term always on with κ
+  // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound) and
+  // null-space damping 20 1/s. See README "A robust preset".
+  robust,
 };
 
 struct ControllerConfig {
@@ -50,9 +56,14 @@ struct ControllerConfig {
   bool saturate = false;         // clamp τ_i to ±τL_i after computing it
   GeneralizedInverse inverse = GeneralizedInverse::pseudoinverse;
   int impact_wall = 0;  // index of the wall whose normal defines H
+  // Null-space damping Kd ≥ 0 (not in the paper; 0 = off): adds
+  // θ̈h3 = −Kd·θ̇h, which lies in the null space like θ̈h1 and θ̈h2 and bounds
+  // the null-space velocity that an always-on impact term would build up.
+  double null_damping = 0.0;  // 1/s
 };
 
-// Terms of the preset; kappa and the rest are left as they are.
+// The preset's terms (and, for robust, its κ mode, fraction and damping);
+// everything else is left as it is.
 void apply_preset(Preset preset, ControllerConfig& config);
 std::string_view to_string(Preset preset);
 std::string_view to_string(TermMode mode);
@@ -83,6 +94,7 @@ struct ControlOutput {
   JointVec thdd_torque;        // θ̈h1, eq. 30
   JointVec impact_direction;   // p = (I − J⁺J)M⁻¹∇H
   JointVec thdd_impact;        // θ̈h2 = κ p, eq. 36
+  JointVec thdd_damping;       // θ̈h3 = −Kd θ̇h (zero unless null_damping > 0)
   JointVec thetadot_null;      // θ̇h, eq. 41
   double h = 0.0;              // H(θ), eq. 28 (0 without a wall)
   JointVec grad_h;             // ∇H(θ)

@@ -147,6 +147,7 @@ struct Summary {
   std::int64_t norm_limit_exceedances = 0;   // periods with ‖τ‖ > ‖τL‖
   std::int64_t joint_limit_exceedances = 0;  // periods with some |τ_i| > τL_i
   double max_tracking_error = 0.0;           // max ‖x_d − x‖ before the first impact, m
+  double max_null_speed = 0.0;               // max ‖θ̇h‖ before the first impact, rad/s
   BranchCounts branches;
   std::optional<double> kappa_max_initial;   // κmax at t = 0
 };
