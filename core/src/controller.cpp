@@ -32,7 +32,7 @@ void apply_preset(Preset preset, ControllerConfig& config) {
       config.impact_term = TermMode::always;
       config.kappa_mode = KappaMode::bounded;
       config.kappa_fraction = 0.5;
-      config.null_damping = 20.0;
+      config.null_damping = 50.0;
       break;
   }
 }

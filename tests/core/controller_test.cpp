@@ -258,7 +258,7 @@ TEST(Controller, RobustPresetSetsItsIngredients) {
   EXPECT_EQ(cfg.impact_term, TermMode::always);
   EXPECT_EQ(cfg.kappa_mode, KappaMode::bounded);
   EXPECT_EQ(cfg.kappa_fraction, 0.5);
-  EXPECT_EQ(cfg.null_damping, 20.0);
+  EXPECT_EQ(cfg.null_damping, 50.0);
   EXPECT_EQ(to_string(Preset::robust), "robust");
 }
 

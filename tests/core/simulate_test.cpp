@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <tuple>
 
 #include "test_arms.hpp"
@@ -445,6 +446,60 @@ TEST(Validate, StartPoseAndWallsAndSizes) {
   s = paper_scenario(Preset::baseline);
   s.simulation.duration = 1e12;
   EXPECT_TRUE(has_issue(validate(s), "simulation.duration", "control periods"));
+}
+
+}  // namespace
+}  // namespace impactsim::core
+
+namespace impactsim::core {
+namespace {
+
+// Issue 8's structural criteria for the robust preset on the paper scenario.
+TEST(Robust, PaperScenarioCriteria) {
+  const double baseline = simulate(paper_scenario(Preset::baseline)).summary.first_impact->impulse;
+  const Result r = simulate(paper_scenario(Preset::robust));
+  ASSERT_EQ(r.summary.end_reason, EndReason::impact);
+  EXPECT_LT(r.summary.first_impact->impulse, 0.5 * baseline);
+  EXPECT_EQ(r.summary.norm_limit_exceedances, 0);
+  EXPECT_EQ(r.summary.joint_limit_exceedances, 0);
+  EXPECT_LE(r.summary.peak_abs_tau.maxCoeff(), 1000.0);
+  // Spread over small start perturbations and the discretisation.
+  std::vector<double> impulses;
+  for (double delta : {-0.01, 0.0, 0.01}) {
+    for (int joint = 0; joint < 3; ++joint) {
+      Scenario s = paper_scenario(Preset::robust);
+      s.theta0[joint] += delta * 3.14159265358979323846 / 180.0;
+      impulses.push_back(simulate(s).summary.first_impact->impulse);
+    }
+  }
+  for (double dt : {0.5e-3, 2e-3}) {
+    for (ControlHold hold : {ControlHold::zoh, ControlHold::per_stage}) {
+      Scenario s = paper_scenario(Preset::robust);
+      s.simulation.dt = dt;
+      s.simulation.control_hold = hold;
+      const Result v = simulate(s);
+      EXPECT_EQ(v.summary.norm_limit_exceedances, 0);
+      impulses.push_back(v.summary.first_impact->impulse);
+    }
+  }
+  const auto [lo, hi] = std::minmax_element(impulses.begin(), impulses.end());
+  double mean = 0;
+  for (double i : impulses) mean += i / impulses.size();
+  EXPECT_LT((*hi - *lo) / mean, 0.05) << "min " << *lo << " max " << *hi;
+}
+
+TEST(Robust, NullSpaceVelocityStaysBoundedOverLongMotion) {
+  Scenario s = paper_scenario(Preset::robust);
+  s.trajectory.kind = Trajectory::Kind::quintic;
+  s.trajectory.end_point = Vec2(1.2, 0.8);
+  s.trajectory.duration = 10.0;
+  s.walls[0].point = Vec2(5.0, 0.0);  // never reached
+  s.simulation.duration = 12.0;
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::duration);
+  EXPECT_LT(r.summary.max_null_speed, 10.0);  // rad/s; measured 3.7 (README)
+  EXPECT_EQ(r.summary.norm_limit_exceedances, 0);
+  EXPECT_LE(r.summary.peak_tau_norm, r.summary.torque_limit_norm);
 }
 
 }  // namespace

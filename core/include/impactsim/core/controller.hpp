@@ -40,7 +40,7 @@ enum class Preset {
   proposed,  // both switched: the paper's algorithm
   // Not the paper's: torque term switched, impact term always on with κ
   // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound) and
-  // null-space damping 20 1/s. See README "A robust preset".
+  // null-space damping 50 1/s. See README "A robust preset".
   robust,
 };
 
