@@ -20,6 +20,10 @@ scenarios=(
   "floor y = 0.4|examples/robust-floor.yaml|"
 )
 
+# The robust preset as such: what the file sets explicitly (the paper files say
+# kappa_mode: fixed) would otherwise override the preset's own fields.
+robust="--set controller.preset=robust --set controller.torque_term=unspecified --set controller.impact_term=unspecified --set controller.kappa_mode=unspecified --set controller.kappa_fraction=~ --set controller.null_damping=~"
+
 # CSV column of a header name.
 col() { head -1 "$1" | tr ',' '\n' | grep -nx "$2" | cut -d: -f1; }
 # min, max, mean of a column.
@@ -45,7 +49,7 @@ for entry in "${scenarios[@]}"; do
   for j in 0 1 2; do
     start=$(grep -o 'theta_deg: \[[^]]*\]' "$file" | tr -d '[]' | awk -v j=$j '{ gsub("theta_deg: ", ""); split($0, a, ","); print a[j + 1] + 0 }')
     # shellcheck disable=SC2086
-    $ctl sweep --local "$file" $extra --set controller.preset=robust \
+    $ctl sweep --local "$file" $extra $robust \
       --axis "initial.theta_deg[$j]=$(awk -v s="$start" 'BEGIN { printf "%.6f:%.6f:7", s - 0.01, s + 0.01 }')" \
       --csv "$out/$i-start-$j.csv" > /dev/null || true
     if [ "$j" = 0 ]; then cp "$out/$i-start-$j.csv" "$out/$i-starts.csv"; else tail -n +2 "$out/$i-start-$j.csv" >> "$out/$i-starts.csv"; fi
@@ -53,7 +57,7 @@ for entry in "${scenarios[@]}"; do
   read -r lo hi mean <<< "$(stats "$out/$i-starts.csv" impulse)"
   spread_start=$(awk -v lo="$lo" -v hi="$hi" -v m="$mean" 'BEGIN { printf "%.2f %%", 100 * (hi - lo) / m }')
   # shellcheck disable=SC2086
-  $ctl sweep --local "$file" $extra --set controller.preset=robust --axis simulation.dt=0.0005,0.001,0.002 \
+  $ctl sweep --local "$file" $extra $robust --axis simulation.dt=0.0005,0.001,0.002 \
     --axis simulation.control_hold=zoh,per_stage --csv "$out/$i-dt.csv" > /dev/null || true
   read -r lo hi mean <<< "$(stats "$out/$i-dt.csv" impulse)"
   spread_dt=$(awk -v lo="$lo" -v hi="$hi" -v m="$mean" 'BEGIN { printf "%.2f %%", 100 * (hi - lo) / m }')
