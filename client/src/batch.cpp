@@ -15,15 +15,6 @@ namespace impactsim::client {
 
 namespace {
 
-std::vector<std::string> split(const std::string& s, char sep) {
-  std::vector<std::string> parts;
-  std::string cur;
-  std::istringstream in(s);
-  while (std::getline(in, cur, sep)) parts.push_back(cur);
-  if (!s.empty() && s.back() == sep) parts.emplace_back();
-  return parts;
-}
-
 std::string fmt(double v, const char* f = "%.6g") {
   char buf[64];
   std::snprintf(buf, sizeof buf, f, v);
@@ -69,12 +60,25 @@ std::vector<std::string> headers(const std::vector<std::string>& label_names, in
 
 }  // namespace
 
+bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, std::ostream& err) {
+  for (const std::string& spec : specs) {
+    Axis axis;
+    std::string error;
+    if (!parse_axis(spec, axis, error)) {
+      err << "error: " << error << "\n";
+      return false;
+    }
+    axes.push_back(std::move(axis));
+  }
+  return true;
+}
+
 std::vector<BatchPoint> variants(const std::vector<std::string>& specs) {
   std::vector<BatchPoint> points;
   for (const std::string& spec : specs) {
     BatchPoint p;
     p.labels.push_back(spec);
-    const std::vector<std::string> parts = split(spec, '+');
+    const std::vector<std::string> parts = schema::split(spec, '+');
     // The variant's preset decides what presets decide (terms, κ mode and
     // fraction, damping) unless the variant itself says otherwise.
     p.assignments = {"controller.preset=" + parts[0], "controller.torque_term=unspecified",

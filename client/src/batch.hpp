@@ -17,6 +17,9 @@ using schema::grid;
 using schema::parse_axis;
 // One run of the batch: a label per column and the PATH=VALUE overrides.
 using BatchPoint = schema::GridPoint;
+// Every --axis spec parsed; false (with the message on `err`) at the first bad one.
+bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, std::ostream& err);
+
 // One point per variant: a preset name, optionally followed by overrides
 // joined with '+', e.g. "proposed+controller.kappa_mode=bounded".
 std::vector<BatchPoint> variants(const std::vector<std::string>& specs);

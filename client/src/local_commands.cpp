@@ -163,17 +163,9 @@ int run_compare(const BatchOptions& o, std::ostream& out, std::ostream& err) {
 
 int run_sweep(const BatchOptions& o, std::ostream& out, std::ostream& err) {
   std::vector<Axis> axes;
+  if (!parse_axes(o.axes, axes, err)) return kExitInvalidInput;
   std::vector<std::string> names;
-  for (const std::string& spec : o.axes) {
-    Axis axis;
-    std::string error;
-    if (!parse_axis(spec, axis, error)) {
-      err << "error: " << error << "\n";
-      return kExitInvalidInput;
-    }
-    names.push_back(axis.path);
-    axes.push_back(std::move(axis));
-  }
+  for (const Axis& a : axes) names.push_back(a.path);
   return run_batch(o, names, grid(axes), out, err);
 }
 

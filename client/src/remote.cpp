@@ -415,15 +415,11 @@ int remote_batch(const Connection& c, const BatchOptions& o, const std::vector<s
 }  // namespace
 
 int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  std::vector<Axis> parsed;
+  if (!parse_axes(o.axes, parsed, err)) return kExitInvalidInput;
   std::vector<v1::SweepAxis> axes;
   std::vector<std::string> names;
-  for (const std::string& spec : o.axes) {
-    Axis axis;
-    std::string error;
-    if (!parse_axis(spec, axis, error)) {
-      err << "error: " << error << "\n";
-      return kExitInvalidInput;
-    }
+  for (const Axis& axis : parsed) {
     v1::SweepAxis a;
     a.set_path(axis.path);
     for (const std::string& v : axis.values) a.add_values(v);

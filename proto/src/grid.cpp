@@ -7,8 +7,6 @@
 
 namespace impactsim::schema {
 
-namespace {
-
 std::vector<std::string> split(const std::string& s, char sep) {
   std::vector<std::string> parts;
   std::string cur;
@@ -17,6 +15,8 @@ std::vector<std::string> split(const std::string& s, char sep) {
   if (!s.empty() && s.back() == sep) parts.emplace_back();
   return parts;
 }
+
+namespace {
 
 bool to_double(const std::string& s, double& v) {
   char* end = nullptr;

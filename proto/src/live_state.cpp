@@ -79,6 +79,23 @@ std::vector<double> vec_of(const dds_sequence_double& s) {
   return std::vector<double>(s._buffer, s._buffer + s._length);
 }
 
+struct Topics {
+  dds_entity_t state = 0, status = 0, ros = 0;
+};
+
+bool create_topics(dds_entity_t participant, Topics& t, std::string& error) {
+  t.state = dds_create_topic(participant, &impactsim_dds_JointState_desc, kStateTopic, nullptr, nullptr);
+  t.status = dds_create_topic(participant, &impactsim_dds_JobStatus_desc, kStatusTopic, nullptr, nullptr);
+  t.ros = dds_create_topic(participant, &sensor_msgs_msg_dds__JointState__desc, kRosStateTopic, nullptr, nullptr);
+  for (dds_entity_t e : {t.state, t.status, t.ros}) {
+    if (e < 0) {
+      error = dds_error("cannot create the DDS topics", e);
+      return false;
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 const char* loopback_config() { return kLoopbackConfigXml; }
@@ -116,18 +133,13 @@ std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& erro
   Impl& d = *p->impl_;
   d.participant = participant(o.domain, error);
   if (d.participant < 0) return nullptr;
-  const dds_entity_t t_state = dds_create_topic(d.participant, &impactsim_dds_JointState_desc, kStateTopic, nullptr, nullptr);
-  const dds_entity_t t_status = dds_create_topic(d.participant, &impactsim_dds_JobStatus_desc, kStatusTopic, nullptr, nullptr);
-  const dds_entity_t t_ros = dds_create_topic(d.participant, &sensor_msgs_msg_dds__JointState__desc, kRosStateTopic, nullptr, nullptr);
-  if (t_state < 0 || t_status < 0 || t_ros < 0) {
-    error = dds_error("cannot create the DDS topics", t_state < 0 ? t_state : t_status < 0 ? t_status : t_ros);
-    return nullptr;
-  }
+  Topics t;
+  if (!create_topics(d.participant, t, error)) return nullptr;
   dds_qos_t* sq = state_qos(o, true);
   dds_qos_t* jq = status_qos();
-  d.state = dds_create_writer(d.participant, t_state, sq, nullptr);
-  d.ros = o.ros_writer ? dds_create_writer(d.participant, t_ros, sq, nullptr) : 0;
-  d.status = dds_create_writer(d.participant, t_status, jq, nullptr);
+  d.state = dds_create_writer(d.participant, t.state, sq, nullptr);
+  d.ros = o.ros_writer ? dds_create_writer(d.participant, t.ros, sq, nullptr) : 0;
+  d.status = dds_create_writer(d.participant, t.status, jq, nullptr);
   dds_delete_qos(sq);
   dds_delete_qos(jq);
   if (d.state < 0 || d.status < 0 || d.ros < 0) {
@@ -245,14 +257,13 @@ std::unique_ptr<Subscriber> Subscriber::create(const Options& o, std::string& er
   Impl& d = *s->impl_;
   d.participant = participant(o.domain, error);
   if (d.participant < 0) return nullptr;
-  const dds_entity_t t_state = dds_create_topic(d.participant, &impactsim_dds_JointState_desc, kStateTopic, nullptr, nullptr);
-  const dds_entity_t t_status = dds_create_topic(d.participant, &impactsim_dds_JobStatus_desc, kStatusTopic, nullptr, nullptr);
-  const dds_entity_t t_ros = dds_create_topic(d.participant, &sensor_msgs_msg_dds__JointState__desc, kRosStateTopic, nullptr, nullptr);
+  Topics t;
+  if (!create_topics(d.participant, t, error)) return nullptr;
   dds_qos_t* sq = state_qos(o, false);
   dds_qos_t* jq = status_qos();
-  d.state = dds_create_reader(d.participant, t_state, sq, nullptr);
-  d.ros = o.ros_reader ? dds_create_reader(d.participant, t_ros, sq, nullptr) : 0;
-  d.status = dds_create_reader(d.participant, t_status, jq, nullptr);
+  d.state = dds_create_reader(d.participant, t.state, sq, nullptr);
+  d.ros = o.ros_reader ? dds_create_reader(d.participant, t.ros, sq, nullptr) : 0;
+  d.status = dds_create_reader(d.participant, t.status, jq, nullptr);
   dds_delete_qos(sq);
   dds_delete_qos(jq);
   if (d.state < 0 || d.status < 0 || d.ros < 0) {

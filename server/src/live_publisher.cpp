@@ -38,7 +38,7 @@ void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent
     std::lock_guard<std::mutex> lock(mutex_);
     dds::StatusRecord& s = live_[job_id];
     s.job_id = job_id;
-    s.impacts.push_back({event.time, (event.impulse), event.h, event.wall});
+    s.impacts.push_back({event.time, event.impulse, event.h, event.wall});
     s.wall_time_ns = dds::now_ns();
     s.states_published = published_[job_id];
     status = s;

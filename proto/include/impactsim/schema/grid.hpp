@@ -27,6 +27,10 @@ struct GridPoint {
 // The cartesian product of the axes, first axis slowest.
 std::vector<GridPoint> grid(const std::vector<Axis>& axes);
 
+// "a,b,,c" split at `sep` ("a", "b", "", "c"); a trailing separator gives a
+// trailing empty part.
+std::vector<std::string> split(const std::string& s, char sep);
+
 // Points in a grid of these axes, without building it (0 if none).
 std::size_t grid_size(const std::vector<Axis>& axes);
 
