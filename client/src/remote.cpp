@@ -113,10 +113,6 @@ std::string state_name(v1::JobState s) {
   return schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(s));
 }
 
-bool terminal(v1::JobState s) {
-  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
-}
-
 int job_exit(const v1::Job& job) { return job.state() == v1::JOB_STATE_SUCCEEDED ? kExitOk : kExitJobFailed; }
 
 std::string random_key() {
