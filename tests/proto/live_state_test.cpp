@@ -44,8 +44,9 @@ TEST(LiveState, LoopbackConfigPinsLoopback) {
   EXPECT_NE(xml.find("<Peer Address=\"127.0.0.1\"/>"), std::string::npos);
   EXPECT_NE(xml.find("<ParticipantIndex>auto</ParticipantIndex>"), std::string::npos);
   EXPECT_NE(xml.find("MaxAutoParticipantIndex"), std::string::npos);
-  if (std::getenv("CYCLONEDDS_URI") == nullptr)
+  if (std::getenv("CYCLONEDDS_URI") == nullptr) {
     EXPECT_NE(config_source().find("loopback"), std::string::npos);
+  }
 }
 
 TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
