@@ -3,6 +3,8 @@ add_library(impactctl_lib
   src/report.cpp
   src/local_commands.cpp
   src/batch.cpp
+  src/expect.cpp
+  src/ci.cpp
 )
 target_include_directories(impactctl_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(impactctl_lib PUBLIC impactsim_schema)

@@ -3,6 +3,7 @@
 set(IMPACTSIM_PROTOS
   ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/scenario.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/result.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/impactsim/v1/ci_suite.proto
 )
 add_library(impactsim_proto ${IMPACTSIM_PROTOS})
 protobuf_generate(TARGET impactsim_proto LANGUAGE cpp

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "batch.hpp"
+#include "ci.hpp"
 #include "exit_codes.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
@@ -26,6 +27,8 @@ int invalid(std::ostream& err, const std::string& what, const std::vector<schema
 }  // namespace
 
 int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err) {
+  std::vector<Expectation> expectations;
+  if (!parse_expectations(o.expectations, expectations, err)) return kExitInvalidInput;
   v1::Scenario proto;
   core::Scenario scenario;
   const auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
@@ -50,7 +53,9 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
     out << format_summary(message.summary());
     if (!o.csv_path.empty()) out << "samples         " << o.csv_path << "\n";
   }
-  return result.summary.end_reason == core::EndReason::failed ? kExitJobFailed : kExitOk;
+  const int code = result.summary.end_reason == core::EndReason::failed ? kExitJobFailed : kExitOk;
+  NamedRun run{scenario.name.empty() ? o.file : scenario.name, true, "", message.summary(), 0};
+  return finish_expectations(expectations, {run}, "impactctl simulate", o.junit_path, code, err);
 }
 
 int run_eval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
@@ -120,6 +125,8 @@ int run_batch(const BatchOptions& o, const std::vector<std::string>& label_names
 
 int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_names,
                  const std::vector<BatchRow>& rows, std::ostream& out, std::ostream& err) {
+  std::vector<Expectation> expectations;
+  if (!parse_expectations(o.expectations, expectations, err)) return kExitInvalidInput;
   if (!o.csv_path.empty()) {
     std::ofstream csv(o.csv_path);
     if (!csv) {
@@ -150,11 +157,16 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     print_table(label_names, rows, out);
   }
   bool any_invalid = false, any_failed = false;
+  std::vector<NamedRun> runs;
   for (const BatchRow& r : rows) {
     any_invalid = any_invalid || !r.valid;
     any_failed = any_failed || r.summary.end_reason() == v1::END_REASON_FAILED;
+    std::string name;
+    for (const std::string& l : r.labels) name += (name.empty() ? "" : " ") + l;
+    runs.push_back({name, r.valid, r.error, r.summary, 0});
   }
-  return any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
+  const int code = any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
+  return finish_expectations(expectations, runs, "impactctl", o.junit_path, code, err);
 }
 
 int run_compare(const BatchOptions& o, std::ostream& out, std::ostream& err) {

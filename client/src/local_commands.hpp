@@ -13,6 +13,8 @@ struct SimulateOptions {
   bool json = false;
   std::string csv_path;  // empty: no CSV
   bool include_samples = true;
+  std::vector<std::string> expectations;  // --expect 'impulse < 70'
+  std::string junit_path;                 // --junit OUT.xml
 };
 // impactctl simulate FILE: exit code per exit_codes.hpp.
 int run_simulate(const SimulateOptions& options, std::ostream& out, std::ostream& err);
@@ -34,6 +36,8 @@ struct BatchOptions {
   bool json = false;
   std::string csv_path;
   int threads = 0;  // 0: every core
+  std::vector<std::string> expectations;  // compare: checked on every variant
+  std::string junit_path;
 };
 // impactctl compare FILE --variants a,b,c (in-process)
 int run_compare(const BatchOptions& options, std::ostream& out, std::ostream& err);

@@ -4,10 +4,14 @@
 #include <iostream>
 
 #include "exit_codes.hpp"
+#include "ci.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
 #include "local_commands.hpp"
 #include "remote.hpp"
 #include "watch.hpp"
 
+using namespace impactsim;
 using namespace impactsim::client;
 
 int main(int argc, char** argv) {
@@ -37,6 +41,11 @@ int main(int argc, char** argv) {
   simulate->add_flag("--json", sim.json, "Print the whole Result as JSON (proto field names), samples included");
   simulate->add_option("--csv", sim.csv_path, "Also write the samples as CSV to this file");
   simulate->add_flag("--no-samples", no_samples, "With --json: leave the samples out");
+  const std::string expect_help =
+      std::string("Fail with exit 4 unless this holds, e.g. 'impulse < 70', 'peak_torque[0] <= 400', "
+                  "'end_reason == impact' (repeatable). Metrics: ") + expectation_metrics();
+  simulate->add_option("--expect", sim.expectations, expect_help);
+  simulate->add_option("--junit", sim.junit_path, "Write the expectations as a JUnit XML report");
   simulate->add_option("--set", sim.overrides,
                        "Override a scenario field: PATH=VALUE, e.g. simulation.dt=0.0005, "
                        "initial.theta_deg[2]=0.01, controller.preset=baseline (repeatable)");
@@ -53,12 +62,14 @@ int main(int argc, char** argv) {
   eval->add_flag("--json", ev.json, "One JSON object per input line (M, N, J, H, grad H, kappa_max, terms, tau, ...)");
 
   // ---- batches: on the server, or --local
-  auto batch_options = [](CLI::App* cmd, BatchOptions& o, bool& local) {
+  auto batch_options = [&](CLI::App* cmd, BatchOptions& o, bool& local) {
     cmd->add_option("--set", o.overrides, "Override a scenario field for every run: PATH=VALUE (repeatable)");
     cmd->add_flag("--local", local, "Run in-process on every core instead of on the server");
     cmd->add_flag("--json", o.json, "Print the rows as a JSON array of summaries");
     cmd->add_option("--csv", o.csv_path, "Also write the table as CSV");
     cmd->add_option("--threads", o.threads, "With --local: worker threads (0: every core)")->capture_default_str();
+    cmd->add_option("--expect", o.expectations, expect_help + " — checked on every row");
+    cmd->add_option("--junit", o.junit_path, "Write the expectations as a JUnit XML report (a test case per row)");
   };
   BatchOptions cmp;
   bool cmp_local = false;
@@ -128,6 +139,15 @@ int main(int argc, char** argv) {
   run->add_option("--timeout", ro.wait_timeout, "Give up waiting after this many seconds (exit 3); 0: never")
       ->capture_default_str();
   run->add_flag("--quiet", ro.quiet, "No progress bar");
+  run->add_option("--expect", ro.expectations, expect_help);
+  run->add_option("--junit", ro.junit_path, "Write the expectations as a JUnit XML report");
+
+  CiOptions co;
+  CLI::App* ci = app.add_subcommand("ci", "Run a suite of scenarios with expectations; print a table, write JUnit");
+  ci->add_option("SUITE", co.file, "Suite file: {name, cases: [{name, scenario, set: [...], expect: [...]}]}")
+      ->required();
+  ci->add_option("--junit", co.junit_path, "Write the JUnit XML report here");
+  ci->add_flag("--local", co.local, "Run in-process instead of on the server");
 
   WatchOptions wo;
   CLI::App* watch = app.add_subcommand("watch", "Follow jobs' live state over DDS (progress, H, kappa, terms, torque)");
@@ -178,6 +198,26 @@ int main(int argc, char** argv) {
   if (*cancel) return run_cancel(conn, ro, out, err);
   if (*list) return run_list(conn, ro, out, err);
   if (*watch) return run_watch(wo, out, err);
+  if (*ci) {
+    ScenarioRunner runner;
+    if (co.local) {
+      runner = [](const v1::Scenario& proto, v1::Summary& summary, std::string& error) {
+        core::Scenario scenario;
+        const auto issues = impactsim::schema::to_core(proto, scenario);
+        if (!issues.empty()) {
+          error = impactsim::schema::format_issues(issues);
+          return false;
+        }
+        impactsim::schema::to_proto(core::simulate(scenario).summary, scenario.arm.dof(), summary);
+        return true;
+      };
+    } else {
+      runner = [&](const v1::Scenario& proto, v1::Summary& summary, std::string& error) {
+        return remote_summary(conn, proto, summary, error);
+      };
+    }
+    return run_ci(co, runner, out, err);
+  }
   if (*run) {
     ro.include_samples = !run_no_samples;
     if (!run_watch_flag) return run_remote(conn, ro, out, err);

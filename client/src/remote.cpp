@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "batch.hpp"
+#include "ci.hpp"
 #include "exit_codes.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
@@ -342,6 +343,8 @@ int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std
 
 int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err,
                const std::function<int(const std::string& job_id)>& follow) {
+  std::vector<Expectation> expectations;
+  if (!parse_expectations(o.expectations, expectations, err)) return kExitInvalidInput;
   v1::Scenario scenario;
   if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
   Client client(c);
@@ -358,8 +361,26 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
     return code;
   if (!o.json) out << "job             " << job.job_id() << " (" << state_name(job.state()) << ")\n";
   if (!o.include_samples) result.clear_samples();
-  const int rc = print_result(result, &scenario, o, out, err);
-  return job.state() == v1::JOB_STATE_CANCELLED ? kExitJobFailed : rc;
+  int rc = print_result(result, &scenario, o, out, err);
+  if (job.state() == v1::JOB_STATE_CANCELLED) rc = kExitJobFailed;
+  NamedRun run{job.scenario_name().empty() ? o.file : job.scenario_name(), true, "", result.summary(), 0};
+  return finish_expectations(expectations, {run}, "impactctl run", o.junit_path, rc, err);
+}
+
+bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summary& summary,
+                    std::string& error) {
+  Client client(c);
+  v1::Job job;
+  int code = 0;
+  std::ostringstream messages;
+  if (!submit(client, scenario, "", job, messages, code) ||
+      !watch(client, job.job_id(), 0, true, job, messages, code)) {
+    error = messages.str();
+    while (!error.empty() && error.back() == '\n') error.pop_back();
+    return false;
+  }
+  summary = job.summary();
+  return true;
 }
 
 namespace {

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "impactsim/v1/result.pb.h"
+#include "impactsim/v1/scenario.pb.h"
 #include "local_commands.hpp"
 
 namespace impactsim::client {
@@ -32,6 +34,8 @@ struct RemoteOptions {
   std::string state;        // list: filter
   int limit = 50;           // list: page size
   bool quiet = false;
+  std::vector<std::string> expectations;  // run: --expect
+  std::string junit_path;                 // run: --junit
 };
 
 int run_submit(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err);
@@ -44,6 +48,9 @@ int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std
 // the job is followed by it (e.g. over DDS) instead of WatchJob.
 int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err,
                const std::function<int(const std::string& job_id)>& follow = nullptr);
+// Runs one scenario on the server and returns its summary (impactctl ci).
+bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summary& summary,
+                    std::string& error);
 // compare and sweep through the server (SubmitSweep / one job per variant).
 int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);
 int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);

@@ -55,4 +55,17 @@ TEST(Impactctl, InvalidInputExitsTwoWithTheFieldOnStderr) {
   EXPECT_NE(r.err.find("trajectory: is required"), std::string::npos) << r.err;
 }
 
+TEST(Impactctl, ExpectationsExitFourOrTwo) {
+  auto r = run_command(kCtl + " simulate " + kExamples + "/paper-baseline.yaml --expect 'impulse < 70'");
+  EXPECT_EQ(r.exit_code, 4);
+  EXPECT_NE(r.err.find("expectation failed: impulse < 70: impulse = 135.351"), std::string::npos) << r.err;
+  r = run_command(kCtl + " simulate " + kExamples + "/paper-baseline.yaml --expect 'impulse < 140'");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  r = run_command(kCtl + " simulate " + kExamples + "/paper-baseline.yaml --expect 'impulse <'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("column 10"), std::string::npos) << r.err;
+  r = run_command(kCtl + " ci --local " + kExamples + "/ci-suite.yaml");
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+}
+
 }  // namespace

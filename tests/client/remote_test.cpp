@@ -106,6 +106,17 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
 }
 
+TEST_F(Remote, CiSuiteAndExpectationsThroughTheServer) {
+  const std::string junit = dir_ + "/report.xml";
+  const auto r = ctl("ci " + kExamples + "/ci-suite.yaml --junit " + junit);
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("4 passed, 0 failed"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(junit));
+  const auto failing = ctl("run " + kExamples + "/paper-baseline.yaml --quiet --expect 'impulse < 70'");
+  EXPECT_EQ(failing.exit_code, 4);
+  EXPECT_NE(failing.err.find("impulse = 135.351"), std::string::npos) << failing.err;
+}
+
 TEST(RemoteUnreachable, NoServerExitsThreeAndSaysWhatToDo) {
   // Port 1 on loopback: nothing listens there.
   const auto r = run_command(kCtl + " --server 127.0.0.1:1 --retries 1 status x");

@@ -1,0 +1,106 @@
+#include "expect.hpp"
+
+#include <gtest/gtest.h>
+
+#include <sstream>
+
+namespace impactsim::client {
+namespace {
+
+v1::Summary summary() {
+  v1::Summary s;
+  s.set_end_reason(v1::END_REASON_IMPACT);
+  s.mutable_first_impact()->set_impulse(135.351);
+  s.mutable_first_impact()->set_time(1.18);
+  s.mutable_first_impact()->set_h(0.0344);
+  for (double t : {204.5, 48.9, 14.7}) s.add_peak_abs_tau(t);
+  s.set_norm_limit_exceedances(0);
+  s.set_joint_limit_exceedances(2);
+  s.set_steps(1184);
+  return s;
+}
+
+bool holds(const std::string& text) {
+  std::string error;
+  auto e = parse_expectation(text, error);
+  EXPECT_TRUE(e) << text << ": " << error;
+  return e && check(*e, summary()).passed;
+}
+
+std::string malformed(const std::string& text) {
+  std::string error;
+  EXPECT_FALSE(parse_expectation(text, error)) << text;
+  return error;
+}
+
+TEST(Expect, GoodExpressions) {
+  EXPECT_TRUE(holds("impulse < 140"));
+  EXPECT_FALSE(holds("impulse < 70"));
+  EXPECT_TRUE(holds("impulse>=135.351"));
+  EXPECT_TRUE(holds("  peak_torque[0] <= 400 "));
+  EXPECT_FALSE(holds("peak_torque[2] > 20"));
+  EXPECT_TRUE(holds("end_reason == impact"));
+  EXPECT_TRUE(holds("end_reason != duration"));
+  EXPECT_FALSE(holds("end_reason == failed"));
+  EXPECT_TRUE(holds("norm_exceedances == 0"));
+  EXPECT_FALSE(holds("exceedances == 0"));  // the larger of norm and joint counts
+  EXPECT_TRUE(holds("steps != 0"));
+  EXPECT_TRUE(holds("impact_time < 1.2e0"));
+  EXPECT_TRUE(holds("h_at_impact > 0.03"));
+}
+
+TEST(Expect, MalformedExpressionsSayWhereTheyBreak) {
+  EXPECT_NE(malformed("impulse <").find("column 10: expected a number after '<'"), std::string::npos);
+  EXPECT_NE(malformed("impuls < 3").find("unknown metric 'impuls'"), std::string::npos);
+  EXPECT_NE(malformed("impulse 3").find("expected one of < <= > >= == !="), std::string::npos);
+  EXPECT_NE(malformed("peak_torque < 3").find("needs a joint index"), std::string::npos);
+  EXPECT_NE(malformed("impulse[0] < 3").find("takes no index"), std::string::npos);
+  EXPECT_NE(malformed("peak_torque[x] < 3").find("joint index"), std::string::npos);
+  EXPECT_NE(malformed("impulse < 3 apples").find("unexpected 'apples'"), std::string::npos);
+  EXPECT_NE(malformed("end_reason < impact").find("takes == or !="), std::string::npos);
+  EXPECT_NE(malformed("").find("expected a metric"), std::string::npos);
+  EXPECT_NE(malformed("impulse < nan").find("expected a number"), std::string::npos);
+}
+
+TEST(Expect, FailureMessagesNameTheActualValue) {
+  std::string error;
+  auto e = parse_expectation("impulse < 70", error);
+  ASSERT_TRUE(e);
+  const CheckResult r = check(*e, summary());
+  EXPECT_FALSE(r.passed);
+  EXPECT_EQ(r.message, "impulse < 70: impulse = 135.351");
+  auto j = parse_expectation("peak_torque[5] < 1", error);
+  ASSERT_TRUE(j);
+  EXPECT_NE(check(*j, summary()).message.find("the arm has 3 joints"), std::string::npos);
+  v1::Summary no_impact = summary();
+  no_impact.clear_first_impact();
+  EXPECT_NE(check(*e, no_impact).message.find("there was no impact"), std::string::npos);
+}
+
+TEST(Expect, JunitHasATestCasePerRunAndItsFailures) {
+  std::string error;
+  const Expectation ok = *parse_expectation("impulse < 140", error);
+  const Expectation bad = *parse_expectation("impulse < 70", error);
+  CaseReport a{"suite", "a & b", 0.5, false, "", {{ok, check(ok, summary())}, {bad, check(bad, summary())}}};
+  CaseReport b{"suite", "errored", 0.1, true, "no server at <x>", {}};
+  std::ostringstream out;
+  write_junit("paper", {a, b}, out);
+  const std::string xml = out.str();
+  EXPECT_EQ(xml.rfind("<?xml version=\"1.0\"", 0), 0u);
+  EXPECT_NE(xml.find("<testsuites name=\"paper\" tests=\"2\" failures=\"1\" errors=\"1\""), std::string::npos) << xml;
+  EXPECT_NE(xml.find("name=\"a &amp; b\""), std::string::npos);
+  EXPECT_NE(xml.find("<failure message=\"impulse &lt; 70: impulse = 135.351\""), std::string::npos);
+  EXPECT_NE(xml.find("<error message=\"no server at &lt;x&gt;\"/>"), std::string::npos);
+  EXPECT_NE(xml.find("passed: impulse &lt; 140"), std::string::npos);
+  // Well formed enough: every opened element is closed.
+  for (const char* tag : {"testsuites", "testsuite", "testcase"}) {
+    const std::string open = std::string("<") + tag + " ", close = std::string("</") + tag + ">";
+    std::size_t opens = 0, closes = 0;
+    for (std::size_t p = xml.find(open); p != std::string::npos; p = xml.find(open, p + 1)) ++opens;
+    for (std::size_t p = xml.find(close); p != std::string::npos; p = xml.find(close, p + 1)) ++closes;
+    EXPECT_EQ(opens, closes) << tag;
+  }
+}
+
+}  // namespace
+}  // namespace impactsim::client
