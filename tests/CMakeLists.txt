@@ -72,3 +72,6 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   add_executable(dds_bench bench/dds_bench.cpp)
   target_link_libraries(dds_bench PRIVATE impactsim_dds CLI11::CLI11)
 endif()
+
+impactsim_test(manifests_test SOURCES deploy/manifests_test.cpp LIBS yaml-cpp)
+target_compile_definitions(manifests_test PRIVATE IMPACTSIM_DEPLOY_DIR="${PROJECT_SOURCE_DIR}/deploy")

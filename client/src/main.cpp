@@ -142,6 +142,8 @@ int main(int argc, char** argv) {
   run->add_option("--expect", ro.expectations, expect_help);
   run->add_option("--junit", ro.junit_path, "Write the expectations as a JUnit XML report");
 
+  CLI::App* health = app.add_subcommand("health", "Ask the server's grpc.health.v1 service: exit 0 if SERVING, 1 if not, 3 if unreachable");
+
   CiOptions co;
   CLI::App* ci = app.add_subcommand("ci", "Run a suite of scenarios with expectations; print a table, write JUnit");
   ci->add_option("SUITE", co.file, "Suite file: {name, cases: [{name, scenario, set: [...], expect: [...]}]}")
@@ -198,6 +200,7 @@ int main(int argc, char** argv) {
   if (*cancel) return run_cancel(conn, ro, out, err);
   if (*list) return run_list(conn, ro, out, err);
   if (*watch) return run_watch(wo, out, err);
+  if (*health) return run_health(conn, out, err);
   if (*ci) {
     ScenarioRunner runner;
     if (co.local) {

@@ -18,6 +18,7 @@
 #include "exit_codes.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "impactsim/v1/service.grpc.pb.h"
 #include "report.hpp"
 
@@ -365,6 +366,30 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
   if (job.state() == v1::JOB_STATE_CANCELLED) rc = kExitJobFailed;
   NamedRun run{job.scenario_name().empty() ? o.file : job.scenario_name(), true, "", result.summary(), 0};
   return finish_expectations(expectations, {run}, "impactctl run", o.junit_path, rc, err);
+}
+
+int run_health(const Connection& c, std::ostream& out, std::ostream& err) {
+  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+  if (!c.tls_ca.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = read_file(c.tls_ca);
+    if (!c.tls_cert.empty()) {
+      ssl.pem_cert_chain = read_file(c.tls_cert);
+      ssl.pem_private_key = read_file(c.tls_key);
+    }
+    creds = grpc::SslCredentials(ssl);
+  }
+  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(c.server, creds));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() +
+                   std::chrono::microseconds(static_cast<long long>(c.timeout * 1e6)));
+  grpc::health::v1::HealthCheckRequest req;
+  grpc::health::v1::HealthCheckResponse resp;
+  const grpc::Status st = stub->Check(&ctx, req, &resp);
+  if (!st.ok()) return report(st, c, err);
+  const bool serving = resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+  out << c.server << " " << (serving ? "SERVING" : "NOT_SERVING") << "\n";
+  return serving ? kExitOk : kExitJobFailed;
 }
 
 bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summary& summary,
