@@ -49,7 +49,10 @@ class Client {
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
-    args.SetLoadBalancingPolicyName("round_robin");
+    // pick_first: every call of a command reaches the same server, so that a
+    // job is always asked for where it runs (sweeps over several servers
+    // use a channel per server instead).
+    args.SetLoadBalancingPolicyName("pick_first");
     stub_ = v1::Simulation::NewStub(grpc::CreateCustomChannel(c.server, creds, args));
   }
 

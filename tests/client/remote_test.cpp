@@ -183,6 +183,13 @@ TEST_F(ScaleOut, ASweepSurvivesAServerDyingMidway) {
   EXPECT_EQ(r.out.find("invalid"), std::string::npos) << r.out;
 }
 
+TEST_F(ScaleOut, OtherCommandsStayOnOneServerOfAList) {
+  // run = submit + watch + result: all on the same server, whatever the list.
+  const auto r = run_command(kCtl + " --server " + target() + " run " + kExamples + "/paper-baseline.yaml --quiet");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("135.351"), std::string::npos);
+}
+
 TEST(RemoteUnreachable, NoServerExitsThreeAndSaysWhatToDo) {
   // Port 1 on loopback: nothing listens there.
   const auto r = run_command(kCtl + " --server 127.0.0.1:1 --retries 1 status x");
