@@ -134,7 +134,14 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
     const std::size_t w = i;
     while (i < text.size() && (std::isalnum(static_cast<unsigned char>(text[i])) || text[i] == '_')) ++i;
     e.word = text.substr(w, i - w);
-    if (e.word.empty()) return at("expected an end reason (impact, duration, sustained_contact, cancelled, failed)");
+    bool known_reason = false;
+    for (int v = 1; v < v1::EndReason_descriptor()->value_count(); ++v)
+      known_reason = known_reason ||
+                     schema::enum_short_name(*v1::EndReason_descriptor()->value(v)) == e.word;
+    if (!known_reason) {
+      i = w;
+      return at("expected an end reason (impact, duration, sustained_contact, cancelled, failed)");
+    }
   } else {
     const char* start = text.c_str() + i;
     char* end = nullptr;

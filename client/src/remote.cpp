@@ -97,7 +97,7 @@ int report(const grpc::Status& st, const Connection& c, std::ostream& err) {
       return kExitUnreachable;
     case grpc::StatusCode::DEADLINE_EXCEEDED:
       err << "error: " << c.server << " did not answer within " << c.timeout
-          << " s (--timeout)\n";
+          << " s (--rpc-timeout)\n";
       return kExitUnreachable;
     case grpc::StatusCode::INVALID_ARGUMENT:
       err << "error: " << st.error_message() << "\n";
@@ -233,7 +233,13 @@ int print_result(const v1::Result& result, const v1::Scenario* scenario, const R
     }
   }
   if (o.json) {
-    out << schema::to_json(result) << "\n";
+    if (o.include_samples) {
+      out << schema::to_json(result) << "\n";
+    } else {
+      v1::Result head = result;
+      head.clear_samples();
+      out << schema::to_json(head) << "\n";
+    }
   } else {
     out << format_summary(result.summary());
     if (!o.csv_path.empty()) out << "samples         " << o.csv_path << "\n";
@@ -299,7 +305,6 @@ int run_result(const Connection& c, const RemoteOptions& o, std::ostream& out, s
   if (!fetch_result(client, o.job_id, o.include_samples || !o.csv_path.empty(), o.sample_every,
                     result, err, code))
     return code;
-  if (!o.include_samples) result.clear_samples();
   return print_result(result, nullptr, o, out, err);
 }
 
@@ -364,7 +369,6 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
   if (!fetch_result(client, job.job_id(), o.include_samples || !o.csv_path.empty(), 1, result, err, code))
     return code;
   if (!o.json) out << "job             " << job.job_id() << " (" << state_name(job.state()) << ")\n";
-  if (!o.include_samples) result.clear_samples();
   int rc = print_result(result, &scenario, o, out, err);
   if (job.state() == v1::JOB_STATE_CANCELLED) rc = kExitJobFailed;
   NamedRun run{job.scenario_name().empty() ? o.file : job.scenario_name(), true, "", result.summary(), 0};
@@ -554,8 +558,19 @@ int distributed_sweep(const Connection& c, const std::vector<std::string>& serve
       v1::Job job;
       const grpc::Status st = alive[s] ? clients[s]->call(&v1::Simulation::Stub::GetJob, get, &job)
                                        : grpc::Status(grpc::StatusCode::UNAVAILABLE, "given up");
-      if (!st.ok()) {
-        alive[s] = false;
+      const bool server_gone = !st.ok() && (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                                            st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED);
+      // A draining server cancels its queued jobs: they belong elsewhere.
+      const bool shut_down = st.ok() && job.state() == v1::JOB_STATE_CANCELLED &&
+                             job.error().find("server shut down") != std::string::npos;
+      if (!st.ok() && !server_gone) {
+        t.done = true;
+        rows[i].error = st.error_message();
+        ++finished;
+        continue;
+      }
+      if (server_gone || shut_down) {
+        if (server_gone) alive[s] = false;
         if (!place(i)) {
           err << "error: every server of " << c.server << " stopped answering\n";
           return kExitUnreachable;

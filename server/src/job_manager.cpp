@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <future>
 
 #include "impactsim/schema/convert.hpp"
@@ -139,7 +140,15 @@ std::string JobManager::start() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
-    next_sweep_ = static_cast<std::int64_t>(sweeps_.size()) + 1;
+    // Past every sweep id ever handed out: stored sweeps, and jobs of sweeps
+    // that were never stored (a failed or interrupted SubmitSweep).
+    auto suffix = [](const std::string& id) -> std::int64_t {
+      const std::size_t p = id.rfind("-s");
+      return p == std::string::npos ? 0 : std::atoll(id.c_str() + p + 2);
+    };
+    for (const auto& [id, sweep] : sweeps_) next_sweep_ = std::max(next_sweep_, suffix(id) + 1);
+    for (const auto& [id, rec] : by_id_)
+      if (!rec->job.sweep_id().empty()) next_sweep_ = std::max(next_sweep_, suffix(rec->job.sweep_id()) + 1);
   }
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { worker_loop(); });
   work_.notify_all();
@@ -172,6 +181,22 @@ Status JobManager::check(const v1::Scenario& scenario, core::Scenario* converted
                                                      " samples exceed this server's limit of " +
                                                      fmt(lim.max_samples) +
                                                      " per job: raise sample_every"});
+  const double row_bytes = (4.0 * s.arm.dof() + 11.0) * 8.0;
+  const double result_bytes = steps / s.simulation.sample_every * row_bytes;
+  if (result_bytes > lim.max_result_bytes)
+    issues.push_back({"simulation.sample_every", "the result would be about " + fmt(result_bytes / 1048576.0) +
+                                                     " MiB, more than this server's limit of " +
+                                                     fmt(lim.max_result_bytes / 1048576.0) +
+                                                     " MiB (--max-result-bytes): raise sample_every"});
+  const double bytes = static_cast<double>(scenario.ByteSizeLong());
+  if (bytes > lim.max_scenario_bytes)
+    issues.push_back({"", "the scenario is " + fmt(bytes) + " bytes, more than this server's limit of " +
+                              fmt(lim.max_scenario_bytes)});
+  const double factor = scenario.stream().realtime_factor();
+  if (factor > 0 && s.simulation.duration / factor > lim.max_paced_seconds)
+    issues.push_back({"stream.realtime_factor", "paces the run to " + fmt(s.simulation.duration / factor) +
+                                                    " s of wall time, more than this server's limit of " +
+                                                    fmt(lim.max_paced_seconds) + " s"});
   if (!issues.empty()) return {Code::invalid_argument, "over a server limit", std::move(issues)};
   return {};
 }
@@ -194,6 +219,8 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
   const std::string hash = scenario_hash(converted);
 
   std::shared_ptr<Record> rec;
+  v1::Job snapshot;
+  std::future<bool> inserted;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (!key.empty()) {
@@ -227,9 +254,17 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     by_id_[rec->job.job_id()] = rec;
     by_seq_[rec->seq] = rec;
     if (!key.empty()) by_key_[key] = rec;
+    snapshot = rec->job;
+    // Queued for the store under the lock: any later update of this job
+    // (a cancel, say) is written after its insert.
+    auto w = std::make_shared<Write>();
+    w->seq = rec->seq;
+    w->job = snapshot;
+    w->scenario = scenario;
+    inserted = queue_write(w);
   }
   // Acknowledged only once the store has it.
-  if (!persist(rec->seq, rec->job, &rec->scenario, nullptr, nullptr, wait)) {
+  if (wait && !inserted.get()) {
     std::lock_guard<std::mutex> lock(mu_);
     by_id_.erase(rec->job.job_id());
     by_seq_.erase(rec->seq);
@@ -237,10 +272,10 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
   }
   // Announced before a worker can take it, so listeners see states in order.
-  if (listener_) listener_->on_job(rec->job);
+  if (listener_) listener_->on_job(snapshot);
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (draining_) {
+    if (draining_ && rec->job.state() == v1::JOB_STATE_QUEUED) {
       // drain() has emptied the queue already: this one would never run.
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled: the server shut down before it started");
@@ -248,13 +283,14 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);
       job = rec->job;
+      persist(rec->seq, job, nullptr, nullptr, nullptr, false);
     } else {
-      queue_.push_back(rec);
+      // Cancelled while its insert was being written: it stays cancelled.
+      if (rec->job.state() == v1::JOB_STATE_QUEUED) queue_.push_back(rec);
       job = rec->job;
     }
   }
-  if (job.state() == v1::JOB_STATE_CANCELLED) {
-    persist(rec->seq, job, nullptr, nullptr, nullptr, false);
+  if (draining_ && job.state() == v1::JOB_STATE_CANCELLED) {
     if (listener_) listener_->on_job(job);
     return Status::error(Code::unavailable, "the server is shutting down");
   }
@@ -452,7 +488,7 @@ void JobManager::worker_loop() {
     v1::Job snapshot;
     {
       std::unique_lock<std::mutex> lock(mu_);
-      work_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      work_.wait(lock, [&] { return stopping_ || (!queue_.empty() && !draining_); });
       if (stopping_) return;
       rec = queue_.front();
       queue_.pop_front();
@@ -561,13 +597,18 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
     std::lock_guard<std::mutex> lock(mu_);
     w->record = find(job.job_id());
   }
+  std::future<bool> done = queue_write(w);
+  return wait ? done.get() : true;
+}
+
+std::future<bool> JobManager::queue_write(const std::shared_ptr<Write>& w) {
   std::future<bool> done = w->done.get_future();
   {
     std::lock_guard<std::mutex> lock(write_mu_);
     writes_.push_back(w);
   }
   write_cv_.notify_one();
-  return wait ? done.get() : true;
+  return done;
 }
 
 void JobManager::writer_loop() {
@@ -579,20 +620,30 @@ void JobManager::writer_loop() {
       if (writes_.empty() && writer_stop_) return;
       batch.swap(writes_);
     }
-    // One transaction for everything queued: a group commit.
-    bool ok;
-    {
+    // One transaction for everything queued: a group commit. If it fails,
+    // each write is retried alone, so one bad write fails only itself.
+    auto apply = [&](const std::deque<std::shared_ptr<Write>>& writes) {
       JobStore::Transaction tx(store_);
-      ok = true;
-      for (const auto& w : batch) {
+      bool ok = true;
+      for (const auto& w : writes) {
         if (w->sweep) ok = tx.put_sweep(*w->sweep) && ok;
         if (w->seq > 0) ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr) && ok;
         if (w->result) ok = tx.put_result(w->job.job_id(), *w->result) && ok;
       }
-      ok = ok && tx.commit();
+      return ok && tx.commit();
+    };
+    std::vector<bool> written(batch.size(), true);
+    if (!apply(batch)) {
+      for (std::size_t i = 0; i < batch.size(); ++i) {
+        written[i] = apply({batch[i]});
+        if (!written[i])
+          std::fprintf(stderr, "impactsim-server: store write for job %s failed: %s\n",
+                       batch[i]->job.job_id().c_str(), store_.last_error().c_str());
+      }
     }
-    if (!ok) std::fprintf(stderr, "impactsim-server: store write failed: %s\n", store_.last_error().c_str());
-    for (const auto& w : batch) {
+    for (std::size_t i = 0; i < batch.size(); ++i) {
+      const auto& w = batch[i];
+      const bool ok = written[i];
       if (ok && w->record) {
         // Persisted: the most recent results stay in memory, older ones
         // are read back from the store when asked for.
@@ -728,28 +779,37 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) cons
 // ---------------------------------------------------------------- shutdown
 
 void JobManager::drain(std::chrono::milliseconds grace) {
-  draining_ = true;
+  draining_ = true;  // workers take no new job from here on
   const auto deadline = std::chrono::steady_clock::now() + grace;
-  std::vector<std::shared_ptr<Record>> cancelled;
+  std::vector<v1::Job> cancelled;
+  std::vector<std::int64_t> seqs;
   {
     std::unique_lock<std::mutex> lock(mu_);
-    changed_.wait_until(lock, deadline, [&] { return running_ == 0; });
+    // Only jobs already running get the grace period.
     for (auto& rec : queue_) {
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled: the server shut down before it started");
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);
-      cancelled.push_back(rec);
+      cancelled.push_back(rec->job);
+      seqs.push_back(rec->seq);
     }
     queue_.clear();
+  }
+  for (std::size_t i = 0; i < cancelled.size(); ++i) {
+    persist(seqs[i], cancelled[i], nullptr, nullptr, nullptr, false);
+    if (listener_) listener_->on_job(cancelled[i]);
+  }
+  {
+    std::unique_lock<std::mutex> lock(mu_);
+    changed_.wait_until(lock, deadline, [&] { return running_ == 0; });
     for (auto& [id, rec] : by_id_)
       if (rec->job.state() == v1::JOB_STATE_RUNNING) rec->cancel = true;
     changed_.wait(lock, [&] { return running_ == 0; });
     stopping_ = true;
   }
   work_.notify_all();
-  for (auto& rec : cancelled) persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
   for (auto& t : workers_) t.join();
   workers_.clear();
   // Flush: a waited write is committed after everything queued before it.

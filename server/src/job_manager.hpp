@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -44,6 +45,9 @@ struct Limits {
   double max_samples = 2.0e6;        // stored samples per job
   std::size_t max_sweep_points = 10000;
   std::size_t max_eval_states = 10000;
+  double max_result_bytes = 256.0 * 1048576;  // stored samples per job, bytes
+  double max_scenario_bytes = 65536;          // one scenario, serialized
+  double max_paced_seconds = 3600;            // duration / stream.realtime_factor
 };
 
 enum class OnRestart {
@@ -125,6 +129,7 @@ class JobManager {
   // Queues a store write; with `wait`, blocks until it is committed.
   bool persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait);
+  std::future<bool> queue_write(const std::shared_ptr<Write>& w);
   void bump(Record& rec);  // mu_ held: new version, wake watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   void fill_row(const v1::Job& job, v1::SweepRow& row) const;

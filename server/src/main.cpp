@@ -81,6 +81,13 @@ int main(int argc, char** argv) {
       ->envname("IMPACTSIM_MAX_SWEEP_POINTS")->capture_default_str();
   app.add_option("--max-eval-states", max_eval_states, "Most states per EvaluateState request")
       ->envname("IMPACTSIM_MAX_EVAL_STATES")->capture_default_str();
+  app.add_option("--max-result-bytes", opts.limits.max_result_bytes, "Largest stored result per job, bytes (estimated from its samples)")
+      ->envname("IMPACTSIM_MAX_RESULT_BYTES")->capture_default_str();
+  app.add_option("--max-scenario-bytes", opts.limits.max_scenario_bytes, "Largest scenario, serialized bytes")
+      ->envname("IMPACTSIM_MAX_SCENARIO_BYTES")->capture_default_str();
+  app.add_option("--max-paced-seconds", opts.limits.max_paced_seconds,
+                 "Longest wall time a paced job (stream.realtime_factor) may take, s")
+      ->envname("IMPACTSIM_MAX_PACED_SECONDS")->capture_default_str();
   app.add_option("--max-message-bytes", max_message, "Largest request or response message, bytes")
       ->envname("IMPACTSIM_MAX_MESSAGE_BYTES")->capture_default_str();
   app.add_option("--store", store_path,

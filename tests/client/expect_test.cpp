@@ -60,6 +60,7 @@ TEST(Expect, MalformedExpressionsSayWhereTheyBreak) {
   EXPECT_NE(malformed("end_reason < impact").find("takes == or !="), std::string::npos);
   EXPECT_NE(malformed("").find("expected a metric"), std::string::npos);
   EXPECT_NE(malformed("impulse < nan").find("expected a number"), std::string::npos);
+  EXPECT_NE(malformed("end_reason != faild").find("expected an end reason"), std::string::npos);
 }
 
 TEST(Expect, FailureMessagesNameTheActualValue) {

@@ -340,6 +340,31 @@ TEST(JobManagerLimits, ConfiguredLimitsNameTheirFields) {
   EXPECT_EQ(done.summary().end_reason(), v1::END_REASON_DURATION);
 }
 
+TEST(JobManagerLimits, ResultBytesScenarioBytesAndPacedWallTime) {
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.limits.max_result_bytes = 100000;  // ~ 1000 samples of a 3-link arm
+  o.limits.max_scenario_bytes = 2000;
+  o.limits.max_paced_seconds = 10;
+  JobManager m(*store, o);
+  m.start();
+  v1::Job job;
+  Status st = m.submit(paper_proto(core::Preset::baseline), "", job);  // 1184 samples
+  EXPECT_TRUE(has_issue(st, "simulation.sample_every")) << dump(st);
+  EXPECT_NE(dump(st).find("--max-result-bytes"), std::string::npos) << dump(st);
+  v1::Scenario big = paper_proto(core::Preset::baseline);
+  big.mutable_simulation()->set_sample_every(10);
+  big.set_name(std::string(5000, 'x'));
+  st = m.submit(big, "", job);
+  EXPECT_NE(dump(st).find("bytes, more than this server's limit of 2000"), std::string::npos) << dump(st);
+  v1::Scenario paced = paper_proto(core::Preset::baseline);
+  paced.mutable_simulation()->set_sample_every(10);
+  paced.mutable_stream()->set_realtime_factor(0.01);  // 2 s simulated → 200 s of wall time
+  st = m.submit(paced, "", job);
+  EXPECT_TRUE(has_issue(st, "stream.realtime_factor")) << dump(st);
+}
+
 // ---------------------------------------------------------------- idempotency
 
 TEST_F(JobManagerTest, IdempotencyKeyReturnsTheSameJob) {
