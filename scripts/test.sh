@@ -1,9 +1,22 @@
 #!/usr/bin/env bash
 # The whole test suite from a fresh Debian 12 machine: installs the packages,
-# builds, and runs every test with ctest. CI (.ci/run) runs exactly this.
+# builds, and runs every test with ctest; then builds the suite again with
+# AddressSanitizer + UndefinedBehaviorSanitizer (leak detection on) and runs
+# it once more. CI (.ci/run) runs exactly this. IMPACTSIM_SANITIZE=0 skips
+# the sanitizer pass (for a quick local run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 bash scripts/build.sh
-cd "${BUILD_DIR:-build}"
-ctest --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 600
+(cd "${BUILD_DIR:-build}" && ctest --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 600)
+
+if [ "${IMPACTSIM_SANITIZE:-1}" != "0" ]; then
+  echo "== the same suite under ASan + UBSan"
+  sanitize="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined"
+  BUILD_DIR=${SANITIZE_BUILD_DIR:-build-asan} BUILD_TYPE=RelWithDebInfo bash scripts/build.sh \
+    -DCMAKE_CXX_FLAGS="$sanitize" -DCMAKE_C_FLAGS="$sanitize" \
+    -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" -DIMPACTSIM_BUILD_BENCHMARKS=OFF
+  (cd "${SANITIZE_BUILD_DIR:-build-asan}" &&
+     ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+     ctest --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 600)
+fi
