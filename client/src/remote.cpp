@@ -33,19 +33,22 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
+// TLS when a CA is given (with a client certificate for mTLS), else plaintext.
+std::shared_ptr<grpc::ChannelCredentials> credentials(const Connection& c) {
+  if (c.tls_ca.empty()) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = read_file(c.tls_ca);
+  if (!c.tls_cert.empty()) {
+    ssl.pem_cert_chain = read_file(c.tls_cert);
+    ssl.pem_private_key = read_file(c.tls_key);
+  }
+  return grpc::SslCredentials(ssl);
+}
+
 class Client {
  public:
   explicit Client(const Connection& c) : c_(c) {
-    std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-    if (!c.tls_ca.empty()) {
-      grpc::SslCredentialsOptions ssl;
-      ssl.pem_root_certs = read_file(c.tls_ca);
-      if (!c.tls_cert.empty()) {
-        ssl.pem_cert_chain = read_file(c.tls_cert);
-        ssl.pem_private_key = read_file(c.tls_key);
-      }
-      creds = grpc::SslCredentials(ssl);
-    }
+    std::shared_ptr<grpc::ChannelCredentials> creds = credentials(c);
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
@@ -376,17 +379,7 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
 }
 
 int run_health(const Connection& c, std::ostream& out, std::ostream& err) {
-  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  if (!c.tls_ca.empty()) {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = read_file(c.tls_ca);
-    if (!c.tls_cert.empty()) {
-      ssl.pem_cert_chain = read_file(c.tls_cert);
-      ssl.pem_private_key = read_file(c.tls_key);
-    }
-    creds = grpc::SslCredentials(ssl);
-  }
-  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(c.server, creds));
+  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(c.server, credentials(c)));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() +
                    std::chrono::microseconds(static_cast<long long>(c.timeout * 1e6)));

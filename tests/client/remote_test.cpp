@@ -109,6 +109,12 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
 }
 
+TEST_F(Remote, HealthSaysServing) {
+  const auto r = ctl("health");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("SERVING"), std::string::npos);
+}
+
 TEST_F(Remote, CiSuiteAndExpectationsThroughTheServer) {
   const std::string junit = dir_ + "/report.xml";
   const auto r = ctl("ci " + kExamples + "/ci-suite.yaml --junit " + junit);
