@@ -25,9 +25,9 @@ ctl="$build/client/impactctl --server 127.0.0.1:$(cat "$OUT/server.port")"
 echo "impactsim-server is up at 127.0.0.1:$(cat "$OUT/server.port") (log: $OUT/server.log)"
 
 echo
-echo "== Section 5: the three controller variants (paper: baseline 135.95 N*s, ~210 N*m;"
-echo "   proposed 63.95 N*s, ~320 N*m)"
-$ctl compare "$scenario" --variants min_norm,baseline,proposed --csv "$OUT/compare.csv"
+echo "== Section 5: the controller variants (paper: baseline 135.95 N*s, ~210 N*m;"
+echo "   proposed 63.95 N*s, ~320 N*m; robust is not the paper's: README \"A robust preset\")"
+$ctl compare "$scenario" --variants min_norm,baseline,proposed,robust --csv "$OUT/compare.csv"
 
 echo
 echo "== eq. 35: kappa bound at theta = [178, -89, -1] deg, theta_dot = 0, tauL = 1000 N*m each,"
