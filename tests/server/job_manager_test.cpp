@@ -10,6 +10,8 @@
 
 #include <gtest/gtest.h>
 
+#include "support/temp_dir.hpp"
+
 #include <google/protobuf/util/time_util.h>
 #include <stdlib.h>
 
@@ -39,25 +41,7 @@ constexpr auto kPatience = 60s;  // bound on every wait for a state; never a tim
 
 // ---------------------------------------------------------------- helpers
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/impactsim-job-manager-test-XXXXXX";
-    const char* p = mkdtemp(tmpl);
-    if (p != nullptr) path_ = p;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    if (!path_.empty()) fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-  bool ok() const { return !path_.empty(); }
-
- private:
-  fs::path path_;
-};
+using impactsim::testing::TempDir;
 
 std::unique_ptr<JobStore> open_store(const std::string& path) {
   std::string error;
