@@ -457,13 +457,15 @@ class JobObserver : public core::Observer {
     const double p = duration_ > 0 ? std::min(1.0, s.t / duration_) : 1.0;
     if (sample_) sample_(s, sequence_, p);
     ++sequence_;
-    if ((sequence_ & 63) == 0) {
-      const auto now = std::chrono::steady_clock::now();
-      if (now - last_ >= kProgressInterval) {
-        last_ = now;
-        progress_(p, s.t);
-      }
-    }
+  }
+  // Called after every control period, so that progress reaches watchers at
+  // a bounded rate however sparse the samples are (sample_every = 10^4, say).
+  void after_period(const core::Simulator& sim) {
+    if ((++periods_ & 255) != 0) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_ < kProgressInterval) return;
+    last_ = now;
+    progress_(sim.progress(), sim.time());
   }
   void on_impact(const core::ImpactEvent& ev) override { impact_(ev); }
   bool stop_requested() override { return cancel_.load(std::memory_order_relaxed); }
@@ -477,6 +479,7 @@ class JobObserver : public core::Observer {
   std::function<void(const core::Sample&, std::int64_t, double)> sample_;
   std::function<void(const core::ImpactEvent&)> impact_;
   std::int64_t sequence_ = 0;
+  std::uint64_t periods_ = 0;
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
 
@@ -544,8 +547,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           if (listener_) listener_->on_impact(id, ev);
         });
     core::Simulator sim(scenario);
-    while (sim.step(&observer)) {
-    }
+    while (sim.step(&observer)) observer.after_period(sim);
     // Samples column by column: one message, not one per sample.
     const core::Result finished = sim.take_result();
     schema::to_proto(finished, scenario.name, *result, /*include_samples=*/false);

@@ -90,6 +90,19 @@ class Fixture : public ::testing::Test {
     return job;
   }
 
+  // Polls until a running job has simulated some time: a job can be RUNNING
+  // before its first control period, when there is nothing partial to keep.
+  v1::Job wait_until_advanced(const std::string& id) {
+    v1::Job job;
+    for (int i = 0; i < 12000; ++i) {
+      job = get(id);
+      if (job.sim_time() > 0.0 || job.state() != v1::JOB_STATE_RUNNING) return job;
+      std::this_thread::sleep_for(10ms);
+    }
+    ADD_FAILURE() << "job " << id << " never advanced past t = 0";
+    return job;
+  }
+
   v1::Job watch_to_end(const std::string& id, std::vector<v1::JobUpdate>* updates = nullptr) {
     auto c = ctx(120s);
     v1::WatchJobRequest req;
@@ -321,6 +334,7 @@ TEST_F(Fixture, CancelMidRunAndResultOfARunningJob) {
   while (reader->Read(&chunk)) {
   }
   EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  ASSERT_EQ(wait_until_advanced(job.job_id()).state(), v1::JOB_STATE_RUNNING);
   v1::CancelJobRequest cancel;
   cancel.set_job_id(job.job_id());
   v1::Job resp;
