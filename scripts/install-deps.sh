@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages impactsim needs to build, test and run.
 # Non-interactive; skips what is already installed. Needs root (or sudo).
-# --with-plots adds gnuplot, which the paper job uses for its SVG figures.
+# gnuplot renders `impactctl plot`'s figures (SVG and PNG) and is part of the
+# default set, since the tests check those figures; --with-plots is accepted
+# for older instructions and changes nothing.
 set -euo pipefail
 
 PACKAGES=(
@@ -13,8 +15,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
   openssl
+  gnuplot-nox
 )
-if [ "${1:-}" = "--with-plots" ]; then PACKAGES+=(gnuplot-nox); fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
