@@ -201,6 +201,74 @@ Status JobManager::check(const v1::Scenario& scenario, core::Scenario* converted
   return {};
 }
 
+Status JobManager::check_submit(const v1::Scenario& scenario, const std::string& key,
+                                core::Scenario* converted) const {
+  if (key.size() > kMaxIdempotencyKey)
+    return {Code::invalid_argument, "invalid request",
+            {{"idempotency_key", "must be at most 128 characters, got " + std::to_string(key.size())}}};
+  return check(scenario, converted);
+}
+
+namespace {
+
+Status missing(const std::string& field) {
+  return Status::error(Code::invalid_argument, field + ": is required");
+}
+
+}  // namespace
+
+Status check_request(const v1::SubmitScenarioRequest& request) {
+  return request.has_scenario() ? Status{} : missing("scenario");
+}
+
+Status check_request(const v1::SubmitSweepRequest& request) {
+  return request.has_scenario() ? Status{} : missing("scenario");
+}
+
+Status check_request(const v1::GetJobRequest& request) {
+  return request.job_id().empty() ? missing("job_id") : Status{};
+}
+
+Status check_request(const v1::WatchJobRequest& request) {
+  return request.job_id().empty() ? missing("job_id") : Status{};
+}
+
+Status check_request(const v1::GetResultRequest& request) {
+  if (request.job_id().empty()) return missing("job_id");
+  if (request.sample_every() < 0)
+    return Status::error(Code::invalid_argument, "sample_every: must be >= 1 (or 0 for 1), got " +
+                                                     std::to_string(request.sample_every()));
+  return {};
+}
+
+Status check_request(const v1::CancelJobRequest& request) {
+  return request.job_id().empty() ? missing("job_id") : Status{};
+}
+
+Status check_request(const v1::GetSweepRequest& request) {
+  return request.sweep_id().empty() ? missing("sweep_id") : Status{};
+}
+
+Status check_request(const v1::EvaluateStateRequest& request, const Limits& limits,
+                     core::Scenario& scenario, std::vector<core::StateQuery>& queries) {
+  if (static_cast<std::size_t>(request.states_size()) > limits.max_eval_states)
+    return Status::error(Code::invalid_argument,
+                         "states: " + std::to_string(request.states_size()) +
+                             " states, more than this server's limit of " +
+                             std::to_string(limits.max_eval_states));
+  std::vector<schema::Issue> issues = schema::to_core(request.scenario(), scenario);
+  for (auto& i : issues) i.path = "scenario." + i.path;
+  queries.assign(static_cast<std::size_t>(request.states_size()), core::StateQuery{});
+  if (issues.empty()) {
+    for (int i = 0; i < request.states_size(); ++i)
+      for (auto& issue : schema::to_core(request.states(i), scenario, queries[static_cast<std::size_t>(i)],
+                                         "states[" + std::to_string(i) + "]"))
+        issues.push_back(issue);
+  }
+  if (!issues.empty()) return {Code::invalid_argument, "invalid request", std::move(issues)};
+  return {};
+}
+
 // ---------------------------------------------------------------- submit
 
 Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, v1::Job& job) {
@@ -210,11 +278,8 @@ Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, 
 Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
                            const std::string& sweep_id, v1::Job& job) {
   if (draining_) return Status::error(Code::unavailable, "the server is shutting down");
-  if (key.size() > kMaxIdempotencyKey)
-    return {Code::invalid_argument, "invalid request",
-            {{"idempotency_key", "must be at most 128 characters, got " + std::to_string(key.size())}}};
   core::Scenario converted;
-  Status st = check(scenario, &converted);
+  Status st = check_submit(scenario, key, &converted);
   if (!st.ok()) return st;
   const std::string hash = scenario_hash(converted);
 
@@ -344,6 +409,14 @@ Status JobManager::list(v1::JobState state, int page_size, const std::string& pa
     copy->clear_summary();
     last_seq = it->first;
   }
+  return {};
+}
+
+Status JobManager::scenario(const std::string& job_id, v1::Scenario& out) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const std::shared_ptr<Record> rec = find(job_id);
+  if (!rec) return Status::error(Code::not_found, "no job '" + job_id + "'");
+  out = rec->scenario;
   return {};
 }
 
@@ -676,9 +749,8 @@ void JobManager::fill_row(const v1::Job& job, v1::SweepRow& row) const {
   *row.mutable_peak_abs_tau() = s.peak_abs_tau();
 }
 
-Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep) {
-  if (draining_) return Status::error(Code::unavailable, "the server is shutting down");
-  std::vector<schema::Axis> axes;
+Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& plan) const {
+  std::vector<schema::Axis>& axes = plan.axes;
   std::vector<schema::Issue> issues;
   for (int i = 0; i < request.axes_size(); ++i) {
     const v1::SweepAxis& a = request.axes(i);
@@ -705,8 +777,9 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
             {{"axes", "the grid has " + std::to_string(points) + " points, more than this server's "
                       "limit of " + std::to_string(options_.limits.max_sweep_points)}}};
   // Every point must be a valid scenario before any is queued.
-  std::vector<v1::Scenario> scenarios;
-  const std::vector<schema::GridPoint> grid = schema::grid(axes);
+  std::vector<v1::Scenario>& scenarios = plan.scenarios;
+  plan.grid = schema::grid(axes);
+  const std::vector<schema::GridPoint>& grid = plan.grid;
   for (std::size_t p = 0; p < grid.size(); ++p) {
     v1::Scenario s = request.scenario();
     std::vector<schema::Issue> point_issues;
@@ -722,6 +795,16 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     scenarios.push_back(std::move(s));
   }
   if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
+  return {};
+}
+
+Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep) {
+  if (draining_) return Status::error(Code::unavailable, "the server is shutting down");
+  SweepPlan plan;
+  if (Status st = plan_sweep(request, plan); !st.ok()) return st;
+  const std::vector<schema::Axis>& axes = plan.axes;
+  const std::vector<schema::GridPoint>& grid = plan.grid;
+  const std::vector<v1::Scenario>& scenarios = plan.scenarios;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (queue_.size() + grid.size() > options_.queue_capacity)

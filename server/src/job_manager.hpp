@@ -23,6 +23,7 @@
 
 #include "impactsim/core/simulate.hpp"
 #include "impactsim/schema/document.hpp"
+#include "impactsim/schema/grid.hpp"
 #include "impactsim/v1/service.pb.h"
 #include "job_store.hpp"
 
@@ -48,6 +49,27 @@ struct Limits {
   double max_result_bytes = 256.0 * 1048576;  // stored samples per job, bytes
   double max_scenario_bytes = 65536;          // one scenario, serialized
   double max_paced_seconds = 3600;            // duration / stream.realtime_factor
+};
+
+// The checks the service makes on a request before it asks the job manager:
+// pure (no gRPC, no state), so that the fuzz targets run exactly these.
+Status check_request(const v1::SubmitScenarioRequest& request);
+Status check_request(const v1::SubmitSweepRequest& request);
+Status check_request(const v1::GetJobRequest& request);
+Status check_request(const v1::WatchJobRequest& request);
+Status check_request(const v1::GetResultRequest& request);
+Status check_request(const v1::CancelJobRequest& request);
+Status check_request(const v1::GetSweepRequest& request);
+// EvaluateState: the number of states against `limits`, the scenario and
+// every state; `scenario` and `queries` are usable only if it is ok.
+Status check_request(const v1::EvaluateStateRequest& request, const Limits& limits,
+                     core::Scenario& scenario, std::vector<core::StateQuery>& queries);
+
+// A sweep checked and expanded: every point's scenario, in grid order.
+struct SweepPlan {
+  std::vector<schema::Axis> axes;
+  std::vector<schema::GridPoint> grid;
+  std::vector<v1::Scenario> scenarios;
 };
 
 enum class OnRestart {
@@ -93,6 +115,8 @@ class JobManager {
   // The finished job's result, from memory or the store: summary, impacts
   // and the samples as `columns`.
   Status result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
+  // The scenario the job was submitted with.
+  Status scenario(const std::string& job_id, v1::Scenario& out) const;
 
   // Blocks until the job changes after `version` or `timeout` passes. Fills
   // `job`, the impacts after `impacts_seen` and the new version. Returns
@@ -106,6 +130,12 @@ class JobManager {
 
   // Validation and the server limits, without submitting.
   Status check(const v1::Scenario& scenario, core::Scenario* converted = nullptr) const;
+  // What submit() checks before it queues: the idempotency key, then check().
+  Status check_submit(const v1::Scenario& scenario, const std::string& idempotency_key,
+                      core::Scenario* converted = nullptr) const;
+  // What submit_sweep() checks before it queues anything: the axes, the grid
+  // size and every point (as check_submit() will see it).
+  Status plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& plan) const;
 
   // Graceful shutdown: refuse new work, give running jobs `grace` to finish,
   // cancel the rest, persist everything, stop the threads.

@@ -22,10 +22,6 @@ bool constant_time_equal(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
-grpc::Status missing(const std::string& field) {
-  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, field + ": is required");
-}
-
 }  // namespace
 
 grpc::Status to_grpc(const Status& s) {
@@ -63,21 +59,21 @@ grpc::Status SimulationService::authorize(const grpc::ServerContext* ctx) const 
 grpc::Status SimulationService::SubmitScenario(grpc::ServerContext* ctx,
                                                const v1::SubmitScenarioRequest* req, v1::Job* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (!req->has_scenario()) return missing("scenario");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   return to_grpc(jobs_.submit(req->scenario(), req->idempotency_key(), *out));
 }
 
 grpc::Status SimulationService::GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req,
                                        v1::Job* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (req->job_id().empty()) return missing("job_id");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   return to_grpc(jobs_.get(req->job_id(), *out));
 }
 
 grpc::Status SimulationService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
                                          grpc::ServerWriter<v1::JobUpdate>* writer) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (req->job_id().empty()) return missing("job_id");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   std::uint64_t version = 0, sent_version = 0;
   std::size_t impacts = 0;
   auto last_sent = std::chrono::steady_clock::now() - kWatchInterval;
@@ -109,15 +105,17 @@ grpc::Status SimulationService::WatchJob(grpc::ServerContext* ctx, const v1::Wat
 grpc::Status SimulationService::GetResult(grpc::ServerContext* ctx, const v1::GetResultRequest* req,
                                           grpc::ServerWriter<v1::ResultChunk>* writer) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (req->job_id().empty()) return missing("job_id");
-  if (req->sample_every() < 0)
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "sample_every: must be >= 1 (or 0 for 1), got " + std::to_string(req->sample_every()));
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   std::shared_ptr<const v1::Result> result;
   if (Status s = jobs_.result(req->job_id(), result); !s.ok()) return to_grpc(s);
   v1::ResultChunk chunk;
   *chunk.mutable_summary() = result->summary();
   if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  if (req->include_scenario()) {
+    chunk.Clear();
+    if (Status s = jobs_.scenario(req->job_id(), *chunk.mutable_scenario()); !s.ok()) return to_grpc(s);
+    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  }
   if (result->impacts_size() > 0) {
     chunk.Clear();
     *chunk.mutable_impacts()->mutable_events() = result->impacts();
@@ -141,7 +139,7 @@ grpc::Status SimulationService::GetResult(grpc::ServerContext* ctx, const v1::Ge
 grpc::Status SimulationService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,
                                           v1::Job* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (req->job_id().empty()) return missing("job_id");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   return to_grpc(jobs_.cancel(req->job_id(), *out));
 }
 
@@ -170,22 +168,9 @@ grpc::Status SimulationService::EvaluateState(grpc::ServerContext* ctx,
                                               const v1::EvaluateStateRequest* req,
                                               v1::EvaluateStateResponse* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (static_cast<std::size_t>(req->states_size()) > limits_.max_eval_states)
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "states: " + std::to_string(req->states_size()) +
-                            " states, more than this server's limit of " +
-                            std::to_string(limits_.max_eval_states));
   core::Scenario scenario;
-  std::vector<schema::Issue> issues = schema::to_core(req->scenario(), scenario);
-  for (auto& i : issues) i.path = "scenario." + i.path;
-  std::vector<core::StateQuery> queries(static_cast<std::size_t>(req->states_size()));
-  if (issues.empty()) {
-    for (int i = 0; i < req->states_size(); ++i)
-      for (auto& issue : schema::to_core(req->states(i), scenario, queries[static_cast<std::size_t>(i)],
-                                         "states[" + std::to_string(i) + "]"))
-        issues.push_back(issue);
-  }
-  if (!issues.empty()) return to_grpc({Code::invalid_argument, "invalid request", std::move(issues)});
+  std::vector<core::StateQuery> queries;
+  if (Status s = check_request(*req, limits_, scenario, queries); !s.ok()) return to_grpc(s);
   for (const core::StateQuery& q : queries) {
     if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
     schema::to_proto(*core::evaluate_state(scenario, q), *out->add_evaluations());
@@ -196,14 +181,14 @@ grpc::Status SimulationService::EvaluateState(grpc::ServerContext* ctx,
 grpc::Status SimulationService::SubmitSweep(grpc::ServerContext* ctx,
                                             const v1::SubmitSweepRequest* req, v1::Sweep* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (!req->has_scenario()) return missing("scenario");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   return to_grpc(jobs_.submit_sweep(*req, *out));
 }
 
 grpc::Status SimulationService::GetSweep(grpc::ServerContext* ctx, const v1::GetSweepRequest* req,
                                          v1::Sweep* out) {
   if (auto a = authorize(ctx); !a.ok()) return a;
-  if (req->sweep_id().empty()) return missing("sweep_id");
+  if (Status s = check_request(*req); !s.ok()) return to_grpc(s);
   return to_grpc(jobs_.get_sweep(req->sweep_id(), *out));
 }
 
