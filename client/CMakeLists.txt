@@ -5,9 +5,10 @@ add_library(impactctl_lib
   src/batch.cpp
   src/expect.cpp
   src/ci.cpp
+  src/plot.cpp
 )
 target_include_directories(impactctl_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(impactctl_lib PUBLIC impactsim_schema)
+target_link_libraries(impactctl_lib PUBLIC impactsim_schema PRIVATE yaml-cpp)
 
 # The commands that talk to a server: the only client code that sees gRPC.
 add_library(impactctl_remote src/remote.cpp)

@@ -17,11 +17,14 @@ foreach(t document convert grid)
 endforeach()
 impactsim_test(live_state_test SOURCES proto/live_state_test.cpp LIBS impactsim_dds)
 
-foreach(t report local_commands batch expect ci)
+foreach(t report local_commands batch expect ci plot)
   impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${t}_test PRIVATE IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
 endforeach()
+# The SVG figures are checked with an XML parser.
+find_package(EXPAT REQUIRED)
+target_link_libraries(plot_test PRIVATE EXPAT::EXPAT)
 impactsim_test(impactctl_test SOURCES client/impactctl_test.cpp)
 target_include_directories(impactctl_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(impactctl_test PRIVATE

@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -37,6 +38,7 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
   const core::Result result = core::simulate(scenario);
   v1::Result message;
   schema::to_proto(result, scenario.name, message, o.include_samples || !o.csv_path.empty());
+  *message.mutable_scenario() = schema::to_proto(scenario);
 
   if (!o.csv_path.empty()) {
     std::ofstream csv(o.csv_path);
@@ -155,6 +157,12 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     out << "\n]\n";
   } else {
     print_table(label_names, rows, out);
+  }
+  if (!o.plot_dir.empty()) {
+    const std::string stem = std::filesystem::path(o.file == "-" ? "batch" : o.file).stem().string() +
+                             (label_names.size() == 1 && label_names[0] == "variant" ? "-compare" : "-sweep");
+    if (const int code = write_batch_plots(o.plot_dir, stem, o.plot_style, label_names, rows, err); code != kExitOk)
+      return code;
   }
   bool any_invalid = false, any_failed = false;
   std::vector<NamedRun> runs;

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "plot.hpp"
+
 namespace impactsim::client {
 
 struct SimulateOptions {
@@ -38,6 +40,8 @@ struct BatchOptions {
   int threads = 0;  // 0: every core
   std::vector<std::string> expectations;  // compare: checked on every variant
   std::string junit_path;
+  std::string plot_dir;  // --plot DIR: impulse and peak torque against the first label
+  PlotStyle plot_style;
 };
 // impactctl compare FILE --variants a,b,c (in-process)
 int run_compare(const BatchOptions& options, std::ostream& out, std::ostream& err);

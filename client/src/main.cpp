@@ -8,6 +8,7 @@
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "local_commands.hpp"
+#include "plot.hpp"
 #include "remote.hpp"
 #include "watch.hpp"
 
@@ -61,6 +62,13 @@ int main(int argc, char** argv) {
   eval->add_option("--set", ev.overrides, "Override a scenario field: PATH=VALUE (repeatable)");
   eval->add_flag("--json", ev.json, "One JSON object per input line (M, N, J, H, grad H, kappa_max, terms, tau, ...)");
 
+  auto plot_style_options = [](CLI::App* cmd, PlotStyle& style) {
+    cmd->add_option("--format", style.formats, "Figure formats, comma-separated: svg, png")
+        ->delimiter(',')->capture_default_str();
+    cmd->add_option("--gnuplot", style.gnuplot, "The gnuplot program that draws the figures")
+        ->envname("IMPACTCTL_GNUPLOT")->capture_default_str();
+  };
+
   // ---- batches: on the server, or --local
   auto batch_options = [&](CLI::App* cmd, BatchOptions& o, bool& local) {
     cmd->add_option("--set", o.overrides, "Override a scenario field for every run: PATH=VALUE (repeatable)");
@@ -70,6 +78,8 @@ int main(int argc, char** argv) {
     cmd->add_option("--threads", o.threads, "With --local: worker threads (0: every core)")->capture_default_str();
     cmd->add_option("--expect", o.expectations, expect_help + " — checked on every row");
     cmd->add_option("--junit", o.junit_path, "Write the expectations as a JUnit XML report (a test case per row)");
+    cmd->add_option("--plot", o.plot_dir, "Also draw impulse and peak torque against the first label into this directory");
+    plot_style_options(cmd, o.plot_style);
   };
   BatchOptions cmp;
   bool cmp_local = false;
@@ -142,6 +152,22 @@ int main(int argc, char** argv) {
   run->add_option("--expect", ro.expectations, expect_help);
   run->add_option("--junit", ro.junit_path, "Write the expectations as a JUnit XML report");
 
+  PlotOptions po;
+  bool plot_local = false;
+  CLI::App* plot = app.add_subcommand(
+      "plot", "SVG/PNG figures of a run (arm motion, torques, H and the terms) or of a sweep/compare "
+              "(impulse and peak torque against the swept value)");
+  plot->add_option("SOURCE", po.source,
+                   "A job id (fetched from the server), a scenario FILE (run on the server, or --local), "
+                   "a RESULT.json (simulate/run/result --json) or a SWEEP.json (sweep/compare --json)")
+      ->required();
+  plot->add_option("-o,--out", po.out_dir, "Directory for the figures (created if needed)")->capture_default_str();
+  plot->add_option("--name", po.name, "File name stem of the figures (default: the scenario's name, or the job id)");
+  plot->add_option("--set", po.overrides, "Override a field of a scenario FILE: PATH=VALUE (repeatable)");
+  plot->add_flag("--local", plot_local, "Run a scenario FILE in-process instead of on the server");
+  plot->add_flag("--json", po.json, "Print the written files as JSON");
+  plot_style_options(plot, po.style);
+
   CLI::App* health = app.add_subcommand("health", "Ask the server's grpc.health.v1 service: exit 0 if SERVING, 1 if not, 3 if unreachable");
 
   CiOptions co;
@@ -201,6 +227,15 @@ int main(int argc, char** argv) {
   if (*list) return run_list(conn, ro, out, err);
   if (*watch) return run_watch(wo, out, err);
   if (*health) return run_health(conn, out, err);
+  if (*plot) {
+    return run_plot(
+        po,
+        [&](const std::string& id, v1::Result& r, std::ostream& e) { return remote_job_result(conn, id, r, e); },
+        [&](const v1::Scenario& s, v1::Result& r, std::ostream& e) {
+          return plot_local ? local_run_result(s, r, e) : remote_run_result(conn, s, r, e);
+        },
+        out, err);
+  }
   if (*ci) {
     ScenarioRunner runner;
     if (co.local) {

@@ -202,11 +202,13 @@ bool fetch_result(Client& client, const std::string& job_id, bool samples, int e
   req.set_job_id(job_id);
   req.set_include_samples(samples);
   req.set_sample_every(every);
+  req.set_include_scenario(true);
   auto reader = client.stub().GetResult(&ctx, req);
   v1::ResultChunk chunk;
   while (reader->Read(&chunk)) {
     switch (chunk.chunk_case()) {
       case v1::ResultChunk::kSummary: *result.mutable_summary() = chunk.summary(); break;
+      case v1::ResultChunk::kScenario: *result.mutable_scenario() = chunk.scenario(); break;
       case v1::ResultChunk::kImpacts: *result.mutable_impacts() = chunk.impacts().events(); break;
       case v1::ResultChunk::kSamples: schema::append_samples(chunk.samples(), result); break;
       default: break;
@@ -229,6 +231,7 @@ int print_result(const v1::Result& result, const v1::Scenario* scenario, const R
       return kExitInvalidInput;
     }
     core::Scenario s;
+    if (result.has_scenario()) scenario = &result.scenario();
     if (scenario && schema::to_core(*scenario, s).empty()) {
       write_samples_csv(result, csv, &s.arm);
     } else {
@@ -406,6 +409,26 @@ bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summa
   }
   summary = job.summary();
   return true;
+}
+
+int remote_job_result(const Connection& c, const std::string& job_id, v1::Result& result,
+                      std::ostream& err) {
+  Client client(c);
+  int code = 0;
+  if (!fetch_result(client, job_id, true, 1, result, err, code)) return code;
+  return kExitOk;
+}
+
+int remote_run_result(const Connection& c, const v1::Scenario& scenario, v1::Result& result,
+                      std::ostream& err) {
+  Client client(c);
+  v1::Job job;
+  int code = 0;
+  if (!submit(client, scenario, "", job, err, code) ||
+      !watch(client, job.job_id(), 0, true, job, err, code) ||
+      !fetch_result(client, job.job_id(), true, 1, result, err, code))
+    return code;
+  return kExitOk;
 }
 
 namespace {

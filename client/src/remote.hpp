@@ -54,6 +54,13 @@ int run_health(const Connection& c, std::ostream& out, std::ostream& err);
 // Runs one scenario on the server and returns its summary (impactctl ci).
 bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summary& summary,
                     std::string& error);
+// A finished job's whole result (samples and scenario included), and a
+// scenario run on the server to its end: impactctl plot. Exit codes as
+// exit_codes.hpp; the messages on `err`.
+int remote_job_result(const Connection& c, const std::string& job_id, v1::Result& result,
+                      std::ostream& err);
+int remote_run_result(const Connection& c, const v1::Scenario& scenario, v1::Result& result,
+                      std::ostream& err);
 // compare and sweep through the server (SubmitSweep / one job per variant).
 int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);
 int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);

@@ -85,7 +85,7 @@ Controller::Controller(const ArmModel& model, const ControllerConfig& config,
                        std::optional<Vec2> normal)
     : model_(&model), config_(config), normal_(normal) {
   const int n = model.dof();
-  if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, 1000.0);
+  if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, kDefaultTorqueLimit);
   torque_limit_sq_ = config_.torque_limit.squaredNorm();
   impact_.grad_h = JointVec::Zero(n);
   impact_.inv_inertia_normal = JointVec::Zero(n);

@@ -109,6 +109,29 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
 }
 
+TEST_F(Remote, PlotsAJobAndAScenarioRunOnTheServerAndTheResultCarriesItsScenario) {
+  const auto submitted = ctl("submit " + kExamples + "/paper-baseline.yaml");
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string id = submitted.out.substr(0, submitted.out.find('\n'));
+  ASSERT_EQ(ctl("wait " + id + " --quiet").exit_code, 0);
+  const auto plotted = ctl("plot " + id + " -o " + dir_ + "/figs --json");
+  ASSERT_EQ(plotted.exit_code, 0) << plotted.err;
+  for (const char* f : {"-arm.svg", "-torque.svg", "-h.svg"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir_ + "/figs/" + id + f)) << f;
+    EXPECT_NE(plotted.out.find(id + f), std::string::npos) << plotted.out;
+  }
+  // The job's result brings its scenario: `result --json` is plottable on its own.
+  const auto json = ctl("result " + id + " --json --no-samples");
+  EXPECT_NE(json.out.find("\"scenario\": {"), std::string::npos) << json.out.substr(0, 300);
+  // A scenario FILE runs on the server; an unknown job is the server's NOT_FOUND.
+  const auto run = ctl("plot " + kExamples + "/paper-proposed.yaml -o " + dir_ + " --set controller.preset=robust");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/paper-proposed-arm.svg"));
+  const auto missing = ctl("plot j-does-not-exist -o " + dir_);
+  EXPECT_EQ(missing.exit_code, 2) << missing.err;
+  EXPECT_NE(missing.err.find("j-does-not-exist"), std::string::npos) << missing.err;
+}
+
 TEST_F(Remote, HealthSaysServing) {
   const auto r = ctl("health");
   EXPECT_EQ(r.exit_code, 0) << r.err;

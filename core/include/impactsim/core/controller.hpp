@@ -44,6 +44,9 @@ enum class Preset {
   robust,
 };
 
+// τL of every joint when ControllerConfig::torque_limit is left empty, N·m.
+inline constexpr double kDefaultTorqueLimit = 1000.0;
+
 struct ControllerConfig {
   TermMode torque_term = TermMode::switched;
   TermMode impact_term = TermMode::switched;
@@ -52,7 +55,7 @@ struct ControllerConfig {
   double kappa_fraction = 0.95;  // safety fraction of κmax in bounded mode
   Vec2 kp = Vec2(256.0, 256.0);  // task-space position gains (diagonal)
   Vec2 kv = Vec2(32.0, 32.0);    // task-space velocity gains (diagonal)
-  JointVec torque_limit;         // τL per joint, N·m (empty: 1000 each)
+  JointVec torque_limit;         // τL per joint, N·m (empty: kDefaultTorqueLimit each)
   bool saturate = false;         // clamp τ_i to ±τL_i after computing it
   GeneralizedInverse inverse = GeneralizedInverse::pseudoinverse;
   int impact_wall = 0;  // index of the wall whose normal defines H

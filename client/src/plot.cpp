@@ -1,0 +1,644 @@
+#include "plot.hpp"
+
+#include <sys/wait.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <sstream>
+
+#include "exit_codes.hpp"
+#include "impactsim/core/arm.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+
+namespace impactsim::client {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// At most this many rows of a run go into the time plots (every k-th and
+// the last): enough for a smooth SVG, small enough for a browser.
+constexpr int kMaxPlotRows = 5000;
+// About this many arm poses in the stick diagram.
+constexpr int kPoses = 16;
+
+const char* const kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd",
+                                "#ff7f0e", "#8c564b", "#e377c2", "#17becf"};
+const char* colour(std::size_t i) { return kColours[i % (sizeof kColours / sizeof *kColours)]; }
+
+std::string num(double v) {
+  if (!std::isfinite(v)) return "NaN";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return buf;
+}
+
+std::string short_num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+
+// A gnuplot double-quoted string.
+std::string quote(const std::string& s) {
+  std::string q = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') q += '\\';
+    q += c == '\n' ? ' ' : c;
+  }
+  return q + "\"";
+}
+
+// A POSIX shell single-quoted word.
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// Emitted after every `reset` (which forgets them).
+const char* const kCommon =
+    "set encoding utf8\n"
+    "set datafile missing \"NaN\"\n"
+    "set grid lc rgb \"#dddddd\"\n"
+    "set key outside right top\n"
+    "set clip two\n";
+
+std::string terminal(const std::string& format) {
+  if (format == "png")
+    return "set terminal pngcairo size 1000,680 noenhanced font \"sans,11\" background rgb \"white\"\n";
+  return "set terminal svg size 1000,680 dynamic noenhanced font \"sans,12\" background rgb \"white\"\n";
+}
+
+// The figure bodies, emitted once per format.
+struct Body {
+  std::string suffix;  // "-arm"
+  std::string what;
+  std::string commands;
+};
+
+std::string emit(const std::string& data, const std::vector<Body>& bodies, const std::string& stem,
+                 const PlotStyle& style, std::vector<Figure>& figures, const std::string& heading) {
+  std::ostringstream s;
+  s << "# " << heading << "\n# Written by impactctl plot; run `gnuplot THIS_FILE` to redraw.\n"
+    << data;
+  for (const std::string& format : style.formats) {
+    s << terminal(format);
+    for (const Body& b : bodies) {
+      const std::string path = stem + b.suffix + "." + format;
+      figures.push_back({path, b.what});
+      s << "reset\n" << kCommon << "set output " << quote(path) << "\n" << b.commands << "unset output\n";
+    }
+  }
+  return s.str();
+}
+
+// Every k-th row and the last, at most kMaxPlotRows.
+std::vector<int> thin_rows(int n) {
+  std::vector<int> rows;
+  const int every = std::max(1, (n + kMaxPlotRows - 1) / kMaxPlotRows);
+  for (int i = 0; i < n; i += every) rows.push_back(i);
+  if (n > 0 && rows.back() != n - 1) rows.push_back(n - 1);
+  return rows;
+}
+
+bool has_term(const v1::Sample& s, v1::Term term) {
+  for (int t : s.terms_added())
+    if (t == term) return true;
+  return false;
+}
+
+double value_or_nan(const google::protobuf::RepeatedField<double>& v, int i) {
+  return i < v.size() ? v[i] : std::numeric_limits<double>::quiet_NaN();
+}
+
+// Joint positions p0 … pn of one pose, one "x y" line each, then a blank line.
+void pose(const core::ArmModel& arm, core::ArmData& data,
+          const google::protobuf::RepeatedField<double>& theta, std::ostringstream& out,
+          double box[4]) {
+  core::JointVec q = core::JointVec::Zero(arm.dof());
+  for (int i = 0; i < arm.dof(); ++i) q[i] = value_or_nan(theta, i);
+  core::kinematics(arm, data, q);
+  for (int i = 0; i <= arm.dof(); ++i) {
+    const double x = data.joints(0, i), y = data.joints(1, i);
+    out << num(x) << " " << num(y) << "\n";
+    if (std::isfinite(x) && std::isfinite(y)) {
+      box[0] = std::min(box[0], x), box[1] = std::max(box[1], x);
+      box[2] = std::min(box[2], y), box[3] = std::max(box[3], y);
+    }
+  }
+  out << "\n";
+}
+
+std::string sanitize(const std::string& name) {
+  std::string s;
+  for (char c : name) s += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.') ? c : '-';
+  return s.empty() ? "run" : s;
+}
+
+bool parse_number(const std::string& s, double& v) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  v = std::strtod(s.c_str(), &end);
+  return errno == 0 && end == s.c_str() + s.size() && std::isfinite(v);
+}
+
+}  // namespace
+
+std::string run_plot_script(const v1::Result& result, const core::Scenario* scenario,
+                            const std::string& stem, const PlotStyle& style,
+                            std::vector<Figure>& figures) {
+  const v1::Summary& sum = result.summary();
+  const int n = sum.dof() > 0 ? sum.dof()
+                              : (result.samples_size() > 0 ? result.samples(0).theta_size() : 0);
+  const std::string name = sum.scenario_name().empty() ? "run" : sum.scenario_name();
+  const int rows = result.samples_size();
+  const std::vector<int> picked = thin_rows(rows);
+
+  // $S: t, τ1..n, H, torque term, impact term, ‖τ‖, x, y, x_d, y_d.
+  std::ostringstream data;
+  data << "$S << EOD\n";
+  for (int r : picked) {
+    const v1::Sample& s = result.samples(r);
+    data << num(s.t());
+    for (int i = 0; i < n; ++i) data << " " << num(value_or_nan(s.tau(), i));
+    data << " " << num(s.h()) << " " << (has_term(s, v1::TERM_TORQUE) ? 1 : 0) << " "
+         << (has_term(s, v1::TERM_IMPACT) ? 1 : 0) << " " << num(s.tau_norm());
+    for (const auto* v : {&s.x(), &s.x_desired()})
+      data << " " << num(value_or_nan(*v, 0)) << " " << num(value_or_nan(*v, 1));
+    data << "\n";
+  }
+  data << "EOD\n";
+  const int c_h = 2 + n, c_torque = 3 + n, c_impact = 4 + n, c_x = 6 + n, c_xd = 8 + n;
+  const bool impact = sum.has_first_impact();
+  const double t_impact = impact ? sum.first_impact().time() : 0.0;
+  auto impact_marker = [&](std::ostringstream& b) {
+    if (!impact) return;
+    b << "set arrow 1 from " << num(t_impact) << ", graph 0 to " << num(t_impact)
+      << ", graph 1 nohead dt 3 lw 1 lc rgb \"#c0392b\"\n"
+      << "set label 1 \"impact\" at " << num(t_impact) << ", graph 0.96 right offset -0.5,0 tc rgb \"#c0392b\"\n";
+  };
+
+  std::vector<Body> bodies;
+  const bool arm_ok = scenario != nullptr && scenario->arm.dof() == n && rows > 0;
+  if (arm_ok) {
+    core::ArmData arm_data(scenario->arm);
+    double box[4] = {1e300, -1e300, 1e300, -1e300};
+    std::ostringstream poses, last;
+    const int every = std::max(1, rows / kPoses);
+    for (int r = 0; r < rows; r += every) pose(scenario->arm, arm_data, result.samples(r).theta(), poses, box);
+    pose(scenario->arm, arm_data, impact ? sum.first_impact().theta() : result.samples(rows - 1).theta(), last,
+         box);
+    for (int r : picked)
+      for (const auto* v : {&result.samples(r).x(), &result.samples(r).x_desired()}) {
+        const double x = value_or_nan(*v, 0), y = value_or_nan(*v, 1);
+        if (!std::isfinite(x) || !std::isfinite(y)) continue;
+        box[0] = std::min(box[0], x), box[1] = std::max(box[1], x);
+        box[2] = std::min(box[2], y), box[3] = std::max(box[3], y);
+      }
+    const double span = std::max({box[1] - box[0], box[3] - box[2], 0.5});
+    // Walls: a long segment along each wall through its point, clipped by the view.
+    std::ostringstream walls;
+    for (const core::Wall& w : scenario->walls) {
+      const double tx = -w.normal.y(), ty = w.normal.x(), L = 4.0 * span + 10.0;
+      walls << num(w.point.x() - L * tx) << " " << num(w.point.y() - L * ty) << "\n"
+            << num(w.point.x() + L * tx) << " " << num(w.point.y() + L * ty) << "\n\n";
+      // A short tick along the normal marks the free side.
+      box[0] = std::min(box[0], w.point.x()), box[1] = std::max(box[1], w.point.x());
+      box[2] = std::min(box[2], w.point.y()), box[3] = std::max(box[3], w.point.y());
+    }
+    const double margin = 0.12 * std::max({box[1] - box[0], box[3] - box[2], 0.5});
+    data << "$POSES << EOD\n" << poses.str() << "EOD\n$LAST << EOD\n" << last.str() << "EOD\n";
+    if (!scenario->walls.empty()) data << "$WALLS << EOD\n" << walls.str() << "EOD\n";
+    std::ostringstream b;
+    const double dt_pose = rows > 1 ? (result.samples(rows - 1).t() - result.samples(0).t()) * every / (rows - 1) : 0;
+    b << "set title " << quote(name + ": arm motion, tip path and the " + (impact ? "pose at impact" : "final pose")) << "\n"
+      << "set xlabel \"x [m]\"\nset ylabel \"y [m]\"\nset size ratio -1\n"
+      << "set xrange [" << num(box[0] - margin) << ":" << num(box[1] + margin) << "]\n"
+      << "set yrange [" << num(box[2] - margin) << ":" << num(box[3] + margin) << "]\n"
+      << "plot ";
+    if (!scenario->walls.empty()) b << "$WALLS using 1:2 with lines lw 4 lc rgb \"#555555\" title \"wall\", \\\n     ";
+    b << "$POSES using 1:2 with linespoints lw 1 pt 7 ps 0.5 lc rgb \"#9bb7d4\" title "
+      << quote("arm every " + short_num(dt_pose) + " s") << ", \\\n"
+      << "     $S using " << c_xd << ":" << c_xd + 1 << " with lines dt 2 lw 1.5 lc rgb \"#e67e22\" title \"planned path\", \\\n"
+      << "     $S using " << c_x << ":" << c_x + 1 << " with lines lw 2 lc rgb \"#27ae60\" title \"tip path\", \\\n"
+      << "     $LAST using 1:2 with linespoints lw 3 pt 7 ps 0.9 lc rgb \"#c0392b\" title "
+      << quote(impact ? "pose at impact" : "final pose") << "\n";
+    bodies.push_back({"-arm", "arm motion (stick diagram), walls and the impact pose", b.str()});
+  }
+
+  {
+    std::ostringstream b;
+    b << "set title " << quote(name + ": joint torques and the limits ±τL") << "\n"
+      << "set xlabel \"t [s]\"\nset ylabel \"τ [N·m]\"\nset offsets 0, 0, graph 0.05, graph 0.05\n";
+    impact_marker(b);
+    b << "plot ";
+    std::vector<double> limits(static_cast<std::size_t>(n), std::numeric_limits<double>::quiet_NaN());
+    for (int i = 0; i < n && scenario; ++i)
+      limits[i] = scenario->controller.torque_limit.size() == n ? scenario->controller.torque_limit[i]
+                                                                : core::kDefaultTorqueLimit;
+    // One pair of lines when every joint has the same limit.
+    const bool same = n > 0 && std::all_of(limits.begin(), limits.end(), [&](double l) { return l == limits[0]; });
+    for (int i = 0; i < n; ++i) {
+      const double limit = same && i > 0 ? std::numeric_limits<double>::quiet_NaN() : limits[i];
+      b << (i ? ", \\\n     " : "") << "$S using 1:" << 2 + i << " with lines lw 2 lc rgb \"" << colour(i)
+        << "\" title " << quote("τ" + std::to_string(i + 1));
+      if (same && std::isfinite(limit))
+        b << ", \\\n     " << num(limit) << " with lines dt 2 lw 1.5 lc rgb \"#888888\" title "
+          << quote("±τL = " + num(limit) + " N·m") << ", \\\n     " << num(-limit)
+          << " with lines dt 2 lw 1.5 lc rgb \"#888888\" notitle";
+      else if (std::isfinite(limit))
+        b << ", \\\n     " << num(limit) << " with lines dt 2 lw 1 lc rgb \"" << colour(i) << "\" title "
+          << quote("±τL" + std::to_string(i + 1) + " = " + num(limit) + " N·m") << ", \\\n     "
+          << num(-limit) << " with lines dt 2 lw 1 lc rgb \"" << colour(i) << "\" notitle";
+    }
+    if (n == 0) b << "NaN notitle";
+    b << "\n";
+    bodies.push_back({"-torque", "joint torques with the torque limits", b.str()});
+  }
+
+  {
+    std::ostringstream b;
+    b << "set multiplot title " << quote(name + ": H(t) and the null-space terms added") << "\n"
+      << "set lmargin 14\nset rmargin 30\n"
+      << "set origin 0,0.34\nset size 1,0.62\nset format x \"\"\nset ylabel \"H [1/kg]\"\n";
+    impact_marker(b);
+    b << "plot $S using 1:" << c_h << " with lines lw 2 lc rgb \"#2c3e50\" title \"H = nᵀJM⁻¹Jᵀn\"\n"
+      << "unset label 1\nset origin 0,0\nset size 1,0.36\nset format x \"% g\"\nset xlabel \"t [s]\"\n"
+      << "set ylabel \"terms\"\nset yrange [-0.2:2.2]\nset ytics (\"torque\" 0.5, \"impact\" 1.5)\n"
+      << "plot $S using 1:(0.1+0.8*column(" << c_torque << ")) with steps lw 2 lc rgb \"#2980b9\" title \"θ̈h1 torque term added\", \\\n"
+      << "     $S using 1:(1.1+0.8*column(" << c_impact << ")) with steps lw 2 lc rgb \"#c0392b\" title \"θ̈h2 impact term added\"\n"
+      << "unset multiplot\n";
+    bodies.push_back({"-h", "H(t) with the timeline of the added null-space terms", b.str()});
+  }
+  return emit(data.str(), bodies, stem, style, figures, name + ": " + std::to_string(rows) + " samples");
+}
+
+std::string batch_plot_script(const std::vector<std::string>& label_names,
+                              const std::vector<BatchRow>& rows, const std::string& stem,
+                              const PlotStyle& style, std::vector<Figure>& figures) {
+  const std::string x_name = label_names.empty() ? "run" : label_names[0];
+  bool numeric = true;
+  for (const BatchRow& r : rows) {
+    double v;
+    numeric = numeric && !r.labels.empty() && parse_number(r.labels[0], v);
+  }
+  // Categories in order of appearance; series by the other labels.
+  std::vector<std::string> categories, series_names;
+  std::map<std::string, std::vector<const BatchRow*>> series;
+  int dof = 0;
+  double limit = std::numeric_limits<double>::quiet_NaN();
+  for (const BatchRow& r : rows) {
+    const std::string x = r.labels.empty() ? "" : r.labels[0];
+    if (std::find(categories.begin(), categories.end(), x) == categories.end()) categories.push_back(x);
+    std::string key;
+    for (std::size_t l = 1; l < r.labels.size(); ++l)
+      key += (key.empty() ? "" : ", ") + label_names[l] + "=" + r.labels[l];
+    if (!series.count(key)) series_names.push_back(key);
+    series[key].push_back(&r);
+    if (r.valid && r.summary.end_reason() != v1::END_REASON_FAILED) {
+      dof = std::max(dof, r.summary.peak_abs_tau_size());
+      if (!std::isfinite(limit) && r.summary.torque_limit_norm() > 0) limit = r.summary.torque_limit_norm();
+    }
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::ostringstream data;
+  for (std::size_t k = 0; k < series_names.size(); ++k) {
+    std::vector<std::pair<double, const BatchRow*>> points;
+    for (const BatchRow* r : series[series_names[k]]) {
+      double x = 0;
+      if (numeric) {
+        parse_number(r->labels[0], x);
+      } else {
+        x = static_cast<double>(std::find(categories.begin(), categories.end(), r->labels.empty() ? "" : r->labels[0]) -
+                                categories.begin());
+      }
+      points.emplace_back(x, r);
+    }
+    std::stable_sort(points.begin(), points.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    // x, impulse, peak ‖τ‖, peak |τ1..n|
+    data << "$B" << k << " << EOD\n";
+    for (const auto& [x, r] : points) {
+      const bool ok = r->valid && r->summary.end_reason() != v1::END_REASON_FAILED;
+      const v1::Summary& s = r->summary;
+      data << num(x) << " " << num(ok && s.has_first_impact() ? s.first_impact().impulse() : nan) << " "
+           << num(ok ? s.peak_tau_norm() : nan);
+      for (int i = 0; i < dof; ++i) data << " " << num(ok && i < s.peak_abs_tau_size() ? s.peak_abs_tau(i) : nan);
+      data << "\n";
+    }
+    data << "EOD\n";
+  }
+  std::ostringstream axis;
+  axis << "set xlabel " << quote(x_name) << "\n";
+  if (!numeric) {
+    axis << "set xrange [-0.5:" << num(categories.size() - 0.5) << "]\nset xtics (";
+    for (std::size_t i = 0; i < categories.size(); ++i) axis << (i ? ", " : "") << quote(categories[i]) << " " << i;
+    axis << ")\n";
+  }
+  const std::string how = numeric ? "with linespoints lw 2 pt 7 ps 0.8" : "with points pt 7 ps 1.4";
+  auto series_title = [&](std::size_t k, const std::string& what) {
+    return quote(series_names[k].empty() ? what : what + " (" + series_names[k] + ")");
+  };
+
+  std::vector<Body> bodies;
+  {
+    std::ostringstream b;
+    b << "set title " << quote("impulse at the first impact (eq. 27) against " + x_name) << "\n"
+      << axis.str() << "set ylabel \"impulse [N·s]\"\nset yrange [0:*]\nplot ";
+    for (std::size_t k = 0; k < series_names.size(); ++k)
+      b << (k ? ", \\\n     " : "") << "$B" << k << " using 1:2 " << how << " lc rgb \"" << colour(k)
+        << "\" title " << series_title(k, "impulse");
+    b << "\n";
+    bodies.push_back({"-impulse", "impulse against " + x_name, b.str()});
+  }
+  {
+    std::ostringstream b;
+    b << "set title " << quote("peak torque before the first impact against " + x_name) << "\n"
+      << axis.str() << "set ylabel \"peak torque [N·m]\"\nset yrange [0:*]\nplot ";
+    int curves = 0;
+    for (std::size_t k = 0; k < series_names.size(); ++k) {
+      b << (curves++ ? ", \\\n     " : "") << "$B" << k << " using 1:3 " << how << " lc rgb \"" << colour(k)
+        << "\" title " << series_title(k, "peak ‖τ‖");
+      if (series_names.size() == 1)
+        for (int i = 0; i < dof; ++i)
+          b << ", \\\n     $B0 using 1:" << 4 + i << " " << how << " dt 2 lc rgb \"" << colour(i + 1)
+            << "\" title " << quote("peak |τ" + std::to_string(i + 1) + "|");
+    }
+    if (std::isfinite(limit))
+      b << ", \\\n     " << num(limit) << " with lines dt 3 lw 1.5 lc rgb \"#888888\" title "
+        << quote("‖τL‖ = " + num(limit) + " N·m");
+    b << "\n";
+    bodies.push_back({"-peak-torque", "peak torque against " + x_name, b.str()});
+  }
+  return emit(data.str(), bodies, stem, style, figures,
+              std::to_string(rows.size()) + " runs against " + x_name);
+}
+
+bool render(const std::string& script, const std::string& script_path, const PlotStyle& style,
+            std::string& error) {
+  {
+    std::ofstream f(script_path);
+    if (!(f << script)) {
+      error = "cannot write " + script_path + ": " + std::strerror(errno);
+      return false;
+    }
+  }
+  const std::string command = shell_quote(style.gnuplot) + " " + shell_quote(script_path) + " 2>&1";
+  FILE* p = ::popen(command.c_str(), "r");
+  if (!p) {
+    error = "cannot run " + style.gnuplot + ": " + std::strerror(errno);
+    return false;
+  }
+  std::string output;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p)) output += buf;
+  const int status = ::pclose(p);
+  if (status == -1 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    if (code == 127) {
+      error = "cannot run '" + style.gnuplot +
+              "': not found. impactctl plot draws with gnuplot: install gnuplot-nox "
+              "(bash scripts/install-deps.sh) or point --gnuplot / IMPACTCTL_GNUPLOT at it";
+    } else {
+      error = style.gnuplot + " failed on " + script_path + " (exit " + std::to_string(code) + "): " + output;
+    }
+    return false;
+  }
+  return true;
+}
+
+bool parse_batch_json(const std::string& text, std::vector<std::string>& label_names,
+                      std::vector<BatchRow>& rows, std::string& error) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    error = std::string("not valid JSON: ") + e.what();
+    return false;
+  }
+  if (!root.IsSequence() || root.size() == 0) {
+    error = "expected a non-empty JSON array of rows (impactctl sweep/compare --json)";
+    return false;
+  }
+  for (std::size_t i = 0; i < root.size(); ++i) {
+    const YAML::Node& r = root[i];
+    const std::string where = "[" + std::to_string(i) + "]";
+    if (!r.IsMap()) {
+      error = where + ": expected an object with labels and a summary";
+      return false;
+    }
+    BatchRow row;
+    std::vector<std::string> names;
+    for (const auto& kv : r) {
+      const std::string key = kv.first.as<std::string>();
+      if (key == "summary") {
+        const auto issues = schema::parse_node(kv.second, row.summary);
+        if (!issues.empty()) {
+          error = where + ".summary: " + schema::format_issues(issues);
+          return false;
+        }
+        row.valid = true;
+      } else if (key == "error") {
+        row.error = kv.second.IsScalar() ? kv.second.as<std::string>() : "";
+      } else if (kv.second.IsScalar()) {
+        names.push_back(key);
+        row.labels.push_back(kv.second.as<std::string>());
+      } else {
+        error = where + "." + key + ": a label must be a string";
+        return false;
+      }
+    }
+    if (i == 0) {
+      label_names = names;
+    } else if (names != label_names) {
+      error = where + ": its labels differ from the first row's";
+      return false;
+    }
+    rows.push_back(std::move(row));
+  }
+  return true;
+}
+
+int local_run_result(const v1::Scenario& proto, v1::Result& result, std::ostream& err) {
+  core::Scenario scenario;
+  const auto issues = schema::to_core(proto, scenario);
+  if (!issues.empty()) {
+    err << "error: the scenario is invalid:\n" << schema::format_issues(issues);
+    return kExitInvalidInput;
+  }
+  schema::to_proto(core::simulate(scenario), scenario.name, result, true);
+  *result.mutable_scenario() = schema::to_proto(scenario);
+  return kExitOk;
+}
+
+namespace {
+
+bool prepare_dir(const std::string& dir, std::ostream& err) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) {
+    err << "error: -o " << dir << ": cannot create the directory: " << (ec ? ec.message() : "not a directory") << "\n";
+    return false;
+  }
+  return true;
+}
+
+int draw(const std::string& script, const std::string& stem, const PlotStyle& style,
+         const std::vector<Figure>& figures, bool json, std::ostream& out, std::ostream& err) {
+  std::string error;
+  const std::string script_path = stem + ".gp";
+  if (!render(script, script_path, style, error)) {
+    err << "error: " << error << "\n";
+    return kExitInvalidInput;
+  }
+  if (json) {
+    out << "{\"script\": " << quote(script_path) << ", \"figures\": [";
+    for (std::size_t i = 0; i < figures.size(); ++i)
+      out << (i ? ", " : "") << "{\"path\": " << quote(figures[i].path) << ", \"what\": " << quote(figures[i].what) << "}";
+    out << "]}\n";
+  } else {
+    for (const Figure& f : figures) out << "wrote " << f.path << "  (" << f.what << ")\n";
+    out << "gnuplot script " << script_path << "\n";
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int write_batch_plots(const std::string& dir, const std::string& stem, const PlotStyle& style,
+                      const std::vector<std::string>& label_names,
+                      const std::vector<BatchRow>& rows, std::ostream& err) {
+  if (!prepare_dir(dir, err)) return kExitInvalidInput;
+  std::vector<Figure> figures;
+  const std::string path = (fs::path(dir) / sanitize(stem)).string();
+  const std::string script = batch_plot_script(label_names, rows, path, style, figures);
+  std::ostringstream quiet;
+  const int code = draw(script, path, style, figures, false, quiet, err);
+  if (code == kExitOk) err << quiet.str();
+  return code;
+}
+
+int run_plot(const PlotOptions& o, const JobResultSource& job_source,
+             const ScenarioResultSource& scenario_source, std::ostream& out, std::ostream& err) {
+  for (const std::string& f : o.style.formats)
+    if (f != "svg" && f != "png") {
+      err << "error: --format: '" << f << "' is not one of svg, png\n";
+      return kExitInvalidInput;
+    }
+  if (o.style.formats.empty()) {
+    err << "error: --format: give at least one of svg, png\n";
+    return kExitInvalidInput;
+  }
+  v1::Result result;
+  std::string stem = o.name;
+  std::error_code ec;
+  const bool is_file = o.source == "-" || fs::is_regular_file(o.source, ec);
+  if (is_file) {
+    std::string text;
+    if (o.source == "-") {
+      text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
+    } else {
+      std::ifstream in(o.source, std::ios::binary);
+      in.seekg(0, std::ios::end);
+      const auto size = static_cast<std::size_t>(in.tellg());
+      if (!in || size > schema::kMaxDocumentBytes) {
+        err << "error: " << o.source << ": " << (in ? "larger than " + std::to_string(schema::kMaxDocumentBytes) + " bytes" : std::string(std::strerror(errno))) << "\n";
+        return kExitInvalidInput;
+      }
+      in.seekg(0);
+      text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+    YAML::Node root;
+    try {
+      root = YAML::Load(text);
+    } catch (const YAML::Exception& e) {
+      err << "error: " << o.source << ": not valid YAML/JSON: " << e.what() << "\n";
+      return kExitInvalidInput;
+    }
+    const bool is_batch = root.IsSequence();
+    const bool is_result = root.IsMap() && root["summary"];
+    if ((is_batch || is_result) && !o.overrides.empty()) {
+      err << "error: --set changes a scenario; " << o.source << " is a saved "
+          << (is_batch ? "batch" : "result") << ", which is plotted as it is\n";
+      return kExitInvalidInput;
+    }
+    if (stem.empty()) stem = fs::path(o.source == "-" ? "run" : o.source).stem().string();
+    if (is_batch) {
+      std::vector<std::string> names;
+      std::vector<BatchRow> rows;
+      std::string error;
+      if (!parse_batch_json(text, names, rows, error)) {
+        err << "error: " << o.source << ": " << error << "\n";
+        return kExitInvalidInput;
+      }
+      if (!prepare_dir(o.out_dir, err)) return kExitInvalidInput;
+      std::vector<Figure> figures;
+      const std::string path = (fs::path(o.out_dir) / sanitize(stem)).string();
+      return draw(batch_plot_script(names, rows, path, o.style, figures), path, o.style, figures, o.json, out, err);
+    }
+    if (is_result) {
+      const auto issues = schema::parse_node(root, result);
+      if (!issues.empty()) {
+        err << "error: " << o.source << " is not a Result:\n" << schema::format_issues(issues);
+        return kExitInvalidInput;
+      }
+    } else {
+      v1::Scenario proto;
+      core::Scenario unused;
+      const auto issues = schema::load_scenario(o.source, proto, unused, o.overrides);
+      if (!issues.empty()) {
+        err << "error: " << o.source << " is invalid:\n" << schema::format_issues(issues);
+        return kExitInvalidInput;
+      }
+      if (const int code = scenario_source(proto, result, err); code != kExitOk) return code;
+      if (o.name.empty() && !result.summary().scenario_name().empty()) stem = result.summary().scenario_name();
+    }
+  } else {
+    if (!o.overrides.empty()) {
+      err << "error: --set changes a scenario FILE; a job is plotted as it ran\n";
+      return kExitInvalidInput;
+    }
+    const std::string& s = o.source;
+    auto ends_with = [&](const std::string& suffix) {
+      return s.size() > suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+    };
+    const bool looks_like_path =
+        s.find('/') != std::string::npos || ends_with(".yaml") || ends_with(".yml") || ends_with(".json");
+    if (looks_like_path) {
+      err << "error: cannot read " << s << ": no such file (a job id has no '/' or extension)\n";
+      return kExitInvalidInput;
+    }
+    if (const int code = job_source(s, result, err); code != kExitOk) return code;
+    if (stem.empty()) stem = s;
+  }
+  if (result.samples_size() == 0 && result.columns().t_size() > 0) schema::append_samples(result.columns(), result);
+  if (result.samples_size() == 0) {
+    err << "error: " << o.source << " has no samples to plot (saved with --no-samples, or cancelled before it ran)\n";
+    return kExitInvalidInput;
+  }
+  core::Scenario scenario;
+  const bool have_scenario = result.has_scenario() && schema::to_core(result.scenario(), scenario).empty();
+  if (!have_scenario)
+    err << "warning: " << o.source << " carries no scenario: the arm figure (link lengths, walls) is left out\n";
+  if (!prepare_dir(o.out_dir, err)) return kExitInvalidInput;
+  std::vector<Figure> figures;
+  const std::string path = (fs::path(o.out_dir) / sanitize(stem)).string();
+  const std::string script = run_plot_script(result, have_scenario ? &scenario : nullptr, path, o.style, figures);
+  return draw(script, path, o.style, figures, o.json, out, err);
+}
+
+}  // namespace impactsim::client

@@ -1,0 +1,346 @@
+// impactctl plot: the gnuplot scripts, the figures gnuplot draws from them
+// (SVG parsed as XML, PNG by its signature), the sources a plot is drawn
+// from and the errors of each.
+#include "plot.hpp"
+
+#include <expat.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "exit_codes.hpp"
+#include "local_commands.hpp"
+#include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "support/temp_dir.hpp"
+
+namespace impactsim::client {
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kExamples = IMPACTSIM_EXAMPLES_DIR;
+
+std::string read(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// What an SVG file holds, as an XML parser sees it.
+struct Svg {
+  bool well_formed = false;
+  std::string error;
+  std::string root;
+  int paths = 0;
+  std::string text;  // every <text>'s characters, one per line
+};
+
+Svg parse_svg(const std::string& path) {
+  struct State {
+    Svg svg;
+    int depth = 0;
+    int in_text = 0;
+  } st;
+  XML_Parser p = XML_ParserCreate("UTF-8");
+  XML_SetUserData(p, &st);
+  XML_SetElementHandler(
+      p,
+      [](void* u, const XML_Char* name, const XML_Char**) {
+        auto* s = static_cast<State*>(u);
+        const std::string n = name;
+        if (s->depth++ == 0) s->svg.root = n;
+        if (n == "path") ++s->svg.paths;
+        if (n == "text") ++s->in_text;
+      },
+      [](void* u, const XML_Char* name) {
+        auto* s = static_cast<State*>(u);
+        --s->depth;
+        if (std::string(name) == "text") {
+          --s->in_text;
+          s->svg.text += "\n";
+        }
+      });
+  XML_SetCharacterDataHandler(p, [](void* u, const XML_Char* data, int len) {
+    auto* s = static_cast<State*>(u);
+    if (s->in_text > 0) s->svg.text.append(data, static_cast<std::size_t>(len));
+  });
+  const std::string body = read(path);
+  st.svg.well_formed = XML_Parse(p, body.data(), static_cast<int>(body.size()), 1) == XML_STATUS_OK;
+  if (!st.svg.well_formed)
+    st.svg.error = std::string(XML_ErrorString(XML_GetErrorCode(p))) + " at line " +
+                   std::to_string(XML_GetCurrentLineNumber(p));
+  XML_ParserFree(p);
+  return st.svg;
+}
+
+// A paper run, in-process, as `simulate --json` would carry it.
+v1::Result paper_result(core::Preset preset) {
+  v1::Result r;
+  EXPECT_EQ(local_run_result(schema::to_proto(core::paper_scenario(preset)), r, std::cerr), kExitOk);
+  return r;
+}
+
+class Plot : public ::testing::Test {
+ protected:
+  impactsim::testing::TempDir tmp_{"impactsim-plot-"};
+  std::string dir_ = tmp_.path().string();
+};
+
+TEST_F(Plot, RunScriptCarriesEverySampleAndNamesItsFigures) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  core::Scenario s;
+  ASSERT_TRUE(schema::to_core(r.scenario(), s).empty());
+  std::vector<Figure> figures;
+  PlotStyle style;
+  style.formats = {"svg", "png"};
+  const std::string script = run_plot_script(r, &s, dir_ + "/b", style, figures);
+  ASSERT_EQ(figures.size(), 6u);
+  EXPECT_EQ(figures[0].path, dir_ + "/b-arm.svg");
+  EXPECT_EQ(figures[1].path, dir_ + "/b-torque.svg");
+  EXPECT_EQ(figures[2].path, dir_ + "/b-h.svg");
+  EXPECT_EQ(figures[5].path, dir_ + "/b-h.png");
+  // One data line per sample (the paper run has fewer than the thinning limit).
+  const std::size_t begin = script.find("$S << EOD\n"), end = script.find("EOD\n", begin + 10);
+  ASSERT_NE(begin, std::string::npos);
+  const std::string block = script.substr(begin, end - begin);
+  EXPECT_EQ(std::count(block.begin(), block.end(), '\n') - 1, r.samples_size());
+  EXPECT_NE(script.find("$WALLS"), std::string::npos);
+  EXPECT_NE(script.find("±τL = 1000 N·m"), std::string::npos);
+}
+
+TEST_F(Plot, WithoutTheScenarioTheArmFigureIsLeftOut) {
+  v1::Result r = paper_result(core::Preset::baseline);
+  std::vector<Figure> figures;
+  run_plot_script(r, nullptr, dir_ + "/b", {}, figures);
+  ASSERT_EQ(figures.size(), 2u);
+  EXPECT_EQ(figures[0].path, dir_ + "/b-torque.svg");
+}
+
+TEST_F(Plot, LongRunsAreThinnedButKeepTheirLastSample) {
+  v1::Result r = paper_result(core::Preset::baseline);
+  const v1::Sample last = r.samples(r.samples_size() - 1);
+  while (r.samples_size() < 12000) *r.add_samples() = r.samples(r.samples_size() % 100);
+  *r.add_samples() = last;
+  std::vector<Figure> figures;
+  const std::string script = run_plot_script(r, nullptr, dir_ + "/b", {}, figures);
+  const std::size_t begin = script.find("$S << EOD\n"), end = script.find("EOD\n", begin + 10);
+  const std::string block = script.substr(begin, end - begin);
+  const auto lines = std::count(block.begin(), block.end(), '\n') - 1;
+  EXPECT_LE(lines, 5001);
+  EXPECT_GE(lines, 4000);
+  char t[32];
+  std::snprintf(t, sizeof t, "%.9g ", last.t());
+  EXPECT_NE(block.rfind(std::string("\n") + t), std::string::npos) << "the last sample is kept";
+}
+
+TEST_F(Plot, ScenarioFileGivesThreeSvgFiguresThatParseAsXml) {
+  PlotOptions o;
+  o.source = kExamples + "/paper-proposed.yaml";
+  o.out_dir = dir_ + "/figs";  // created
+  std::ostringstream out, err;
+  const int code = run_plot(o, nullptr, local_run_result, out, err);
+  ASSERT_EQ(code, kExitOk) << err.str();
+  struct Expect {
+    std::string file;
+    std::vector<std::string> texts;
+  };
+  const std::vector<Expect> expected = {
+      {"paper-proposed-arm.svg", {"x [m]", "y [m]", "wall", "tip path", "pose at impact"}},
+      {"paper-proposed-torque.svg", {"t [s]", "τ [N·m]", "τ1", "τ3", "±τL = 1000 N·m", "impact"}},
+      {"paper-proposed-h.svg", {"H [1/kg]", "t [s]", "θ̈h1 torque term added", "θ̈h2 impact term added"}},
+  };
+  for (const Expect& e : expected) {
+    const Svg svg = parse_svg(dir_ + "/figs/" + e.file);
+    ASSERT_TRUE(svg.well_formed) << e.file << ": " << svg.error;
+    EXPECT_EQ(svg.root, "svg") << e.file;
+    EXPECT_GT(svg.paths, 3) << e.file;
+    for (const std::string& t : e.texts) EXPECT_NE(svg.text.find(t), std::string::npos) << e.file << " lacks '" << t << "'";
+    EXPECT_NE(out.str().find(dir_ + "/figs/" + e.file), std::string::npos) << out.str();
+  }
+  EXPECT_TRUE(fs::exists(dir_ + "/figs/paper-proposed.gp")) << "the script is kept beside the figures";
+}
+
+TEST_F(Plot, PngBesideSvgAndJsonListing) {
+  PlotOptions o;
+  o.source = kExamples + "/paper-baseline.yaml";
+  o.out_dir = dir_;
+  o.name = "base line";  // sanitized
+  o.json = true;
+  o.style.formats = {"svg", "png"};
+  std::ostringstream out, err;
+  ASSERT_EQ(run_plot(o, nullptr, local_run_result, out, err), kExitOk) << err.str();
+  for (const char* f : {"base-line-arm.png", "base-line-torque.png", "base-line-h.png"}) {
+    const std::string png = read(dir_ + "/" + f);
+    ASSERT_GT(png.size(), 8u) << f;
+    EXPECT_EQ(png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << f;
+  }
+  // The listing is JSON (YAML parses it) with six figures.
+  EXPECT_EQ(out.str().rfind("{\"script\": ", 0), 0u) << out.str();
+  EXPECT_NE(out.str().find("base-line-h.png"), std::string::npos);
+}
+
+TEST_F(Plot, SavedResultJsonIsPlottedOnItsOwn) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  {
+    std::ofstream f(dir_ + "/result.json");
+    f << schema::to_json(r);
+  }
+  PlotOptions o;
+  o.source = dir_ + "/result.json";
+  o.out_dir = dir_;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_plot(o, nullptr, nullptr, out, err), kExitOk) << err.str();
+  EXPECT_TRUE(parse_svg(dir_ + "/result-arm.svg").well_formed);
+  EXPECT_TRUE(err.str().empty()) << err.str();
+
+  // Without its scenario: a warning, and the two figures that need none.
+  v1::Result bare = r;
+  bare.clear_scenario();
+  {
+    std::ofstream f(dir_ + "/bare.json");
+    f << schema::to_json(bare);
+  }
+  o.source = dir_ + "/bare.json";
+  std::ostringstream out2, err2;
+  ASSERT_EQ(run_plot(o, nullptr, nullptr, out2, err2), kExitOk) << err2.str();
+  EXPECT_NE(err2.str().find("carries no scenario"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir_ + "/bare-arm.svg"));
+  EXPECT_TRUE(parse_svg(dir_ + "/bare-torque.svg").well_formed);
+}
+
+TEST_F(Plot, JobIdsGoToTheJobSource) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  std::string asked;
+  PlotOptions o;
+  o.source = "j-000042-abc";
+  o.out_dir = dir_;
+  std::ostringstream out, err;
+  const int code = run_plot(
+      o,
+      [&](const std::string& id, v1::Result& result, std::ostream&) {
+        asked = id;
+        result = r;
+        return kExitOk;
+      },
+      nullptr, out, err);
+  ASSERT_EQ(code, kExitOk) << err.str();
+  EXPECT_EQ(asked, "j-000042-abc");
+  EXPECT_TRUE(fs::exists(dir_ + "/j-000042-abc-torque.svg"));
+  // A source that fails passes its exit code through.
+  const int unreachable = run_plot(
+      o, [](const std::string&, v1::Result&, std::ostream&) { return kExitUnreachable; }, nullptr, out, err);
+  EXPECT_EQ(unreachable, kExitUnreachable);
+}
+
+TEST_F(Plot, SweepJsonRoundTripsAndPlotsAgainstTheSweptValue) {
+  BatchOptions b;
+  b.file = kExamples + "/paper-proposed.yaml";
+  b.axes = {"controller.kappa=0:10000:3", "controller.preset=proposed,robust"};
+  b.json = true;
+  b.plot_dir = dir_ + "/sweep";
+  std::ostringstream json, err;
+  ASSERT_EQ(run_sweep(b, json, err), kExitOk) << err.str();
+  EXPECT_TRUE(parse_svg(dir_ + "/sweep/paper-proposed-sweep-impulse.svg").well_formed);
+
+  std::vector<std::string> names;
+  std::vector<BatchRow> rows;
+  std::string error;
+  ASSERT_TRUE(parse_batch_json(json.str(), names, rows, error)) << error;
+  EXPECT_EQ(names, (std::vector<std::string>{"controller.kappa", "controller.preset"}));
+  ASSERT_EQ(rows.size(), 6u);
+  EXPECT_TRUE(rows[0].valid);
+  EXPECT_GT(rows[0].summary.first_impact().impulse(), 0);
+
+  {
+    std::ofstream f(dir_ + "/sweep.json");
+    f << json.str();
+  }
+  PlotOptions o;
+  o.source = dir_ + "/sweep.json";
+  o.out_dir = dir_;
+  std::ostringstream out;
+  ASSERT_EQ(run_plot(o, nullptr, nullptr, out, err), kExitOk) << err.str();
+  const Svg impulse = parse_svg(dir_ + "/sweep-impulse.svg");
+  ASSERT_TRUE(impulse.well_formed) << impulse.error;
+  EXPECT_NE(impulse.text.find("controller.kappa"), std::string::npos);
+  EXPECT_NE(impulse.text.find("impulse [N·s]"), std::string::npos);
+  EXPECT_NE(impulse.text.find("controller.preset=robust"), std::string::npos) << "one series per other label";
+  const Svg peak = parse_svg(dir_ + "/sweep-peak-torque.svg");
+  ASSERT_TRUE(peak.well_formed) << peak.error;
+  EXPECT_NE(peak.text.find("peak torque [N·m]"), std::string::npos);
+}
+
+TEST_F(Plot, CategoricalLabelsGetOneTickEach) {
+  std::vector<BatchRow> rows(2);
+  rows[0].labels = {"baseline"};
+  rows[1].labels = {"proposed"};
+  for (auto& r : rows) {
+    r.valid = true;
+    r.summary.mutable_first_impact()->set_impulse(100);
+    r.summary.add_peak_abs_tau(1);
+  }
+  std::vector<Figure> figures;
+  const std::string script = batch_plot_script({"variant"}, rows, dir_ + "/c", {}, figures);
+  EXPECT_NE(script.find("set xtics (\"baseline\" 0, \"proposed\" 1)"), std::string::npos) << script;
+  ASSERT_EQ(figures.size(), 2u);
+}
+
+TEST_F(Plot, ErrorsNameTheProblem) {
+  std::ostringstream out;
+  auto fails = [&](PlotOptions o, const std::string& message, int code = kExitInvalidInput) {
+    std::ostringstream err;
+    if (o.out_dir == ".") o.out_dir = dir_;
+    EXPECT_EQ(run_plot(o, nullptr, local_run_result, out, err), code) << message;
+    EXPECT_NE(err.str().find(message), std::string::npos) << err.str();
+  };
+  PlotOptions o;
+  o.source = kExamples + "/paper-baseline.yaml";
+  o.style.gnuplot = "/nonexistent/gnuplot";
+  fails(o, "install gnuplot-nox");
+  o = {};
+  o.source = kExamples + "/paper-baseline.yaml";
+  o.style.formats = {"pdf"};
+  fails(o, "--format: 'pdf' is not one of svg, png");
+  o = {};
+  o.source = dir_ + "/missing.yaml";
+  fails(o, "no such file");
+  o = {};
+  o.source = kExamples + "/paper-baseline.yaml";
+  o.overrides = {"simulation.dt=-1"};
+  fails(o, "simulation.dt");
+  o = {};
+  o.source = "j-1";
+  o.overrides = {"simulation.dt=0.001"};
+  fails(o, "--set changes a scenario FILE");
+  // A result saved without samples has nothing to draw.
+  v1::Result r = paper_result(core::Preset::baseline);
+  r.clear_samples();
+  {
+    std::ofstream f(dir_ + "/nosamples.json");
+    f << schema::to_json(r);
+  }
+  o = {};
+  o.source = dir_ + "/nosamples.json";
+  fails(o, "has no samples to plot");
+  // An output directory that cannot be made.
+  {
+    std::ofstream f(dir_ + "/file");
+    f << "x";
+  }
+  o = {};
+  o.source = kExamples + "/paper-baseline.yaml";
+  o.out_dir = dir_ + "/file/sub";
+  fails(o, "-o " + dir_ + "/file/sub");
+  // A batch that is not one.
+  {
+    std::ofstream f(dir_ + "/bad.json");
+    f << "[{\"x\": \"1\", \"summary\": {\"bogus\": 1}}]";
+  }
+  o = {};
+  o.source = dir_ + "/bad.json";
+  fails(o, "[0].summary");
+}
+
+}  // namespace
+}  // namespace impactsim::client
