@@ -11,8 +11,26 @@ endif()
 
 option(IMPACTSIM_BUILD_TESTS "Build the tests" ON)
 option(IMPACTSIM_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# The libFuzzer targets of tests/fuzz and only what they link (no server or
+# client executables, no tests, no benchmarks), everything instrumented for
+# libFuzzer, ASan and UBSan, with assertions on (Eigen's bounds checks).
+# Needs clang: CC=clang-14 CXX=clang++-14. The normal build replays the
+# fuzz corpora under ctest instead.
+option(IMPACTSIM_FUZZ "Build only the libFuzzer targets (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+
+set(IMPACTSIM_SUBDIR_SCOPE "")
+if(IMPACTSIM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "IMPACTSIM_FUZZ needs clang (CC=clang-14 CXX=clang++-14); "
+                        "CMAKE_CXX_COMPILER is ${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g -UNDEBUG)
+  add_link_options(-fsanitize=address,undefined)
+  set(IMPACTSIM_SUBDIR_SCOPE EXCLUDE_FROM_ALL)  # built only as the fuzzers' dependencies
+endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
@@ -22,12 +40,14 @@ find_package(Threads REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(CycloneDDS CONFIG REQUIRED)
 
-add_subdirectory(core)
-add_subdirectory(proto)
-add_subdirectory(server)
-add_subdirectory(client)
+add_subdirectory(core ${IMPACTSIM_SUBDIR_SCOPE})
+add_subdirectory(proto ${IMPACTSIM_SUBDIR_SCOPE})
+add_subdirectory(server ${IMPACTSIM_SUBDIR_SCOPE})
+add_subdirectory(client ${IMPACTSIM_SUBDIR_SCOPE})
 
-if(IMPACTSIM_BUILD_TESTS)
+if(IMPACTSIM_FUZZ)
+  add_subdirectory(tests/fuzz)
+elseif(IMPACTSIM_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)

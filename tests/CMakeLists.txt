@@ -78,3 +78,6 @@ endif()
 
 impactsim_test(manifests_test SOURCES deploy/manifests_test.cpp LIBS yaml-cpp)
 target_compile_definitions(manifests_test PRIVATE IMPACTSIM_DEPLOY_DIR="${PROJECT_SOURCE_DIR}/deploy")
+
+# Fuzz targets, replayed over their seed corpus and crash reproducers.
+add_subdirectory(fuzz)
