@@ -26,12 +26,18 @@ bool to_double(const std::string& s, double& v) {
 
 }  // namespace
 
-bool linspace(const std::string& path, double start, double stop, long long count, Axis& axis,
-              std::string& error) {
+std::size_t linspace_size(const std::string& path, double start, double stop, long long count,
+                          std::string& error) {
   if (count < 1 || count > 100000 || !std::isfinite(start) || !std::isfinite(stop)) {
     error = "axis " + path + ": start:stop:count needs finite ends and a count in 1..100000";
-    return false;
+    return 0;
   }
+  return static_cast<std::size_t>(count);
+}
+
+bool linspace(const std::string& path, double start, double stop, long long count, Axis& axis,
+              std::string& error) {
+  if (linspace_size(path, start, stop, count, error) == 0) return false;
   axis.path = path;
   axis.values.clear();
   const int n = static_cast<int>(count);

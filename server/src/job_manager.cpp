@@ -752,30 +752,53 @@ void JobManager::fill_row(const v1::Job& job, v1::SweepRow& row) const {
 Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& plan) const {
   std::vector<schema::Axis>& axes = plan.axes;
   std::vector<schema::Issue> issues;
+  // The axes' sizes first and their values only once the grid is known to be
+  // within the limit: a start/stop/count axis may have 100000 values, and a
+  // few bytes per axis must not make the server build millions of them.
+  std::size_t points = 1;  // as schema::grid_size counts: at most 2^40
   for (int i = 0; i < request.axes_size(); ++i) {
     const v1::SweepAxis& a = request.axes(i);
     const std::string path = "axes[" + std::to_string(i) + "]";
-    schema::Axis axis;
-    axis.path = a.path();
     if (a.path().empty()) issues.push_back({path + ".path", "is required"});
+    std::size_t size = 0;
     if (a.values_size() > 0 && a.count() > 0) {
       issues.push_back({path, "give values or start/stop/count, not both"});
     } else if (a.values_size() > 0) {
-      axis.values.assign(a.values().begin(), a.values().end());
+      size = static_cast<std::size_t>(a.values_size());
     } else {
       std::string error;
-      if (!schema::linspace(a.path(), a.start(), a.stop(), a.count(), axis, error))
-        issues.push_back({path, error});
+      size = schema::linspace_size(a.path(), a.start(), a.stop(), a.count(), error);
+      if (size == 0) issues.push_back({path, error});
     }
-    axes.push_back(std::move(axis));
+    if (size > 0) points = points > (std::size_t{1} << 40) / size ? std::size_t{1} << 40 : points * size;
   }
   if (request.axes_size() == 0) issues.push_back({"axes", "is required: at least one axis"});
   if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
-  const std::size_t points = schema::grid_size(axes);
   if (points > options_.limits.max_sweep_points)
     return {Code::invalid_argument, "over a server limit",
             {{"axes", "the grid has " + std::to_string(points) + " points, more than this server's "
                       "limit of " + std::to_string(options_.limits.max_sweep_points)}}};
+  // Point p's job gets the key KEY/p, which enqueue() holds to the same
+  // length rule as any key: refused here, before any point is queued.
+  const std::string& key = request.idempotency_key();
+  const std::size_t suffix = 1 + std::to_string(points - 1).size();
+  if (!key.empty() && key.size() + suffix > kMaxIdempotencyKey)
+    return {Code::invalid_argument, "invalid sweep",
+            {{"idempotency_key",
+              "must be at most " + std::to_string(kMaxIdempotencyKey - suffix) + " characters for a sweep of " +
+                  std::to_string(points) + " points (point p's job gets KEY/p, at most " +
+                  std::to_string(kMaxIdempotencyKey) + " characters), got " + std::to_string(key.size())}}};
+  for (const v1::SweepAxis& a : request.axes()) {
+    schema::Axis axis;
+    axis.path = a.path();
+    std::string error;
+    if (a.values_size() > 0) {
+      axis.values.assign(a.values().begin(), a.values().end());
+    } else {
+      schema::linspace(a.path(), a.start(), a.stop(), a.count(), axis, error);  // checked above
+    }
+    axes.push_back(std::move(axis));
+  }
   // Every point must be a valid scenario before any is queued.
   std::vector<v1::Scenario>& scenarios = plan.scenarios;
   plan.grid = schema::grid(axes);

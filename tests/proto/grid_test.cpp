@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 namespace impactsim::schema {
 namespace {
 
@@ -34,6 +36,11 @@ TEST(Grid, SizeWithoutBuilding) {
   EXPECT_EQ(grid_size({{"a", {"1", "2"}}, {"b", {"x", "y", "z"}}}), 6u);
   EXPECT_EQ(grid_size({{"a", {}}}), 0u);
   EXPECT_EQ(grid_size({}), 1u);
+  std::string error;
+  EXPECT_EQ(linspace_size("a", 0, 1, 100000, error), 100000u);
+  EXPECT_EQ(linspace_size("a", 0, 1, 100001, error), 0u);
+  EXPECT_NE(error.find("count in 1..100000"), std::string::npos) << error;
+  EXPECT_EQ(linspace_size("a", 0, std::numeric_limits<double>::infinity(), 2, error), 0u);
 }
 
 }  // namespace

@@ -827,6 +827,57 @@ TEST_F(JobManagerTest, SweepThatDoesNotFitTheQueueIsResourceExhausted) {
   EXPECT_EQ(all.jobs_size(), 0);
 }
 
+// Found by tests/fuzz/request_fuzz: point p's job gets the key KEY/p, which
+// enqueue() holds to 128 characters. A key that fitted alone but not with the
+// longest suffix queued the first points and then failed the sweep, leaving
+// jobs that belong to no recorded sweep.
+TEST_F(JobManagerTest, SweepKeyTooLongForItsPointsQueuesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  for (int i = 0; i < 12; ++i) dt->add_values(std::to_string(0.001 + 1.0e-5 * i));
+  req.set_idempotency_key(std::string(126, 'k'));  // ".../9" has 128 characters, ".../10" 129
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "idempotency_key", "at most 125 characters for a sweep of 12 points"))
+      << dump(st);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+
+  req.set_idempotency_key(std::string(125, 'k'));  // ".../11" has 128
+  const Status fits = m().submit_sweep(req, sweep);
+  ASSERT_TRUE(fits.ok()) << dump(fits);
+  EXPECT_EQ(sweep.rows_size(), 12);
+}
+
+// Found by tests/fuzz/request_fuzz: a 3.6 kB request of 400 start/stop/count
+// axes of 100000 values each made the server build 40 million values (18 s,
+// 1.2 GB) before it compared the grid with its limit. Sizes come first now.
+TEST_F(JobManagerTest, SweepOverTheLimitIsRefusedBeforeItsAxesAreBuilt) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  for (int i = 0; i < 400; ++i) {
+    v1::SweepAxis* a = req.add_axes();
+    a->set_path("simulation.dt");
+    a->set_start(0.001);
+    a->set_stop(0.002);
+    a->set_count(100000);
+  }
+  v1::Sweep sweep;
+  SweepPlan plan;
+  const Status st = m().plan_sweep(req, plan);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "1099511627776 points, more than this server's limit of 10000"))
+      << dump(st);
+  EXPECT_TRUE(plan.axes.empty());  // not one value built
+  EXPECT_EQ(m().submit_sweep(req, sweep).code, Code::invalid_argument);
+}
+
 // ---------------------------------------------------------------- restart
 
 // A job as the manager writes it, for seeding a store directly.

@@ -15,6 +15,10 @@ struct Axis {
 // "PATH=v1,v2,..." or "PATH=start:stop:count" (count evenly spaced values,
 // both ends included). Returns false and sets `error` if malformed.
 bool parse_axis(const std::string& spec, Axis& axis, std::string& error);
+// How many values linspace() would make (count), or 0 with `error` if it
+// would refuse them; builds nothing.
+std::size_t linspace_size(const std::string& path, double start, double stop, long long count,
+                          std::string& error);
 // start:stop:count as values; false with `error` if count is not in 1..100000.
 bool linspace(const std::string& path, double start, double stop, long long count, Axis& axis,
               std::string& error);
