@@ -25,6 +25,8 @@ endforeach()
 # The SVG figures are checked with an XML parser.
 find_package(EXPAT REQUIRED)
 target_link_libraries(plot_test PRIVATE EXPAT::EXPAT)
+target_link_libraries(ci_test PRIVATE yaml-cpp)
+impactsim_test(text_out_test SOURCES client/text_out_test.cpp LIBS impactctl_lib)
 impactsim_test(impactctl_test SOURCES client/impactctl_test.cpp)
 target_include_directories(impactctl_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(impactctl_test PRIVATE
@@ -65,7 +67,7 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   target_compile_definitions(load_bench PRIVATE IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>")
   add_dependencies(load_bench impactsim-server)
 endif()
-impactsim_test(live_test SOURCES server/live_test.cpp LIBS impactsim_grpc impactsim_schema impactsim_dds)
+impactsim_test(live_test SOURCES server/live_test.cpp LIBS impactsim_grpc impactsim_schema impactsim_dds yaml-cpp)
 target_include_directories(live_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(live_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"

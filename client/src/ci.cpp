@@ -4,9 +4,11 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <ostream>
 
 #include "exit_codes.hpp"
+#include "text_out.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "impactsim/v1/ci_suite.pb.h"
@@ -46,8 +48,8 @@ int finish_expectations(const std::vector<Expectation>& expectations, const std:
         CheckResult res = check(e, r.summary);
         if (!res.passed) {
           failed = true;
-          err << "expectation failed" << (runs.size() > 1 ? " (" + r.name + ")" : "") << ": "
-              << res.message << "\n";
+          err << paint("expectation failed", Colour::red, &err == &std::cerr && colour_enabled(STDERR_FILENO))
+              << (runs.size() > 1 ? " (" + r.name + ")" : "") << ": " << res.message << "\n";
         }
         c.checks.emplace_back(e, res);
       }
@@ -89,7 +91,9 @@ int run_ci(const CiOptions& o, const ScenarioRunner& runner, std::ostream& out, 
   int failed_cases = 0, errored = 0;
   char line[512];
   std::snprintf(line, sizeof line, "%-28s %-7s %s\n", "case", "result", "details");
-  out << line;
+  if (!o.json) out << line;
+  const bool colour = !o.json && &out == &std::cout && colour_enabled(STDOUT_FILENO);
+  std::vector<std::string> json_cases;
   for (int i = 0; i < suite.cases_size(); ++i) {
     const v1::CiCase& c = suite.cases(i);
     CaseReport report;
@@ -127,12 +131,36 @@ int run_ci(const CiOptions& o, const ScenarioRunner& runner, std::ostream& out, 
       if (failed > 0) ++failed_cases;
       if (details.empty()) details = std::to_string(report.checks.size()) + " expectation(s) hold";
     }
-    std::snprintf(line, sizeof line, "%-28s %-7s ", report.name.c_str(),
-                  report.error ? "ERROR" : report.passed() ? "ok" : "FAILED");
-    out << line << details << "\n";
+    const char* result = report.error ? "ERROR" : report.passed() ? "ok" : "FAILED";
+    if (o.json) {
+      std::string checks;
+      for (const auto& [e, r] : report.checks)
+        checks += std::string(checks.empty() ? "" : ", ") + "{\"expectation\": " + json_string(e.text) +
+                  ", \"passed\": " + (r.passed ? "true" : "false") +
+                  (r.passed ? "" : ", \"message\": " + json_string(r.message)) + "}";
+      json_cases.push_back("{\"name\": " + json_string(report.name) + ", \"result\": " +
+                           json_string(result) + ", \"seconds\": " + json_number(report.seconds) +
+                           (report.error ? ", \"error\": " + json_string(report.error_message)
+                                         : ", \"summary\": " + schema::to_json(summary, {0, true})) +
+                           ", \"checks\": [" + checks + "]}");
+    } else {
+      std::snprintf(line, sizeof line, "%-28s ", report.name.c_str());
+      char padded[16];
+      std::snprintf(padded, sizeof padded, "%-7s", result);
+      out << line << paint(padded, report.passed() && !report.error ? Colour::green : Colour::red, colour) << " "
+          << details << "\n";
+    }
     reports.push_back(std::move(report));
   }
-  out << suite.cases_size() - failed_cases - errored << " passed, " << failed_cases + errored << " failed\n";
+  const int passed = suite.cases_size() - failed_cases - errored;
+  if (o.json) {
+    out << "{\"suite\": " << json_string(suite.name().empty() ? "impactsim" : suite.name())
+        << ", \"passed\": " << passed << ", \"failed\": " << failed_cases + errored << ", \"cases\": [";
+    for (std::size_t i = 0; i < json_cases.size(); ++i) out << (i ? ",\n  " : "\n  ") << json_cases[i];
+    out << "\n]}\n";
+  } else {
+    out << passed << " passed, " << failed_cases + errored << " failed\n";
+  }
   if (!o.junit_path.empty()) {
     std::ofstream junit(o.junit_path);
     if (!junit) {

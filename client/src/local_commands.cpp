@@ -13,6 +13,7 @@
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "report.hpp"
+#include "text_out.hpp"
 
 namespace impactsim::client {
 
@@ -142,16 +143,11 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     for (std::size_t i = 0; i < rows.size(); ++i) {
       out << (i ? ",\n " : "\n ") << "{";
       for (std::size_t l = 0; l < label_names.size(); ++l)
-        out << "\"" << label_names[l] << "\": \"" << rows[i].labels[l] << "\", ";
+        out << json_string(label_names[l]) << ": " << json_string(rows[i].labels[l]) << ", ";
       if (rows[i].valid) {
         out << "\"summary\": " << schema::to_json(rows[i].summary, {0, true}) << "}";
       } else {
-        std::string e;
-        for (char ch : rows[i].error) {
-          if (ch == '"' || ch == '\\') e += '\\';
-          e += ch == '\n' ? ' ' : ch;
-        }
-        out << "\"error\": \"" << e << "\"}";
+        out << "\"error\": " << json_string(rows[i].error) << "}";
       }
     }
     out << "\n]\n";

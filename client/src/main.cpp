@@ -169,6 +169,8 @@ int main(int argc, char** argv) {
   plot_style_options(plot, po.style);
 
   CLI::App* health = app.add_subcommand("health", "Ask the server's grpc.health.v1 service: exit 0 if SERVING, 1 if not, 3 if unreachable");
+  bool health_json = false;
+  health->add_flag("--json", health_json, "Print {\"server\": ..., \"status\": ...} instead of a line");
 
   CiOptions co;
   CLI::App* ci = app.add_subcommand("ci", "Run a suite of scenarios with expectations; print a table, write JUnit");
@@ -176,6 +178,7 @@ int main(int argc, char** argv) {
       ->required();
   ci->add_option("--junit", co.junit_path, "Write the JUnit XML report here");
   ci->add_flag("--local", co.local, "Run in-process instead of on the server");
+  ci->add_flag("--json", co.json, "Print the cases (result, summary, each expectation) as JSON instead of the table");
 
   WatchOptions wo;
   CLI::App* watch = app.add_subcommand("watch", "Follow jobs' live state over DDS (progress, H, kappa, terms, torque)");
@@ -189,6 +192,7 @@ int main(int argc, char** argv) {
   watch->add_option("--jobs", wo.jobs, "With --all: exit once this many jobs have finished")->capture_default_str();
   watch->add_option("--timeout", wo.timeout, "Give up after this many seconds (exit 3); 0: never")->capture_default_str();
   watch->add_flag("--quiet", wo.quiet, "No progress bar or subscription message");
+  watch->add_flag("--json", wo.json, "JSON Lines: one object per joint state received and one per job end");
   bool run_watch_flag = false;
   run->add_flag("--watch", run_watch_flag, "Follow the job's live state over DDS while it runs");
   run->add_option("--dds-domain", wo.domain, "DDS domain id for --watch")->envname("IMPACTSIM_DDS_DOMAIN");
@@ -226,7 +230,7 @@ int main(int argc, char** argv) {
   if (*cancel) return run_cancel(conn, ro, out, err);
   if (*list) return run_list(conn, ro, out, err);
   if (*watch) return run_watch(wo, out, err);
-  if (*health) return run_health(conn, out, err);
+  if (*health) return run_health(conn, health_json, out, err);
   if (*plot) {
     return run_plot(
         po,

@@ -21,6 +21,7 @@
 #include "impactsim/core/arm.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
+#include "text_out.hpp"
 
 namespace impactsim::client {
 
@@ -506,9 +507,10 @@ int draw(const std::string& script, const std::string& stem, const PlotStyle& st
     return kExitInvalidInput;
   }
   if (json) {
-    out << "{\"script\": " << quote(script_path) << ", \"figures\": [";
+    out << "{\"script\": " << json_string(script_path) << ", \"figures\": [";
     for (std::size_t i = 0; i < figures.size(); ++i)
-      out << (i ? ", " : "") << "{\"path\": " << quote(figures[i].path) << ", \"what\": " << quote(figures[i].what) << "}";
+      out << (i ? ", " : "") << "{\"path\": " << json_string(figures[i].path)
+          << ", \"what\": " << json_string(figures[i].what) << "}";
     out << "]}\n";
   } else {
     for (const Figure& f : figures) out << "wrote " << f.path << "  (" << f.what << ")\n";

@@ -21,6 +21,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "impactsim/v1/service.grpc.pb.h"
 #include "report.hpp"
+#include "text_out.hpp"
 
 namespace impactsim::client {
 
@@ -381,7 +382,7 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
   return finish_expectations(expectations, {run}, "impactctl run", o.junit_path, rc, err);
 }
 
-int run_health(const Connection& c, std::ostream& out, std::ostream& err) {
+int run_health(const Connection& c, bool json, std::ostream& out, std::ostream& err) {
   auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(c.server, credentials(c)));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() +
@@ -391,7 +392,12 @@ int run_health(const Connection& c, std::ostream& out, std::ostream& err) {
   const grpc::Status st = stub->Check(&ctx, req, &resp);
   if (!st.ok()) return report(st, c, err);
   const bool serving = resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
-  out << c.server << " " << (serving ? "SERVING" : "NOT_SERVING") << "\n";
+  const char* status = serving ? "SERVING" : "NOT_SERVING";
+  if (json) {
+    out << "{\"server\": " << json_string(c.server) << ", \"status\": " << json_string(status) << "}\n";
+  } else {
+    out << c.server << " " << status << "\n";
+  }
   return serving ? kExitOk : kExitJobFailed;
 }
 

@@ -49,7 +49,7 @@ int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std
 int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, std::ostream& err,
                const std::function<int(const std::string& job_id)>& follow = nullptr);
 // grpc.health.v1 Check: 0 SERVING, 1 NOT_SERVING (or unknown), 3 unreachable.
-int run_health(const Connection& c, std::ostream& out, std::ostream& err);
+int run_health(const Connection& c, bool json, std::ostream& out, std::ostream& err);
 
 // Runs one scenario on the server and returns its summary (impactctl ci).
 bool remote_summary(const Connection& c, const v1::Scenario& scenario, v1::Summary& summary,

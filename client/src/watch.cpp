@@ -9,10 +9,12 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <ostream>
 
 #include "exit_codes.hpp"
+#include "text_out.hpp"
 #include "impactsim/dds/live_state.hpp"
 
 namespace impactsim::client {
@@ -70,7 +72,8 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
   }
   std::signal(SIGINT, on_interrupt);
   std::signal(SIGTERM, on_interrupt);
-  const bool tty = !o.quiet && !o.raw && isatty(STDERR_FILENO);
+  const bool tty = !o.quiet && !o.raw && !o.json && isatty(STDERR_FILENO);
+  const bool colour = !o.json && &out == &std::cout && colour_enabled(STDOUT_FILENO);
   const auto start = std::chrono::steady_clock::now();
   // Say when a server's writers have been matched (tests and scripts wait for it).
   bool announced = false;
@@ -80,7 +83,23 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
   std::map<std::string, std::pair<dds::StatusRecord, std::chrono::steady_clock::time_point>> ending;
   auto report_end = [&](const dds::StatusRecord& st) {
     if (tty) err << "\n";
-    out << st.job_id << " " << st.state_name;
+    ++finished;
+    if (st.state_name != "succeeded") ++failed;
+    const bool done = !o.job_id.empty() || (o.jobs > 0 && finished >= o.jobs);
+    if (o.json) {
+      out << "{\"type\": \"end\", \"job_id\": " << json_string(st.job_id) << ", \"state\": "
+          << json_string(st.state_name) << ", \"end_reason\": " << json_string(st.end_reason)
+          << ", \"states_received\": " << views[st.job_id].states << ", \"states_published\": "
+          << st.states_published;
+      if (st.has_impact)
+        out << ", \"impact_time\": " << json_number(st.impact_time) << ", \"impulse\": "
+            << json_number(st.impulse) << ", \"h_at_impact\": " << json_number(st.h_at_impact);
+      if (!st.error.empty()) out << ", \"error\": " << json_string(st.error);
+      out << "}\n" << std::flush;
+      return done;
+    }
+    out << st.job_id << " "
+        << paint(st.state_name, st.state_name == "succeeded" ? Colour::green : Colour::red, colour);
     if (!st.end_reason.empty()) out << " (" << st.end_reason << ")";
     if (st.has_impact) {
       char buf[120];
@@ -90,9 +109,7 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
     }
     if (!st.error.empty()) out << " — " << st.error;
     out << "\n" << std::flush;
-    ++finished;
-    if (st.state_name != "succeeded") ++failed;
-    return !o.job_id.empty() || (o.jobs > 0 && finished >= o.jobs);
+    return done;
   };
   while (!g_interrupted) {
     if (o.timeout > 0 && std::chrono::steady_clock::now() - start > std::chrono::duration<double>(o.timeout)) {
@@ -119,7 +136,18 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
       v.impact = s.impact_added;
       v.state = "running";
       for (double t : s.tau) v.peak_tau = std::max(v.peak_tau, std::abs(t));
-      if (o.raw) {
+      if (o.json) {
+        out << "{\"type\": \"state\", \"job_id\": " << json_string(s.job_id)
+            << ", \"sample_index\": " << s.sample_index << ", \"t\": " << json_number(s.sim_time)
+            << ", \"wall_time_ns\": " << s.wall_time_ns << ", \"theta\": " << json_numbers(s.theta)
+            << ", \"theta_dot\": " << json_numbers(s.theta_dot) << ", \"tau\": " << json_numbers(s.tau)
+            << ", \"x\": " << json_numbers({s.x[0], s.x[1]}) << ", \"xdot\": "
+            << json_numbers({s.xdot[0], s.xdot[1]}) << ", \"h\": " << json_number(s.h)
+            << ", \"kappa\": " << json_number(s.kappa) << ", \"torque_added\": "
+            << (s.torque_added ? "true" : "false") << ", \"impact_added\": "
+            << (s.impact_added ? "true" : "false") << ", \"progress\": " << json_number(s.progress)
+            << "}\n";
+      } else if (o.raw) {
         out << s.job_id << " " << s.sample_index << " t=" << s.sim_time << " theta=" << joined(s.theta)
             << " tau=" << joined(s.tau) << " H=" << s.h << " kappa=" << s.kappa << " terms="
             << (s.torque_added ? "torque" : "") << (s.torque_added && s.impact_added ? "+" : "")

@@ -16,6 +16,7 @@ struct WatchOptions {
   int jobs = 0;           // with --all: exit after this many jobs finished (0: never)
   double timeout = 0;     // give up after this many seconds (exit 3); 0: never
   bool quiet = false;
+  bool json = false;      // JSON Lines on stdout: {"type": "state", ...} and {"type": "end", ...}
 };
 
 // Exit code: 0 when the job (or --jobs jobs) succeeded, 1 if one failed or

@@ -1,6 +1,7 @@
 #include "ci.hpp"
 
 #include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
 
 #include <fstream>
 #include <sstream>
@@ -62,6 +63,36 @@ TEST(Ci, FailedExpectationsExitFourAndErrorsExitOne) {
   EXPECT_NE(out2.str().find("ERROR"), std::string::npos);
   std::remove(suite.c_str());
   std::remove(broken.c_str());
+}
+
+TEST(Ci, JsonCarriesEveryCaseItsSummaryAndEachExpectation) {
+  const std::string suite = testing::write_temp_file(
+      "name: t\ncases:\n"
+      "  - {name: strict, scenario: " + kExamples + "/paper-baseline.yaml, expect: ['impulse < 70', 'end_reason == impact']}\n"
+      "  - {name: missing, scenario: /nonexistent.yaml}\n",
+      ".yaml");
+  CiOptions o;
+  o.file = suite;
+  o.json = true;
+  std::ostringstream out, err;
+  EXPECT_EQ(run_ci(o, local(), out, err), kExitJobFailed);
+  YAML::Node j;
+  ASSERT_NO_THROW(j = YAML::Load(out.str())) << out.str();
+  EXPECT_EQ(j["suite"].as<std::string>(), "t");
+  EXPECT_EQ(j["passed"].as<int>(), 0);
+  EXPECT_EQ(j["failed"].as<int>(), 2);
+  ASSERT_EQ(j["cases"].size(), 2u);
+  const YAML::Node strict = j["cases"][0];
+  EXPECT_EQ(strict["result"].as<std::string>(), "FAILED");
+  EXPECT_NEAR(strict["summary"]["first_impact"]["impulse"].as<double>(), 135.351, 1e-3);
+  ASSERT_EQ(strict["checks"].size(), 2u);
+  EXPECT_FALSE(strict["checks"][0]["passed"].as<bool>());
+  EXPECT_EQ(strict["checks"][0]["message"].as<std::string>(), "impulse < 70: impulse = 135.351");
+  EXPECT_TRUE(strict["checks"][1]["passed"].as<bool>());
+  EXPECT_EQ(j["cases"][1]["result"].as<std::string>(), "ERROR");
+  EXPECT_NE(j["cases"][1]["error"].as<std::string>().find("/nonexistent.yaml"), std::string::npos);
+  EXPECT_EQ(out.str().find("passed, "), std::string::npos) << "no table with --json";
+  std::remove(suite.c_str());
 }
 
 TEST(Ci, MalformedSuitesAndExpectationsExitTwoBeforeRunning) {

@@ -23,6 +23,15 @@ TEST(Impactctl, HelpDocumentsEverySubcommandAndOption) {
   EXPECT_NE(r.out.find("--states"), std::string::npos);
 }
 
+TEST(Impactctl, EveryCommandHasJsonOutput) {
+  for (const char* cmd : {"simulate", "eval", "compare", "sweep", "plot", "submit", "status", "wait", "result",
+                          "cancel", "list", "run", "health", "ci", "watch", "scenario"}) {
+    const auto r = run_command(kCtl + " " + cmd + " --help");
+    EXPECT_EQ(r.exit_code, 0) << cmd;
+    EXPECT_NE(r.out.find("--json"), std::string::npos) << cmd << " has no --json:\n" << r.out;
+  }
+}
+
 TEST(Impactctl, BadArgumentsExitTwo) {
   EXPECT_EQ(run_command(kCtl).exit_code, 2);
   EXPECT_EQ(run_command(kCtl + " simulate").exit_code, 2);

@@ -136,6 +136,9 @@ TEST_F(Remote, HealthSaysServing) {
   const auto r = ctl("health");
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("SERVING"), std::string::npos);
+  const auto json = ctl("health --json");
+  EXPECT_EQ(json.exit_code, 0) << json.err;
+  EXPECT_EQ(json.out, "{\"server\": \"" + server_->address() + "\", \"status\": \"SERVING\"}\n");
 }
 
 TEST_F(Remote, CiSuiteAndExpectationsThroughTheServer) {

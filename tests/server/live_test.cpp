@@ -3,6 +3,7 @@
 // test's own, loopback only.
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
+#include <yaml-cpp/yaml.h>
 
 #include <fstream>
 #include <map>
@@ -199,6 +200,40 @@ TEST_F(Live, ReliableStreamDeliversEverySampleOnceInOrderEqualToTheStoredResult)
     EXPECT_EQ(got[i].tau, joined(r.samples(i).tau())) << i;
   }
   EXPECT_NE(w.out().find(id + " succeeded (impact)"), std::string::npos) << w.out();
+}
+
+TEST_F(Live, JsonLinesCarryEveryStateAndTheEnd) {
+  start(domain_for(7));
+  Watcher w(dir_, watch_args("--all --jobs 1 --json"));
+  ASSERT_TRUE(w.ready()) << w.err();
+  const std::string id = submit(paper(core::Preset::baseline, 1));
+  EXPECT_EQ(w.wait_exit(), 0) << w.err();
+  const v1::Result r = result(id);
+  std::istringstream lines(w.out());
+  std::string line;
+  int states = 0, ends = 0;
+  while (std::getline(lines, line)) {
+    YAML::Node j;
+    ASSERT_NO_THROW(j = YAML::Load(line)) << line;  // JSON is YAML
+    ASSERT_TRUE(j.IsMap()) << line;
+    EXPECT_EQ(j["job_id"].as<std::string>(), id);
+    if (j["type"].as<std::string>() == "state") {
+      ASSERT_LT(states, r.samples_size());
+      EXPECT_EQ(j["sample_index"].as<int>(), states);
+      EXPECT_EQ(j["t"].as<double>(), r.samples(states).t());
+      EXPECT_EQ(j["tau"].size(), 3u);
+      ++states;
+    } else {
+      EXPECT_EQ(j["type"].as<std::string>(), "end");
+      EXPECT_EQ(j["state"].as<std::string>(), "succeeded");
+      EXPECT_EQ(j["end_reason"].as<std::string>(), "impact");
+      EXPECT_NEAR(j["impulse"].as<double>(), 135.351, 0.001);
+      EXPECT_EQ(j["states_received"].as<int>(), r.samples_size());
+      ++ends;
+    }
+  }
+  EXPECT_EQ(states, r.samples_size());
+  EXPECT_EQ(ends, 1);
 }
 
 TEST_F(Live, ALateSubscriberReceivesTheFinalStatusOfFinishedJobs) {

@@ -1,0 +1,72 @@
+// Small output helpers shared by the commands: JSON strings and numbers for
+// the hand-assembled --json outputs, and terminal colour that honours
+// NO_COLOR (https://no-color.org) and is only ever used on a terminal.
+#pragma once
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace impactsim::client {
+
+// A JSON string literal, with quotes.
+inline std::string json_string(std::string_view s) {
+  std::string q = "\"";
+  for (const char c : s) {
+    switch (c) {
+      case '"': q += "\\\""; break;
+      case '\\': q += "\\\\"; break;
+      case '\n': q += "\\n"; break;
+      case '\t': q += "\\t"; break;
+      case '\r': q += "\\r"; break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buf[8];
+          std::snprintf(buf, sizeof buf, "\\u%04x", c);
+          q += buf;
+        } else {
+          q += c;
+        }
+    }
+  }
+  return q + "\"";
+}
+
+// A JSON number that round-trips; null when not finite.
+inline std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+inline std::string json_numbers(const std::vector<double>& v) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + json_number(v[i]);
+  return s + "]";
+}
+
+// Colour on `fd` only if it is a terminal, NO_COLOR is unset or empty and
+// TERM is not "dumb".
+inline bool colour_enabled(int fd) {
+  const char* no_colour = std::getenv("NO_COLOR");
+  if (no_colour != nullptr && no_colour[0] != '\0') return false;
+  const char* term = std::getenv("TERM");
+  if (term != nullptr && std::string_view(term) == "dumb") return false;
+  return ::isatty(fd) == 1;
+}
+
+enum class Colour { red, green, yellow };
+
+inline std::string paint(const std::string& text, Colour c, bool enabled) {
+  if (!enabled) return text;
+  const char* code = c == Colour::red ? "\033[31m" : c == Colour::green ? "\033[32m" : "\033[33m";
+  return code + text + "\033[0m";
+}
+
+}  // namespace impactsim::client
