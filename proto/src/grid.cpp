@@ -88,19 +88,21 @@ bool parse_axis(const std::string& spec, Axis& axis, std::string& error) {
 }
 
 std::vector<GridPoint> grid(const std::vector<Axis>& axes) {
-  std::vector<GridPoint> points(1);
-  for (const Axis& axis : axes) {
-    std::vector<GridPoint> next;
-    next.reserve(points.size() * axis.values.size());
-    for (const GridPoint& p : points) {
-      for (const std::string& v : axis.values) {
-        GridPoint q = p;
-        q.labels.push_back(v);
-        q.assignments.push_back(axis.path + "=" + v);
-        next.push_back(std::move(q));
-      }
+  // Point by point (its index in mixed radix, last axis fastest), not by
+  // extending the product one axis at a time: that copied every earlier
+  // label once per later axis, quadratic in the number of axes.
+  std::vector<GridPoint> points(grid_size(axes));
+  for (std::size_t p = 0; p < points.size(); ++p) {
+    GridPoint& q = points[p];
+    q.labels.resize(axes.size());
+    q.assignments.resize(axes.size());
+    std::size_t rest = p;
+    for (std::size_t a = axes.size(); a-- > 0;) {
+      const std::string& v = axes[a].values[rest % axes[a].values.size()];
+      rest /= axes[a].values.size();
+      q.labels[a] = v;
+      q.assignments[a] = axes[a].path + "=" + v;
     }
-    points = std::move(next);
   }
   return points;
 }

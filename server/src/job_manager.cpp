@@ -18,6 +18,12 @@ using google::protobuf::util::TimeUtil;
 namespace {
 
 constexpr std::size_t kMaxIdempotencyKey = 128;
+// A sweep's axes, and the problems one invalid sweep reports (its points
+// are not checked further): each point costs every axis's assignment.
+constexpr int kMaxSweepAxes = 32;
+constexpr std::size_t kMaxSweepIssues = 100;
+// The longest value schema::linspace writes ("%.15g").
+constexpr std::size_t kLinspaceValueBytes = 24;
 // Finished results kept in memory once persisted.
 constexpr std::size_t kCachedResults = 64;
 // Watchers are woken for progress at most this often per job.
@@ -755,7 +761,12 @@ Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& 
   // The axes' sizes first and their values only once the grid is known to be
   // within the limit: a start/stop/count axis may have 100000 values, and a
   // few bytes per axis must not make the server build millions of them.
-  std::size_t points = 1;  // as schema::grid_size counts: at most 2^40
+  if (request.axes_size() > kMaxSweepAxes)
+    return {Code::invalid_argument, "invalid sweep",
+            {{"axes", std::to_string(request.axes_size()) + " axes, more than the limit of " +
+                          std::to_string(kMaxSweepAxes) + " per sweep"}}};
+  std::size_t points = 1;       // as schema::grid_size counts: at most 2^40
+  std::size_t point_bytes = 0;  // of one point's PATH=VALUE assignments, at most
   for (int i = 0; i < request.axes_size(); ++i) {
     const v1::SweepAxis& a = request.axes(i);
     const std::string path = "axes[" + std::to_string(i) + "]";
@@ -765,10 +776,14 @@ Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& 
       issues.push_back({path, "give values or start/stop/count, not both"});
     } else if (a.values_size() > 0) {
       size = static_cast<std::size_t>(a.values_size());
+      std::size_t longest = 0;
+      for (const std::string& v : a.values()) longest = std::max(longest, v.size());
+      point_bytes += a.path().size() + 1 + longest;
     } else {
       std::string error;
       size = schema::linspace_size(a.path(), a.start(), a.stop(), a.count(), error);
       if (size == 0) issues.push_back({path, error});
+      point_bytes += a.path().size() + 1 + kLinspaceValueBytes;
     }
     if (size > 0) points = points > (std::size_t{1} << 40) / size ? std::size_t{1} << 40 : points * size;
   }
@@ -778,6 +793,13 @@ Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& 
     return {Code::invalid_argument, "over a server limit",
             {{"axes", "the grid has " + std::to_string(points) + " points, more than this server's "
                       "limit of " + std::to_string(options_.limits.max_sweep_points)}}};
+  // Every point parses all of its assignments: no more of them than a
+  // whole scenario may have.
+  if (static_cast<double>(point_bytes) > options_.limits.max_scenario_bytes)
+    return {Code::invalid_argument, "over a server limit",
+            {{"axes", "one point's assignments (PATH=VALUE for every axis) are up to " +
+                          std::to_string(point_bytes) + " bytes, more than this server's limit of " +
+                          fmt(options_.limits.max_scenario_bytes) + " bytes for a scenario"}}};
   // Point p's job gets the key KEY/p, which enqueue() holds to the same
   // length rule as any key: refused here, before any point is queued.
   const std::string& key = request.idempotency_key();
@@ -804,16 +826,22 @@ Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& 
   plan.grid = schema::grid(axes);
   const std::vector<schema::GridPoint>& grid = plan.grid;
   for (std::size_t p = 0; p < grid.size(); ++p) {
+    if (issues.size() >= kMaxSweepIssues) {
+      issues.push_back({"axes", "more problems at later points are not listed (the first " +
+                                    std::to_string(kMaxSweepIssues) + " are)"});
+      break;
+    }
     v1::Scenario s = request.scenario();
     std::vector<schema::Issue> point_issues;
     for (const std::string& a : grid[p].assignments)
       for (auto& i : schema::apply_assignment(s, a)) point_issues.push_back(i);
     if (point_issues.empty()) point_issues = check(s).issues;
-    for (auto& i : point_issues) {
+    if (!point_issues.empty()) {
       std::string where = "point " + std::to_string(p) + " (";
       for (std::size_t l = 0; l < grid[p].labels.size(); ++l)
         where += (l ? ", " : "") + axes[l].path + "=" + grid[p].labels[l];
-      issues.push_back({where + "): " + i.path, i.message});
+      where += "): ";
+      for (auto& i : point_issues) issues.push_back({where + i.path, i.message});
     }
     scenarios.push_back(std::move(s));
   }

@@ -32,6 +32,19 @@ TEST(Grid, GridIsTheCartesianProductFirstAxisSlowest) {
   EXPECT_EQ(points[5].labels, (std::vector<std::string>{"2", "z"}));
 }
 
+TEST(Grid, MixedSizesKeepTheOrderAndManyAxesStayLinear) {
+  const auto points = grid({{"a", {"1", "2"}}, {"b", {"x"}}, {"c", {"p", "q", "r"}}});
+  ASSERT_EQ(points.size(), 6u);
+  EXPECT_EQ(points[2].assignments, (std::vector<std::string>{"a=1", "b=x", "c=r"}));
+  EXPECT_EQ(points[3].labels, (std::vector<std::string>{"2", "x", "p"}));
+  // 20000 one-value axes: one point (this was quadratic, ~20 s).
+  std::vector<Axis> many(20000, Axis{"simulation.dt", {"0.001"}});
+  const auto one = grid(many);
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_EQ(one[0].assignments.size(), 20000u);
+  EXPECT_EQ(one[0].assignments.back(), "simulation.dt=0.001");
+}
+
 TEST(Grid, SizeWithoutBuilding) {
   EXPECT_EQ(grid_size({{"a", {"1", "2"}}, {"b", {"x", "y", "z"}}}), 6u);
   EXPECT_EQ(grid_size({{"a", {}}}), 0u);

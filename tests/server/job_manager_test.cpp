@@ -856,12 +856,13 @@ TEST_F(JobManagerTest, SweepKeyTooLongForItsPointsQueuesNothing) {
 
 // Found by tests/fuzz/request_fuzz: a 3.6 kB request of 400 start/stop/count
 // axes of 100000 values each made the server build 40 million values (18 s,
-// 1.2 GB) before it compared the grid with its limit. Sizes come first now.
+// 1.2 GB) before it compared the grid with its limit (32 such axes, as many
+// as a sweep may have now, made 3.2 million). Sizes come first now.
 TEST_F(JobManagerTest, SweepOverTheLimitIsRefusedBeforeItsAxesAreBuilt) {
   ASSERT_NO_FATAL_FAILURE(start(options(1)));
   v1::SubmitSweepRequest req;
   *req.mutable_scenario() = paper_proto(core::Preset::baseline);
-  for (int i = 0; i < 400; ++i) {
+  for (int i = 0; i < 32; ++i) {  // the most axes a sweep may have
     v1::SweepAxis* a = req.add_axes();
     a->set_path("simulation.dt");
     a->set_start(0.001);
@@ -876,6 +877,54 @@ TEST_F(JobManagerTest, SweepOverTheLimitIsRefusedBeforeItsAxesAreBuilt) {
       << dump(st);
   EXPECT_TRUE(plan.axes.empty());  // not one value built
   EXPECT_EQ(m().submit_sweep(req, sweep).code, Code::invalid_argument);
+}
+
+// Found by tests/fuzz/request_fuzz: every point applies every axis, so the
+// number of axes, the bytes of a point's assignments and the problems one
+// invalid sweep lists are bounded (20000 one-value axes in a 480 kB request
+// took 18 s before; a 16 MB one would have run for hours).
+TEST_F(JobManagerTest, SweepAxesAssignmentsAndListedProblemsAreBounded) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  for (int i = 0; i < 33; ++i) {
+    v1::SweepAxis* a = req.add_axes();
+    a->set_path("simulation.dt");
+    a->add_values("0.001");
+  }
+  v1::Sweep sweep;
+  Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "33 axes, more than the limit of 32 per sweep")) << dump(st);
+  req.mutable_axes()->DeleteSubrange(0, 1);  // 32 axes: fine
+  st = m().submit_sweep(req, sweep);
+  EXPECT_TRUE(st.ok()) << dump(st);
+
+  v1::SubmitSweepRequest names;
+  *names.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* name = names.add_axes();
+  name->set_path("name");
+  name->add_values("short");
+  name->add_values(std::string(70000, 'n'));
+  st = m().submit_sweep(names, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "up to 70005 bytes, more than this server's limit of 65536"))
+      << dump(st);
+
+  v1::SubmitSweepRequest bad;
+  *bad.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = bad.add_axes();
+  dt->set_path("simulation.dt");
+  for (int i = 0; i < 300; ++i) dt->add_values(std::to_string(-1 - i));
+  st = m().submit_sweep(bad, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 101u);
+  EXPECT_TRUE(has_issue(st, "point 99 (simulation.dt=-100): simulation.dt")) << dump(st);
+  EXPECT_EQ(st.issues.back().path, "axes");
+  EXPECT_NE(st.issues.back().message.find("not listed (the first 100 are)"), std::string::npos);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 1);  // the 32-axis sweep's one point
 }
 
 // ---------------------------------------------------------------- restart
