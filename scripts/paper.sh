@@ -6,7 +6,7 @@
 # to out/paper/, and stops the server.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/install-deps.sh --with-plots
+bash scripts/install-deps.sh
 bash scripts/build.sh
 OUT=${OUT:-out/paper}
 mkdir -p "$OUT"
@@ -39,18 +39,19 @@ echo
 echo "== The proposed variant's sensitivity to the discretisation (NOTES.md)"
 $ctl sweep "$scenario" --axis simulation.dt=0.0005,0.001,0.002 \
   --axis simulation.integrator=rk4,semi_implicit_euler --axis simulation.control_hold=zoh,per_stage \
-  --csv "$OUT/sensitivity-discretisation.csv"
+  --csv "$OUT/sensitivity-discretisation.csv" --plot "$OUT"
 
 echo
 echo "== ... and to the start pose: theta0[2] within +-1e-4 deg (21 runs)"
 $ctl sweep "$scenario" --axis 'initial.theta_deg[2]=-0.0001:0.0001:21' \
-  --csv "$OUT/sensitivity-start.csv"
+  --csv "$OUT/sensitivity-start.csv" --plot "$OUT"
 
 echo
 echo "== Plots"
-for variant in baseline proposed; do
-  $ctl run "$scenario" --quiet --set controller.preset=$variant --csv "$OUT/$variant.csv" > /dev/null
-  bash scripts/plot-run.sh "$OUT/$variant.csv" "$OUT/$variant" "$variant" 3 1.0 1000
+# The file sets kappa_mode: fixed; unset, each preset decides it (as compare's variants do).
+for variant in baseline proposed robust; do
+  $ctl plot "$scenario" --set controller.preset=$variant --set controller.kappa_mode=unspecified \
+    --name "$variant" -o "$OUT" --format svg,png
 done
 echo
-echo "Tables (CSV) and figures (SVG) are in $OUT/"
+echo "Tables (CSV) and figures (SVG, PNG) are in $OUT/"

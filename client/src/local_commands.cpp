@@ -155,8 +155,11 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     print_table(label_names, rows, out);
   }
   if (!o.plot_dir.empty()) {
+    // compare: FILE-compare; sweep: FILE-sweep-AXIS, so that sweeps of one file over
+    // different axes do not overwrite each other's figures.
+    const bool compare = label_names.size() == 1 && label_names[0] == "variant";
     const std::string stem = std::filesystem::path(o.file == "-" ? "batch" : o.file).stem().string() +
-                             (label_names.size() == 1 && label_names[0] == "variant" ? "-compare" : "-sweep");
+                             (compare ? "-compare" : "-sweep-" + (label_names.empty() ? "" : label_names[0]));
     if (const int code = write_batch_plots(o.plot_dir, stem, o.plot_style, label_names, rows, err); code != kExitOk)
       return code;
   }

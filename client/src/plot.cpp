@@ -46,11 +46,13 @@ std::string num(double v) {
   return buf;
 }
 
-std::string short_num(double v) {
+std::string formatted(const char* format, double v) {
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", v);
+  std::snprintf(buf, sizeof buf, format, v);
   return buf;
 }
+std::string short_num(double v) { return formatted("%.3g", v); }  // legends: "every 0.074 s"
+std::string label_num(double v) { return formatted("%.6g", v); }  // limits: "1732.05 N·m"
 
 // A gnuplot double-quoted string.
 std::string quote(const std::string& s) {
@@ -259,11 +261,11 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
         << "\" title " << quote("τ" + std::to_string(i + 1));
       if (same && std::isfinite(limit))
         b << ", \\\n     " << num(limit) << " with lines dt 2 lw 1.5 lc rgb \"#888888\" title "
-          << quote("±τL = " + num(limit) + " N·m") << ", \\\n     " << num(-limit)
+          << quote("±τL = " + label_num(limit) + " N·m") << ", \\\n     " << num(-limit)
           << " with lines dt 2 lw 1.5 lc rgb \"#888888\" notitle";
       else if (std::isfinite(limit))
         b << ", \\\n     " << num(limit) << " with lines dt 2 lw 1 lc rgb \"" << colour(i) << "\" title "
-          << quote("±τL" + std::to_string(i + 1) + " = " + num(limit) + " N·m") << ", \\\n     "
+          << quote("±τL" + std::to_string(i + 1) + " = " + label_num(limit) + " N·m") << ", \\\n     "
           << num(-limit) << " with lines dt 2 lw 1 lc rgb \"" << colour(i) << "\" notitle";
     }
     if (n == 0) b << "NaN notitle";
@@ -306,8 +308,9 @@ std::string batch_plot_script(const std::vector<std::string>& label_names,
     const std::string x = r.labels.empty() ? "" : r.labels[0];
     if (std::find(categories.begin(), categories.end(), x) == categories.end()) categories.push_back(x);
     std::string key;
+    // "simulation.integrator" → "integrator": keys stay short.
     for (std::size_t l = 1; l < r.labels.size(); ++l)
-      key += (key.empty() ? "" : ", ") + label_names[l] + "=" + r.labels[l];
+      key += (key.empty() ? "" : ", ") + label_names[l].substr(label_names[l].rfind('.') + 1) + "=" + r.labels[l];
     if (!series.count(key)) series_names.push_back(key);
     series[key].push_back(&r);
     if (r.valid && r.summary.end_reason() != v1::END_REASON_FAILED) {
@@ -344,7 +347,7 @@ std::string batch_plot_script(const std::vector<std::string>& label_names,
     data << "EOD\n";
   }
   std::ostringstream axis;
-  axis << "set xlabel " << quote(x_name) << "\n";
+  axis << "set xlabel " << quote(x_name) << "\nset key below left Left reverse maxcols 2\n";
   if (!numeric) {
     axis << "set xrange [-0.5:" << num(categories.size() - 0.5) << "]\nset xtics (";
     for (std::size_t i = 0; i < categories.size(); ++i) axis << (i ? ", " : "") << quote(categories[i]) << " " << i;
@@ -381,7 +384,7 @@ std::string batch_plot_script(const std::vector<std::string>& label_names,
     }
     if (std::isfinite(limit))
       b << ", \\\n     " << num(limit) << " with lines dt 3 lw 1.5 lc rgb \"#888888\" title "
-        << quote("‖τL‖ = " + num(limit) + " N·m");
+        << quote("‖τL‖ = " + label_num(limit) + " N·m");
     b << "\n";
     bodies.push_back({"-peak-torque", "peak torque against " + x_name, b.str()});
   }

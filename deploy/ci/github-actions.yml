@@ -12,7 +12,7 @@ jobs:
     steps:
       - uses: actions/checkout@v4
       - name: Install and build
-        run: bash scripts/install-deps.sh --with-plots && bash scripts/build.sh
+        run: bash scripts/install-deps.sh && bash scripts/build.sh
       - name: Start the server
         run: |
           build/server/impactsim-server --listen 127.0.0.1:0 --port-file server.port --store :memory: &
@@ -25,9 +25,8 @@ jobs:
         run: |
           mkdir -p plots
           for v in baseline proposed robust; do
-            build/client/impactctl run examples/paper-proposed.yaml --quiet \
-              --set controller.preset=$v --set controller.kappa_mode=unspecified --csv plots/$v.csv
-            bash scripts/plot-run.sh plots/$v.csv plots/$v $v 3 1.0 1000
+            build/client/impactctl plot examples/paper-proposed.yaml -o plots --name $v --format svg,png \
+              --set controller.preset=$v --set controller.kappa_mode=unspecified
           done
       - name: Keep the report and the plots
         if: always()
@@ -37,3 +36,4 @@ jobs:
           path: |
             report.xml
             plots/*.svg
+            plots/*.png

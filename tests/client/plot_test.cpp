@@ -241,7 +241,7 @@ TEST_F(Plot, SweepJsonRoundTripsAndPlotsAgainstTheSweptValue) {
   b.plot_dir = dir_ + "/sweep";
   std::ostringstream json, err;
   ASSERT_EQ(run_sweep(b, json, err), kExitOk) << err.str();
-  EXPECT_TRUE(parse_svg(dir_ + "/sweep/paper-proposed-sweep-impulse.svg").well_formed);
+  EXPECT_TRUE(parse_svg(dir_ + "/sweep/paper-proposed-sweep-controller.kappa-impulse.svg").well_formed);
 
   std::vector<std::string> names;
   std::vector<BatchRow> rows;
@@ -265,7 +265,7 @@ TEST_F(Plot, SweepJsonRoundTripsAndPlotsAgainstTheSweptValue) {
   ASSERT_TRUE(impulse.well_formed) << impulse.error;
   EXPECT_NE(impulse.text.find("controller.kappa"), std::string::npos);
   EXPECT_NE(impulse.text.find("impulse [N·s]"), std::string::npos);
-  EXPECT_NE(impulse.text.find("controller.preset=robust"), std::string::npos) << "one series per other label";
+  EXPECT_NE(impulse.text.find("preset=robust"), std::string::npos) << "one series per other label";
   const Svg peak = parse_svg(dir_ + "/sweep-peak-torque.svg");
   ASSERT_TRUE(peak.well_formed) << peak.error;
   EXPECT_NE(peak.text.find("peak torque [N·m]"), std::string::npos);
