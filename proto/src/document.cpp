@@ -5,6 +5,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -78,6 +79,41 @@ bool parse_integer(const std::string& text, long long lo, long long hi, long lon
   errno = 0;
   out = std::strtoll(text.c_str(), &end, 10);
   return end == text.c_str() + text.size() && errno != ERANGE && out >= lo && out <= hi;
+}
+
+// The offset of the first byte that does not start a well-formed UTF-8
+// sequence (no overlong forms, surrogates or code points past U+10FFFF), or
+// npos. Protobuf string fields must hold UTF-8: the server cannot parse a
+// message that carries anything else.
+std::size_t invalid_utf8(const std::string& s) {
+  std::size_t i = 0;
+  while (i < s.size()) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x80) {
+      ++i;
+      continue;
+    }
+    std::size_t len = 0;
+    std::uint32_t cp = 0, min = 0;
+    if ((c & 0xE0) == 0xC0) {
+      len = 2, cp = c & 0x1Fu, min = 0x80;
+    } else if ((c & 0xF0) == 0xE0) {
+      len = 3, cp = c & 0x0Fu, min = 0x800;
+    } else if ((c & 0xF8) == 0xF0) {
+      len = 4, cp = c & 0x07u, min = 0x10000;
+    } else {
+      return i;
+    }
+    if (len > s.size() - i) return i;
+    for (std::size_t k = 1; k < len; ++k) {
+      const unsigned char cc = static_cast<unsigned char>(s[i + k]);
+      if ((cc & 0xC0) != 0x80) return i;
+      cp = (cp << 6) | (cc & 0x3Fu);
+    }
+    if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return i;
+    i += len;
+  }
+  return std::string::npos;
 }
 
 // Walks a YAML tree into a message. Its pieces are also used by set_path.
@@ -236,9 +272,16 @@ class Parser {
         add ? r->AddBool(&msg, f, t == "true") : r->SetBool(&msg, f, t == "true");
         return;
       }
-      case pb::FieldDescriptor::CPPTYPE_STRING:
+      case pb::FieldDescriptor::CPPTYPE_STRING: {
+        if (const std::size_t bad = invalid_utf8(text); bad != std::string::npos) {
+          char byte[8];
+          std::snprintf(byte, sizeof byte, "0x%02x", static_cast<unsigned char>(text[bad]));
+          return fail(path, "must be UTF-8 text, but byte " + std::to_string(bad) + " (" + byte +
+                                ") does not start a valid UTF-8 character");
+        }
         add ? r->AddString(&msg, f, text) : r->SetString(&msg, f, text);
         return;
+      }
       case pb::FieldDescriptor::CPPTYPE_ENUM: {
         const pb::EnumDescriptor* e = f->enum_type();
         const std::string wanted = lower(text);

@@ -9,6 +9,8 @@
 //
 // Invariants beyond "no crash, no hang, no huge allocation":
 // - every issue explains itself (a non-empty message);
+// - an accepted file survives the wire: its message parses back (what the
+//   server does with impactctl's SubmitScenario);
 // - a valid scenario written out fully specified (to_proto, to_json) reads
 //   back to the same scenario (the server hashes exactly that).
 #include <google/protobuf/io/coded_stream.h>
@@ -108,6 +110,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   fuzz::expect_explained(issues, "parse_document/apply_assignment");
   (void)schema::format_issues(issues);
   if (!issues.empty()) return 0;
+  // What impactctl would send: the server must be able to parse it.
+  v1::Scenario received;
+  fuzz::expect(received.ParseFromString(proto.SerializeAsString()),
+               "an accepted scenario file does not survive the wire (invalid UTF-8 in a string?)");
 
   core::Scenario scenario;
   issues = schema::to_core(proto, scenario);

@@ -158,6 +158,23 @@ TEST(Document, SyntaxErrorsAndNonMappingsAndHugeDocuments) {
   EXPECT_TRUE(has(issues, "", "cannot read /nonexistent/file.yaml"));
 }
 
+// Found by tests/fuzz/scenario_fuzz: yaml-cpp passes bytes through, so a
+// Latin-1 name reached the proto string field, which the server then could
+// not parse (proto3 strings are UTF-8) and to_json wrote out as invalid JSON.
+TEST(Document, StringsMustBeUtf8) {
+  v1::Scenario s;
+  auto issues = parse_document("name: caf\xe9 noir\n", s);
+  ASSERT_EQ(issues.size(), 1u) << dump(issues);
+  EXPECT_TRUE(has(issues, "name", "must be UTF-8 text, but byte 3 (0xe9)")) << dump(issues);
+  for (const char* bad : {"\xc0\xaf", "\xed\xa0\x80", "\xf4\x90\x80\x80", "\xe2\x82", "\x80"}) {
+    v1::Scenario t;
+    EXPECT_TRUE(has(parse_document(std::string("name: a") + bad + "\n", t), "name", "UTF-8")) << bad;
+  }
+  ASSERT_TRUE(parse_document("name: caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96\n", s).empty());
+  EXPECT_EQ(s.name(), "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96");
+  EXPECT_TRUE(has(set_path(s, "name", "x\xff"), "name", "UTF-8"));
+}
+
 TEST(Document, NullLeavesTheDefaultAndUnsetOptionalsAreNullInJson) {
   v1::Scenario s;
   ASSERT_TRUE(parse_document("controller: {kappa: ~}", s).empty());

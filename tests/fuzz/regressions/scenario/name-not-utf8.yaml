@@ -1,0 +1,2 @@
+name: café
+trajectory: {bang_bang: {acceleration: [1, 0]}}
