@@ -2,6 +2,8 @@
 // message, which libFuzzer (and the replay driver) report as a crash.
 #pragma once
 
+#include <google/protobuf/stubs/logging.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -15,6 +17,10 @@ namespace impactsim::fuzz {
   std::fprintf(stderr, "fuzz invariant violated: %s\n", what.c_str());
   std::abort();
 }
+
+// Protobuf logs every message it refuses to parse (invalid UTF-8, say): noise
+// at thousands of inputs a second. The targets check outcomes instead.
+inline const bool kProtobufQuiet = (google::protobuf::SetLogHandler(nullptr), true);
 
 inline void expect(bool ok, const std::string& what) {
   if (!ok) violated(what);

@@ -19,7 +19,7 @@ for name in scenario request; do
   if [ -d "$here/regressions/$name" ]; then cp "$here/regressions/$name/"* "$dir/corpus/"; fi
   echo "== fuzz $name for ${seconds} s"
   rc=0
-  (cd "$dir" && "$bin" -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 -jobs=1 \
+  (cd "$dir" && "$bin" -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 -max_len=16384 -jobs=1 \
      -dict="$here/$name.dict" -artifact_prefix="$dir/artifacts/" -print_final_stats=1 \
      corpus > /dev/null 2>&1) || rc=$?
   log="$dir/fuzz-0.log"
