@@ -582,11 +582,7 @@ void JobManager::worker_loop() {
     }
     persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false);
     if (listener_) listener_->on_job(snapshot);
-    run(rec);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      --running_;
-    }
+    run(rec);  // leaves running_ decremented
     changed_.notify_all();
   }
 }
@@ -658,6 +654,9 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     rec->result = result;
     bump(*rec);
     snapshot = job;
+    // In the same critical section as the terminal state: whoever sees the
+    // job finished sees it no longer counted as running.
+    --running_;
   }
   persist(rec->seq, snapshot, nullptr, result, nullptr, false);
   if (listener_) listener_->on_job(snapshot);
