@@ -239,14 +239,16 @@ TEST(JobManagerListener, SeesEverySampleTheImpactAndTheFinalState) {
   EXPECT_EQ(listener.bad_progress, 0);
   ASSERT_EQ(listener.impulses.size(), 1u);
   EXPECT_EQ(listener.impulses[0], expected.summary.first_impact->impulse);
-  // Every state was announced (their order across threads is not asserted).
+  // Every state was announced (their order across threads is not asserted);
+  // RUNNING once more per progress update, if the run lasted long enough for
+  // one (it does under ThreadSanitizer).
   auto count = [&](v1::JobState s) {
     return std::count(listener.states.begin(), listener.states.end(), s);
   };
   EXPECT_EQ(count(v1::JOB_STATE_QUEUED), 1);
-  EXPECT_EQ(count(v1::JOB_STATE_RUNNING), 1);
+  EXPECT_GE(count(v1::JOB_STATE_RUNNING), 1);
   EXPECT_EQ(count(v1::JOB_STATE_SUCCEEDED), 1);
-  EXPECT_EQ(listener.states.size(), 3u);
+  EXPECT_EQ(listener.states.size(), 2u + count(v1::JOB_STATE_RUNNING));
 }
 
 // ---------------------------------------------------------------- validation
