@@ -1,15 +1,20 @@
 include(GoogleTest)
 
-# One executable per test file, named after it.
+# One executable per test file, named after it. LABELS are ctest labels
+# (tsan: run by scripts/tsan.sh under ThreadSanitizer).
 function(impactsim_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  set(props TIMEOUT 300)
+  if(T_LABELS)
+    list(APPEND props LABELS "${T_LABELS}")
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${props})
 endfunction()
 
 foreach(t arm impact trajectory controller root_finding simulate)
-  impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core)
+  impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core LABELS tsan)
 endforeach()
 
 foreach(t document convert grid)
@@ -44,7 +49,7 @@ endif()
 # Server: the job store and manager without gRPC, then the service through a
 # real impactsim-server process.
 foreach(t job_store job_manager)
-  impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs)
+  impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs LABELS tsan)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
 impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema)
