@@ -189,6 +189,12 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   dds_write(impl_->ros, &ros);
 }
 
+void Publisher::end_states(const std::string& job_id) {
+  impactsim_dds_JointState key{};
+  key.job_id = const_cast<char*>(job_id.c_str());
+  dds_unregister_instance(impl_->state, &key);
+}
+
 StatusRecord Publisher::status_of(const v1::Job& job, const std::vector<ImpactRecord>& impacts) {
   StatusRecord s;
   s.job_id = job.job_id();

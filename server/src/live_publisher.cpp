@@ -19,6 +19,7 @@ void LivePublisher::on_job(const v1::Job& job) {
     }
   }
   publisher_->publish_status(status);
+  if (status.finished) publisher_->end_states(job.job_id());
 }
 
 void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& scenario,

@@ -1,16 +1,32 @@
 // Load generator for impactsim-server (a benchmark, not a test): N
-// concurrent clients each submit the paper scenario, wait for it (WatchJob)
-// and fetch its result; reports jobs/s and submit→result latency p50/p99.
+// concurrent clients each submit a scenario, wait for it (WatchJob) and fetch
+// its result; reports jobs/s and submit→result latency p50/p99.
 //   build/tests/load_bench --clients 8 --jobs 400            (spawns a server)
 //   build/tests/load_bench --server 127.0.0.1:50051 --clients 8 --jobs 400
 // --samples none stores only every 1000th sample (the summary-only case).
+//
+// The reliability run (scripts/load-test.sh) adds --verify: job i runs one
+// of the four presets from a start pose perturbed by i, and every result is
+// compared with the same scenario run in-process (summary bit for bit, row
+// count, last row); --watch attaches an `impactctl watch --all` subscriber
+// over DDS that must see every job end; the spawned server's RSS is read
+// from /proc after a warm-up and at the end. Any lost job, mismatch or
+// missed end exits 1.
 #include <CLI/CLI.hpp>
 #include <grpcpp/grpcpp.h>
+
+#include <google/protobuf/util/message_differencer.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
+#include <mutex>
+#include <sstream>
 #include <thread>
 
 #include "impactsim/schema/convert.hpp"
@@ -19,6 +35,31 @@
 
 using namespace impactsim;
 using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// Resident set size of a process, KiB (0 if unknown).
+long rss_kib(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  return 0;
+}
+
+const core::Preset kPresets[] = {core::Preset::min_norm, core::Preset::baseline, core::Preset::proposed,
+                                 core::Preset::robust};
+
+// Job i of a --verify run: a preset and a start pose of its own.
+core::Scenario varied(int i, int sample_every) {
+  core::Scenario s = core::paper_scenario(kPresets[i % 4]);
+  s.theta0[2] += (i / 4) * 1e-9;  // rad: every job differs, all reach the wall
+  s.simulation.sample_every = sample_every;
+  s.name = "load-" + std::to_string(i);
+  return s;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"impactsim-server load generator"};
@@ -31,7 +72,23 @@ int main(int argc, char** argv) {
   app.add_option("--samples", samples, "full: every sample stored and fetched; none: every 1000th")
       ->check(CLI::IsMember({"full", "none"}))->capture_default_str();
   app.add_option("--workers", workers, "Spawned server's --workers (0: its default)")->capture_default_str();
+  bool verify = false, watch = false;
+  int sample_every = 1, domain = 77;
+  app.add_flag("--verify", verify, "Vary the scenario per job and compare every result with an in-process run");
+  app.add_option("--sample-every", sample_every, "With --verify: store every k-th sample")->capture_default_str();
+  app.add_flag("--watch", watch, "Attach an `impactctl watch --all` DDS subscriber that must see every job end");
+  app.add_option("--dds-domain", domain, "DDS domain of the spawned server and the subscriber")->capture_default_str();
+  std::vector<std::string> server_args;
+  app.add_option("--server-arg", server_args, "Extra argument for the spawned server (repeatable)");
+  double max_growth = 0;
+  app.add_option("--max-rss-growth", max_growth,
+                 "Fail if the spawned server's RSS grows by more than this many KiB per job after the "
+                 "warm-up (0: report only)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (watch && !server.empty()) {
+    std::fprintf(stderr, "load_bench: --watch needs the spawned server (no --server)\n");
+    return 2;
+  }
 
   std::unique_ptr<testing::ServerProcess> spawned;
   std::string dir;
@@ -39,8 +96,12 @@ int main(int argc, char** argv) {
     dir = testing::make_temp_dir("impactsim-load-");
     spawned = std::make_unique<testing::ServerProcess>(
         IMPACTSIM_SERVER_PATH, dir,
-        std::vector<std::string>{"--workers", std::to_string(workers), "--queue-capacity", "100000",
-                                 "--log-level", "warn"});
+        [&] {
+          std::vector<std::string> a{"--workers", std::to_string(workers), "--queue-capacity", "100000",
+                                     "--log-level", "warn", "--dds-domain", std::to_string(domain)};
+          a.insert(a.end(), server_args.begin(), server_args.end());
+          return a;
+        }());
     if (!spawned->started()) {
       std::fprintf(stderr, "load_bench: the server did not start:\n%s", spawned->log().c_str());
       return 1;
@@ -51,6 +112,34 @@ int main(int argc, char** argv) {
   const bool full = samples == "full";
   if (!full) scenario.simulation.sample_every = 1000;
   const v1::Scenario proto = schema::to_proto(scenario);
+
+  // The DDS subscriber: one line per finished job on its stdout.
+  pid_t watcher = -1;
+  const std::string watch_out = dir + "/watch.out", watch_err = dir + "/watch.err";
+  if (watch) {
+    watcher = fork();
+    if (watcher == 0) {
+      const std::string cmd = std::string("exec ") + IMPACTCTL_PATH + " watch --all --dds-domain " +
+                              std::to_string(domain) + " --jobs " + std::to_string(jobs) +
+                              " --timeout 1800 > " + watch_out + " 2> " + watch_err;
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
+      _exit(127);
+    }
+    // Until its subscription has matched the server's writers (bounded).
+    for (int i = 0; i < 3000; ++i) {
+      std::ifstream in(watch_err);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      if (ss.str().find("publisher(s) matched") != std::string::npos) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  }
+  const pid_t server_pid = spawned ? spawned->pid() : -1;
+  const int warmup = std::min(jobs, std::max(1, jobs / 10));
+  std::atomic<int> done{0}, mismatches{0};
+  std::atomic<long> rss_warm{0};
+  std::mutex report_mu;
 
   auto channel = grpc::CreateChannel(server, grpc::InsecureChannelCredentials());
   std::atomic<int> next{0}, failures{0};
@@ -65,7 +154,13 @@ int main(int argc, char** argv) {
         grpc::ClientContext sc;
         sc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
         v1::SubmitScenarioRequest req;
-        *req.mutable_scenario() = proto;
+        core::Scenario mine;
+        if (verify) {
+          mine = varied(i, sample_every);
+          *req.mutable_scenario() = schema::to_proto(mine);
+        } else {
+          *req.mutable_scenario() = proto;
+        }
         v1::Job job;
         if (!stub->SubmitScenario(&sc, req, &job).ok()) {
           ++failures;
@@ -91,12 +186,37 @@ int main(int argc, char** argv) {
         auto reader = stub->GetResult(&rc, rr);
         v1::ResultChunk chunk;
         int got = 0;
-        while (reader->Read(&chunk))
+        v1::Result remote;
+        while (reader->Read(&chunk)) {
           if (chunk.has_samples()) got += schema::rows(chunk.samples());
+          if (verify && chunk.has_summary()) *remote.mutable_summary() = chunk.summary();
+          if (verify && chunk.has_samples()) schema::append_samples(chunk.samples(), remote);
+        }
         if (!reader->Finish().ok() || got == 0) {
           ++failures;
           continue;
         }
+        if (verify) {
+          // The same scenario in-process: the summary bit for bit, every row there, the last row equal.
+          const core::Result local = core::simulate(mine);
+          v1::Result expected;
+          schema::to_proto(local, mine.name, expected, true);
+          std::string why;
+          google::protobuf::util::MessageDifferencer diff;
+          diff.ReportDifferencesToString(&why);
+          const bool same = diff.Compare(expected.summary(), remote.summary()) &&
+                            expected.samples_size() == remote.samples_size() && remote.samples_size() > 0 &&
+                            google::protobuf::util::MessageDifferencer::Equals(
+                                expected.samples(expected.samples_size() - 1),
+                                remote.samples(remote.samples_size() - 1));
+          if (!same) {
+            ++mismatches;
+            std::lock_guard<std::mutex> lock(report_mu);
+            std::fprintf(stderr, "load_bench: job %s (%d) differs from its in-process run: %s rows %d vs %d\n",
+                         job.job_id().c_str(), i, why.c_str(), remote.samples_size(), expected.samples_size());
+          }
+        }
+        if (++done == warmup && server_pid > 0) rss_warm = rss_kib(server_pid);
         latencies[static_cast<std::size_t>(c)].push_back(
             std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       }
@@ -112,9 +232,48 @@ int main(int argc, char** argv) {
   };
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, %.2f s: "
               "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms\n",
-              clients, all.size(), jobs, failures.load(), samples.c_str(), seconds,
+              clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(), seconds,
               static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99));
+  bool ok = failures.load() == 0 && mismatches.load() == 0;
+  if (verify)
+    std::printf("load_bench: %d of %d results equal to their in-process runs (%d differ)\n",
+                static_cast<int>(all.size()) - mismatches.load(), jobs, mismatches.load());
+  if (server_pid > 0) {
+    const long end = rss_kib(server_pid);
+    std::printf("load_bench: server RSS %.1f MiB after %d jobs (warm-up), %.1f MiB after %d: "
+                "%+.2f KiB per job after the warm-up\n",
+                rss_warm / 1024.0, warmup, end / 1024.0, jobs,
+                jobs > warmup ? static_cast<double>(end - rss_warm) / (jobs - warmup) : 0.0);
+    const double growth = jobs > warmup ? static_cast<double>(end - rss_warm) / (jobs - warmup) : 0.0;
+    if (max_growth > 0 && growth > max_growth) {
+      std::printf("load_bench: RSS growth %.2f KiB per job is over --max-rss-growth %.2f\n", growth, max_growth);
+      ok = false;
+    }
+  }
+  if (watcher > 0) {
+    // The subscriber exits by itself once it has seen --jobs ends (bounded wait).
+    int status = 0;
+    bool exited = false;
+    for (int i = 0; i < 6000 && !exited; ++i) {
+      exited = waitpid(watcher, &status, WNOHANG) == watcher;
+      if (!exited) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    if (!exited) {
+      kill(watcher, SIGKILL);
+      waitpid(watcher, &status, 0);
+    }
+    std::ifstream in(watch_out);
+    std::string line;
+    int ends = 0, succeeded = 0;
+    while (std::getline(in, line)) {
+      ++ends;
+      if (line.find(" succeeded") != std::string::npos) ++succeeded;
+    }
+    std::printf("load_bench: DDS subscriber saw %d job ends (%d succeeded) of %d, exit %d\n", ends, succeeded,
+                jobs, exited && WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+    ok = ok && succeeded == jobs;
+  }
   spawned.reset();
   if (!dir.empty()) std::filesystem::remove_all(dir);
-  return failures.load() == 0 ? 0 : 1;
+  return ok ? 0 : 1;
 }

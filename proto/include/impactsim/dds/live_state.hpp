@@ -89,6 +89,10 @@ class Publisher {
   void publish_state(const std::string& job_id, std::int64_t index, const core::Sample& sample,
                      double progress);
   void publish_status(const StatusRecord& status);
+  // A job's states are over: unregisters its JointState instance, so that
+  // the writer's per-instance history (KEEP_LAST depth slots) is released.
+  // Samples already written are still delivered.
+  void end_states(const std::string& job_id);
   // Status from a job and the impacts seen so far.
   static StatusRecord status_of(const v1::Job& job, const std::vector<ImpactRecord>& impacts);
 
