@@ -3,7 +3,8 @@
 # Non-interactive; skips what is already installed. Needs root (or sudo).
 # gnuplot renders `impactctl plot`'s figures (SVG and PNG) and is part of the
 # default set, since the tests check those figures; --with-plots is accepted
-# for older instructions and changes nothing.
+# for older instructions and changes nothing. clang-14 and its runtime
+# (libFuzzer, sanitizers) build the fuzz targets that scripts/test.sh runs.
 set -euo pipefail
 
 PACKAGES=(
@@ -16,6 +17,7 @@ PACKAGES=(
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
   openssl
   gnuplot-nox
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -2,8 +2,10 @@
 # The whole test suite from a fresh Debian 12 machine: installs the packages,
 # builds, and runs every test with ctest; then builds the suite again with
 # AddressSanitizer + UndefinedBehaviorSanitizer (leak detection on) and runs
-# it once more. CI (.ci/run) runs exactly this. IMPACTSIM_SANITIZE=0 skips
-# the sanitizer pass (for a quick local run).
+# it once more; then builds the libFuzzer targets with clang and runs each for
+# IMPACTSIM_FUZZ_SECONDS (default 60). CI (.ci/run) runs exactly this.
+# IMPACTSIM_SANITIZE=0 skips the sanitizer pass, IMPACTSIM_FUZZ_SECONDS=0 the
+# fuzz stage (for a quick local run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -19,4 +21,11 @@ if [ "${IMPACTSIM_SANITIZE:-1}" != "0" ]; then
   (cd "${SANITIZE_BUILD_DIR:-build-asan}" &&
      ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
      ctest --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 600)
+fi
+
+if [ "${IMPACTSIM_FUZZ_SECONDS:-60}" != "0" ]; then
+  echo "== fuzz targets (clang, libFuzzer + ASan + UBSan), ${IMPACTSIM_FUZZ_SECONDS:-60} s each"
+  CC=clang-14 CXX=clang++-14 BUILD_DIR=${FUZZ_BUILD_DIR:-build-fuzz} BUILD_TYPE=RelWithDebInfo \
+    bash scripts/build.sh -DIMPACTSIM_FUZZ=ON
+  bash tests/fuzz/run.sh "${FUZZ_BUILD_DIR:-build-fuzz}" "${IMPACTSIM_FUZZ_SECONDS:-60}"
 fi
