@@ -117,9 +117,25 @@ std::size_t invalid_utf8(const std::string& s) {
 }
 
 // Walks a YAML tree into a message. Its pieces are also used by set_path.
+// `budget` bounds the mapping entries and list items read: text without YAML
+// aliases has fewer of them than it has bytes, while aliases may repeat an
+// anchor's content without bound (a 35 kB file that expands to 25 million
+// numbers, say).
 class Parser {
  public:
-  explicit Parser(std::vector<Issue>& issues) : issues_(issues) {}
+  Parser(std::vector<Issue>& issues, std::size_t budget) : issues_(issues), budget_(budget) {}
+
+  bool spend(const std::string& path) {
+    if (budget_ > 0) {
+      --budget_;
+      return true;
+    }
+    if (!exhausted_)
+      fail(path, "the document expands to more values than it has bytes (YAML aliases repeat "
+                 "their anchor's content): not read further");
+    exhausted_ = true;
+    return false;
+  }
 
   void message(const YAML::Node& node, pb::Message& msg, const std::string& path) {
     if (node.IsNull()) return;
@@ -129,6 +145,7 @@ class Parser {
     }
     const pb::Descriptor* d = msg.GetDescriptor();
     for (const auto& kv : node) {
+      if (!spend(path)) return;
       const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : "?";
       const pb::FieldDescriptor* f = d->FindFieldByName(key);
       const std::string field_path = join_path(path, key);
@@ -173,6 +190,7 @@ class Parser {
     const pb::Reflection* r = msg.GetReflection();
     std::size_t i = 0;
     for (const auto& item : node) {
+      if (!spend(path)) return;
       const std::string item_path = path + "[" + std::to_string(i++) + "]";
       if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
         message(item, *r->AddMessage(&msg, f), item_path);
@@ -310,7 +328,12 @@ class Parser {
   }
 
   std::vector<Issue>& issues_;
+  std::size_t budget_;
+  bool exhausted_ = false;
 };
+
+// Slack over the text's length in bytes, for the budget above.
+constexpr std::size_t kBudgetSlack = 16;
 
 // ---------------------------------------------------------------- writer
 
@@ -479,7 +502,7 @@ std::vector<Issue> set_path(pb::Message& root, std::string_view path_text,
   } catch (const YAML::Exception& e) {
     return {{path, "value '" + std::string(value_text) + "' is not valid YAML: " + e.what()}};
   }
-  Parser parser(issues);
+  Parser parser(issues, value_text.size() + kBudgetSlack);
   pb::Message* msg = &root;
   std::size_t pos = 0;
   std::string walked;
@@ -567,7 +590,7 @@ std::vector<Issue> apply_assignment(pb::Message& root, std::string_view assignme
 
 std::vector<Issue> parse_node(const YAML::Node& node, pb::Message& message) {
   std::vector<Issue> issues;
-  Parser(issues).message(node, message, "");
+  Parser(issues, kMaxDocumentBytes).message(node, message, "");
   return issues;
 }
 
@@ -581,7 +604,9 @@ std::vector<Issue> parse_document(std::string_view text, pb::Message& message) {
   } catch (const YAML::Exception& e) {
     return {{"", "not valid YAML/JSON: " + std::string(e.what())}};
   }
-  return parse_node(root, message);
+  std::vector<Issue> issues;
+  Parser(issues, text.size() + kBudgetSlack).message(root, message, "");
+  return issues;
 }
 
 std::vector<Issue> load_document(const std::string& path, pb::Message& message) {

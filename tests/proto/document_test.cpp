@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "impactsim/v1/result.pb.h"
@@ -173,6 +174,33 @@ TEST(Document, StringsMustBeUtf8) {
   ASSERT_TRUE(parse_document("name: caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96\n", s).empty());
   EXPECT_EQ(s.name(), "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\xa4\x96");
   EXPECT_TRUE(has(set_path(s, "name", "x\xff"), "name", "UTF-8"));
+}
+
+// Found by tests/fuzz/scenario_fuzz: YAML aliases repeat their anchor's
+// content, so a 35 kB file of 5000 aliases to a wall whose point is a list
+// of 5000 numbers expanded to 25 million (26 s, 600 MB); a sweep axis value
+// (set_path) did the same on the server.
+TEST(Document, AliasesMayNotExpandPastTheDocumentsSize) {
+  v1::Scenario s;
+  ASSERT_TRUE(parse_document("controller: {kp: &k [1, 2], kv: *k}\n", s).empty());
+  EXPECT_EQ(s.controller().kv_size(), 2);
+
+  std::string ones, aliases;
+  for (int i = 0; i < 5000; ++i) ones += i ? ", 1" : "1";
+  for (int i = 1; i < 5000; ++i) aliases += ", *w";
+  const std::string walls = "[&w {point: &p [" + ones + "]}" + aliases + "]";
+  // Refused where the budget ran out, once.
+  auto refused = [](const std::vector<Issue>& issues) {
+    return std::count_if(issues.begin(), issues.end(), [](const Issue& i) {
+      return i.path.rfind("walls[", 0) == 0 &&
+             i.message.find("expands to more values than it has bytes") != std::string::npos;
+    });
+  };
+  auto issues = parse_document("walls: " + walls + "\n", s);
+  EXPECT_EQ(refused(issues), 1) << dump(issues);
+  v1::Scenario t;
+  issues = set_path(t, "walls", walls);
+  EXPECT_EQ(refused(issues), 1) << dump(issues);
 }
 
 TEST(Document, NullLeavesTheDefaultAndUnsetOptionalsAreNullInJson) {

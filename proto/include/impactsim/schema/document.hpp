@@ -26,6 +26,9 @@ inline constexpr std::size_t kMaxDocumentBytes = 16u << 20;
 // unknown enum names are errors; enum values are their short lower-case
 // names (TERM_MODE_SWITCHED ↔ "switched"), the full name is accepted too.
 // Returns every problem found; the message is filled as far as possible.
+// YAML aliases may repeat an anchor's content, but the document may not
+// expand to more values than its text has bytes (parse_node: than
+// kMaxDocumentBytes).
 std::vector<Issue> parse_document(std::string_view text, google::protobuf::Message& message);
 std::vector<Issue> parse_node(const YAML::Node& node, google::protobuf::Message& message);
 
