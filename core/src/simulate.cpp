@@ -25,6 +25,7 @@ std::string_view to_string(Failure::Kind kind) {
     case Failure::Kind::invalid_scenario: return "invalid_scenario";
     case Failure::Kind::non_finite: return "non_finite";
     case Failure::Kind::singular: return "singular";
+    case Failure::Kind::diverged: return "diverged";
   }
   return "?";
 }
@@ -89,6 +90,9 @@ constexpr double kImpactTimeTolerance = 1.0e-12;
 // After a rebound the tip sits on the wall; round-off below this (m) is not
 // a new penetration.
 constexpr double kContactTolerance = 1.0e-12;
+// How far from its wall a located impact may be, m: the root finder stops
+// within 1e-12 s, so a smooth path is within nm of the wall.
+constexpr double kOnWallTolerance = 1.0e-6;
 
 }  // namespace
 
@@ -569,6 +573,22 @@ bool Simulator::Impl::step(Observer* observer) {
     ev.x = data.joints.col(n);
     ev.xdot = data.jacobian * theta_dot;
     tip_now = ev.x;
+    // A located crossing must be on the wall with the tip moving into it.
+    // When the step has diverged (huge gains or kappa), the integrated path
+    // is no longer smooth and the "crossing" is neither: say so instead of
+    // reporting an impulse of, say, -1e37 N*s.
+    {
+      const double gap = wall.signed_distance(ev.x);
+      const double approach = -ev.xdot.dot(wall.normal);
+      if (!(std::abs(gap) <= kOnWallTolerance) || !(approach > 0.0)) {
+        fail(Failure::Kind::diverged, "impact", -1,
+             "the integration diverged: wall " + std::to_string(hit) + " was crossed during the period, "
+             "but at the located instant the tip is " + fmt(gap) + " m from it, moving at " + fmt(approach) +
+             " m/s into it (|theta_dot| = " + fmt(theta_dot.norm()) +
+             " rad/s); lower controller.kappa (or kappa_mode: bounded), the gains or simulation.dt");
+        return false;
+      }
+    }
     ev.h = im.h;
     ev.impulse = impulse_magnitude(im.h, ev.xdot, wall);
     ev.effective_mass = 1.0 / im.h;

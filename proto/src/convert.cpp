@@ -383,6 +383,7 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
         break;
       case core::Failure::Kind::non_finite: f->set_kind(v1::FAILURE_KIND_NON_FINITE); break;
       case core::Failure::Kind::singular: f->set_kind(v1::FAILURE_KIND_SINGULAR); break;
+      case core::Failure::Kind::diverged: f->set_kind(v1::FAILURE_KIND_DIVERGED); break;
     }
     f->set_quantity(in.failure->quantity);
     if (in.failure->joint >= 0) f->set_joint(in.failure->joint);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <algorithm>
@@ -250,6 +251,85 @@ TEST(Simulate, BlowUpEndsAsNonFiniteNamingStepAndJoint) {
   EXPECT_EQ(r.summary.failure->kind, Failure::Kind::non_finite);
   EXPECT_GE(r.summary.failure->joint, 0);
   EXPECT_NE(r.summary.failure->message.find("at step"), std::string::npos);
+}
+
+// Issue 7's numerical edge cases: each gives a result or a clear terminal status.
+TEST(EdgeCases, AWallBehindTheMotionIsNeverReached) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.walls[0].point = Vec2(-2, 0);
+  s.walls[0].normal = Vec2(1, 0);  // the tip starts in front of it and moves away
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::duration);
+  EXPECT_FALSE(r.summary.first_impact);
+  EXPECT_EQ(r.summary.impact_count, 0);
+}
+
+TEST(EdgeCases, AZeroDurationTrajectoryHoldsTheArmStill) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.trajectory.duration = 0.0;
+  const Result r = simulate(s);
+  EXPECT_EQ(r.summary.end_reason, EndReason::duration);
+  EXPECT_EQ(r.summary.peak_tau_norm, 0.0);
+  EXPECT_LT(r.summary.max_tracking_error, 1e-12);
+}
+
+TEST(EdgeCases, KappaZeroIsTheBaselineAndHugeKappaEndsAsDiverged) {
+  const Result baseline = simulate(paper_scenario(Preset::baseline));
+  Scenario s = paper_scenario(Preset::proposed);
+  s.controller.kappa = 0.0;  // the impact term adds nothing: the baseline run
+  const Result zero = simulate(s);
+  ASSERT_TRUE(zero.summary.first_impact);
+  EXPECT_NEAR(zero.summary.first_impact->impulse, baseline.summary.first_impact->impulse, 1e-9);
+
+  s.controller.kappa = 1e12;  // fixed: the state explodes within a few periods
+  const Result huge = simulate(s);
+  ASSERT_EQ(huge.summary.end_reason, EndReason::failed);
+  ASSERT_TRUE(huge.summary.failure);
+  EXPECT_EQ(huge.summary.failure->kind, Failure::Kind::diverged);
+  EXPECT_NE(huge.summary.failure->message.find("lower controller.kappa"), std::string::npos)
+      << huge.summary.failure->message;
+  EXPECT_FALSE(huge.summary.first_impact) << "no impulse is reported from a diverged state";
+
+  s.controller.kappa_mode = KappaMode::bounded;  // eq. 35 caps it every period
+  const Result bounded = simulate(s);
+  EXPECT_EQ(bounded.summary.end_reason, EndReason::impact);
+  EXPECT_EQ(bounded.summary.norm_limit_exceedances, 0);
+}
+
+TEST(EdgeCases, GainsOfZeroStillReachTheWallAndGainsOf1e9EndNonFinite) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.controller.kp = Vec2(0, 0);
+  s.controller.kv = Vec2(0, 0);  // feed-forward only
+  const Result zero = simulate(s);
+  EXPECT_EQ(zero.summary.end_reason, EndReason::impact);
+  ASSERT_TRUE(zero.summary.first_impact);
+  EXPECT_TRUE(std::isfinite(zero.summary.first_impact->impulse));
+
+  s.controller.kp = Vec2(1e9, 1e9);
+  s.controller.kv = Vec2(1e9, 1e9);  // far beyond what a 1 ms period can integrate
+  const Result stiff = simulate(s);
+  ASSERT_EQ(stiff.summary.end_reason, EndReason::failed);
+  EXPECT_TRUE(stiff.summary.failure->kind == Failure::Kind::non_finite ||
+              stiff.summary.failure->kind == Failure::Kind::diverged)
+      << stiff.summary.failure->message;
+}
+
+TEST(EdgeCases, PerfectlyElasticImpactDoublesTheMomentumChange) {
+  Scenario s = paper_scenario(Preset::baseline);
+  const double e09 = simulate(s).summary.first_impact->impulse;
+  s.walls[0].restitution = 1.0;
+  s.simulation.on_impact = OnImpact::rebound;
+  const Result r = simulate(s);
+  ASSERT_TRUE(r.summary.first_impact);
+  EXPECT_NEAR(r.summary.first_impact->impulse, e09 * 2.0 / 1.9, 1e-9);  // eq. 27: (1 + e)
+  EXPECT_NE(r.summary.end_reason, EndReason::failed);
+  // The tip leaves the wall as fast as it came (eq. 25 with e = 1).
+  const ImpactEvent& ev = *r.summary.first_impact;
+  ArmData d(s.arm);
+  kinematics(s.arm, d, ev.theta);
+  const double before = s.walls[0].normal.dot(d.jacobian * ev.theta_dot);
+  const double after = s.walls[0].normal.dot(d.jacobian * (ev.theta_dot + ev.delta_theta_dot));
+  EXPECT_NEAR(after, -before, 1e-9);
 }
 
 TEST(Simulate, InvalidScenarioFailsBeforeTheFirstStep) {

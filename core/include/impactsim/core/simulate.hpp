@@ -74,7 +74,9 @@ enum class EndReason {
 std::string_view to_string(EndReason reason);
 
 struct Failure {
-  enum class Kind { invalid_scenario, non_finite, singular };
+  // diverged: the integrated state is finite but no longer physical (the
+  // tip "hits" a wall it is not on, or while moving away from it).
+  enum class Kind { invalid_scenario, non_finite, singular, diverged };
   Kind kind = Kind::non_finite;
   std::string quantity;  // e.g. "theta", "tau", "sigma_min(J)"
   int joint = -1;        // -1 when not tied to one joint
