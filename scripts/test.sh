@@ -2,10 +2,11 @@
 # The whole test suite from a fresh Debian 12 machine: installs the packages,
 # builds, and runs every test with ctest; then builds the suite again with
 # AddressSanitizer + UndefinedBehaviorSanitizer (leak detection on) and runs
-# it once more; then builds the libFuzzer targets with clang and runs each for
-# IMPACTSIM_FUZZ_SECONDS (default 60). CI (.ci/run) runs exactly this.
-# IMPACTSIM_SANITIZE=0 skips the sanitizer pass, IMPACTSIM_FUZZ_SECONDS=0 the
-# fuzz stage (for a quick local run).
+# it once more; then the core and job manager/store tests under
+# ThreadSanitizer (scripts/tsan.sh); then builds the libFuzzer targets with
+# clang and runs each for IMPACTSIM_FUZZ_SECONDS (default 60). CI (.ci/run)
+# runs exactly this. IMPACTSIM_SANITIZE=0 skips the ASan and TSan passes,
+# IMPACTSIM_FUZZ_SECONDS=0 the fuzz stage (for a quick local run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -21,6 +22,8 @@ if [ "${IMPACTSIM_SANITIZE:-1}" != "0" ]; then
   (cd "${SANITIZE_BUILD_DIR:-build-asan}" &&
      ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
      ctest --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 600)
+  echo "== core and job manager/store tests under TSan"
+  bash scripts/tsan.sh
 fi
 
 if [ "${IMPACTSIM_FUZZ_SECONDS:-60}" != "0" ]; then
