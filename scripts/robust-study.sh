@@ -31,18 +31,20 @@ stats() { local c; c=$(col "$1" "$2"); awk -F, -v c="$c" 'NR > 1 { v = $c + 0; s
 # Sum of a column.
 total() { local c; c=$(col "$1" "$2"); awk -F, -v c="$c" 'NR > 1 { s += $c } END { print s + 0 }' "$1"; }
 
-printf '| scenario | baseline impulse | robust impulse | reduction | exceedances (norm/joint) | spread over 21 starts | spread over dt x hold | tracking robust / baseline |\n'
+printf '| scenario | baseline impulse | robust impulse | reduction | exceedances (norm/joint) | spread over 21 starts | spread over dt x hold | tracking robust / baseline (/ baseline with hold prediction) |\n'
 printf '|---|---|---|---|---|---|---|---|\n'
 i=0
 for entry in "${scenarios[@]}"; do
   IFS='|' read -r name file extra <<< "$entry"
   i=$((i + 1))
   # shellcheck disable=SC2086
-  $ctl compare --local "$file" $extra --variants baseline,robust --csv "$out/$i-compare.csv" > /dev/null || true
+  $ctl compare --local "$file" $extra --variants baseline,robust,baseline+controller.hold_prediction=true \
+    --csv "$out/$i-compare.csv" > /dev/null || true
   base=$(awk -F, 'NR == 2 { print $5 }' "$out/$i-compare.csv")
   rob=$(awk -F, 'NR == 3 { print $5 }' "$out/$i-compare.csv")
   track_c=$(col "$out/$i-compare.csv" max_tracking_error)
-  track=$(awk -F, -v c="$track_c" 'NR == 2 { b = $c } NR == 3 { r = $c } END { printf "%.3f", r / b }' "$out/$i-compare.csv")
+  # Against the paper's baseline, and against baseline with robust's hold prediction too.
+  track=$(awk -F, -v c="$track_c" 'NR == 2 { b = $c } NR == 3 { r = $c } NR == 4 { p = $c } END { printf "%.3f (%.2f)", r / b, r / p }' "$out/$i-compare.csv")
   exc_n=$(awk -F, -v c="$(col "$out/$i-compare.csv" norm_limit_exceedances)" 'NR == 3 { print $c }' "$out/$i-compare.csv")
   exc_j=$(awk -F, -v c="$(col "$out/$i-compare.csv" joint_limit_exceedances)" 'NR == 3 { print $c }' "$out/$i-compare.csv")
   # Perturb each of the first three joints around its own start value.

@@ -33,6 +33,7 @@ void apply_preset(Preset preset, ControllerConfig& config) {
       config.kappa_mode = KappaMode::bounded;
       config.kappa_fraction = 0.5;
       config.null_damping = 50.0;
+      config.hold_prediction = true;
       break;
   }
 }

@@ -279,6 +279,8 @@ struct Simulator::Impl {
   bool finished = false;
   Sample sample;
   // Integrator scratch.
+  JointVec previous_acc;  // θ̈ at the previous period's start (hold prediction)
+  bool predict_hold = false;
   JointVec acc0, acc, th_stage, thd_stage, dth_sum, dthd_sum, th_new, thd_new, th_probe, thd_probe;
 
   bool step(Observer* observer);
@@ -340,6 +342,8 @@ Simulator::Impl::Impl(const Scenario& s)
   controller.emplace(model, s.controller, normal);
   theta = s.theta0;
   theta_dot = s.theta_dot0.size() == n ? s.theta_dot0 : JointVec::Zero(n);
+  previous_acc = JointVec::Zero(n);
+  predict_hold = controller->config().hold_prediction && s.simulation.control_hold == ControlHold::zoh;
   start_point = tip_position(model, theta);
   periods = static_cast<std::int64_t>(std::ceil(s.simulation.duration / s.simulation.dt - 1e-9));
   if (periods < 0) periods = 0;
@@ -457,7 +461,25 @@ bool Simulator::Impl::step(Observer* observer) {
     return false;
   }
   const TaskTarget target = sc.trajectory.at(t, start_point);
-  controller->compute(data, theta_dot, data.joints.col(n), target, out);
+  // Measured at the period start, whatever state the controller works on.
+  const Vec2 tracking_error = target.x - data.joints.col(n);
+  if (predict_hold) {
+    // Two passes: predict with the previous period's acceleration, then
+    // again with the acceleration the first pass's torque gives here.
+    const double half = 0.5 * cfg.dt;
+    const TaskTarget mid = sc.trajectory.at(t + half, start_point);
+    acc = previous_acc;
+    for (int pass = 0; pass < 2; ++pass) {
+      th_probe = theta + half * theta_dot + (0.5 * half * half) * acc;
+      thd_probe = theta_dot + half * acc;
+      compute_all(model, data, th_probe, thd_probe);
+      controller->compute(data, thd_probe, data.joints.col(n), mid, out);
+      compute_all(model, data, theta, theta_dot);  // back to the actual state
+      if (pass == 0) forward_dynamics(data, out.tau, acc);
+    }
+  } else {
+    controller->compute(data, theta_dot, data.joints.col(n), target, out);
+  }
   if (out.sigma_min < cfg.singular_threshold) {
     fail(Failure::Kind::singular, "sigma_min(J)", -1,
          "singular pose: sigma_min(J) = " + fmt(out.sigma_min) +
@@ -473,6 +495,7 @@ bool Simulator::Impl::step(Observer* observer) {
 
   // θ̈ at the period start: the sample's and the integrator's first stage.
   forward_dynamics(data, out.tau, acc0);
+  previous_acc = acc0;
   const Vec2 tip_at_start = data.joints.col(n);
   const bool last = k >= periods;
   if (k % cfg.sample_every == 0 || last) {
@@ -489,7 +512,7 @@ bool Simulator::Impl::step(Observer* observer) {
   if (sum.impact_count == 0) {
     sum.peak_abs_tau = sum.peak_abs_tau.cwiseMax(out.tau.cwiseAbs());
     sum.peak_tau_norm = std::max(sum.peak_tau_norm, out.tau_norm);
-    sum.max_tracking_error = std::max(sum.max_tracking_error, out.tracking_error.norm());
+    sum.max_tracking_error = std::max(sum.max_tracking_error, tracking_error.norm());
     sum.max_null_speed = std::max(sum.max_null_speed, out.thetadot_null.norm());
   }
   if (out.exceeds_norm_limit) ++sum.norm_limit_exceedances;

@@ -195,7 +195,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
   } else if (c.torque_limit_size() > 0) {
     cc.torque_limit = to_joint_vec(c.torque_limit(), 1.0);
   } else {
-    cc.torque_limit = core::JointVec::Constant(n, 1000.0);
+    cc.torque_limit = core::JointVec::Constant(n, core::kDefaultTorqueLimit);
   }
   cc.saturate = c.saturate();
   if (enum_known<v1::GeneralizedInverse>(c.inverse(), issues, "controller.inverse",
@@ -205,6 +205,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
                      : core::GeneralizedInverse::pseudoinverse;
   if (c.has_impact_wall()) cc.impact_wall = c.impact_wall();
   if (c.has_null_damping()) cc.null_damping = c.null_damping();
+  if (c.has_hold_prediction()) cc.hold_prediction = c.hold_prediction();
 
   // Simulation.
   const v1::SimulationSettings& s = in.simulation();
@@ -309,13 +310,14 @@ v1::Scenario to_proto(const core::Scenario& in) {
   put(pc->mutable_kv(), c.kv);
   put(pc->mutable_torque_limit(), c.torque_limit.size() == in.arm.dof()
                                       ? c.torque_limit
-                                      : core::JointVec::Constant(in.arm.dof(), 1000.0));
+                                      : core::JointVec::Constant(in.arm.dof(), core::kDefaultTorqueLimit));
   pc->set_saturate(c.saturate);
   pc->set_inverse(c.inverse == core::GeneralizedInverse::inertia_squared
                       ? v1::GENERALIZED_INVERSE_INERTIA_SQUARED
                       : v1::GENERALIZED_INVERSE_PSEUDOINVERSE);
   pc->set_impact_wall(c.impact_wall);
   pc->set_null_damping(c.null_damping);
+  pc->set_hold_prediction(c.hold_prediction);
   const core::SimulationConfig& s = in.simulation;
   v1::SimulationSettings* ps = out.mutable_simulation();
   ps->set_dt(s.dt);

@@ -536,10 +536,14 @@ namespace {
 
 // Issue 8's structural criteria for the robust preset on the paper scenario.
 TEST(Robust, PaperScenarioCriteria) {
-  const double baseline = simulate(paper_scenario(Preset::baseline)).summary.first_impact->impulse;
+  const Result base = simulate(paper_scenario(Preset::baseline));
+  const double baseline = base.summary.first_impact->impulse;
   const Result r = simulate(paper_scenario(Preset::robust));
   ASSERT_EQ(r.summary.end_reason, EndReason::impact);
   EXPECT_LT(r.summary.first_impact->impulse, 0.5 * baseline);
+  // Tracking within 10 % of baseline's: met through the hold prediction
+  // (without it, 1.8 times baseline's error).
+  EXPECT_LE(r.summary.max_tracking_error, 1.1 * base.summary.max_tracking_error);
   EXPECT_EQ(r.summary.norm_limit_exceedances, 0);
   EXPECT_EQ(r.summary.joint_limit_exceedances, 0);
   EXPECT_LE(r.summary.peak_abs_tau.maxCoeff(), 1000.0);
@@ -566,6 +570,23 @@ TEST(Robust, PaperScenarioCriteria) {
   double mean = 0;
   for (double i : impulses) mean += i / impulses.size();
   EXPECT_LT((*hi - *lo) / mean, 0.05) << "min " << *lo << " max " << *hi;
+}
+
+TEST(Robust, HoldPredictionCutsTheDriftOfAHeldTorque) {
+  // The same preset with and without the prediction, and baseline with it.
+  Scenario s = paper_scenario(Preset::robust);
+  const double with = simulate(s).summary.max_tracking_error;
+  s.controller.hold_prediction = false;
+  const Result without = simulate(s);
+  EXPECT_LT(with, 0.2 * without.summary.max_tracking_error);
+  // The impulse hardly depends on it.
+  s.controller.hold_prediction = true;
+  EXPECT_NEAR(simulate(s).summary.first_impact->impulse, without.summary.first_impact->impulse, 0.01);
+  // It applies to a held torque only: per-stage control is unchanged by it.
+  s.simulation.control_hold = ControlHold::per_stage;
+  const double per_stage_on = simulate(s).summary.max_tracking_error;
+  s.controller.hold_prediction = false;
+  EXPECT_EQ(simulate(s).summary.max_tracking_error, per_stage_on);
 }
 
 TEST(Robust, NullSpaceVelocityStaysBoundedOverLongMotion) {

@@ -39,8 +39,8 @@ enum class Preset {
   baseline,  // torque term switched, impact term off: Chung et al. [9]
   proposed,  // both switched: the paper's algorithm
   // Not the paper's: torque term switched, impact term always on with κ
-  // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound) and
-  // null-space damping 50 1/s. See README "A robust preset".
+  // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound),
+  // null-space damping 50 1/s and hold prediction. See README "A robust preset".
   robust,
 };
 
@@ -63,9 +63,21 @@ struct ControllerConfig {
   // θ̈h3 = −Kd·θ̇h, which lies in the null space like θ̈h1 and θ̈h2 and bounds
   // the null-space velocity that an always-on impact term would build up.
   double null_damping = 0.0;  // 1/s
+  // Hold prediction (not in the paper; a zero-order-hold compensation): the
+  // period's torque is computed at the state predicted for mid-period,
+  // θ + θ̇·dt/2 + a·dt²/8 and θ̇ + a·dt/2, against the target at t + dt/2,
+  // instead of at the period start; a is first the previous period's
+  // acceleration, then (a second pass) the one the first pass's torque
+  // gives at the period start. With a held torque the tip drifts from the plan in proportion to
+  // dt and to how fast the state changes within the period, which the
+  // null-space motion of the robust preset makes larger; this cuts that
+  // drift five- to fortyfold (README "A robust preset"). Only with
+  // simulation.control_hold = zoh.
+  bool hold_prediction = false;
 };
 
-// The preset's terms (and, for robust, its κ mode, fraction and damping);
+// The preset's terms (and, for robust, its κ mode, fraction, damping and
+// hold prediction);
 // everything else is left as it is.
 void apply_preset(Preset preset, ControllerConfig& config);
 std::string_view to_string(Preset preset);
