@@ -52,7 +52,8 @@ foreach(t job_store job_manager)
   impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs LABELS tsan)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
-impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema)
+find_package(SQLite3 REQUIRED)  # the store is checked with PRAGMA integrity_check
+impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema SQLite::SQLite3)
 target_include_directories(service_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(service_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"

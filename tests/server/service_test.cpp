@@ -1,7 +1,9 @@
 // impactsim-server as a process: every RPC, its errors, cancellation,
 // SIGKILL and restart, deadlines, tokens, health and draining. Each test
 // starts its own server on an ephemeral loopback port with a fresh store.
+#include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
@@ -432,6 +434,58 @@ TEST_F(Fixture, SigkillThenRestartKeepsResultsAndRequeuesInterruptedJobs) {
   wait_for(interrupted.job_id(), v1::JOB_STATE_CANCELLED);
   // New ids do not collide with the old ones.
   EXPECT_NE(submit(paper(core::Preset::baseline)).job_id(), finished.job_id());
+}
+
+// 1,000 jobs queued at once, the server SIGKILLed while results are being
+// written; on restart the store is intact, every acknowledged job is there,
+// and every result (those written before the kill and those of the
+// re-queued jobs) equals its in-process run.
+TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
+  start();
+  constexpr int kJobs = 1000;
+  std::vector<v1::Scenario> scenarios;
+  std::vector<std::string> ids;
+  for (int i = 0; i < kJobs; ++i) {
+    core::Scenario s = core::paper_scenario(core::Preset::baseline);
+    s.theta0[2] += i * 1e-9;  // each job its own result
+    s.simulation.sample_every = 10;
+    scenarios.push_back(schema::to_proto(s));
+    const v1::Job job = submit(scenarios.back());
+    ASSERT_FALSE(job.job_id().empty());
+    ids.push_back(job.job_id());  // acknowledged: persisted before the reply
+  }
+  // Kill while the writer is busy: some results stored, most jobs not yet run.
+  for (int i = 0; i < 12000 && get(ids[kJobs / 10]).state() != v1::JOB_STATE_SUCCEEDED; ++i)
+    std::this_thread::sleep_for(5ms);
+  ASSERT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open_v2((dir_ + "/jobs.db").c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    sqlite3_stmt* st = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA integrity_check", -1, &st, nullptr), SQLITE_OK);
+    ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+    EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(st, 0)), "ok");
+    sqlite3_finalize(st);
+    sqlite3_close(db);
+  }
+
+  start();  // same store; interrupted and queued jobs are re-queued
+  int succeeded_before = 0;
+  for (const std::string& id : ids) {
+    const v1::Job j = get(id);
+    ASSERT_EQ(j.job_id(), id) << "acknowledged job lost";
+    if (j.state() == v1::JOB_STATE_SUCCEEDED) ++succeeded_before;
+  }
+  EXPECT_GE(succeeded_before, kJobs / 10);
+  for (int i = 0; i < kJobs; ++i) {
+    const v1::Job end = wait_for(ids[i], v1::JOB_STATE_SUCCEEDED);
+    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i];
+    const v1::Result expected = in_process(scenarios[i]);
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(ids[i], false).summary(),
+                                                                   expected.summary()))
+        << ids[i];
+  }
 }
 
 TEST_F(Fixture, SigkillThenRestartWithOnRestartFailMarksInterrupted) {
