@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates BENCHMARKS.md: core (Google Benchmark), server load (1, 8 and
 # 16 clients), live state beside ddsperf, sweep throughput over 1-3 servers,
-# with the machine's facts. Needs a build (scripts/build.sh). Bounded: a few
+# the 10,000-job load test, with the machine's facts. Needs a build (scripts/build.sh). Bounded: a few
 # minutes on 2 cores. All traffic on loopback.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -59,6 +59,12 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
     n=$(echo "$targets" | tr ',' '\n' | wc -l)
     awk -v n="$n" -v s="$start" -v e="$end" 'BEGIN { printf "| %d | %.0f |\n", n, 300 / (e - s) }'
   done
+  echo
+  echo "## Load test (\`scripts/load-test.sh\`: 10,000 jobs, 16 clients, a DDS subscriber, results checked)"
+  echo
+  echo '```'
+  LOAD_TIMEOUT=1200 bash scripts/load-test.sh 2>&1 | grep '^load_bench' || true
+  echo '```'
   echo
   echo "Reproduce: \`bash scripts/benchmarks.sh\` (writes this file)."
 } > "$out"
