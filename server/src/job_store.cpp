@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <random>
 
@@ -117,8 +118,8 @@ JobStore::~JobStore() { sqlite3_close_v2(db_); }
 bool JobStore::exec(const char* sql) {
   char* msg = nullptr;
   if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) == SQLITE_OK) return true;
-  set_error(msg ? msg : sqlite_error());
-  sqlite3_free(msg);
+  sqlite3_free(msg);  // the same text as sqlite3_errmsg, which sqlite_error() extends
+  set_error(sqlite_error());
   return false;
 }
 
@@ -127,7 +128,16 @@ void JobStore::set_error(std::string e) {
   last_error_ = std::move(e);
 }
 
-std::string JobStore::sqlite_error() const { return db_ ? sqlite3_errmsg(db_) : "out of memory"; }
+std::string JobStore::sqlite_error() const {
+  if (!db_) return "out of memory";
+  std::string e = sqlite3_errmsg(db_);
+  // The operating system's reason, when there is one: "disk I/O error (File too large)".
+  const int code = sqlite3_extended_errcode(db_) & 0xff;
+  if (const int os = sqlite3_system_errno(db_); os != 0 && (code == SQLITE_IOERR || code == SQLITE_FULL ||
+                                                             code == SQLITE_CANTOPEN))
+    e += std::string(" (") + std::strerror(os) + ")";
+  return e;
+}
 
 std::string JobStore::last_error() const {
   std::lock_guard<std::mutex> lock(error_mutex_);
@@ -173,12 +183,18 @@ JobStore::Transaction::Transaction(JobStore& store) : store_(store), lock_(store
 }
 
 JobStore::Transaction::~Transaction() {
-  if (open_) store_.exec("ROLLBACK");
+  if (open_ && sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
+}
+
+bool JobStore::Transaction::fail() {
+  failed_ = true;
+  if (open_ && sqlite3_get_autocommit(store_.db_) != 0) open_ = false;  // SQLite rolled it back
+  return false;
 }
 
 bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
                                     const v1::Scenario* scenario) {
-  if (!open_) return false;
+  if (!open_ || failed_) return false;
   std::string job_blob, scenario_blob;
   job.SerializeToString(&job_blob);
   bool ok;
@@ -203,42 +219,45 @@ bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
     ok = s.ok() && s.step() == SQLITE_DONE;
     if (ok && sqlite3_changes(store_.db_) != 1) {
       store_.set_error("no job with sequence number " + std::to_string(seq) + " to update");
-      return false;
+      return fail();
     }
   }
-  if (!ok) store_.set_error(store_.sqlite_error());
-  return ok;
+  if (!ok) {
+    store_.set_error(store_.sqlite_error());
+    return fail();
+  }
+  return true;
 }
 
 bool JobStore::Transaction::put_result(const std::string& job_id, const v1::Result& result) {
-  if (!open_) return false;
+  if (!open_ || failed_) return false;
   std::string blob;
   result.SerializeToString(&blob);
   Statement s(store_.db_, "INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)");
   s.bind(1, job_id);
   s.bind_blob(2, blob);
-  const bool ok = s.ok() && s.step() == SQLITE_DONE;
-  if (!ok) store_.set_error(store_.sqlite_error());
-  return ok;
+  if (s.ok() && s.step() == SQLITE_DONE) return true;
+  store_.set_error(store_.sqlite_error());
+  return fail();
 }
 
 bool JobStore::Transaction::put_sweep(const v1::Sweep& sweep) {
-  if (!open_) return false;
+  if (!open_ || failed_) return false;
   std::string blob;
   sweep.SerializeToString(&blob);
   Statement s(store_.db_, "INSERT OR REPLACE INTO sweeps(sweep_id, sweep) VALUES(?1, ?2)");
   s.bind(1, sweep.sweep_id());
   s.bind_blob(2, blob);
-  const bool ok = s.ok() && s.step() == SQLITE_DONE;
-  if (!ok) store_.set_error(store_.sqlite_error());
-  return ok;
+  if (s.ok() && s.step() == SQLITE_DONE) return true;
+  store_.set_error(store_.sqlite_error());
+  return fail();
 }
 
 bool JobStore::Transaction::commit() {
   if (!open_) return false;
   open_ = false;
-  if (store_.exec("COMMIT")) return true;
-  store_.exec("ROLLBACK");
+  if (!failed_ && store_.exec("COMMIT")) return true;
+  if (sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
   return false;
 }
 

@@ -48,12 +48,19 @@ class JobStore {
     bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario);
     bool put_result(const std::string& job_id, const v1::Result& result);
     bool put_sweep(const v1::Sweep& sweep);
+    // False, rolling back, if any put failed: a transaction is all or nothing.
     bool commit();
 
    private:
+    // After a failed statement: no further statement runs in this
+    // transaction. SQLite rolls a transaction back by itself on some errors
+    // (SQLITE_FULL, SQLITE_IOERR, ...); statements after that would run in
+    // autocommit mode and persist on their own.
+    bool fail();
     JobStore& store_;
     std::unique_lock<std::mutex> lock_;
     bool open_ = false;
+    bool failed_ = false;
   };
 
   std::optional<v1::Result> get_result(const std::string& job_id);

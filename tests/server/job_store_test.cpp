@@ -9,9 +9,12 @@
 
 #include <google/protobuf/util/time_util.h>
 #include <stdlib.h>
+#include <sys/resource.h>
 
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <set>
 #include <string>
 
 #include "impactsim/core/simulate.hpp"
@@ -394,6 +397,71 @@ TEST(JobStoreTransaction, NothingIsWrittenAfterCommit) {
   EXPECT_FALSE(tx.put_job(2, make_job("x-00000002", v1::JOB_STATE_QUEUED), &sc));
   EXPECT_FALSE(tx.put_result("x-00000001", v1::Result()));
   EXPECT_FALSE(tx.put_sweep(make_sweep("x-s00000001", 1)));
+}
+
+}  // namespace
+}  // namespace impactsim::server
+
+namespace impactsim::server {
+namespace {
+
+// A disk that fills mid-transaction (the store's files capped with
+// RLIMIT_FSIZE): SQLite rolls the transaction back by itself, and nothing
+// put after the failure may persist on its own. Every transaction is all or
+// nothing; the reason says what failed.
+TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  const v1::Result big = paper_result();  // ~0.3 MB with every sample
+
+  rlimit saved{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
+  const auto previous = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit capped = saved;
+  capped.rlim_cur = 3 << 20;
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &capped), 0);
+  std::vector<int> committed, refused;
+  std::string reason;
+  for (int i = 1; i <= 60; ++i) {
+    // Two jobs and a result per transaction: the result is the one that fills the disk.
+    JobStore::Transaction tx(*store);
+    const std::string a = "f-" + std::to_string(2 * i), b = "f-" + std::to_string(2 * i + 1);
+    bool ok = tx.put_job(2 * i, make_job(a, v1::JOB_STATE_SUCCEEDED), &sc);
+    ok = tx.put_result(a, big) && ok;
+    ok = tx.put_job(2 * i + 1, make_job(b, v1::JOB_STATE_QUEUED), &sc) && ok;
+    if (ok && tx.commit()) {
+      committed.push_back(i);
+    } else {
+      refused.push_back(i);
+      if (reason.empty()) reason = store->last_error();
+    }
+  }
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &saved), 0);
+  std::signal(SIGXFSZ, previous);
+  ASSERT_FALSE(refused.empty()) << "the cap was never reached";
+  ASSERT_FALSE(committed.empty());
+  // SQLite's words for it: "disk I/O error" (EFBIG, with the OS reason where
+  // SQLite records it) or "database or disk is full" (ENOSPC).
+  EXPECT_TRUE(reason.find("disk I/O error") != std::string::npos || reason.find("full") != std::string::npos)
+      << reason;
+
+  store.reset();
+  store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  std::set<std::string> present;
+  for (const StoredJob& j : store->load_jobs()) present.insert(j.job.job_id());
+  for (int i : committed) {
+    EXPECT_TRUE(present.count("f-" + std::to_string(2 * i))) << i;
+    EXPECT_TRUE(present.count("f-" + std::to_string(2 * i + 1))) << i;
+    EXPECT_TRUE(store->get_result("f-" + std::to_string(2 * i)).has_value()) << i;
+  }
+  for (int i : refused) {
+    EXPECT_FALSE(present.count("f-" + std::to_string(2 * i))) << "half of a refused transaction persisted: " << i;
+    EXPECT_FALSE(present.count("f-" + std::to_string(2 * i + 1))) << "half of a refused transaction persisted: " << i;
+  }
 }
 
 }  // namespace

@@ -42,9 +42,9 @@ v1::Scenario long_job() {
 
 class Fixture : public ::testing::Test {
  protected:
-  void start(std::vector<std::string> args = {}) {
+  void start(std::vector<std::string> args = {}, long max_file_bytes = 0) {
     if (dir_.empty()) dir_ = testing::make_temp_dir();
-    server_ = std::make_unique<ServerProcess>(kServer, dir_, std::move(args));
+    server_ = std::make_unique<ServerProcess>(kServer, dir_, std::move(args), max_file_bytes);
     ASSERT_TRUE(server_->started()) << server_->log();
     channel_ = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
     stub_ = v1::Simulation::NewStub(channel_);
@@ -485,6 +485,53 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
     EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(ids[i], false).summary(),
                                                                    expected.summary()))
         << ids[i];
+  }
+}
+
+// A full disk (the server's files capped at 6 MB; each result with every
+// sample takes ~0.3 MB of it): submissions the store
+// cannot take are refused with the store's reason, nothing acknowledged is
+// lost, and after a restart with room every acknowledged job completes.
+TEST_F(Fixture, AFullStoreRefusesNewWorkAndLosesNothingAcknowledged) {
+  start({"--log-level", "warn"}, 6 << 20);
+  std::vector<std::pair<std::string, v1::Scenario>> acknowledged;
+  std::string refusal;
+  for (int i = 0; i < 400 && refusal.empty(); ++i) {
+    core::Scenario s = core::paper_scenario(core::Preset::baseline);
+    s.theta0[2] += i * 1e-9;
+    v1::SubmitScenarioRequest req;
+    *req.mutable_scenario() = schema::to_proto(s);
+    v1::Job job;
+    const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+    if (st.ok()) {
+      acknowledged.emplace_back(job.job_id(), req.scenario());
+    } else {
+      EXPECT_EQ(st.error_code(), grpc::StatusCode::INTERNAL) << st.error_message();
+      refusal = st.error_message();
+    }
+  }
+  ASSERT_FALSE(refusal.empty()) << "the store never filled up";
+  EXPECT_NE(refusal.find("the job store could not be written"), std::string::npos) << refusal;
+  // The capped file fails with EFBIG (SQLite: disk I/O error); a full disk
+  // says "database or disk is full" (ENOSPC). Either way the OS reason is named.
+  EXPECT_TRUE(refusal.find("File too large") != std::string::npos ||
+              refusal.find("full") != std::string::npos)
+      << refusal;
+  ASSERT_GT(acknowledged.size(), 10u);
+  // While it runs, every acknowledged job finishes and serves its result
+  // (from memory when the store could not take it).
+  for (const auto& [id, scenario] : acknowledged) {
+    ASSERT_EQ(wait_for(id, v1::JOB_STATE_SUCCEEDED).state(), v1::JOB_STATE_SUCCEEDED) << id;
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(id, false).summary(),
+                                                                   in_process(scenario).summary()));
+  }
+  // Restarted with room: every acknowledged job is there and ends with its result.
+  server_->stop(SIGTERM);
+  start();
+  for (const auto& [id, scenario] : acknowledged) {
+    ASSERT_EQ(wait_for(id, v1::JOB_STATE_SUCCEEDED).state(), v1::JOB_STATE_SUCCEEDED) << id;
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(id, false).summary(),
+                                                                   in_process(scenario).summary()));
   }
 }
 

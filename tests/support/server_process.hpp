@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -30,7 +31,10 @@ inline std::string make_temp_dir(const std::string& prefix = "impactsim-test-") 
 class ServerProcess {
  public:
   // `dir` holds the port file, the log and (unless args name --store) the store.
-  ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> args)
+  // `max_file_bytes` > 0 caps the size of any file the server writes
+  // (RLIMIT_FSIZE, SIGXFSZ ignored): a full disk, without needing one.
+  ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> args,
+                long max_file_bytes = 0)
       : dir_(dir) {
     port_file_ = dir + "/port";
     log_file_ = dir + "/server.log";
@@ -45,6 +49,11 @@ class ServerProcess {
     argv.insert(argv.end(), args.begin(), args.end());
     pid_ = fork();
     if (pid_ == 0) {
+      if (max_file_bytes > 0) {
+        const rlimit limit{static_cast<rlim_t>(max_file_bytes), static_cast<rlim_t>(max_file_bytes)};
+        setrlimit(RLIMIT_FSIZE, &limit);
+        signal(SIGXFSZ, SIG_IGN);  // writes past the limit fail with EFBIG instead
+      }
       const int fd = open(log_file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
       dup2(fd, STDERR_FILENO);
       dup2(fd, STDOUT_FILENO);
