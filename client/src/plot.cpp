@@ -219,7 +219,7 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
       const double tx = -w.normal.y(), ty = w.normal.x(), L = 4.0 * span + 10.0;
       walls << num(w.point.x() - L * tx) << " " << num(w.point.y() - L * ty) << "\n"
             << num(w.point.x() + L * tx) << " " << num(w.point.y() + L * ty) << "\n\n";
-      // A short tick along the normal marks the free side.
+      // The view includes each wall's point.
       box[0] = std::min(box[0], w.point.x()), box[1] = std::max(box[1], w.point.x());
       box[2] = std::min(box[2], w.point.y()), box[3] = std::max(box[3], w.point.y());
     }
