@@ -23,5 +23,11 @@
       </Peers>
       -->
     </Discovery>
+    <Internal>
+      <!-- As in cyclonedds-loopback.xml: an ACK request with every write,
+           or a reliable subscriber never acknowledges a busy server's
+           joint states and the server keeps them all. -->
+      <HeartbeatInterval>1 us</HeartbeatInterval>
+    </Internal>
   </Domain>
 </CycloneDDS>

@@ -23,5 +23,14 @@
         <Peer Address="127.0.0.1"/>
       </Peers>
     </Discovery>
+    <Internal>
+      <!-- Ask the readers for an ACK with every write. Cyclone 0.10 gives
+           KEEP_LAST writers (all of ours) no unacknowledged-data limit and
+           so asks for an ACK only once a writer has been idle for 0.8 x
+           this interval (default 100 ms): a state writer that never pauses
+           that long (many jobs streaming) is never acknowledged, and keeps
+           every sample it wrote, finished jobs' included, until it does. -->
+      <HeartbeatInterval>1 us</HeartbeatInterval>
+    </Internal>
   </Domain>
 </CycloneDDS>

@@ -45,6 +45,13 @@ dds_qos_t* state_qos(const Options& o, bool writer) {
   dds_qset_reliability(q, o.best_effort_state ? DDS_RELIABILITY_BEST_EFFORT : DDS_RELIABILITY_RELIABLE,
                        DDS_MSECS(100));
   dds_qset_durability(q, DDS_DURABILITY_VOLATILE);
+  // KEEP_LAST: a lagging reader never blocks a write. Cyclone then bounds the
+  // writer's history only per instance (one per job, unregistered at its
+  // end) and frees a sample once every reader has acknowledged it; readers
+  // acknowledge only when asked, and a KEEP_LAST writer asks only after a
+  // pause, so the loopback configuration sets Internal/HeartbeatInterval to
+  // ask with every write (deploy/dds/cyclonedds-loopback.xml). Without it a
+  // busy server kept every state it ever wrote.
   if (writer) {
     dds_qset_history(q, DDS_HISTORY_KEEP_LAST, o.state_depth);
   } else {

@@ -44,6 +44,8 @@ TEST(LiveState, LoopbackConfigPinsLoopback) {
   EXPECT_NE(xml.find("<Peer Address=\"127.0.0.1\"/>"), std::string::npos);
   EXPECT_NE(xml.find("<ParticipantIndex>auto</ParticipantIndex>"), std::string::npos);
   EXPECT_NE(xml.find("MaxAutoParticipantIndex"), std::string::npos);
+  // An ACK request with every write, or a busy KEEP_LAST writer is never acknowledged.
+  EXPECT_NE(xml.find("<HeartbeatInterval>1 us</HeartbeatInterval>"), std::string::npos);
   if (std::getenv("CYCLONEDDS_URI") == nullptr) {
     EXPECT_NE(config_source().find("loopback"), std::string::npos);
   }
