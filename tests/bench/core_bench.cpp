@@ -9,7 +9,7 @@ namespace {
 
 using namespace impactsim::core;
 
-const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed};
+const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust};
 
 // One control period of the paper scenario; the run restarts at its end.
 void control_step(benchmark::State& state, Preset preset) {
