@@ -91,7 +91,7 @@ $ctl sweep --local "$paper" $unset_fields --axis controller.kappa=0:20000:11 \
 # shellcheck disable=SC2086
 $ctl sweep --local "$paper" $unset_fields --axis 'initial.theta_deg[2]=-0.01:0.01:21' \
   --axis controller.preset=proposed,robust --plot "$figures" > /dev/null 2>&1
-for v in proposed robust; do
+for v in baseline proposed robust; do
   # shellcheck disable=SC2086
   $ctl plot "$paper" --local $unset_fields --set controller.preset=$v --name "$v" -o "$figures" > /dev/null
 done
