@@ -130,10 +130,12 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
   }
 
   const Trajectory& tr = s.trajectory;
-  check.non_negative("trajectory.duration", tr.duration);
+  // The paths of the scenario file, where the duration sits in the kind's block.
   if (tr.kind == Trajectory::Kind::bang_bang) {
+    check.non_negative("trajectory.bang_bang.duration", tr.duration);
     check.all_finite("trajectory.bang_bang.acceleration", tr.acceleration);
   } else {
+    check.non_negative("trajectory.quintic.duration", tr.duration);
     check.all_finite("trajectory.quintic.end_point", tr.end_point);
   }
 

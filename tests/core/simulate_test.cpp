@@ -487,7 +487,7 @@ TEST(Validate, EveryRuleNamesItsFieldAndAllAreReported) {
   EXPECT_TRUE(has_issue(issues, "arm.links[2].mass", "must be > 0, got 0"));
   EXPECT_TRUE(has_issue(issues, "arm.links[0].inertia", "must be >= 0"));
   EXPECT_TRUE(has_issue(issues, "arm.gravity[1]", "finite"));
-  EXPECT_TRUE(has_issue(issues, "trajectory.duration", "must be >= 0"));
+  EXPECT_TRUE(has_issue(issues, "trajectory.bang_bang.duration", "must be >= 0"));
   EXPECT_TRUE(has_issue(issues, "walls[0].normal", "unit vector, got norm 2"));
   EXPECT_TRUE(has_issue(issues, "walls[0].restitution", "[0, 1]"));
   EXPECT_TRUE(has_issue(issues, "controller.kappa", "must be >= 0"));

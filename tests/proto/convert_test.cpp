@@ -219,3 +219,56 @@ TEST(Convert, EvaluationIsRowMajor) {
 
 }  // namespace
 }  // namespace impactsim::schema
+
+namespace impactsim::schema {
+namespace {
+
+namespace pb = google::protobuf;
+
+// Every double of a fully written scenario, by its field path.
+void double_paths(const pb::Message& m, const std::string& prefix, std::vector<std::string>& out) {
+  const pb::Descriptor* d = m.GetDescriptor();
+  const pb::Reflection* r = m.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    const std::string path = prefix.empty() ? f->name() : prefix + "." + f->name();
+    if (f->is_repeated()) {
+      for (int k = 0; k < r->FieldSize(m, f); ++k) {
+        const std::string at = path + "[" + std::to_string(k) + "]";
+        if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE) out.push_back(at);
+        if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE)
+          double_paths(r->GetRepeatedMessage(m, f, k), at, out);
+      }
+    } else if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE && r->HasField(m, f)) {
+      out.push_back(path);
+    } else if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && r->HasField(m, f)) {
+      double_paths(r->GetMessage(m, f), path, out);
+    }
+  }
+}
+
+// Issue 7: NaN or an infinity in any numeric field of a scenario is rejected,
+// and the rejection names that field (or the vector it belongs to).
+TEST(Convert, NonFiniteInEveryNumericFieldIsRejectedByItsPath) {
+  for (core::Preset preset : {core::Preset::proposed, core::Preset::robust}) {
+    const v1::Scenario base = to_proto(core::paper_scenario(preset));
+    std::vector<std::string> paths;
+    double_paths(base, "", paths);
+    ASSERT_GT(paths.size(), 20u);
+    for (const std::string& path : paths) {
+      for (const char* value : {".nan", ".inf", "-.inf"}) {
+        v1::Scenario s = base;
+        ASSERT_TRUE(set_path(s, path, value).empty()) << path;
+        core::Scenario out;
+        const auto issues = to_core(s, out);
+        bool named = false;
+        for (const Issue& i : issues)
+          named = named || (!i.path.empty() && (path.rfind(i.path, 0) == 0 || i.path.rfind(path, 0) == 0));
+        EXPECT_TRUE(named) << path << " = " << value << " gave: " << format_issues(issues);
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace impactsim::schema
