@@ -488,17 +488,19 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
   }
 }
 
-// A full disk (the server's files capped at 6 MB; each result with every
-// sample takes ~0.3 MB of it): submissions the store
+// A full disk (the server's files capped at 6 MB): submissions the store
 // cannot take are refused with the store's reason, nothing acknowledged is
 // lost, and after a restart with room every acknowledged job completes.
 TEST_F(Fixture, AFullStoreRefusesNewWorkAndLosesNothingAcknowledged) {
   start({"--log-level", "warn"}, 6 << 20);
   std::vector<std::pair<std::string, v1::Scenario>> acknowledged;
   std::string refusal;
-  for (int i = 0; i < 400 && refusal.empty(); ++i) {
+  // Each submission brings ~20 kB (a long name), so the cap is reached by the
+  // submissions themselves, however few results the workers have written yet.
+  for (int i = 0; i < 1000 && refusal.empty(); ++i) {
     core::Scenario s = core::paper_scenario(core::Preset::baseline);
     s.theta0[2] += i * 1e-9;
+    s.name = "full-" + std::to_string(i) + "-" + std::string(20000, 'x');
     v1::SubmitScenarioRequest req;
     *req.mutable_scenario() = schema::to_proto(s);
     v1::Job job;
