@@ -1,49 +1,23 @@
-// Small output helpers shared by the commands: JSON strings and numbers for
+// Small output helpers shared by the commands: a JSON array of numbers for
 // the hand-assembled --json outputs, and terminal colour that honours
 // NO_COLOR (https://no-color.org) and is only ever used on a terminal.
 #pragma once
 
 #include <unistd.h>
 
-#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "impactsim/schema/document.hpp"
+
 namespace impactsim::client {
 
-// A JSON string literal, with quotes.
-inline std::string json_string(std::string_view s) {
-  std::string q = "\"";
-  for (const char c : s) {
-    switch (c) {
-      case '"': q += "\\\""; break;
-      case '\\': q += "\\\\"; break;
-      case '\n': q += "\\n"; break;
-      case '\t': q += "\\t"; break;
-      case '\r': q += "\\r"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", c);
-          q += buf;
-        } else {
-          q += c;
-        }
-    }
-  }
-  return q + "\"";
-}
-
-// A JSON number that round-trips; null when not finite.
-inline std::string json_number(double v) {
-  if (!std::isfinite(v)) return "null";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
+// JSON pieces as to_json writes them (proto/src/document.cpp).
+using schema::json_number;
+using schema::json_string;
 
 inline std::string json_numbers(const std::vector<double>& v) {
   std::string s = "[";

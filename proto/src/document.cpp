@@ -398,46 +398,8 @@ class Writer {
     out_ += ']';
   }
 
-  void number(double v) {
-    if (!std::isfinite(v)) {
-      out_ += "null";
-      return;
-    }
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.17g", v);
-    // Shortest form that round-trips.
-    for (int p = 1; p < 17; ++p) {
-      char shorter[32];
-      std::snprintf(shorter, sizeof shorter, "%.*g", p, v);
-      if (std::strtod(shorter, nullptr) == v) {
-        out_ += shorter;
-        return;
-      }
-    }
-    out_ += buf;
-  }
-
-  void string(const std::string& s) {
-    out_ += '"';
-    for (const char c : s) {
-      switch (c) {
-        case '"': out_ += "\\\""; break;
-        case '\\': out_ += "\\\\"; break;
-        case '\n': out_ += "\\n"; break;
-        case '\t': out_ += "\\t"; break;
-        case '\r': out_ += "\\r"; break;
-        default:
-          if (static_cast<unsigned char>(c) < 0x20) {
-            char buf[8];
-            std::snprintf(buf, sizeof buf, "\\u%04x", c);
-            out_ += buf;
-          } else {
-            out_ += c;
-          }
-      }
-    }
-    out_ += '"';
-  }
+  void number(double v) { out_ += json_number(v); }
+  void string(const std::string& s) { out_ += json_string(s); }
 
   // index < 0: singular field.
   void value(const pb::Message& msg, const pb::FieldDescriptor* f, int index, int depth) {
@@ -625,6 +587,40 @@ std::vector<Issue> load_document(const std::string& path, pb::Message& message) 
     text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
   return parse_document(text, message);
+}
+
+std::string json_string(std::string_view s) {
+  std::string q = "\"";
+  for (const char c : s) {
+    switch (c) {
+      case '"': q += "\\\""; break;
+      case '\\': q += "\\\\"; break;
+      case '\n': q += "\\n"; break;
+      case '\t': q += "\\t"; break;
+      case '\r': q += "\\r"; break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buf[8];
+          std::snprintf(buf, sizeof buf, "\\u%04x", c);
+          q += buf;
+        } else {
+          q += c;
+        }
+    }
+  }
+  return q + "\"";
+}
+
+std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[32];
+  // Shortest form that round-trips.
+  for (int p = 1; p < 17; ++p) {
+    std::snprintf(buf, sizeof buf, "%.*g", p, v);
+    if (std::strtod(buf, nullptr) == v) return buf;
+  }
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
 }
 
 std::string to_json(const pb::Message& message, const JsonOptions& options) {

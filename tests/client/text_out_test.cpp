@@ -10,16 +10,8 @@
 namespace impactsim::client {
 namespace {
 
-TEST(TextOut, JsonStringsEscapeQuotesBackslashesAndControls) {
-  EXPECT_EQ(json_string("a\"b\\c\nd\te\x01"), "\"a\\\"b\\\\c\\nd\\te\\u0001\"");
-  EXPECT_EQ(json_string("τ [N·m]"), "\"τ [N·m]\"") << "UTF-8 passes through";
-}
-
-TEST(TextOut, JsonNumbersRoundTripAndNonFiniteIsNull) {
-  EXPECT_EQ(json_number(0.1), "0.10000000000000001");
-  EXPECT_EQ(json_number(std::numeric_limits<double>::quiet_NaN()), "null");
-  EXPECT_EQ(json_number(-std::numeric_limits<double>::infinity()), "null");
-  EXPECT_EQ(json_numbers({1, 2.5}), "[1, 2.5]");
+TEST(TextOut, JsonNumbersArrays) {
+  EXPECT_EQ(json_numbers({1, 2.5, std::numeric_limits<double>::quiet_NaN()}), "[1, 2.5, null]");
   EXPECT_EQ(json_numbers({}), "[]");
 }
 

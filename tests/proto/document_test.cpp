@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <limits>
 
 #include "impactsim/v1/result.pb.h"
 #include "impactsim/v1/scenario.pb.h"
@@ -278,6 +280,25 @@ TEST(SetPath, ErrorsNameThePathAndTheRule) {
   EXPECT_EQ(s.initial().theta_deg(1), -90.0);
   (void)first("initial.theta_deg[1]=abc");
   EXPECT_EQ(s.initial().theta_deg_size(), 3);
+}
+
+}  // namespace
+}  // namespace impactsim::schema
+
+namespace impactsim::schema {
+namespace {
+
+TEST(Json, StringsEscapeQuotesBackslashesAndControls) {
+  EXPECT_EQ(json_string("a\"b\\c\nd\te\x01"), "\"a\\\"b\\\\c\\nd\\te\\u0001\"");
+  EXPECT_EQ(json_string("τ [N·m]"), "\"τ [N·m]\"") << "UTF-8 passes through";
+}
+
+TEST(Json, NumbersAreShortestRoundTripAndNonFiniteIsNull) {
+  EXPECT_EQ(json_number(0.1), "0.1");
+  EXPECT_EQ(json_number(1.0 / 3.0), "0.3333333333333333");
+  EXPECT_EQ(std::strtod(json_number(1.0 / 3.0).c_str(), nullptr), 1.0 / 3.0);
+  EXPECT_EQ(json_number(std::numeric_limits<double>::quiet_NaN()), "null");
+  EXPECT_EQ(json_number(-std::numeric_limits<double>::infinity()), "null");
 }
 
 }  // namespace

@@ -43,6 +43,11 @@ struct JsonOptions {
 // JSON with proto field names and short enum names; doubles round-trip
 // (%.17g); non-finite numbers become null.
 std::string to_json(const google::protobuf::Message& message, const JsonOptions& options = {});
+// The pieces to_json writes with, for JSON assembled by hand: a string
+// literal with its quotes, and a number in its shortest round-trip form
+// (null when not finite).
+std::string json_string(std::string_view s);
+std::string json_number(double v);
 
 // "TERM_MODE_SWITCHED" of enum TermMode → "switched".
 std::string enum_short_name(const google::protobuf::EnumValueDescriptor& value);
