@@ -7,7 +7,8 @@
 # (libFuzzer, sanitizers) build the fuzz targets that scripts/test.sh runs.
 # locales brings localedef and the POSIX locale source: the number tests
 # compile a locale with a decimal comma from them (they fall back to an
-# iostreams-only stand-in without it).
+# iostreams-only stand-in without it). libcpp-httplib-dev serves the live view
+# (--http); chromium is the headless browser its test drives.
 set -euo pipefail
 
 PACKAGES=(
@@ -18,9 +19,11 @@ PACKAGES=(
   cyclonedds-dev cyclonedds-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
+  libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
   openssl locales
   gnuplot-nox
   clang-14 libclang-rt-14-dev
+  chromium
 )
 
 missing=()

@@ -19,8 +19,22 @@ target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_p
 add_library(impactsim_live src/live_publisher.cpp)
 target_link_libraries(impactsim_live PUBLIC impactsim_jobs impactsim_dds)
 
+# The live view in the browser (--http): cpp-httplib (Debian's, built with
+# OpenSSL) serving server/web/, compiled in.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+set(web_assets ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
+add_custom_command(
+  OUTPUT ${web_assets}
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_CURRENT_SOURCE_DIR}/web -DOUT=${web_assets}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/web/embed.cmake
+  DEPENDS web/index.html web/app.js web/embed.cmake
+  COMMENT "Embedding the web view")
+add_library(impactsim_web src/live_hub.cpp src/web_server.cpp ${web_assets})
+target_link_libraries(impactsim_web PUBLIC impactsim_live PkgConfig::HTTPLIB)
+
 add_library(impactsim_service src/service.cpp)
 target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)
 
 add_executable(impactsim-server src/main.cpp)
-target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_live gRPC::grpc++_reflection CLI11::CLI11)
+target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_web gRPC::grpc++_reflection CLI11::CLI11)

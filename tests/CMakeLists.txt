@@ -56,6 +56,10 @@ endif()
 # Server: the job store and manager without gRPC, then the service through a
 # real impactsim-server process.
 impactsim_test(live_publisher_test SOURCES server/live_publisher_test.cpp LIBS impactsim_live)
+foreach(t live_hub web_server)
+  impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_web)
+  target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endforeach()
 foreach(t log job_store request_checks sweep_planner job_observer store_writer job_manager)
   impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs LABELS tsan)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -86,6 +90,9 @@ foreach(t remote_batch grpc_client connection)
 endforeach()
 # Every preset through every path (simulate, run, compare, sweep, ci, plot).
 impactsim_process_test(preset_paths_test SOURCES client/preset_paths_test.cpp LIBS impactsim_schema yaml-cpp)
+# The live view in headless Chromium; its screenshot lands in artifacts/.
+impactsim_process_test(browser_test SOURCES server/browser_test.cpp LIBS impactsim_schema)
+target_compile_definitions(browser_test PRIVATE IMPACTSIM_ARTIFACTS_DIR="${CMAKE_BINARY_DIR}/artifacts")
 if(IMPACTSIM_BUILD_BENCHMARKS)
   add_executable(load_bench bench/load_bench.cpp)
   target_link_libraries(load_bench PRIVATE impactsim_grpc impactsim_schema CLI11::CLI11)

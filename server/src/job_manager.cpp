@@ -257,7 +257,7 @@ Status JobManager::get(const std::string& job_id, v1::Job& job) const {
 }
 
 Status JobManager::list(v1::JobState state, int page_size, const std::string& page_token,
-                        v1::ListJobsResponse& out) const {
+                        v1::ListJobsResponse& out, bool newest_first) const {
   if (page_size < 0 || page_size > 1000)
     return {Code::invalid_argument, "invalid request",
             {{"page_size", "must be in 0..1000, got " + std::to_string(page_size)}}};
@@ -265,28 +265,39 @@ Status JobManager::list(v1::JobState state, int page_size, const std::string& pa
     return {Code::invalid_argument, "invalid request",
             {{"state", "unknown value " + std::to_string(state)}}};
   if (page_size == 0) page_size = 50;
-  long long after = 0;
+  long long from = 0;  // the last job of the previous page
   if (!page_token.empty()) {
     // Exactly the digits list() wrote: no sign, spaces or overflow.
     const char* end = page_token.data() + page_token.size();
-    const auto [ptr, ec] = std::from_chars(page_token.data(), end, after);
-    if (ec != std::errc() || ptr != end || after < 0)
+    const auto [ptr, ec] = std::from_chars(page_token.data(), end, from);
+    if (ec != std::errc() || ptr != end || from < 0)
       return {Code::invalid_argument, "invalid request",
               {{"page_token", "is not a token this server returned"}}};
   }
   std::lock_guard<std::mutex> lock(mu_);
   std::int64_t last_seq = 0;
-  for (auto it = by_seq_.upper_bound(after); it != by_seq_.end(); ++it) {
-    const v1::Job& j = it->second->job;
-    if (state != v1::JOB_STATE_UNSPECIFIED && j.state() != state) continue;
-    if (out.jobs_size() == page_size) {  // one more exists: there is a next page
+  // false: the page is full and one more job exists.
+  auto add = [&](std::int64_t seq, const v1::Job& j) {
+    if (state != v1::JOB_STATE_UNSPECIFIED && j.state() != state) return true;
+    if (out.jobs_size() == page_size) {
       out.set_next_page_token(std::to_string(last_seq));
-      break;
+      return false;
     }
     v1::Job* copy = out.add_jobs();
     *copy = j;
     copy->clear_summary();
-    last_seq = it->first;
+    last_seq = seq;
+    return true;
+  };
+  if (newest_first) {
+    auto it = page_token.empty() ? by_seq_.end() : by_seq_.lower_bound(from);
+    while (it != by_seq_.begin()) {
+      --it;
+      if (!add(it->first, it->second->job)) break;
+    }
+  } else {
+    for (auto it = by_seq_.upper_bound(from); it != by_seq_.end(); ++it)
+      if (!add(it->first, it->second->job)) break;
   }
   return {};
 }

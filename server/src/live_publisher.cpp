@@ -45,8 +45,13 @@ void LivePublisher::on_job(const v1::Job& job) {
       live_[job.job_id()] = status;
     }
   }
-  publisher_->publish_status(status);
-  if (status.finished) publisher_->end_states(job.job_id());
+  publish_status(status);
+  if (status.finished)
+    for (const auto& sink : sinks_) sink->end_states(job.job_id());
+}
+
+void LivePublisher::publish_status(const dds::StatusRecord& status) {
+  for (const auto& sink : sinks_) sink->publish_status(status);
 }
 
 void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& scenario,
@@ -55,7 +60,7 @@ void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& sce
   if (stream.has_enabled() && !stream.enabled()) return;
   const std::int64_t every = stream.has_publish_every() ? stream.publish_every() : 10;
   if (sequence % every != 0) return;
-  publisher_->publish_state(job_id, sequence, sample, progress);
+  for (const auto& sink : sinks_) sink->publish_state(job_id, sequence, sample, progress);
   std::lock_guard<std::mutex> lock(mutex_);
   ++published_[job_id];
 }
@@ -71,7 +76,7 @@ void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent
     s.states_published = published_[job_id];
     status = s;
   }
-  publisher_->publish_status(status);
+  publish_status(status);
 }
 
 }  // namespace impactsim::server

@@ -22,8 +22,10 @@
 #include "job_manager.hpp"
 #include "live_publisher.hpp"
 #include "job_store.hpp"
+#include "live_hub.hpp"
 #include "log.hpp"
 #include "service.hpp"
+#include "web_server.hpp"
 #include "impactsim/schema/pem.hpp"
 
 namespace {
@@ -62,6 +64,22 @@ std::string seconds(double s) {
   char buf[32];
   const auto end = std::to_chars(buf, buf + sizeof buf, s, std::chars_format::general, 6).ptr;
   return std::string(buf, end);
+}
+
+// Written whole or not at all (a test polls for it).
+void write_port_file(const std::string& path, int port) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream(tmp) << port << "\n";
+  std::rename(tmp.c_str(), path.c_str());
+}
+
+// 127.0.0.0/8, ::1, localhost or a Unix socket: nobody else can connect.
+bool is_loopback(const std::string& address) {
+  if (address.rfind("unix:", 0) == 0) return true;  // a socket file: this machine only
+  std::string host;
+  int port = 0;
+  if (!impactsim::server::split_host_port(address, host, port)) return false;
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
 }
 
 }  // namespace
@@ -156,6 +174,20 @@ int main(int argc, char** argv) {
       ->envname("IMPACTSIM_TOKEN_FILE");
   app.add_option("--port-file", port_file,
                  "Write the bound port here once serving (useful with --listen 127.0.0.1:0)");
+  std::string http_listen, http_port_file;
+  LiveHubOptions hub_opts;
+  app.add_option("--http", http_listen,
+                 "Serve the live view in the browser on this host:port (off unless given; "
+                 "the token and TLS of the gRPC API apply)")
+      ->envname("IMPACTSIM_HTTP");
+  app.add_option("--http-port-file", http_port_file,
+                 "Write the web view's bound port here once serving (useful with --http 127.0.0.1:0)");
+  app.add_option("--http-max-streams", hub_opts.max_subscribers,
+                 "Most live-view event streams open at once; more get HTTP 503")
+      ->envname("IMPACTSIM_HTTP_MAX_STREAMS")->capture_default_str()->check(CLI::Range(1, 1024));
+  app.add_option("--http-queue-depth", hub_opts.queue_depth,
+                 "Live-view events waiting per stream; past it the oldest states are dropped (and counted)")
+      ->envname("IMPACTSIM_HTTP_QUEUE_DEPTH")->capture_default_str()->check(CLI::Range(16, 1000000));
   app.add_flag("--no-dds", no_dds, "Do not publish live state over DDS")->envname("IMPACTSIM_NO_DDS");
   app.add_option("--dds-domain", dds_opts.domain, "DDS domain id of the live-state topics")
       ->envname("IMPACTSIM_DDS_DOMAIN")->check(CLI::Range(0, 232))->capture_default_str();
@@ -238,9 +270,10 @@ int main(int argc, char** argv) {
   sigaction(SIGINT, &action, nullptr);
   signal(SIGPIPE, SIG_IGN);
 
-  // Live state: one DDS participant for the whole server, loopback unless
-  // CYCLONEDDS_URI says otherwise.
-  std::unique_ptr<LivePublisher> live;
+  // Live state: one publisher feeding every sink, DDS (one participant for
+  // the whole server, loopback unless CYCLONEDDS_URI says otherwise) and the
+  // web view's hub.
+  std::vector<std::shared_ptr<LiveSink>> sinks;
   if (!no_dds) {
     dds_opts.best_effort_state = dds_reliability == "best_effort";
     dds_opts.ros_writer = !no_dds_ros;
@@ -250,8 +283,15 @@ int main(int argc, char** argv) {
                 "); fix it or pass --no-dds");
       return 1;
     }
-    live = std::make_unique<LivePublisher>(std::move(publisher));
+    sinks.push_back(std::make_shared<DdsSink>(std::move(publisher)));
   }
+  std::shared_ptr<LiveHub> hub;
+  if (!http_listen.empty()) {
+    hub = std::make_shared<LiveHub>(hub_opts);
+    sinks.push_back(hub);
+  }
+  std::unique_ptr<LivePublisher> live;
+  if (!sinks.empty()) live = std::make_unique<LivePublisher>(std::move(sinks));
   JobManager jobs(*store, opts, live.get());
   const std::string loaded = jobs.start();
   SimulationService service(jobs, token, opts.limits, &log);
@@ -274,12 +314,34 @@ int main(int argc, char** argv) {
     log.error("cannot listen on " + listen);
     return 1;
   }
+  std::unique_ptr<WebServer> web;
+  if (hub) {
+    web = std::make_unique<WebServer>(jobs, *hub, WebOptions{http_listen, token, tls_cert, tls_key, tls_client_ca});
+    if (!web->start(error)) {
+      log.error(error);
+      server->Shutdown();
+      jobs.drain(std::chrono::milliseconds(0));
+      return 1;
+    }
+  }
   server->GetHealthCheckService()->SetServingStatus(true);
   log.info(loaded);
   log.info("listening on " + listen.substr(0, listen.rfind(':')) + ":" + std::to_string(port) +
            (tls_cert.empty() ? "" : tls_client_ca.empty() ? " (TLS)" : " (mTLS)") +
            (token.empty() ? "" : " (token required)") + ", store " + store_path);
-  log.info("live state " + (live ? "on DDS domain " + std::to_string(dds_opts.domain) + " with " +
+  if (web) {
+    std::string host;
+    int unused = 0;
+    split_host_port(http_listen, host, unused);
+    log.info(std::string("live view on ") + (web->tls() ? "https" : "http") + "://" +
+             (host.find(':') != std::string::npos ? "[" + host + "]" : host) + ":" + std::to_string(web->port()) +
+             "/" + (token.empty() ? "" : " (token required: open /?token=<token> once)"));
+  }
+  for (const auto& [what, address] : {std::pair<std::string, std::string>{"--listen", listen}, {"--http", http_listen}})
+    if (!address.empty() && token.empty() && !is_loopback(address))
+      log.warn(what + " " + address + " is reachable from other machines and no --token is set: anyone who "
+               "can reach it can submit and read jobs");
+  log.info("live state " + (!no_dds ? "on DDS domain " + std::to_string(dds_opts.domain) + " with " +
                                        impactsim::dds::config_source()
                                  : std::string("off (--no-dds)")));
   if (log.enabled(LogLevel::debug)) {
@@ -294,11 +356,8 @@ int main(int argc, char** argv) {
            << " B; grace period " << grace << " s; on restart " << on_restart;
     log.debug(limits.str());
   }
-  if (!port_file.empty()) {
-    const std::string tmp = port_file + ".tmp";
-    std::ofstream(tmp) << port << "\n";
-    std::rename(tmp.c_str(), port_file.c_str());
-  }
+  if (web && !http_port_file.empty()) write_port_file(http_port_file, web->port());
+  if (!port_file.empty()) write_port_file(port_file, port);
 
   static std::atomic<bool> stopped{false};
   std::thread waiter([&] {
@@ -308,6 +367,7 @@ int main(int argc, char** argv) {
     const int sig = byte;
     log.info("signal " + std::to_string(sig) + ", draining (grace " + seconds(grace) + " s)");
     server->GetHealthCheckService()->SetServingStatus(false);
+    if (web) web->stop();  // ends the event streams
     jobs.drain(std::chrono::milliseconds(static_cast<long long>(grace * 1000)));  // the store is flushed
     // A hard deadline: gRPC's Shutdown waits for every open call, and a
     // client that stops reading a long reply would hold it for as long as

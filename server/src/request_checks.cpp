@@ -12,6 +12,13 @@ namespace impactsim::server {
 
 using core::fmt;
 
+bool constant_time_equal(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
 std::string quoted(const std::string& text) {
   if (text.size() <= kMaxQuotedBytes) return "'" + text + "'";
   std::size_t cut = kMaxQuotedBytes;

@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "impactsim/core/evaluate_state.hpp"
@@ -35,6 +36,10 @@ struct Limits {
 // is short, else its first kMaxQuotedBytes bytes and its length.
 inline constexpr std::size_t kMaxQuotedBytes = 64;
 std::string quoted(const std::string& text);
+
+// A token comparison whose time does not depend on where the texts differ
+// (the gRPC API and the web view check the bearer token with it).
+bool constant_time_equal(std::string_view a, std::string_view b);
 
 inline constexpr std::size_t kMaxIdempotencyKey = 128;
 

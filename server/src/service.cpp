@@ -15,13 +15,6 @@ bool terminal(v1::JobState s) {
   return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
 }
 
-bool constant_time_equal(const std::string& a, const std::string& b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
-
 const char* grpc_code_name(grpc::StatusCode code) {
   switch (code) {
     case grpc::StatusCode::OK: return "OK";
@@ -197,7 +190,7 @@ grpc::Status SimulationService::CancelJob(grpc::ServerContext* ctx, const v1::Ca
 grpc::Status SimulationService::ListJobs(grpc::ServerContext* ctx, const v1::ListJobsRequest* req,
                                          v1::ListJobsResponse* out) {
   if (auto a = authorize(ctx); !a.ok()) return finish(ctx, "ListJobs", a);
-  return finish(ctx, "ListJobs", jobs_.list(req->state(), req->page_size(), req->page_token(), *out));
+  return finish(ctx, "ListJobs", jobs_.list(req->state(), req->page_size(), req->page_token(), *out, req->newest_first()));
 }
 
 grpc::Status SimulationService::ValidateScenario(grpc::ServerContext* ctx, const v1::Scenario* req,
