@@ -19,21 +19,29 @@ spec:
       containers:
         - name: server
           image: impactsim:latest
-          args: ["--listen", "0.0.0.0:50051", "--store", "/data/jobs.db", "--grace-period", "20"]
+          # Off loopback only with a token and TLS: the pods do not start until
+          # the two Secrets exist (docs/deployment.md shows how to make them).
+          args: ["--listen", "0.0.0.0:50051", "--store", "/data/jobs.db", "--grace-period", "20",
+                 "--token-file", "/etc/impactsim/auth/token",
+                 "--tls-cert", "/etc/impactsim/tls/tls.crt", "--tls-key", "/etc/impactsim/tls/tls.key"]
           env:
             - name: CYCLONEDDS_URI
               value: file:///etc/impactsim/dds/cyclonedds.xml
           ports:
             - name: grpc
               containerPort: 50051
-          # Native gRPC probes (Kubernetes >= 1.24) against grpc.health.v1.
+          # grpc.health.v1 through impactctl over TLS (Kubernetes' native gRPC
+          # probe speaks plaintext only); health checks need no token. The
+          # certificate names localhost besides the Service.
           readinessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["impactctl", "--server", "localhost:50051", "--tls-ca", "/etc/impactsim/tls/ca.crt",
+                        "--rpc-timeout", "2", "health"]
             periodSeconds: 5
           livenessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["impactctl", "--server", "localhost:50051", "--tls-ca", "/etc/impactsim/tls/ca.crt",
+                        "--rpc-timeout", "2", "health"]
             initialDelaySeconds: 10
             periodSeconds: 10
           resources:
@@ -53,6 +61,12 @@ spec:
               mountPath: /data
             - name: dds
               mountPath: /etc/impactsim/dds
+            - name: auth
+              mountPath: /etc/impactsim/auth
+              readOnly: true
+            - name: tls
+              mountPath: /etc/impactsim/tls
+              readOnly: true
       terminationGracePeriodSeconds: 30
       volumes:
         # One store per pod (SQLite is not shared across replicas; docs/deployment.md).
@@ -61,3 +75,12 @@ spec:
         - name: dds
           configMap:
             name: impactsim-dds
+        # kubectl -n impactsim create secret generic impactsim-auth --from-file=token=./token
+        - name: auth
+          secret:
+            secretName: impactsim-auth
+        # kubectl -n impactsim create secret generic impactsim-tls \
+        #   --from-file=tls.crt --from-file=tls.key --from-file=ca.crt
+        - name: tls
+          secret:
+            secretName: impactsim-tls

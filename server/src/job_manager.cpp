@@ -40,7 +40,8 @@ const Logger& JobManager::log() const {
 struct JobManager::Record {
   std::int64_t seq = 0;
   v1::Job job;
-  v1::Scenario scenario;  // as submitted
+  v1::Scenario scenario;  // as submitted; cleared once the job's end is persisted
+  bool scenario_in_store_only = false;
   std::atomic<bool> cancel{false};
   std::uint64_t version = 1;
   std::vector<v1::ImpactEvent> impacts;
@@ -84,6 +85,8 @@ std::string JobManager::start() {
       rec->seq = s.seq;
       rec->job = std::move(s.job);
       rec->scenario = std::move(s.scenario);
+      ++scenarios_in_memory_;
+      if (terminal(rec->job.state())) release_scenario(*rec);
       by_id_[rec->job.job_id()] = rec;
       by_seq_[rec->seq] = rec;
       if (!rec->job.idempotency_key().empty()) by_key_[rec->job.idempotency_key()] = rec;
@@ -181,6 +184,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     rec = std::make_shared<Record>();
     rec->seq = next_seq_++;
     rec->scenario = scenario;
+    ++scenarios_in_memory_;
     char id[64];
     std::snprintf(id, sizeof id, "%s-%08lld", store_.server_id().c_str(),
                   static_cast<long long>(rec->seq));
@@ -209,6 +213,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     by_id_.erase(rec->job.job_id());
     by_seq_.erase(rec->seq);
     if (!key.empty()) by_key_.erase(key);
+    release_scenario(*rec);
     return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
   }
   // Announced before a worker can take it, so listeners see states in order.
@@ -303,10 +308,20 @@ Status JobManager::list(v1::JobState state, int page_size, const std::string& pa
 }
 
 Status JobManager::scenario(const std::string& job_id, v1::Scenario& out) const {
-  std::lock_guard<std::mutex> lock(mu_);
-  const std::shared_ptr<Record> rec = find(job_id);
-  if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
-  out = rec->scenario;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const std::shared_ptr<Record> rec = find(job_id);
+    if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
+    if (!rec->scenario_in_store_only) {
+      out = rec->scenario;
+      return {};
+    }
+  }
+  std::optional<v1::Scenario> stored = store_.get_scenario(job_id);
+  if (!stored)
+    return Status::error(Code::internal, "the scenario of job " + quoted(job_id) + " cannot be read from the store: " +
+                                             store_.last_error());
+  out = std::move(*stored);
   return {};
 }
 
@@ -548,16 +563,37 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
   if (scenario) w->scenario = *scenario;
   w->result = std::move(result);
   if (sweep) w->sweep = *sweep;
-  if (w->result) {
+  if (w->result || terminal(job.state())) {
     std::shared_ptr<Record> rec;
     {
       std::lock_guard<std::mutex> lock(mu_);
       rec = find(job.job_id());
     }
-    if (rec) w->after_commit = [this, rec] { cache_result(rec); };
+    const bool has_result = w->result != nullptr;
+    const bool finished = terminal(job.state());
+    if (rec)
+      w->after_commit = [this, rec, has_result, finished] {
+        if (has_result) cache_result(rec);
+        if (finished) {
+          std::lock_guard<std::mutex> lock(mu_);
+          release_scenario(*rec);
+        }
+      };
   }
   std::future<bool> done = writer_.queue(w);
   return wait ? done.get() : true;
+}
+
+void JobManager::release_scenario(Record& rec) {
+  if (rec.scenario_in_store_only) return;
+  rec.scenario = v1::Scenario();  // frees it (Clear() would keep the capacity)
+  rec.scenario_in_store_only = true;
+  --scenarios_in_memory_;
+}
+
+std::size_t JobManager::scenarios_in_memory() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return scenarios_in_memory_;
 }
 
 void JobManager::cache_result(const std::shared_ptr<Record>& rec) {

@@ -93,8 +93,12 @@ class JobManager {
   // The finished job's result, from memory or the store: summary, impacts
   // and the samples as `columns`.
   Status result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
-  // The scenario the job was submitted with.
+  // The scenario the job was submitted with: from memory while the job is
+  // unfinished, from the store once its end is persisted.
   Status scenario(const std::string& job_id, v1::Scenario& out) const;
+  // Jobs whose scenario is held in memory (the unfinished ones, and finished
+  // ones whose end is not persisted yet).
+  std::size_t scenarios_in_memory() const;
 
   // Blocks until the job changes after `version` or `timeout` passes. Fills
   // `job`, the impacts after `impacts_seen` and the new version. Returns
@@ -140,6 +144,8 @@ class JobManager {
                std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait);
   // A persisted result stays in memory among the most recent ones.
   void cache_result(const std::shared_ptr<Record>& rec);
+  // A job whose end is persisted gives its scenario back (mu_ held).
+  void release_scenario(Record& rec);
   void bump(Record& rec);  // mu_ held: new version, wake watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
@@ -158,6 +164,7 @@ class JobManager {
   std::map<std::string, v1::Sweep> sweeps_;
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::size_t cached_bytes_ = 0;
+  std::size_t scenarios_in_memory_ = 0;
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;

@@ -178,6 +178,16 @@ std::optional<v1::Result> JobStore::get_result(const std::string& job_id) {
   return r;
 }
 
+std::optional<v1::Scenario> JobStore::get_scenario(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  Statement q(db_, "SELECT scenario FROM jobs WHERE job_id = ?1");
+  q.bind(1, job_id);
+  if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
+  v1::Scenario s;
+  if (!s.ParseFromString(q.blob(0))) return std::nullopt;
+  return s;
+}
+
 JobStore::Transaction::Transaction(JobStore& store) : store_(store), lock_(store.mutex_) {
   open_ = store_.exec("BEGIN IMMEDIATE");
 }

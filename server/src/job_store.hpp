@@ -64,6 +64,9 @@ class JobStore {
   };
 
   std::optional<v1::Result> get_result(const std::string& job_id);
+  // The scenario a job was submitted with (the job manager keeps only
+  // unfinished jobs' scenarios in memory).
+  std::optional<v1::Scenario> get_scenario(const std::string& job_id);
   // The last SQLite error; safe to call at any time, also inside a Transaction.
   std::string last_error() const;
 

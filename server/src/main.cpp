@@ -73,15 +73,6 @@ void write_port_file(const std::string& path, int port) {
   std::rename(tmp.c_str(), path.c_str());
 }
 
-// 127.0.0.0/8, ::1, localhost or a Unix socket: nobody else can connect.
-bool is_loopback(const std::string& address) {
-  if (address.rfind("unix:", 0) == 0) return true;  // a socket file: this machine only
-  std::string host;
-  int port = 0;
-  if (!impactsim::server::split_host_port(address, host, port)) return false;
-  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -338,7 +329,7 @@ int main(int argc, char** argv) {
              "/" + (token.empty() ? "" : " (token required: open /?token=<token> once)"));
   }
   for (const auto& [what, address] : {std::pair<std::string, std::string>{"--listen", listen}, {"--http", http_listen}})
-    if (!address.empty() && token.empty() && !is_loopback(address))
+    if (!address.empty() && token.empty() && !is_loopback_address(address))
       log.warn(what + " " + address + " is reachable from other machines and no --token is set: anyone who "
                "can reach it can submit and read jobs");
   log.info("live state " + (!no_dds ? "on DDS domain " + std::to_string(dds_opts.domain) + " with " +

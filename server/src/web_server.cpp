@@ -179,6 +179,14 @@ bool split_host_port(const std::string& address, std::string& host, int& port) {
   return ec == std::errc() && ptr == last && port >= 0 && port <= 65535;
 }
 
+bool is_loopback_address(const std::string& address) {
+  if (address.rfind("unix:", 0) == 0) return true;
+  std::string host;
+  int port = 0;
+  if (!split_host_port(address, host, port)) return false;
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
 WebServer::WebServer(JobManager& jobs, LiveHub& hub, WebOptions options)
     : jobs_(jobs), hub_(hub), options_(std::move(options)) {}
 

@@ -46,6 +46,9 @@ const std::string& web_app_js();
 // The listen address split into host and port ("[::1]:80" → "::1", 80).
 // False for anything else.
 bool split_host_port(const std::string& address, std::string& host, int& port);
+// 127.0.0.0/8, ::1, localhost or a Unix socket ("unix:PATH"): nobody else
+// can connect. The server warns about any other address without a token.
+bool is_loopback_address(const std::string& address);
 
 class WebServer {
  public:

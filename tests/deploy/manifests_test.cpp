@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 namespace {
@@ -40,13 +41,26 @@ TEST(Deploy, DeploymentHasReplicasGrpcProbesAndResources) {
   EXPECT_EQ(d["kind"].as<std::string>(), "Deployment");
   EXPECT_GE(d["spec"]["replicas"].as<int>(), 2);
   const YAML::Node c = d["spec"]["template"]["spec"]["containers"][0];
-  EXPECT_EQ(c["readinessProbe"]["grpc"]["port"].as<int>(), 50051);
-  EXPECT_EQ(c["livenessProbe"]["grpc"]["port"].as<int>(), 50051);
+  for (const char* probe : {"readinessProbe", "livenessProbe"}) {
+    std::string command;
+    for (const auto& a : c[probe]["exec"]["command"]) command += a.as<std::string>() + " ";
+    EXPECT_NE(command.find("impactctl --server localhost:50051 --tls-ca "), std::string::npos) << probe;
+    EXPECT_NE(command.find(" health "), std::string::npos) << probe;
+  }
   EXPECT_TRUE(c["resources"]["requests"]["cpu"].IsScalar());
   EXPECT_TRUE(c["resources"]["limits"]["memory"].IsScalar());
-  bool listen = false;
-  for (const auto& a : c["args"]) listen = listen || a.as<std::string>() == "--listen";
+  bool listen = false, token = false, tls = false;
+  for (const auto& a : c["args"]) {
+    listen = listen || a.as<std::string>() == "--listen";
+    token = token || a.as<std::string>() == "--token-file";
+    tls = tls || a.as<std::string>() == "--tls-cert";
+  }
   EXPECT_TRUE(listen) << "a non-loopback address only by explicit flag";
+  EXPECT_TRUE(token && tls) << "off loopback only with a token and TLS";
+  std::set<std::string> secrets;
+  for (const auto& v : d["spec"]["template"]["spec"]["volumes"])
+    if (v["secret"]) secrets.insert(v["secret"]["secretName"].as<std::string>());
+  EXPECT_EQ(secrets, (std::set<std::string>{"impactsim-auth", "impactsim-tls"}));
   EXPECT_EQ(d["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"].as<bool>(), true);
   EXPECT_EQ(d["spec"]["selector"]["matchLabels"]["app"].as<std::string>(),
             d["spec"]["template"]["metadata"]["labels"]["app"].as<std::string>());
@@ -100,6 +114,8 @@ TEST(Deploy, DockerfileUsesTheProjectScriptsRunsAsNonRootAndChecksHealth) {
   for (const char* text : {"FROM debian:12 AS build", "bash scripts/install-deps.sh", "scripts/build.sh",
                            "USER impactsim", "HEALTHCHECK", "\"health\"", "ENTRYPOINT [\"impactsim-server\"]"})
     EXPECT_NE(df.find(text), std::string::npos) << text;
+  for (const char* text : {"IMPACTSIM_TOKEN_FILE=", "IMPACTSIM_TLS_CERT=", "IMPACTSIM_TLS_KEY=", "--tls-ca"})
+    EXPECT_NE(df.find(text), std::string::npos) << "off loopback only with a token and TLS: " << text;
   EXPECT_GE(std::count(df.begin(), df.end(), '\n'), 10);
 }
 

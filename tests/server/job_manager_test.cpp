@@ -1411,5 +1411,52 @@ TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {
   EXPECT_EQ(a.use_count(), 1);
 }
 
+TEST_F(JobManagerTest, FinishedJobsGiveTheirScenarioBackAndReadItFromTheStore) {
+  JobManagerOptions o = options(1);
+  start(o);
+  std::vector<std::string> ids;
+  for (int i = 0; i < 5; ++i) {
+    v1::Job job;
+    v1::Scenario s = paper_proto(core::Preset::baseline);
+    s.set_name("scenario-" + std::to_string(i));
+    ASSERT_TRUE(m().submit(s, "", job).ok());
+    ids.push_back(job.job_id());
+  }
+  for (const auto& id : ids) ASSERT_EQ(wait_terminal(m(), id).state(), v1::JOB_STATE_SUCCEEDED);
+  // The terminal write is committed after the state is visible: wait for it.
+  for (int i = 0; i < 6000 && m().scenarios_in_memory() != 0; ++i) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(m().scenarios_in_memory(), 0u);
+  for (int i = 0; i < 5; ++i) {
+    v1::Scenario s;
+    ASSERT_TRUE(m().scenario(ids[i], s).ok());
+    EXPECT_EQ(s.name(), "scenario-" + std::to_string(i)) << "read back from the store";
+  }
+  // An unfinished job keeps its own.
+  v1::Job running;
+  ASSERT_TRUE(m().submit(long_proto(), "", running).ok());
+  EXPECT_EQ(m().scenarios_in_memory(), 1u);
+  ASSERT_TRUE(m().cancel(running.job_id(), running).ok());
+}
+
+TEST_F(JobManagerTest, ListPagesNewestFirstOnRequest) {
+  start(options(1));
+  std::vector<std::string> ids;
+  for (int i = 0; i < 5; ++i) {
+    v1::Job job;
+    ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", job).ok());
+    ids.push_back(job.job_id());
+  }
+  std::vector<std::string> seen;
+  std::string token;
+  do {
+    v1::ListJobsResponse page;
+    ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 2, token, page, /*newest_first=*/true).ok());
+    EXPECT_LE(page.jobs_size(), 2);
+    for (const auto& j : page.jobs()) seen.push_back(j.job_id());
+    token = page.next_page_token();
+  } while (!token.empty());
+  EXPECT_EQ(seen, std::vector<std::string>(ids.rbegin(), ids.rend()));
+}
+
 }  // namespace
 }  // namespace impactsim::server

@@ -190,6 +190,11 @@ TEST(JobStoreJobs, InsertThenUpdateRoundTrips) {
   EXPECT_EQ(jobs[0].job.state(), v1::JOB_STATE_SUCCEEDED);
   EXPECT_EQ(jobs[0].job.SerializeAsString(), done.SerializeAsString());
   EXPECT_EQ(jobs[0].scenario.SerializeAsString(), sc.SerializeAsString());
+  // Read back alone, by id.
+  const std::optional<v1::Scenario> stored = store->get_scenario(id);
+  ASSERT_TRUE(stored);
+  EXPECT_EQ(stored->SerializeAsString(), sc.SerializeAsString());
+  EXPECT_FALSE(store->get_scenario(id + "0"));
 }
 
 TEST(JobStoreJobs, LoadedInSeqOrderAndSurviveReopen) {

@@ -118,5 +118,13 @@ TEST(RequestChecks, ScenarioHashIsStableAndTellsScenariosApart) {
   EXPECT_NE(scenario_hash(a), scenario_hash(b));
 }
 
+TEST(RequestChecks, TokensCompareWholeAndExactly) {
+  EXPECT_TRUE(constant_time_equal("Bearer abc", "Bearer abc"));
+  EXPECT_FALSE(constant_time_equal("Bearer abc", "Bearer abd"));
+  EXPECT_FALSE(constant_time_equal("Bearer abc", "Bearer abc "));
+  EXPECT_FALSE(constant_time_equal("", "x"));
+  EXPECT_TRUE(constant_time_equal("", ""));
+}
+
 }  // namespace
 }  // namespace impactsim::server

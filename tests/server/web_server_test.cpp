@@ -91,6 +91,13 @@ TEST(WebAddress, HostAndPortOfTheListenAddress) {
     EXPECT_FALSE(split_host_port(bad, host, port)) << bad;
 }
 
+TEST(WebAddress, LoopbackAddressesAreTheOnlyOnesWithoutAWarning) {
+  for (const char* local : {"127.0.0.1:50051", "127.1.2.3:0", "[::1]:80", "localhost:80", "unix:/tmp/s"})
+    EXPECT_TRUE(is_loopback_address(local)) << local;
+  for (const char* open : {"0.0.0.0:50051", "[::]:80", "10.0.0.1:1", "dns:///x:1", "128.0.0.1:5", "example.org:80"})
+    EXPECT_FALSE(is_loopback_address(open)) << open;
+}
+
 TEST_F(WebServerTest, TheTokenIsNeededEverywhereByHeaderOrByCookie) {
   start({"127.0.0.1:0", "s3cret"});
   for (const char* path : {"/", "/app.js", "/api/jobs", "/api/events", "/api/jobs/x"}) {
