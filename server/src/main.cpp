@@ -86,6 +86,7 @@ int main(int argc, char** argv) {
   double grace = 10.0;
   double shutdown_deadline = 5.0;
   int max_message = 16 << 20;
+  int max_request = 1 << 20;
   std::string tls_cert, tls_key, tls_client_ca, token, token_file, port_file, log_level = "info";
   impactsim::dds::Options dds_opts;
   bool no_dds = false;
@@ -136,7 +137,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-paced-seconds", opts.limits.max_paced_seconds,
                  "Longest wall time a paced job (stream.realtime_factor) may take, s")
       ->envname("IMPACTSIM_MAX_PACED_SECONDS")->capture_default_str();
-  app.add_option("--max-message-bytes", max_message, "Largest request or response message, bytes")
+  app.add_option("--max-request-bytes", max_request,
+                 "Largest request message, bytes: gRPC parses a request whole before any check, at up to "
+                 "~50x its size in memory (empty repeated messages), so this bounds what one request can cost")
+      ->envname("IMPACTSIM_MAX_REQUEST_BYTES")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--max-message-bytes", max_message, "Largest response message (and request, if smaller than --max-request-bytes), bytes")
       ->envname("IMPACTSIM_MAX_MESSAGE_BYTES")->capture_default_str();
   app.add_option("--store", store_path,
                  "SQLite job store: a file (its directory is created) or :memory:")
@@ -292,8 +297,11 @@ int main(int argc, char** argv) {
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(listen, creds, &port);
+  // Exclusive: gRPC sets SO_REUSEPORT by default, which lets a second server
+  // bind the same address and take a share of its connections.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(&service);
-  builder.SetMaxReceiveMessageSize(max_message);
+  builder.SetMaxReceiveMessageSize(std::min(max_message, max_request));
   builder.SetMaxSendMessageSize(max_message);
   // The sync API takes a thread per call in progress: the open streams (at
   // most --max-streams, the rest refused) and a margin for unary calls.
@@ -302,7 +310,7 @@ int main(int argc, char** argv) {
   builder.SetResourceQuota(quota);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
-    log.error("cannot listen on " + listen);
+    log.error("cannot listen on " + listen + " (in use by another process, or not an address of this machine)");
     return 1;
   }
   std::unique_ptr<WebServer> web;

@@ -290,13 +290,13 @@ TEST_F(Fixture, HugeRequestsAreRefusedByTheirSizeWithASmallAnswer) {
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_LT(st.error_message().size(), 1024u);
   EXPECT_NE(st.error_message().find("walls: 300001 walls"), std::string::npos) << st.error_message().substr(0, 300);
-  // A 1 MB job id is quoted truncated, never echoed whole.
+  // A 512 KiB job id (under --max-request-bytes) is quoted truncated, never echoed whole.
   v1::GetJobRequest get;
-  get.set_job_id(std::string(1 << 20, 'j'));
+  get.set_job_id(std::string(1 << 19, 'j'));
   const grpc::Status missing = stub_->GetJob(ctx().get(), get, &job);
   EXPECT_EQ(missing.error_code(), grpc::StatusCode::NOT_FOUND);
   EXPECT_LT(missing.error_message().size(), 200u);
-  EXPECT_NE(missing.error_message().find("(1048576 bytes)"), std::string::npos);
+  EXPECT_NE(missing.error_message().find("(524288 bytes)"), std::string::npos);
 }
 
 TEST_F(Fixture, ShutdownEndsWithinItsDeadlineWhileAClientStopsReading) {
@@ -375,6 +375,64 @@ TEST_F(Fixture, SlowReadersShareOneCopyOfAResult) {
   EXPECT_LT(during, before + 3 * result_bytes) << "RSS " << before / 1048576 << " -> " << during / 1048576 << " MiB";
   for (auto& c : contexts) c->TryCancel();
   for (auto& r : readers) r->Finish();
+}
+
+TEST_F(Fixture, HugeValidationsAndOversizedSweepsInParallelStayUnderTheMemoryBudget) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "RSS under a sanitizer is its shadow memory and quarantine, not the server's";
+#endif
+  start({"--no-dds", "--queue-capacity", "1000", "--max-request-bytes", "700000"});
+  // Before the fix, one 1.3 M-wall validation (2.6 MB) peaked at 1.1 GB and
+  // a 10,000-point sweep against a queue of 1000 left 600 MB. gRPC parses a
+  // request whole before the server sees it (an empty wall is 2 bytes on
+  // the wire and ~90 in memory), so what bounds a request's cost is
+  // --max-request-bytes: four 600 kB validations (300 k walls, refused by
+  // size and count) and four 10,000-point sweeps at once, three rounds.
+  v1::Scenario walls = paper(core::Preset::proposed);
+  for (int i = 0; i < 300000; ++i) walls.add_walls();
+  const std::size_t request_bytes = walls.ByteSizeLong();
+  v1::SubmitSweepRequest sweep;
+  *sweep.mutable_scenario() = paper(core::Preset::proposed);
+  v1::SweepAxis* axis = sweep.add_axes();
+  axis->set_path("controller.kappa");
+  axis->set_start(1.0);
+  axis->set_stop(1e4);
+  axis->set_count(10000);
+  const std::size_t before = rss_bytes(server_->pid());
+  ASSERT_GT(before, 0u);
+  std::atomic<int> refused{0};
+  std::vector<std::thread> clients;
+  for (int c = 0; c < 8; ++c)
+    clients.emplace_back([&, c] {
+      for (int round = 0; round < 3; ++round) {
+        if (c % 2 == 0) {
+          v1::ValidationReport report;
+          if (stub_->ValidateScenario(ctx().get(), walls, &report).ok() && !report.valid() &&
+              report.ByteSizeLong() < 1024)
+            ++refused;
+        } else {
+          v1::Sweep out;
+          if (stub_->SubmitSweep(ctx().get(), sweep, &out).error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED)
+            ++refused;
+        }
+      }
+    });
+  for (auto& t : clients) t.join();
+  EXPECT_EQ(refused.load(), 24);
+  const std::size_t after = rss_bytes(server_->pid());
+  // The stated bound: up to 64 times the request's bytes per request in
+  // flight (4 here), plus 32 MiB for the sweeps and allocator slack.
+  const std::size_t margin = 4 * 64 * request_bytes + (std::size_t{32} << 20);
+  EXPECT_LT(after, before + margin) << "RSS " << before / 1048576 << " -> " << after / 1048576 << " MiB, bound +"
+                                    << margin / 1048576 << " MiB";
+  v1::ListJobsRequest list;
+  v1::ListJobsResponse jobs;
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &jobs).ok());
+  EXPECT_EQ(jobs.jobs_size(), 0) << "a refused sweep queues nothing";
+  // A larger request is refused before it is parsed.
+  for (int i = 0; i < 100000; ++i) walls.add_walls();
+  v1::ValidationReport report;
+  EXPECT_EQ(stub_->ValidateScenario(ctx().get(), walls, &report).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
 }
 
 TEST_F(Fixture, StreamsPastTheLimitAreRefusedWithResourceExhausted) {
@@ -840,6 +898,23 @@ TEST_F(Fixture, RefusesToStartOnAnUnusableStore) {
   EXPECT_FALSE(bad.started());
   EXPECT_EQ(bad.stop(), 1);
   EXPECT_NE(bad.log().find("store"), std::string::npos) << bad.log();
+}
+
+TEST_F(Fixture, ASecondServerOnTheSamePortRefusesToStartNamingTheAddress) {
+  start({"--no-dds"});
+  // Separate stores, the same fixed port: with SO_REUSEPORT (gRPC's
+  // default) both would listen and the kernel would split the clients.
+  const std::string address = server_->address();
+  const testing::ProcessResult second = testing::run_command(
+      "timeout 60 " + kServer + " --no-dds --store :memory: --listen " + address);
+  EXPECT_EQ(second.exit_code, 1) << second.err;
+  EXPECT_NE(second.err.find("cannot listen on " + address), std::string::npos) << second.err;
+  // The first still answers every call.
+  v1::ListJobsResponse jobs;
+  for (int i = 0; i < 20; ++i) {
+    auto channel = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());  // a new connection each time
+    ASSERT_TRUE(v1::Simulation::NewStub(channel)->ListJobs(ctx().get(), v1::ListJobsRequest(), &jobs).ok());
+  }
 }
 
 std::string slurp(const std::string& path) {
