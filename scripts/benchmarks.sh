@@ -31,6 +31,12 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   "$build/tests/load_bench" --clients 8 --jobs 400 --samples none
   echo '```'
   echo
+  echo "## Hostile load (\`$build/tests/hostile_bench\`: ordinary jobs alone, then beside big-wall validations, oversized sweeps, 8 stalled GetResult readers and 2 paced jobs)"
+  echo
+  echo '```'
+  for run in 1 2 3; do "$build/tests/hostile_bench" --clients 8 --jobs 400 || true; done
+  echo '```'
+  echo
   echo "## Live state (\`scripts/dds-bench.sh\`)"
   echo
   echo '```'

@@ -22,6 +22,11 @@ using google::protobuf::util::TimeUtil;
 namespace {
 
 
+std::string damaged_message(const std::string& job_id) {
+  return "data loss: the store's row for job " + quoted(job_id) +
+         " does not parse (damaged); its state, scenario and result are lost";
+}
+
 bool terminal(v1::JobState s) {
   return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
 }
@@ -42,6 +47,7 @@ struct JobManager::Record {
   v1::Job job;
   v1::Scenario scenario;  // as submitted; cleared once the job's end is persisted
   bool scenario_in_store_only = false;
+  bool damaged = false;  // its row in the store does not parse: every read answers DATA_LOSS
   std::atomic<bool> cancel{false};
   std::uint64_t version = 1;
   std::vector<v1::ImpactEvent> impacts;
@@ -74,7 +80,7 @@ JobManager::~JobManager() {
 std::string JobManager::start() {
   writer_.start();
   std::vector<StoredJob> stored = store_.load_jobs();
-  std::size_t requeued = 0, failed = 0;
+  std::size_t requeued = 0, failed = 0, damaged = 0;
   std::vector<std::shared_ptr<Record>> changed;
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -86,6 +92,12 @@ std::string JobManager::start() {
       rec->job = std::move(s.job);
       rec->scenario = std::move(s.scenario);
       ++scenarios_in_memory_;
+      if (s.damaged) {
+        rec->damaged = true;
+        rec->job.set_state(v1::JOB_STATE_FAILED);
+        rec->job.set_error(damaged_message(rec->job.job_id()));
+        ++damaged;
+      }
       if (terminal(rec->job.state())) release_scenario(*rec);
       by_id_[rec->job.job_id()] = rec;
       by_seq_[rec->seq] = rec;
@@ -125,8 +137,12 @@ std::string JobManager::start() {
   }
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { worker_loop(); });
   work_.notify_all();
+  if (damaged > 0)
+    log().warn("store: " + std::to_string(damaged) + " job row(s) do not parse (damaged); those jobs answer "
+               "DATA_LOSS and their rows are left as they are");
   return "store: " + std::to_string(stored.size()) + " job(s), " + std::to_string(requeued) +
-         " re-queued, " + std::to_string(failed) + " marked interrupted; server id " +
+         " re-queued, " + std::to_string(failed) + " marked interrupted" +
+         (damaged ? ", " + std::to_string(damaged) + " damaged" : std::string()) + "; server id " +
          store_.server_id() + "; " + std::to_string(options_.workers) + " worker(s)";
 }
 
@@ -257,6 +273,7 @@ Status JobManager::get(const std::string& job_id, v1::Job& job) const {
   std::lock_guard<std::mutex> lock(mu_);
   auto rec = find(job_id);
   if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
+  if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
   job = rec->job;
   return {};
 }
@@ -312,6 +329,7 @@ Status JobManager::scenario(const std::string& job_id, v1::Scenario& out) const 
     std::lock_guard<std::mutex> lock(mu_);
     const std::shared_ptr<Record> rec = find(job_id);
     if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
+    if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
     if (!rec->scenario_in_store_only) {
       out = rec->scenario;
       return {};
@@ -331,6 +349,7 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     std::lock_guard<std::mutex> lock(mu_);
     rec = find(job_id);
     if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
+    if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
     if (!terminal(rec->job.state()))
       return Status::error(Code::failed_precondition,
                            "job " + quoted(job_id) + " is " + state_name(rec->job.state()) +
@@ -340,7 +359,11 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     out = rec->loaded.lock();  // another reader's copy, still in use
     if (out) return {};
   }
-  std::optional<v1::Result> stored = store_.get_result(job_id);
+  bool damaged = false;
+  std::optional<v1::Result> stored = store_.get_result(job_id, &damaged);
+  if (damaged)
+    return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
+                                               " is in the store but does not parse (damaged): it is lost");
   if (!stored) {
     // Cancelled before it ran: an empty result with the job's summary.
     auto empty = std::make_shared<v1::Result>();

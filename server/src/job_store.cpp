@@ -1,6 +1,9 @@
 #include "job_store.hpp"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstring>
@@ -57,6 +60,34 @@ CREATE TABLE IF NOT EXISTS results(job_id TEXT PRIMARY KEY, result BLOB NOT NULL
 CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL);
 )sql";
 
+// The lock that makes a store one server's: flock(LOCK_EX) on PATH.lock,
+// released by the kernel when the holder exits, however it exits. The file
+// holds the holder's pid, for the message of the server that is refused.
+int lock_store(const std::string& path, std::string& error) {
+  const std::string lock_path = path + ".lock";
+  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    error = "cannot create the store's lock file " + lock_path + ": " + std::strerror(errno);
+    return -1;
+  }
+  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    char holder[32] = {0};
+    const ssize_t n = pread(fd, holder, sizeof holder - 1, 0);
+    std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "";
+    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
+    error = "the store " + path + " is in use by another impactsim-server" +
+            (pid.empty() ? "" : " (pid " + pid + ")") + ", which holds " + lock_path +
+            "; one store serves one server: stop that one or give this one another --store";
+    ::close(fd);
+    return -1;
+  }
+  const std::string pid = std::to_string(getpid()) + "\n";
+  if (ftruncate(fd, 0) != 0 || pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
+    // The lock holds without the pid; only the message of a refused server is poorer.
+  }
+  return fd;
+}
+
 std::string random_id() {
   std::random_device rd;
   std::uniform_int_distribution<int> hex(0, 15);
@@ -78,6 +109,7 @@ std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& e
       return nullptr;
     }
   }
+  if (path != ":memory:" && (store->lock_fd_ = lock_store(path, error)) < 0) return nullptr;
   if (sqlite3_open_v2(path.c_str(), &store->db_,
                       SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                       nullptr) != SQLITE_OK) {
@@ -85,6 +117,23 @@ std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& e
     return nullptr;
   }
   sqlite3_busy_timeout(store->db_, 5000);
+  // SQLite opens a file it may not write read-only without a word, and the
+  // server would answer every submit INTERNAL: refuse it now.
+  if (sqlite3_db_readonly(store->db_, "main") == 1) {
+    error = "the store " + path + " is read-only (check the file's permissions and owner); the server needs to write it";
+    return nullptr;
+  }
+  // A damaged file is refused before anything is read from it.
+  if (path != ":memory:") {
+    Statement check(store->db_, "PRAGMA quick_check");
+    const int rc = check.ok() ? check.step() : SQLITE_ERROR;
+    const std::string verdict = rc == SQLITE_ROW ? check.text(0) : store->sqlite_error();
+    if (verdict != "ok") {
+      error = "the store " + path + " is damaged (PRAGMA quick_check: " + verdict.substr(0, 300) +
+              "); restore it from a backup, or move it away to start with an empty store";
+      return nullptr;
+    }
+  }
   // WAL: readers never wait for the writer; NORMAL: a committed transaction
   // survives a crash of this process (not necessarily a power cut).
   if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {
@@ -108,12 +157,22 @@ std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& e
       return nullptr;
     }
   }
+  // The write probe: the store can be written now, not only at the first submit.
+  const std::string probe =
+      "INSERT OR REPLACE INTO meta(key, value) VALUES('opened_by_pid', '" + std::to_string(getpid()) + "')";
+  if (!store->exec(probe.c_str())) {
+    error = "cannot write to the store " + path + ": " + store->last_error();
+    return nullptr;
+  }
   Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
   if (max.ok() && max.step() == SQLITE_ROW) store->max_seq_ = max.integer(0);
   return store;
 }
 
-JobStore::~JobStore() { sqlite3_close_v2(db_); }
+JobStore::~JobStore() {
+  sqlite3_close_v2(db_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
+}
 
 bool JobStore::exec(const char* sql) {
   char* msg = nullptr;
@@ -147,11 +206,17 @@ std::string JobStore::last_error() const {
 std::vector<StoredJob> JobStore::load_jobs() {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<StoredJob> jobs;
-  Statement q(db_, "SELECT seq, job, scenario FROM jobs ORDER BY seq");
+  Statement q(db_, "SELECT seq, job, scenario, job_id FROM jobs ORDER BY seq");
   while (q.ok() && q.step() == SQLITE_ROW) {
     StoredJob j;
     j.seq = q.integer(0);
-    if (!j.job.ParseFromString(q.blob(1)) || !j.scenario.ParseFromString(q.blob(2))) continue;
+    if (!j.job.ParseFromString(q.blob(1)) || !j.scenario.ParseFromString(q.blob(2)) ||
+        j.job.job_id() != q.text(3)) {
+      j = StoredJob();
+      j.seq = q.integer(0);
+      j.job.set_job_id(q.text(3));
+      j.damaged = true;
+    }
     jobs.push_back(std::move(j));
   }
   return jobs;
@@ -168,13 +233,17 @@ std::vector<v1::Sweep> JobStore::load_sweeps() {
   return sweeps;
 }
 
-std::optional<v1::Result> JobStore::get_result(const std::string& job_id) {
+std::optional<v1::Result> JobStore::get_result(const std::string& job_id, bool* damaged) {
   std::lock_guard<std::mutex> lock(mutex_);
+  if (damaged) *damaged = false;
   Statement q(db_, "SELECT result FROM results WHERE job_id = ?1");
   q.bind(1, job_id);
   if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
   v1::Result r;
-  if (!r.ParseFromString(q.blob(0))) return std::nullopt;
+  if (!r.ParseFromString(q.blob(0))) {
+    if (damaged) *damaged = true;
+    return std::nullopt;
+  }
   return r;
 }
 

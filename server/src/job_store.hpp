@@ -21,12 +21,19 @@ struct StoredJob {
   std::int64_t seq = 0;
   v1::Job job;
   v1::Scenario scenario;
+  // The row is there but does not parse: only `seq` and job.job_id() are
+  // known. Its job answers DATA_LOSS; it is never skipped.
+  bool damaged = false;
 };
 
 class JobStore {
  public:
   // `path` is a file (its directory is created) or ":memory:". Returns
-  // nullptr and sets `error` if the store cannot be opened or written.
+  // nullptr and sets `error`, naming the file and the reason, if the store
+  // cannot be opened, is held by another server (an exclusive lock on
+  // PATH.lock, which names the holder's pid), fails PRAGMA quick_check, or
+  // cannot be written (a write probe at open: a read-only file is refused,
+  // not served until the first submit fails).
   static std::unique_ptr<JobStore> open(const std::string& path, std::string& error);
   ~JobStore();
   JobStore(const JobStore&) = delete;
@@ -63,7 +70,9 @@ class JobStore {
     bool failed_ = false;
   };
 
-  std::optional<v1::Result> get_result(const std::string& job_id);
+  // nullopt if the job has no result; with `damaged`, also when its row
+  // does not parse (then *damaged is true).
+  std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr);
   // The scenario a job was submitted with (the job manager keeps only
   // unfinished jobs' scenarios in memory).
   std::optional<v1::Scenario> get_scenario(const std::string& job_id);
@@ -77,6 +86,7 @@ class JobStore {
   void set_error(std::string e);
 
   sqlite3* db_ = nullptr;
+  int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:
   mutable std::mutex mutex_;
   std::string server_id_;
   std::int64_t max_seq_ = 0;

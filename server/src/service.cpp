@@ -27,6 +27,7 @@ const char* grpc_code_name(grpc::StatusCode code) {
     case grpc::StatusCode::UNAUTHENTICATED: return "UNAUTHENTICATED";
     case grpc::StatusCode::UNAVAILABLE: return "UNAVAILABLE";
     case grpc::StatusCode::INTERNAL: return "INTERNAL";
+    case grpc::StatusCode::DATA_LOSS: return "DATA_LOSS";
     default: return "ERROR";
   }
 }
@@ -43,6 +44,7 @@ grpc::Status to_grpc(const Status& s) {
     case Code::failed_precondition: code = grpc::StatusCode::FAILED_PRECONDITION; break;
     case Code::unavailable: code = grpc::StatusCode::UNAVAILABLE; break;
     case Code::internal: code = grpc::StatusCode::INTERNAL; break;
+    case Code::data_loss: code = grpc::StatusCode::DATA_LOSS; break;
   }
   std::string message = s.message;
   if (!s.issues.empty()) {

@@ -10,7 +10,7 @@
 
 namespace impactsim::server {
 
-enum class Code { ok, invalid_argument, not_found, resource_exhausted, failed_precondition, unavailable, internal };
+enum class Code { ok, invalid_argument, not_found, resource_exhausted, failed_precondition, unavailable, internal, data_loss };
 
 // Why a request was refused, where a caller acts on it (the code alone does
 // not say): the service turns it into a machine-readable signal, never into

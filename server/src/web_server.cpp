@@ -49,6 +49,7 @@ int http_code(Code code) {
     case Code::resource_exhausted: return 429;
     case Code::unavailable: return 503;
     case Code::internal: return 500;
+    case Code::data_loss: return 500;
   }
   return 500;
 }

@@ -13,6 +13,7 @@
 #include "support/temp_dir.hpp"
 
 #include <google/protobuf/util/time_util.h>
+#include <sqlite3.h>
 #include <stdlib.h>
 
 #include <algorithm>
@@ -974,6 +975,44 @@ class RestartTest : public ::testing::Test {
   TempDir tmp_;
   std::string path_, sid_, running_id_, queued_id_;
 };
+
+TEST_F(RestartTest, DamagedRowsAnswerDataLossAndAreCountedAtStart) {
+  {
+    auto store = open_store(path_);
+    JobStore::Transaction tx(*store);
+    const v1::Scenario a = paper_proto(core::Preset::baseline);
+    v1::Job done = stored_job(sid_ + "-00000003", v1::JOB_STATE_SUCCEEDED, a);
+    ASSERT_TRUE(tx.put_job(3, done, &a));
+    v1::Result r;
+    r.mutable_summary()->set_scenario_name("x");
+    ASSERT_TRUE(tx.put_result(done.job_id(), r));
+    ASSERT_TRUE(tx.commit());
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db,
+                         "UPDATE jobs SET job = x'ffffffff' WHERE seq = 2; "
+                         "UPDATE results SET result = x'ffffffff' WHERE job_id LIKE '%-00000003';",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));
+  const std::string log = m.start();
+  EXPECT_NE(log.find("3 job(s), 1 re-queued, 0 marked interrupted, 1 damaged"), std::string::npos) << log;
+  v1::Job job;
+  const Status lost = m.get(queued_id_, job);
+  EXPECT_EQ(lost.code, Code::data_loss);
+  EXPECT_NE(lost.message.find("does not parse (damaged)"), std::string::npos) << lost.message;
+  v1::ListJobsResponse page;
+  ASSERT_TRUE(m.list(v1::JOB_STATE_UNSPECIFIED, 10, "", page).ok());
+  EXPECT_EQ(page.jobs_size(), 3) << "listed, not skipped";
+  std::shared_ptr<const v1::Result> result;
+  const Status lost_result = m.result(sid_ + "-00000003", result);
+  EXPECT_EQ(lost_result.code, Code::data_loss) << lost_result.message;
+  EXPECT_EQ(wait_terminal(m, running_id_).state(), v1::JOB_STATE_SUCCEEDED);
+}
 
 TEST_F(RestartTest, RequeueRunsInterruptedJobsAgain) {
   auto store = open_store(path_);

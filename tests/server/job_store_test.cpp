@@ -8,7 +8,11 @@
 #include "support/temp_dir.hpp"
 
 #include <google/protobuf/util/time_util.h>
+#include <sqlite3.h>
 #include <stdlib.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <sys/resource.h>
 
 #include <csignal>
@@ -152,6 +156,79 @@ TEST(JobStoreOpen, UncreatableFileFailsNamingIt) {
   std::printf("error: %s\n", error.c_str());
 }
 
+// Runs SQL on a store file with SQLite itself (the server closed), to damage it.
+void raw_sql(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* msg = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &msg), SQLITE_OK) << (msg ? msg : "");
+  sqlite3_free(msg);
+  sqlite3_close(db);
+}
+
+TEST(JobStoreOpen, ASecondServerOnTheSameFileIsRefusedNamingTheHolder) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto first = open_ok(path);
+  ASSERT_NE(first, nullptr);
+  std::string error;
+  EXPECT_EQ(JobStore::open(path, error), nullptr);
+  EXPECT_NE(error.find("the store " + path + " is in use by another impactsim-server (pid " +
+                       std::to_string(getpid()) + ")"),
+            std::string::npos)
+      << error;
+  EXPECT_NE(error.find(path + ".lock"), std::string::npos) << error;
+  first.reset();  // the lock goes with its holder
+  EXPECT_NE(open_ok(path), nullptr);
+}
+
+TEST(JobStoreOpen, AReadOnlyFileIsRefusedAtOpenNotAtTheFirstSubmit) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  ASSERT_NE(open_ok(path), nullptr);
+  // Root writes any file: the check runs as an unprivileged user, in a child.
+  ASSERT_EQ(chmod(tmp.path().c_str(), 0777), 0);
+  ASSERT_EQ(chmod(path.c_str(), 0444), 0);
+  std::remove((path + ".lock").c_str());
+  const pid_t child = fork();
+  if (child == 0) {
+    if (geteuid() == 0 && (setgid(65534) != 0 || setuid(65534) != 0)) _exit(3);
+    std::string error;
+    auto store = JobStore::open(path, error);
+    const bool named = error.find("the store " + path + " is read-only") != std::string::npos;
+    _exit(store == nullptr && named ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "a read-only store was opened, or the error did not name it";
+}
+
+TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  {
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    JobStore::Transaction tx(*store);
+    const v1::Scenario sc = paper_proto(core::Preset::proposed);
+    for (int i = 1; i <= 50; ++i) ASSERT_TRUE(tx.put_job(i, make_job("x-" + std::to_string(i), v1::JOB_STATE_QUEUED), &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  // Garbage over the second page (a b-tree page of the jobs table).
+  {
+    std::FILE* f = std::fopen(path.c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    std::fseek(f, 4096, SEEK_SET);
+    const std::string garbage(4096, '\xa5');
+    std::fwrite(garbage.data(), 1, garbage.size(), f);
+    std::fclose(f);
+  }
+  std::string error;
+  EXPECT_EQ(JobStore::open(path, error), nullptr);
+  EXPECT_NE(error.find("the store " + path + " is damaged (PRAGMA quick_check: "), std::string::npos) << error;
+}
+
 // ---------------------------------------------------------------- jobs
 
 TEST(JobStoreJobs, InsertThenUpdateRoundTrips) {
@@ -195,6 +272,36 @@ TEST(JobStoreJobs, InsertThenUpdateRoundTrips) {
   ASSERT_TRUE(stored);
   EXPECT_EQ(stored->SerializeAsString(), sc.SerializeAsString());
   EXPECT_FALSE(store->get_scenario(id + "0"));
+}
+
+TEST(JobStoreJobs, ARowThatDoesNotParseIsReportedNeverSkipped) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  const v1::Scenario sc = paper_proto(core::Preset::proposed);
+  {
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, make_job("x-00000001", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_job(2, make_job("x-00000002", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_result("x-00000001", paper_result()));
+    ASSERT_TRUE(tx.commit());
+  }
+  raw_sql(path, "UPDATE jobs SET job = x'ffffffff' WHERE seq = 2; "
+                "UPDATE results SET result = x'ffffffff' WHERE job_id = 'x-00000001';");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  const auto jobs = store->load_jobs();
+  ASSERT_EQ(jobs.size(), 2u) << "a damaged row is reported, not skipped";
+  EXPECT_FALSE(jobs[0].damaged);
+  EXPECT_TRUE(jobs[1].damaged);
+  EXPECT_EQ(jobs[1].seq, 2);
+  EXPECT_EQ(jobs[1].job.job_id(), "x-00000002");
+  bool damaged = false;
+  EXPECT_FALSE(store->get_result("x-00000001", &damaged));
+  EXPECT_TRUE(damaged) << "a damaged result is not an absent one";
+  EXPECT_FALSE(store->get_result("x-00000002", &damaged));
+  EXPECT_FALSE(damaged);
 }
 
 TEST(JobStoreJobs, LoadedInSeqOrderAndSurviveReopen) {

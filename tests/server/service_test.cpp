@@ -917,6 +917,19 @@ TEST_F(Fixture, ASecondServerOnTheSamePortRefusesToStartNamingTheAddress) {
   }
 }
 
+TEST_F(Fixture, ASecondServerOnTheSameStoreRefusesToStartNamingTheHolder) {
+  start({"--no-dds"});
+  const testing::ProcessResult second = testing::run_command(
+      "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store " + dir_ + "/jobs.db");
+  EXPECT_EQ(second.exit_code, 1) << second.err;
+  EXPECT_NE(second.err.find("is in use by another impactsim-server (pid " + std::to_string(server_->pid()) + ")"),
+            std::string::npos)
+      << second.err;
+  // The first keeps its store to itself and works on.
+  EXPECT_EQ(wait_for(submit(paper(core::Preset::baseline)).job_id(), v1::JOB_STATE_SUCCEEDED).state(),
+            v1::JOB_STATE_SUCCEEDED);
+}
+
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
   std::stringstream ss;
