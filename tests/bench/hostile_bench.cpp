@@ -1,7 +1,7 @@
 // Hostile-load benchmark for impactsim-server (a benchmark, not a test):
-// ordinary clients run paper jobs (submit, watch, fetch the result) once
-// alone and once beside a hostile mix, against one spawned server, in the
-// same run:
+// ordinary clients run paper jobs (submit, watch, fetch the result) alone,
+// then beside a hostile mix, then alone again, against one spawned server,
+// in the same run:
 //   - big-wall validations: ValidateScenario with 300,000 empty walls (600 kB);
 //   - oversized sweeps: SubmitSweep of 10,000 points against a queue of 1000;
 //   - slow readers: GetResult streams on an 11 MB result, each reading one
@@ -244,12 +244,18 @@ int main(int argc, char** argv) {
   for (auto& t : hostile) t.join();
   for (auto& c : reader_contexts) c->TryCancel();
   for (auto& r : readers) r->Finish();
-
-  const double ratio = alone.jobs_per_second > 0 ? with_mix.jobs_per_second / alone.jobs_per_second : 0;
+  // Alone again (A-B-A): the ratio is against the mean of both, so that
+  // whatever drifts over the run (caches, the allocator, the machine's other
+  // load) does not favour either side.
+  const Phase alone_again = ordinary(channel, clients, jobs, ordinary_job);
+  const double alone_mean = (alone.jobs_per_second + alone_again.jobs_per_second) / 2;
+  const double ratio = alone_mean > 0 ? with_mix.jobs_per_second / alone_mean : 0;
   std::printf("hostile_bench: %d clients x %d paper jobs, %d workers (1 for paced jobs), result cache %.0f MiB\n",
               clients, jobs, workers, cache_mib);
   std::printf("hostile_bench: alone    %.1f jobs/s, p50 %.2f ms, p99 %.2f ms, %d failed\n", alone.jobs_per_second,
               alone.p50_ms, alone.p99_ms, alone.failures);
+  std::printf("hostile_bench: alone    %.1f jobs/s, p50 %.2f ms, p99 %.2f ms, %d failed (again, after the mix)\n",
+              alone_again.jobs_per_second, alone_again.p50_ms, alone_again.p99_ms, alone_again.failures);
   std::printf("hostile_bench: with mix %.1f jobs/s, p50 %.2f ms, p99 %.2f ms, %d failed "
               "(%d hostile requests refused as they should be, %d not; %d slow readers; %zu paced jobs, %d running)\n",
               with_mix.jobs_per_second, with_mix.p50_ms, with_mix.p99_ms, with_mix.failures, hostile_refused.load(),
@@ -259,7 +265,7 @@ int main(int argc, char** argv) {
               ratio, min_ratio, rss_alone / 1024.0, rss_peak / 1024.0, budget_mib);
   server.stop(SIGTERM, std::chrono::seconds(30));
   std::filesystem::remove_all(dir);
-  const bool ok = alone.failures == 0 && with_mix.failures == 0 && hostile_unexpected == 0 && ratio >= min_ratio &&
+  const bool ok = alone.failures == 0 && alone_again.failures == 0 && with_mix.failures == 0 && hostile_unexpected == 0 && ratio >= min_ratio &&
                   rss_peak / 1024.0 <= budget_mib;
   return ok ? 0 : 1;
 }
