@@ -48,6 +48,7 @@ struct JobManager::Record {
   v1::Scenario scenario;  // as submitted; cleared once the job's end is persisted
   bool scenario_in_store_only = false;
   bool damaged = false;  // its row in the store does not parse: every read answers DATA_LOSS
+  std::size_t stored_bytes = 0;  // its result's, once persisted (retention)
   std::atomic<bool> cancel{false};
   std::uint64_t version = 1;
   std::vector<v1::ImpactEvent> impacts;
@@ -73,7 +74,9 @@ JobManager::~JobManager() {
     for (auto& [id, rec] : by_id_) rec->cancel = true;
   }
   work_.notify_all();
+  janitor_wake_.notify_all();
   for (auto& t : workers_) t.join();
+  if (janitor_.joinable()) janitor_.join();
   writer_.stop();
 }
 
@@ -135,14 +138,27 @@ std::string JobManager::start() {
     for (const auto& [id, rec] : by_id_)
       if (!rec->job.sweep_id().empty()) next_sweep_ = std::max(next_sweep_, suffix(rec->job.sweep_id()) + 1);
   }
+  {
+    const std::map<std::string, std::size_t> sizes = store_.load_result_sizes();
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, bytes] : sizes) {
+      auto it = by_id_.find(id);
+      if (it == by_id_.end() || !terminal(it->second->job.state())) continue;
+      it->second->stored_bytes = bytes;
+      retained_bytes_ += bytes;
+    }
+  }
+  const std::size_t evicted = enforce_retention();
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { worker_loop(); });
   work_.notify_all();
+  janitor_ = std::thread([this] { janitor_loop(); });
   if (damaged > 0)
     log().warn("store: " + std::to_string(damaged) + " job row(s) do not parse (damaged); those jobs answer "
                "DATA_LOSS and their rows are left as they are");
   return "store: " + std::to_string(stored.size()) + " job(s), " + std::to_string(requeued) +
          " re-queued, " + std::to_string(failed) + " marked interrupted" +
-         (damaged ? ", " + std::to_string(damaged) + " damaged" : std::string()) + "; server id " +
+         (damaged ? ", " + std::to_string(damaged) + " damaged" : std::string()) +
+         (evicted ? ", " + std::to_string(evicted) + " evicted (retention)" : std::string()) + "; server id " +
          store_.server_id() + "; " + std::to_string(options_.workers) + " worker(s)";
 }
 
@@ -593,13 +609,21 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
       rec = find(job.job_id());
     }
     const bool has_result = w->result != nullptr;
+    const std::size_t result_bytes = has_result ? w->result->ByteSizeLong() : 0;
     const bool finished = terminal(job.state());
     if (rec)
-      w->after_commit = [this, rec, has_result, finished] {
+      w->after_commit = [this, rec, has_result, finished, result_bytes] {
         if (has_result) cache_result(rec);
         if (finished) {
-          std::lock_guard<std::mutex> lock(mu_);
-          release_scenario(*rec);
+          {
+            std::lock_guard<std::mutex> lock(mu_);
+            release_scenario(*rec);
+            if (has_result && by_id_.count(rec->job.job_id())) {
+              retained_bytes_ += result_bytes - rec->stored_bytes;
+              rec->stored_bytes = result_bytes;
+            }
+          }
+          enforce_retention();
         }
       };
   }
@@ -612,6 +636,77 @@ void JobManager::release_scenario(Record& rec) {
   rec.scenario = v1::Scenario();  // frees it (Clear() would keep the capacity)
   rec.scenario_in_store_only = true;
   --scenarios_in_memory_;
+}
+
+std::size_t JobManager::retained_bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return retained_bytes_;
+}
+
+std::size_t JobManager::enforce_retention() {
+  std::vector<std::string> evicted;
+  std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return 0;
+    const google::protobuf::Timestamp now = TimeUtil::GetCurrentTime();
+    // Oldest first, and only jobs whose end is persisted (a job's end and its
+    // eviction reach the store in that order). The scan stops at the first
+    // finished job that may stay: what follows finished later.
+    for (auto it = by_seq_.begin(); it != by_seq_.end();) {
+      Record& r = *it->second;
+      if (!terminal(r.job.state()) || !r.scenario_in_store_only) {
+        ++it;
+        continue;
+      }
+      const bool over_bytes = options_.retain_bytes > 0 && retained_bytes_ > options_.retain_bytes;
+      const bool too_old = options_.retain_seconds > 0 && r.job.has_finished_at() &&
+                           TimeUtil::DurationToSeconds(now - r.job.finished_at()) > options_.retain_seconds;
+      if (!over_bytes && !too_old) break;
+      evicted.push_back(r.job.job_id());
+      if (auto sw = sweeps_.find(r.job.sweep_id()); !r.job.sweep_id().empty() && sw != sweeps_.end()) {
+        for (v1::SweepRow& row : *sw->second.mutable_rows())
+          if (row.job_id() == r.job.job_id()) fill_row(r.job, row);
+        sweeps[sw->first] = sw->second;
+      }
+      by_id_.erase(r.job.job_id());
+      if (!r.job.idempotency_key().empty()) {
+        auto k = by_key_.find(r.job.idempotency_key());
+        if (k != by_key_.end() && k->second.get() == &r) by_key_.erase(k);
+      }
+      auto c = std::find(cached_.begin(), cached_.end(), it->second);
+      if (c != cached_.end()) {
+        cached_bytes_ -= r.cached_bytes;
+        cached_.erase(c);
+      }
+      retained_bytes_ -= std::min(retained_bytes_, r.stored_bytes);
+      it = by_seq_.erase(it);
+    }
+  }
+  if (evicted.empty()) return 0;
+  changed_.notify_all();  // watchers of an evicted job see it gone
+  auto w = std::make_shared<StoreWrite>();
+  w->evict = evicted;
+  writer_.queue(w);
+  for (auto& [id, sweep] : sweeps) {
+    auto sw = std::make_shared<StoreWrite>();
+    sw->sweep = std::move(sweep);
+    writer_.queue(sw);
+  }
+  if (log().enabled(LogLevel::debug))
+    log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted, oldest " + evicted.front());
+  return evicted.size();
+}
+
+void JobManager::janitor_loop() {
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      janitor_wake_.wait_for(lock, std::chrono::seconds(60), [&] { return stopping_; });
+      if (stopping_) return;
+    }
+    enforce_retention();  // age: also when no job finishes
+  }
 }
 
 std::size_t JobManager::scenarios_in_memory() const {
@@ -697,7 +792,10 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) cons
   int finished = 0;
   for (v1::SweepRow& row : *sweep.mutable_rows()) {
     auto rec = find(row.job_id());
-    if (!rec) continue;
+    if (!rec) {  // evicted (retention): the row was filled then
+      if (terminal(row.state())) ++finished;
+      continue;
+    }
     fill_row(rec->job, row);
     if (terminal(rec->job.state())) ++finished;
   }
@@ -745,6 +843,8 @@ void JobManager::drain(std::chrono::milliseconds grace) {
     changed_.wait(lock, [&] { return running_ == 0; });
     stopping_ = true;
   }
+  janitor_wake_.notify_all();
+  if (janitor_.joinable()) janitor_.join();
   if (overran > 0)
     log().warn(std::to_string(overran) + " running job(s) did not finish within the grace period: cancelled");
   work_.notify_all();

@@ -54,6 +54,12 @@ struct JobManagerOptions {
   // Memory budget: finished results kept in memory after they are
   // persisted, at most this many bytes of them (serialized), newest first.
   std::size_t result_cache_bytes = std::size_t{256} << 20;
+  // Retention: finished jobs (and their results) are evicted, oldest first,
+  // once they finished longer ago than this (0: kept for ever) ...
+  double retain_seconds = 30 * 86400.0;
+  // ... or while their stored results take more than this many bytes in
+  // all (0: no limit). Unfinished jobs are never evicted.
+  std::size_t retain_bytes = std::size_t{4} << 30;
   // What the manager cannot return to a caller (a failed store write, jobs
   // the drain cancelled) and, at debug, each job's states. nullptr: stderr,
   // at info.
@@ -126,6 +132,11 @@ class JobManager {
 
   std::size_t queued() const;
   std::size_t running() const;
+  // Finished jobs' stored result bytes, in all (what --retain-bytes bounds).
+  std::size_t retained_bytes() const;
+  // Evicts what the retention rules say must go (also run after every job
+  // and once a minute). Returns how many jobs went.
+  std::size_t enforce_retention();
 
  private:
   struct Record;
@@ -146,6 +157,7 @@ class JobManager {
   void cache_result(const std::shared_ptr<Record>& rec);
   // A job whose end is persisted gives its scenario back (mu_ held).
   void release_scenario(Record& rec);
+  void janitor_loop();
   void bump(Record& rec);  // mu_ held: new version, wake watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
@@ -165,6 +177,9 @@ class JobManager {
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::size_t cached_bytes_ = 0;
   std::size_t scenarios_in_memory_ = 0;
+  std::size_t retained_bytes_ = 0;
+  std::thread janitor_;
+  std::condition_variable janitor_wake_;
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;

@@ -222,6 +222,14 @@ std::vector<StoredJob> JobStore::load_jobs() {
   return jobs;
 }
 
+std::map<std::string, std::size_t> JobStore::load_result_sizes() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::map<std::string, std::size_t> sizes;
+  Statement q(db_, "SELECT job_id, length(result) FROM results");
+  while (q.ok() && q.step() == SQLITE_ROW) sizes[q.text(0)] = static_cast<std::size_t>(q.integer(1));
+  return sizes;
+}
+
 std::vector<v1::Sweep> JobStore::load_sweeps() {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<v1::Sweep> sweeps;
@@ -318,6 +326,19 @@ bool JobStore::Transaction::put_result(const std::string& job_id, const v1::Resu
   if (s.ok() && s.step() == SQLITE_DONE) return true;
   store_.set_error(store_.sqlite_error());
   return fail();
+}
+
+bool JobStore::Transaction::delete_job(const std::string& job_id) {
+  if (!open_ || failed_) return false;
+  for (const char* sql : {"DELETE FROM results WHERE job_id = ?1", "DELETE FROM jobs WHERE job_id = ?1"}) {
+    Statement s(store_.db_, sql);
+    s.bind(1, job_id);
+    if (!s.ok() || s.step() != SQLITE_DONE) {
+      store_.set_error(store_.sqlite_error());
+      return fail();
+    }
+  }
+  return true;
 }
 
 bool JobStore::Transaction::put_sweep(const v1::Sweep& sweep) {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -45,6 +46,8 @@ class JobStore {
 
   std::vector<StoredJob> load_jobs();
   std::vector<v1::Sweep> load_sweeps();
+  // Bytes of each stored result, by job id (for the retention budget).
+  std::map<std::string, std::size_t> load_result_sizes();
 
   // Several writes in one transaction (group commit). The callbacks run with
   // the store locked; each returns false on an SQLite error (see last_error()).
@@ -55,6 +58,8 @@ class JobStore {
     bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario);
     bool put_result(const std::string& job_id, const v1::Result& result);
     bool put_sweep(const v1::Sweep& sweep);
+    // Retention: the job's row and its result's go.
+    bool delete_job(const std::string& job_id);
     // False, rolling back, if any put failed: a transaction is all or nothing.
     bool commit();
 

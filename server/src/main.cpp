@@ -125,6 +125,13 @@ int main(int argc, char** argv) {
   app.add_option("--result-cache-bytes", opts.result_cache_bytes,
                  "Finished results kept in memory once persisted, at most this many bytes; older ones are read back from the store")
       ->envname("IMPACTSIM_RESULT_CACHE_BYTES")->capture_default_str();
+  app.add_option("--retain-seconds", opts.retain_seconds,
+                 "Finished jobs and their results are deleted this long after they finished, s (0: kept for ever)")
+      ->envname("IMPACTSIM_RETAIN_SECONDS")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--retain-bytes", opts.retain_bytes,
+                 "Finished jobs are deleted, oldest first, while their stored results take more than this, "
+                 "bytes (0: no limit)")
+      ->envname("IMPACTSIM_RETAIN_BYTES")->capture_default_str();
   app.add_option("--max-streams", opts.limits.max_streams,
                  "Most WatchJob/GetResult streams open at once; more get RESOURCE_EXHAUSTED")
       ->envname("IMPACTSIM_MAX_STREAMS")->capture_default_str()->check(CLI::PositiveNumber);

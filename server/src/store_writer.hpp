@@ -13,6 +13,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include "impactsim/v1/service.pb.h"
 #include "job_store.hpp"
@@ -26,6 +27,7 @@ struct StoreWrite {
   std::optional<v1::Scenario> scenario;  // set: insert
   std::shared_ptr<const v1::Result> result;
   std::optional<v1::Sweep> sweep;
+  std::vector<std::string> evict;  // jobs (and results) to delete: retention
   // Run on the writer thread once this write is committed.
   std::function<void()> after_commit;
   std::promise<bool> done;
