@@ -4,7 +4,9 @@
 #include <sys/socket.h>
 
 #include <algorithm>
+#include <atomic>
 #include <charconv>
+#include <chrono>
 #include <cstdio>
 
 #include "impactsim/core/arm.hpp"
@@ -233,7 +235,19 @@ bool WebServer::start(std::string& error) {
     port_ = 0;
     return false;
   }
-  thread_ = std::thread([this] { http_->listen_after_bind(); });
+  auto ended = std::make_shared<std::atomic<bool>>(false);
+  thread_ = std::thread([this, ended] {
+    http_->listen_after_bind();
+    *ended = true;
+  });
+  // Serving before start() returns: cpp-httplib's stop() is a no-op until
+  // its accept loop runs, so a stop() right after start() would hang the join.
+  while (!http_->is_running() && !*ended) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  if (*ended) {
+    error = "--http: the server on " + options_.listen + " stopped as it started";
+    thread_.join();
+    return false;
+  }
   return true;
 }
 
