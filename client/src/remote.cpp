@@ -123,33 +123,31 @@ int run_list(const Connection& c, const RemoteOptions& o, std::ostream& out, std
     }
     req.set_state(static_cast<v1::JobState>(value->number()));
   }
-  // ListJobs pages oldest first: page through all of them, keeping the
-  // newest `limit`, and print those newest first.
-  req.set_page_size(1000);
+  // The server pages newest first: as many pages as `limit` needs.
   const std::size_t limit = static_cast<std::size_t>(std::max(o.limit, 1));
+  req.set_newest_first(true);
+  req.set_page_size(static_cast<int>(std::min<std::size_t>(limit, 1000)));
   Client client(c);
-  std::deque<v1::Job> newest;
+  std::vector<v1::Job> newest;  // newest first
   do {
     v1::ListJobsResponse resp;
     const grpc::Status st = client.call(&v1::Simulation::Stub::ListJobs, req, &resp);
     if (!st.ok()) return report(st, c, err, client.draining());
-    for (const v1::Job& j : resp.jobs()) {
-      newest.push_back(j);
-      if (newest.size() > limit) newest.pop_front();
-    }
+    for (const v1::Job& j : resp.jobs())
+      if (newest.size() < limit) newest.push_back(j);
     req.set_page_token(resp.next_page_token());
-  } while (!req.page_token().empty());
+  } while (!req.page_token().empty() && newest.size() < limit);
   if (o.json) {
     // One JSON document: {"jobs": [...]}, newest first.
     out << "{\"jobs\": [";
     for (std::size_t i = 0; i < newest.size(); ++i)
-      out << (i ? ",\n  " : "\n  ") << schema::to_json(newest[newest.size() - 1 - i], {0, true});
+      out << (i ? ",\n  " : "\n  ") << schema::to_json(newest[i], {0, true});
     out << (newest.empty() ? "" : "\n") << "]}\n";
     return kExitOk;
   }
   int id_width = 0;
   for (const v1::Job& j : newest) id_width = std::max(id_width, static_cast<int>(j.job_id().size()));
-  for (auto it = newest.rbegin(); it != newest.rend(); ++it) print_list_line(*it, id_width, out);
+  for (const v1::Job& j : newest) print_list_line(j, id_width, out);
   return kExitOk;
 }
 

@@ -179,8 +179,7 @@ int distributed_sweep(const Connection& c, const std::vector<std::string>& serve
       const bool server_gone = !st.ok() && (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
                                             st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED);
       // A draining server cancels its queued jobs: they belong elsewhere.
-      const bool shut_down = st.ok() && job.state() == v1::JOB_STATE_CANCELLED &&
-                             job.error().find("server shut down") != std::string::npos;
+      const bool shut_down = st.ok() && job.state() == v1::JOB_STATE_CANCELLED && job.cancelled_by_shutdown();
       if (!st.ok() && !server_gone) {
         t.done = true;
         rows[i].error = st.error_message();

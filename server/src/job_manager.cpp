@@ -259,6 +259,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
       // drain() has emptied the queue already: this one would never run.
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled: the server shut down before it started");
+      rec->job.set_cancelled_by_shutdown(true);
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);
@@ -568,6 +569,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     if (summary.end_reason() == v1::END_REASON_CANCELLED) {
       job.set_state(v1::JOB_STATE_CANCELLED);
       job.set_error(draining_ ? "cancelled: the server shut down" : "cancelled by request");
+      job.set_cancelled_by_shutdown(draining_.load());
     } else if (summary.end_reason() == v1::END_REASON_FAILED) {
       job.set_state(v1::JOB_STATE_FAILED);
       job.set_error(summary.failure().message());
@@ -817,6 +819,7 @@ void JobManager::drain(std::chrono::milliseconds grace) {
     for (auto& rec : queue_) {
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled: the server shut down before it started");
+      rec->job.set_cancelled_by_shutdown(true);
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);

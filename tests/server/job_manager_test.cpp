@@ -475,6 +475,7 @@ TEST_F(JobManagerTest, CancelRunningJobKeepsAPartialResult) {
   const v1::Job done = wait_terminal(m(), job.job_id());
   ASSERT_EQ(done.state(), v1::JOB_STATE_CANCELLED);
   EXPECT_EQ(done.error(), "cancelled by request");
+  EXPECT_FALSE(done.cancelled_by_shutdown());
   EXPECT_EQ(done.summary().end_reason(), v1::END_REASON_CANCELLED);
   EXPECT_GT(done.sim_time(), 0.0);
   EXPECT_LT(done.sim_time(), 500.0);
@@ -1191,12 +1192,14 @@ TEST(JobManagerDrain, CancelsRunningAndQueuedJobsAndRefusesNewWork) {
     ASSERT_TRUE(m.get(running_id, job).ok());
     EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
     EXPECT_NE(job.error().find("shut down"), std::string::npos) << job.error();
+    EXPECT_TRUE(job.cancelled_by_shutdown()) << "typed, for clients that resubmit elsewhere";
     std::shared_ptr<const v1::Result> result;
     ASSERT_TRUE(m.result(running_id, result).ok());
     EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_CANCELLED);
     ASSERT_TRUE(m.get(queued_id, job).ok());
     EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
     EXPECT_NE(job.error().find("before it started"), std::string::npos) << job.error();
+    EXPECT_TRUE(job.cancelled_by_shutdown());
 
     // Refused as draining: a reason the service signals, not only a code.
     const Status st = m.submit(paper_proto(core::Preset::baseline), "", job);
