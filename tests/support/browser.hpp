@@ -224,7 +224,8 @@ class Browser {
 
   static std::string base64_decode(const std::string& in) {
     std::string out;
-    int bits = 0, value = 0;
+    int bits = 0;
+    unsigned value = 0;  // the bits not yet written, at most 14 of them
     for (char c : in) {
       int d;
       if (c >= 'A' && c <= 'Z') d = c - 'A';
@@ -233,7 +234,7 @@ class Browser {
       else if (c == '+') d = 62;
       else if (c == '/') d = 63;
       else continue;
-      value = (value << 6) | d;
+      value = ((value << 6) | static_cast<unsigned>(d)) & 0x3fffu;
       bits += 6;
       if (bits >= 8) {
         bits -= 8;
