@@ -35,6 +35,8 @@ live.testState = () => ({
   states: live.states,
   summary: live.summary,
   summaryText: [...document.querySelectorAll('#summary tr')].map(tr => [...tr.cells].map(c => c.textContent)),
+  compare: live.compare.map(c => ({ job: c.job, summary: c.summary, points: c.t.length })),
+  compareText: [...document.querySelectorAll('#compare tbody tr')].map(tr => [...tr.cells].map(c => c.textContent)),
   jobRows: document.querySelectorAll('#jobs tbody tr').length,
   errors: live.errors,
 });
@@ -111,6 +113,15 @@ function connect() {
   source.addEventListener('hello', () => {
     live.events.hello++; live.connected = true;
     $('connection').textContent = 'live' + (live.selected ? ' · following ' + live.selected : '');
+    // From here on every change arrives on the stream; what changed while
+    // there was none (a reconnect, a switch of job) is read again.
+    loadJobs().catch(showError);
+    const id = live.selected;
+    if (id) getJson('/api/jobs/' + encodeURIComponent(id)).then(job => {
+      if (id !== live.selected) return;
+      $('job-state').textContent = job.state; $('job-state').className = 'state-' + job.state;
+      if (isFinished(job.state) && !live.summary) return loadResult(id);
+    }).catch(showError);
   });
   source.addEventListener('status', e => onStatus(JSON.parse(e.data)));
   source.addEventListener('state', e => onState(JSON.parse(e.data)));

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <thread>
 
 #include "support/browser.hpp"
@@ -146,6 +147,49 @@ TEST(BrowserTest, LiveViewFollowsAPacedJobAndShowsItsSummary) {
     }
   }
   EXPECT_TRUE(impulse_shown);
+
+  // The compare view: a second job, both checked, compared; the table and
+  // the page's state say what impactctl result says.
+  const ProcessResult second = run_command(ctl + "submit " + kExamples + "/paper-baseline.yaml");
+  ASSERT_EQ(second.exit_code, 0) << second.err;
+  std::string second_id = second.out;
+  while (!second_id.empty() && (second_id.back() == '\n' || second_id.back() == ' ')) second_id.pop_back();
+  second_id = second_id.substr(second_id.rfind('\n') + 1);
+  wait_for_page(browser, [&](const Struct& s) { return lists_job(s, second_id, "succeeded"); },
+                "the second job finished");
+  for (const std::string& job : {id, second_id}) {
+    const std::string clicked = browser.evaluate(
+        "(() => { const b = document.querySelector('#jobs input[value=\"" + job +
+            "\"]'); if (!b || b.disabled) return 'no box'; if (!b.checked) b.click(); return 'ok'; })()",
+        error);
+    ASSERT_EQ(clicked, "ok") << job << " " << error;
+  }
+  ASSERT_EQ(browser.evaluate("(() => { document.getElementById('compare-button').click(); return 'ok'; })()", error),
+            "ok")
+      << error;
+  state = wait_for_page(
+      browser, [](const Struct& s) { return at(s, "compare").list_value().values_size() == 2; }, "the comparison");
+  std::map<std::string, double> impulses;
+  for (const auto& c : at(state, "compare").list_value().values()) {
+    const Struct& entry = c.struct_value();
+    const std::string job = at(entry, "job").string_value();
+    const ProcessResult r = run_command(ctl + "result " + job + " --json --no-samples");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const Struct want = at(parse(r.out), "summary").struct_value();
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(want, at(entry, "summary").struct_value())) << job;
+    impulses[job] = at(at(want, "first_impact").struct_value(), "impulse").number_value();
+    EXPECT_GT(at(entry, "points").number_value(), 100) << "H(t) drawn from its samples";
+  }
+  EXPECT_EQ(impulses.size(), 2u);
+  const auto& rows = at(state, "compareText").list_value().values();
+  ASSERT_EQ(rows.size(), 2);
+  for (const auto& row : rows) {
+    const auto& cells = row.list_value().values();
+    ASSERT_GE(cells.size(), 3);
+    const std::string job = cells[0].string_value();
+    ASSERT_EQ(impulses.count(job), 1u) << job;
+    EXPECT_NEAR(std::stod(cells[2].string_value()), impulses[job], 1e-5 * impulses[job]) << job;
+  }
 
   // No console error, no exception, no failed load.
   EXPECT_TRUE(browser.console_errors().empty()) << browser.console_errors().front();
