@@ -1,6 +1,7 @@
 // Live state end to end: a real impactsim-server publishing over DDS and a
 // separate subscriber process (impactctl watch), on a DDS domain of the
 // test's own, loopback only.
+#include <sys/prctl.h>
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 #include <yaml-cpp/yaml.h>
@@ -34,8 +35,11 @@ class Watcher {
   Watcher(const std::string& dir, const std::string& args) {
     out_ = dir + "/watch.out";
     err_ = dir + "/watch.err";
+    const pid_t test_pid = getpid();
     pid_ = fork();
     if (pid_ == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);  // dies with the test, however it ends
+      if (getppid() != test_pid) _exit(126);
       const std::string cmd = "exec " + kCtl + " watch " + args + " > " + out_ + " 2> " + err_;
       execl("/bin/sh", "sh", "-c", cmd.c_str(), nullptr);
       _exit(127);

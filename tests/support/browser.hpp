@@ -10,6 +10,7 @@
 #include <google/protobuf/util/json_util.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -33,8 +34,13 @@ class Browser {
     int to_browser[2], from_browser[2];
     if (pipe(to_browser) != 0 || pipe(from_browser) != 0) return;
     log_path_ = profile_.file("chromium.log");
+    const pid_t test_pid = getpid();
     pid_ = fork();
     if (pid_ == 0) {
+      // Dies with the test: a test that aborts (a sanitizer report, a crash)
+      // leaves no process running behind it.
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (getppid() != test_pid) _exit(126);  // the test ended before the line above
       dup2(to_browser[0], 3);
       dup2(from_browser[1], 4);
       const int log = open(log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);

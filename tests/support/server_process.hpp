@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -47,8 +48,13 @@ class ServerProcess {
       argv.push_back(dir + "/jobs.db");
     }
     argv.insert(argv.end(), args.begin(), args.end());
+    const pid_t test_pid = getpid();
     pid_ = fork();
     if (pid_ == 0) {
+      // Dies with the test: a test that aborts (a sanitizer report, a crash)
+      // leaves no process running behind it.
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (getppid() != test_pid) _exit(126);  // the test ended before the line above
       if (max_file_bytes > 0) {
         const rlimit limit{static_cast<rlim_t>(max_file_bytes), static_cast<rlim_t>(max_file_bytes)};
         setrlimit(RLIMIT_FSIZE, &limit);
