@@ -297,13 +297,15 @@ Status JobManager::get(const std::string& job_id, v1::Job& job) const {
 
 Status JobManager::list(v1::JobState state, int page_size, const std::string& page_token,
                         v1::ListJobsResponse& out, bool newest_first) const {
-  if (page_size < 0 || page_size > 1000)
+  if (page_size < 0)
     return {Code::invalid_argument, "invalid request",
-            {{"page_size", "must be in 0..1000, got " + std::to_string(page_size)}}};
+            {{"page_size", "must be 0 (50) or more, got " + std::to_string(page_size)}}};
   if (!v1::JobState_IsValid(state))
     return {Code::invalid_argument, "invalid request",
             {{"state", "unknown value " + std::to_string(state)}}};
   if (page_size == 0) page_size = 50;
+  page_size = std::min(page_size, kMaxPageSize);  // capped, and the reply says so
+  out.set_page_size(page_size);
   long long from = 0;  // the last job of the previous page
   if (!page_token.empty()) {
     // Exactly the digits list() wrote: no sign, spaces or overflow.

@@ -92,8 +92,10 @@ class JobManager {
   Status submit(const v1::Scenario& scenario, const std::string& idempotency_key, v1::Job& job);
   Status get(const std::string& job_id, v1::Job& job) const;
   Status cancel(const std::string& job_id, v1::Job& job);
-  // A page of jobs (without summaries), oldest first or newest first. The
-  // page token is the last listed job's sequence number.
+  // A page of jobs (without summaries), oldest first or newest first, of at
+  // most kMaxPageSize (a larger page_size is capped; out.page_size() says
+  // what was used). The page token is the last listed job's sequence number.
+  static constexpr int kMaxPageSize = 1000;
   Status list(v1::JobState state, int page_size, const std::string& page_token,
               v1::ListJobsResponse& out, bool newest_first = false) const;
   // The finished job's result, from memory or the store: summary, impacts

@@ -606,7 +606,12 @@ TEST_F(JobManagerTest, ListFiltersByStateAndPagesOldestFirst) {
 
   // Bad requests name their field.
   v1::ListJobsResponse bad;
-  EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, 1001, "", bad), "page_size"));
+  // Too large a page is capped, and the reply says so.
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 1001, "", bad).ok());
+  EXPECT_EQ(bad.page_size(), 1000);
+  bad.Clear();
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", bad).ok());
+  EXPECT_EQ(bad.page_size(), 50);
   EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, -1, "", bad), "page_size"));
   EXPECT_TRUE(has_issue(m().list(v1::JOB_STATE_UNSPECIFIED, 2, "abc", bad), "page_token"));
   // Only the digits list() writes: no sign, space or number past int64.

@@ -530,9 +530,13 @@ TEST_F(Fixture, ErrorCodesNameTheProblem) {
   EXPECT_EQ(stub_->SubmitScenario(ctx().get(), req, &job).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   // Bad list requests.
   v1::ListJobsRequest list;
-  list.set_page_size(5000);
+  list.set_page_size(-1);
   v1::ListJobsResponse page;
   EXPECT_EQ(stub_->ListJobs(ctx().get(), list, &page).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  // Too large a page is capped, and the reply says so.
+  list.set_page_size(5000);
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &page).ok());
+  EXPECT_EQ(page.page_size(), 1000);
 }
 
 TEST_F(Fixture, CancelMidRunAndResultOfARunningJob) {
