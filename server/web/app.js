@@ -58,12 +58,23 @@ function showError(e) { $('error').textContent = e ? String(e.message || e) : ''
 
 // ---- the job list -------------------------------------------------------
 
+// The list as the server has it, merged with what the stream said since the
+// request left: a job's state only moves forward (queued, running, then
+// an end), so a state the stream delivered first is never overwritten by
+// the older one in the reply, and a job announced after it stays.
+const stateRank = st => (st === 'queued' ? 0 : st === 'running' ? 1 : 2);
 async function loadJobs() {
   const page = await getJson('/api/jobs?limit=200');
-  live.jobs.clear();
-  (page.jobs || []).forEach((j, i) => live.jobs.set(j.job_id, {
-    job_id: j.job_id, name: j.scenario_name || '', state: j.state, progress: j.progress || 0,
-    sweep_id: j.sweep_id || '', seq: -i }));
+  const old = live.jobs, fresh = new Map();
+  (page.jobs || []).forEach((j, i) => {
+    const had = old.get(j.job_id);
+    const ahead = had && stateRank(had.state) > stateRank(j.state);
+    fresh.set(j.job_id, {
+      job_id: j.job_id, name: j.scenario_name || '', sweep_id: j.sweep_id || '', seq: -i,
+      state: ahead ? had.state : j.state, progress: ahead ? had.progress : (j.progress || 0) });
+  });
+  for (const [id, j] of old) if (!fresh.has(id) && j.seq > 0) fresh.set(id, j);
+  live.jobs = fresh;
   renderJobs();
 }
 

@@ -49,7 +49,9 @@ Struct wait_for_page(Browser& browser, const std::function<bool(const Struct&)>&
     if (done(state)) return state;
     browser.pump(std::chrono::milliseconds(100));
   }
-  ADD_FAILURE() << "the page never showed " << what;
+  std::string json;
+  google::protobuf::util::MessageToJsonString(state, &json);
+  ADD_FAILURE() << "the page never showed " << what << "; its state: " << json.substr(0, 3000);
   return state;
 }
 
