@@ -27,20 +27,14 @@
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
+#include "bench/bench_support.hpp"
 #include "support/server_process.hpp"
 
 using namespace impactsim;
 using Clock = std::chrono::steady_clock;
+using bench::status_kib;
 
 namespace {
-
-long status_kib(pid_t pid, const std::string& key) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind(key, 0) == 0) return std::stol(line.substr(key.size()));
-  return 0;
-}
 
 std::chrono::system_clock::time_point in(int seconds) {
   return std::chrono::system_clock::now() + std::chrono::seconds(seconds);
@@ -98,12 +92,9 @@ Phase ordinary(const std::shared_ptr<grpc::Channel>& channel, int clients, int j
     });
   for (auto& t : threads) t.join();
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  std::vector<double> all;
-  for (auto& l : latencies) all.insert(all.end(), l.begin(), l.end());
-  std::sort(all.begin(), all.end());
-  auto pct = [&](double p) {
-    return all.empty() ? 0.0 : all[std::min(all.size() - 1, static_cast<std::size_t>(p * all.size()))];
-  };
+  const bench::Latencies sorted(latencies);
+  const std::vector<double>& all = sorted.all;
+  auto pct = [&](double p) { return sorted.percentile(p); };
   return {static_cast<double>(all.size()) / seconds, pct(0.5), pct(0.99), failures.load()};
 }
 

@@ -32,6 +32,7 @@
 #include "impactsim/core/simulate.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
+#include "bench/bench_support.hpp"
 #include "support/server_process.hpp"
 
 using namespace impactsim;
@@ -40,13 +41,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 // Resident set size of a process, KiB (0 if unknown).
-long rss_kib(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
-  return 0;
-}
+long rss_kib(pid_t pid) { return bench::status_kib(pid, "VmRSS:"); }
 
 const core::Preset kPresets[] = {core::Preset::min_norm, core::Preset::baseline, core::Preset::proposed,
                                  core::Preset::robust};
@@ -225,12 +220,9 @@ int main(int argc, char** argv) {
   }
   for (auto& t : threads) t.join();
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  std::vector<double> all;
-  for (auto& l : latencies) all.insert(all.end(), l.begin(), l.end());
-  std::sort(all.begin(), all.end());
-  auto pct = [&](double p) {
-    return all.empty() ? 0.0 : all[std::min(all.size() - 1, static_cast<std::size_t>(p * all.size()))];
-  };
+  const bench::Latencies sorted(latencies);
+  const std::vector<double>& all = sorted.all;
+  auto pct = [&](double p) { return sorted.percentile(p); };
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, %.2f s: "
               "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms\n",
               clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(), seconds,
