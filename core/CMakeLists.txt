@@ -5,6 +5,7 @@
 add_library(impactsim_core
   src/arm.cpp
   src/impact.cpp
+  src/impulse_floor.cpp
   src/trajectory.cpp
   src/null_space_terms.cpp
   src/torque_term.cpp

@@ -52,6 +52,12 @@ double planned_path_length(const Scenario& s) {
 }
 
 std::optional<Vec2> planned_contact(const Scenario& s, int wall) {
+  const std::optional<PlannedContact> c = planned_contact_target(s, wall);
+  if (!c) return std::nullopt;
+  return c->target.x;
+}
+
+std::optional<PlannedContact> planned_contact_target(const Scenario& s, int wall) {
   if (wall < 0 || static_cast<std::size_t>(wall) >= s.walls.size()) return std::nullopt;
   const Wall& w = s.walls[static_cast<std::size_t>(wall)];
   const Vec2 start = start_point(s);
@@ -62,7 +68,7 @@ std::optional<Vec2> planned_contact(const Scenario& s, int wall) {
     const double t1 = T * i / kPathSamples, d1 = distance(t1);
     if (d0 > 0.0 && d1 <= 0.0) {
       const double t = locate_crossing(distance, t0, d0, t1, d1, 1e-12);
-      return s.trajectory.at(t, start).x;
+      return PlannedContact{t, s.trajectory.at(t, start)};
     }
     t0 = t1;
     d0 = d1;
@@ -104,6 +110,28 @@ RunMonitor::RunMonitor(const Scenario& scenario, const JointVec& torque_limit)
   joint_limit_.assign(static_cast<std::size_t>(n), Tally{});
   torque_over_.assign(static_cast<std::size_t>(n), 0);
   torque_worst_.assign(static_cast<std::size_t>(n), 0.0);
+  impact_speed_over_.assign(static_cast<std::size_t>(n), Tally{});
+  impulse_over_.assign(static_cast<std::size_t>(n), Tally{});
+}
+
+bool RunMonitor::observe_impact(const ImpactEvent& ev) {
+  if (scenario_ == nullptr) return false;
+  bool over = false;
+  auto tally = [&](std::vector<Tally>& tallies, int i, double value, double bound) {
+    const double ratio = std::abs(value) / bound;
+    if (!(ratio > 1.0)) return;
+    Tally& t = tallies[static_cast<std::size_t>(i)];
+    if (t.periods == 0) t.first_time = ev.time;
+    ++t.periods;  // impacts, here
+    t.worst = std::max(t.worst, ratio);
+    over = true;
+  };
+  for (int i = 0; i < ev.theta_dot_after.size() && i < scenario_->arm.dof(); ++i) {
+    const Link& l = scenario_->arm.links[static_cast<std::size_t>(i)];
+    tally(impact_speed_over_, i, ev.theta_dot_after[i], l.impact_speed_limit);
+    tally(impulse_over_, i, ev.joint_impulse[i], l.impulse_limit);
+  }
+  return over;
 }
 
 void RunMonitor::observe(const ArmData& data, const JointVec& theta, const ControlOutput& out, double t,
@@ -240,6 +268,40 @@ void RunMonitor::assess(Summary& sum) const {
     w.link = t.index;
     w.wall = static_cast<int>(wall);
     w.periods = t.periods;
+    sum.warnings.push_back(w);
+  }
+  // Impacts over the arm's impact bounds, per bound: one warning naming the
+  // worst joint and listing every joint over it.
+  struct ImpactBound {
+    const std::vector<Tally>* tallies;
+    WarningCode code;
+    const char* field;
+    const char* quantity;
+    const char* what;
+  };
+  for (const ImpactBound& b :
+       {ImpactBound{&impact_speed_over_, WarningCode::impact_speed_limit, "impact_speed_limit",
+                    "|thetadot+_i| / impact_speed_limit_i", "the joint speed just after an impact"},
+        ImpactBound{&impulse_over_, WarningCode::impulse_limit, "impulse_limit", "|(J^T n F)_i| / impulse_limit_i",
+                    "the impulsive joint torque"}}) {
+    int worst = -1;
+    std::string joints;
+    for (std::size_t i = 0; i < b.tallies->size(); ++i) {
+      const Tally& t = (*b.tallies)[i];
+      if (t.periods == 0) continue;
+      joints += (joints.empty() ? "" : ", ") + std::to_string(i + 1) + " (" + std::to_string(t.periods) +
+                (t.periods == 1 ? " impact" : " impacts") + ", up to " + fmt(t.worst) + " x the bound)";
+      if (worst < 0 || t.worst > (*b.tallies)[static_cast<std::size_t>(worst)].worst) worst = static_cast<int>(i);
+    }
+    if (worst < 0) continue;
+    const Tally& t = (*b.tallies)[static_cast<std::size_t>(worst)];
+    const std::string field = "arm.links[" + std::to_string(worst) + "]." + b.field;
+    Warning w = warning(b.code, b.quantity, t.worst, 1.0,
+                        std::string(b.what) + " exceeded arm.links[i]." + b.field + " at joint(s) " + joints +
+                            "; first at t = " + fmt(t.first_time) + " s");
+    w.joint = worst;
+    w.time = t.first_time;
+    w.field = field;
     sum.warnings.push_back(w);
   }
   for (std::size_t j = 0; j < joint_limit_.size(); ++j) {

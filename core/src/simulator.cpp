@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "impactsim/core/controller.hpp"
+#include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/core/root_finding.hpp"
 #include "impactsim/core/run_health.hpp"
 #include "impactsim/core/validation.hpp"
@@ -60,6 +61,9 @@ struct Simulator::Impl {
   bool settle_resting_walls(const Period& p, const Vec2& tip_end);
   ImpactOutcome impact(int wall_index, double hit_h, Period& p, Observer* observer);
 
+  // The jump metrics of an impact: the summary's per-joint peaks and the
+  // impact bounds' tally.
+  void record_jump(const ImpactEvent& ev);
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
   bool check_finite(const char* quantity, const JointVec& v);
   // `h` overrides the period's H (the impact sample is not at the period start).
@@ -81,6 +85,10 @@ struct Simulator::Impl {
     if (assessed || !finished) return;
     assessed = true;
     monitor.assess(result.summary);
+    // The floor of the planned path (cached: a sweep over the controller's
+    // settings computes it once). Not for a scenario that failed validation.
+    const std::optional<Failure>& f = result.summary.failure;
+    if (!f || f->kind != Failure::Kind::invalid_scenario) result.summary.impulse_floor = impulse_floor(sc);
   }
   bool assessed = false;
 };
@@ -451,6 +459,9 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   ev.impulse = impulse_magnitude(im.h, ev.xdot, wall);
   ev.effective_mass = 1.0 / im.h;
   ev.delta_theta_dot = velocity_jump(im, ev.impulse);
+  ev.theta_dot_after = theta_dot + ev.delta_theta_dot;
+  ev.joint_impulse = data.jacobian.transpose() * wall.normal * ev.impulse;
+  record_jump(ev);
   ++sum.impact_count;
   if (!sum.first_impact) sum.first_impact = ev;
   result.impacts.push_back(ev);
@@ -473,6 +484,19 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   if (p.remaining <= 0.0) return ImpactOutcome::period_done;
   compute_all(model, data, theta, theta_dot);
   return ImpactOutcome::go_on;
+}
+
+void Simulator::Impl::record_jump(const ImpactEvent& ev) {
+  Summary& sum = result.summary;
+  if (sum.peak_abs_delta_theta_dot.size() != n) {
+    sum.peak_abs_delta_theta_dot = JointVec::Zero(n);
+    sum.peak_abs_theta_dot_after = JointVec::Zero(n);
+    sum.peak_abs_joint_impulse = JointVec::Zero(n);
+  }
+  sum.peak_abs_delta_theta_dot = sum.peak_abs_delta_theta_dot.cwiseMax(ev.delta_theta_dot.cwiseAbs());
+  sum.peak_abs_theta_dot_after = sum.peak_abs_theta_dot_after.cwiseMax(ev.theta_dot_after.cwiseAbs());
+  sum.peak_abs_joint_impulse = sum.peak_abs_joint_impulse.cwiseMax(ev.joint_impulse.cwiseAbs());
+  if (monitor.observe_impact(ev)) ++sum.impact_limit_exceedances;
 }
 
 Simulator::Simulator(const Scenario& scenario) : impl_(std::make_unique<Impl>(scenario)) {}

@@ -75,6 +75,8 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
     if (std::isnan(l.angle_min) || std::isnan(l.angle_max) || !(l.angle_min < l.angle_max) ||
         std::isinf(l.angle_min) != std::isinf(l.angle_max))
       check.fail(path + ".angle_limit_deg", "must be finite numbers [min, max] with min < max");
+    if (!(l.impact_speed_limit > 0.0)) check.fail(path + ".impact_speed_limit", "must be > 0 (rad/s), got " + fmt(l.impact_speed_limit));
+    if (!(l.impulse_limit > 0.0)) check.fail(path + ".impulse_limit", "must be > 0 (N*m*s), got " + fmt(l.impulse_limit));
     if (issues.size() == before && !(l.inertia + l.mass * l.com * l.com > 0.0))
       check.fail(path, "moment of inertia about the joint (inertia + mass*com^2) must be > 0, "
                        "or the mass matrix is singular");

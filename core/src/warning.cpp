@@ -13,6 +13,8 @@ std::string_view to_string(WarningCode code) {
     case WarningCode::joint_limit: return "joint_limit";
     case WarningCode::path_outside_workspace: return "path_outside_workspace";
     case WarningCode::angle_in_degrees: return "angle_in_degrees";
+    case WarningCode::impact_speed_limit: return "impact_speed_limit";
+    case WarningCode::impulse_limit: return "impulse_limit";
   }
   return "?";
 }

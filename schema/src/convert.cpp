@@ -180,6 +180,8 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
         issues.push_back({path, "must have 2 entries [min, max] (degrees), got " +
                                     std::to_string(l.angle_limit_deg_size())});
       }
+      if (l.has_impact_speed_limit()) link.impact_speed_limit = l.impact_speed_limit();
+      if (l.has_impulse_limit()) link.impulse_limit = l.impulse_limit();
       out.arm.links.push_back(link);
     }
   }
@@ -363,6 +365,8 @@ v1::Scenario to_proto(const core::Scenario& in) {
       link->add_angle_limit_deg(l.angle_min / kDeg);
       link->add_angle_limit_deg(l.angle_max / kDeg);
     }
+    if (std::isfinite(l.impact_speed_limit)) link->set_impact_speed_limit(l.impact_speed_limit);
+    if (std::isfinite(l.impulse_limit)) link->set_impulse_limit(l.impulse_limit);
   }
   put(out.mutable_arm()->mutable_gravity(), in.arm.gravity);
   put(out.mutable_initial()->mutable_theta(), in.theta0);
@@ -442,6 +446,8 @@ void to_proto(const core::ImpactEvent& in, v1::ImpactEvent& out) {
   out.set_h(in.h);
   out.set_impulse(in.impulse);
   out.set_effective_mass(in.effective_mass);
+  put(out.mutable_theta_dot_after(), in.theta_dot_after);
+  put(out.mutable_joint_impulse(), in.joint_impulse);
 }
 
 void to_proto(const core::Sample& in, v1::Sample& out) {
@@ -510,6 +516,12 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
   out.set_dof(dof);
   if (in.peak_abs_tau_after_impact.size() > 0) put(out.mutable_peak_abs_tau_after_impact(), in.peak_abs_tau_after_impact);
   out.set_joint_limit_exceedances_after_impact(in.joint_limit_exceedances_after_impact);
+  if (in.peak_abs_delta_theta_dot.size() > 0) {
+    put(out.mutable_peak_abs_delta_theta_dot(), in.peak_abs_delta_theta_dot);
+    put(out.mutable_peak_abs_theta_dot_after(), in.peak_abs_theta_dot_after);
+    put(out.mutable_peak_abs_joint_impulse(), in.peak_abs_joint_impulse);
+  }
+  out.set_impact_limit_exceedances(in.impact_limit_exceedances);
   for (const core::Warning& w : in.warnings) {
     v1::Warning* pw = out.add_warnings();
     pw->set_code(static_cast<v1::WarningCode>(static_cast<int>(w.code) + 1));

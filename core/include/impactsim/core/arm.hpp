@@ -23,6 +23,12 @@ struct Link {
   // monitor counts and warns about periods outside it.
   double angle_min = -std::numeric_limits<double>::infinity();
   double angle_max = std::numeric_limits<double>::infinity();
+  // Bounds on what an impact does to the joint (after Wang & Kheddar): its
+  // speed just after the impact, |θ̇⁺_i| (rad/s), and its impulsive torque,
+  // |(Jᵀn F)_i| (N·m·s). Not enforced: impacts over them are counted and
+  // warned about. Infinite: no bound.
+  double impact_speed_limit = std::numeric_limits<double>::infinity();
+  double impulse_limit = std::numeric_limits<double>::infinity();
   // A thin uniform rod: com = l/2, inertia = m·l²/12.
   static Link rod(double length, double mass);
 };

@@ -8,6 +8,7 @@
 #include <string_view>
 #include <vector>
 
+#include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/core/null_space_terms.hpp"
 #include "impactsim/core/sample_table.hpp"
 #include "impactsim/core/types.hpp"
@@ -44,6 +45,8 @@ struct ImpactEvent {
   JointVec theta;
   JointVec theta_dot;      // just before
   JointVec delta_theta_dot;  // eq. 20
+  JointVec theta_dot_after;  // θ̇⁺ = θ̇ + Δθ̇, just after
+  JointVec joint_impulse;    // impulsive joint torque Jᵀn F, N·m·s
   Vec2 x = Vec2::Zero();
   Vec2 xdot = Vec2::Zero();  // just before
   double h = 0.0;            // eq. 28
@@ -87,6 +90,17 @@ struct Summary {
   std::int64_t joint_limit_exceedances_after_impact = 0;
   std::vector<Warning> warnings;             // run health (run_health.hpp)
   BranchHistogram branches;
+  // Jump metrics over every impact (after Wang & Kheddar), per joint: the
+  // largest |Δθ̇_i|, |θ̇⁺_i| and |(Jᵀn F)_i|; empty without an impact.
+  JointVec peak_abs_delta_theta_dot;
+  JointVec peak_abs_theta_dot_after;
+  JointVec peak_abs_joint_impulse;
+  // Impacts in which some joint went over its impact_speed_limit or
+  // impulse_limit.
+  std::int64_t impact_limit_exceedances = 0;
+  // The impulse floor of the scenario's planned path (impulse_floor.hpp);
+  // unset when the planned path meets no wall within the arm's reach.
+  std::optional<ImpulseFloor> impulse_floor;
   std::optional<double> kappa_max_initial;   // κmax at t = 0
 };
 

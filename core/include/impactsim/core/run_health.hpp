@@ -27,6 +27,12 @@ inline constexpr double kDefaultNullSpeed = 20.0;       // rad/s
 double planned_path_length(const Scenario& scenario);
 // Where the planned path first meets `wall` (it starts in front of it), if it does.
 std::optional<Vec2> planned_contact(const Scenario& scenario, int wall);
+// The same with when, and the planned target (x_d, ẋ_d, ẍ_d) there.
+struct PlannedContact {
+  double time = 0.0;
+  TaskTarget target;
+};
+std::optional<PlannedContact> planned_contact_target(const Scenario& scenario, int wall);
 // Warnings the scenario predicts before any step: the planned path beyond
 // the arm's reach (the farthest point and the reach named).
 std::vector<Warning> predicted_warnings(const Scenario& scenario);
@@ -40,6 +46,10 @@ class RunMonitor {
   // compute_all), its command, and whether the tip has hit a wall already.
   void observe(const ArmData& data, const JointVec& theta, const ControlOutput& out, double t,
                bool after_impact);
+  // One impact's jump metrics against the arm's impact bounds
+  // (Link::impact_speed_limit, Link::impulse_limit). True if some joint is
+  // over one.
+  bool observe_impact(const ImpactEvent& event);
   // The finished run's warnings, appended to summary.warnings.
   void assess(Summary& summary) const;
 
@@ -58,6 +68,8 @@ class RunMonitor {
   std::vector<std::int64_t> torque_over_;  // periods per joint, before the first impact
   std::vector<double> torque_worst_;       // worst |τ_i| / τL_i
   double first_torque_time_ = -1.0;
+  // Per joint: impacts over the bound, the worst ratio to it, the first time.
+  std::vector<Tally> impact_speed_over_, impulse_over_;
 };
 
 }  // namespace impactsim::core

@@ -21,6 +21,8 @@ enum class WarningCode {
   joint_limit,             // a joint beyond its angle limit
   path_outside_workspace,  // the planned path leaves the arm's reach
   angle_in_degrees,        // a radians field holds an angle beyond 2π
+  impact_speed_limit,      // an impact left some |θ̇⁺_i| over arm.links[i].impact_speed_limit
+  impulse_limit,           // an impact's |(Jᵀn F)_i| over arm.links[i].impulse_limit
 };
 std::string_view to_string(WarningCode code);
 
