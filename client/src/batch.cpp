@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "expect.hpp"
+#include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "impactsim/schema/numbers.hpp"
@@ -29,7 +30,8 @@ std::string fmt(double v, const char* f = "%.6g") {
 }
 
 // Table cells of one row, after the labels.
-std::vector<std::string> cells(const BatchRow& row, int dof) {
+std::vector<std::string> cells(const std::vector<BatchRow>& rows, std::size_t index, int dof) {
+  const BatchRow& row = rows[index];
   std::vector<std::string> c;
   if (!row.valid) {
     c.push_back("invalid");
@@ -44,6 +46,9 @@ std::vector<std::string> cells(const BatchRow& row, int dof) {
   } else {
     c.insert(c.end(), {"-", "-", "-"});
   }
+  c.push_back(s.has_impulse_floor() ? fmt(s.impulse_floor().impulse(), "%.3f") : "-");
+  const std::optional<double> share = share_of_reduction(rows, index);
+  c.push_back(share ? fmt(100.0 * *share, "%.1f") + " %" : "-");
   for (int i = 0; i < dof; ++i)
     c.push_back(i < s.peak_abs_tau_size() ? fmt(s.peak_abs_tau(i), "%.1f") : "-");
   c.push_back(std::to_string(s.norm_limit_exceedances()) + "/" +
@@ -60,7 +65,7 @@ int max_dof(const std::vector<BatchRow>& rows) {
 
 std::vector<std::string> headers(const std::vector<std::string>& label_names, int dof) {
   std::vector<std::string> h = label_names;
-  h.insert(h.end(), {"end", "t_impact [s]", "H [1/kg]", "impulse [N*s]"});
+  h.insert(h.end(), {"end", "t_impact [s]", "H [1/kg]", "impulse [N*s]", "floor [N*s]", "share"});
   for (int i = 1; i <= dof; ++i) h.push_back("peak|tau" + std::to_string(i) + "| [N*m]");
   h.push_back("over limit (norm/joint)");
   h.push_back("warnings");
@@ -68,6 +73,18 @@ std::vector<std::string> headers(const std::vector<std::string>& label_names, in
 }
 
 }  // namespace
+
+std::optional<double> share_of_reduction(const std::vector<BatchRow>& rows, std::size_t i) {
+  const BatchRow* baseline = nullptr;
+  for (const BatchRow& r : rows)
+    if (r.valid && r.labels.size() == 1 && r.labels[0] == "baseline") baseline = &r;
+  const v1::Summary& s = rows[i].summary;
+  if (baseline == nullptr || !rows[i].valid || !baseline->summary.has_first_impact() || !s.has_first_impact() ||
+      !s.has_impulse_floor())
+    return std::nullopt;
+  return core::share_of_reduction(baseline->summary.first_impact().impulse(), s.first_impact().impulse(),
+                                  s.impulse_floor().impulse());
+}
 
 bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, std::ostream& err) {
   for (const std::string& spec : specs) {
@@ -150,9 +167,9 @@ void print_table(const std::vector<std::string>& label_names, const std::vector<
                  std::ostream& out) {
   const int dof = max_dof(rows);
   std::vector<std::vector<std::string>> table{headers(label_names, dof)};
-  for (const BatchRow& r : rows) {
-    std::vector<std::string> line = r.labels;
-    for (std::string& c : cells(r, dof)) line.push_back(std::move(c));
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    std::vector<std::string> line = rows[i].labels;
+    for (std::string& c : cells(rows, i, dof)) line.push_back(std::move(c));
     table.push_back(std::move(line));
   }
   std::vector<std::size_t> width(table[0].size(), 0);
@@ -187,17 +204,18 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
                std::ostream& out) {
   const int dof = max_dof(rows);
   std::vector<std::string> head = label_names;
-  head.insert(head.end(), {"end_reason", "impact_time", "h_at_impact", "impulse"});
+  head.insert(head.end(), {"end_reason", "impact_time", "h_at_impact", "impulse", "floor_impulse", "share_of_reduction"});
   for (int i = 1; i <= dof; ++i) head.push_back("peak_abs_tau" + std::to_string(i));
   head.insert(head.end(), {"norm_limit_exceedances", "joint_limit_exceedances", "max_tracking_error",
                            "max_null_speed", "peak_tau_norm", "warnings", "error"});
   for (std::size_t i = 0; i < head.size(); ++i) out << (i ? "," : "") << head[i];
   out << "\n";
-  for (const BatchRow& r : rows) {
+  for (std::size_t index = 0; index < rows.size(); ++index) {
+    const BatchRow& r = rows[index];
     for (const std::string& l : r.labels) out << '"' << l << "\",";
     const v1::Summary& s = r.summary;
     if (!r.valid) {
-      out << "invalid,,,";
+      out << "invalid,,,,,";
       for (int i = 0; i < dof; ++i) out << ",";
       std::string e = r.error;
       std::replace(e.begin(), e.end(), '"', '\'');
@@ -214,6 +232,9 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
     } else {
       out << ",,,";
     }
+    out << "," << (s.has_impulse_floor() ? num(s.impulse_floor().impulse()) : "");
+    const std::optional<double> share = share_of_reduction(rows, index);
+    out << "," << (share ? num(*share) : "");
     for (int i = 0; i < dof; ++i) out << "," << (i < s.peak_abs_tau_size() ? num(s.peak_abs_tau(i)) : "");
     out << "," << std::to_string(s.norm_limit_exceedances()) << "," << std::to_string(s.joint_limit_exceedances())
         << "," << num(s.max_tracking_error()) << "," << num(s.max_null_speed()) << "," << num(s.peak_tau_norm())

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <iosfwd>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,8 +41,16 @@ struct BatchRow {
 std::vector<BatchRow> run_local(const v1::Scenario& base, const std::vector<BatchPoint>& points,
                                 int threads = 0);
 
-// The paper-style table: labels, end reason, impact time, H, impulse, peak
-// |τ| per joint, torque-limit exceedances. Aligned, with units.
+// The share of the achievable impulse reduction row `i` reached,
+// (F_baseline − F)/(F_baseline − F_floor), against the batch's baseline: the
+// row of a comparison whose variant is exactly "baseline". nullopt without
+// one, without an impact in either, without a floor, or when the baseline
+// is at the floor already.
+std::optional<double> share_of_reduction(const std::vector<BatchRow>& rows, std::size_t i);
+
+// The paper-style table: labels, end reason, impact time, H, impulse, the
+// impulse floor and the share of the reduction to it, peak |τ| per joint,
+// torque-limit exceedances. Aligned, with units.
 void print_table(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,
                  std::ostream& out);
 void write_csv(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows,

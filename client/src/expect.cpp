@@ -57,6 +57,34 @@ std::optional<double> value(const std::string& metric, int index, const v1::Summ
     }
     return s.peak_abs_tau(index);
   }
+  // The jump metrics, per joint, over every impact.
+  for (const auto& [name, field] : {std::pair{"velocity_jump", &s.peak_abs_delta_theta_dot()},
+                                    std::pair{"post_impact_speed", &s.peak_abs_theta_dot_after()},
+                                    std::pair{"joint_impulse", &s.peak_abs_joint_impulse()}}) {
+    if (metric != name) continue;
+    if (field->empty()) {
+      why = "there was no impact";
+      return std::nullopt;
+    }
+    if (index < 0 || index >= field->size()) {
+      why = "the arm has " + std::to_string(field->size()) + " joints";
+      return std::nullopt;
+    }
+    return field->Get(index);
+  }
+  if (metric == "impact_exceedances") return static_cast<double>(s.impact_limit_exceedances());
+  if (metric == "floor_impulse" || metric == "floor_ratio") {
+    if (!s.has_impulse_floor()) {
+      why = "the planned path meets no wall within the arm's reach (no impulse floor)";
+      return std::nullopt;
+    }
+    if (metric == "floor_impulse") return s.impulse_floor().impulse();
+    if (!s.has_first_impact()) {
+      why = "there was no impact";
+      return std::nullopt;
+    }
+    return ev.impulse() / s.impulse_floor().impulse();
+  }
   if (metric == "peak_torque_norm") return s.peak_tau_norm();
   if (metric == "norm_exceedances") return static_cast<double>(s.norm_limit_exceedances());
   if (metric == "joint_exceedances") return static_cast<double>(s.joint_limit_exceedances());
@@ -74,7 +102,15 @@ std::optional<double> value(const std::string& metric, int index, const v1::Summ
 const char* const kKnownMetrics[] = {"impulse", "impact_time", "h_at_impact", "peak_torque",
                                      "peak_torque_norm", "exceedances", "norm_exceedances",
                                      "joint_exceedances", "max_tracking_error", "max_null_speed",
-                                     "steps", "impact_count", "end_time", "end_reason"};
+                                     "steps", "impact_count", "end_time", "end_reason", "velocity_jump",
+                                     "post_impact_speed", "joint_impulse", "impact_exceedances", "floor_impulse",
+                                     "floor_ratio"};
+
+// Metrics with one value per joint: they take [i].
+bool per_joint(const std::string& metric) {
+  return metric == "peak_torque" || metric == "velocity_jump" || metric == "post_impact_speed" ||
+         metric == "joint_impulse";
+}
 
 bool compare(double a, const std::string& op, double b) {
   if (op == "<") return a < b;
@@ -90,7 +126,8 @@ bool compare(double a, const std::string& op, double b) {
 const char* expectation_metrics() {
   return "impulse, impact_time, h_at_impact, peak_torque[i], peak_torque_norm, exceedances, "
          "norm_exceedances, joint_exceedances, max_tracking_error, max_null_speed, steps, "
-         "impact_count, end_time, end_reason (== or != a name); the right-hand side is a number "
+         "impact_count, end_time, velocity_jump[i], post_impact_speed[i], joint_impulse[i], "
+         "impact_exceedances, floor_impulse, floor_ratio, end_reason (== or != a name); the right-hand side is a number "
          "or, with a reference result, a * ref.METRIC, ref.METRIC * a, ref.METRIC + b, ref.METRIC - b";
 }
 
@@ -118,9 +155,9 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
     e.index = std::atoi(text.substr(num_start, i - num_start).c_str());
     ++i;
   }
-  const bool indexed = e.metric == "peak_torque";
+  const bool indexed = per_joint(e.metric);
   if (indexed != (e.index >= 0))
-    return at(indexed ? "peak_torque needs a joint index, e.g. peak_torque[0]"
+    return at(indexed ? e.metric + " needs a joint index, e.g. " + e.metric + "[0]"
                       : e.metric + " takes no index");
   bool ok = false;
   for (const char* k : kKnownMetrics) ok = ok || e.metric == k;
@@ -203,9 +240,9 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
         i = ref_start;
         return at("unknown metric 'ref." + e.ref_metric + "' (known: " + expectation_metrics() + ")");
       }
-      if ((e.ref_metric == "peak_torque") != (e.ref_index >= 0))
-        return at(e.ref_metric == "peak_torque" ? "ref.peak_torque needs a joint index"
-                                                : "ref." + e.ref_metric + " takes no index");
+      if (per_joint(e.ref_metric) != (e.ref_index >= 0))
+        return at(per_joint(e.ref_metric) ? "ref." + e.ref_metric + " needs a joint index"
+                                          : "ref." + e.ref_metric + " takes no index");
       if (e.scale == 1 && take('*')) {
         if (!number_at(e.scale)) return at("expected a number after '*'");
       }

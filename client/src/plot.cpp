@@ -240,6 +240,10 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
     for (int r = 0; r < rows; r += every) pose(scenario->arm, arm_data, result.samples(r).theta(), poses, box);
     pose(scenario->arm, arm_data, impact ? sum.first_impact().theta() : result.samples(rows - 1).theta(), last,
          box);
+    // The floor pose (the pose of least impulse at the planned contact).
+    ScriptStream floor_pose;
+    const bool floor = sum.has_impulse_floor() && sum.impulse_floor().theta_size() == n;
+    if (floor) pose(scenario->arm, arm_data, sum.impulse_floor().theta(), floor_pose, box);
     for (int r : picked)
       for (const auto* v : {&result.samples(r).x(), &result.samples(r).x_desired()}) {
         const double x = value_or_nan(*v, 0), y = value_or_nan(*v, 1);
@@ -261,6 +265,7 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
     const double margin = 0.12 * std::max({box[1] - box[0], box[3] - box[2], 0.5});
     data << "$POSES << EOD\n" << poses.str() << "EOD\n$LAST << EOD\n" << last.str() << "EOD\n";
     if (!scenario->walls.empty()) data << "$WALLS << EOD\n" << walls.str() << "EOD\n";
+    if (floor) data << "$FLOOR << EOD\n" << floor_pose.str() << "EOD\n";
     ScriptStream b;
     const double dt_pose = rows > 1 ? (result.samples(rows - 1).t() - result.samples(0).t()) * every / (rows - 1) : 0;
     b << "set title " << quote(name + ": arm motion, tip path and the " + (impact ? "pose at impact" : "final pose")) << "\n"
@@ -274,8 +279,12 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
       << "     $S using " << c_xd << ":" << c_xd + 1 << " with lines dt 2 lw 1.5 lc rgb \"#e67e22\" title \"planned path\", \\\n"
       << "     $S using " << c_x << ":" << c_x + 1 << " with lines lw 2 lc rgb \"#27ae60\" title \"tip path\", \\\n"
       << "     $LAST using 1:2 with linespoints lw 3 pt 7 ps 0.9 lc rgb \"#c0392b\" title "
-      << quote(impact ? "pose at impact" : "final pose") << "\n";
-    bodies.push_back({"-arm", "arm motion (stick diagram), walls and the impact pose", b.str()});
+      << quote(impact ? "pose at impact" : "final pose");
+    if (floor)
+      b << ", \\\n     $FLOOR using 1:2 with linespoints dt 3 lw 2 pt 6 ps 0.9 lc rgb \"#8e44ad\" title "
+        << quote("floor pose (" + short_num(sum.impulse_floor().impulse()) + " N·s)");
+    b << "\n";
+    bodies.push_back({"-arm", "arm motion (stick diagram), walls, the impact pose and the floor pose", b.str()});
   }
 
   {

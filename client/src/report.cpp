@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <optional>
 #include <sstream>
+#include <vector>
 
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
@@ -74,6 +75,29 @@ std::string format_summary(const v1::Summary& s) {
     if (s.impact_count() > 1) row(out, "impacts", std::to_string(s.impact_count()));
   } else {
     row(out, "first impact", "none");
+  }
+  if (s.peak_abs_delta_theta_dot_size() > 0) {
+    std::string jump = "max |dtheta_dot| " + list(s.peak_abs_delta_theta_dot(), "%.3f") + " rad/s, max |theta_dot+| " +
+                       list(s.peak_abs_theta_dot_after(), "%.3f") + " rad/s, max |J^T n F| " +
+                       list(s.peak_abs_joint_impulse(), "%.2f") + " N*m*s per joint";
+    if (s.impact_limit_exceedances() > 0)
+      jump += "; " + std::to_string(s.impact_limit_exceedances()) + " impact(s) over the arm's impact bounds";
+    row(out, "impact jump", jump);
+  }
+  if (s.has_impulse_floor()) {
+    const v1::ImpulseFloor& f = s.impulse_floor();
+    std::vector<double> deg;
+    for (double a : f.theta()) deg.push_back(a * 180.0 / 3.14159265358979323846);
+    std::string text = num(f.impulse(), "%.3f") + " N*s at theta = " + list(deg, "%.2f") + " deg (H max " +
+                       num(f.h_max(), "%.6f") + " 1/kg where the planned path meets wall " + std::to_string(f.wall()) +
+                       "; " +
+                       (f.certified() ? "global to a " + num(f.resolution() * 180.0 / 3.14159265358979323846, "%.2g") +
+                                            " deg scan"
+                                      : std::string("multistart local maximum, not certified")) +
+                       ")";
+    if (s.has_first_impact() && f.impulse() > 0.0)
+      text += "; this run: " + num(s.first_impact().impulse() / f.impulse(), "%.3f") + " x the floor";
+    row(out, "impulse floor", text);
   }
   row(out, "peak |tau|", list(s.peak_abs_tau(), "%.1f") + " N*m per joint, peak |tau| norm " +
                              num(s.peak_tau_norm(), "%.1f") + " N*m (before the first impact)");

@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 #include "impactsim/schema/document.hpp"
+#include "impactsim/schema/numbers.hpp"
 
 namespace impactsim::schema {
 
@@ -180,8 +182,18 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
         issues.push_back({path, "must have 2 entries [min, max] (degrees), got " +
                                     std::to_string(l.angle_limit_deg_size())});
       }
-      if (l.has_impact_speed_limit()) link.impact_speed_limit = l.impact_speed_limit();
-      if (l.has_impulse_limit()) link.impulse_limit = l.impulse_limit();
+      // Optional bounds: set means finite (omitted means none).
+      const std::string link_path = "arm.links[" + std::to_string(out.arm.links.size()) + "]";
+      for (const auto& [has, value, name, target] :
+           {std::tuple{l.has_impact_speed_limit(), l.impact_speed_limit(), "impact_speed_limit", &link.impact_speed_limit},
+            std::tuple{l.has_impulse_limit(), l.impulse_limit(), "impulse_limit", &link.impulse_limit}}) {
+        if (!has) continue;
+        if (!std::isfinite(value))
+          issues.push_back({link_path + "." + name, "must be a finite number > 0 (leave it out for no bound), got " +
+                                                        schema::format_general(value, 6)});
+        else
+          *target = value;
+      }
       out.arm.links.push_back(link);
     }
   }
@@ -522,6 +534,22 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
     put(out.mutable_peak_abs_joint_impulse(), in.peak_abs_joint_impulse);
   }
   out.set_impact_limit_exceedances(in.impact_limit_exceedances);
+  if (in.impulse_floor) {
+    const core::ImpulseFloor& f = *in.impulse_floor;
+    v1::ImpulseFloor* pf = out.mutable_impulse_floor();
+    pf->set_wall(f.wall);
+    pf->set_time(f.time);
+    put(pf->mutable_contact(), f.contact);
+    put(pf->mutable_velocity(), f.velocity);
+    pf->set_normal_speed(f.normal_speed);
+    pf->set_h_max(f.maximum.h);
+    pf->set_impulse(f.impulse);
+    put(pf->mutable_theta(), f.maximum.theta);
+    pf->set_certified(f.maximum.certified);
+    pf->set_resolution(f.maximum.resolution);
+    pf->set_gradient(f.maximum.gradient);
+    pf->set_evaluations(f.maximum.evaluations);
+  }
   for (const core::Warning& w : in.warnings) {
     v1::Warning* pw = out.add_warnings();
     pw->set_code(static_cast<v1::WarningCode>(static_cast<int>(w.code) + 1));

@@ -1,8 +1,10 @@
 // Google Benchmark for the core: ns per control step for each preset, µs per
-// whole paper scenario (to impact), and the cost against the number of joints.
+// whole paper scenario (to impact), the cost against the number of joints,
+// and ms per impulse floor.
 //   build/tests/core_bench --benchmark_min_time=0.5
 #include <benchmark/benchmark.h>
 
+#include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/core/simulate.hpp"
 
 namespace {
@@ -73,6 +75,24 @@ void compute_all_dof(benchmark::State& state) {
   }
 }
 
+// The impulse floor at one contact point, uncached: each iteration asks
+// for a point of its own (the cache holds 64), on a chain of n links of
+// total length 3 m.
+void impulse_floor_dof(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  ArmModel arm;
+  arm.links.assign(n, Link::rod(3.0 / n, 30.0 / n));
+  double y = 0.0;
+  int evaluations = 0;
+  for (auto _ : state) {
+    y += 1e-9;  // a new point: never a cache hit
+    const auto m = max_h_on_manifold(arm, Vec2(1.8, 0.3 + y), Vec2(-1.0, 0.0));
+    evaluations = m ? m->evaluations : 0;
+    benchmark::DoNotOptimize(m);
+  }
+  state.counters["H_evaluations"] = evaluations;
+}
+
 int register_all = [] {
   for (Preset p : kPresets) {
     const std::string name(to_string(p));
@@ -82,6 +102,8 @@ int register_all = [] {
   }
   benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_ComputeAllDof", compute_all_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
+  benchmark::RegisterBenchmark("BM_ImpulseFloor", impulse_floor_dof)
+      ->Arg(3)->Arg(4)->Arg(7)->Unit(benchmark::kMillisecond);
   return 0;
 }();
 

@@ -91,6 +91,32 @@ TEST(Batch, TableHasUnitsAndOneLinePerRow) {
   EXPECT_NE(t.find("135.351"), std::string::npos) << t;
 }
 
+TEST(Batch, EveryRowGetsTheFloorAndItsShareAgainstTheBaselineVariant) {
+  const auto rows = run_local(paper(), variants({"baseline", "robust", "min_norm"}));
+  for (const BatchRow& r : rows) {
+    ASSERT_TRUE(r.valid) << r.error;
+    ASSERT_TRUE(r.summary.has_impulse_floor());
+  }
+  const double fb = rows[0].summary.first_impact().impulse(), floor = rows[0].summary.impulse_floor().impulse();
+  EXPECT_EQ(*share_of_reduction(rows, 0), 0.0);
+  const double robust = rows[1].summary.first_impact().impulse();
+  EXPECT_DOUBLE_EQ(*share_of_reduction(rows, 1), (fb - robust) / (fb - floor));
+  EXPECT_LT(*share_of_reduction(rows, 2), 0.0);  // min_norm: worse than the baseline
+  std::ostringstream table, csv;
+  print_table({"variant"}, rows, table);
+  EXPECT_NE(table.str().find("floor [N*s]"), std::string::npos);
+  EXPECT_NE(table.str().find("share"), std::string::npos);
+  char expected[32];
+  std::snprintf(expected, sizeof expected, "%.1f %%", 100.0 * (fb - robust) / (fb - floor));
+  EXPECT_NE(table.str().find(expected), std::string::npos) << table.str();
+  write_csv({"variant"}, rows, csv);
+  EXPECT_NE(csv.str().find("floor_impulse,share_of_reduction"), std::string::npos) << csv.str();
+  // No baseline among the variants: no share.
+  const auto without = run_local(paper(), variants({"proposed", "robust"}));
+  EXPECT_FALSE(share_of_reduction(without, 0));
+  EXPECT_FALSE(share_of_reduction(without, 1));
+}
+
 TEST(Batch, EveryRowSaysHowManyWarningsItHasAndEachIsListed) {
   std::vector<BatchRow> rows(2);
   rows[0].labels = {"baseline"};

@@ -19,6 +19,11 @@ v1::Summary summary() {
   s.set_norm_limit_exceedances(0);
   s.set_joint_limit_exceedances(2);
   s.set_steps(1184);
+  for (double v : {0.9, 4.5, 16.5}) s.add_peak_abs_delta_theta_dot(v);
+  for (double v : {4.2, 3.8, 18.7}) s.add_peak_abs_theta_dot_after(v);
+  for (double v : {45.2, 22.6, 22.7}) s.add_peak_abs_joint_impulse(v);
+  s.set_impact_limit_exceedances(1);
+  s.mutable_impulse_floor()->set_impulse(13.5);
   return s;
 }
 
@@ -49,6 +54,37 @@ TEST(Expect, GoodExpressions) {
   EXPECT_TRUE(holds("steps != 0"));
   EXPECT_TRUE(holds("impact_time < 1.2e0"));
   EXPECT_TRUE(holds("h_at_impact > 0.03"));
+  EXPECT_TRUE(holds("velocity_jump[2] < 17"));
+  EXPECT_FALSE(holds("post_impact_speed[2] <= 18"));
+  EXPECT_TRUE(holds("joint_impulse[0] > 45"));
+  EXPECT_TRUE(holds("impact_exceedances == 1"));
+  EXPECT_TRUE(holds("floor_impulse == 13.5"));
+  EXPECT_TRUE(holds("floor_ratio > 10"));  // 135.351 / 13.5
+  EXPECT_FALSE(holds("floor_ratio < 10"));
+}
+
+TEST(Expect, JumpAndFloorMetricsNeedWhatTheyRead) {
+  std::string error;
+  EXPECT_NE(malformed("joint_impulse < 3").find("joint_impulse needs a joint index"), std::string::npos);
+  EXPECT_NE(malformed("floor_ratio[0] < 3").find("takes no index"), std::string::npos);
+  EXPECT_NE(malformed("impulse < ref.velocity_jump").find("ref.velocity_jump needs a joint index"), std::string::npos);
+  v1::Summary none = summary();
+  none.clear_first_impact();
+  none.clear_peak_abs_joint_impulse();
+  none.clear_impulse_floor();
+  for (const char* text : {"joint_impulse[0] < 50", "floor_impulse < 20", "floor_ratio < 2"}) {
+    auto e = parse_expectation(text, error);
+    ASSERT_TRUE(e) << error;
+    const CheckResult c = check(*e, none);
+    EXPECT_FALSE(c.passed) << text;
+    EXPECT_TRUE(c.message.find("no impact") != std::string::npos ||
+                c.message.find("no impulse floor") != std::string::npos)
+        << c.message;
+  }
+  auto e = parse_expectation("joint_impulse[1] <= 1.0 * ref.joint_impulse[1]", error);
+  ASSERT_TRUE(e) << error;
+  const v1::Summary ref = summary();
+  EXPECT_TRUE(check(*e, ref, &ref).passed);
 }
 
 TEST(Expect, MalformedExpressionsSayWhereTheyBreak) {

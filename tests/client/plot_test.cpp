@@ -108,6 +108,19 @@ TEST_F(Plot, RunScriptCarriesEverySampleAndNamesItsFigures) {
   EXPECT_EQ(std::count(block.begin(), block.end(), '\n') - 1, r.samples_size());
   EXPECT_NE(script.find("$WALLS"), std::string::npos);
   EXPECT_NE(script.find("±τL = 1000 N·m"), std::string::npos);
+  // The floor pose: its joints by forward kinematics of the summary's pose.
+  ASSERT_TRUE(r.summary().has_impulse_floor());
+  const std::size_t fb = script.find("$FLOOR << EOD\n");
+  ASSERT_NE(fb, std::string::npos);
+  EXPECT_NE(script.find("floor pose (13.6 N·s)"), std::string::npos);
+  const std::string floor_block = script.substr(fb + 14, script.find("EOD\n", fb + 14) - fb - 14);
+  std::istringstream points(floor_block);
+  std::vector<core::Vec2> joints;
+  for (double x, y; points >> x >> y;) joints.emplace_back(x, y);
+  ASSERT_EQ(joints.size(), 4u) << floor_block;
+  const double tx = r.summary().impulse_floor().contact(0), ty = r.summary().impulse_floor().contact(1);
+  EXPECT_NEAR(joints.back().x(), tx, 1e-6);
+  EXPECT_NEAR(joints.back().y(), ty, 1e-6);
 }
 
 TEST_F(Plot, WithoutTheScenarioTheArmFigureIsLeftOut) {

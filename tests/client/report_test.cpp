@@ -33,6 +33,20 @@ TEST(Report, SummaryShowsTheImpactAndTheTorques) {
   EXPECT_EQ(text.find("+impact"), std::string::npos) << "baseline never adds the impact term";
 }
 
+TEST(Report, SummaryShowsTheJumpMetricsAndTheImpulseFloor) {
+  const v1::Result r = paper_result(core::Preset::baseline);
+  const std::string text = format_summary(r.summary());
+  EXPECT_NE(text.find("impact jump     max |dtheta_dot| ["), std::string::npos) << text;
+  EXPECT_NE(text.find("N*m*s per joint"), std::string::npos) << text;
+  ASSERT_TRUE(r.summary().has_impulse_floor());
+  EXPECT_NE(text.find("impulse floor   13.6"), std::string::npos) << text;
+  EXPECT_NE(text.find("global to a 0.5 deg scan"), std::string::npos) << text;
+  char ratio[32];
+  std::snprintf(ratio, sizeof ratio, "%.3f x the floor",
+                r.summary().first_impact().impulse() / r.summary().impulse_floor().impulse());
+  EXPECT_NE(text.find(ratio), std::string::npos) << text;
+}
+
 TEST(Report, WarningsHaveTheirOwnSectionWithCodeAndMessage) {
   v1::Result r = paper_result(core::Preset::baseline);
   r.mutable_summary()->clear_warnings();  // whatever core finds: the rendering is tested

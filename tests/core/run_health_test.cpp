@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/core/simulator.hpp"
 #include "test_arms.hpp"
@@ -115,6 +118,44 @@ TEST(RunHealth, JointLimits) {
   EXPECT_EQ(w->joint, 1);
   EXPECT_EQ(w->field, "arm.links[1].angle_limit_deg");
   EXPECT_GT(w->periods, 0);
+}
+
+TEST(RunHealth, ImpactBoundsAreCountedPerImpactAndWarnedNamingTheJoint) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.on_impact = OnImpact::rebound;
+  s.simulation.duration = 3.0;
+  const Result free = simulate(s);
+  ASSERT_GE(free.impacts.size(), 2u);
+  EXPECT_EQ(find(free.summary, WarningCode::impact_speed_limit), nullptr);
+  EXPECT_EQ(find(free.summary, WarningCode::impulse_limit), nullptr);
+  // Bounds between the largest and the second largest value over the
+  // impacts: exactly one impact is over each.
+  auto largest_two = [&](auto value) {
+    std::vector<std::pair<double, std::size_t>> v;
+    for (std::size_t i = 0; i < free.impacts.size(); ++i) v.emplace_back(std::abs(value(free.impacts[i])), i);
+    std::sort(v.rbegin(), v.rend());
+    return std::pair{v[0], v[1].first};
+  };
+  const auto [speed_top, speed_next] = largest_two([](const ImpactEvent& e) { return e.theta_dot_after[2]; });
+  const auto [impulse_top, impulse_next] = largest_two([](const ImpactEvent& e) { return e.joint_impulse[0]; });
+  ASSERT_GT(speed_top.first, speed_next);
+  ASSERT_GT(impulse_top.first, impulse_next);
+  s.arm.links[2].impact_speed_limit = 0.5 * (speed_top.first + speed_next);
+  s.arm.links[0].impulse_limit = 0.5 * (impulse_top.first + impulse_next);
+  const Summary bounded = simulate(s).summary;
+  EXPECT_EQ(bounded.impact_limit_exceedances, speed_top.second == impulse_top.second ? 1 : 2);
+  const Warning* speed = find(bounded, WarningCode::impact_speed_limit);
+  ASSERT_NE(speed, nullptr);
+  EXPECT_EQ(speed->joint, 2);
+  EXPECT_EQ(speed->field, "arm.links[2].impact_speed_limit");
+  EXPECT_DOUBLE_EQ(speed->value, speed_top.first / s.arm.links[2].impact_speed_limit);
+  ASSERT_TRUE(speed->time);
+  EXPECT_DOUBLE_EQ(*speed->time, free.impacts[speed_top.second].time);
+  const Warning* impulse = find(bounded, WarningCode::impulse_limit);
+  ASSERT_NE(impulse, nullptr);
+  EXPECT_EQ(impulse->joint, 0);
+  EXPECT_EQ(impulse->field, "arm.links[0].impulse_limit");
+  EXPECT_NE(impulse->message.find("1 impact"), std::string::npos) << impulse->message;
 }
 
 TEST(RunHealth, APathBeyondTheReachIsPredicted) {

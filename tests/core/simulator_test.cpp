@@ -132,6 +132,37 @@ TEST(Simulate, ReboundObeysRestitutionAndEndsInSustainedContact) {
   for (std::size_t i = 1; i < r.impacts.size(); ++i) EXPECT_GT(r.impacts[i].time, r.impacts[i - 1].time);
 }
 
+TEST(Simulate, JumpMetricsAreEachImpactsVelocityJumpAndJointImpulse) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.on_impact = OnImpact::rebound;
+  s.simulation.duration = 3.0;
+  const Result r = simulate(s);
+  ASSERT_GE(r.impacts.size(), 2u);
+  ArmData data(s.arm);
+  JointVec peak_jump = JointVec::Zero(3), peak_after = JointVec::Zero(3), peak_impulse = JointVec::Zero(3);
+  for (const ImpactEvent& ev : r.impacts) {
+    compute_all(s.arm, data, ev.theta, ev.theta_dot);
+    // eq. 20 written as momentum: M Δθ̇ = Jᵀn F, the impulsive joint torque.
+    const JointVec jtnf = data.jacobian.transpose() * s.walls[0].normal * ev.impulse;
+    EXPECT_LT((ev.joint_impulse - jtnf).norm(), 1e-12 * (1 + jtnf.norm()));
+    EXPECT_LT((data.mass * ev.delta_theta_dot - ev.joint_impulse).norm(), 1e-9 * (1 + jtnf.norm()));
+    EXPECT_EQ(ev.theta_dot_after, ev.theta_dot + ev.delta_theta_dot);
+    peak_jump = peak_jump.cwiseMax(ev.delta_theta_dot.cwiseAbs());
+    peak_after = peak_after.cwiseMax(ev.theta_dot_after.cwiseAbs());
+    peak_impulse = peak_impulse.cwiseMax(ev.joint_impulse.cwiseAbs());
+  }
+  EXPECT_EQ(r.summary.peak_abs_delta_theta_dot, peak_jump);
+  EXPECT_EQ(r.summary.peak_abs_theta_dot_after, peak_after);
+  EXPECT_EQ(r.summary.peak_abs_joint_impulse, peak_impulse);
+  EXPECT_EQ(r.summary.impact_limit_exceedances, 0);  // no bounds set
+
+  Scenario free = s;
+  free.walls.clear();
+  const Summary none = simulate(free).summary;
+  EXPECT_EQ(none.peak_abs_delta_theta_dot.size(), 0);
+  EXPECT_EQ(none.peak_abs_joint_impulse.size(), 0);
+}
+
 TEST(Simulate, PlasticImpactIsSustainedContactAtOnce) {
   Scenario s = paper_scenario(Preset::baseline);
   s.simulation.on_impact = OnImpact::rebound;

@@ -51,7 +51,11 @@ TEST(Validate, EveryRuleNamesItsFieldAndAllAreReported) {
   s.simulation.dt = 0;
   s.simulation.sample_every = 0;
   s.simulation.max_impacts = 0;
+  s.arm.links[0].impact_speed_limit = std::nan("");
+  s.arm.links[2].impulse_limit = -5;
   const auto issues = validate(s);
+  EXPECT_TRUE(has_issue(issues, "arm.links[0].impact_speed_limit", "must be > 0")) << dump(issues);
+  EXPECT_TRUE(has_issue(issues, "arm.links[2].impulse_limit", "must be > 0 (N*m*s), got -5")) << dump(issues);
   EXPECT_TRUE(has_issue(issues, "arm.links[1].length", "must be > 0, got -1")) << dump(issues);
   EXPECT_TRUE(has_issue(issues, "arm.links[2].mass", "must be > 0, got 0"));
   EXPECT_TRUE(has_issue(issues, "arm.links[0].inertia", "must be >= 0"));

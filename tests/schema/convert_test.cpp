@@ -354,6 +354,57 @@ TEST(Convert, AngleLimitsAndHealthThresholds) {
   EXPECT_TRUE(has(issues, "health.tracking_error", "> 0")) << format_issues(issues);
 }
 
+TEST(Convert, ImpactBoundsAreOptionalFiniteAndPositive) {
+  core::Scenario s;
+  ASSERT_TRUE(convert("arm: {links: [{impact_speed_limit: 3}, {impulse_limit: 40}, {}]}\n"
+                      "initial: {theta_deg: [180, -90, 0]}\ntrajectory: {bang_bang: {acceleration: [3, -2]}}\n"
+                      "controller: {preset: baseline}",
+                      s).empty());
+  EXPECT_EQ(s.arm.links[0].impact_speed_limit, 3.0);
+  EXPECT_TRUE(std::isinf(s.arm.links[0].impulse_limit));
+  EXPECT_EQ(s.arm.links[1].impulse_limit, 40.0);
+  EXPECT_TRUE(std::isinf(s.arm.links[2].impact_speed_limit));
+  core::Scenario back;
+  ASSERT_TRUE(to_core(to_proto(s), back).empty());
+  EXPECT_EQ(back.arm.links[0].impact_speed_limit, 3.0);
+  EXPECT_EQ(back.arm.links[1].impulse_limit, 40.0);
+  EXPECT_FALSE(to_proto(s).arm().links(2).has_impulse_limit());
+  auto issues = convert("arm: {links: [{impact_speed_limit: 0}, {impulse_limit: .inf}, {impulse_limit: .nan}]}\n"
+                        "initial: {theta_deg: [180, -90, 0]}\ntrajectory: {bang_bang: {acceleration: [3, -2]}}\n", s);
+  EXPECT_TRUE(has(issues, "arm.links[0].impact_speed_limit", "> 0")) << format_issues(issues);
+  EXPECT_TRUE(has(issues, "arm.links[1].impulse_limit", "finite")) << format_issues(issues);
+  EXPECT_TRUE(has(issues, "arm.links[2].impulse_limit", "finite")) << format_issues(issues);
+}
+
+TEST(Convert, SummaryCarriesTheJumpMetricsAndTheImpulseFloor) {
+  core::Scenario s = core::paper_scenario(core::Preset::baseline);
+  s.simulation.on_impact = core::OnImpact::rebound;
+  s.simulation.duration = 3.0;
+  const core::Result r = core::simulate(s);
+  ASSERT_TRUE(r.summary.impulse_floor);
+  v1::Summary p;
+  to_proto(r.summary, 3, p);
+  ASSERT_EQ(p.peak_abs_joint_impulse_size(), 3);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(p.peak_abs_delta_theta_dot(i), r.summary.peak_abs_delta_theta_dot[i]);
+    EXPECT_EQ(p.peak_abs_theta_dot_after(i), r.summary.peak_abs_theta_dot_after[i]);
+    EXPECT_EQ(p.peak_abs_joint_impulse(i), r.summary.peak_abs_joint_impulse[i]);
+    EXPECT_EQ(p.first_impact().theta_dot_after(i), r.summary.first_impact->theta_dot_after[i]);
+    EXPECT_EQ(p.first_impact().joint_impulse(i), r.summary.first_impact->joint_impulse[i]);
+    EXPECT_EQ(p.impulse_floor().theta(i), r.summary.impulse_floor->maximum.theta[i]);
+  }
+  EXPECT_EQ(p.impulse_floor().impulse(), r.summary.impulse_floor->impulse);
+  EXPECT_EQ(p.impulse_floor().h_max(), r.summary.impulse_floor->maximum.h);
+  EXPECT_TRUE(p.impulse_floor().certified());
+  EXPECT_EQ(p.impulse_floor().contact(0), r.summary.impulse_floor->contact.x());
+  core::Scenario free = s;
+  free.walls.clear();
+  v1::Summary q;
+  to_proto(core::simulate(free).summary, 3, q);
+  EXPECT_FALSE(q.has_impulse_floor());
+  EXPECT_EQ(q.peak_abs_joint_impulse_size(), 0);
+}
+
 // Issue 7: NaN or an infinity in any numeric field of a scenario is rejected,
 // and the rejection names that field (or the vector it belongs to).
 TEST(Convert, NonFiniteInEveryNumericFieldIsRejectedByItsPath) {
