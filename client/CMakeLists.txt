@@ -3,9 +3,12 @@ add_library(impactctl_lib
   src/report.cpp
   src/local_commands.cpp
   src/batch.cpp
+  src/monte_carlo.cpp
   src/expect.cpp
   src/ci.cpp
   src/plot.cpp
+  src/plot_script.cpp
+  src/plot_batch.cpp
 )
 target_include_directories(impactctl_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(impactctl_lib PUBLIC impactsim_schema PRIVATE yaml-cpp)

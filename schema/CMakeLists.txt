@@ -6,6 +6,7 @@ add_library(impactsim_schema
   src/document.cpp
   src/convert.cpp
   src/grid.cpp
+  src/random_trials.cpp
   src/numbers.cpp
   src/pem.cpp
 )

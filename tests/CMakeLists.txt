@@ -22,13 +22,13 @@ foreach(t arm impact impulse_floor trajectory root_finding null_space_terms torq
   impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core LABELS tsan)
 endforeach()
 
-foreach(t document convert grid numbers pem)
+foreach(t document convert grid random_trials numbers pem)
   impactsim_test(${t}_test SOURCES schema/${t}_test.cpp LIBS impactsim_schema)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
 impactsim_test(live_state_test SOURCES dds/live_state_test.cpp LIBS impactsim_dds)
 
-foreach(t report local_commands batch expect ci plot)
+foreach(t report local_commands batch monte_carlo expect ci plot plot_script plot_batch)
   impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${t}_test PRIVATE IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")

@@ -10,6 +10,7 @@
 #include "batch.hpp"
 #include "ci.hpp"
 #include "exit_codes.hpp"
+#include "monte_carlo.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "report.hpp"
@@ -156,6 +157,10 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
       }
     }
     out << "\n]\n";
+  } else if (o.random > 0) {
+    print_trial_statistics(trial_statistics(rows), out);
+    for (const BatchRow& r : rows)
+      if (!r.valid) out << "invalid (trial " << (r.labels.empty() ? "?" : r.labels[0]) << "):\n" << r.error;
   } else {
     print_table(label_names, rows, out);
   }
@@ -164,7 +169,9 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     // different axes do not overwrite each other's figures.
     const bool compare = label_names.size() == 1 && label_names[0] == "variant";
     const std::string stem = std::filesystem::path(o.file == "-" ? "batch" : o.file).stem().string() +
-                             (compare ? "-compare" : "-sweep-" + (label_names.empty() ? "" : label_names[0]));
+                             (compare         ? "-compare"
+                              : o.random > 0 ? "-trials"
+                                             : "-sweep-" + (label_names.empty() ? "" : label_names[0]));
     if (const int code = write_batch_plots(o.plot_dir, stem, o.plot_style, label_names, rows, err); code != kExitOk)
       return code;
   }
@@ -186,7 +193,40 @@ int run_compare(const BatchOptions& o, std::ostream& out, std::ostream& err) {
   return run_batch(o, {"variant"}, variants(o.variants), out, err);
 }
 
+bool sweep_mode_ok(const BatchOptions& o, std::ostream& err) {
+  if (o.random > 0 && !o.axes.empty()) {
+    err << "error: give --axis (a grid) or --random (Monte Carlo trials), not both\n";
+    return false;
+  }
+  if (o.random == 0 && o.axes.empty()) {
+    err << "error: sweep needs --axis PATH=VALUES (repeatable) or --random N with --perturb\n";
+    return false;
+  }
+  if (o.random < 0) {
+    err << "error: --random must be >= 1, got " << o.random << "\n";
+    return false;
+  }
+  if (o.random == 0 && !o.perturb.empty()) {
+    err << "error: --perturb needs --random N\n";
+    return false;
+  }
+  return true;
+}
+
 int run_sweep(const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  if (!sweep_mode_ok(o, err)) return kExitInvalidInput;
+  if (o.random > 0) {
+    v1::Scenario proto;
+    core::Scenario scenario;
+    const auto issues = schema::load_scenario(o.file, proto, scenario, o.overrides);
+    if (!issues.empty()) return invalid(err, o.file, issues);
+    std::vector<Expectation> expectations;
+    if (!parse_expectations(o.expectations, expectations, err)) return kExitInvalidInput;
+    if (!expectations_fit(expectations, scenario.arm.dof(), false, err)) return kExitInvalidInput;
+    schema::TrialPlan plan;
+    if (!plan_trials(proto, o.random, o.seed, o.perturb, plan, err)) return kExitInvalidInput;
+    return finish_batch(o, plan.label_names, run_local(plan.canonical, plan.points, o.threads), out, err);
+  }
   std::vector<Axis> axes;
   if (!parse_axes(o.axes, axes, err)) return kExitInvalidInput;
   std::vector<std::string> names;

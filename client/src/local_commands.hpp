@@ -2,6 +2,7 @@
 #pragma once
 
 #include <iosfwd>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -45,10 +46,17 @@ struct BatchOptions {
   std::string plot_dir;  // --plot DIR: impulse and peak torque against the first label
   PlotStyle plot_style;
   bool strict = false;   // --strict: any run-health warning is exit 1
+  // sweep --random N: Monte Carlo trials instead of a grid (axes empty).
+  long long random = 0;
+  std::uint64_t seed = 1;
+  std::vector<std::string> perturb;  // PATH=±A or PATH=±A%
 };
 // impactctl compare FILE --variants a,b,c (in-process)
 int run_compare(const BatchOptions& options, std::ostream& out, std::ostream& err);
-// impactctl sweep FILE --axis ... (in-process)
+// sweep takes --axis or --random (with --perturb), not both; false with the
+// message on `err` otherwise.
+bool sweep_mode_ok(const BatchOptions& options, std::ostream& err);
+// impactctl sweep FILE --axis ... | --random N --perturb ... (in-process)
 int run_sweep(const BatchOptions& options, std::ostream& out, std::ostream& err);
 
 struct BatchRow;

@@ -112,8 +112,15 @@ int main(int argc, char** argv) {
   sweep->add_option("FILE", swp.file, "Scenario file")->required();
   sweep->add_option("--axis", swp.axes,
                     "PATH=v1,v2,... or PATH=start:stop:count (count values, both ends included), "
-                    "e.g. controller.kappa=0:20000:11 or simulation.dt=0.0005,0.001,0.002 (repeatable)")
-      ->required();
+                    "e.g. controller.kappa=0:20000:11 or simulation.dt=0.0005,0.001,0.002 (repeatable)");
+  sweep->add_option("--random", swp.random,
+                    "Monte Carlo instead of a grid: N seeded random trials of the --perturb perturbations; "
+                    "prints p5/p50/p95/max of impulse, peak torque and the jump metrics");
+  sweep->add_option("--seed", swp.seed, "With --random: the seed (the same seed, the same trials)")
+      ->capture_default_str();
+  sweep->add_option("--perturb", swp.perturb,
+                    "With --random: PATH=±A (uniform in [-A, A)) or PATH=±A% (relative), e.g. "
+                    "walls[0].restitution=±0.05 or 'arm.links[*].mass=±2%' (repeatable)");
   batch_options(sweep, swp, swp_local);
 
   // ---- server jobs

@@ -23,6 +23,7 @@
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "impactsim/schema/numbers.hpp"
+#include "plot_script.hpp"
 #include "text_out.hpp"
 
 namespace impactsim::client {
@@ -33,6 +34,7 @@ using schema::parse_number;
 using schema::parse_number_prefix;
 
 namespace fs = std::filesystem;
+using namespace plot_script;
 
 namespace {
 
@@ -42,78 +44,11 @@ constexpr int kMaxPlotRows = 5000;
 // About this many arm poses in the stick diagram.
 constexpr int kPoses = 16;
 
-const char* const kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd",
-                                "#ff7f0e", "#8c564b", "#e377c2", "#17becf"};
-const char* colour(std::size_t i) { return kColours[i % (sizeof kColours / sizeof *kColours)]; }
-
-// A gnuplot script or data block being written: the classic locale, so
-// that column numbers and indices never get a digit grouping.
-struct ScriptStream : std::ostringstream {
-  ScriptStream() { imbue(std::locale::classic()); }
-};
-
-// The numbers of the gnuplot script and its data blocks, as to_chars
-// writes them: gnuplot reads '.' whatever the locale.
-std::string num(double v) {
-  if (!std::isfinite(v)) return "NaN";
-  return format_general(v, 9);
-}
-
-std::string short_num(double v) { return format_general(v, 3); }  // legends: "every 0.074 s"
-std::string label_num(double v) { return format_general(v, 6); }  // limits: "1732.05 N·m"
-
-// A gnuplot double-quoted string.
-std::string quote(const std::string& s) {
-  std::string q = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') q += '\\';
-    q += c == '\n' ? ' ' : c;
-  }
-  return q + "\"";
-}
-
 // A POSIX shell single-quoted word.
 std::string shell_quote(const std::string& s) {
   std::string q = "'";
   for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return q + "'";
-}
-
-// Emitted after every `reset` (which forgets them).
-const char* const kCommon =
-    "set encoding utf8\n"
-    "set datafile missing \"NaN\"\n"
-    "set grid lc rgb \"#dddddd\"\n"
-    "set key outside right top\n"
-    "set clip two\n";
-
-std::string terminal(const std::string& format) {
-  if (format == "png")
-    return "set terminal pngcairo size 1000,680 noenhanced font \"sans,11\" background rgb \"white\"\n";
-  return "set terminal svg size 1000,680 dynamic noenhanced font \"sans,12\" background rgb \"white\"\n";
-}
-
-// The figure bodies, emitted once per format.
-struct Body {
-  std::string suffix;  // "-arm"
-  std::string what;
-  std::string commands;
-};
-
-std::string emit(const std::string& data, const std::vector<Body>& bodies, const std::string& stem,
-                 const PlotStyle& style, std::vector<Figure>& figures, const std::string& heading) {
-  ScriptStream s;
-  s << "# " << heading << "\n# Written by impactctl plot; run `gnuplot THIS_FILE` to redraw.\n"
-    << data;
-  for (const std::string& format : style.formats) {
-    s << terminal(format);
-    for (const Body& b : bodies) {
-      const std::string path = stem + b.suffix + "." + format;
-      figures.push_back({path, b.what});
-      s << "reset\n" << kCommon << "set output " << quote(path) << "\n" << b.commands << "unset output\n";
-    }
-  }
-  return s.str();
 }
 
 // Every k-th row and the last, at most kMaxPlotRows.
@@ -148,13 +83,6 @@ void pose(const core::ArmModel& arm, core::ArmData& data,
 }
 
 std::string sanitize(const std::string& name) { return sanitize_stem(name); }
-
-bool parse_finite(const std::string& s, double& v) {
-  double parsed = 0;
-  if (!client::parse_number(s, parsed) || !std::isfinite(parsed)) return false;
-  v = parsed;
-  return true;
-}
 
 // Above this many times the largest τL, the torque figure is clipped.
 constexpr double kOffScaleFactor = 10;
@@ -361,121 +289,6 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
     bodies.push_back({"-h", "H(t) with the timeline of the added null-space terms", b.str()});
   }
   return emit(data.str(), bodies, stem, style, figures, name + ": " + std::to_string(rows) + " samples");
-}
-
-std::string batch_plot_script(const std::vector<std::string>& label_names,
-                              const std::vector<BatchRow>& rows, const std::string& stem,
-                              const PlotStyle& style, std::vector<Figure>& figures) {
-  const std::string x_name = label_names.empty() ? "run" : label_names[0];
-  bool numeric = true;
-  for (const BatchRow& r : rows) {
-    double v;
-    numeric = numeric && !r.labels.empty() && parse_finite(r.labels[0], v);
-  }
-  // Categories in order of appearance; series by the other labels.
-  std::vector<std::string> categories, series_names;
-  std::map<std::string, std::vector<const BatchRow*>> series;
-  int dof = 0;
-  double limit = std::numeric_limits<double>::quiet_NaN();
-  for (const BatchRow& r : rows) {
-    const std::string x = r.labels.empty() ? "" : r.labels[0];
-    if (std::find(categories.begin(), categories.end(), x) == categories.end()) categories.push_back(x);
-    std::string key;
-    // "simulation.integrator" → "integrator": keys stay short.
-    for (std::size_t l = 1; l < r.labels.size(); ++l)
-      key += (key.empty() ? "" : ", ") + label_names[l].substr(label_names[l].rfind('.') + 1) + "=" + r.labels[l];
-    if (!series.count(key)) series_names.push_back(key);
-    series[key].push_back(&r);
-    if (r.valid && r.summary.end_reason() != v1::END_REASON_FAILED) {
-      dof = std::max(dof, r.summary.peak_abs_tau_size());
-      if (!std::isfinite(limit) && r.summary.torque_limit_norm() > 0) limit = r.summary.torque_limit_norm();
-    }
-  }
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  ScriptStream data;
-  for (std::size_t k = 0; k < series_names.size(); ++k) {
-    std::vector<std::pair<double, const BatchRow*>> points;
-    for (const BatchRow* r : series[series_names[k]]) {
-      double x = 0;
-      if (numeric) {
-        parse_finite(r->labels[0], x);
-      } else {
-        x = static_cast<double>(std::find(categories.begin(), categories.end(), r->labels.empty() ? "" : r->labels[0]) -
-                                categories.begin());
-      }
-      points.emplace_back(x, r);
-    }
-    std::stable_sort(points.begin(), points.end(),
-                     [](const auto& a, const auto& b) { return a.first < b.first; });
-    // x, impulse, peak ‖τ‖, peak |τ1..n|
-    data << "$B" << k << " << EOD\n";
-    for (const auto& [x, r] : points) {
-      const bool ok = r->valid && r->summary.end_reason() != v1::END_REASON_FAILED;
-      const v1::Summary& s = r->summary;
-      data << num(x) << " " << num(ok && s.has_first_impact() ? s.first_impact().impulse() : nan) << " "
-           << num(ok ? s.peak_tau_norm() : nan);
-      for (int i = 0; i < dof; ++i) data << " " << num(ok && i < s.peak_abs_tau_size() ? s.peak_abs_tau(i) : nan);
-      data << "\n";
-    }
-    data << "EOD\n";
-  }
-  ScriptStream axis;
-  axis << "set xlabel " << quote(x_name) << "\nset key below left Left reverse maxcols 2\n";
-  if (style.log_x) {
-    bool positive = numeric;
-    for (const BatchRow& r : rows) {
-      double v = 0;
-      positive = positive && parse_number(r.labels[0], v) && v > 0;
-    }
-    if (positive) {
-      axis << "set logscale x\n";
-    } else {
-      axis << "set label 3 " << quote("--log-x ignored: " + x_name + " has values that are not positive numbers")
-           << " at graph 0.02, graph 0.96 left tc rgb \"#c0392b\"\n";
-    }
-  }
-  if (!numeric) {
-    axis << "set xrange [-0.5:" << num(categories.size() - 0.5) << "]\nset xtics (";
-    for (std::size_t i = 0; i < categories.size(); ++i) axis << (i ? ", " : "") << quote(categories[i]) << " " << i;
-    axis << ")\n";
-  }
-  const std::string how = numeric ? "with linespoints lw 2 pt 7 ps 0.8" : "with points pt 7 ps 1.4";
-  auto series_title = [&](std::size_t k, const std::string& what) {
-    return quote(series_names[k].empty() ? what : what + " (" + series_names[k] + ")");
-  };
-
-  std::vector<Body> bodies;
-  {
-    ScriptStream b;
-    b << "set title " << quote("impulse at the first impact (eq. 27) against " + x_name) << "\n"
-      << axis.str() << "set ylabel \"impulse [N·s]\"\nset yrange [0:*]\nplot ";
-    for (std::size_t k = 0; k < series_names.size(); ++k)
-      b << (k ? ", \\\n     " : "") << "$B" << k << " using 1:2 " << how << " lc rgb \"" << colour(k)
-        << "\" title " << series_title(k, "impulse");
-    b << "\n";
-    bodies.push_back({"-impulse", "impulse against " + x_name, b.str()});
-  }
-  {
-    ScriptStream b;
-    b << "set title " << quote("peak torque before the first impact against " + x_name) << "\n"
-      << axis.str() << "set ylabel \"peak torque [N·m]\"\nset yrange [0:*]\nplot ";
-    int curves = 0;
-    for (std::size_t k = 0; k < series_names.size(); ++k) {
-      b << (curves++ ? ", \\\n     " : "") << "$B" << k << " using 1:3 " << how << " lc rgb \"" << colour(k)
-        << "\" title " << series_title(k, "peak ‖τ‖");
-      if (series_names.size() == 1)
-        for (int i = 0; i < dof; ++i)
-          b << ", \\\n     $B0 using 1:" << 4 + i << " " << how << " dt 2 lc rgb \"" << colour(i + 1)
-            << "\" title " << quote("peak |τ" + std::to_string(i + 1) + "|");
-    }
-    if (std::isfinite(limit))
-      b << ", \\\n     " << num(limit) << " with lines dt 3 lw 1.5 lc rgb \"#888888\" title "
-        << quote("‖τL‖ = " + label_num(limit) + " N·m");
-    b << "\n";
-    bodies.push_back({"-peak-torque", "peak torque against " + x_name, b.str()});
-  }
-  return emit(data.str(), bodies, stem, style, figures,
-              std::to_string(rows.size()) + " runs against " + x_name);
 }
 
 bool render(const std::string& script, const std::string& script_path, const PlotStyle& style,

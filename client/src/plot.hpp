@@ -61,10 +61,24 @@ std::string run_plot_script(const v1::Result& result, const core::Scenario* scen
 
 // The gnuplot script of a batch (sweep or compare): impulse, and peak |τ|,
 // against the first label (numeric axis if every value is a number, else
-// one tick per value), one series per combination of the other labels.
+// one tick per value), one series per combination of the other labels; and
+// the impulse–peak-torque plane with the Pareto front marked (and the
+// impulse floor when the runs share one). Monte Carlo trials (the first
+// label "trial") get trials_plot_script's figures instead.
 std::string batch_plot_script(const std::vector<std::string>& label_names,
                               const std::vector<BatchRow>& rows, const std::string& stem,
                               const PlotStyle& style, std::vector<Figure>& figures);
+
+// Monte Carlo trials (sweep --random, the first label "trial"): the
+// distributions of impulse and peak |τ_i| as histograms, and the plane.
+std::string trials_plot_script(const std::vector<std::string>& label_names,
+                               const std::vector<BatchRow>& rows, const std::string& stem,
+                               const PlotStyle& style, std::vector<Figure>& figures);
+
+// The Pareto front of points (x, y), both to be small: the indices of the
+// points no other point beats in both, by increasing x (of equal points,
+// the first).
+std::vector<std::size_t> pareto_front(const std::vector<std::pair<double, double>>& points);
 
 // Writes `script` to `script_path` and runs gnuplot on it. False with the
 // reason (gnuplot missing, its error output) in `error`.

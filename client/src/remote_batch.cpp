@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -20,6 +21,8 @@
 #include "batch.hpp"
 #include "ci.hpp"
 #include "exit_codes.hpp"
+#include "local_commands.hpp"
+#include "monte_carlo.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -34,7 +37,7 @@ namespace impactsim::client {
 namespace {
 
 // Submits the points as a sweep, follows it, and prints the table.
-int remote_batch(const Connection& c, const BatchOptions& o, const std::vector<std::string>& names,
+int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::string> names,
                  const std::vector<v1::SweepAxis>& axes, std::ostream& out, std::ostream& err) {
   v1::Scenario scenario;
   if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
@@ -43,6 +46,17 @@ int remote_batch(const Connection& c, const BatchOptions& o, const std::vector<s
   v1::SubmitSweepRequest req;
   *req.mutable_scenario() = scenario;
   *req.mutable_axes() = {axes.begin(), axes.end()};
+  if (o.random > 0) {
+    // The server draws the trials (the same code, the same seed: the same
+    // trials as --local); the sweep's axis paths name the values drawn.
+    if (o.random > std::numeric_limits<std::int32_t>::max()) {
+      err << "error: --random must be at most " << std::numeric_limits<std::int32_t>::max() << "\n";
+      return kExitInvalidInput;
+    }
+    req.mutable_random()->set_trials(static_cast<std::int32_t>(o.random));
+    req.mutable_random()->set_seed(o.seed);
+    for (const std::string& p : o.perturb) req.mutable_random()->add_perturb(p);
+  }
   req.set_idempotency_key(random_key());
   v1::Sweep sweep;
   grpc::Status st = client.call(&v1::Simulation::Stub::SubmitSweep, req, &sweep);
@@ -62,6 +76,7 @@ int remote_batch(const Connection& c, const BatchOptions& o, const std::vector<s
     if (!st.ok()) return report(st, c, err, client.draining());
   }
   if (tty) err << "\n";
+  if (names.empty()) names.assign(sweep.axis_paths().begin(), sweep.axis_paths().end());
   std::vector<BatchRow> rows;
   for (const v1::SweepRow& r : sweep.rows()) {
     BatchRow row;
@@ -95,11 +110,20 @@ std::vector<std::string> server_list(const std::string& target) {
 // one server (round robin over the live ones); a server that stops
 // answering has its unfinished jobs resubmitted to the others.
 int distributed_sweep(const Connection& c, const std::vector<std::string>& servers,
-                      const BatchOptions& o, const std::vector<std::string>& names,
-                      const std::vector<BatchPoint>& points, std::ostream& out, std::ostream& err) {
+                      const BatchOptions& o, std::vector<std::string> names,
+                      std::vector<BatchPoint> points, std::ostream& out, std::ostream& err) {
   v1::Scenario base;
   if (!load(o.file, o.overrides, base, err)) return kExitInvalidInput;
   if (!batch_expectations_fit(o, base, err)) return kExitInvalidInput;
+  if (o.random > 0) {
+    // Monte Carlo: the trials are drawn here, as --local draws them, and
+    // each perturbs the scenario with its defaults written out.
+    schema::TrialPlan plan;
+    if (!plan_trials(base, o.random, o.seed, o.perturb, plan, err)) return kExitInvalidInput;
+    base = std::move(plan.canonical);
+    names = std::move(plan.label_names);
+    points = std::move(plan.points);
+  }
   std::vector<Connection> conns(servers.size(), c);
   std::vector<std::unique_ptr<Client>> clients;
   for (std::size_t s = 0; s < servers.size(); ++s) {
@@ -221,9 +245,14 @@ int distributed_sweep(const Connection& c, const std::vector<std::string>& serve
 }  // namespace
 
 int run_remote_sweep(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err) {
+  if (!sweep_mode_ok(o, err)) return kExitInvalidInput;
   std::vector<Axis> parsed;
   if (!parse_axes(o.axes, parsed, err)) return kExitInvalidInput;
   const std::vector<std::string> servers = server_list(c.server);
+  if (o.random > 0) {
+    if (servers.size() > 1) return distributed_sweep(c, servers, o, {}, {}, out, err);
+    return remote_batch(c, o, {}, {}, out, err);
+  }
   if (servers.size() > 1) {
     std::vector<std::string> names;
     for (const Axis& a : parsed) names.push_back(a.path);

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "impactsim/schema/document.hpp"
+#include "impactsim/schema/random_trials.hpp"
 #include "impactsim/core/number_format.hpp"
 
 namespace impactsim::server {
@@ -13,6 +14,103 @@ using core::fmt;
 namespace {
 // The longest value schema::linspace writes ("%.15g").
 constexpr std::size_t kLinspaceValueBytes = 24;
+
+
+// The scenarios of a set of points, each checked as a submission; at most
+// kMaxSweepIssues problems, each naming its point and labels.
+Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& plan) {
+  std::vector<schema::Issue> issues;
+  const std::vector<schema::GridPoint>& grid = plan.grid;
+  for (std::size_t p = 0; p < grid.size(); ++p) {
+    if (issues.size() >= kMaxSweepIssues) {
+      issues.push_back({"axes", "more problems at later points are not listed (the first " +
+                                    std::to_string(kMaxSweepIssues) + " are)"});
+      break;
+    }
+    v1::Scenario s = base;
+    std::vector<schema::Issue> point_issues;
+    for (const std::string& a : grid[p].assignments)
+      for (auto& i : schema::apply_assignment(s, a)) point_issues.push_back(i);
+    core::Scenario converted;
+    if (point_issues.empty()) point_issues = check_scenario(s, limits, converted).issues;
+    if (!point_issues.empty()) {
+      std::string where = "point " + std::to_string(p) + " (";
+      for (std::size_t l = 0; l < grid[p].labels.size(); ++l)
+        where += (l ? ", " : "") + plan.axes[l].path + "=" + grid[p].labels[l];
+      where += "): ";
+      for (auto& i : point_issues) issues.push_back({where + i.path, i.message});
+    }
+    plan.scenarios.push_back(std::move(s));
+  }
+  if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
+  return {};
+}
+
+Status plan_random(const v1::SubmitSweepRequest& request, const Limits& limits, SweepPlan& plan,
+                   std::size_t capacity) {
+  const v1::RandomTrials& r = request.random();
+  std::vector<schema::Issue> issues;
+  if (request.axes_size() > 0) issues.push_back({"axes", "give axes or random, not both"});
+  if (r.trials() < 1) issues.push_back({"random.trials", "must be >= 1, got " + std::to_string(r.trials())});
+  if (r.perturb_size() > schema::kMaxPerturbations)
+    issues.push_back({"random.perturb", std::to_string(r.perturb_size()) + " perturbations, more than the limit of " +
+                                            std::to_string(schema::kMaxPerturbations)});
+  std::vector<schema::Perturbation> perturbations;
+  for (int i = 0; i < r.perturb_size() && i < schema::kMaxPerturbations; ++i) {
+    const std::string path = "random.perturb[" + std::to_string(i) + "]";
+    if (r.perturb(i).size() > limits.max_name_bytes) {
+      issues.push_back({path, "is " + std::to_string(r.perturb(i).size()) + " bytes, more than the limit of " +
+                                  std::to_string(limits.max_name_bytes)});
+      continue;
+    }
+    schema::Perturbation p;
+    std::string error;
+    if (!schema::parse_perturbation(r.perturb(i), p, error)) issues.push_back({path, error});
+    perturbations.push_back(p);
+  }
+  if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
+  const std::size_t points = static_cast<std::size_t>(r.trials());
+  if (points > limits.max_sweep_points)
+    return {Code::invalid_argument, "over a server limit",
+            {{"random.trials", std::to_string(points) + " trials, more than this server's limit of " +
+                                   std::to_string(limits.max_sweep_points) + " points per sweep"}}};
+  if (points > capacity)
+    return Status::error(Code::resource_exhausted,
+                         "the sweep's " + std::to_string(points) + " jobs do not fit in the queue (room for " +
+                             std::to_string(capacity) + " more, --queue-capacity); retry later");
+  const std::string& key = request.idempotency_key();
+  const std::size_t suffix = 1 + std::to_string(points - 1).size();
+  if (!key.empty() && key.size() + suffix > kMaxIdempotencyKey)
+    return {Code::invalid_argument, "invalid sweep",
+            {{"idempotency_key", "must be at most " + std::to_string(kMaxIdempotencyKey - suffix) +
+                                     " characters for a sweep of " + std::to_string(points) + " points"}}};
+  schema::TrialPlan trials;
+  // One trial first: what one costs (its numbers drawn) bounds them all, so
+  // that a request of a few bytes cannot make the server build gigabytes.
+  for (const long long n : {1LL, static_cast<long long>(r.trials())}) {
+    issues = schema::random_trials(request.scenario(), perturbations, n, r.seed(), trials);
+    if (!issues.empty()) {
+      for (auto& i : issues) i.path = i.path.rfind("perturb", 0) == 0 ? "random." + i.path : "scenario." + i.path;
+      return {Code::invalid_argument, "invalid sweep", std::move(issues)};
+    }
+    if (n == 1) {
+      const std::size_t drawn = trials.label_names.size() - 1;  // values, lists counted below
+      std::size_t numbers = 0;
+      for (const std::string& a : trials.points[0].assignments)
+        numbers += static_cast<std::size_t>(std::count(a.begin(), a.end(), ',')) + 1;
+      const std::size_t total = std::max(drawn, numbers) * points;
+      if (total > kMaxDrawnNumbers)
+        return {Code::invalid_argument, "over a server limit",
+                {{"random", std::to_string(points) + " trials of " + std::to_string(std::max(drawn, numbers)) +
+                                " numbers each are " + std::to_string(total) + " numbers, more than the limit of " +
+                                std::to_string(kMaxDrawnNumbers) + " per sweep"}}};
+    }
+  }
+  for (const std::string& name : trials.label_names) plan.axes.push_back({name, {}});
+  plan.grid = std::move(trials.points);
+  return check_points(trials.canonical, limits, plan);
+}
+
 }  // namespace
 
 Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, SweepPlan& plan,
@@ -55,7 +153,8 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
     }
     if (size > 0) points = points > (std::size_t{1} << 40) / size ? std::size_t{1} << 40 : points * size;
   }
-  if (request.axes_size() == 0) issues.push_back({"axes", "is required: at least one axis"});
+  if (request.has_random()) return plan_random(request, limits, plan, capacity);
+  if (request.axes_size() == 0) issues.push_back({"axes", "is required: at least one axis (or random)"});
   if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
   if (points > limits.max_sweep_points)
     return {Code::invalid_argument, "over a server limit",
@@ -94,32 +193,8 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
     axes.push_back(std::move(axis));
   }
   // Every point must be a valid scenario before any is queued.
-  std::vector<v1::Scenario>& scenarios = plan.scenarios;
   plan.grid = schema::grid(axes);
-  const std::vector<schema::GridPoint>& grid = plan.grid;
-  for (std::size_t p = 0; p < grid.size(); ++p) {
-    if (issues.size() >= kMaxSweepIssues) {
-      issues.push_back({"axes", "more problems at later points are not listed (the first " +
-                                    std::to_string(kMaxSweepIssues) + " are)"});
-      break;
-    }
-    v1::Scenario s = request.scenario();
-    std::vector<schema::Issue> point_issues;
-    for (const std::string& a : grid[p].assignments)
-      for (auto& i : schema::apply_assignment(s, a)) point_issues.push_back(i);
-    core::Scenario converted;
-    if (point_issues.empty()) point_issues = check_scenario(s, limits, converted).issues;
-    if (!point_issues.empty()) {
-      std::string where = "point " + std::to_string(p) + " (";
-      for (std::size_t l = 0; l < grid[p].labels.size(); ++l)
-        where += (l ? ", " : "") + axes[l].path + "=" + grid[p].labels[l];
-      where += "): ";
-      for (auto& i : point_issues) issues.push_back({where + i.path, i.message});
-    }
-    scenarios.push_back(std::move(s));
-  }
-  if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
-  return {};
+  return check_points(request.scenario(), limits, plan);
 }
 
 void fill_row(const v1::Job& job, v1::SweepRow& row) {

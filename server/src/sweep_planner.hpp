@@ -17,6 +17,9 @@ namespace impactsim::server {
 // are not checked further): each point costs every axis's assignment.
 inline constexpr int kMaxSweepAxes = 32;
 inline constexpr std::size_t kMaxSweepIssues = 100;
+// A Monte Carlo sweep writes every trial's perturbed numbers into its
+// points: at most this many in all (trials × numbers per trial).
+inline constexpr std::size_t kMaxDrawnNumbers = 1000000;
 
 // A sweep checked and expanded: every point's scenario, in grid order.
 struct SweepPlan {

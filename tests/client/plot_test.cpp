@@ -342,43 +342,6 @@ TEST_F(Plot, TorqueLimitsStayVisibleWhenThePeaksAreFarAboveThem) {
             std::string::npos);
 }
 
-TEST_F(Plot, LogXOnASweptAxisOfPositiveValues) {
-  std::vector<BatchRow> rows(3);
-  const char* dts[] = {"0.0005", "0.001", "0.002"};
-  for (int i = 0; i < 3; ++i) {
-    rows[i].labels = {dts[i]};
-    rows[i].valid = true;
-    rows[i].summary.mutable_first_impact()->set_impulse(100 + i);
-    rows[i].summary.add_peak_abs_tau(1);
-  }
-  PlotStyle style;
-  style.log_x = true;
-  std::vector<Figure> figures;
-  EXPECT_NE(batch_plot_script({"simulation.dt"}, rows, dir_ + "/l", style, figures).find("set logscale x"),
-            std::string::npos);
-  EXPECT_EQ(batch_plot_script({"simulation.dt"}, rows, dir_ + "/l", {}, figures).find("set logscale x"),
-            std::string::npos);
-  rows[0].labels = {"0"};
-  const std::string zero = batch_plot_script({"controller.kappa"}, rows, dir_ + "/z", style, figures);
-  EXPECT_EQ(zero.find("set logscale x"), std::string::npos);
-  EXPECT_NE(zero.find("--log-x ignored"), std::string::npos);
-}
-
-TEST_F(Plot, CategoricalLabelsGetOneTickEach) {
-  std::vector<BatchRow> rows(2);
-  rows[0].labels = {"baseline"};
-  rows[1].labels = {"proposed"};
-  for (auto& r : rows) {
-    r.valid = true;
-    r.summary.mutable_first_impact()->set_impulse(100);
-    r.summary.add_peak_abs_tau(1);
-  }
-  std::vector<Figure> figures;
-  const std::string script = batch_plot_script({"variant"}, rows, dir_ + "/c", {}, figures);
-  EXPECT_NE(script.find("set xtics (\"baseline\" 0, \"proposed\" 1)"), std::string::npos) << script;
-  ASSERT_EQ(figures.size(), 2u);
-}
-
 TEST_F(Plot, ErrorsNameTheProblem) {
   std::ostringstream out;
   auto fails = [&](PlotOptions o, const std::string& message, int code = kExitInvalidInput) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <filesystem>
 #include <fstream>
 #include <thread>
 
@@ -31,6 +32,38 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
 }
 
+// Monte Carlo trials: the server draws them (SubmitSweep's random) with the
+// same code as --local, so the statistics and every trial's row match bit
+// for bit (the CSV has every number to 17 digits).
+TEST_F(Remote, MonteCarloTrialsOnTheServerAreTheLocalOnes) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  const std::string args = " sweep " + kExamples +
+                           "/paper-proposed.yaml --set controller.preset=robust --random 24 --seed 11"
+                           " --perturb 'initial.theta_deg=±0.01' --perturb 'walls[0].point[0]=±0.005'"
+                           " --perturb 'walls[0].restitution=±0.05' --perturb 'arm.links[*].mass=±2%' --csv ";
+  const auto local = run_command(kCtl + " " + args.substr(1).insert(5, " --local") + dir + "/local.csv");
+  ASSERT_EQ(local.exit_code, 0) << local.err;
+  const auto remote = ctl(args.substr(1) + dir + "/remote.csv");
+  ASSERT_EQ(remote.exit_code, 0) << remote.err;
+  EXPECT_EQ(remote.out, local.out);
+  EXPECT_NE(local.out.find("with an impact    24/24"), std::string::npos) << local.out;
+  auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  EXPECT_EQ(read(dir + "/remote.csv"), read(dir + "/local.csv"));
+  EXPECT_NE(read(dir + "/local.csv").find("trial,initial.theta_deg,walls[0].point[0],walls[0].restitution,"
+                                          "arm.links[0].mass"),
+            std::string::npos);
+  // A bad perturbation is refused by the server naming it.
+  const auto bad = ctl("sweep " + kExamples + "/paper-proposed.yaml --random 5 --perturb 'walls[0].nope=±1'");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("random.perturb[0]: walls[0].nope: unknown field"), std::string::npos) << bad.err;
+  const auto both = ctl("sweep " + kExamples + "/paper-proposed.yaml --random 5 --axis controller.kappa=1,2");
+  EXPECT_EQ(both.exit_code, 2);
+  EXPECT_NE(both.err.find("not both"), std::string::npos) << both.err;
+  std::filesystem::remove_all(dir);
+}
 
 class ScaleOut : public ::testing::Test {
  protected:
@@ -74,6 +107,23 @@ TEST_F(ScaleOut, SixtyJobSweepSpreadsOverThreeServers) {
   EXPECT_EQ(r.out.find("invalid"), std::string::npos);
   for (const auto& s : servers_)
     EXPECT_NE(r.err.find(s->address() + "=20"), std::string::npos) << r.err;
+}
+
+TEST_F(ScaleOut, MonteCarloTrialsSpreadOverThreeServersAreTheLocalOnes) {
+  const std::string args = " sweep " + kExamples +
+                           "/paper-baseline.yaml --random 30 --seed 4 --perturb 'walls[0].restitution=±0.05'"
+                           " --perturb 'arm.links[*].mass=±2%' --csv ";
+  const auto local = run_command(kCtl + " sweep --local" + args.substr(6) + dir_ + "/local.csv");
+  ASSERT_EQ(local.exit_code, 0) << local.err;
+  const auto r = run_command(kCtl + " --server " + target() + args + dir_ + "/spread.csv");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out, local.out);
+  auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  EXPECT_EQ(read(dir_ + "/spread.csv"), read(dir_ + "/local.csv"));
+  for (const auto& s : servers_) EXPECT_NE(r.err.find(s->address() + "=10"), std::string::npos) << r.err;
 }
 
 TEST_F(ScaleOut, ASweepSurvivesAServerDyingMidway) {

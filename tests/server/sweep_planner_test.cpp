@@ -4,6 +4,8 @@
 
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/schema/convert.hpp"
+#include "impactsim/schema/document.hpp"
+#include "impactsim/schema/random_trials.hpp"
 
 namespace impactsim::server {
 namespace {
@@ -57,6 +59,78 @@ TEST(SweepPlanner, ASweepThatCannotFitTheQueueIsRefusedBeforeItsScenariosAreBuil
   const Status walls = plan_sweep(big, Limits{}, none);
   ASSERT_EQ(walls.code, Code::invalid_argument);
   EXPECT_EQ(walls.issues[0].path, "scenario.walls");
+}
+
+v1::SubmitSweepRequest trials_of(int n, std::initializer_list<const char*> perturb) {
+  v1::SubmitSweepRequest r;
+  *r.mutable_scenario() = schema::to_proto(core::paper_scenario(core::Preset::robust));
+  r.mutable_random()->set_trials(n);
+  r.mutable_random()->set_seed(9);
+  for (const char* p : perturb) r.mutable_random()->add_perturb(p);
+  return r;
+}
+
+TEST(SweepPlanner, MonteCarloTrialsAreTheSchemasTrials) {
+  SweepPlan plan;
+  const auto r = trials_of(6, {"walls[0].restitution=±0.05", "arm.links[*].mass=±2%"});
+  ASSERT_TRUE(plan_sweep(r, Limits{}, plan).ok());
+  ASSERT_EQ(plan.scenarios.size(), 6u);
+  ASSERT_EQ(plan.axes.size(), 5u);
+  EXPECT_EQ(plan.axes[0].path, "trial");
+  EXPECT_EQ(plan.axes[4].path, "arm.links[2].mass");
+  // The same trials as the client's: schema::random_trials on the same scenario and seed.
+  std::vector<schema::Perturbation> ps(2);
+  std::string error;
+  ASSERT_TRUE(schema::parse_perturbation("walls[0].restitution=±0.05", ps[0], error));
+  ASSERT_TRUE(schema::parse_perturbation("arm.links[*].mass=±2%", ps[1], error));
+  schema::TrialPlan local;
+  ASSERT_TRUE(schema::random_trials(r.scenario(), ps, 6, 9, local).empty());
+  for (std::size_t t = 0; t < 6; ++t) {
+    EXPECT_EQ(plan.grid[t].assignments, local.points[t].assignments);
+    v1::Scenario expected = local.canonical;
+    for (const std::string& a : local.points[t].assignments) ASSERT_TRUE(schema::apply_assignment(expected, a).empty());
+    EXPECT_EQ(plan.scenarios[t].SerializeAsString(), expected.SerializeAsString());
+  }
+}
+
+TEST(SweepPlanner, MonteCarloRequestsMeetTheirLimits) {
+  SweepPlan plan;
+  auto first = [&](const v1::SubmitSweepRequest& r, std::size_t capacity = static_cast<std::size_t>(-1)) {
+    SweepPlan p;
+    const Status st = plan_sweep(r, Limits{}, p, capacity);
+    return st.issues.empty() ? st.message : st.issues[0].path + ": " + st.issues[0].message;
+  };
+  auto r = trials_of(5, {"walls[0].restitution=±0.05"});
+  r.add_axes()->set_path("controller.kappa");
+  EXPECT_NE(first(r).find("axes: give axes or random, not both"), std::string::npos) << first(r);
+  EXPECT_NE(first(trials_of(0, {"walls[0].restitution=±0.05"})).find("random.trials: must be >= 1"), std::string::npos);
+  EXPECT_NE(first(trials_of(20000, {"walls[0].restitution=±0.05"})).find("more than this server's limit"),
+            std::string::npos);
+  EXPECT_NE(first(trials_of(50, {"walls[0].restitution=±0.05"}), 10).find("do not fit in the queue"),
+            std::string::npos);
+  EXPECT_NE(first(trials_of(5, {"walls[0].restitution=0.05"})).find("random.perturb[0]: "), std::string::npos);
+  EXPECT_NE(first(trials_of(5, {"walls[0].x=±1"})).find("random.perturb[0]: walls[0].x: unknown field"),
+            std::string::npos);
+  EXPECT_NE(first(trials_of(5, {})).find("at least one"), std::string::npos);
+  // A few bytes of request may not make the server draw millions of numbers:
+  // 32 links' masses, lengths, ... × 10000 trials.
+  auto big = trials_of(10000, {"arm.links[*].mass=±1%", "arm.links[*].length=±1%", "arm.links[*].com=±1%",
+                               "arm.links[*].inertia=±1%"});
+  v1::Arm* arm = big.mutable_scenario()->mutable_arm();
+  arm->clear_links();
+  for (int i = 0; i < 32; ++i) {
+    v1::Link* l = arm->add_links();
+    l->set_length(0.1);
+    l->set_mass(1.0);
+  }
+  big.mutable_scenario()->mutable_walls(0)->clear_point();
+  big.mutable_scenario()->mutable_walls(0)->add_point(5.0);  // out of the 3.2 m reach: the tip starts in front
+  big.mutable_scenario()->mutable_walls(0)->add_point(0.0);
+  big.mutable_scenario()->mutable_controller()->clear_torque_limit();
+  big.mutable_scenario()->mutable_initial()->clear_theta_deg();
+  big.mutable_scenario()->mutable_initial()->clear_theta();
+  for (int i = 0; i < 32; ++i) big.mutable_scenario()->mutable_initial()->add_theta(0.05);
+  EXPECT_NE(first(big).find("numbers, more than the limit of 1000000 per sweep"), std::string::npos) << first(big);
 }
 
 TEST(SweepPlanner, RowFromItsJob) {

@@ -1,0 +1,286 @@
+#include "impactsim/schema/random_trials.hpp"
+
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/message.h>
+
+#include <cmath>
+#include <cstdlib>
+
+#include "impactsim/schema/document.hpp"
+#include "impactsim/schema/numbers.hpp"
+
+namespace impactsim::schema {
+
+namespace pb = google::protobuf;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// splitmix64 (Steele, Lea, Flood 2014): the same numbers on every platform,
+// unlike the standard library's distributions.
+struct SplitMix {
+  std::uint64_t state;
+  std::uint64_t next() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  // Uniform in [−1, 1), 53 bits.
+  double symmetric() { return static_cast<double>(next() >> 11) * 0x1.0p-52 - 1.0; }
+};
+
+// One perturbed value: its concrete path, the numbers it holds now, and
+// whether it is a whole list (written "[a, b]") or one number.
+struct Leaf {
+  std::string path;
+  std::vector<double> values;
+  bool list = false;
+  // Set when the path is a *_deg field the canonical scenario keeps in
+  // radians (initial.theta_deg ↔ initial.theta): that field is cleared and
+  // the whole list written in degrees.
+  std::string radians_path;
+  // With radians_path: the one entry perturbed (-1: all of them).
+  int entry = -1;
+};
+
+struct Segment {
+  std::string name;
+  int index = -1;     // -1: none
+  bool all = false;   // [*]
+};
+
+bool parse_segments(const std::string& path, std::vector<Segment>& out, std::string& error) {
+  for (const std::string& part : split(path, '.')) {
+    Segment s;
+    const std::size_t bracket = part.find('[');
+    s.name = part.substr(0, bracket);
+    if (s.name.empty()) {
+      error = "empty field name in '" + path + "'";
+      return false;
+    }
+    if (bracket != std::string::npos) {
+      const std::string inside = part.substr(bracket + 1, part.size() - bracket - 2);
+      if (part.back() != ']' || inside.empty()) {
+        error = "malformed index in '" + part + "' (expected name[N] or name[*])";
+        return false;
+      }
+      if (inside == "*") {
+        s.all = true;
+      } else {
+        char* end = nullptr;
+        const long v = std::strtol(inside.c_str(), &end, 10);
+        if (*end != '\0' || v < 0 || v > 1000000) {
+          error = "malformed index in '" + part + "' (expected name[N] or name[*])";
+          return false;
+        }
+        s.index = static_cast<int>(v);
+      }
+    }
+    out.push_back(std::move(s));
+  }
+  return true;
+}
+
+// Every leaf `segments` names in `msg` (the [*] expanded), or an error.
+bool leaves(const pb::Message& msg, const std::vector<Segment>& segments, std::size_t at, const std::string& walked,
+            std::vector<Leaf>& out, std::string& error) {
+  const Segment& s = segments[at];
+  const pb::Descriptor* d = msg.GetDescriptor();
+  const pb::FieldDescriptor* f = d->FindFieldByName(s.name);
+  const std::string here = walked.empty() ? s.name : walked + "." + s.name;
+  if (f == nullptr) {
+    std::string known;
+    for (int i = 0; i < d->field_count(); ++i) known += (i ? ", " : "") + d->field(i)->name();
+    error = here + ": unknown field (known fields: " + known + ")";
+    return false;
+  }
+  const pb::Reflection* r = msg.GetReflection();
+  const bool last = at + 1 == segments.size();
+  if ((s.index >= 0 || s.all) && !f->is_repeated()) {
+    error = here + ": is not a list, it takes no index";
+    return false;
+  }
+  const int size = f->is_repeated() ? r->FieldSize(msg, f) : 0;
+  if (s.index >= size && f->is_repeated() && f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+    error = here + ": index " + std::to_string(s.index) + " is out of range (" + std::to_string(size) + " entries)";
+    return false;
+  }
+  if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+    if (last) {
+      error = here + ": is a message; name a number in it";
+      return false;
+    }
+    if (!f->is_repeated()) {
+      if (!r->HasField(msg, f)) {
+        error = here + ": not in the scenario";
+        return false;
+      }
+      return leaves(r->GetMessage(msg, f), segments, at + 1, here, out, error);
+    }
+    if (s.index < 0 && !s.all) {
+      error = here + ": is a list: give an index, " + here + "[N] or " + here + "[*]";
+      return false;
+    }
+    for (int i = s.all ? 0 : s.index; i < (s.all ? size : s.index + 1); ++i)
+      if (!leaves(r->GetRepeatedMessage(msg, f, i), segments, at + 1, here + "[" + std::to_string(i) + "]", out,
+                  error))
+        return false;
+    return true;
+  }
+  if (!last) {
+    error = here + ": is a number, it has no fields";
+    return false;
+  }
+  if (f->cpp_type() != pb::FieldDescriptor::CPPTYPE_DOUBLE) {
+    error = here + ": only numbers (double fields) can be perturbed";
+    return false;
+  }
+  if (!f->is_repeated()) {
+    if (!r->HasField(msg, f)) {
+      error = here + ": has no value to perturb, even with the scenario's defaults written out (a field the "
+                     "preset decides? set it explicitly)";
+      return false;
+    }
+    out.push_back({here, {r->GetDouble(msg, f)}, false, "", -1});
+    return true;
+  }
+  std::string radians;
+  const pb::FieldDescriptor* from = f;
+  // initial.theta_deg of a scenario written in radians: read initial.theta.
+  if (size == 0 && f->name().size() > 4 && f->name().compare(f->name().size() - 4, 4, "_deg") == 0) {
+    if (const pb::FieldDescriptor* rad = d->FindFieldByName(f->name().substr(0, f->name().size() - 4));
+        rad != nullptr && rad->is_repeated() && rad->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE &&
+        r->FieldSize(msg, rad) > 0) {
+      from = rad;
+      radians = (walked.empty() ? "" : walked + ".") + rad->name();
+    }
+  }
+  const int n = r->FieldSize(msg, from);
+  const double scale = from == f ? 1.0 : 180.0 / kPi;
+  if (s.index >= n) {
+    error = here + ": index " + std::to_string(s.index) + " is out of range (" + std::to_string(n) + " entries)";
+    return false;
+  }
+  if (s.index >= 0 && radians.empty()) {
+    out.push_back({here + "[" + std::to_string(s.index) + "]", {r->GetRepeatedDouble(msg, f, s.index)}, false, "", -1});
+    return true;
+  }
+  if (n == 0) {
+    error = here + ": is empty, nothing to perturb";
+    return false;
+  }
+  Leaf leaf;
+  leaf.path = here;
+  leaf.list = true;
+  leaf.radians_path = radians;
+  leaf.entry = s.index;
+  for (int i = 0; i < n; ++i) leaf.values.push_back(r->GetRepeatedDouble(msg, from, i) * scale);
+  out.push_back(std::move(leaf));
+  return true;
+}
+
+std::string number(double v) { return format_general(v, 17); }
+
+}  // namespace
+
+bool parse_perturbation(const std::string& spec, Perturbation& p, std::string& error) {
+  const std::size_t eq = spec.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    error = "'" + spec + "' is not PATH=±AMOUNT (e.g. walls[0].restitution=±0.05 or arm.links[*].mass=±2%)";
+    return false;
+  }
+  p.path = spec.substr(0, eq);
+  std::string rest = spec.substr(eq + 1);
+  if (rest.rfind("\xC2\xB1", 0) == 0) {
+    rest = rest.substr(2);
+  } else if (rest.rfind("+-", 0) == 0) {
+    rest = rest.substr(2);
+  } else {
+    error = "'" + spec + "': the amount must start with ± or +- (e.g. " + p.path + "=±0.01)";
+    return false;
+  }
+  p.relative = !rest.empty() && rest.back() == '%';
+  if (p.relative) rest.pop_back();
+  double amount = 0.0;
+  if (!parse_number(rest, amount) || !std::isfinite(amount) || amount < 0.0) {
+    error = "'" + spec + "': the amount must be a finite number >= 0, got '" + rest + "'";
+    return false;
+  }
+  if (p.relative && amount >= 100.0) {
+    error = "'" + spec + "': a relative amount must be below 100 %";
+    return false;
+  }
+  p.amount = amount;
+  return true;
+}
+
+std::vector<Issue> random_trials(const v1::Scenario& base, const std::vector<Perturbation>& perturbations,
+                                 long long trials, std::uint64_t seed, TrialPlan& plan) {
+  if (trials < 1 || trials > kMaxTrials)
+    return {{"random", "the number of trials must be in 1.." + std::to_string(kMaxTrials) + ", got " +
+                           std::to_string(trials)}};
+  if (perturbations.empty()) return {{"perturb", "is required: at least one perturbation"}};
+  if (static_cast<int>(perturbations.size()) > kMaxPerturbations)
+    return {{"perturb", std::to_string(perturbations.size()) + " perturbations, more than the limit of " +
+                            std::to_string(kMaxPerturbations)}};
+  core::Scenario converted;
+  std::vector<Issue> issues = to_core(base, converted);
+  if (!issues.empty()) return issues;
+  plan = TrialPlan();
+  plan.canonical = to_proto(converted);
+  std::vector<Leaf> all;
+  std::vector<const Perturbation*> owner;
+  for (std::size_t k = 0; k < perturbations.size(); ++k) {
+    std::vector<Segment> segments;
+    std::string error;
+    std::vector<Leaf> found;
+    if (!parse_segments(perturbations[k].path, segments, error) ||
+        !leaves(plan.canonical, segments, 0, "", found, error)) {
+      issues.push_back({"perturb[" + std::to_string(k) + "]", error});
+      continue;
+    }
+    for (Leaf& l : found) {
+      all.push_back(std::move(l));
+      owner.push_back(&perturbations[k]);
+    }
+  }
+  if (!issues.empty()) return issues;
+  plan.label_names.push_back("trial");
+  for (const Leaf& l : all)
+    plan.label_names.push_back(l.entry < 0 ? l.path : l.path + "[" + std::to_string(l.entry) + "]");
+  plan.points.reserve(static_cast<std::size_t>(trials));
+  for (long long t = 0; t < trials; ++t) {
+    SplitMix rng{seed};
+    rng.state = rng.next() ^ (0xD1B54A32D192ED03ull * static_cast<std::uint64_t>(t + 1));
+    GridPoint point;
+    point.labels.push_back(std::to_string(t));
+    for (std::size_t k = 0; k < all.size(); ++k) {
+      const Leaf& leaf = all[k];
+      const Perturbation& p = *owner[k];
+      auto draw = [&](double v) {
+        const double r = rng.symmetric();
+        return p.relative ? v * (1.0 + p.amount / 100.0 * r) : v + p.amount * r;
+      };
+      std::string value, label;
+      if (leaf.list) {
+        std::vector<double> v = leaf.values;
+        for (std::size_t i = 0; i < v.size(); ++i)
+          if (leaf.entry < 0 || static_cast<int>(i) == leaf.entry) v[i] = draw(v[i]);
+        for (std::size_t i = 0; i < v.size(); ++i) value += (i ? ", " : "[") + number(v[i]);
+        value += "]";
+        label = leaf.entry < 0 ? value : number(v[static_cast<std::size_t>(leaf.entry)]);
+      } else {
+        value = label = number(draw(leaf.values[0]));
+      }
+      if (!leaf.radians_path.empty()) point.assignments.push_back(leaf.radians_path + "=[]");
+      point.assignments.push_back(leaf.path + "=" + value);
+      point.labels.push_back(label);
+    }
+    plan.points.push_back(std::move(point));
+  }
+  return {};
+}
+
+}  // namespace impactsim::schema
