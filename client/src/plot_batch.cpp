@@ -37,18 +37,28 @@ std::string labels_of(const BatchRow& r, const std::vector<std::string>& names) 
 
 // The impulse–peak-torque plane: every run with an impact, the Pareto front
 // (no other run has both less impulse and less peak torque) joined, its
-// points labelled, and the impulse floor when every run shares one.
+// points labelled when there are few, and the impulse floor when every run
+// shares one. With a controller.preset label, one front per preset.
 Body plane_body(const std::vector<std::string>& label_names, const std::vector<BatchRow>& rows, ScriptStream& data,
                 bool label_front) {
-  std::vector<std::pair<double, double>> points;
-  std::vector<const BatchRow*> who;
+  int preset_label = -1;
+  for (std::size_t l = 0; l < label_names.size(); ++l)
+    if (label_names[l] == "controller.preset") preset_label = static_cast<int>(l);
+  std::vector<std::string> groups;
+  std::map<std::string, std::vector<std::pair<double, double>>> points;
+  std::map<std::string, std::vector<const BatchRow*>> who;
   double floor = std::numeric_limits<double>::quiet_NaN();
   bool one_floor = true;
+  std::size_t total = 0;
   for (const BatchRow& r : rows) {
     double peak = 0, impulse = 0;
     if (!plane_point(r, peak, impulse)) continue;
-    points.emplace_back(peak, impulse);
-    who.push_back(&r);
+    const std::string group =
+        preset_label >= 0 && static_cast<std::size_t>(preset_label) < r.labels.size() ? r.labels[preset_label] : "";
+    if (!points.count(group)) groups.push_back(group);
+    points[group].emplace_back(peak, impulse);
+    who[group].push_back(&r);
+    ++total;
     if (r.summary.has_impulse_floor()) {
       const double f = r.summary.impulse_floor().impulse();
       if (std::isnan(floor)) floor = f;
@@ -57,27 +67,48 @@ Body plane_body(const std::vector<std::string>& label_names, const std::vector<B
       one_floor = false;
     }
   }
-  const std::vector<std::size_t> front = pareto_front(points);
-  data << "$PLANE << EOD\n";
-  for (const auto& [x, y] : points) data << num(x) << " " << num(y) << "\n";
-  if (points.empty()) data << "NaN NaN\n";
-  data << "EOD\n$FRONT << EOD\n";
-  for (std::size_t i : front) data << num(points[i].first) << " " << num(points[i].second) << " " << quote(labels_of(*who[i], label_names)) << "\n";
-  if (front.empty()) data << "NaN NaN \"\"\n";
-  data << "EOD\n";
-  ScriptStream b;
-  b << "set title " << quote("impulse against peak torque: " + std::to_string(points.size()) + " runs, " +
-                               std::to_string(front.size()) + " on the Pareto front") << "\n"
-    << "set xlabel \"peak |τ_i| before the first impact [N·m]\"\nset ylabel \"impulse [N·s]\"\n"
-    << "set yrange [0:*]\nset xrange [0:*]\nset key below left Left reverse\nplot "
-    << "$PLANE using 1:2 with points pt 7 ps 0.6 lc rgb \"#9bb7d4\" title \"runs\", \\\n"
-    << "     $FRONT using 1:2 with linespoints lw 2 pt 7 ps 0.9 lc rgb \"#c0392b\" title \"Pareto front\"";
-  if (label_front && front.size() <= 8)
-    b << ", \\\n     $FRONT using 1:2:3 with labels left offset 0.6,0.4 font \",9\" notitle";
+  if (groups.empty()) groups.push_back("");
+  // Peak torques over decades (an unbounded variant beside a bounded one):
+  // a log axis keeps every front readable.
+  double lo = std::numeric_limits<double>::infinity(), hi = 0;
+  for (const auto& [group, pts] : points)
+    for (const auto& [x, y] : pts)
+      if (x > 0) lo = std::min(lo, x), hi = std::max(hi, x);
+  const bool log_x = hi > 0 && hi / lo > 50;
+  std::size_t on_fronts = 0;
+  ScriptStream plot;
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    const auto& pts = points[groups[g]];
+    const std::vector<std::size_t> front = pareto_front(pts);
+    on_fronts += front.size();
+    data << "$PLANE" << g << " << EOD\n";
+    for (const auto& [x, y] : pts) data << num(x) << " " << num(y) << "\n";
+    if (pts.empty()) data << "NaN NaN\n";
+    data << "EOD\n$FRONT" << g << " << EOD\n";
+    for (std::size_t i : front)
+      data << num(pts[i].first) << " " << num(pts[i].second) << " " << quote(labels_of(*who[groups[g]][i], label_names))
+           << "\n";
+    if (front.empty()) data << "NaN NaN \"\"\n";
+    data << "EOD\n";
+    const std::string name = groups[g].empty() ? "" : " (" + groups[g] + ")";
+    const char* c = groups.size() == 1 ? "#c0392b" : colour(g);
+    plot << (g ? ", \\\n     " : "") << "$PLANE" << g << " using 1:2 with points pt 7 ps 0.6 lc rgb \""
+         << (groups.size() == 1 ? "#9bb7d4" : c) << "\" title " << quote("runs" + name) << ", \\\n"
+         << "     $FRONT" << g << " using 1:2 with linespoints lw 2 pt 7 ps 0.9 lc rgb \"" << c << "\" title "
+         << quote("Pareto front" + name);
+    if (label_front && front.size() <= 8)
+      plot << ", \\\n     $FRONT" << g << " using 1:2:3 with labels left offset 0.6,0.4 font \",9\" notitle";
+  }
   if (one_floor && std::isfinite(floor))
-    b << ", \\\n     " << num(floor) << " with lines dt 2 lw 1.5 lc rgb \"#8e44ad\" title "
-      << quote("impulse floor " + short_num(floor) + " N·s");
-  b << "\n";
+    plot << ", \\\n     " << num(floor) << " with lines dt 2 lw 1.5 lc rgb \"#8e44ad\" title "
+         << quote("impulse floor " + short_num(floor) + " N·s");
+  ScriptStream b;
+  b << "set title " << quote("impulse against peak torque: " + std::to_string(total) + " runs, " +
+                               std::to_string(on_fronts) + " on the Pareto front" +
+                               (groups.size() > 1 ? "s (one per preset)" : "")) << "\n"
+    << "set xlabel \"peak |τ_i| before the first impact [N·m]\"\nset ylabel \"impulse [N·s]\"\n"
+    << "set yrange [0:*]\n" << (log_x ? "set logscale x\n" : "set xrange [0:*]\n")
+    << "set key below left Left reverse\nplot " << plot.str() << "\n";
   return {"-plane", "impulse against peak torque with the Pareto front", b.str()};
 }
 

@@ -69,12 +69,32 @@ TEST(PlotBatch, ThePlaneMarksTheFrontAndTheSharedFloor) {
   const std::string script = batch_plot_script({"variant"}, rows, "/tmp/x/p", {}, figures);
   ASSERT_EQ(figures.size(), 3u);
   EXPECT_EQ(figures[2].path, "/tmp/x/p-plane.svg");
-  EXPECT_EQ(block(script, "PLANE").size(), 4u);  // not the failed run
-  EXPECT_EQ(block(script, "FRONT"), (std::vector<std::string>{"150 35 \"d\"", "200 30 \"a\"", "700 14 \"b\""}));
+  EXPECT_EQ(block(script, "PLANE0").size(), 4u);  // not the failed run
+  EXPECT_EQ(block(script, "FRONT0"), (std::vector<std::string>{"150 35 \"d\"", "200 30 \"a\"", "700 14 \"b\""}));
   EXPECT_NE(script.find("impulse floor 13.6 N·s"), std::string::npos);
   EXPECT_NE(script.find("4 runs, 3 on the Pareto front"), std::string::npos);
   rows[1].summary.mutable_impulse_floor()->set_impulse(12.0);  // floors differ: none drawn
   EXPECT_EQ(batch_plot_script({"variant"}, rows, "/tmp/x/p", {}, figures).find("impulse floor"), std::string::npos);
+}
+
+TEST(PlotBatch, OneFrontPerPresetWhenThePresetIsAnAxis) {
+  std::vector<BatchRow> rows = {run("1", 200, 30), run("2", 100, 40), run("3", 700, 14), run("4", 800, 20)};
+  rows[0].labels.push_back("proposed");
+  rows[1].labels.push_back("proposed");
+  rows[2].labels.push_back("robust");
+  rows[3].labels.push_back("robust");
+  std::vector<Figure> figures;
+  const std::string script = batch_plot_script({"controller.kappa", "controller.preset"}, rows, "/tmp/x/q", {}, figures);
+  EXPECT_EQ(block(script, "FRONT0").size(), 2u);  // proposed: both
+  EXPECT_EQ(block(script, "FRONT1").size(), 1u);  // robust: (700, 14) beats (800, 20)
+  EXPECT_NE(script.find("Pareto front (robust)"), std::string::npos);
+  EXPECT_NE(script.find("on the Pareto fronts (one per preset)"), std::string::npos);
+  EXPECT_EQ(script.find("set logscale x"), std::string::npos);  // 100 to 800 N·m: linear
+  rows[3] = run("4", 80000, 20);
+  rows[3].labels.push_back("robust");
+  EXPECT_NE(batch_plot_script({"controller.kappa", "controller.preset"}, rows, "/tmp/x/q", {}, figures)
+                .find("set logscale x"),
+            std::string::npos);  // 100 to 80000 N·m: over decades
 }
 
 TEST(PlotBatch, TrialsGetTheirDistributions) {
