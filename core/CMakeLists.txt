@@ -11,6 +11,8 @@ add_library(impactsim_core
   src/torque_term.cpp
   src/impact_term.cpp
   src/damping_term.cpp
+  src/floor_term.cpp
+  src/box_qp.cpp
   src/kappa_bound.cpp
   src/controller.cpp
   src/preset.cpp

@@ -94,7 +94,7 @@ std::string format_summary(const v1::Summary& s) {
                        (f.certified() ? "global to a " + num(f.resolution() * 180.0 / 3.14159265358979323846, "%.2g") +
                                             " deg scan"
                                       : std::string("multistart local maximum, not certified")) +
-                       ")";
+                       (f.on_bound() ? "; on a bound: a joint touches a wall or its angle limit" : "") + ")";
     if (s.has_first_impact() && f.impulse() > 0.0)
       text += "; this run: " + num(s.first_impact().impulse() / f.impulse(), "%.3f") + " x the floor";
     row(out, "impulse floor", text);

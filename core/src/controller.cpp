@@ -4,6 +4,7 @@
 
 #include <Eigen/LU>
 
+#include "impactsim/core/box_qp.hpp"
 #include "impactsim/core/term_kernels.hpp"
 
 namespace impactsim::core {
@@ -51,7 +52,8 @@ void Controller::add_terms(const ArmData& data, ControlOutput& out) {
   JointVec committed = out.thdd_min_norm;
   out.added = 0;
   for (const TermStep& step : kEvaluationOrder) {
-    const TermInputs in{*model_, data, config_, projector_, normal_, torque_limit_sq_, committed};
+    const TermInputs in{*model_, data, config_, projector_, normal_, torque_limit_sq_, committed,
+                        floor_pose_ ? &*floor_pose_ : nullptr};
     JointVec& acc = out.term_acceleration[step.term];
     const bool can_add = step.kernel(in, out, acc);
     out.switch_product[step.term] = out.thetadot_null.dot(acc);
@@ -67,10 +69,73 @@ void Controller::add_terms(const ArmData& data, ControlOutput& out) {
     if (contains(out.added, t.term)) out.thdd_command += out.term_acceleration[t.term];
 }
 
-// eq. 4: τ = M θ̈d + N, its limits, and saturation if asked for.
-void Controller::torque(const ArmData& data, ControlOutput& out) const {
+// The torque QP, with the task first:
+// - the command a_d within ±τL: a_d itself;
+// - else, if the task alone (θ̈m) fits: a = θ̈m + Z z, Z an orthonormal basis
+//   of the null space of J, with z the projection of Zᵀ(a_d − θ̈m) onto
+//   {z : −τL ≤ M(θ̈m + Z z) + N ≤ τL} (z = 0 is in it): the null-space
+//   motion nearest to the one asked for that the limits allow;
+// - else the task cannot be kept: the box QP in τ = M a + N,
+//   min ½(τ − τm)ᵀ M⁻¹(w JᵀJ + I)M⁻¹(τ − τm) over ±τL, the admissible torque
+//   whose acceleration is nearest to θ̈m, the task weighted w = kQpTaskWeight.
+// Then τ is clipped to ±τL (round-off) and θ̈d = M⁻¹(τ − N), the
+// acceleration the plant will have.
+void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
+  const int n = data.n;
+  const JointVec& limit = config_.torque_limit;
+  auto within = [&](const JointVec& tau) {
+    for (int i = 0; i < n; ++i)
+      if (!(std::abs(tau[i]) <= limit[i])) return false;
+    return true;
+  };
+  if (within(out.tau)) return;
+  qp_tau_.noalias() = data.mass.lazyProduct(out.thdd_min_norm);
+  qp_tau_ += data.bias;  // τm
+  const TaskJointMat& J = data.jacobian;
+  if (within(qp_tau_) && model_->redundant()) {
+    // Z: the last n − 2 columns of Q in Jᵀ = QR.
+    qp_basis_.setIdentity(n, n);
+    qp_qr_.compute(J.transpose());
+    qp_qr_.householderQ().applyThisOnTheLeft(qp_basis_);
+    const int m = n - 2;
+    qp_constraints_.resize(2 * n, m);
+    qp_bounds_.resize(2 * n);
+    qp_constraints_.topRows(n).noalias() = data.mass * qp_basis_.rightCols(m);
+    qp_constraints_.bottomRows(n) = -qp_constraints_.topRows(n);
+    qp_bounds_.head(n) = limit - qp_tau_;
+    qp_bounds_.tail(n) = limit + qp_tau_;
+    qp_target_.noalias() = qp_basis_.rightCols(m).transpose() * (out.thdd_command - out.thdd_min_norm);
+    qp_z_.setZero(m);
+    project_onto_polytope(qp_constraints_, qp_bounds_, qp_target_, qp_z_);
+    out.thdd_command = out.thdd_min_norm;
+    out.thdd_command.noalias() += qp_basis_.rightCols(m) * qp_z_;
+    out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
+    out.tau += data.bias;
+  } else {
+    qp_inverse_mass_.setIdentity(n, n);
+    for (int c = 0; c < n; ++c) {  // M⁻¹, column by column
+      qp_z_ = qp_inverse_mass_.col(c);
+      data.mass_factor.solve_in_place(qp_z_);
+      qp_inverse_mass_.col(c) = qp_z_;
+    }
+    qp_metric_.noalias() = kQpTaskWeight * J.transpose() * J;
+    qp_metric_.diagonal().array() += 1.0;
+    qp_basis_.noalias() = qp_inverse_mass_ * qp_metric_;
+    qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
+    const JointVec task_torque = qp_tau_;
+    solve_box_qp(qp_metric_, task_torque, -limit, limit, qp_tau_);
+    out.tau = qp_tau_;
+  }
+  out.tau = out.tau.cwiseMax(-limit).cwiseMin(limit);
+  out.thdd_command = out.tau - data.bias;
+  data.mass_factor.solve_in_place(out.thdd_command);
+}
+
+// eq. 4: τ = M θ̈d + N, the torque QP or saturation if asked for, and the limits.
+void Controller::torque(const ArmData& data, ControlOutput& out) {
   out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
   out.tau += data.bias;
+  if (config_.torque_qp) torque_qp(data, out);
   out.joints_over_limit = 0;
   for (int i = 0; i < data.n; ++i) {
     if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;

@@ -23,8 +23,9 @@ constexpr double kNegInf = -std::numeric_limits<double>::infinity();
 // H and its projection onto the self-motion manifold through one point.
 class Manifold {
  public:
-  Manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal)
-      : arm_(arm), data_(arm), point_(point), normal_(normal), n_(arm.dof()), zero_(JointVec::Zero(arm.dof())) {}
+  Manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls)
+      : arm_(arm), data_(arm), point_(point), normal_(normal), walls_(walls), n_(arm.dof()),
+        zero_(JointVec::Zero(arm.dof())) {}
 
   int dof() const { return n_; }
   int evaluations() const { return evaluations_; }
@@ -66,6 +67,18 @@ class Manifold {
     return true;
   }
 
+  // No joint but the base (which cannot move) and the tip (which is on the
+  // wall) behind a wall: a pose with an elbow through a wall is not one
+  // the arm can meet the wall in.
+  bool clear_of_walls(const JointVec& theta) {
+    if (walls_.empty()) return true;
+    kinematics(arm_, data_, theta);
+    for (int p = 1; p < n_; ++p)
+      for (const Wall& w : walls_)
+        if (w.signed_distance(data_.joints.col(p)) < -1e-12) return false;
+    return true;
+  }
+
   double h(const JointVec& theta) {
     ++evaluations_;
     compute_all(arm_, data_, theta, zero_);
@@ -84,9 +97,18 @@ class Manifold {
     return im.h;
   }
 
+  // Why the last h_of was −∞: a bound (a wall, an angle limit) rather than
+  // the edge of the parametrisation (links 1 and 2 cannot reach).
+  bool bounded_ = false;
+
   // H at parameters phi on `branch`; −∞ off the manifold or its limits.
   double h_of(const std::vector<double>& phi, int branch, JointVec& theta) {
-    if (!pose(phi.data(), branch, theta) || !admit(theta)) return kNegInf;
+    bounded_ = false;
+    if (!pose(phi.data(), branch, theta)) return kNegInf;  // the parametrisation's edge, not a bound
+    if (!admit(theta) || !clear_of_walls(theta)) {
+      bounded_ = true;
+      return kNegInf;
+    }
     return h(theta);
   }
 
@@ -94,8 +116,9 @@ class Manifold {
   // difference gradients of H(pose(φ)) and a backtracking line search.
   // Leaves the best pose in theta and ‖(I − J⁺J)∇H‖ there in gradient;
   // returns H there.
-  double refine(std::vector<double> phi, int branch, JointVec& theta, double& gradient) {
+  double refine(std::vector<double> phi, int branch, JointVec& theta, double& gradient, bool& on_bound) {
     const int m = n_ - 2;
+    on_bound = false;
     JointVec scratch;
     double h0 = h_of(phi, branch, theta);
     if (m > 0 && h0 > kNegInf) {
@@ -109,8 +132,10 @@ class Manifold {
           q[i] = p[i] - step;
           const double down = h_of(q, branch, scratch);
           q[i] = p[i];
-          if (up == kNegInf || down == kNegInf) return false;  // at the edge of the manifold or a limit
-          g[i] = (up - down) / (2 * step);
+          // At a bound (a wall, a limit, the manifold's edge): one-sided.
+          if (up == kNegInf && down == kNegInf) return false;
+          const double here = (up == kNegInf || down == kNegInf) ? h_of(p, branch, scratch) : 0.0;
+          g[i] = up == kNegInf ? (here - down) / step : down == kNegInf ? (up - here) / step : (up - down) / (2 * step);
         }
         return true;
       };
@@ -130,10 +155,39 @@ class Manifold {
           for (int ls = 0; ls < 60; ++ls, a *= 0.5) {
             for (int i = 0; i < m; ++i) trial[i] = phi[i] + a * dir[i];
             h_trial = h_of(trial, branch, scratch);
+            if (h_trial == kNegInf && bounded_) {
+              // Past a bound: the farthest admissible point along dir, by bisection.
+              double in = 0.0, out = a;
+              for (int b = 0; b < 60; ++b) {
+                const double mid = 0.5 * (in + out);
+                for (int i = 0; i < m; ++i) trial[i] = phi[i] + mid * dir[i];
+                const bool rejected = h_of(trial, branch, scratch) == kNegInf;
+                if (rejected && !bounded_) {  // the parametrisation's edge first: not a bound
+                  in = 0.0;
+                  break;
+                }
+                (rejected ? out : in) = mid;
+              }
+              for (int i = 0; i < m; ++i) trial[i] = phi[i] + in * dir[i];
+              h_trial = h_of(trial, branch, scratch);
+              if (h_trial > h0) {
+                on_bound = true;
+                a = in;
+                break;
+              }
+              h_trial = kNegInf;
+              a = in;
+              continue;
+            }
             if (h_trial > h0 + 1e-4 * a * dir.dot(g)) break;  // Armijo
             h_trial = kNegInf;
           }
           if (h_trial == kNegInf) break;
+          if (on_bound) {  // the ascent met a bound: it ends there
+            phi = trial;
+            h0 = h_trial;
+            break;
+          }
           if (!grad(trial, g_new)) {
             phi = trial;
             h0 = h_trial;
@@ -154,7 +208,7 @@ class Manifold {
       }
       h0 = h_of(phi, branch, theta);
     }
-    if (h0 > kNegInf) polish(theta, h0);
+    if (h0 > kNegInf && !on_bound) polish(theta, h0);
     JointVec d;
     if (h0 > kNegInf) projected_gradient(theta, d);
     gradient = h0 > kNegInf ? d.norm() : 0.0;
@@ -213,7 +267,7 @@ class Manifold {
       if (step.head(n).norm() < 1e-15) break;
     }
     JointVec admitted = th;
-    if (!admit(admitted)) return;
+    if (!admit(admitted) || !clear_of_walls(admitted)) return;
     kinematics(arm_, data_, admitted);
     if (!((data_.joints.col(n) - point_).norm() < 1e-11)) return;
     const double h_new = h(admitted);
@@ -243,6 +297,7 @@ class Manifold {
   const ArmModel& arm_;
   ArmData data_;
   Vec2 point_, normal_;
+  const std::vector<Wall>& walls_;
   int n_;
   JointVec zero_;
   int evaluations_ = 0;
@@ -286,8 +341,9 @@ std::vector<Start> scan_maxima(Manifold& m, int dims, int points, int branch) {
   return maxima;
 }
 
-std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& point, const Vec2& normal) {
-  Manifold m(arm, point, normal);
+std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& point, const Vec2& normal,
+                                               const std::vector<Wall>& walls) {
+  Manifold m(arm, point, normal, walls);
   const int n = arm.dof();
   const int dims = n - 2;
   ManifoldMaximum best;
@@ -295,18 +351,22 @@ std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& 
   JointVec theta;
   auto consider = [&](const Start& start) {
     double gradient = 0.0;
-    const double h = m.refine(start.phi, start.branch, theta, gradient);
+    bool on_bound = false;
+    const double h = m.refine(start.phi, start.branch, theta, gradient, on_bound);
     if (h > best.h) {
       best.h = h;
       best.theta = theta;
       best.gradient = gradient;
+      best.on_bound = on_bound;
     }
   };
   if (dims <= 2) {
     const int points = dims == 1 ? kFloorScan3 : kFloorScan4;
     for (int branch : {1, -1})
       for (const Start& start : scan_maxima(m, dims, points, branch)) consider(start);
-    best.certified = true;
+    // On a bound in two dimensions the ascent stops where it met the bound,
+    // not at the best point along it: not certified then.
+    best.certified = dims < 2 || !best.on_bound;
     best.resolution = dims == 0 ? 0.0 : 2.0 * kPi / points;
   } else {
     std::mt19937_64 rng(0x1f100d);  // fixed: the same floor on every run
@@ -334,11 +394,12 @@ struct Key {
   std::vector<double> values;
   bool operator==(const Key& o) const { return values == o.values; }
 };
-Key key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal) {
+Key key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls) {
   Key k;
   for (const Link& l : arm.links)
     k.values.insert(k.values.end(), {l.length, l.mass, l.com, l.inertia, l.angle_min, l.angle_max});
   k.values.insert(k.values.end(), {point.x(), point.y(), normal.x(), normal.y()});
+  for (const Wall& w : walls) k.values.insert(k.values.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
   return k;
 }
 constexpr std::size_t kCacheEntries = 64;
@@ -347,15 +408,16 @@ std::deque<std::pair<Key, std::optional<ManifoldMaximum>>> cache;
 
 }  // namespace
 
-std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal) {
+std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal,
+                                                 const std::vector<Wall>& walls) {
   if (arm.dof() < 2) return std::nullopt;
-  const Key key = key_of(arm, point, normal);
+  const Key key = key_of(arm, point, normal, walls);
   {
     std::lock_guard<std::mutex> lock(cache_mutex);
     for (const auto& [k, v] : cache)
       if (k == key) return v;
   }
-  std::optional<ManifoldMaximum> result = compute_maximum(arm, point, normal);
+  std::optional<ManifoldMaximum> result = compute_maximum(arm, point, normal, walls);
   std::lock_guard<std::mutex> lock(cache_mutex);
   cache.emplace_back(key, result);
   if (cache.size() > kCacheEntries) cache.pop_front();
@@ -377,7 +439,7 @@ std::optional<ImpulseFloor> impulse_floor(const Scenario& s) {
   }
   if (!first || !(first->normal_speed > 0.0)) return std::nullopt;
   const Wall& wall = s.walls[static_cast<std::size_t>(first->wall)];
-  const std::optional<ManifoldMaximum> max = max_h_on_manifold(s.arm, first->contact, wall.normal);
+  const std::optional<ManifoldMaximum> max = max_h_on_manifold(s.arm, first->contact, wall.normal, s.walls);
   if (!max || !(max->h > 0.0)) return std::nullopt;
   first->maximum = *max;
   first->impulse = (1.0 + wall.restitution) * first->normal_speed / max->h;  // eq. 27 at H_max

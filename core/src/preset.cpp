@@ -5,7 +5,7 @@ namespace impactsim::core {
 std::vector<std::string> preset_fields() {
   std::vector<std::string> fields;
   for (const TermInfo& t : kTerms) fields.push_back(std::string(t.name) + "_term");
-  for (const char* f : {"kappa_mode", "kappa_fraction", "null_damping", "hold_prediction"})
+  for (const char* f : {"kappa_mode", "kappa_fraction", "null_damping", "hold_prediction", "floor_gain", "torque_qp"})
     fields.emplace_back(f);
   return fields;
 }
@@ -20,6 +20,8 @@ void apply_preset(Preset preset, ControllerConfig& config) {
   config.kappa_fraction = defaults.kappa_fraction;
   config.null_damping = defaults.null_damping;
   config.hold_prediction = defaults.hold_prediction;
+  config.floor_gain = defaults.floor_gain;
+  config.torque_qp = defaults.torque_qp;
   switch (preset) {
     case Preset::min_norm:
       for (const TermInfo& t : kTerms) config.term_mode[t.term] = TermMode::off;
@@ -32,6 +34,15 @@ void apply_preset(Preset preset, ControllerConfig& config) {
       config.kappa_fraction = 0.5;
       config.null_damping = 50.0;
       config.hold_prediction = true;
+      break;
+    case Preset::qp:
+      config.term_mode[Term::torque] = TermMode::off;
+      config.term_mode[Term::impact] = TermMode::off;
+      config.term_mode[Term::damping] = TermMode::always;
+      config.term_mode[Term::floor] = TermMode::always;
+      config.floor_gain = kQpFloorGain;
+      config.null_damping = kQpNullDamping;
+      config.torque_qp = true;
       break;
   }
 }
@@ -48,6 +59,7 @@ std::string_view to_string(Preset preset) {
     case Preset::baseline: return "baseline";
     case Preset::proposed: return "proposed";
     case Preset::robust: return "robust";
+    case Preset::qp: return "qp";
   }
   return "?";
 }

@@ -106,6 +106,8 @@ int preset_field_matches(const core::ControllerConfig& a, const core::Controller
   m += a.kappa_fraction == b.kappa_fraction;
   m += a.null_damping == b.null_damping;
   m += a.hold_prediction == b.hold_prediction;
+  m += a.floor_gain == b.floor_gain;
+  m += a.torque_qp == b.torque_qp;
   return m;
 }
 
@@ -153,6 +155,8 @@ void write_preset_fields(const core::ControllerConfig& c, const core::Controller
   if (!d || d->kappa_fraction != c.kappa_fraction) out.set_kappa_fraction(c.kappa_fraction);
   if (!d || d->null_damping != c.null_damping) out.set_null_damping(c.null_damping);
   if (!d || d->hold_prediction != c.hold_prediction) out.set_hold_prediction(c.hold_prediction);
+  if (!d || d->floor_gain != c.floor_gain) out.set_floor_gain(c.floor_gain);
+  if (!d || d->torque_qp != c.torque_qp) out.set_torque_qp(c.torque_qp);
 }
 
 std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
@@ -292,6 +296,8 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
   if (c.has_impact_wall()) cc.impact_wall = c.impact_wall();
   if (c.has_null_damping()) cc.null_damping = c.null_damping();
   if (c.has_hold_prediction()) cc.hold_prediction = c.hold_prediction();
+  if (c.has_floor_gain()) cc.floor_gain = c.floor_gain();
+  if (c.has_torque_qp()) cc.torque_qp = c.torque_qp();
 
   // Simulation.
   const v1::SimulationSettings& s = in.simulation();
@@ -549,6 +555,7 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
     pf->set_resolution(f.maximum.resolution);
     pf->set_gradient(f.maximum.gradient);
     pf->set_evaluations(f.maximum.evaluations);
+    pf->set_on_bound(f.maximum.on_bound);
   }
   for (const core::Warning& w : in.warnings) {
     v1::Warning* pw = out.add_warnings();

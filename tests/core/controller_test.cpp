@@ -180,5 +180,51 @@ TEST(Controller, SaturationClampsEachJoint) {
   EXPECT_LE(e.out.tau.cwiseAbs().maxCoeff(), 5.0);
 }
 
+TEST(Controller, TorqueQpKeepsTheLimitsAndTheTaskWhereItCan) {
+  std::mt19937 rng(61);
+  const ArmModel arm = ArmModel::paper();
+  const JointVec q = degrees({170, -80, 10});
+  TaskTarget target;  // on the path: no error, the paper's acceleration
+  target.x = tip_position(arm, q);
+  target.xddot = Vec2(3, -2);
+  ControllerConfig plain;
+  plain.term_mode[Term::impact] = TermMode::always;
+  plain.kappa = 5e5;  // a command far over the limits
+  ControllerConfig qp = plain;
+  qp.torque_qp = true;
+  const Evaluated over = evaluate(arm, plain, q, JointVec::Zero(3), target);
+  ASSERT_GT(over.out.tau.cwiseAbs().maxCoeff(), 1000.0);
+  const Evaluated e = evaluate(arm, qp, q, JointVec::Zero(3), target);
+  EXPECT_EQ(e.out.joints_over_limit, 0);
+  EXPECT_LE(e.out.tau.cwiseAbs().maxCoeff(), 1000.0);
+  // The plant gets the acceleration of that torque: τ = M θ̈d + N.
+  EXPECT_LT((e.data.mass * e.out.thdd_command + e.data.bias - e.out.tau).norm(), 1e-9 * 1000);
+  // The task acceleration fits within the limits here, so the QP keeps it
+  // exactly and gives up null-space motion instead: along the asked-for
+  // null-space direction (n = 3: a line), as far as the limits allow.
+  const Vec2 task = e.data.jacobian * e.out.thdd_command, wanted = e.data.jacobian * over.out.thdd_command;
+  EXPECT_LT((task - wanted).norm(), 1e-9 * (1 + wanted.norm()));
+  const JointVec asked = over.out.thdd_command - over.out.thdd_min_norm, got = e.out.thdd_command - e.out.thdd_min_norm;
+  EXPECT_GT(got.dot(asked), 0.0);
+  EXPECT_LT(got.norm(), asked.norm());
+  EXPECT_NEAR(e.out.tau.cwiseAbs().cwiseQuotient(JointVec::Constant(3, 1000.0)).maxCoeff(), 1.0, 1e-9)
+      << "as far as a limit";
+  // Within the limits the QP changes nothing, bit for bit.
+  ControllerConfig mild, mild_qp;
+  mild.term_mode[Term::impact] = mild_qp.term_mode[Term::impact] = TermMode::off;
+  mild_qp.torque_qp = true;
+  const Evaluated a = evaluate(arm, mild, q, JointVec::Zero(3), target);
+  const Evaluated b = evaluate(arm, mild_qp, q, JointVec::Zero(3), target);
+  ASSERT_LT(a.out.tau.cwiseAbs().maxCoeff(), 1000.0);
+  EXPECT_EQ(a.out.tau, b.out.tau);
+  EXPECT_EQ(a.out.thdd_command, b.out.thdd_command);
+  // Limits no task acceleration fits in: the admissible torque nearest to it.
+  ControllerConfig tight = qp;
+  tight.torque_limit = JointVec::Constant(3, 5.0);
+  const Evaluated t = evaluate(arm, tight, q, random_vec(3, rng, 1.0), target);
+  EXPECT_LE(t.out.tau.cwiseAbs().maxCoeff(), 5.0);
+  EXPECT_EQ(t.out.joints_over_limit, 0);
+}
+
 }  // namespace
 }  // namespace impactsim::core

@@ -47,16 +47,27 @@ bool manifold_pose(const ArmModel& arm, const Vec2& point, const std::vector<dou
   return true;
 }
 
+// No joint but the base behind a wall.
+bool clear_of(const ArmModel& arm, const JointVec& theta, const std::vector<Wall>& walls) {
+  ArmData data(arm);
+  kinematics(arm, data, theta);
+  for (int p = 1; p < arm.dof(); ++p)
+    for (const Wall& w : walls)
+      if (w.signed_distance(data.joints.col(p)) < -1e-12) return false;
+  return true;
+}
+
 // The floor's pose puts the tip at the point, and H there is the maximum.
 void expect_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal, const ManifoldMaximum& m) {
   EXPECT_LT((tip_position(arm, m.theta) - point).norm(), 1e-10);
   EXPECT_NEAR(h_at(arm, m.theta, normal), m.h, 1e-12 * m.h);
-  EXPECT_LT(m.gradient, 1e-8);
+  if (!m.on_bound) EXPECT_LT(m.gradient, 1e-8);
 }
 
 // Moving along the manifold in any direction from the pose lowers H: a
 // local maximum (second order, by sampling small self-motions).
 void expect_local_maximum(const ArmModel& arm, const Vec2& point, const Vec2& normal, const ManifoldMaximum& m) {
+  ASSERT_FALSE(m.on_bound) << "a maximum on a bound is checked against its admissible neighbours instead";
   const int n = arm.dof();
   ArmData data(arm);
   std::mt19937 rng(5);
@@ -92,19 +103,41 @@ TEST(ImpulseFloor, PaperScenarioFloorIsTheMaximumOfHAtThePlannedContact) {
   EXPECT_TRUE(f->maximum.certified);
   EXPECT_NEAR(f->maximum.resolution, 2 * kPi / kFloorScan3, 1e-15);
   expect_on_manifold(s.arm, f->contact, s.walls[0].normal, f->maximum);
-  expect_local_maximum(s.arm, f->contact, s.walls[0].normal, f->maximum);
+  // The paper's floor has the elbow (joint 3) on the wall: the unbounded
+  // maximum is through it.
+  EXPECT_TRUE(f->maximum.on_bound);
+  {
+    ArmData data(s.arm);
+    kinematics(s.arm, data, f->maximum.theta);
+    EXPECT_NEAR(s.walls[0].signed_distance(data.joints.col(2)), 0.0, 1e-9);
+  }
   EXPECT_NEAR(f->impulse, (1 + s.walls[0].restitution) * f->normal_speed / f->maximum.h, 1e-12 * f->impulse);
 
-  // No pose of a scan 50 times finer than the floor's beats it.
-  int sampled = 0;
+  // No pose of a scan 50 times finer than the floor's beats it; the poses
+  // with an elbow through the wall are not the arm's to take.
+  EXPECT_TRUE(clear_of(s.arm, f->maximum.theta, s.walls));
+  int sampled = 0, through = 0;
+  double best_through = 0.0;
   for (int branch : {1, -1})
     for (int i = 0; i < 36000; ++i) {
       JointVec theta;
       if (!manifold_pose(s.arm, f->contact, {2 * kPi * i / 36000}, branch, theta)) continue;
+      if (!clear_of(s.arm, theta, s.walls)) {
+        ++through;
+        best_through = std::max(best_through, h_at(s.arm, theta, s.walls[0].normal));
+        continue;
+      }
       ++sampled;
       EXPECT_LE(h_at(s.arm, theta, s.walls[0].normal), f->maximum.h * (1 + 1e-12));
     }
-  EXPECT_GT(sampled, 36000);
+  EXPECT_GT(sampled, 20000);
+  EXPECT_GT(through, 0);
+  // Without the wall's bound the maximum is higher, at a pose through it.
+  const std::optional<ManifoldMaximum> free_max = max_h_on_manifold(s.arm, f->contact, s.walls[0].normal);
+  ASSERT_TRUE(free_max);
+  EXPECT_GT(free_max->h, f->maximum.h);
+  EXPECT_FALSE(clear_of(s.arm, free_max->theta, s.walls));
+  EXPECT_NEAR(free_max->h, best_through, 1e-6 * free_max->h);
 
   // The baseline and the proposed runs meet the wall above the floor.
   const Result baseline = simulate(paper_scenario(Preset::baseline));
@@ -176,7 +209,7 @@ TEST(ImpulseFloor, JointLimitsRestrictTheManifold) {
   ASSERT_TRUE(free_floor);
   // A range for joint 3 that excludes the free floor's angle.
   Scenario limited = s;
-  const double a = free_floor->maximum.theta[2];
+  const double a = free_floor->maximum.theta[2];  // the floor with the wall's bound
   Link& l = limited.arm.links[2];
   l.angle_min = a + 0.3;
   l.angle_max = a + 1.5;
@@ -195,7 +228,7 @@ TEST(ImpulseFloor, JointLimitsRestrictTheManifold) {
       if (!manifold_pose(limited.arm, f->contact, {2 * kPi * i / 7200}, branch, theta)) continue;
       double t3 = std::remainder(theta[2], 2 * kPi);
       t3 += 2 * kPi * std::ceil((l.angle_min - t3) / (2 * kPi));
-      if (t3 > l.angle_max) continue;
+      if (t3 > l.angle_max || !clear_of(limited.arm, theta, limited.walls)) continue;
       EXPECT_LE(h_at(limited.arm, theta, limited.walls[0].normal), f->maximum.h * (1 + 1e-9));
     }
 }

@@ -34,6 +34,23 @@ TEST(Preset, RobustPresetSetsItsIngredients) {
   EXPECT_EQ(to_string(Preset::robust), "robust");
 }
 
+TEST(Preset, QpPresetSetsItsIngredients) {
+  const ControllerConfig cfg = preset_config(Preset::qp);
+  EXPECT_EQ(cfg.term_mode[Term::torque], TermMode::off);
+  EXPECT_EQ(cfg.term_mode[Term::impact], TermMode::off);
+  EXPECT_EQ(cfg.term_mode[Term::damping], TermMode::always);
+  EXPECT_EQ(cfg.term_mode[Term::floor], TermMode::always);
+  EXPECT_EQ(cfg.floor_gain, kQpFloorGain);
+  EXPECT_EQ(cfg.null_damping, kQpNullDamping);
+  EXPECT_EQ(kQpNullDamping * kQpNullDamping, 4 * kQpFloorGain);  // critically damped
+  EXPECT_TRUE(cfg.torque_qp);
+  EXPECT_EQ(to_string(Preset::qp), "qp");
+  for (Preset p : {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust}) {
+    EXPECT_FALSE(preset_config(p).torque_qp);
+    EXPECT_EQ(preset_config(p).term_mode[Term::floor], TermMode::off);
+  }
+}
+
 TEST(Preset, DecidesExactlyItsNamedFieldsWhateverCameBefore) {
   // Two configs that differ in every field: after apply_preset they agree on
   // every field the preset names and still differ in every other one.
@@ -50,6 +67,10 @@ TEST(Preset, DecidesExactlyItsNamedFieldsWhateverCameBefore) {
   b.null_damping = 900.0;
   a.hold_prediction = false;
   b.hold_prediction = true;
+  a.floor_gain = 1.0;
+  b.floor_gain = 77.0;
+  a.torque_qp = false;
+  b.torque_qp = true;
   a.kappa = 1.0;
   b.kappa = 2.0;
   a.kp = Vec2(1, 1);
@@ -75,6 +96,8 @@ TEST(Preset, DecidesExactlyItsNamedFieldsWhateverCameBefore) {
     EXPECT_EQ(pa.kappa_fraction, pb.kappa_fraction);
     EXPECT_EQ(pa.null_damping, pb.null_damping);
     EXPECT_EQ(pa.hold_prediction, pb.hold_prediction);
+    EXPECT_EQ(pa.floor_gain, pb.floor_gain);
+    EXPECT_EQ(pa.torque_qp, pb.torque_qp);
     EXPECT_EQ(pa.term_mode, preset_config(p).term_mode);
     // Not decided: left as they were.
     EXPECT_EQ(pa.kappa, 1.0);
@@ -92,9 +115,9 @@ TEST(Preset, NamesTheFieldsItDecides) {
   const std::vector<std::string> fields = preset_fields();
   for (const TermInfo& t : kTerms)
     EXPECT_NE(std::find(fields.begin(), fields.end(), std::string(t.name) + "_term"), fields.end());
-  for (const char* f : {"kappa_mode", "kappa_fraction", "null_damping", "hold_prediction"})
+  for (const char* f : {"kappa_mode", "kappa_fraction", "null_damping", "hold_prediction", "floor_gain", "torque_qp"})
     EXPECT_NE(std::find(fields.begin(), fields.end(), f), fields.end()) << f;
-  EXPECT_EQ(fields.size(), static_cast<std::size_t>(kTermCount) + 4);
+  EXPECT_EQ(fields.size(), static_cast<std::size_t>(kTermCount) + 6);
 }
 
 TEST(Preset, ProposedIsTheDefaultConfigAndNamesRoundTrip) {

@@ -163,6 +163,48 @@ TEST(Simulate, JumpMetricsAreEachImpactsVelocityJumpAndJointImpulse) {
   EXPECT_EQ(none.peak_abs_joint_impulse.size(), 0);
 }
 
+// The qp preset's promise: every commanded torque within τL, on every arm,
+// however tight its limits; and it meets the wall with less impulse than the
+// baseline where the floor leaves room.
+TEST(Simulate, QpPresetKeepsEveryTorqueWithinItsLimitOnEveryArm) {
+  std::vector<Scenario> arms;
+  arms.push_back(paper_scenario(Preset::qp));
+  Scenario tilted = paper_scenario(Preset::qp);
+  tilted.walls[0].normal = Vec2(-0.9396926207859084, 0.3420201433256687);
+  arms.push_back(tilted);
+  // A user's arm (issue 16, part 0): 4 unequal links with gravity, a wall
+  // tilted 15°, rebound, tight unequal limits.
+  Scenario user = paper_scenario(Preset::qp);
+  user.arm.links = {Link::rod(0.9, 9), Link::rod(0.7, 6), Link::rod(0.5, 3), Link::rod(0.4, 2)};
+  user.arm.gravity = Vec2(0, -9.81);
+  user.theta0 = testing::degrees({100, -60, -40, -30});
+  user.controller.torque_limit = JointVec(4);
+  user.controller.torque_limit << 300, 200, 100, 50;
+  user.walls[0].point = Vec2(1.5, 0);
+  user.walls[0].normal = Vec2(-0.9659258262890683, 0.25881904510252074);
+  user.walls[0].restitution = 0.8;
+  user.trajectory.acceleration = Vec2(1.0, -0.5);
+  user.simulation.on_impact = OnImpact::rebound;
+  user.simulation.duration = 2.5;
+  arms.push_back(user);
+  for (std::size_t i = 0; i < arms.size(); ++i) {
+    SCOPED_TRACE("arm " + std::to_string(i));
+    ASSERT_TRUE(validate(arms[i]).empty());
+    const Result r = simulate(arms[i]);
+    ASSERT_NE(r.summary.end_reason, EndReason::failed) << (r.summary.failure ? r.summary.failure->message : "");
+    EXPECT_EQ(r.summary.joint_limit_exceedances, 0);
+    EXPECT_EQ(r.summary.joint_limit_exceedances_after_impact, 0);
+    const JointVec& limit = arms[i].controller.torque_limit;
+    EXPECT_LE((r.summary.peak_abs_tau.array() / limit.array()).maxCoeff(), 1.0);
+    for (const Warning& w : r.summary.warnings) EXPECT_NE(w.code, WarningCode::torque_limit) << w.message;
+  }
+  const Result qp = simulate(arms[0]);
+  const Result baseline = simulate(paper_scenario(Preset::baseline));
+  ASSERT_TRUE(qp.summary.first_impact && baseline.summary.first_impact);
+  EXPECT_LT(qp.summary.first_impact->impulse, baseline.summary.first_impact->impulse);
+  EXPECT_GT(qp.summary.branches.with(Term::floor), 0);
+}
+
 TEST(Simulate, PlasticImpactIsSustainedContactAtOnce) {
   Scenario s = paper_scenario(Preset::baseline);
   s.simulation.on_impact = OnImpact::rebound;
@@ -348,7 +390,7 @@ long allocations_while_stepping(const Scenario& s, int max_steps, int* steps_don
 }
 
 TEST(Simulate, StepLoopDoesNotAllocate) {
-  for (Preset p : {Preset::baseline, Preset::proposed}) {
+  for (Preset p : {Preset::baseline, Preset::proposed, Preset::qp}) {
     for (ControlHold hold : {ControlHold::zoh, ControlHold::per_stage}) {
       Scenario s = paper_scenario(p);
       s.simulation.control_hold = hold;

@@ -20,6 +20,7 @@ struct KernelSetup {
   JointMat projector;
   std::optional<Vec2> normal = Vec2(-1, 0);
   JointVec committed;
+  std::optional<JointVec> floor_pose;
   ControlOutput out;
 
   KernelSetup(const ArmModel& a, const JointVec& q, const JointVec& qd)
@@ -44,7 +45,7 @@ struct KernelSetup {
     return TermInputs{arm, data, config, projector, normal, config.torque_limit.size() == arm.dof()
                                                                ? config.torque_limit.squaredNorm()
                                                                : 3.0e6,
-                      committed};
+                      committed, floor_pose ? &*floor_pose : nullptr};
   }
 };
 

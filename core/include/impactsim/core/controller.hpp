@@ -7,7 +7,10 @@
 
 #include <optional>
 
+#include <Eigen/QR>
+
 #include "impactsim/core/arm.hpp"
+#include "impactsim/core/box_qp.hpp"
 #include "impactsim/core/control_output.hpp"
 #include "impactsim/core/controller_config.hpp"
 #include "impactsim/core/impact.hpp"
@@ -27,11 +30,15 @@ class Controller {
                const TaskTarget& target, ControlOutput& out);
 
   const ControllerConfig& config() const { return config_; }
+  // The impulse floor's pose, for the floor term (none: the term is zero).
+  void set_floor_pose(const JointVec& theta) { floor_pose_ = theta; }
 
  private:
   void generalized_inverse(const ArmData& data);
   void add_terms(const ArmData& data, ControlOutput& out);
-  void torque(const ArmData& data, ControlOutput& out) const;
+  void torque(const ArmData& data, ControlOutput& out);
+  // The torque QP: τ within ±τL nearest to the command (ControllerConfig::torque_qp).
+  void torque_qp(const ArmData& data, ControlOutput& out);
 
   const ArmModel* model_;
   ControllerConfig config_;
@@ -40,6 +47,13 @@ class Controller {
   ImpactModel impact_;
   JointTaskMat inverse_;  // generalized inverse of J
   JointMat projector_;    // I − J⁺J
+  std::optional<JointVec> floor_pose_;
+  // Scratch of the torque QP.
+  JointMat qp_inverse_mass_, qp_metric_, qp_basis_;
+  JointVec qp_tau_, qp_target_, qp_z_;
+  ConstraintMat qp_constraints_;
+  ConstraintVec qp_bounds_;
+  Eigen::HouseholderQR<JointTaskMat> qp_qr_;
 };
 
 }  // namespace impactsim::core

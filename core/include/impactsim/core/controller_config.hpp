@@ -53,6 +53,19 @@ struct ControllerConfig {
   // this cuts that drift five- to fortyfold (docs/reproduction.md, "A robust
   // preset"). Only with simulation.control_hold = zoh.
   bool hold_prediction = false;
+  // Floor term: kf ≥ 0 of θ̈h4 = kf(I − J⁺J)(θ_floor − θ) (not in the paper;
+  // 0 = the term is never added), toward the impulse floor's pose.
+  double floor_gain = 0.0;  // 1/s²
+  // Torque QP (not in the paper, after Wang & Kheddar): each period's torque
+  // is the solution of min ½(a − a_d)ᵀ(w JᵀJ + I)(a − a_d) subject to
+  // −τL ≤ M a + N ≤ τL, a the joint acceleration and a_d the command of
+  // eq. 37: the command itself when it is within the limits, else the
+  // admissible one nearest to it, the task acceleration weighted w =
+  // kQpTaskWeight times above the rest (box_qp.hpp).
+  bool torque_qp = false;
 };
+
+// The weight of the task acceleration J·a against the rest in the torque QP.
+inline constexpr double kQpTaskWeight = 1.0e6;
 
 }  // namespace impactsim::core

@@ -11,15 +11,19 @@
 // The manifold is parametrised by the absolute angles of links 3..n (n − 2
 // of them); links 1 and 2 then reach the remaining wrist point in closed form
 // (two elbow branches). For n ≤ 4 it is scanned densely on both branches and
-// every local maximum of the scan is refined by projected gradient ascent on
-// the manifold: the maximum is global to the scan's resolution (certified =
-// true). For n > 4 the refinement starts from seeded pseudo-random points
-// (multistart): a local maximum, not certified.
+// every local maximum of the scan is refined (BFGS on the parameters, then
+// Newton's method on the KKT conditions; to a bound by bisection): the
+// maximum is global to the scan's resolution (certified = true). For n > 4
+// the refinement starts from seeded pseudo-random points (multistart): a
+// local maximum, not certified.
 #pragma once
 
 #include <optional>
 
+#include <vector>
+
 #include "impactsim/core/arm.hpp"
+#include "impactsim/core/impact.hpp"
 
 namespace impactsim::core {
 
@@ -41,13 +45,21 @@ struct ManifoldMaximum {
   // joint's angle limits where it has them (poses outside them are not on
   // the manifold searched).
   JointVec theta;
-  bool certified = false;  // global to the scan's resolution (n ≤ 4)
+  bool certified = false;  // global to the scan's resolution (n ≤ 4; n = 4 not on a bound)
+  // The maximum lies on a bound: a joint touches a wall, or is at its angle
+  // limit (located by bisection to ~1e-15 rad along the ascent); `gradient`
+  // is then the manifold's, not zero.
+  bool on_bound = false;
   int evaluations = 0;     // H evaluations spent
   double resolution = 0.0; // rad between scan points; 0 for multistart
   double gradient = 0.0;   // ‖(I − J⁺J)∇H‖ at the pose
 };
-// nullopt if no configuration puts the tip at `point` (out of reach).
-std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal);
+// Poses with a joint other than the base behind one of `walls` are not on
+// the manifold searched (an elbow through a wall is no way to meet it).
+// nullopt if no configuration puts the tip at `point` (out of reach, or only
+// through a wall).
+std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal,
+                                                 const std::vector<Wall>& walls = {});
 
 struct ImpulseFloor {
   int wall = -1;              // the wall the planned path meets first
@@ -60,7 +72,8 @@ struct ImpulseFloor {
 };
 
 // The floor of a scenario: nullopt when the planned path meets no wall, meets
-// it without approaching it, or meets it out of the arm's reach. Cached per
+// it without approaching it, or meets it out of the arm's reach. Every wall
+// of the scenario bounds the poses (max_h_on_manifold). Cached per
 // arm, contact point and normal (a sweep over controller settings computes
 // it once); thread-safe.
 std::optional<ImpulseFloor> impulse_floor(const Scenario& scenario);

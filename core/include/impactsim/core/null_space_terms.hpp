@@ -22,8 +22,9 @@ enum class Term : std::uint8_t {
   torque,   // θ̈h1 = −(I − J⁺J)M⁻¹N, eq. 30: locally minimizes joint torque
   impact,   // θ̈h2 = κ(I − J⁺J)M⁻¹∇H, eq. 36: climbs ∇H, smaller impulse
   damping,  // θ̈h3 = −Kd·θ̇h (not in the paper): bounds null-space speed
+  floor,    // θ̈h4 = kf(I − J⁺J)(θ_floor − θ) (not in the paper): toward the impulse floor's pose
 };
-inline constexpr int kTermCount = 3;
+inline constexpr int kTermCount = 4;
 
 // How one term enters the command.
 enum class TermMode : std::uint8_t {
@@ -68,6 +69,7 @@ inline constexpr std::array<TermInfo, kTermCount> kTerms = {{
     {Term::torque, "torque", "θ̈h1", "eq. 30: −(I − J⁺J)M⁻¹N", TermMode::switched},
     {Term::impact, "impact", "θ̈h2", "eq. 36: κ(I − J⁺J)M⁻¹∇H", TermMode::switched},
     {Term::damping, "damping", "θ̈h3", "−Kd·θ̇h (not in the paper)", TermMode::always},
+    {Term::floor, "floor", "θ̈h4", "kf(I − J⁺J)(θ_floor − θ) (not in the paper)", TermMode::off},
 }};
 
 constexpr const TermInfo& info(Term term) { return kTerms[static_cast<std::size_t>(term)]; }

@@ -22,13 +22,21 @@ enum class Preset {
   // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound),
   // null-space damping 50 1/s and hold prediction (docs/reproduction.md).
   robust,
+  // Not the paper's: the torque QP (ControllerConfig::torque_qp) over a
+  // command that tracks the task and moves, in the null space, toward the
+  // impulse floor's pose (floor term, kf = kQpFloorGain, damped by
+  // kQpNullDamping, critically); the torque and impact terms off.
+  qp,
 };
-inline constexpr std::array<Preset, 4> kPresets = {Preset::min_norm, Preset::baseline,
-                                                   Preset::proposed, Preset::robust};
+inline constexpr std::array<Preset, 5> kPresets = {Preset::min_norm, Preset::baseline, Preset::proposed,
+                                                   Preset::robust, Preset::qp};
+// The qp preset's floor spring and its damping (2·√kf: critical).
+inline constexpr double kQpFloorGain = 4.0;    // 1/s²: a time constant 1/√kf = 0.5 s
+inline constexpr double kQpNullDamping = 4.0;   // 1/s
 
 // The scenario names (controller.<name>) of the fields a preset decides:
 // <term>_term for every term of the list, kappa_mode, kappa_fraction,
-// null_damping, hold_prediction.
+// null_damping, hold_prediction, floor_gain, torque_qp.
 std::vector<std::string> preset_fields();
 
 // Sets every field of preset_fields() to the preset's value.

@@ -22,6 +22,9 @@ struct TermInputs {
   // θ̈m plus the terms already added this period, in evaluation order: the
   // command so far, which a term that bounds the torque must respect.
   const JointVec& committed;
+  // The impulse floor's pose (impulse_floor.hpp), for the floor term;
+  // nullptr when the scenario has none.
+  const JointVec* floor_pose = nullptr;
 };
 
 // A kernel writes the term's acceleration into `acc` (and its own quantities
@@ -33,6 +36,7 @@ using TermKernel = bool (*)(const TermInputs& in, ControlOutput& out, JointVec& 
 bool torque_term(const TermInputs& in, ControlOutput& out, JointVec& acc);   // eq. 30
 bool impact_term(const TermInputs& in, ControlOutput& out, JointVec& acc);   // eq. 36
 bool damping_term(const TermInputs& in, ControlOutput& out, JointVec& acc);  // −Kd·θ̇h
+bool floor_term(const TermInputs& in, ControlOutput& out, JointVec& acc);    // kf(I − J⁺J)(θ_floor − θ)
 
 struct TermStep {
   Term term;
@@ -44,6 +48,7 @@ struct TermStep {
 inline constexpr std::array<TermStep, kTermCount> kEvaluationOrder = {{
     {Term::damping, &damping_term},
     {Term::torque, &torque_term},
+    {Term::floor, &floor_term},
     {Term::impact, &impact_term},
 }};
 

@@ -1,0 +1,30 @@
+#include <cmath>
+
+#include "impactsim/core/term_kernels.hpp"
+
+namespace impactsim::core {
+
+// θ̈h4 = kf·(I − J⁺J)·(θ_floor − θ) (not in the paper): a spring in the null
+// space toward the impulse floor's pose, the pose of least impulse at the
+// planned contact (impulse_floor.hpp). Each joint's difference is taken the
+// short way round (in (−π, π]): a revolute joint is the same a turn away.
+// Zero without a floor or with kf = 0; the damping term damps it.
+bool floor_term(const TermInputs& in, ControlOutput& /*out*/, JointVec& acc) {
+  const int n = in.data.n;
+  if (in.floor_pose == nullptr || in.floor_pose->size() != n || !(in.config.floor_gain > 0.0)) {
+    acc.setZero(n);
+    return false;
+  }
+  constexpr double kTurn = 6.283185307179586476925;
+  JointVec difference(n);
+  double previous = 0.0;  // θ_i from the absolute angles: φ_i − φ_{i−1}
+  for (int i = 0; i < n; ++i) {
+    const double theta = in.data.abs_angle[i] - previous;
+    previous = in.data.abs_angle[i];
+    difference[i] = std::remainder((*in.floor_pose)[i] - theta, kTurn);
+  }
+  acc.noalias() = in.config.floor_gain * in.projector.lazyProduct(difference);
+  return true;
+}
+
+}  // namespace impactsim::core
