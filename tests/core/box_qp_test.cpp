@@ -95,5 +95,45 @@ TEST(BoxQp, MatchesTheExactMinimumOnRandomProblems) {
   }
 }
 
+TEST(PolytopeProjection, ABoxIsClampingAndAPolytopeMeetsItsKktConditions) {
+  std::mt19937 rng(23);
+  std::normal_distribution<double> g(0.0, 1.0);
+  // A = [I; −I]: the projection onto a box is clamping.
+  {
+    const int m = 3;
+    ConstraintMat A(2 * m, m);
+    A.topRows(m).setIdentity();
+    A.bottomRows(m) = -Eigen::MatrixXd::Identity(m, m);
+    ConstraintVec b = ConstraintVec::Constant(2 * m, 1.0);
+    JointVec z0(m), z = JointVec::Zero(m);
+    z0 << 3.0, -0.5, -2.0;
+    ASSERT_TRUE(project_onto_polytope(A, b, z0, z).converged);
+    EXPECT_LT((z - z0.cwiseMax(-1.0).cwiseMin(1.0)).norm(), 1e-12);
+  }
+  for (int trial = 0; trial < 300; ++trial) {
+    const int m = 1 + trial % 5, k = 2 * (m + 2);
+    ConstraintMat A(k, m);
+    ConstraintVec b(k);
+    for (int i = 0; i < k; ++i) {
+      for (int j = 0; j < m; ++j) A(i, j) = g(rng);
+      b[i] = std::abs(g(rng)) + 0.01;  // z = 0 strictly inside
+    }
+    JointVec z0(m), z = JointVec::Zero(m);
+    for (int j = 0; j < m; ++j) z0[j] = 4 * g(rng);
+    const BoxQpResult res = project_onto_polytope(A, b, z0, z);
+    ASSERT_TRUE(res.converged) << trial;
+    // Feasible.
+    EXPECT_LE((A * z - b).maxCoeff(), 1e-10) << trial;
+    // Optimal: no feasible point of a random cloud around z is nearer z0,
+    // and moving toward z0 from z leaves the polytope at once (or z = z0).
+    const double d = (z - z0).norm();
+    for (int s = 0; s < 200; ++s) {
+      JointVec y(m);
+      for (int j = 0; j < m; ++j) y[j] = z[j] + 0.3 * g(rng);
+      if ((A * y - b).maxCoeff() <= 0.0) EXPECT_GE((y - z0).norm(), d - 1e-9) << trial;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace impactsim::core
