@@ -24,12 +24,13 @@ TEST(NullSpaceTerms, SetsAreBitMasksInListOrder) {
   EXPECT_EQ(term_bit(Term::torque), 1u);
   EXPECT_EQ(term_bit(Term::impact), 2u);
   EXPECT_EQ(term_bit(Term::damping), 4u);
+  EXPECT_EQ(term_bit(Term::floor), 8u);
   const TermSet s = term_bit(Term::torque) | term_bit(Term::damping);
   EXPECT_TRUE(contains(s, Term::torque));
   EXPECT_FALSE(contains(s, Term::impact));
   EXPECT_EQ(describe(s), "torque+damping");
   EXPECT_EQ(describe(0), "none");
-  EXPECT_EQ(kTermSetCount, 8u);
+  EXPECT_EQ(kTermSetCount, 16u);
 }
 
 TEST(NullSpaceTerms, SwitchingRuleOfEqs38To40) {

@@ -125,7 +125,7 @@ TEST(Document, EnumsByShortOrFullNameAndUnknownNamesListTheChoices) {
   EXPECT_EQ(s.controller().torque_term(), v1::TERM_MODE_ALWAYS);
   v1::Scenario t;
   const auto issues = parse_document("controller: {preset: fast, inverse: pinv}", t);
-  EXPECT_TRUE(has(issues, "controller.preset", "must be one of min_norm, baseline, proposed, robust, got 'fast'"))
+  EXPECT_TRUE(has(issues, "controller.preset", "must be one of min_norm, baseline, proposed, robust, qp, got 'fast'"))
       << dump(issues);
   EXPECT_TRUE(has(issues, "controller.inverse", "pseudoinverse, inertia_squared"));
 }
