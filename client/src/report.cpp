@@ -104,7 +104,11 @@ std::string format_summary(const v1::Summary& s) {
   row(out, "torque limit", "|tauL| = " + num(s.torque_limit_norm(), "%.1f") +
                                " N*m; periods over it: " +
                                std::to_string(s.norm_limit_exceedances()) + " (norm), " +
-                               std::to_string(s.joint_limit_exceedances()) + " (some joint)");
+                               std::to_string(s.joint_limit_exceedances()) + " (some joint)" +
+                               (s.task_over_limit_periods() > 0
+                                    ? "; the torque QP kept the limits over the task in " +
+                                          std::to_string(s.task_over_limit_periods()) + " periods"
+                                    : std::string()));
   row(out, "tracking", "max |x_d - x| = " + num(s.max_tracking_error(), "%.3g") + " m; max null-space speed " +
                            num(s.max_null_speed(), "%.3g") + " rad/s");
   std::string branches;

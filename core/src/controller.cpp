@@ -88,6 +88,7 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
       if (!(std::abs(tau[i]) <= limit[i])) return false;
     return true;
   };
+  out.task_over_limit = false;
   if (within(out.tau)) return;
   qp_tau_.noalias() = data.mass.lazyProduct(out.thdd_min_norm);
   qp_tau_ += data.bias;  // τm
@@ -124,6 +125,7 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
     qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
     const JointVec task_torque = qp_tau_;
     solve_box_qp(qp_metric_, task_torque, -limit, limit, qp_tau_);
+    out.task_over_limit = true;
     out.tau = qp_tau_;
   }
   out.tau = out.tau.cwiseMax(-limit).cwiseMin(limit);
@@ -135,6 +137,7 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
 void Controller::torque(const ArmData& data, ControlOutput& out) {
   out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
   out.tau += data.bias;
+  out.task_over_limit = false;
   if (config_.torque_qp) torque_qp(data, out);
   out.joints_over_limit = 0;
   for (int i = 0; i < data.n; ++i) {

@@ -34,6 +34,7 @@ void apply_preset(Preset preset, ControllerConfig& config) {
       config.kappa_fraction = 0.5;
       config.null_damping = 50.0;
       config.hold_prediction = true;
+      config.torque_qp = true;  // the bound covers the whole command, damping included
       break;
     case Preset::qp:
       config.term_mode[Term::torque] = TermMode::off;

@@ -270,6 +270,19 @@ void RunMonitor::assess(Summary& sum) const {
     w.periods = t.periods;
     sum.warnings.push_back(w);
   }
+  // The torque QP kept the limits at the task's expense: no admissible
+  // command tracks the path there.
+  if (sum.task_over_limit_periods > 0) {
+    Warning w = warning(WarningCode::task_over_limit, "periods with the task alone over tauL",
+                        static_cast<double>(sum.task_over_limit_periods), 0.0,
+                        "no admissible command tracks the path in " + periods_text(sum.task_over_limit_periods) +
+                            ": the task acceleration alone needs more than controller.torque_limit, and the torque QP "
+                            "kept the limits instead of the task (max |x_d - x| before the impact " +
+                            fmt(sum.max_tracking_error) + " m)");
+    w.periods = sum.task_over_limit_periods;
+    w.field = "controller.torque_limit";
+    sum.warnings.push_back(w);
+  }
   // Impacts over the arm's impact bounds, per bound: one warning naming the
   // worst joint and listing every joint over it.
   struct ImpactBound {

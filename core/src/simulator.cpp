@@ -345,6 +345,7 @@ void Simulator::Impl::record_statistics(const Vec2& tracking_error) {
     sum.peak_abs_tau_after_impact = sum.peak_abs_tau_after_impact.cwiseMax(out.tau.cwiseAbs());
     if (out.joints_over_limit > 0) ++sum.joint_limit_exceedances_after_impact;
   }
+  if (out.task_over_limit) ++sum.task_over_limit_periods;
   monitor.observe(data, theta, out, t, after_impact);
   ++sum.branches.periods[out.added];
 }

@@ -4,6 +4,7 @@
 //   build/tests/core_bench --benchmark_min_time=0.5
 #include <benchmark/benchmark.h>
 
+#include "impactsim/core/controller.hpp"
 #include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/core/simulate.hpp"
 
@@ -11,7 +12,7 @@ namespace {
 
 using namespace impactsim::core;
 
-const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust};
+const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust, Preset::qp};
 
 // One control period of the paper scenario; the run restarts at its end.
 void control_step(benchmark::State& state, Preset preset) {
@@ -82,7 +83,7 @@ void impulse_floor_dof(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   ArmModel arm;
   arm.links.assign(n, Link::rod(3.0 / n, 30.0 / n));
-  double y = 0.0;
+  static double y = 0.0;  // across repetitions too: never a point asked for before
   int evaluations = 0;
   for (auto _ : state) {
     y += 1e-9;  // a new point: never a cache hit
@@ -91,6 +92,32 @@ void impulse_floor_dof(benchmark::State& state) {
     benchmark::DoNotOptimize(m);
   }
   state.counters["H_evaluations"] = evaluations;
+}
+
+// The controller alone at one state whose command is far over the limits,
+// with and without the torque QP (the difference is the QP's solve: the
+// null-space projection onto the torque polytope when the task fits, the
+// box QP when it does not).
+void controller_qp(benchmark::State& state, bool qp, bool task_fits) {
+  const ArmModel arm = ArmModel::paper();
+  ArmData data(arm);
+  JointVec q(3);
+  q << 3.0, -1.4, -0.2;
+  const JointVec qd = JointVec::Zero(3);
+  compute_all(arm, data, q, qd);
+  ControllerConfig cfg;
+  cfg.term_mode[Term::impact] = TermMode::always;
+  cfg.kappa = 5e5;
+  cfg.torque_qp = qp;
+  Controller c(arm, cfg, Vec2(-1, 0));
+  TaskTarget target;
+  target.x = data.joints.col(3) + (task_fits ? Vec2::Zero() : Vec2(3.0, 0.0));  // 3 m off: no admissible task
+  target.xddot = Vec2(3, -2);
+  ControlOutput out;
+  for (auto _ : state) {
+    c.compute(data, qd, data.joints.col(3), target, out);
+    benchmark::DoNotOptimize(out.tau.data());
+  }
 }
 
 int register_all = [] {
@@ -102,6 +129,9 @@ int register_all = [] {
   }
   benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_ComputeAllDof", compute_all_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
+  benchmark::RegisterBenchmark("BM_Controller/plain", controller_qp, false, true);
+  benchmark::RegisterBenchmark("BM_Controller/torque_qp_null_space", controller_qp, true, true);
+  benchmark::RegisterBenchmark("BM_Controller/torque_qp_box", controller_qp, true, false);
   benchmark::RegisterBenchmark("BM_ImpulseFloor", impulse_floor_dof)
       ->Arg(3)->Arg(4)->Arg(7)->Unit(benchmark::kMillisecond);
   return 0;

@@ -46,7 +46,7 @@ TEST(Preset, QpPresetSetsItsIngredients) {
   EXPECT_TRUE(cfg.torque_qp);
   EXPECT_EQ(to_string(Preset::qp), "qp");
   for (Preset p : {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust}) {
-    EXPECT_FALSE(preset_config(p).torque_qp);
+    EXPECT_EQ(preset_config(p).torque_qp, p == Preset::robust) << "robust's bound covers the whole command";
     EXPECT_EQ(preset_config(p).term_mode[Term::floor], TermMode::off);
   }
 }

@@ -163,10 +163,12 @@ TEST(Simulate, JumpMetricsAreEachImpactsVelocityJumpAndJointImpulse) {
   EXPECT_EQ(none.peak_abs_joint_impulse.size(), 0);
 }
 
-// The qp preset's promise: every commanded torque within τL, on every arm,
-// however tight its limits; and it meets the wall with less impulse than the
-// baseline where the floor leaves room.
-TEST(Simulate, QpPresetKeepsEveryTorqueWithinItsLimitOnEveryArm) {
+// The qp and robust presets' promise: every commanded torque within τL, on
+// every arm, however tight its limits (issue 16, part 0: robust's null-space
+// damping was added outside its κ bound; the torque QP now bounds the whole
+// command); and qp meets the wall with less impulse than the baseline where
+// the floor leaves room.
+TEST(Simulate, QpAndRobustPresetsKeepEveryTorqueWithinItsLimitOnEveryArm) {
   std::vector<Scenario> arms;
   arms.push_back(paper_scenario(Preset::qp));
   Scenario tilted = paper_scenario(Preset::qp);
@@ -187,8 +189,14 @@ TEST(Simulate, QpPresetKeepsEveryTorqueWithinItsLimitOnEveryArm) {
   user.simulation.on_impact = OnImpact::rebound;
   user.simulation.duration = 2.5;
   arms.push_back(user);
+  const std::size_t qp_arms = arms.size();
+  for (std::size_t i = 0; i < qp_arms; ++i) {
+    Scenario robust = arms[i];
+    apply_preset(Preset::robust, robust.controller);
+    arms.push_back(robust);
+  }
   for (std::size_t i = 0; i < arms.size(); ++i) {
-    SCOPED_TRACE("arm " + std::to_string(i));
+    SCOPED_TRACE("arm " + std::to_string(i % qp_arms) + (i < qp_arms ? " qp" : " robust"));
     ASSERT_TRUE(validate(arms[i]).empty());
     const Result r = simulate(arms[i]);
     ASSERT_NE(r.summary.end_reason, EndReason::failed) << (r.summary.failure ? r.summary.failure->message : "");
@@ -203,6 +211,23 @@ TEST(Simulate, QpPresetKeepsEveryTorqueWithinItsLimitOnEveryArm) {
   ASSERT_TRUE(qp.summary.first_impact && baseline.summary.first_impact);
   EXPECT_LT(qp.summary.first_impact->impulse, baseline.summary.first_impact->impulse);
   EXPECT_GT(qp.summary.branches.with(Term::floor), 0);
+  EXPECT_EQ(qp.summary.task_over_limit_periods, 0);
+}
+
+TEST(Simulate, WhereNoAdmissibleCommandTracksThePathTheQpSaysSo) {
+  Scenario s = paper_scenario(Preset::qp);
+  s.controller.torque_limit = JointVec::Constant(3, 20.0);  // far below what the path needs (~200 N·m)
+  const Result r = simulate(s);
+  ASSERT_NE(r.summary.end_reason, EndReason::failed);
+  EXPECT_EQ(r.summary.joint_limit_exceedances, 0) << "the limits hold";
+  EXPECT_LE(r.summary.peak_abs_tau.maxCoeff(), 20.0);
+  EXPECT_GT(r.summary.task_over_limit_periods, 0);
+  const auto w = std::find_if(r.summary.warnings.begin(), r.summary.warnings.end(),
+                              [](const Warning& x) { return x.code == WarningCode::task_over_limit; });
+  ASSERT_NE(w, r.summary.warnings.end());
+  EXPECT_EQ(w->periods, r.summary.task_over_limit_periods);
+  EXPECT_EQ(w->field, "controller.torque_limit");
+  EXPECT_NE(w->message.find("no admissible command tracks the path"), std::string::npos) << w->message;
 }
 
 TEST(Simulate, PlasticImpactIsSustainedContactAtOnce) {

@@ -28,6 +28,9 @@ struct ControlOutput {
   double tau_norm = 0.0;
   bool exceeds_norm_limit = false;   // ‖τ‖ > ‖τL‖
   int joints_over_limit = 0;         // count of |τ_i| > τL_i (before saturation)
+  // The torque QP found the task acceleration alone over a limit and gave
+  // up tracking to keep the limits (ControllerConfig::torque_qp).
+  bool task_over_limit = false;
 };
 
 }  // namespace impactsim::core

@@ -20,7 +20,8 @@ enum class Preset {
   proposed,  // torque and impact terms switched: the paper's algorithm
   // Not the paper's: torque term switched, impact term always on with κ
   // bounded every period (fraction 0.5 of the eq. 35 / per-joint bound),
-  // null-space damping 50 1/s and hold prediction (docs/reproduction.md).
+  // null-space damping 50 1/s, hold prediction and the torque QP, which
+  // holds the whole command within τL, damping included (docs/reproduction.md).
   robust,
   // Not the paper's: the torque QP (ControllerConfig::torque_qp) over a
   // command that tracks the task and moves, in the null space, toward the

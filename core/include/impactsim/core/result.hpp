@@ -88,6 +88,9 @@ struct Summary {
   // that each window is one documented interval.
   JointVec peak_abs_tau_after_impact;
   std::int64_t joint_limit_exceedances_after_impact = 0;
+  // Periods (the whole run) in which the torque QP found the task
+  // acceleration alone over a limit and kept the limit instead of the task.
+  std::int64_t task_over_limit_periods = 0;
   std::vector<Warning> warnings;             // run health (run_health.hpp)
   BranchHistogram branches;
   // Jump metrics over every impact (after Wang & Kheddar), per joint: the
