@@ -275,9 +275,10 @@ void RunMonitor::assess(Summary& sum) const {
   if (sum.task_over_limit_periods > 0) {
     Warning w = warning(WarningCode::task_over_limit, "periods with the task alone over tauL",
                         static_cast<double>(sum.task_over_limit_periods), 0.0,
-                        "no admissible command tracks the path in " + periods_text(sum.task_over_limit_periods) +
-                            ": the task acceleration alone needs more than controller.torque_limit, and the torque QP "
-                            "kept the limits instead of the task (max |x_d - x| before the impact " +
+                        "the task acceleration alone needed more than controller.torque_limit in " +
+                            periods_text(sum.task_over_limit_periods) +
+                            ": no admissible command had it, and the torque QP kept the limits and commanded the "
+                            "admissible acceleration nearest to it (max |x_d - x| before the impact " +
                             fmt(sum.max_tracking_error) + " m)");
     w.periods = sum.task_over_limit_periods;
     w.field = "controller.torque_limit";

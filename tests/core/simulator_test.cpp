@@ -227,7 +227,7 @@ TEST(Simulate, WhereNoAdmissibleCommandTracksThePathTheQpSaysSo) {
   ASSERT_NE(w, r.summary.warnings.end());
   EXPECT_EQ(w->periods, r.summary.task_over_limit_periods);
   EXPECT_EQ(w->field, "controller.torque_limit");
-  EXPECT_NE(w->message.find("no admissible command tracks the path"), std::string::npos) << w->message;
+  EXPECT_NE(w->message.find("no admissible command had it"), std::string::npos) << w->message;
 }
 
 TEST(Simulate, PlasticImpactIsSustainedContactAtOnce) {
