@@ -76,8 +76,8 @@ std::string trials_plot_script(const std::vector<std::string>& label_names,
                                const PlotStyle& style, std::vector<Figure>& figures);
 
 // The Pareto front of points (x, y), both to be small: the indices of the
-// points no other point beats in both, by increasing x (of equal points,
-// the first).
+// points no other point dominates (no larger in either, smaller in one), by
+// increasing x (of equal points, the first).
 std::vector<std::size_t> pareto_front(const std::vector<std::pair<double, double>>& points);
 
 // Writes `script` to `script_path` and runs gnuplot on it. False with the

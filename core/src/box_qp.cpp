@@ -43,6 +43,7 @@ BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& l
         for (int b = 0; b < m; ++b) g_ff(a, b) = G(free_index[a], free_index[b]);
       }
       llt.compute(g_ff);
+      if (llt.info() != Eigen::Success) break;  // numerically not positive definite: stop where it is (feasible)
       rhs = llt.solve(rhs);
       for (int a = 0; a < m; ++a) step[free_index[a]] = rhs[a];
     }
@@ -111,6 +112,7 @@ BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b
       for (int r = 0; r < w; ++r) a_w.row(r) = A.row(index[r]);
       s.noalias() = a_w * a_w.transpose();
       llt.compute(s);
+      if (llt.info() != Eigen::Success) break;  // dependent working rows: stop at the current (feasible) z
       lambda = llt.solve(a_w * d);  // the multipliers, when p = 0
       p = d - a_w.transpose() * lambda;
     } else {
@@ -137,7 +139,9 @@ BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b
     for (int i = 0; i < k; ++i) {
       if (working[i]) continue;
       const double ap = A.row(i).dot(p);
-      if (ap <= 0.0) continue;
+      // Not toward the constraint, or only by round-off (a row in the span
+      // of the working set's): it cannot block.
+      if (ap <= 1e-12 * A.row(i).norm() * p.norm()) continue;
       const double room = (b[i] - A.row(i).dot(z)) / ap;
       if (room < alpha) {
         alpha = std::max(0.0, room);

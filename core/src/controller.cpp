@@ -80,6 +80,32 @@ void Controller::add_terms(const ArmData& data, ControlOutput& out) {
 //   whose acceleration is nearest to θ̈m, the task weighted w = kQpTaskWeight.
 // Then τ is clipped to ±τL (round-off) and θ̈d = M⁻¹(τ − N), the
 // acceleration the plant will have.
+// Z: an orthonormal basis of J's null space, the last n − 2 columns of Q in
+// Jᵀ = QR (into the right columns of qp_basis_).
+void Controller::null_space_basis(const ArmData& data) {
+  qp_basis_.setIdentity(data.n, data.n);
+  qp_qr_.compute(data.jacobian.transpose());
+  qp_qr_.householderQ().applyThisOnTheLeft(qp_basis_);
+}
+
+// The box QP in τ: min ½(τ − τm)ᵀ M⁻¹(w JᵀJ + I)M⁻¹(τ − τm) over ±τL (τm in
+// qp_tau_), into out.tau.
+void Controller::box_qp(const ArmData& data, ControlOutput& out) {
+  const int n = data.n;
+  qp_inverse_mass_.setIdentity(n, n);
+  for (int c = 0; c < n; ++c) {  // M⁻¹, column by column
+    qp_z_ = qp_inverse_mass_.col(c);
+    data.mass_factor.solve_in_place(qp_z_);
+    qp_inverse_mass_.col(c) = qp_z_;
+  }
+  qp_metric_.noalias() = kQpTaskWeight * data.jacobian.transpose() * data.jacobian;
+  qp_metric_.diagonal().array() += 1.0;
+  qp_basis_.noalias() = qp_inverse_mass_ * qp_metric_;
+  qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
+  const JointVec task_torque = qp_tau_;
+  solve_box_qp(qp_metric_, task_torque, -config_.torque_limit, config_.torque_limit, out.tau);
+}
+
 void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
   const int n = data.n;
   const JointVec& limit = config_.torque_limit;
@@ -93,44 +119,56 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
   qp_tau_.noalias() = data.mass.lazyProduct(out.thdd_min_norm);
   qp_tau_ += data.bias;  // τm
   const TaskJointMat& J = data.jacobian;
-  if (within(qp_tau_) && model_->redundant()) {
-    // Z: the last n − 2 columns of Q in Jᵀ = QR.
-    qp_basis_.setIdentity(n, n);
-    qp_qr_.compute(J.transpose());
-    qp_qr_.householderQ().applyThisOnTheLeft(qp_basis_);
-    const int m = n - 2;
+  const int m = n - 2;
+  bool task_fits = within(qp_tau_);
+  if (!task_fits) {
+    // τm over a limit: the box QP's torque nearest to the task's. If its
+    // acceleration, moved back onto the task exactly (its null-space part
+    // kept), is within the limits (to round-off), the task does fit after
+    // all, with null-space motion: start the projection from there.
+    box_qp(data, out);
+    if (model_->redundant()) {
+      null_space_basis(data);
+      qp_z_ = out.tau - data.bias;
+      data.mass_factor.solve_in_place(qp_z_);  // a*
+      qp_target_.noalias() = qp_basis_.rightCols(m).transpose() * (qp_z_ - out.thdd_min_norm);
+      qp_z_ = out.thdd_min_norm;
+      qp_z_.noalias() += qp_basis_.rightCols(m) * qp_target_;
+      JointVec tau = data.mass * qp_z_ + data.bias;
+      task_fits = true;
+      for (int i = 0; i < n; ++i) task_fits = task_fits && std::abs(tau[i]) <= limit[i] * (1.0 + 1e-9);
+      if (task_fits) qp_start_ = qp_target_;  // z of the task-exact start
+    }
+  } else if (model_->redundant()) {
+    null_space_basis(data);
+    qp_start_.setZero(m);
+  }
+  if (task_fits && model_->redundant()) {
     qp_constraints_.resize(2 * n, m);
     qp_bounds_.resize(2 * n);
     qp_constraints_.topRows(n).noalias() = data.mass * qp_basis_.rightCols(m);
     qp_constraints_.bottomRows(n) = -qp_constraints_.topRows(n);
+    // The constraints on z around θ̈m: −τL ≤ τm + M Z z ≤ τL.
+    qp_tau_.noalias() = data.mass.lazyProduct(out.thdd_min_norm);
+    qp_tau_ += data.bias;
     qp_bounds_.head(n) = limit - qp_tau_;
     qp_bounds_.tail(n) = limit + qp_tau_;
     qp_target_.noalias() = qp_basis_.rightCols(m).transpose() * (out.thdd_command - out.thdd_min_norm);
-    qp_z_.setZero(m);
+    qp_z_ = qp_start_;
     project_onto_polytope(qp_constraints_, qp_bounds_, qp_target_, qp_z_);
     out.thdd_command = out.thdd_min_norm;
     out.thdd_command.noalias() += qp_basis_.rightCols(m) * qp_z_;
     out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
     out.tau += data.bias;
-  } else {
-    qp_inverse_mass_.setIdentity(n, n);
-    for (int c = 0; c < n; ++c) {  // M⁻¹, column by column
-      qp_z_ = qp_inverse_mass_.col(c);
-      data.mass_factor.solve_in_place(qp_z_);
-      qp_inverse_mass_.col(c) = qp_z_;
-    }
-    qp_metric_.noalias() = kQpTaskWeight * J.transpose() * J;
-    qp_metric_.diagonal().array() += 1.0;
-    qp_basis_.noalias() = qp_inverse_mass_ * qp_metric_;
-    qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
-    const JointVec task_torque = qp_tau_;
-    solve_box_qp(qp_metric_, task_torque, -limit, limit, qp_tau_);
-    out.task_over_limit = true;
-    out.tau = qp_tau_;
   }
   out.tau = out.tau.cwiseMax(-limit).cwiseMin(limit);
   out.thdd_command = out.tau - data.bias;
   data.mass_factor.solve_in_place(out.thdd_command);
+  // The task given up: only where the admissible torque's task acceleration
+  // measurably differs from θ̈m's (τm over a limit alone does not mean that:
+  // null-space motion may bring it back within).
+  const Vec2 wanted = J * out.thdd_min_norm, got = J * out.thdd_command;
+  out.task_over_limit = (got - wanted).norm() > 1e-6 * (1.0 + wanted.norm());
 }
 
 // eq. 4: τ = M θ̈d + N, the torque QP or saturation if asked for, and the limits.

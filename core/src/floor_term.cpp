@@ -7,7 +7,8 @@ namespace impactsim::core {
 // θ̈h4 = kf·(I − J⁺J)·(θ_floor − θ) (not in the paper): a spring in the null
 // space toward the impulse floor's pose, the pose of least impulse at the
 // planned contact (impulse_floor.hpp). Each joint's difference is taken the
-// short way round (in (−π, π]): a revolute joint is the same a turn away.
+// short way round (in (−π, π]): a revolute joint is the same a turn away;
+// but for a joint with angle limits, whose floor angle is within them.
 // Zero without a floor or with kf = 0; the damping term damps it.
 bool floor_term(const TermInputs& in, ControlOutput& /*out*/, JointVec& acc) {
   const int n = in.data.n;
@@ -21,7 +22,11 @@ bool floor_term(const TermInputs& in, ControlOutput& /*out*/, JointVec& acc) {
   for (int i = 0; i < n; ++i) {
     const double theta = in.data.abs_angle[i] - previous;
     previous = in.data.abs_angle[i];
-    difference[i] = std::remainder((*in.floor_pose)[i] - theta, kTurn);
+    // The short way round, but for a joint with limits: both poses lie
+    // within them, and the way round may leave them.
+    const Link& l = in.model.links[static_cast<std::size_t>(i)];
+    difference[i] = std::isfinite(l.angle_min) ? (*in.floor_pose)[i] - theta
+                                               : std::remainder((*in.floor_pose)[i] - theta, kTurn);
   }
   acc.noalias() = in.config.floor_gain * in.projector.lazyProduct(difference);
   return true;

@@ -163,10 +163,14 @@ class Manifold {
                 for (int i = 0; i < m; ++i) trial[i] = phi[i] + mid * dir[i];
                 const bool rejected = h_of(trial, branch, scratch) == kNegInf;
                 if (rejected && !bounded_) {  // the parametrisation's edge first: not a bound
-                  in = 0.0;
+                  in = -1.0;
                   break;
                 }
                 (rejected ? out : in) = mid;
+              }
+              if (in < 0.0) {  // met the edge: an ordinary failed trial, halve on
+                h_trial = kNegInf;
+                continue;
               }
               for (int i = 0; i < m; ++i) trial[i] = phi[i] + in * dir[i];
               h_trial = h_of(trial, branch, scratch);
@@ -369,8 +373,8 @@ std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& 
     best.certified = dims < 2 || !best.on_bound;
     best.resolution = dims == 0 ? 0.0 : 2.0 * kPi / points;
   } else {
-    std::mt19937_64 rng(0x1f100d);  // fixed: the same floor on every run
-    std::uniform_real_distribution<double> angle(0.0, 2.0 * kPi);
+    std::mt19937_64 rng(0x1f100d);  // fixed: the same floor on every run and platform
+    auto angle = [](std::mt19937_64& g) { return 2.0 * kPi * static_cast<double>(g() >> 11) * 0x1.0p-53; };
     Start start;
     start.phi.resize(static_cast<std::size_t>(dims));
     for (int branch : {1, -1}) {
@@ -396,6 +400,7 @@ struct Key {
 };
 Key key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls) {
   Key k;
+  k.values = {static_cast<double>(arm.links.size()), static_cast<double>(walls.size())};
   for (const Link& l : arm.links)
     k.values.insert(k.values.end(), {l.length, l.mass, l.com, l.inertia, l.angle_min, l.angle_max});
   k.values.insert(k.values.end(), {point.x(), point.y(), normal.x(), normal.y()});

@@ -123,6 +123,10 @@ bool leaves(const pb::Message& msg, const std::vector<Segment>& segments, std::s
       error = here + ": is a list: give an index, " + here + "[N] or " + here + "[*]";
       return false;
     }
+    if (s.all && size == 0) {
+      error = here + "[*]: the list is empty, there is nothing to perturb";
+      return false;
+    }
     for (int i = s.all ? 0 : s.index; i < (s.all ? size : s.index + 1); ++i)
       if (!leaves(r->GetRepeatedMessage(msg, f, i), segments, at + 1, here + "[" + std::to_string(i) + "]", out,
                   error))
@@ -246,6 +250,26 @@ std::vector<Issue> random_trials(const v1::Scenario& base, const std::vector<Per
       owner.push_back(&perturbations[k]);
     }
   }
+  if (!issues.empty()) return issues;
+  // One field, one perturbation: two of them would write the same list (an
+  // angle list kept in radians is written whole, in degrees) or the same
+  // number, and the later would undo the earlier.
+  for (std::size_t a = 0; a < all.size(); ++a)
+    for (std::size_t b = 0; b < a; ++b) {
+      auto field = [](const Leaf& l) { return l.radians_path.empty() ? l.path : l.radians_path; };
+      // "walls[0].point[1]" → "walls[0].point": the list an entry is of.
+      auto base = [](const std::string& p) { return !p.empty() && p.back() == ']' ? p.substr(0, p.rfind('[')) : p; };
+      const std::string fa = field(all[a]), fb = field(all[b]);
+      const bool same = fa == fb || (!all[a].radians_path.empty() && base(all[b].path) == all[a].radians_path) ||
+                        (!all[b].radians_path.empty() && base(all[a].path) == all[b].radians_path) ||
+                        (all[a].list && base(all[b].path) == all[a].path) || (all[b].list && base(all[a].path) == all[b].path);
+      if (!same) continue;
+      const auto k = [&](std::size_t i) { return static_cast<std::size_t>(owner[i] - perturbations.data()); };
+      issues.push_back({"perturb[" + std::to_string(k(a)) + "]",
+                        all[a].path + " is also perturbed by perturb[" + std::to_string(k(b)) +
+                            "]: perturb a field once (the whole list, e.g. " +
+                            base(all[a].path) + "=±A, draws each entry)"});
+    }
   if (!issues.empty()) return issues;
   plan.label_names.push_back("trial");
   for (const Leaf& l : all)

@@ -90,7 +90,10 @@ Status plan_random(const v1::SubmitSweepRequest& request, const Limits& limits, 
   for (const long long n : {1LL, static_cast<long long>(r.trials())}) {
     issues = schema::random_trials(request.scenario(), perturbations, n, r.seed(), trials);
     if (!issues.empty()) {
-      for (auto& i : issues) i.path = i.path.rfind("perturb", 0) == 0 ? "random." + i.path : "scenario." + i.path;
+      for (auto& i : issues)
+        i.path = i.path.rfind("perturb", 0) == 0 ? "random." + i.path
+                 : i.path == "random"            ? std::string("random.trials")
+                                                 : "scenario." + i.path;
       return {Code::invalid_argument, "invalid sweep", std::move(issues)};
     }
     if (n == 1) {

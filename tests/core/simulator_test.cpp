@@ -424,6 +424,13 @@ TEST(Simulate, StepLoopDoesNotAllocate) {
       EXPECT_GT(steps, 1000);  // up to and including the impact
     }
   }
+  // The torque QP at work (τL = 300 N·m: both its null-space projection
+  // and its box QP run) allocates nothing either.
+  Scenario qp = paper_scenario(Preset::qp);
+  qp.controller.torque_limit = JointVec::Constant(3, 300.0);
+  int qp_steps = 0;
+  EXPECT_EQ(allocations_while_stepping(qp, 3000, &qp_steps), 0);
+  EXPECT_GT(simulate(qp).summary.task_over_limit_periods, 0) << "the box QP did run";
   // Rebounds record impact events without allocating either.
   Scenario rebound = paper_scenario(Preset::baseline);
   rebound.simulation.on_impact = OnImpact::rebound;

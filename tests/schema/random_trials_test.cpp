@@ -138,6 +138,21 @@ TEST(RandomTrials, BadPerturbationsAreNamedWithTheirRule) {
   EXPECT_NE(first({"walls[0].restitution=±0.1"}, 0).find("1..100000"), std::string::npos);
   EXPECT_NE(first({"walls[0].restitution=±0.1"}, kMaxTrials + 1).find("1..100000"), std::string::npos);
   EXPECT_NE(first({}).find("at least one"), std::string::npos);
+  // One field, one perturbation (a degree list kept in radians is written whole).
+  EXPECT_NE(first({"initial.theta_deg[0]=±1", "initial.theta_deg[1]=±1"})
+                .find("perturb[1]: initial.theta_deg is also perturbed by perturb[0]"),
+            std::string::npos)
+      << first({"initial.theta_deg[0]=±1", "initial.theta_deg[1]=±1"});
+  EXPECT_NE(first({"initial.theta[0]=±0.1", "initial.theta_deg[1]=±1"}).find("also perturbed"), std::string::npos);
+  EXPECT_NE(first({"walls[0].point=±0.1", "walls[0].point[0]=±0.1"}).find("also perturbed"), std::string::npos);
+  EXPECT_NE(first({"walls[0].restitution=±0.1", "walls[0].restitution=±0.2"}).find("also perturbed"),
+            std::string::npos);
+  EXPECT_EQ(first({"walls[0].point[0]=±0.1", "walls[0].point[1]=±0.1"}), "");  // two entries of a plain list: fine
+  v1::Scenario no_walls = paper();
+  no_walls.clear_walls();
+  no_walls.mutable_controller()->set_impact_term(v1::TERM_MODE_OFF);
+  EXPECT_FALSE(random_trials(no_walls, parse_all({"walls[*].restitution=±0.1"}), 5, 1, plan).empty())
+      << "[*] over an empty list matches nothing";
   v1::Scenario broken = paper();
   broken.mutable_simulation()->set_dt(-1);
   EXPECT_FALSE(random_trials(broken, parse_all({"walls[0].restitution=±0.1"}), 5, 1, plan).empty());

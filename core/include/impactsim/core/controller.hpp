@@ -39,6 +39,8 @@ class Controller {
   void torque(const ArmData& data, ControlOutput& out);
   // The torque QP: τ within ±τL nearest to the command (ControllerConfig::torque_qp).
   void torque_qp(const ArmData& data, ControlOutput& out);
+  void null_space_basis(const ArmData& data);
+  void box_qp(const ArmData& data, ControlOutput& out);
 
   const ArmModel* model_;
   ControllerConfig config_;
@@ -50,7 +52,7 @@ class Controller {
   std::optional<JointVec> floor_pose_;
   // Scratch of the torque QP.
   JointMat qp_inverse_mass_, qp_metric_, qp_basis_;
-  JointVec qp_tau_, qp_target_, qp_z_;
+  JointVec qp_tau_, qp_target_, qp_z_, qp_start_;
   ConstraintMat qp_constraints_;
   ConstraintVec qp_bounds_;
   Eigen::HouseholderQR<JointTaskMat> qp_qr_;

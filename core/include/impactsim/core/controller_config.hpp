@@ -57,11 +57,12 @@ struct ControllerConfig {
   // 0 = the term is never added), toward the impulse floor's pose.
   double floor_gain = 0.0;  // 1/s²
   // Torque QP (not in the paper, after Wang & Kheddar): each period's torque
-  // is the solution of min ½(a − a_d)ᵀ(w JᵀJ + I)(a − a_d) subject to
-  // −τL ≤ M a + N ≤ τL, a the joint acceleration and a_d the command of
-  // eq. 37: the command itself when it is within the limits, else the
-  // admissible one nearest to it, the task acceleration weighted w =
-  // kQpTaskWeight times above the rest (box_qp.hpp).
+  // is admissible (−τL ≤ M a + N ≤ τL, a the joint acceleration), the task
+  // first: the command a_d of eq. 37 itself when it is within the limits;
+  // else, if the task acceleration θ̈m fits, θ̈m plus the null-space motion
+  // nearest to a_d's that fits (a projection onto the torque polytope);
+  // else the box QP min ½(a − θ̈m)ᵀ(w JᵀJ + I)(a − θ̈m), w = kQpTaskWeight
+  // (Controller::torque_qp, box_qp.hpp).
   bool torque_qp = false;
 };
 
