@@ -26,8 +26,9 @@ echo "impactsim-server is up at 127.0.0.1:$(cat "$OUT/server.port") (log: $OUT/s
 
 echo
 echo "== Section 5: the controller variants (paper: baseline 135.95 N*s, ~210 N*m;"
-echo "   proposed 63.95 N*s, ~320 N*m; robust is not the paper's: docs/reproduction.md)"
-$ctl compare "$scenario" --variants min_norm,baseline,proposed,robust --csv "$OUT/compare.csv"
+echo "   proposed 63.95 N*s, ~320 N*m; robust and qp are not the paper's: docs/reproduction.md,"
+echo "   docs/impulse-floor.md, which also explains the floor and share columns)"
+$ctl compare "$scenario" --variants min_norm,baseline,proposed,robust,qp --csv "$OUT/compare.csv"
 
 echo
 echo "== eq. 35: kappa bound at theta = [178, -89, -1] deg, theta_dot = 0, tauL = 1000 N*m each,"
@@ -48,7 +49,7 @@ $ctl sweep "$scenario" --axis 'initial.theta_deg[2]=-0.0001:0.0001:21' \
 
 echo
 echo "== Plots"
-for variant in baseline proposed robust; do
+for variant in baseline proposed robust qp; do
   $ctl plot "$scenario" --set controller.preset=$variant \
     --name "$variant" -o "$OUT" --format svg,png
 done
