@@ -235,22 +235,13 @@ class Manifold {
       r = Eigen::VectorXd(im.grad_h - data_.jacobian.transpose() * lambda);
       return im.h;
     };
-    JointVec th = theta;
-    compute_all(arm_, data_, th, zero_);
-    ImpactModel im;
-    impact_model(arm_, data_, normal_, im);
-    Eigen::Matrix<double, 2, Eigen::Dynamic> J = data_.jacobian;
-    Eigen::Vector2d lambda = (J * J.transpose()).ldlt().solve(J * Eigen::VectorXd(im.grad_h));
-    Eigen::MatrixXd W(n, n), K(n + 2, n + 2);
-    Eigen::VectorXd r, rp, rm, rhs(n + 2);
-    for (int it = 0; it < 30; ++it) {
-      lagrangian_gradient(th, lambda, r);
-      J = data_.jacobian;
-      const Vec2 c = point_ - data_.joints.col(n);
-      if (r.norm() < 1e-13 && c.norm() < 1e-14) break;
+    // The Hessian of the Lagrangian, by central differences of its gradient,
+    // symmetrised.
+    auto hessian = [&](const JointVec& at, const Eigen::Vector2d& lambda, Eigen::MatrixXd& W) {
       constexpr double eps = 1e-6;
+      Eigen::VectorXd rp, rm;
       for (int i = 0; i < n; ++i) {
-        JointVec t = th;
+        JointVec t = at;
         t[i] += eps;
         lagrangian_gradient(t, lambda, rp);
         t[i] -= 2 * eps;
@@ -258,6 +249,21 @@ class Manifold {
         W.col(i) = (rp - rm) / (2 * eps);
       }
       W = 0.5 * (W + W.transpose()).eval();
+    };
+    JointVec th = theta;
+    compute_all(arm_, data_, th, zero_);
+    ImpactModel im;
+    impact_model(arm_, data_, normal_, im);
+    Eigen::Matrix<double, 2, Eigen::Dynamic> J = data_.jacobian;
+    Eigen::Vector2d lambda = (J * J.transpose()).ldlt().solve(J * Eigen::VectorXd(im.grad_h));
+    Eigen::MatrixXd W(n, n), K(n + 2, n + 2);
+    Eigen::VectorXd r, rhs(n + 2);
+    for (int it = 0; it < 30; ++it) {
+      lagrangian_gradient(th, lambda, r);
+      J = data_.jacobian;
+      const Vec2 c = point_ - data_.joints.col(n);
+      if (r.norm() < 1e-13 && c.norm() < 1e-14) break;
+      hessian(th, lambda, W);
       K.setZero();
       K.topLeftCorner(n, n) = W;
       K.topRightCorner(n, 2) = -J.transpose();
@@ -281,16 +287,8 @@ class Manifold {
     J = data_.jacobian;
     const Eigen::MatrixXd Z = Eigen::FullPivLU<Eigen::MatrixXd>(Eigen::MatrixXd(J)).kernel();
     if (Z.cols() > 0) {
-      constexpr double eps = 1e-6;
-      for (int i = 0; i < n; ++i) {
-        JointVec t = admitted;
-        t[i] += eps;
-        lagrangian_gradient(t, lambda, rp);
-        t[i] -= 2 * eps;
-        lagrangian_gradient(t, lambda, rm);
-        W.col(i) = (rp - rm) / (2 * eps);
-      }
-      const Eigen::MatrixXd reduced = Z.transpose() * (0.5 * (W + W.transpose())) * Z;
+      hessian(admitted, lambda, W);
+      const Eigen::MatrixXd reduced = Z.transpose() * W * Z;
       if (Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(reduced).eigenvalues().maxCoeff() > 1e-6) return;
     }
     theta = admitted;
