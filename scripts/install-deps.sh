@@ -8,7 +8,11 @@
 # locales brings localedef and the POSIX locale source: the number tests
 # compile a locale with a decimal comma from them (they fall back to an
 # iostreams-only stand-in without it). libcpp-httplib-dev serves the live view
-# (--http); chromium is the headless browser its test drives.
+# (--http); chromium is the headless browser its test drives. libpq-dev is
+# the PostgreSQL store's client library; postgresql-15 is the server the
+# store and replica tests start themselves (initdb + pg_ctl in a temporary
+# folder, on 127.0.0.1): the package's own "main" cluster is not used, and
+# is stopped if the installation started it.
 set -euo pipefail
 
 PACKAGES=(
@@ -19,6 +23,7 @@ PACKAGES=(
   cyclonedds-dev cyclonedds-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   libcli11-dev libyaml-cpp-dev libsqlite3-dev
+  libpq-dev postgresql-15
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
   openssl locales
   gnuplot-nox
@@ -44,3 +49,9 @@ echo "install-deps: installing ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+# The tests start their own PostgreSQL; the package's cluster is not left running.
+if command -v pg_lsclusters >/dev/null && pg_lsclusters --no-header 2>/dev/null | grep -q online; then
+  pg_lsclusters --no-header | awk '$4 == "online" {print $1, $2}' | while read -r v c; do
+    $SUDO pg_ctlcluster "$v" "$c" stop || true
+  done
+fi

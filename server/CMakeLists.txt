@@ -1,11 +1,15 @@
-# impactsim-server: gRPC service, job manager, SQLite job store. Thin: the
+# impactsim-server: gRPC service, job manager, job store (SQLite or PostgreSQL). Thin: the
 # physics is core's.
 find_package(SQLite3 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 
 # No gRPC in these two: the job manager and the store are tested without it.
 add_library(impactsim_jobs
   src/log.cpp
   src/job_store.cpp
+  src/sqlite_store.cpp
+  src/pg_store.cpp
   src/request_checks.cpp
   src/sweep_planner.cpp
   src/job_observer.cpp
@@ -13,7 +17,7 @@ add_library(impactsim_jobs
   src/job_manager.cpp
 )
 target_include_directories(impactsim_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_proto SQLite::SQLite3 Threads::Threads)
+target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_proto SQLite::SQLite3 PkgConfig::LIBPQ Threads::Threads)
 
 # The DDS side: a JobListener that publishes live state.
 add_library(impactsim_live src/live_publisher.cpp)
@@ -21,7 +25,6 @@ target_link_libraries(impactsim_live PUBLIC impactsim_jobs impactsim_dds)
 
 # The live view in the browser (--http): cpp-httplib (Debian's, built with
 # OpenSSL) serving server/web/, compiled in.
-find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 set(web_assets ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
 add_custom_command(

@@ -1,201 +1,19 @@
 #include "job_store.hpp"
 
-#include <fcntl.h>
-#include <sqlite3.h>
-#include <sys/file.h>
-#include <unistd.h>
-
-#include <algorithm>
-#include <cstring>
-#include <filesystem>
 #include <random>
+
+#include "pg_store.hpp"
+#include "sqlite_store.hpp"
 
 namespace impactsim::server {
 
-namespace {
-
-// RAII prepared statement.
-class Statement {
- public:
-  Statement(sqlite3* db, const char* sql) { sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
-  ~Statement() { sqlite3_finalize(stmt_); }
-  Statement(const Statement&) = delete;
-  Statement& operator=(const Statement&) = delete;
-  sqlite3_stmt* get() const { return stmt_; }
-  bool ok() const { return stmt_ != nullptr; }
-  void bind(int i, std::int64_t v) { sqlite3_bind_int64(stmt_, i, v); }
-  void bind(int i, const std::string& v) {
-    sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-  }
-  void bind_blob(int i, const std::string& v) {
-    sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-  }
-  void bind_null(int i) { sqlite3_bind_null(stmt_, i); }
-  int step() { return sqlite3_step(stmt_); }
-  std::string blob(int col) const {
-    const void* p = sqlite3_column_blob(stmt_, col);
-    const int n = sqlite3_column_bytes(stmt_, col);
-    return p ? std::string(static_cast<const char*>(p), static_cast<std::size_t>(n)) : std::string();
-  }
-  std::string text(int col) const {
-    const unsigned char* p = sqlite3_column_text(stmt_, col);
-    return p ? std::string(reinterpret_cast<const char*>(p)) : std::string();
-  }
-  std::int64_t integer(int col) const { return sqlite3_column_int64(stmt_, col); }
-
- private:
-  sqlite3_stmt* stmt_ = nullptr;
-};
-
-constexpr const char* kSchema = R"sql(
-CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS jobs(
-  seq INTEGER PRIMARY KEY,
-  job_id TEXT NOT NULL UNIQUE,
-  state INTEGER NOT NULL,
-  idempotency_key TEXT,
-  job BLOB NOT NULL,
-  scenario BLOB NOT NULL);
-CREATE TABLE IF NOT EXISTS results(job_id TEXT PRIMARY KEY, result BLOB NOT NULL);
-CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL);
-)sql";
-
-// The lock that makes a store one server's: flock(LOCK_EX) on PATH.lock,
-// released by the kernel when the holder exits, however it exits. The file
-// holds the holder's pid, for the message of the server that is refused.
-int lock_store(const std::string& path, std::string& error) {
-  const std::string lock_path = path + ".lock";
-  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    error = "cannot create the store's lock file " + lock_path + ": " + std::strerror(errno);
-    return -1;
-  }
-  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    char holder[32] = {0};
-    const ssize_t n = pread(fd, holder, sizeof holder - 1, 0);
-    std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "";
-    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
-    error = "the store " + path + " is in use by another impactsim-server" +
-            (pid.empty() ? "" : " (pid " + pid + ")") + ", which holds " + lock_path +
-            "; one store serves one server: stop that one or give this one another --store";
-    ::close(fd);
-    return -1;
-  }
-  const std::string pid = std::to_string(getpid()) + "\n";
-  if (ftruncate(fd, 0) != 0 || pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
-    // The lock holds without the pid; only the message of a refused server is poorer.
-  }
-  return fd;
+bool JobStore::is_postgresql(const std::string& spec) {
+  return spec.rfind("postgresql://", 0) == 0 || spec.rfind("postgres://", 0) == 0;
 }
 
-std::string random_id() {
-  std::random_device rd;
-  std::uniform_int_distribution<int> hex(0, 15);
-  std::string s;
-  for (int i = 0; i < 6; ++i) s += "0123456789abcdef"[hex(rd)];
-  return s;
-}
-
-}  // namespace
-
-std::unique_ptr<JobStore> JobStore::open(const std::string& path, std::string& error) {
-  std::unique_ptr<JobStore> store(new JobStore());
-  if (path != ":memory:") {
-    const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-    std::error_code ec;
-    if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-    if (ec) {
-      error = "cannot create the store directory " + parent.string() + ": " + ec.message();
-      return nullptr;
-    }
-  }
-  if (path != ":memory:" && (store->lock_fd_ = lock_store(path, error)) < 0) return nullptr;
-  if (sqlite3_open_v2(path.c_str(), &store->db_,
-                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                      nullptr) != SQLITE_OK) {
-    error = "cannot open the store " + path + ": " + store->sqlite_error();
-    return nullptr;
-  }
-  sqlite3_busy_timeout(store->db_, 5000);
-  // SQLite opens a file it may not write read-only without a word, and the
-  // server would answer every submit INTERNAL: refuse it now.
-  if (sqlite3_db_readonly(store->db_, "main") == 1) {
-    error = "the store " + path + " is read-only (check the file's permissions and owner); the server needs to write it";
-    return nullptr;
-  }
-  // A damaged file is refused before anything is read from it.
-  if (path != ":memory:") {
-    Statement check(store->db_, "PRAGMA quick_check");
-    const int rc = check.ok() ? check.step() : SQLITE_ERROR;
-    const std::string verdict = rc == SQLITE_ROW ? check.text(0) : store->sqlite_error();
-    if (verdict != "ok") {
-      error = "the store " + path + " is damaged (PRAGMA quick_check: " + verdict.substr(0, 300) +
-              "); restore it from a backup, or move it away to start with an empty store";
-      return nullptr;
-    }
-  }
-  // WAL: readers never wait for the writer; NORMAL: a committed transaction
-  // survives a crash of this process (not necessarily a power cut).
-  if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {
-    error = "cannot use the store " + path + ": " + store->last_error();
-    return nullptr;
-  }
-  if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {
-    error = "cannot initialise the store " + path + ": " + store->last_error();
-    return nullptr;
-  }
-  {
-    Statement get(store->db_, "SELECT value FROM meta WHERE key = 'server_id'");
-    if (get.ok() && get.step() == SQLITE_ROW) store->server_id_ = get.text(0);
-  }
-  if (store->server_id_.empty()) {
-    store->server_id_ = random_id();
-    Statement put(store->db_, "INSERT INTO meta(key, value) VALUES('server_id', ?1)");
-    put.bind(1, store->server_id_);
-    if (!put.ok() || put.step() != SQLITE_DONE) {
-      error = "cannot write to the store " + path + ": " + store->sqlite_error();
-      return nullptr;
-    }
-  }
-  // The write probe: the store can be written now, not only at the first submit.
-  const std::string probe =
-      "INSERT OR REPLACE INTO meta(key, value) VALUES('opened_by_pid', '" + std::to_string(getpid()) + "')";
-  if (!store->exec(probe.c_str())) {
-    error = "cannot write to the store " + path + ": " + store->last_error();
-    return nullptr;
-  }
-  Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
-  if (max.ok() && max.step() == SQLITE_ROW) store->max_seq_ = max.integer(0);
-  return store;
-}
-
-JobStore::~JobStore() {
-  sqlite3_close_v2(db_);
-  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
-}
-
-bool JobStore::exec(const char* sql) {
-  char* msg = nullptr;
-  if (sqlite3_exec(db_, sql, nullptr, nullptr, &msg) == SQLITE_OK) return true;
-  sqlite3_free(msg);  // the same text as sqlite3_errmsg, which sqlite_error() extends
-  set_error(sqlite_error());
-  return false;
-}
-
-void JobStore::set_error(std::string e) {
-  std::lock_guard<std::mutex> lock(error_mutex_);
-  last_error_ = std::move(e);
-}
-
-std::string JobStore::sqlite_error() const {
-  if (!db_) return "out of memory";
-  std::string e = sqlite3_errmsg(db_);
-  // The operating system's reason, when there is one: "disk I/O error (File too large)".
-  const int code = sqlite3_extended_errcode(db_) & 0xff;
-  if (const int os = sqlite3_system_errno(db_); os != 0 && (code == SQLITE_IOERR || code == SQLITE_FULL ||
-                                                             code == SQLITE_CANTOPEN))
-    e += std::string(" (") + std::strerror(os) + ")";
-  return e;
+std::unique_ptr<JobStore> JobStore::open(const std::string& spec, std::string& error) {
+  if (is_postgresql(spec)) return PgStore::open(spec, error);
+  return SqliteStore::open(spec, error);
 }
 
 std::string JobStore::last_error() const {
@@ -203,162 +21,23 @@ std::string JobStore::last_error() const {
   return last_error_;
 }
 
-std::vector<StoredJob> JobStore::load_jobs() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::vector<StoredJob> jobs;
-  Statement q(db_, "SELECT seq, job, scenario, job_id FROM jobs ORDER BY seq");
-  while (q.ok() && q.step() == SQLITE_ROW) {
-    StoredJob j;
-    j.seq = q.integer(0);
-    if (!j.job.ParseFromString(q.blob(1)) || !j.scenario.ParseFromString(q.blob(2)) ||
-        j.job.job_id() != q.text(3)) {
-      j = StoredJob();
-      j.seq = q.integer(0);
-      j.job.set_job_id(q.text(3));
-      j.damaged = true;
-    }
-    jobs.push_back(std::move(j));
+void JobStore::set_error(std::string e) {
+  std::lock_guard<std::mutex> lock(error_mutex_);
+  last_error_ = std::move(e);
+}
+
+void JobStore::note_seq(std::int64_t seq) {
+  std::int64_t seen = max_seq_.load();
+  while (seq > seen && !max_seq_.compare_exchange_weak(seen, seq)) {
   }
-  return jobs;
 }
 
-std::map<std::string, std::size_t> JobStore::load_result_sizes() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::map<std::string, std::size_t> sizes;
-  Statement q(db_, "SELECT job_id, length(result) FROM results");
-  while (q.ok() && q.step() == SQLITE_ROW) sizes[q.text(0)] = static_cast<std::size_t>(q.integer(1));
-  return sizes;
-}
-
-std::vector<v1::Sweep> JobStore::load_sweeps() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::vector<v1::Sweep> sweeps;
-  Statement q(db_, "SELECT sweep FROM sweeps ORDER BY rowid");
-  while (q.ok() && q.step() == SQLITE_ROW) {
-    v1::Sweep s;
-    if (s.ParseFromString(q.blob(0))) sweeps.push_back(std::move(s));
-  }
-  return sweeps;
-}
-
-std::optional<v1::Result> JobStore::get_result(const std::string& job_id, bool* damaged) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (damaged) *damaged = false;
-  Statement q(db_, "SELECT result FROM results WHERE job_id = ?1");
-  q.bind(1, job_id);
-  if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
-  v1::Result r;
-  if (!r.ParseFromString(q.blob(0))) {
-    if (damaged) *damaged = true;
-    return std::nullopt;
-  }
-  return r;
-}
-
-std::optional<v1::Scenario> JobStore::get_scenario(const std::string& job_id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  Statement q(db_, "SELECT scenario FROM jobs WHERE job_id = ?1");
-  q.bind(1, job_id);
-  if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
-  v1::Scenario s;
-  if (!s.ParseFromString(q.blob(0))) return std::nullopt;
+std::string new_store_id() {
+  std::random_device rd;
+  std::uniform_int_distribution<int> hex(0, 15);
+  std::string s;
+  for (int i = 0; i < 6; ++i) s += "0123456789abcdef"[hex(rd)];
   return s;
-}
-
-JobStore::Transaction::Transaction(JobStore& store) : store_(store), lock_(store.mutex_) {
-  open_ = store_.exec("BEGIN IMMEDIATE");
-}
-
-JobStore::Transaction::~Transaction() {
-  if (open_ && sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
-}
-
-bool JobStore::Transaction::fail() {
-  failed_ = true;
-  if (open_ && sqlite3_get_autocommit(store_.db_) != 0) open_ = false;  // SQLite rolled it back
-  return false;
-}
-
-bool JobStore::Transaction::put_job(std::int64_t seq, const v1::Job& job,
-                                    const v1::Scenario* scenario) {
-  if (!open_ || failed_) return false;
-  std::string job_blob, scenario_blob;
-  job.SerializeToString(&job_blob);
-  bool ok;
-  if (scenario != nullptr) {
-    scenario->SerializeToString(&scenario_blob);
-    Statement s(store_.db_,
-                "INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
-                "VALUES(?1, ?2, ?3, ?4, ?5, ?6)");
-    s.bind(1, seq);
-    s.bind(2, job.job_id());
-    s.bind(3, static_cast<std::int64_t>(job.state()));
-    if (job.idempotency_key().empty()) s.bind_null(4); else s.bind(4, job.idempotency_key());
-    s.bind_blob(5, job_blob);
-    s.bind_blob(6, scenario_blob);
-    ok = s.ok() && s.step() == SQLITE_DONE;
-    if (ok) store_.max_seq_ = std::max(store_.max_seq_, seq);
-  } else {
-    Statement s(store_.db_, "UPDATE jobs SET state = ?2, job = ?3 WHERE seq = ?1");
-    s.bind(1, seq);
-    s.bind(2, static_cast<std::int64_t>(job.state()));
-    s.bind_blob(3, job_blob);
-    ok = s.ok() && s.step() == SQLITE_DONE;
-    if (ok && sqlite3_changes(store_.db_) != 1) {
-      store_.set_error("no job with sequence number " + std::to_string(seq) + " to update");
-      return fail();
-    }
-  }
-  if (!ok) {
-    store_.set_error(store_.sqlite_error());
-    return fail();
-  }
-  return true;
-}
-
-bool JobStore::Transaction::put_result(const std::string& job_id, const v1::Result& result) {
-  if (!open_ || failed_) return false;
-  std::string blob;
-  result.SerializeToString(&blob);
-  Statement s(store_.db_, "INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)");
-  s.bind(1, job_id);
-  s.bind_blob(2, blob);
-  if (s.ok() && s.step() == SQLITE_DONE) return true;
-  store_.set_error(store_.sqlite_error());
-  return fail();
-}
-
-bool JobStore::Transaction::delete_job(const std::string& job_id) {
-  if (!open_ || failed_) return false;
-  for (const char* sql : {"DELETE FROM results WHERE job_id = ?1", "DELETE FROM jobs WHERE job_id = ?1"}) {
-    Statement s(store_.db_, sql);
-    s.bind(1, job_id);
-    if (!s.ok() || s.step() != SQLITE_DONE) {
-      store_.set_error(store_.sqlite_error());
-      return fail();
-    }
-  }
-  return true;
-}
-
-bool JobStore::Transaction::put_sweep(const v1::Sweep& sweep) {
-  if (!open_ || failed_) return false;
-  std::string blob;
-  sweep.SerializeToString(&blob);
-  Statement s(store_.db_, "INSERT OR REPLACE INTO sweeps(sweep_id, sweep) VALUES(?1, ?2)");
-  s.bind(1, sweep.sweep_id());
-  s.bind_blob(2, blob);
-  if (s.ok() && s.step() == SQLITE_DONE) return true;
-  store_.set_error(store_.sqlite_error());
-  return fail();
-}
-
-bool JobStore::Transaction::commit() {
-  if (!open_) return false;
-  open_ = false;
-  if (!failed_ && store_.exec("COMMIT")) return true;
-  if (sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
-  return false;
 }
 
 }  // namespace impactsim::server

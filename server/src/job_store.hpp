@@ -1,9 +1,14 @@
-// The job store: jobs, their scenarios and results in SQLite (WAL mode), so
-// that finished results survive a restart unchanged and interrupted jobs are
-// found again. One connection, serialized by a mutex; the job manager does
-// its writes from a single writer thread.
+// The job store: jobs, their scenarios and results, so that finished results
+// survive a restart unchanged and interrupted jobs are found again. An
+// interface with two backends:
+//   - SQLite (sqlite_store.hpp), the embedded default: one file, one server;
+//   - PostgreSQL (pg_store.hpp), `--store postgresql://...`: a database
+//     server, local or remote (one impactsim-server per database for now).
+// The job manager writes from a single writer thread (store_writer.hpp), in
+// transactions that are all or nothing on both backends.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -13,8 +18,6 @@
 #include <vector>
 
 #include "impactsim/v1/service.pb.h"
-
-struct sqlite3;
 
 namespace impactsim::server {
 
@@ -29,74 +32,90 @@ struct StoredJob {
 
 class JobStore {
  public:
-  // `path` is a file (its directory is created) or ":memory:". Returns
-  // nullptr and sets `error`, naming the file and the reason, if the store
-  // cannot be opened, is held by another server (an exclusive lock on
-  // PATH.lock, which names the holder's pid), fails PRAGMA quick_check, or
-  // cannot be written (a write probe at open: a read-only file is refused,
-  // not served until the first submit fails).
-  static std::unique_ptr<JobStore> open(const std::string& path, std::string& error);
-  ~JobStore();
+  // `spec` is a PostgreSQL connection URI (postgresql://... or
+  // postgres://...) or a SQLite file (its directory is created) or
+  // ":memory:". Returns nullptr and sets `error`, naming the store and the
+  // reason, if it cannot be opened; see each backend for its checks.
+  static std::unique_ptr<JobStore> open(const std::string& spec, std::string& error);
+  static bool is_postgresql(const std::string& spec);
+  virtual ~JobStore() = default;
   JobStore(const JobStore&) = delete;
   JobStore& operator=(const JobStore&) = delete;
 
   // Stable per store: chosen at creation, part of every job id.
   const std::string& server_id() const { return server_id_; }
-  std::int64_t max_seq() const { return max_seq_; }
+  std::int64_t max_seq() const { return max_seq_.load(); }
+  // What the store is, for the log: "SQLite /var/lib/x.db", "PostgreSQL db@host:port".
+  virtual std::string describe() const = 0;
 
-  std::vector<StoredJob> load_jobs();
-  std::vector<v1::Sweep> load_sweeps();
+  virtual std::vector<StoredJob> load_jobs() = 0;
+  virtual std::vector<v1::Sweep> load_sweeps() = 0;
   // Bytes of each stored result, by job id (for the retention budget).
-  std::map<std::string, std::size_t> load_result_sizes();
-
-  // Several writes in one transaction (group commit). The callbacks run with
-  // the store locked; each returns false on an SQLite error (see last_error()).
-  class Transaction {
-   public:
-    explicit Transaction(JobStore& store);
-    ~Transaction();  // rolls back unless committed
-    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario);
-    bool put_result(const std::string& job_id, const v1::Result& result);
-    bool put_sweep(const v1::Sweep& sweep);
-    // Retention: the job's row and its result's go.
-    bool delete_job(const std::string& job_id);
-    // False, rolling back, if any put failed: a transaction is all or nothing.
-    bool commit();
-
-   private:
-    // After a failed statement: no further statement runs in this
-    // transaction. SQLite rolls a transaction back by itself on some errors
-    // (SQLITE_FULL, SQLITE_IOERR, ...); statements after that would run in
-    // autocommit mode and persist on their own.
-    bool fail();
-    JobStore& store_;
-    std::unique_lock<std::mutex> lock_;
-    bool open_ = false;
-    bool failed_ = false;
-  };
+  virtual std::map<std::string, std::size_t> load_result_sizes() = 0;
 
   // nullopt if the job has no result; with `damaged`, also when its row
   // does not parse (then *damaged is true).
-  std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr);
+  virtual std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr) = 0;
   // The scenario a job was submitted with (the job manager keeps only
   // unfinished jobs' scenarios in memory).
-  std::optional<v1::Scenario> get_scenario(const std::string& job_id);
-  // The last SQLite error; safe to call at any time, also inside a Transaction.
+  virtual std::optional<v1::Scenario> get_scenario(const std::string& job_id) = 0;
+  // The last error; safe to call at any time, also inside a Transaction.
   std::string last_error() const;
 
- private:
-  JobStore() = default;
-  bool exec(const char* sql);
-  std::string sqlite_error() const;
-  void set_error(std::string e);
+  // What a backend does inside one transaction; see Transaction.
+  class Batch {
+   public:
+    virtual ~Batch() = default;
+    virtual bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) = 0;
+    virtual bool put_result(const std::string& job_id, const v1::Result& result) = 0;
+    virtual bool put_sweep(const v1::Sweep& sweep) = 0;
+    virtual bool delete_job(const std::string& job_id) = 0;
+    virtual bool commit() = 0;
+  };
 
-  sqlite3* db_ = nullptr;
-  int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:
-  mutable std::mutex mutex_;
+  // Several writes in one transaction (group commit). Each call returns
+  // false on a store error (see last_error()); after the first failure no
+  // further statement runs in this transaction.
+  class Transaction {
+   public:
+    explicit Transaction(JobStore& store) : batch_(store.begin()) {}
+    // Inserts the job (with its scenario) or, with scenario == nullptr,
+    // replaces the job of that sequence number.
+    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) {
+      return batch_->put_job(seq, job, scenario);
+    }
+    // Inserts or replaces the job's result.
+    bool put_result(const std::string& job_id, const v1::Result& result) {
+      return batch_->put_result(job_id, result);
+    }
+    bool put_sweep(const v1::Sweep& sweep) { return batch_->put_sweep(sweep); }
+    // Retention: the job's row and its result's go.
+    bool delete_job(const std::string& job_id) { return batch_->delete_job(job_id); }
+    // False, rolling back, if any put failed: a transaction is all or
+    // nothing. Destroyed without commit(), it rolls back.
+    bool commit() { return batch_->commit(); }
+
+   private:
+    std::unique_ptr<Batch> batch_;
+  };
+
+ protected:
+  JobStore() = default;
+  // Starts a transaction; the batch holds the store's connection until it
+  // is destroyed.
+  virtual std::unique_ptr<Batch> begin() = 0;
+  void set_error(std::string e);
+  void note_seq(std::int64_t seq);  // a job with this seq was inserted
+
   std::string server_id_;
-  std::int64_t max_seq_ = 0;
-  mutable std::mutex error_mutex_;  // apart from mutex_: readable inside a Transaction
+
+ private:
+  mutable std::mutex error_mutex_;  // apart from any connection lock: readable inside a Transaction
   std::string last_error_;
+  std::atomic<std::int64_t> max_seq_{0};
 };
+
+// Six random hex digits: a new store's id.
+std::string new_store_id();
 
 }  // namespace impactsim::server

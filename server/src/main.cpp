@@ -78,7 +78,7 @@ void write_port_file(const std::string& path, int port) {
 int main(int argc, char** argv) {
   using namespace impactsim::server;
   CLI::App app{"impactsim-server: runs impactsim scenarios submitted over gRPC "
-               "(impactsim.v1.Simulation), with a persistent SQLite job store."};
+               "(impactsim.v1.Simulation), with a persistent job store (SQLite, or PostgreSQL shared by replicas)."};
   std::string listen = "127.0.0.1:50051";
   JobManagerOptions opts;
   std::string store_path = "impactsim-data/jobs.db";
@@ -151,7 +151,9 @@ int main(int argc, char** argv) {
   app.add_option("--max-message-bytes", max_message, "Largest response message (and request, if smaller than --max-request-bytes), bytes")
       ->envname("IMPACTSIM_MAX_MESSAGE_BYTES")->capture_default_str();
   app.add_option("--store", store_path,
-                 "SQLite job store: a file (its directory is created) or :memory:")
+                 "Job store: a SQLite file (its directory is created) or :memory:, or a PostgreSQL URI "
+                 "postgresql://USER@HOST:PORT/DB that any number of replicas share (the password from "
+                 "PGPASSWORD or a password file, never in the URI)")
       ->envname("IMPACTSIM_STORE")->capture_default_str();
   app.add_option("--on-restart", on_restart,
                  "What happens to jobs found QUEUED or RUNNING at start: requeue, or fail "
@@ -334,7 +336,7 @@ int main(int argc, char** argv) {
   log.info(loaded);
   log.info("listening on " + listen.substr(0, listen.rfind(':')) + ":" + std::to_string(port) +
            (tls_cert.empty() ? "" : tls_client_ca.empty() ? " (TLS)" : " (mTLS)") +
-           (token.empty() ? "" : " (token required)") + ", store " + store_path);
+           (token.empty() ? "" : " (token required)") + ", store " + store->describe());
   if (web) {
     std::string host;
     int unused = 0;

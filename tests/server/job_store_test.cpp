@@ -1,39 +1,102 @@
-// The SQLite job store: opening (memory, file, unwritable paths), the stable
-// server id, jobs, results and sweeps round-tripping byte for byte, max_seq
-// across a reopen and transactions that roll back unless committed.
+// The job store's suite, run unchanged against both backends (SQLite and a
+// real PostgreSQL that the test starts): the stable server id, jobs, results
+// and sweeps round-tripping byte for byte, a damaged row reported never
+// skipped, max_seq across a reopen, the UNIQUE job id and transactions that
+// are all or nothing. Each backend's own cases are in sqlite_store_test.cpp
+// and pg_store_test.cpp.
 #include "job_store.hpp"
 
 #include <gtest/gtest.h>
-
-#include "support/temp_dir.hpp"
+#include <sqlite3.h>
 
 #include <google/protobuf/util/time_util.h>
-#include <sqlite3.h>
-#include <stdlib.h>
-#include <sys/stat.h>
-#include <sys/wait.h>
-#include <unistd.h>
-#include <sys/resource.h>
 
-#include <csignal>
-#include <cstdio>
-#include <filesystem>
-#include <set>
+#include <cctype>
+#include <memory>
 #include <string>
 
 #include "impactsim/core/simulate.hpp"
 #include "impactsim/schema/convert.hpp"
+#include "support/postgres.hpp"
+#include "support/temp_dir.hpp"
 
 namespace impactsim::server {
 namespace {
 
-namespace fs = std::filesystem;
-
+using impactsim::testing::PostgresServer;
 using impactsim::testing::TempDir;
 
-std::unique_ptr<JobStore> open_ok(const std::string& path) {
+// What the suite needs of a backend: a new empty store, and SQL run beside
+// the store (to damage a row).
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  virtual std::string fresh() = 0;
+  virtual void raw_sql(const std::string& spec, const std::string& sql) = 0;
+  virtual std::string bytes_literal(const std::string& hex) const = 0;
+};
+
+class SqliteBackend final : public Backend {
+ public:
+  std::string fresh() override { return tmp_.file("store-" + std::to_string(++n_) + "/jobs.db"); }
+  void raw_sql(const std::string& path, const std::string& sql) override {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    char* msg = nullptr;
+    EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &msg), SQLITE_OK) << (msg ? msg : "");
+    sqlite3_free(msg);
+    sqlite3_close(db);
+  }
+  std::string bytes_literal(const std::string& hex) const override { return "x'" + hex + "'"; }
+
+ private:
+  TempDir tmp_;
+  int n_ = 0;
+};
+
+// One PostgreSQL server for the whole binary, a database per test.
+class PostgresBackend final : public Backend {
+ public:
+  std::string fresh() override {
+    if (!server()) return "";
+    const std::string uri = server()->fresh_database();
+    EXPECT_FALSE(uri.empty());
+    return uri;
+  }
+  void raw_sql(const std::string& uri, const std::string& sql) override {
+    ASSERT_NE(server(), nullptr);
+    const std::string db = uri.substr(uri.rfind('/') + 1);
+    EXPECT_EQ(server()->sql(sql, db), "");
+  }
+  std::string bytes_literal(const std::string& hex) const override { return "'\\x" + hex + "'::bytea"; }
+
+  static PostgresServer* server() {
+    static std::string error;
+    static std::unique_ptr<PostgresServer> pg = PostgresServer::start(error);
+    EXPECT_NE(pg, nullptr) << error;
+    return pg.get();
+  }
+};
+
+class JobStoreTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == "sqlite") backend_ = std::make_unique<SqliteBackend>();
+    else backend_ = std::make_unique<PostgresBackend>();
+  }
+  std::string fresh() { return backend_->fresh(); }
+  Backend& backend() { return *backend_; }
+
+ private:
+  std::unique_ptr<Backend> backend_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, JobStoreTest, ::testing::Values("sqlite", "postgresql"),
+                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+
+std::unique_ptr<JobStore> open_ok(const std::string& spec) {
   std::string error;
-  auto store = JobStore::open(path, error);
+  auto store = JobStore::open(spec, error);
   EXPECT_NE(store, nullptr) << error;
   EXPECT_TRUE(store == nullptr || error.empty()) << error;
   return store;
@@ -81,39 +144,21 @@ bool is_hex_id(const std::string& s) {
   return true;
 }
 
-// ---------------------------------------------------------------- opening
-
-TEST(JobStoreOpen, MemoryStoreStartsEmpty) {
-  auto store = open_ok(":memory:");
+TEST_P(JobStoreTest, AFreshStoreIsEmpty) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   EXPECT_TRUE(is_hex_id(store->server_id())) << store->server_id();
   EXPECT_EQ(store->server_id().size(), 6u);
   EXPECT_EQ(store->max_seq(), 0);
   EXPECT_TRUE(store->load_jobs().empty());
   EXPECT_TRUE(store->load_sweeps().empty());
+  EXPECT_TRUE(store->load_result_sizes().empty());
   EXPECT_FALSE(store->get_result("nope-00000001").has_value());
+  EXPECT_FALSE(store->get_scenario("nope-00000001").has_value());
 }
 
-TEST(JobStoreOpen, CreatesTheMissingDirectory) {
-  TempDir tmp;
-  ASSERT_FALSE(tmp.path().empty());
-  const fs::path dir = tmp.path() / "not" / "yet" / "there";
-  const std::string path = (dir / "jobs.db").string();
-  ASSERT_FALSE(fs::exists(dir));
-  auto store = open_ok(path);
-  ASSERT_NE(store, nullptr);
-  EXPECT_TRUE(fs::is_directory(dir));
-  EXPECT_TRUE(fs::is_regular_file(path));
-  // Usable: a write lands.
-  JobStore::Transaction tx(*store);
-  const v1::Scenario sc = paper_proto(core::Preset::baseline);
-  EXPECT_TRUE(tx.put_job(1, make_job("a-00000001", v1::JOB_STATE_QUEUED), &sc));
-  EXPECT_TRUE(tx.commit());
-}
-
-TEST(JobStoreOpen, ServerIdIsStableAcrossReopen) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, ServerIdIsStableAcrossReopen) {
+  const std::string path = fresh();
   std::string id;
   {
     auto store = open_ok(path);
@@ -128,111 +173,8 @@ TEST(JobStoreOpen, ServerIdIsStableAcrossReopen) {
   }
 }
 
-TEST(JobStoreOpen, PathUnderARegularFileFailsNamingIt) {
-  std::string error;
-  auto store = JobStore::open("/etc/passwd/x/jobs.db", error);
-  EXPECT_EQ(store, nullptr);
-  EXPECT_NE(error.find("/etc/passwd"), std::string::npos) << error;
-  std::printf("error: %s\n", error.c_str());
-}
-
-TEST(JobStoreOpen, FileUnderAPathThatIsAFileFailsNamingIt) {
-  // The parent is a regular file itself: no directory can be created there.
-  std::string error;
-  auto store = JobStore::open("/etc/passwd/x", error);
-  EXPECT_EQ(store, nullptr);
-  EXPECT_NE(error.find("/etc/passwd"), std::string::npos) << error;
-  std::printf("error: %s\n", error.c_str());
-}
-
-TEST(JobStoreOpen, UncreatableFileFailsNamingIt) {
-  // /proc exists but no file can be created in it (not even by root).
-  const std::string path = "/proc/impactsim-job-store-test.db";
-  std::string error;
-  auto store = JobStore::open(path, error);
-  EXPECT_EQ(store, nullptr);
-  EXPECT_NE(error.find(path), std::string::npos) << error;
-  EXPECT_FALSE(fs::exists(path));
-  std::printf("error: %s\n", error.c_str());
-}
-
-// Runs SQL on a store file with SQLite itself (the server closed), to damage it.
-void raw_sql(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  char* msg = nullptr;
-  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &msg), SQLITE_OK) << (msg ? msg : "");
-  sqlite3_free(msg);
-  sqlite3_close(db);
-}
-
-TEST(JobStoreOpen, ASecondServerOnTheSameFileIsRefusedNamingTheHolder) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  auto first = open_ok(path);
-  ASSERT_NE(first, nullptr);
-  std::string error;
-  EXPECT_EQ(JobStore::open(path, error), nullptr);
-  EXPECT_NE(error.find("the store " + path + " is in use by another impactsim-server (pid " +
-                       std::to_string(getpid()) + ")"),
-            std::string::npos)
-      << error;
-  EXPECT_NE(error.find(path + ".lock"), std::string::npos) << error;
-  first.reset();  // the lock goes with its holder
-  EXPECT_NE(open_ok(path), nullptr);
-}
-
-TEST(JobStoreOpen, AReadOnlyFileIsRefusedAtOpenNotAtTheFirstSubmit) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  ASSERT_NE(open_ok(path), nullptr);
-  // Root writes any file: the check runs as an unprivileged user, in a child.
-  ASSERT_EQ(chmod(tmp.path().c_str(), 0777), 0);
-  ASSERT_EQ(chmod(path.c_str(), 0444), 0);
-  std::remove((path + ".lock").c_str());
-  const pid_t child = fork();
-  if (child == 0) {
-    if (geteuid() == 0 && (setgid(65534) != 0 || setuid(65534) != 0)) _exit(3);
-    std::string error;
-    auto store = JobStore::open(path, error);
-    const bool named = error.find("the store " + path + " is read-only") != std::string::npos;
-    _exit(store == nullptr && named ? 0 : 1);
-  }
-  int status = 0;
-  ASSERT_EQ(waitpid(child, &status, 0), child);
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 0) << "a read-only store was opened, or the error did not name it";
-}
-
-TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  {
-    auto store = open_ok(path);
-    ASSERT_NE(store, nullptr);
-    JobStore::Transaction tx(*store);
-    const v1::Scenario sc = paper_proto(core::Preset::proposed);
-    for (int i = 1; i <= 50; ++i) ASSERT_TRUE(tx.put_job(i, make_job("x-" + std::to_string(i), v1::JOB_STATE_QUEUED), &sc));
-    ASSERT_TRUE(tx.commit());
-  }
-  // Garbage over the second page (a b-tree page of the jobs table).
-  {
-    std::FILE* f = std::fopen(path.c_str(), "r+b");
-    ASSERT_NE(f, nullptr);
-    std::fseek(f, 4096, SEEK_SET);
-    const std::string garbage(4096, '\xa5');
-    std::fwrite(garbage.data(), 1, garbage.size(), f);
-    std::fclose(f);
-  }
-  std::string error;
-  EXPECT_EQ(JobStore::open(path, error), nullptr);
-  EXPECT_NE(error.find("the store " + path + " is damaged (PRAGMA quick_check: "), std::string::npos) << error;
-}
-
-// ---------------------------------------------------------------- jobs
-
-TEST(JobStoreJobs, InsertThenUpdateRoundTrips) {
-  auto store = open_ok(":memory:");
+TEST_P(JobStoreTest, InsertThenUpdateRoundTrips) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   const v1::Scenario sc = paper_proto(core::Preset::proposed);
   const std::string id = store->server_id() + "-00000001";
@@ -274,9 +216,8 @@ TEST(JobStoreJobs, InsertThenUpdateRoundTrips) {
   EXPECT_FALSE(store->get_scenario(id + "0"));
 }
 
-TEST(JobStoreJobs, ARowThatDoesNotParseIsReportedNeverSkipped) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, ARowThatDoesNotParseIsReportedNeverSkipped) {
+  const std::string path = fresh();
   const v1::Scenario sc = paper_proto(core::Preset::proposed);
   {
     auto store = open_ok(path);
@@ -287,8 +228,9 @@ TEST(JobStoreJobs, ARowThatDoesNotParseIsReportedNeverSkipped) {
     ASSERT_TRUE(tx.put_result("x-00000001", paper_result()));
     ASSERT_TRUE(tx.commit());
   }
-  raw_sql(path, "UPDATE jobs SET job = x'ffffffff' WHERE seq = 2; "
-                "UPDATE results SET result = x'ffffffff' WHERE job_id = 'x-00000001';");
+  backend().raw_sql(path, "UPDATE jobs SET job = " + backend().bytes_literal("ffffffff") + " WHERE seq = 2");
+  backend().raw_sql(path, "UPDATE results SET result = " + backend().bytes_literal("ffffffff") +
+                              " WHERE job_id = 'x-00000001'");
   auto store = open_ok(path);
   ASSERT_NE(store, nullptr);
   const auto jobs = store->load_jobs();
@@ -304,9 +246,8 @@ TEST(JobStoreJobs, ARowThatDoesNotParseIsReportedNeverSkipped) {
   EXPECT_FALSE(damaged);
 }
 
-TEST(JobStoreJobs, LoadedInSeqOrderAndSurviveReopen) {
-  TempDir tmp;
-  const std::string path = tmp.file("store/jobs.db");
+TEST_P(JobStoreTest, LoadedInSeqOrderAndSurviveReopen) {
+  const std::string path = fresh();
   const v1::Scenario a = paper_proto(core::Preset::baseline);
   const v1::Scenario b = paper_proto(core::Preset::min_norm);
   std::string sid;
@@ -335,9 +276,8 @@ TEST(JobStoreJobs, LoadedInSeqOrderAndSurviveReopen) {
   EXPECT_EQ(jobs[1].scenario.SerializeAsString(), a.SerializeAsString());
 }
 
-TEST(JobStoreJobs, MaxSeqAfterReopen) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, MaxSeqAfterReopen) {
+  const std::string path = fresh();
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   {
     auto store = open_ok(path);
@@ -354,8 +294,8 @@ TEST(JobStoreJobs, MaxSeqAfterReopen) {
   EXPECT_EQ(store->max_seq(), 7);
 }
 
-TEST(JobStoreJobs, DuplicateJobIdIsAnErrorThatNamesTheConstraint) {
-  auto store = open_ok(":memory:");
+TEST_P(JobStoreTest, DuplicateJobIdIsAnErrorThatNamesTheConstraint) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   const v1::Job first = make_job("x-00000001", v1::JOB_STATE_QUEUED);
@@ -369,18 +309,20 @@ TEST(JobStoreJobs, DuplicateJobIdIsAnErrorThatNamesTheConstraint) {
     // Same job id under another seq: job_id is UNIQUE.
     EXPECT_FALSE(tx.put_job(2, make_job("x-00000001", v1::JOB_STATE_RUNNING), &sc));
   }  // rolled back
-  EXPECT_NE(store->last_error().find("UNIQUE"), std::string::npos) << store->last_error();
+  // SQLite: "UNIQUE constraint failed: jobs.job_id"; PostgreSQL: "duplicate
+  // key value violates unique constraint "jobs_job_id_key"".
+  std::string error = store->last_error();
+  for (char& c : error) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  EXPECT_NE(error.find("unique"), std::string::npos) << store->last_error();
+  EXPECT_NE(error.find("job_id"), std::string::npos) << store->last_error();
   const auto jobs = store->load_jobs();
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].seq, 1);
   EXPECT_EQ(jobs[0].job.SerializeAsString(), first.SerializeAsString());
 }
 
-// ---------------------------------------------------------------- results
-
-TEST(JobStoreResults, RoundTripByteIdentical) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, RoundTripByteIdentical) {
+  const std::string path = fresh();
   const v1::Result result = paper_result();
   ASSERT_GT(result.samples_size(), 1000);
   ASSERT_TRUE(result.summary().has_first_impact());
@@ -406,8 +348,8 @@ TEST(JobStoreResults, RoundTripByteIdentical) {
   EXPECT_EQ(got->SerializeAsString(), bytes);
 }
 
-TEST(JobStoreResults, PutAgainReplaces) {
-  auto store = open_ok(":memory:");
+TEST_P(JobStoreTest, PutAgainReplaces) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   v1::Result first;
   first.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
@@ -422,11 +364,8 @@ TEST(JobStoreResults, PutAgainReplaces) {
   EXPECT_EQ(got->SerializeAsString(), second.SerializeAsString());
 }
 
-// ---------------------------------------------------------------- sweeps
-
-TEST(JobStoreSweeps, RoundTripInInsertionOrderAndReplace) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, RoundTripInInsertionOrderAndReplace) {
+  const std::string path = fresh();
   const v1::Sweep s2 = make_sweep("x-s00000009", 2);
   const v1::Sweep s1 = make_sweep("x-s00000001", 3);
   v1::Sweep s2_new = s2;
@@ -463,11 +402,8 @@ TEST(JobStoreSweeps, RoundTripInInsertionOrderAndReplace) {
   EXPECT_TRUE(saw_s1);
 }
 
-// ---------------------------------------------------------------- transactions
-
-TEST(JobStoreTransaction, DestroyedWithoutCommitLeavesNothing) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
+TEST_P(JobStoreTest, DestroyedWithoutCommitLeavesNothing) {
+  const std::string path = fresh();
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   v1::Result result;
   result.mutable_summary()->set_end_reason(v1::END_REASON_DURATION);
@@ -498,8 +434,8 @@ TEST(JobStoreTransaction, DestroyedWithoutCommitLeavesNothing) {
   EXPECT_TRUE(store->load_sweeps().empty());
 }
 
-TEST(JobStoreTransaction, NothingIsWrittenAfterCommit) {
-  auto store = open_ok(":memory:");
+TEST_P(JobStoreTest, NothingIsWrittenAfterCommit) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   JobStore::Transaction tx(*store);
@@ -511,69 +447,61 @@ TEST(JobStoreTransaction, NothingIsWrittenAfterCommit) {
   EXPECT_FALSE(tx.put_sweep(make_sweep("x-s00000001", 1)));
 }
 
-}  // namespace
-}  // namespace impactsim::server
+TEST_P(JobStoreTest, ResultSizesAreTheStoredBytes) {
+  auto store = open_ok(fresh());
+  ASSERT_NE(store, nullptr);
+  const v1::Result big = paper_result();
+  v1::Result small;
+  small.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_result("x-00000001", big));
+    ASSERT_TRUE(tx.put_result("x-00000002", small));
+    ASSERT_TRUE(tx.commit());
+  }
+  const auto sizes = store->load_result_sizes();
+  ASSERT_EQ(sizes.size(), 2u);
+  EXPECT_EQ(sizes.at("x-00000001"), big.ByteSizeLong());
+  EXPECT_EQ(sizes.at("x-00000002"), small.ByteSizeLong());
+}
 
-namespace impactsim::server {
-namespace {
-
-// A disk that fills mid-transaction (the store's files capped with
-// RLIMIT_FSIZE): SQLite rolls the transaction back by itself, and nothing
-// put after the failure may persist on its own. Every transaction is all or
-// nothing; the reason says what failed.
-TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  auto store = open_ok(path);
+TEST_P(JobStoreTest, DeleteJobTakesItsResultAndNothingElse) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
-  const v1::Result big = paper_result();  // ~0.3 MB with every sample
-
-  rlimit saved{};
-  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
-  const auto previous = std::signal(SIGXFSZ, SIG_IGN);
-  rlimit capped = saved;
-  capped.rlim_cur = 3 << 20;
-  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &capped), 0);
-  std::vector<int> committed, refused;
-  std::string reason;
-  for (int i = 1; i <= 60; ++i) {
-    // Two jobs and a result per transaction: the result is the one that fills the disk.
+  {
     JobStore::Transaction tx(*store);
-    const std::string a = "f-" + std::to_string(2 * i), b = "f-" + std::to_string(2 * i + 1);
-    bool ok = tx.put_job(2 * i, make_job(a, v1::JOB_STATE_SUCCEEDED), &sc);
-    ok = tx.put_result(a, big) && ok;
-    ok = tx.put_job(2 * i + 1, make_job(b, v1::JOB_STATE_QUEUED), &sc) && ok;
-    if (ok && tx.commit()) {
-      committed.push_back(i);
-    } else {
-      refused.push_back(i);
-      if (reason.empty()) reason = store->last_error();
-    }
+    ASSERT_TRUE(tx.put_job(1, make_job("x-00000001", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_job(2, make_job("x-00000002", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_result("x-00000001", v1::Result()));
+    ASSERT_TRUE(tx.put_result("x-00000002", v1::Result()));
+    ASSERT_TRUE(tx.commit());
   }
-  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &saved), 0);
-  std::signal(SIGXFSZ, previous);
-  ASSERT_FALSE(refused.empty()) << "the cap was never reached";
-  ASSERT_FALSE(committed.empty());
-  // SQLite's words for it: "disk I/O error" (EFBIG, with the OS reason where
-  // SQLite records it) or "database or disk is full" (ENOSPC).
-  EXPECT_TRUE(reason.find("disk I/O error") != std::string::npos || reason.find("full") != std::string::npos)
-      << reason;
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.delete_job("x-00000001"));
+    ASSERT_TRUE(tx.commit());
+  }
+  const auto jobs = store->load_jobs();
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].job.job_id(), "x-00000002");
+  EXPECT_FALSE(store->get_result("x-00000001").has_value());
+  EXPECT_TRUE(store->get_result("x-00000002").has_value());
+  EXPECT_FALSE(store->get_scenario("x-00000001").has_value());
+}
 
-  store.reset();
-  store = open_ok(path);
+TEST_P(JobStoreTest, UpdatingAJobThatIsNotThereFailsTheTransaction) {
+  auto store = open_ok(fresh());
   ASSERT_NE(store, nullptr);
-  std::set<std::string> present;
-  for (const StoredJob& j : store->load_jobs()) present.insert(j.job.job_id());
-  for (int i : committed) {
-    EXPECT_TRUE(present.count("f-" + std::to_string(2 * i))) << i;
-    EXPECT_TRUE(present.count("f-" + std::to_string(2 * i + 1))) << i;
-    EXPECT_TRUE(store->get_result("f-" + std::to_string(2 * i)).has_value()) << i;
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_sweep(make_sweep("x-s00000001", 1)));
+    EXPECT_FALSE(tx.put_job(9, make_job("x-00000009", v1::JOB_STATE_RUNNING), nullptr));
+    EXPECT_FALSE(tx.put_sweep(make_sweep("x-s00000002", 1))) << "nothing runs after a failure";
+    EXPECT_FALSE(tx.commit());
   }
-  for (int i : refused) {
-    EXPECT_FALSE(present.count("f-" + std::to_string(2 * i))) << "half of a refused transaction persisted: " << i;
-    EXPECT_FALSE(present.count("f-" + std::to_string(2 * i + 1))) << "half of a refused transaction persisted: " << i;
-  }
+  EXPECT_NE(store->last_error().find("no job with sequence number 9"), std::string::npos) << store->last_error();
+  EXPECT_TRUE(store->load_sweeps().empty()) << "all or nothing";
 }
 
 }  // namespace

@@ -1,0 +1,445 @@
+#include "pg_store.hpp"
+
+#include <libpq-fe.h>
+#include <unistd.h>
+
+#include <cstring>
+#include <vector>
+
+namespace impactsim::server {
+
+namespace {
+
+// A parameter of a statement: text, or bytes sent as binary (bytea).
+struct Param {
+  std::string value;
+  bool binary = false;
+  bool null = false;
+};
+
+Param text(std::string v) { return Param{std::move(v), false, false}; }
+Param bytes(std::string v) { return Param{std::move(v), true, false}; }
+Param integer(std::int64_t v) { return Param{std::to_string(v), false, false}; }
+Param null_param() { return Param{"", false, true}; }
+
+std::string trimmed(const char* s) {
+  std::string e = s ? s : "";
+  while (!e.empty() && (e.back() == '\n' || e.back() == ' ')) e.pop_back();
+  return e;
+}
+
+std::int64_t big_endian_int(const char* p, int n) {
+  std::int64_t v = 0;
+  for (int i = 0; i < n; ++i) v = (v << 8) | static_cast<unsigned char>(p[i]);
+  if (n == 4) v = static_cast<std::int32_t>(v);  // sign of an int4
+  return v;
+}
+
+// The v1 schema. Every integer a query reads is cast to bigint (binary
+// results: 8 bytes, big-endian).
+constexpr const char* kSchemaV1 = R"sql(
+CREATE TABLE meta(key text PRIMARY KEY, value text NOT NULL);
+CREATE SEQUENCE job_seq;
+CREATE TABLE jobs(
+  seq bigint PRIMARY KEY,
+  job_id text NOT NULL UNIQUE,
+  state integer NOT NULL,
+  idempotency_key text,
+  job bytea NOT NULL,
+  scenario bytea NOT NULL,
+  owner text,
+  lease_until timestamptz,
+  cancel_requested boolean NOT NULL DEFAULT false);
+CREATE UNIQUE INDEX jobs_idempotency_key ON jobs(idempotency_key) WHERE idempotency_key IS NOT NULL;
+CREATE INDEX jobs_queued ON jobs(seq) WHERE state = 1;
+CREATE TABLE results(job_id text PRIMARY KEY, result bytea NOT NULL);
+CREATE TABLE sweeps(sweep_id text PRIMARY KEY, pos bigserial, sweep bytea NOT NULL);
+)sql";
+
+// Any two servers migrating the same database at once: the second waits.
+constexpr const char* kMigrationLock = "SELECT pg_advisory_xact_lock(727001700)";
+// The session lock that makes a database one server's (advisory locks are
+// per database). It goes with the holder's connection, however the holder
+// ends; a server that reconnects takes it again.
+constexpr const char* kServerLock = "SELECT pg_try_advisory_lock(727001701)::integer::bigint";
+
+std::string host_name() {
+  char name[256] = {0};
+  return gethostname(name, sizeof name - 1) == 0 ? std::string(name) : std::string("?");
+}
+
+}  // namespace
+
+// One statement and its result (binary result format).
+class PgStore::Query {
+ public:
+  Query(pg_conn* conn, const char* sql, const std::vector<Param>& params = {}) {
+    std::vector<const char*> values;
+    std::vector<int> lengths, formats;
+    for (const Param& p : params) {
+      values.push_back(p.null ? nullptr : p.value.data());
+      lengths.push_back(static_cast<int>(p.value.size()));
+      formats.push_back(p.binary ? 1 : 0);
+    }
+    res_ = PQexecParams(conn, sql, static_cast<int>(params.size()), nullptr, values.data(), lengths.data(),
+                        formats.data(), 1);
+    if (!ok()) error_ = trimmed(res_ ? PQresultErrorMessage(res_) : PQerrorMessage(conn));
+  }
+  ~Query() { PQclear(res_); }
+  Query(const Query&) = delete;
+  Query& operator=(const Query&) = delete;
+
+  bool ok() const {
+    const ExecStatusType s = res_ ? PQresultStatus(res_) : PGRES_FATAL_ERROR;
+    return s == PGRES_COMMAND_OK || s == PGRES_TUPLES_OK;
+  }
+  const std::string& error() const { return error_; }
+  int rows() const { return res_ ? PQntuples(res_) : 0; }
+  bool is_null(int r, int c) const { return PQgetisnull(res_, r, c) != 0; }
+  std::string bytes(int r, int c) const {
+    return std::string(PQgetvalue(res_, r, c), static_cast<std::size_t>(PQgetlength(res_, r, c)));
+  }
+  std::int64_t integer(int r, int c) const { return big_endian_int(PQgetvalue(res_, r, c), PQgetlength(res_, r, c)); }
+  // Rows an INSERT/UPDATE/DELETE touched.
+  long affected() const { return res_ ? std::strtol(PQcmdTuples(res_), nullptr, 10) : 0; }
+
+ private:
+  PGresult* res_ = nullptr;
+  std::string error_;
+};
+
+std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& error) {
+  // The password, if any, must not be on the command line, where every user
+  // of the machine reads it (ps, /proc/PID/cmdline).
+  char* parse_error = nullptr;
+  PQconninfoOption* options = PQconninfoParse(uri.c_str(), &parse_error);
+  if (options == nullptr) {
+    error = "--store: not a PostgreSQL connection URI: " + trimmed(parse_error);
+    PQfreemem(parse_error);
+    return nullptr;
+  }
+  bool has_password = false;
+  for (PQconninfoOption* o = options; o->keyword != nullptr; ++o)
+    if (std::strcmp(o->keyword, "password") == 0 && o->val != nullptr && o->val[0] != '\0') has_password = true;
+  PQconninfoFree(options);
+  if (has_password) {
+    error = "--store: the PostgreSQL URI carries a password; a command line is readable by every user of "
+            "the machine. Give it in PGPASSWORD or a password file (PGPASSFILE, ~/.pgpass, or passfile=... "
+            "in the URI) instead";
+    return nullptr;
+  }
+
+  std::unique_ptr<PgStore> store(new PgStore());
+  store->uri_ = uri;
+  std::lock_guard<std::mutex> lock(store->mutex_);
+  if (!store->connected()) {
+    error = "cannot open the store " + store->describe() + ": " + store->last_error();
+    return nullptr;
+  }
+  if (!store->lock(error)) {
+    error = "the store " + store->describe() + error;
+    return nullptr;
+  }
+  if (!store->migrate(error)) {
+    error = "cannot use the store " + store->describe() + ": " + error;
+    return nullptr;
+  }
+  {
+    Query put(store->conn_, "INSERT INTO meta(key, value) VALUES('server_id', $1) ON CONFLICT (key) DO NOTHING",
+              {text(new_store_id())});
+    Query get(store->conn_, "SELECT value FROM meta WHERE key = 'server_id'");
+    if (!put.ok() || !get.ok() || get.rows() != 1) {
+      error = "cannot write to the store " + store->describe() + ": " + (put.ok() ? get.error() : put.error());
+      return nullptr;
+    }
+    store->server_id_ = get.bytes(0, 0);
+  }
+  // The write probe: refused now (a read-only replica, a role without
+  // rights), not at the first submit.
+  Query probe(store->conn_,
+              "INSERT INTO meta(key, value) VALUES('opened_by', $1) ON CONFLICT (key) DO UPDATE SET value = "
+              "EXCLUDED.value",
+              {text("pid " + std::to_string(getpid()) + " on " + host_name())});
+  if (!probe.ok()) {
+    error = "cannot write to the store " + store->describe() + ": " + probe.error();
+    return nullptr;
+  }
+  Query max(store->conn_, "SELECT COALESCE(MAX(seq), 0)::bigint FROM jobs");
+  if (max.ok() && max.rows() == 1) store->note_seq(max.integer(0, 0));
+  return store;
+}
+
+PgStore::~PgStore() { PQfinish(conn_); }
+
+bool PgStore::connected() {
+  if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) return true;
+  const bool again = conn_ != nullptr;
+  if (again) {
+    PQreset(conn_);
+  } else {
+    // The URI last, so that what it says wins over these defaults.
+    const char* keys[] = {"application_name", "connect_timeout", "dbname", nullptr};
+    const char* values[] = {"impactsim-server", "10", uri_.c_str(), nullptr};
+    conn_ = PQconnectdbParams(keys, values, 1);
+  }
+  if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) {
+    // PostgreSQL's NOTICEs ("relation ... already exists, skipping") are not
+    // the server's to print.
+    PQsetNoticeProcessor(conn_, [](void*, const char*) {}, nullptr);
+    const char* host = PQhost(conn_);
+    where_ = std::string(PQdb(conn_)) + "@" + (host && host[0] == '/' ? std::string(host) : std::string(host ? host : "")) +
+             ":" + PQport(conn_);
+    std::string why;
+    if (!again || lock(why)) return true;
+    // Another server took the database while this one was cut off: this
+    // one must not write to it any more.
+    set_error("the store " + describe() + why);
+    PQfinish(conn_);
+    conn_ = nullptr;
+    return false;
+  }
+  set_error(conn_ ? trimmed(PQerrorMessage(conn_)) : "out of memory");
+  if (where_.empty()) {
+    // Where it was meant to go, for the message: the URI without credentials.
+    const std::size_t at = uri_.rfind('@');
+    where_ = at == std::string::npos ? uri_ : uri_.substr(at + 1);
+  }
+  return false;
+}
+
+bool PgStore::lock(std::string& error) {
+  Query q(conn_, kServerLock);
+  if (q.ok() && q.rows() == 1 && q.integer(0, 0) == 1) return true;
+  if (!q.ok()) {
+    error = ": cannot take its lock: " + q.error();
+    return false;
+  }
+  Query holder(conn_, "SELECT value FROM meta WHERE key = 'opened_by'");
+  const std::string who = holder.ok() && holder.rows() == 1 ? " (" + holder.bytes(0, 0) + ")" : "";
+  error = " is in use by another impactsim-server" + who +
+          ", which holds its lock; this version runs one server per database: stop that one or give this one "
+          "another --store";
+  return false;
+}
+
+bool PgStore::migrate(std::string& error) {
+  // The simple protocol: the schema is several statements in one string.
+  auto run = [&](const char* sql) {
+    PGresult* r = PQexec(conn_, sql);
+    const bool ok = r != nullptr && (PQresultStatus(r) == PGRES_COMMAND_OK || PQresultStatus(r) == PGRES_TUPLES_OK);
+    if (!ok) error = trimmed(r ? PQresultErrorMessage(r) : PQerrorMessage(conn_));
+    PQclear(r);
+    return ok;
+  };
+  if (!run("BEGIN") || !run(kMigrationLock) ||
+      !run("CREATE TABLE IF NOT EXISTS schema_version(version integer NOT NULL)")) {
+    run("ROLLBACK");
+    return false;
+  }
+  Query v(conn_, "SELECT COALESCE(MAX(version), 0)::bigint FROM schema_version");
+  if (!v.ok() || v.rows() != 1) {
+    error = v.error();
+    run("ROLLBACK");
+    return false;
+  }
+  const std::int64_t version = v.integer(0, 0);
+  if (version > kSchemaVersion) {
+    error = "its schema is version " + std::to_string(version) + ", newer than this server's (" +
+            std::to_string(kSchemaVersion) + "); run a server at least as new as the one that wrote it";
+    run("ROLLBACK");
+    return false;
+  }
+  // Each version's steps, in order; today there is one.
+  if (version < 1 && (!run(kSchemaV1) || !run("INSERT INTO schema_version(version) VALUES(1)"))) {
+    const std::string why = error;
+    run("ROLLBACK");
+    error = "creating the schema: " + why;
+    return false;
+  }
+  return run("COMMIT");
+}
+
+std::vector<StoredJob> PgStore::load_jobs() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<StoredJob> jobs;
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT seq, job, scenario, job_id FROM jobs ORDER BY seq");
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    for (int r = 0; r < q.rows(); ++r) {
+      StoredJob j;
+      j.seq = q.integer(r, 0);
+      if (!j.job.ParseFromString(q.bytes(r, 1)) || !j.scenario.ParseFromString(q.bytes(r, 2)) ||
+          j.job.job_id() != q.bytes(r, 3)) {
+        j = StoredJob();
+        j.seq = q.integer(r, 0);
+        j.job.set_job_id(q.bytes(r, 3));
+        j.damaged = true;
+      }
+      jobs.push_back(std::move(j));
+    }
+    break;
+  }
+  return jobs;
+}
+
+std::map<std::string, std::size_t> PgStore::load_result_sizes() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::map<std::string, std::size_t> sizes;
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT job_id, octet_length(result)::bigint FROM results");
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    for (int r = 0; r < q.rows(); ++r) sizes[q.bytes(r, 0)] = static_cast<std::size_t>(q.integer(r, 1));
+    break;
+  }
+  return sizes;
+}
+
+std::vector<v1::Sweep> PgStore::load_sweeps() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<v1::Sweep> sweeps;
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT sweep FROM sweeps ORDER BY pos");
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    for (int r = 0; r < q.rows(); ++r) {
+      v1::Sweep s;
+      if (s.ParseFromString(q.bytes(r, 0))) sweeps.push_back(std::move(s));
+    }
+    break;
+  }
+  return sweeps;
+}
+
+std::optional<v1::Result> PgStore::get_result(const std::string& job_id, bool* damaged) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (damaged) *damaged = false;
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT result FROM results WHERE job_id = $1", {text(job_id)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    if (q.rows() != 1) return std::nullopt;
+    v1::Result r;
+    if (!r.ParseFromString(q.bytes(0, 0))) {
+      if (damaged) *damaged = true;
+      return std::nullopt;
+    }
+    return r;
+  }
+  return std::nullopt;
+}
+
+std::optional<v1::Scenario> PgStore::get_scenario(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT scenario FROM jobs WHERE job_id = $1", {text(job_id)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    if (q.rows() != 1) return std::nullopt;
+    v1::Scenario s;
+    if (!s.ParseFromString(q.bytes(0, 0))) return std::nullopt;
+    return s;
+  }
+  return std::nullopt;
+}
+
+// One transaction, holding the store's connection from BEGIN to COMMIT or
+// ROLLBACK. PostgreSQL refuses every statement after a failed one until the
+// rollback; this batch runs none.
+class PgStore::PgBatch final : public JobStore::Batch {
+ public:
+  explicit PgBatch(PgStore& store) : store_(store), lock_(store.mutex_) {
+    // A connection that broke since its last use (a PostgreSQL restart)
+    // fails at BEGIN, before anything is written: connect again, once.
+    for (int attempt = 0; attempt < 2 && !open_; ++attempt) {
+      if (!store_.connected()) break;
+      Query q(store_.conn_, "BEGIN");
+      open_ = q.ok();
+      if (!open_) store_.set_error(q.error());
+      if (!open_ && PQstatus(store_.conn_) == CONNECTION_OK) break;
+    }
+    failed_ = !open_;
+  }
+  ~PgBatch() override {
+    if (open_) {
+      Query q(store_.conn_, "ROLLBACK");
+    }
+  }
+
+  bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) override {
+    if (!open_ || failed_) return false;
+    if (scenario != nullptr) {
+      if (!run("INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
+               "VALUES($1::bigint, $2, $3::integer, $4, $5, $6)",
+               {integer(seq), text(job.job_id()), integer(job.state()),
+                job.idempotency_key().empty() ? null_param() : text(job.idempotency_key()),
+                bytes(job.SerializeAsString()), bytes(scenario->SerializeAsString())}))
+        return false;
+      store_.note_seq(seq);
+      return true;
+    }
+    Query q(store_.conn_, "UPDATE jobs SET state = $2::integer, job = $3 WHERE seq = $1::bigint",
+            {integer(seq), integer(job.state()), bytes(job.SerializeAsString())});
+    if (!q.ok()) return fail(q.error());
+    if (q.affected() != 1) return fail("no job with sequence number " + std::to_string(seq) + " to update");
+    return true;
+  }
+
+  bool put_result(const std::string& job_id, const v1::Result& result) override {
+    if (!open_ || failed_) return false;
+    return run("INSERT INTO results(job_id, result) VALUES($1, $2) "
+               "ON CONFLICT (job_id) DO UPDATE SET result = EXCLUDED.result",
+               {text(job_id), bytes(result.SerializeAsString())});
+  }
+
+  bool put_sweep(const v1::Sweep& sweep) override {
+    if (!open_ || failed_) return false;
+    return run("INSERT INTO sweeps(sweep_id, sweep) VALUES($1, $2) "
+               "ON CONFLICT (sweep_id) DO UPDATE SET sweep = EXCLUDED.sweep",
+               {text(sweep.sweep_id()), bytes(sweep.SerializeAsString())});
+  }
+
+  bool delete_job(const std::string& job_id) override {
+    if (!open_ || failed_) return false;
+    return run("DELETE FROM results WHERE job_id = $1", {text(job_id)}) &&
+           run("DELETE FROM jobs WHERE job_id = $1", {text(job_id)});
+  }
+
+  bool commit() override {
+    if (!open_) return false;
+    if (failed_) return false;  // the destructor rolls back
+    open_ = false;
+    return run("COMMIT", {});
+  }
+
+ private:
+  bool run(const char* sql, const std::vector<Param>& params) {
+    Query q(store_.conn_, sql, params);
+    return q.ok() || fail(q.error());
+  }
+  bool fail(const std::string& why) {
+    failed_ = true;
+    store_.set_error(why);
+    return false;
+  }
+
+  PgStore& store_;
+  std::unique_lock<std::mutex> lock_;
+  bool open_ = false;
+  bool failed_ = false;
+};
+
+std::unique_ptr<JobStore::Batch> PgStore::begin() { return std::make_unique<PgBatch>(*this); }
+
+}  // namespace impactsim::server

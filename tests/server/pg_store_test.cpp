@@ -1,0 +1,206 @@
+// The PostgreSQL backend's own cases, against a real PostgreSQL the test
+// starts: no password on the command line, an unreachable server and a
+// refused login named, the schema created once and versioned (a newer one
+// refused), a second server on the same database refused naming the holder,
+// and a PostgreSQL restart survived (the lock taken again). What every backend must do is job_store_test.cpp's.
+#include "pg_store.hpp"
+
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <memory>
+#include <string>
+
+#include "support/postgres.hpp"
+
+namespace impactsim::server {
+namespace {
+
+using impactsim::testing::PostgresServer;
+
+PostgresServer& pg() {
+  static std::string error;
+  static std::unique_ptr<PostgresServer> server = PostgresServer::start(error);
+  if (!server) ADD_FAILURE() << error;
+  return *server;
+}
+
+std::unique_ptr<JobStore> open_ok(const std::string& uri) {
+  std::string error;
+  auto store = JobStore::open(uri, error);
+  EXPECT_NE(store, nullptr) << error;
+  return store;
+}
+
+v1::Job job(const std::string& id, v1::JobState state) {
+  v1::Job j;
+  j.set_job_id(id);
+  j.set_state(state);
+  return j;
+}
+
+TEST(PgStore, APasswordInTheUriIsRefusedWithoutRepeatingIt) {
+  for (const std::string uri : {"postgresql://postgres:s3cret@127.0.0.1:5/db",
+                                "postgres://postgres@127.0.0.1:5/db?password=s3cret"}) {
+    std::string error;
+    EXPECT_EQ(JobStore::open(uri, error), nullptr) << uri;
+    EXPECT_NE(error.find("carries a password"), std::string::npos) << error;
+    EXPECT_NE(error.find("PGPASSWORD"), std::string::npos) << error;
+    EXPECT_EQ(error.find("s3cret"), std::string::npos) << error;
+  }
+}
+
+TEST(PgStore, AnUnreachableServerIsNamed) {
+  std::string error;
+  // Port 1 on loopback: nothing listens there.
+  EXPECT_EQ(JobStore::open("postgresql://postgres@127.0.0.1:1/impactsim", error), nullptr);
+  EXPECT_NE(error.find("cannot open the store PostgreSQL 127.0.0.1:1/impactsim"), std::string::npos) << error;
+  EXPECT_NE(error.find("refused"), std::string::npos) << error;
+}
+
+TEST(PgStore, AMissingDatabaseIsNamed) {
+  std::string error;
+  EXPECT_EQ(JobStore::open(pg().uri("no_such_db"), error), nullptr);
+  EXPECT_NE(error.find("no_such_db"), std::string::npos) << error;
+  EXPECT_NE(error.find("does not exist"), std::string::npos) << error;
+}
+
+TEST(PgStore, TheSchemaIsCreatedOnceAndVersioned) {
+  const std::string uri = pg().fresh_database();
+  const std::string db = uri.substr(uri.rfind('/') + 1);
+  std::string id;
+  {
+    auto a = open_ok(uri);
+    ASSERT_NE(a, nullptr);
+    id = a->server_id();
+    EXPECT_EQ(a->describe(), "PostgreSQL " + db + "@127.0.0.1:" + std::to_string(pg().port()));
+  }
+  auto b = open_ok(uri);
+  ASSERT_NE(b, nullptr);
+  EXPECT_EQ(b->server_id(), id) << "one store, one id";
+  // Exactly one version row, the current one.
+  EXPECT_EQ(pg().sql("DO $$ BEGIN IF (SELECT count(*) FROM schema_version) <> 1 OR "
+                     "(SELECT max(version) FROM schema_version) <> " +
+                         std::to_string(PgStore::kSchemaVersion) + " THEN RAISE EXCEPTION 'bad'; END IF; END $$",
+                     db),
+            "");
+}
+
+TEST(PgStore, ASecondServerOnTheSameDatabaseIsRefusedNamingTheHolder) {
+  const std::string uri = pg().fresh_database();
+  const std::string other = pg().fresh_database();
+  auto first = open_ok(uri);
+  ASSERT_NE(first, nullptr);
+  std::string error;
+  EXPECT_EQ(JobStore::open(uri, error), nullptr);
+  EXPECT_NE(error.find("is in use by another impactsim-server (pid " + std::to_string(getpid()) + " on "),
+            std::string::npos)
+      << error;
+  EXPECT_NE(error.find("one server per database"), std::string::npos) << error;
+  EXPECT_NE(open_ok(other), nullptr) << "the lock is the database's, not the PostgreSQL server's";
+  first.reset();  // the lock goes with its holder's connection
+  EXPECT_NE(open_ok(uri), nullptr);
+}
+
+TEST(PgStore, WhatAStoreWroteIsReadAfterAReopen) {
+  const std::string uri = pg().fresh_database();
+  v1::Scenario sc;
+  sc.set_name("kept");
+  {
+    auto a = open_ok(uri);
+    ASSERT_NE(a, nullptr);
+    JobStore::Transaction tx(*a);
+    ASSERT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_SUCCEEDED), &sc));
+    v1::Result r;
+    r.mutable_summary()->set_end_reason(v1::END_REASON_IMPACT);
+    ASSERT_TRUE(tx.put_result("x-00000001", r));
+    ASSERT_TRUE(tx.commit());
+  }
+  auto b = open_ok(uri);
+  ASSERT_NE(b, nullptr);
+  ASSERT_EQ(b->load_jobs().size(), 1u);
+  EXPECT_EQ(b->max_seq(), 1);
+  ASSERT_TRUE(b->get_result("x-00000001").has_value());
+  EXPECT_EQ(b->get_result("x-00000001")->summary().end_reason(), v1::END_REASON_IMPACT);
+  EXPECT_EQ(b->get_scenario("x-00000001")->name(), "kept");
+}
+
+TEST(PgStore, ASchemaNewerThanTheServerIsRefused) {
+  const std::string uri = pg().fresh_database();
+  const std::string db = uri.substr(uri.rfind('/') + 1);
+  ASSERT_NE(open_ok(uri), nullptr);
+  ASSERT_EQ(pg().sql("UPDATE schema_version SET version = 99", db), "");
+  std::string error;
+  EXPECT_EQ(JobStore::open(uri, error), nullptr);
+  EXPECT_NE(error.find("its schema is version 99, newer than this server's (" +
+                       std::to_string(PgStore::kSchemaVersion) + ")"),
+            std::string::npos)
+      << error;
+}
+
+TEST(PgStore, ARoleThatCannotWriteIsRefusedAtOpen) {
+  const std::string uri = pg().fresh_database();
+  const std::string db = uri.substr(uri.rfind('/') + 1);
+  ASSERT_NE(open_ok(uri), nullptr);  // the schema is there
+  ASSERT_EQ(pg().sql("DO $$ BEGIN IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = 'reader') THEN "
+                     "CREATE ROLE reader LOGIN; END IF; END $$"),
+            "");
+  ASSERT_EQ(pg().sql("GRANT SELECT ON ALL TABLES IN SCHEMA public TO reader", db), "");
+  std::string error;
+  const std::string as_reader = "postgresql://reader@127.0.0.1:" + std::to_string(pg().port()) + "/" + db;
+  EXPECT_EQ(JobStore::open(as_reader, error), nullptr);
+  EXPECT_NE(error.find("the store PostgreSQL " + db + "@127.0.0.1"), std::string::npos) << error;
+  EXPECT_NE(error.find("permission denied"), std::string::npos) << error;
+}
+
+TEST(PgStore, APostgresRestartIsSurvived) {
+  const std::string uri = pg().fresh_database();
+  auto store = open_ok(uri);
+  ASSERT_NE(store, nullptr);
+  v1::Scenario sc;
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  std::string error;
+  ASSERT_TRUE(pg().restart(error)) << error;
+  // The connection broke: the next read and the next transaction reconnect.
+  EXPECT_EQ(store->load_jobs().size(), 1u) << store->last_error();
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(2, job("x-00000002", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+    ASSERT_TRUE(tx.commit()) << store->last_error();
+  }
+  ASSERT_TRUE(pg().restart(error)) << error;
+  {
+    JobStore::Transaction tx(*store);  // the first statement after the break is a transaction's
+    ASSERT_TRUE(tx.put_job(3, job("x-00000003", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+    ASSERT_TRUE(tx.commit()) << store->last_error();
+  }
+  EXPECT_EQ(store->load_jobs().size(), 3u);
+}
+
+TEST(PgStore, WhileTheServerIsDownWritesFailNamingTheReason) {
+  const std::string uri = pg().fresh_database();
+  auto store = open_ok(uri);
+  ASSERT_NE(store, nullptr);
+  pg().stop();
+  v1::Scenario sc;
+  {
+    JobStore::Transaction tx(*store);
+    EXPECT_FALSE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc));
+    EXPECT_FALSE(tx.commit());
+  }
+  EXPECT_FALSE(store->last_error().empty());
+  EXPECT_TRUE(store->load_jobs().empty());
+  std::string error;
+  ASSERT_TRUE(pg().restart(error)) << error;
+  JobStore::Transaction tx(*store);
+  EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+  EXPECT_TRUE(tx.commit());
+}
+
+}  // namespace
+}  // namespace impactsim::server
