@@ -561,10 +561,16 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     result->mutable_summary()->mutable_failure()->set_message(schema::format_issues(issues));
   }
 
+  // The end is made known (to readers, watchers, the listener) only once it
+  // and the result are durable: until the store has them the job reads
+  // RUNNING, so a crash in between re-runs a job nobody saw finish.
   v1::Job snapshot;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    v1::Job& job = rec->job;
+    snapshot = rec->job;
+  }
+  {
+    v1::Job& job = snapshot;
     const v1::Summary& summary = result->summary();
     *job.mutable_summary() = summary;
     job.set_sim_time(summary.end_time());
@@ -580,27 +586,34 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
       job.set_progress(1.0);
     }
     *job.mutable_finished_at() = TimeUtil::GetCurrentTime();
-    rec->result = result;
-    bump(*rec);
-    snapshot = job;
-    // In the same critical section as the terminal state: whoever sees the
-    // job finished sees it no longer counted as running.
-    --running_;
-    if (paced(rec->scenario)) --running_paced_;
   }
-  persist(rec->seq, snapshot, nullptr, result, nullptr, false);
-  if (listener_) listener_->on_job(snapshot);
-  if (log().enabled(LogLevel::debug))
-    log().debug("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
-                (snapshot.error().empty() ? "" : ": " + snapshot.error()));
+  const bool was_paced = paced(rec->scenario);
+  persist(rec->seq, snapshot, nullptr, result, nullptr, false, [this, rec, snapshot, result, was_paced](bool) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      rec->job = snapshot;
+      rec->result = result;
+      bump(*rec);
+      // In the same critical section as the terminal state: whoever sees the
+      // job finished sees it no longer counted as running.
+      --running_;
+      if (was_paced) --running_paced_;
+    }
+    work_.notify_all();  // a paced job's worker share is free again
+    if (listener_) listener_->on_job(snapshot);
+    if (log().enabled(LogLevel::debug))
+      log().debug("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
+                  (snapshot.error().empty() ? "" : ": " + snapshot.error()));
+  });
 }
 
 // ---------------------------------------------------------------- the store
 
 bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                          std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep,
-                         bool wait) {
+                         bool wait, std::function<void(bool)> after_write) {
   auto w = std::make_shared<StoreWrite>();
+  w->after_write = std::move(after_write);
   w->seq = seq;
   w->job = job;
   if (scenario) w->scenario = *scenario;

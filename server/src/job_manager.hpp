@@ -153,8 +153,10 @@ class JobManager {
   std::deque<std::shared_ptr<Record>>::iterator next_job();
   void run(const std::shared_ptr<Record>& rec);
   // Queues a store write; with `wait`, blocks until it is committed.
+  // `after_write` runs on the writer thread once it is done (committed or not).
   bool persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
-               std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait);
+               std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait,
+               std::function<void(bool)> after_write = nullptr);
   // A persisted result stays in memory among the most recent ones.
   void cache_result(const std::shared_ptr<Record>& rec);
   // A job whose end is persisted gives its scenario back (mu_ held).

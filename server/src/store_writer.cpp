@@ -55,6 +55,7 @@ void StoreWriter::loop() {
       }
     }
     for (std::size_t i = 0; i < batch.size(); ++i) {
+      if (batch[i]->after_write) batch[i]->after_write(written[i]);
       if (written[i] && batch[i]->after_commit) batch[i]->after_commit();
       batch[i]->done.set_value(written[i]);
     }

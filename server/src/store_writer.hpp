@@ -28,7 +28,10 @@ struct StoreWrite {
   std::shared_ptr<const v1::Result> result;
   std::optional<v1::Sweep> sweep;
   std::vector<std::string> evict;  // jobs (and results) to delete: retention
-  // Run on the writer thread once this write is committed.
+  // Run on the writer thread once this write is done, committed or not
+  // (then the writer has logged why) ...
+  std::function<void(bool committed)> after_write;
+  // ... and then, only if it was committed.
   std::function<void()> after_commit;
   std::promise<bool> done;
 };

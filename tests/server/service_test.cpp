@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <thread>
 
@@ -654,6 +655,7 @@ TEST_F(Fixture, SigkillThenRestartKeepsResultsAndRequeuesInterruptedJobs) {
 
 // 1,000 jobs queued at once, the server SIGKILLed while results are being
 // written; on restart the store is intact, every acknowledged job is there,
+// every job a client saw finished is still finished (not run again),
 // and every result (those written before the kill and those of the
 // re-queued jobs) equals its in-process run.
 TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
@@ -673,7 +675,19 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
   // Kill while the writer is busy: some results stored, most jobs not yet run.
   for (int i = 0; i < 12000 && get(ids[kJobs / 10]).state() != v1::JOB_STATE_SUCCEEDED; ++i)
     std::this_thread::sleep_for(5ms);
+  // What clients saw finished just before the kill: a job is reported
+  // finished only once its end and its result are durable.
+  std::map<std::string, std::string> seen_finished;  // job id -> finished_at
+  {
+    v1::ListJobsRequest req;
+    req.set_state(v1::JOB_STATE_SUCCEEDED);
+    req.set_page_size(1000);
+    v1::ListJobsResponse resp;
+    ASSERT_TRUE(stub_->ListJobs(ctx().get(), req, &resp).ok());
+    for (const v1::Job& j : resp.jobs()) seen_finished[j.job_id()] = j.finished_at().SerializeAsString();
+  }
   ASSERT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+  ASSERT_FALSE(seen_finished.empty());
 
   {
     sqlite3* db = nullptr;
@@ -694,6 +708,11 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
     if (j.state() == v1::JOB_STATE_SUCCEEDED) ++succeeded_before;
   }
   EXPECT_GE(succeeded_before, kJobs / 10);
+  for (const auto& [id, finished_at] : seen_finished) {
+    const v1::Job j = get(id);
+    EXPECT_EQ(j.state(), v1::JOB_STATE_SUCCEEDED) << id << " was seen SUCCEEDED, then lost";
+    EXPECT_EQ(j.finished_at().SerializeAsString(), finished_at) << id << " was seen finished, then ran again";
+  }
   for (int i = 0; i < kJobs; ++i) {
     const v1::Job end = wait_for(ids[i], v1::JOB_STATE_SUCCEEDED);
     ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i];
