@@ -2,7 +2,7 @@
 # physics is core's.
 find_package(SQLite3 REQUIRED)
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET GLOBAL libpq)
 
 # No gRPC in these two: the job manager and the store are tested without it.
 add_library(impactsim_jobs

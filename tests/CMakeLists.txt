@@ -65,7 +65,7 @@ foreach(t log job_store sqlite_store pg_store request_checks sweep_planner job_o
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
 find_package(SQLite3 REQUIRED)  # the store is checked with PRAGMA integrity_check
-impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema SQLite::SQLite3)
+impactsim_test(service_test SOURCES server/service_test.cpp LIBS impactsim_grpc impactsim_schema SQLite::SQLite3 PkgConfig::LIBPQ)
 target_include_directories(service_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(service_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"

@@ -61,6 +61,9 @@ class JobStore {
   virtual std::optional<v1::Scenario> get_scenario(const std::string& job_id) = 0;
   // The last error; safe to call at any time, also inside a Transaction.
   std::string last_error() const;
+  // True while the store cannot be reached (a database server restarting):
+  // a write that failed for that reason is worth retrying. Never for SQLite.
+  virtual bool unreachable() { return false; }
 
   // What a backend does inside one transaction; see Transaction.
   class Batch {

@@ -171,6 +171,11 @@ std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& erro
 
 PgStore::~PgStore() { PQfinish(conn_); }
 
+bool PgStore::unreachable() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK;
+}
+
 bool PgStore::connected() {
   if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) return true;
   const bool again = conn_ != nullptr;

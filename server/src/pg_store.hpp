@@ -36,6 +36,7 @@ class PgStore final : public JobStore {
   ~PgStore() override;
 
   std::string describe() const override { return "PostgreSQL " + where_; }
+  bool unreachable() override;
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;

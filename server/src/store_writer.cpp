@@ -1,5 +1,6 @@
 #include "store_writer.hpp"
 
+#include <chrono>
 #include <vector>
 
 namespace impactsim::server {
@@ -50,6 +51,16 @@ void StoreWriter::loop() {
     if (!apply(batch)) {
       for (std::size_t i = 0; i < batch.size(); ++i) {
         written[i] = apply({batch[i]});
+        // The store's server is away (restarting): the write waits for it,
+        // kRetries times with a doubling pause (12.75 s in all), before it
+        // counts as failed.
+        auto pause = std::chrono::milliseconds(50);
+        for (int attempt = 0; !written[i] && attempt < kRetries && store_.unreachable(); ++attempt) {
+          if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
+          std::this_thread::sleep_for(pause);
+          pause *= 2;
+          written[i] = apply({batch[i]});
+        }
         if (!written[i])
           log_.error("store write for job " + batch[i]->job.job_id() + " failed: " + store_.last_error());
       }

@@ -1,7 +1,8 @@
 // The one thread that writes to the JobStore: every write queued since the
 // last commit goes in one transaction (a group commit), so store writes
 // never stall the workers; if a batch fails, each write is retried alone, so
-// that one bad write fails only itself.
+// that one bad write fails only itself, and a write that failed because the
+// store was unreachable (a PostgreSQL restart) is tried again for a while.
 #pragma once
 
 #include <condition_variable>
@@ -38,6 +39,8 @@ struct StoreWrite {
 
 class StoreWriter {
  public:
+  // Tries of a write while the store is unreachable (StoreWriter::loop).
+  static constexpr int kRetries = 8;
   // Failed writes are logged as errors on `log`.
   StoreWriter(JobStore& store, const Logger& log) : store_(store), log_(log) {}
   ~StoreWriter() { stop(); }

@@ -1,7 +1,9 @@
 // impactsim-server as a process: every RPC, its errors, cancellation,
 // SIGKILL and restart, deadlines, tokens, health and draining. Each test
-// starts its own server on an ephemeral loopback port with a fresh store.
+// starts its own server on an ephemeral loopback port with a fresh store;
+// the OnPostgres tests on a real PostgreSQL they start.
 #include <google/protobuf/util/message_differencer.h>
+#include <google/protobuf/util/time_util.h>
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 #include <grpcpp/grpcpp.h>
@@ -17,6 +19,7 @@
 #include "impactsim/schema/document.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
 #include "support/certificates.hpp"
+#include "support/postgres.hpp"
 #include "support/process.hpp"
 #include "support/server_process.hpp"
 #include "support/temp_dir.hpp"
@@ -1089,6 +1092,120 @@ TEST(ServerLog, EachLogLevelShowsItsMessagesAndTheMoreSevereOnes) {
       EXPECT_EQ(log, "") << "nothing at error level but errors";
     }
   }
+}
+
+// ---------------------------------------------------------------- PostgreSQL
+
+// The server on a PostgreSQL store: a PostgreSQL of the test's own, a fresh
+// database per test.
+class OnPostgres : public Fixture {
+ protected:
+  void SetUp() override {
+    std::string error;
+    pg_ = testing::PostgresServer::start(error);
+    ASSERT_NE(pg_, nullptr) << error;
+    uri_ = pg_->fresh_database();
+    ASSERT_FALSE(uri_.empty());
+  }
+  void start_on_pg(std::vector<std::string> args = {}) {
+    args.insert(args.end(), {"--no-dds", "--store", uri_});
+    start(args);
+  }
+  void TearDown() override {
+    Fixture::TearDown();  // the server first, then its database
+    pg_.reset();
+  }
+  std::unique_ptr<testing::PostgresServer> pg_;
+  std::string uri_;
+};
+
+TEST_F(OnPostgres, JobsAndResultsSurviveASigkillOfTheServer) {
+  start_on_pg(kLongJobs);
+  EXPECT_NE(server_->log().find("store PostgreSQL "), std::string::npos) << server_->log();
+  const v1::Scenario proposed = paper(core::Preset::proposed);
+  const v1::Job finished = submit(proposed);
+  EXPECT_EQ(watch_to_end(finished.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Result got = result(finished.job_id(), true);
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(got.summary(), in_process(proposed).summary()));
+  const std::string before = got.SerializeAsString();
+  const v1::Job interrupted = submit(long_job());
+  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+
+  start_on_pg(kLongJobs);  // the same database
+  EXPECT_EQ(result(finished.job_id(), true).SerializeAsString(), before);
+  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);  // re-queued, runs again
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(interrupted.job_id());
+  v1::Job resp;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &resp).ok());
+  wait_for(interrupted.job_id(), v1::JOB_STATE_CANCELLED);
+  EXPECT_NE(submit(paper(core::Preset::baseline)).job_id(), finished.job_id());
+}
+
+// PostgreSQL restarted (a fast shutdown: every connection cut) while jobs
+// run and finish: the server reconnects, its writes wait for the database,
+// and every job ends SUCCEEDED with its in-process result, durably (they
+// are all there after a SIGKILL of the server).
+TEST_F(OnPostgres, APostgresRestartMidRunLosesNothing) {
+  start_on_pg({"--max-paced-workers", "1"});
+  // Paced (1.18 s simulated each at 10x real time, one at a time): the jobs
+  // run for about 2.4 s, so that the restart falls among them.
+  constexpr int kJobs = 20;
+  std::vector<v1::Scenario> scenarios;
+  std::vector<std::string> ids;
+  for (int i = 0; i < kJobs; ++i) {
+    core::Scenario s = core::paper_scenario(core::Preset::baseline);
+    s.theta0[2] += i * 1e-9;
+    s.simulation.sample_every = 10;
+    scenarios.push_back(schema::to_proto(s));
+    scenarios.back().mutable_stream()->set_realtime_factor(10);
+    ids.push_back(submit(scenarios.back()).job_id());
+    ASSERT_FALSE(ids.back().empty());
+  }
+  for (int i = 0; i < 12000 && get(ids[3]).state() != v1::JOB_STATE_SUCCEEDED; ++i) std::this_thread::sleep_for(5ms);
+  std::string error;
+  ASSERT_TRUE(pg_->restart(error)) << error;
+  const auto restarted = google::protobuf::util::TimeUtil::GetCurrentTime();
+  int after_restart = 0;
+  for (int i = 0; i < kJobs; ++i) {
+    const v1::Job end = wait_for(ids[i], v1::JOB_STATE_SUCCEEDED);
+    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << end.error();
+    if (end.finished_at() > restarted) ++after_restart;
+  }
+  EXPECT_GT(after_restart, 0) << "no job finished after the restart: the test did not test it";
+  EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+  start_on_pg();
+  for (int i = 0; i < kJobs; ++i) {
+    ASSERT_EQ(get(ids[i]).state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << " was not durable";
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(ids[i], false).summary(),
+                                                                   in_process(scenarios[i]).summary()))
+        << ids[i];
+  }
+}
+
+TEST_F(OnPostgres, ASecondServerOnTheSameDatabaseRefusesToStartNamingTheHolder) {
+  start_on_pg();
+  const testing::ProcessResult second = testing::run_command(
+      "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store " + uri_);
+  EXPECT_EQ(second.exit_code, 1) << second.err;
+  EXPECT_NE(second.err.find("is in use by another impactsim-server (pid " + std::to_string(server_->pid())),
+            std::string::npos)
+      << second.err;
+  v1::ListJobsResponse jobs;
+  EXPECT_TRUE(stub_->ListJobs(ctx().get(), v1::ListJobsRequest(), &jobs).ok()) << "the first still serves";
+}
+
+TEST_F(OnPostgres, AnUnreachableDatabaseOrAPasswordInTheUriRefusesToStart) {
+  const testing::ProcessResult down = testing::run_command(
+      "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store postgresql://postgres@127.0.0.1:1/x");
+  EXPECT_EQ(down.exit_code, 1) << down.err;
+  EXPECT_NE(down.err.find("cannot open the store PostgreSQL 127.0.0.1:1/x"), std::string::npos) << down.err;
+  const testing::ProcessResult password = testing::run_command(
+      "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store postgresql://postgres:pw@127.0.0.1:" +
+      std::to_string(pg_->port()) + "/postgres");
+  EXPECT_EQ(password.exit_code, 1) << password.err;
+  EXPECT_NE(password.err.find("carries a password"), std::string::npos) << password.err;
 }
 
 }  // namespace
