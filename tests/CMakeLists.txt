@@ -95,7 +95,7 @@ impactsim_process_test(browser_test SOURCES server/browser_test.cpp LIBS impacts
 target_compile_definitions(browser_test PRIVATE IMPACTSIM_ARTIFACTS_DIR="${CMAKE_BINARY_DIR}/artifacts")
 if(IMPACTSIM_BUILD_BENCHMARKS)
   add_executable(load_bench bench/load_bench.cpp)
-  target_link_libraries(load_bench PRIVATE impactsim_grpc impactsim_schema CLI11::CLI11)
+  target_link_libraries(load_bench PRIVATE impactsim_grpc impactsim_schema CLI11::CLI11 PkgConfig::LIBPQ)
   target_include_directories(load_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(load_bench PRIVATE IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
                                                 IMPACTCTL_PATH="$<TARGET_FILE:impactctl>")

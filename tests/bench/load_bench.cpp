@@ -4,6 +4,8 @@
 //   build/tests/load_bench --clients 8 --jobs 400            (spawns a server)
 //   build/tests/load_bench --server 127.0.0.1:50051 --clients 8 --jobs 400
 // --samples none stores only every 1000th sample (the summary-only case).
+// --store postgresql runs the spawned server on a PostgreSQL of its own
+// (Debian's, started on 127.0.0.1 with fsync on) instead of SQLite.
 //
 // The reliability run (scripts/load-test.sh) adds --verify: job i runs one
 // of the four presets from a start pose perturbed by i, and every result is
@@ -33,6 +35,7 @@
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
 #include "bench/bench_support.hpp"
+#include "support/postgres.hpp"
 #include "support/server_process.hpp"
 
 using namespace impactsim;
@@ -74,6 +77,9 @@ int main(int argc, char** argv) {
   app.add_option("--sample-every", sample_every, "With --verify: store every k-th sample")->capture_default_str();
   app.add_flag("--watch", watch, "Attach an `impactctl watch --all` DDS subscriber that must see every job end");
   app.add_option("--dds-domain", domain, "DDS domain of the spawned server and the subscriber")->capture_default_str();
+  std::string store_backend = "sqlite";
+  app.add_option("--store", store_backend, "Spawned server's store: sqlite (a file) or postgresql (a local PostgreSQL, fsync on)")
+      ->check(CLI::IsMember({"sqlite", "postgresql"}))->capture_default_str();
   std::vector<std::string> server_args;
   app.add_option("--server-arg", server_args, "Extra argument for the spawned server (repeatable)");
   double max_growth = 0;
@@ -88,6 +94,16 @@ int main(int argc, char** argv) {
 
   std::unique_ptr<testing::ServerProcess> spawned;
   std::string dir;
+  std::unique_ptr<testing::PostgresServer> pg;
+  if (server.empty() && store_backend == "postgresql") {
+    std::string error;
+    pg = testing::PostgresServer::start(error, /*durable=*/true);
+    if (!pg) {
+      std::fprintf(stderr, "load_bench: PostgreSQL did not start: %s\n", error.c_str());
+      return 1;
+    }
+    server_args.insert(server_args.end(), {"--store", pg->fresh_database()});
+  }
   if (server.empty()) {
     dir = testing::make_temp_dir("impactsim-load-");
     spawned = std::make_unique<testing::ServerProcess>(
@@ -223,9 +239,10 @@ int main(int argc, char** argv) {
   const bench::Latencies sorted(latencies);
   const std::vector<double>& all = sorted.all;
   auto pct = [&](double p) { return sorted.percentile(p); };
-  std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, %.2f s: "
+  std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, store %s, %.2f s: "
               "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms\n",
-              clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(), seconds,
+              clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
+              spawned ? store_backend.c_str() : "(not spawned)", seconds,
               static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99));
   bool ok = failures.load() == 0 && mismatches.load() == 0;
   if (verify)

@@ -34,9 +34,12 @@ namespace impactsim::testing {
 
 class PostgresServer {
  public:
-  // nullptr, with `error` set, if PostgreSQL is not installed or does not start.
-  static std::unique_ptr<PostgresServer> start(std::string& error) {
+  // nullptr, with `error` set, if PostgreSQL is not installed or does not
+  // start. Tests run it with fsync off (nothing they check needs a power
+  // cut survived); a benchmark with `durable`, as a deployment would.
+  static std::unique_ptr<PostgresServer> start(std::string& error, bool durable = false) {
     std::unique_ptr<PostgresServer> pg(new PostgresServer());
+    pg->fsync_ = durable ? "fsync=on" : "fsync=off";
     pg->bin_ = find_bin();
     if (pg->bin_.empty()) {
       error = "PostgreSQL is not installed (no /usr/lib/postgresql/*/bin/postgres): scripts/install-deps.sh installs postgresql-15";
@@ -182,7 +185,7 @@ class PostgresServer {
       if (getppid() != parent) _exit(0);
       if (freopen(log.c_str(), "a", stderr) == nullptr) _exit(126);
       execl(postgres.c_str(), "postgres", "-D", data_.c_str(), "-p", port.c_str(), "-k", dir_.path().c_str(),
-            "-c", "listen_addresses=127.0.0.1", "-c", "fsync=off", "-c", "max_connections=200",
+            "-c", "listen_addresses=127.0.0.1", "-c", fsync_.c_str(), "-c", "max_connections=200",
             static_cast<char*>(nullptr));
       _exit(127);
     }
@@ -210,7 +213,7 @@ class PostgresServer {
   }
 
   TempDir dir_;
-  std::string bin_, data_;
+  std::string bin_, data_, fsync_;
   uid_t uid_ = 0;
   gid_t gid_ = 0;
   int port_ = 0;
