@@ -9,6 +9,8 @@
 #include <cstdlib>
 #include <future>
 
+#include <unistd.h>
+
 #include "impactsim/core/number_format.hpp"
 #include "impactsim/core/simulator.hpp"
 #include "impactsim/schema/convert.hpp"
@@ -50,6 +52,7 @@ struct JobManager::Record {
   bool damaged = false;  // its row in the store does not parse: every read answers DATA_LOSS
   std::size_t stored_bytes = 0;  // its result's, once persisted (retention)
   std::atomic<bool> cancel{false};
+  std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
   std::uint64_t version = 1;
   std::vector<v1::ImpactEvent> impacts;
   // Kept in memory until the store has it (and when the store failed), then
@@ -61,7 +64,7 @@ struct JobManager::Record {
 };
 
 JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* listener)
-    : store_(store), options_(options), listener_(listener), writer_(store, log()) {
+    : store_(store), shared_(store.queue()), options_(options), listener_(listener), writer_(store, log()) {
   if (options_.workers <= 0)
     options_.workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (options_.max_paced_workers <= 0) options_.max_paced_workers = std::max(1, options_.workers / 2);
@@ -82,6 +85,26 @@ JobManager::~JobManager() {
 
 std::string JobManager::start() {
   writer_.start();
+  if (shared_) {
+    // A replica: the queue is the database's. Nothing to load: a job that
+    // was running at a replica that died goes back to the queue when its
+    // lease expires.
+    char name[64] = {0};
+    gethostname(name, sizeof name - 1);
+    shared_->set_replica(std::string(name) + "/" + std::to_string(getpid()) + "/" + new_store_id());
+    shared_->on_change([this] {
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        ++wake_gen_;
+      }
+      work_.notify_all();
+      changed_.notify_all();
+    });
+    for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { shared_worker_loop(); });
+    janitor_ = std::thread([this] { janitor_loop(); });
+    return "store: shared (" + store_.describe() + "), replica " + shared_->replica() + ", lease " +
+           core::fmt(options_.lease_seconds) + " s; " + std::to_string(options_.workers) + " worker(s)";
+  }
   std::vector<StoredJob> stored = store_.load_jobs();
   std::size_t requeued = 0, failed = 0, damaged = 0;
   std::vector<std::shared_ptr<Record>> changed;
@@ -192,6 +215,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
   Status st = check_submit(scenario, key, &converted);
   if (!st.ok()) return st;
   const std::string hash = scenario_hash(converted);
+  if (shared_) return enqueue_shared(scenario, converted, hash, key, wait, sweep_id, job);
 
   std::shared_ptr<Record> rec;
   v1::Job snapshot;
@@ -279,6 +303,51 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
   return {};
 }
 
+// A replica queues in the database: the row is the job, and any replica's
+// worker claims it. Nothing is kept in memory until a worker here claims it.
+Status JobManager::enqueue_shared(const v1::Scenario& scenario, const core::Scenario& converted,
+                                  const std::string& hash, const std::string& key, bool wait,
+                                  const std::string& sweep_id, v1::Job& job) {
+  // The same key at any replica is the same job.
+  auto same_key = [&](const StoredJob& j) -> Status {
+    if (j.job.scenario_hash() != hash)
+      return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
+                                                          j.job.job_id() + " with a different scenario");
+    job = j.job;
+    return {};
+  };
+  if (!key.empty())
+    if (std::optional<StoredJob> j = shared_->find_by_key(key)) return same_key(*j);
+  const std::int64_t seq = shared_->next_job_seq();
+  if (seq <= 0)
+    return Status::error(Code::internal, "the job store could not be read: " + store_.last_error());
+  char id[64];
+  std::snprintf(id, sizeof id, "%s-%08lld", store_.server_id().c_str(), static_cast<long long>(seq));
+  v1::Job fresh;
+  fresh.set_job_id(id);
+  fresh.set_state(v1::JOB_STATE_QUEUED);
+  *fresh.mutable_submitted_at() = TimeUtil::GetCurrentTime();
+  fresh.set_scenario_hash(hash);
+  fresh.set_scenario_name(converted.name);
+  fresh.set_idempotency_key(key);
+  fresh.set_sweep_id(sweep_id);
+  auto w = std::make_shared<StoreWrite>();
+  w->seq = seq;
+  w->job = fresh;
+  w->scenario = scenario;
+  std::future<bool> inserted = writer_.queue(w);
+  if (wait && !inserted.get()) {
+    // Another replica took the key meanwhile: that job is this one.
+    if (!key.empty())
+      if (std::optional<StoredJob> j = shared_->find_by_key(key)) return same_key(*j);
+    return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
+  }
+  job = fresh;
+  if (listener_) listener_->on_job(fresh);
+  if (log().enabled(LogLevel::debug)) log().debug("job " + fresh.job_id() + " queued (shared)");
+  return {};
+}
+
 // ---------------------------------------------------------------- queries
 
 std::shared_ptr<JobManager::Record> JobManager::find(const std::string& job_id) const {
@@ -286,9 +355,28 @@ std::shared_ptr<JobManager::Record> JobManager::find(const std::string& job_id) 
   return it == by_id_.end() ? nullptr : it->second;
 }
 
+Status JobManager::shared_get(const std::string& job_id, StoredJob& out) const {
+  std::optional<StoredJob> j = shared_->get_job(job_id);
+  if (!j) {
+    if (store_.unreachable())
+      return Status::error(Code::unavailable, "the job store cannot be reached: " + store_.last_error());
+    return Status::error(Code::not_found, "no job " + quoted(job_id));
+  }
+  if (j->damaged) return Status::error(Code::data_loss, damaged_message(job_id));
+  out = std::move(*j);
+  return {};
+}
+
 Status JobManager::get(const std::string& job_id, v1::Job& job) const {
-  std::lock_guard<std::mutex> lock(mu_);
+  std::unique_lock<std::mutex> lock(mu_);
   auto rec = find(job_id);
+  if (!rec && shared_) {
+    lock.unlock();
+    StoredJob j;
+    if (Status st = shared_get(job_id, j); !st.ok()) return st;
+    job = std::move(j.job);
+    return {};
+  }
   if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
   if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
   job = rec->job;
@@ -314,6 +402,20 @@ Status JobManager::list(v1::JobState state, int page_size, const std::string& pa
     if (ec != std::errc() || ptr != end || from < 0)
       return {Code::invalid_argument, "invalid request",
               {{"page_token", "is not a token this server returned"}}};
+  }
+  if (shared_) {
+    // The database's jobs, every replica's: one more than the page, to know
+    // whether there is a next one.
+    std::vector<StoredJob> rows;
+    if (!shared_->list(state, from, page_size + 1, newest_first, rows))
+      return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    for (std::size_t i = 0; i < rows.size() && static_cast<int>(i) < page_size; ++i) {
+      v1::Job* copy = out.add_jobs();
+      *copy = std::move(rows[i].job);
+      copy->clear_summary();
+    }
+    if (static_cast<int>(rows.size()) > page_size) out.set_next_page_token(std::to_string(rows[page_size - 1].seq));
+    return {};
   }
   std::lock_guard<std::mutex> lock(mu_);
   std::int64_t last_seq = 0;
@@ -347,11 +449,15 @@ Status JobManager::scenario(const std::string& job_id, v1::Scenario& out) const 
   {
     std::lock_guard<std::mutex> lock(mu_);
     const std::shared_ptr<Record> rec = find(job_id);
-    if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
-    if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
-    if (!rec->scenario_in_store_only) {
+    if (!rec && !shared_) return Status::error(Code::not_found, "no job " + quoted(job_id));
+    if (rec && rec->damaged) return Status::error(Code::data_loss, rec->job.error());
+    if (rec && !rec->scenario_in_store_only) {
       out = rec->scenario;
       return {};
+    }
+    if (!rec) {
+      StoredJob j;
+      if (Status st = shared_get(job_id, j); !st.ok()) return st;
     }
   }
   std::optional<v1::Scenario> stored = store_.get_scenario(job_id);
@@ -367,6 +473,29 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
   {
     std::lock_guard<std::mutex> lock(mu_);
     rec = find(job_id);
+  }
+  if (!rec && shared_) {
+    // Another replica's job (or one of this replica's, finished): the
+    // database has it, and its result once it is finished.
+    StoredJob j;
+    if (Status st = shared_get(job_id, j); !st.ok()) return st;
+    if (!terminal(j.job.state()))
+      return Status::error(Code::failed_precondition,
+                           "job " + quoted(job_id) + " is " + state_name(j.job.state()) +
+                               ": its result exists once it has finished (WatchJob tells when)");
+    bool damaged = false;
+    std::optional<v1::Result> stored = store_.get_result(job_id, &damaged);
+    if (damaged)
+      return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
+                                                 " is in the store but does not parse (damaged): it is lost");
+    auto r = std::make_shared<v1::Result>();
+    if (stored) *r = std::move(*stored);
+    else *r->mutable_summary() = j.job.summary();  // cancelled before it ran
+    out = r;
+    return {};
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
     if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
     if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
     if (!terminal(rec->job.state()))
@@ -406,6 +535,26 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
                                  v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts) const {
   std::unique_lock<std::mutex> lock(mu_);
   auto rec = find(job_id);
+  if (!rec && shared_) {
+    // Not this replica's: read from the database whenever a replica says a
+    // job changed (its listener wakes changed_), until this one has.
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    while (true) {
+      const std::uint64_t gen = wake_gen_;
+      lock.unlock();
+      std::optional<StoredJob> j = shared_->get_job(job_id);
+      if (!j) return false;
+      const std::uint64_t seen = std::hash<std::string>()(j->job.SerializeAsString()) | 1;
+      if (seen != version || std::chrono::steady_clock::now() >= until) {
+        version = seen;
+        job = std::move(j->job);
+        return true;
+      }
+      lock.lock();
+      changed_.wait_until(lock, until, [&] { return wake_gen_ != gen || stopping_; });
+      if (stopping_) return true;
+    }
+  }
   if (!rec) return false;
   changed_.wait_for(lock, timeout, [&] { return rec->version != version; });
   version = rec->version;
@@ -438,8 +587,8 @@ Status JobManager::cancel(const std::string& job_id, v1::Job& job) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     rec = find(job_id);
-    if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
-    if (rec->job.state() == v1::JOB_STATE_QUEUED) {
+    if (!rec && !shared_) return Status::error(Code::not_found, "no job " + quoted(job_id));
+    if (rec && rec->job.state() == v1::JOB_STATE_QUEUED) {
       queue_.erase(std::remove(queue_.begin(), queue_.end(), rec), queue_.end());
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled by request before it started");
@@ -447,10 +596,28 @@ Status JobManager::cancel(const std::string& job_id, v1::Job& job) {
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);
       persist_now = true;
-    } else if (rec->job.state() == v1::JOB_STATE_RUNNING) {
+    } else if (rec && rec->job.state() == v1::JOB_STATE_RUNNING) {
+      rec->cancel_requested = true;
       rec->cancel = true;  // the worker ends it within one control period
     }
-    job = rec->job;
+    if (rec) job = rec->job;
+  }
+  if (!rec) {
+    // Not running here. Queued: cancelled in the database at once; running
+    // at another replica: flagged there, and that replica stops it at its
+    // next lease renewal (within a second).
+    switch (shared_->cancel(job_id, job)) {
+      case SharedQueue::Cancel::not_found:
+        return Status::error(Code::not_found, "no job " + quoted(job_id));
+      case SharedQueue::Cancel::failed:
+        return Status::error(Code::unavailable, "the job store cannot be reached: " + store_.last_error());
+      case SharedQueue::Cancel::cancelled:
+        if (listener_) listener_->on_job(job);
+        return {};
+      case SharedQueue::Cancel::requested:
+      case SharedQueue::Cancel::finished:
+        return {};
+    }
   }
   if (persist_now) {
     persist(rec->seq, job, nullptr, nullptr, nullptr, false);
@@ -497,6 +664,101 @@ void JobManager::worker_loop() {
     changed_.notify_all();
     work_.notify_all();  // a paced job's worker is free for the next paced one
   }
+}
+
+void JobManager::shared_worker_loop() {
+  while (true) {
+    bool paced_ok;
+    std::uint64_t gen;
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      if (stopping_) return;
+      if (draining_) {
+        work_.wait(lock, [&] { return stopping_; });
+        return;
+      }
+      paced_ok = running_paced_ < static_cast<std::size_t>(options_.max_paced_workers);
+      gen = wake_gen_;
+    }
+    std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds);
+    if (!claimed) {
+      // Nothing to claim: until a replica queues or changes a job (the
+      // store's listener), or a second passes (a missed notification, the
+      // store away).
+      std::unique_lock<std::mutex> lock(mu_);
+      work_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_ || draining_ || wake_gen_ != gen; });
+      continue;
+    }
+    if (claimed->damaged) {
+      // Its row does not parse: it ends FAILED, saying so (the scenario's
+      // bytes stay in the row), rather than going round the replicas.
+      v1::Job failed;
+      failed.set_job_id(claimed->job.job_id());
+      failed.set_state(v1::JOB_STATE_FAILED);
+      failed.set_error(damaged_message(failed.job_id()));
+      failed.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
+      *failed.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      log().error(failed.error() + "; not run");
+      persist(claimed->seq, failed, nullptr, nullptr, nullptr, false);
+      continue;
+    }
+    auto rec = std::make_shared<Record>();
+    rec->seq = claimed->seq;
+    rec->job = std::move(claimed->job);
+    rec->scenario = std::move(claimed->scenario);
+    v1::Job snapshot;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      ++scenarios_in_memory_;
+      rec->job.set_state(v1::JOB_STATE_RUNNING);
+      rec->job.set_progress(0);
+      rec->job.set_sim_time(0);
+      *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
+      by_id_[rec->job.job_id()] = rec;
+      by_seq_[rec->seq] = rec;
+      if (paced(rec->scenario)) ++running_paced_;
+      ++running_;
+      bump(*rec);
+      snapshot = rec->job;
+    }
+    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false);
+    if (listener_) listener_->on_job(snapshot);
+    if (log().enabled(LogLevel::debug)) log().debug("job " + snapshot.job_id() + " claimed, running");
+    run(rec);
+    changed_.notify_all();
+  }
+}
+
+void JobManager::shared_tick() {
+  std::optional<std::vector<SharedQueue::Held>> held = shared_->renew(options_.lease_seconds);
+  std::vector<std::pair<std::int64_t, v1::Job>> progress;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto& [seq, rec] : by_seq_) {
+      if (rec->job.state() != v1::JOB_STATE_RUNNING) continue;
+      if (held) {
+        const auto h = std::find_if(held->begin(), held->end(),
+                                    [&](const SharedQueue::Held& x) { return x.job_id == rec->job.job_id(); });
+        if (h == held->end()) {
+          // Not renewed: the lease expired (this replica was cut off for
+          // longer than it) and the job went back to the queue. Stopped here;
+          // its end would be refused as a late write anyway.
+          if (!rec->cancel) log().warn("job " + rec->job.job_id() + ": lease lost, stopping it here");
+          rec->cancel = true;
+          continue;
+        }
+        if (h->cancel_requested && !rec->cancel) {
+          rec->cancel_requested = true;
+          rec->cancel = true;
+        }
+      }
+      progress.emplace_back(seq, rec->job);
+    }
+  }
+  // The running jobs' progress, for watchers at other replicas.
+  for (const auto& [seq, job] : progress) persist(seq, job, nullptr, nullptr, nullptr, false);
+  if (const int n = shared_->requeue_expired(); n > 0)
+    log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases went back to the queue");
 }
 
 void JobManager::run(const std::shared_ptr<Record>& rec) {
@@ -588,12 +850,29 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     *job.mutable_finished_at() = TimeUtil::GetCurrentTime();
   }
   const bool was_paced = paced(rec->scenario);
+  if (shared_ && draining_ && snapshot.state() == v1::JOB_STATE_CANCELLED && !rec->cancel_requested) {
+    // A replica shutting down gives the job back to the queue (drain() does,
+    // once every worker is done), for another replica to run from the start.
+    std::lock_guard<std::mutex> lock(mu_);
+    --running_;
+    if (was_paced) --running_paced_;
+    by_id_.erase(rec->job.job_id());
+    by_seq_.erase(rec->seq);
+    release_scenario(*rec);
+    bump(*rec);
+    return;
+  }
   persist(rec->seq, snapshot, nullptr, result, nullptr, false, [this, rec, snapshot, result, was_paced](bool) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       rec->job = snapshot;
       rec->result = result;
       bump(*rec);
+      if (shared_) {
+        // Its end is in the database, where every replica reads it.
+        by_id_.erase(rec->job.job_id());
+        by_seq_.erase(rec->seq);
+      }
       // In the same critical section as the terminal state: whoever sees the
       // job finished sees it no longer counted as running.
       --running_;
@@ -630,12 +909,12 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
     const bool finished = terminal(job.state());
     if (rec)
       w->after_commit = [this, rec, has_result, finished, result_bytes] {
-        if (has_result) cache_result(rec);
+        if (has_result && !shared_) cache_result(rec);
         if (finished) {
           {
             std::lock_guard<std::mutex> lock(mu_);
             release_scenario(*rec);
-            if (has_result && by_id_.count(rec->job.job_id())) {
+            if (has_result && !shared_ && by_id_.count(rec->job.job_id())) {
               retained_bytes_ += result_bytes - rec->stored_bytes;
               rec->stored_bytes = result_bytes;
             }
@@ -661,6 +940,7 @@ std::size_t JobManager::retained_bytes() const {
 }
 
 std::size_t JobManager::enforce_retention() {
+  if (shared_) return 0;  // not on a shared store yet (docs/server.md)
   std::vector<std::string> evicted;
   std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
   {
@@ -716,13 +996,19 @@ std::size_t JobManager::enforce_retention() {
 }
 
 void JobManager::janitor_loop() {
+  // Retention once a minute; with a shared store, a lease round every
+  // min(1 s, lease / 3).
+  const auto period = shared_ ? std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::duration<double>(
+                                    std::min(1.0, options_.lease_seconds / 3)))
+                              : std::chrono::milliseconds(60000);
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mu_);
-      janitor_wake_.wait_for(lock, std::chrono::seconds(60), [&] { return stopping_; });
+      janitor_wake_.wait_for(lock, period, [&] { return stopping_; });
       if (stopping_) return;
     }
-    enforce_retention();  // age: also when no job finishes
+    if (shared_) shared_tick();
+    else enforce_retention();  // age: also when no job finishes
   }
 }
 
@@ -773,9 +1059,10 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   v1::Sweep s;
   {
     std::lock_guard<std::mutex> lock(mu_);
+    const std::int64_t n = shared_ ? shared_->next_sweep_seq() : next_sweep_++;
+    if (n <= 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
     char id[64];
-    std::snprintf(id, sizeof id, "%s-s%06lld", store_.server_id().c_str(),
-                  static_cast<long long>(next_sweep_++));
+    std::snprintf(id, sizeof id, "%s-s%06lld", store_.server_id().c_str(), static_cast<long long>(n));
     s.set_sweep_id(id);
   }
   for (const schema::Axis& a : axes) s.add_axis_paths(a.path);
@@ -794,7 +1081,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   // Acknowledged once the store has the sweep and, before it, all its jobs.
   if (!persist(0, v1::Job(), nullptr, nullptr, &s, /*wait=*/true))
     return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
-  {
+  if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;
   }
@@ -802,6 +1089,27 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
 }
 
 Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const {
+  if (shared_) {
+    // Its points run at every replica: their states are the database's.
+    std::optional<v1::Sweep> stored = shared_->get_sweep(sweep_id);
+    if (!stored) {
+      if (store_.unreachable())
+        return Status::error(Code::unavailable, "the job store cannot be reached: " + store_.last_error());
+      return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
+    }
+    sweep = std::move(*stored);
+    std::unordered_map<std::string, v1::Job> jobs;
+    for (v1::Job& j : shared_->sweep_jobs(sweep_id)) jobs[j.job_id()] = std::move(j);
+    int finished = 0;
+    for (v1::SweepRow& row : *sweep.mutable_rows()) {
+      auto it = jobs.find(row.job_id());
+      if (it != jobs.end()) fill_row(it->second, row);
+      if (terminal(row.state())) ++finished;
+    }
+    sweep.set_finished(finished);
+    sweep.set_total(sweep.rows_size());
+    return {};
+  }
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
@@ -870,6 +1178,10 @@ void JobManager::drain(std::chrono::milliseconds grace) {
   workers_.clear();
   // Flush: a waited write is committed after everything queued before it.
   persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);
+  if (shared_) {
+    if (const int n = shared_->release_mine(); n > 0)
+      log().info("draining: " + std::to_string(n) + " running job(s) given back to the queue for another replica");
+  }
 }
 
 }  // namespace impactsim::server

@@ -28,6 +28,7 @@
 #include "job_store.hpp"
 #include "log.hpp"
 #include "request_checks.hpp"
+#include "shared_queue.hpp"
 #include "status.hpp"
 #include "store_writer.hpp"
 #include "sweep_planner.hpp"
@@ -60,6 +61,10 @@ struct JobManagerOptions {
   // ... or while their stored results take more than this many bytes in
   // all (0: no limit). Unfinished jobs are never evicted.
   std::size_t retain_bytes = std::size_t{4} << 30;
+  // With a shared store (PostgreSQL, replicas): a claimed job's lease. Its
+  // replica renews it every min(1 s, lease / 3); a replica that stops
+  // renewing for this long has its running jobs re-queued by the others.
+  double lease_seconds = 10.0;
   // What the manager cannot return to a caller (a failed store write, jobs
   // the drain cancelled) and, at debug, each job's states. nullptr: stderr,
   // at info.
@@ -147,6 +152,9 @@ class JobManager {
   // wait once for all their jobs).
   Status enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
                  const std::string& sweep_id, v1::Job& job);
+  Status enqueue_shared(const v1::Scenario& scenario, const core::Scenario& converted,
+                        const std::string& hash, const std::string& key, bool wait,
+                        const std::string& sweep_id, v1::Job& job);
   void worker_loop();
   // The first queued job a worker may take (mu_ held): the oldest, but for
   // paced jobs once max_paced_workers of them run. queue_.end() if none.
@@ -162,11 +170,19 @@ class JobManager {
   // A job whose end is persisted gives its scenario back (mu_ held).
   void release_scenario(Record& rec);
   void janitor_loop();
+  // With a shared store: claims jobs from it instead of the memory queue.
+  void shared_worker_loop();
+  // With a shared store: one lease round (renew, cancels asked for at other
+  // replicas, progress, expired leases of others re-queued).
+  void shared_tick();
+  // A job this replica does not hold, as the shared store has it.
+  Status shared_get(const std::string& job_id, StoredJob& out) const;
   void bump(Record& rec);  // mu_ held: new version, wake watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
 
   JobStore& store_;
+  SharedQueue* const shared_;  // the store's queue (PostgreSQL), or nullptr
   JobManagerOptions options_;
   JobListener* listener_;
 
@@ -184,6 +200,7 @@ class JobManager {
   std::size_t retained_bytes_ = 0;
   std::thread janitor_;
   std::condition_variable janitor_wake_;
+  std::uint64_t wake_gen_ = 0;  // bumped by the shared store's listener (mu_)
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;

@@ -2,8 +2,9 @@
 // survive a restart unchanged and interrupted jobs are found again. An
 // interface with two backends:
 //   - SQLite (sqlite_store.hpp), the embedded default: one file, one server;
-//   - PostgreSQL (pg_store.hpp), `--store postgresql://...`: a database
-//     server, local or remote (one impactsim-server per database for now).
+//   - PostgreSQL (pg_store.hpp), `--store postgresql://...`: one database
+//     that any number of replicas share, with the job queue in it
+//     (queue(), shared_queue.hpp).
 // The job manager writes from a single writer thread (store_writer.hpp), in
 // transactions that are all or nothing on both backends.
 #pragma once
@@ -61,6 +62,9 @@ class JobStore {
   virtual std::optional<v1::Scenario> get_scenario(const std::string& job_id) = 0;
   // The last error; safe to call at any time, also inside a Transaction.
   std::string last_error() const;
+  // The job queue shared with other replicas, if this store has one
+  // (PostgreSQL); nullptr: the job manager queues in memory (SQLite).
+  virtual class SharedQueue* queue() { return nullptr; }
   // True while the store cannot be reached (a database server restarting):
   // a write that failed for that reason is worth retrying. Never for SQLite.
   virtual bool unreachable() { return false; }

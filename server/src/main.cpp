@@ -119,6 +119,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-job-seconds", opts.max_job_seconds,
                  "Longest wall time of one job, s; over it the job ends FAILED (time limit) with its partial result (0: none)")
       ->envname("IMPACTSIM_MAX_JOB_SECONDS")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--lease-seconds", opts.lease_seconds,
+                 "With a PostgreSQL store (replicas): how long a claimed job stays this replica's without a "
+                 "renewal; a replica that dies has its running jobs re-queued by the others after this")
+      ->envname("IMPACTSIM_LEASE_SECONDS")->capture_default_str()->check(CLI::Range(0.5, 3600.0));
   app.add_option("--max-paced-workers", opts.max_paced_workers,
                  "Most workers running paced jobs (stream.realtime_factor) at once (0: half the workers, at least 1)")
       ->envname("IMPACTSIM_MAX_PACED_WORKERS")->capture_default_str()->check(CLI::NonNegativeNumber);

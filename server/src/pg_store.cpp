@@ -1,8 +1,12 @@
 #include "pg_store.hpp"
 
+#include <google/protobuf/util/time_util.h>
+
 #include <libpq-fe.h>
+#include <poll.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstring>
 #include <vector>
 
@@ -40,11 +44,14 @@ std::int64_t big_endian_int(const char* p, int n) {
 constexpr const char* kSchemaV1 = R"sql(
 CREATE TABLE meta(key text PRIMARY KEY, value text NOT NULL);
 CREATE SEQUENCE job_seq;
+CREATE SEQUENCE sweep_seq;
 CREATE TABLE jobs(
   seq bigint PRIMARY KEY,
   job_id text NOT NULL UNIQUE,
   state integer NOT NULL,
   idempotency_key text,
+  sweep_id text,
+  paced boolean NOT NULL DEFAULT false,
   job bytea NOT NULL,
   scenario bytea NOT NULL,
   owner text,
@@ -52,16 +59,21 @@ CREATE TABLE jobs(
   cancel_requested boolean NOT NULL DEFAULT false);
 CREATE UNIQUE INDEX jobs_idempotency_key ON jobs(idempotency_key) WHERE idempotency_key IS NOT NULL;
 CREATE INDEX jobs_queued ON jobs(seq) WHERE state = 1;
+CREATE INDEX jobs_running ON jobs(owner) WHERE state = 2;
+CREATE INDEX jobs_sweep ON jobs(sweep_id) WHERE sweep_id IS NOT NULL;
 CREATE TABLE results(job_id text PRIMARY KEY, result bytea NOT NULL);
 CREATE TABLE sweeps(sweep_id text PRIMARY KEY, pos bigserial, sweep bytea NOT NULL);
+-- A job queued, claimed, re-queued, changed or deleted wakes every replica
+-- that listens (idle workers claim, watchers read again). Lease renewals
+-- touch neither column and wake nobody.
+CREATE FUNCTION impactsim_notify() RETURNS trigger LANGUAGE plpgsql AS $$
+BEGIN PERFORM pg_notify('impactsim_jobs', ''); RETURN NULL; END $$;
+CREATE TRIGGER jobs_changed AFTER INSERT OR DELETE OR UPDATE OF state, job ON jobs
+  FOR EACH ROW EXECUTE FUNCTION impactsim_notify();
 )sql";
 
 // Any two servers migrating the same database at once: the second waits.
 constexpr const char* kMigrationLock = "SELECT pg_advisory_xact_lock(727001700)";
-// The session lock that makes a database one server's (advisory locks are
-// per database). It goes with the holder's connection, however the holder
-// ends; a server that reconnects takes it again.
-constexpr const char* kServerLock = "SELECT pg_try_advisory_lock(727001701)::integer::bigint";
 
 std::string host_name() {
   char name[256] = {0};
@@ -136,10 +148,6 @@ std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& erro
     error = "cannot open the store " + store->describe() + ": " + store->last_error();
     return nullptr;
   }
-  if (!store->lock(error)) {
-    error = "the store " + store->describe() + error;
-    return nullptr;
-  }
   if (!store->migrate(error)) {
     error = "cannot use the store " + store->describe() + ": " + error;
     return nullptr;
@@ -169,7 +177,11 @@ std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& erro
   return store;
 }
 
-PgStore::~PgStore() { PQfinish(conn_); }
+PgStore::~PgStore() {
+  stop_listening_ = true;
+  if (listener_.joinable()) listener_.join();
+  PQfinish(conn_);
+}
 
 bool PgStore::unreachable() {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -178,8 +190,7 @@ bool PgStore::unreachable() {
 
 bool PgStore::connected() {
   if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) return true;
-  const bool again = conn_ != nullptr;
-  if (again) {
+  if (conn_ != nullptr) {
     PQreset(conn_);
   } else {
     // The URI last, so that what it says wins over these defaults.
@@ -194,14 +205,7 @@ bool PgStore::connected() {
     const char* host = PQhost(conn_);
     where_ = std::string(PQdb(conn_)) + "@" + (host && host[0] == '/' ? std::string(host) : std::string(host ? host : "")) +
              ":" + PQport(conn_);
-    std::string why;
-    if (!again || lock(why)) return true;
-    // Another server took the database while this one was cut off: this
-    // one must not write to it any more.
-    set_error("the store " + describe() + why);
-    PQfinish(conn_);
-    conn_ = nullptr;
-    return false;
+    return true;
   }
   set_error(conn_ ? trimmed(PQerrorMessage(conn_)) : "out of memory");
   if (where_.empty()) {
@@ -209,21 +213,6 @@ bool PgStore::connected() {
     const std::size_t at = uri_.rfind('@');
     where_ = at == std::string::npos ? uri_ : uri_.substr(at + 1);
   }
-  return false;
-}
-
-bool PgStore::lock(std::string& error) {
-  Query q(conn_, kServerLock);
-  if (q.ok() && q.rows() == 1 && q.integer(0, 0) == 1) return true;
-  if (!q.ok()) {
-    error = ": cannot take its lock: " + q.error();
-    return false;
-  }
-  Query holder(conn_, "SELECT value FROM meta WHERE key = 'opened_by'");
-  const std::string who = holder.ok() && holder.rows() == 1 ? " (" + holder.bytes(0, 0) + ")" : "";
-  error = " is in use by another impactsim-server" + who +
-          ", which holds its lock; this version runs one server per database: stop that one or give this one "
-          "another --store";
   return false;
 }
 
@@ -385,13 +374,29 @@ class PgStore::PgBatch final : public JobStore::Batch {
   bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) override {
     if (!open_ || failed_) return false;
     if (scenario != nullptr) {
-      if (!run("INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
-               "VALUES($1::bigint, $2, $3::integer, $4, $5, $6)",
+      if (!run("INSERT INTO jobs(seq, job_id, state, idempotency_key, sweep_id, paced, job, scenario) "
+               "VALUES($1::bigint, $2, $3::integer, $4, $5, $6::boolean, $7, $8)",
                {integer(seq), text(job.job_id()), integer(job.state()),
                 job.idempotency_key().empty() ? null_param() : text(job.idempotency_key()),
+                job.sweep_id().empty() ? null_param() : text(job.sweep_id()),
+                text(scenario->stream().realtime_factor() > 0 ? "true" : "false"),
                 bytes(job.SerializeAsString()), bytes(scenario->SerializeAsString())}))
         return false;
       store_.note_seq(seq);
+      return true;
+    }
+    if (!store_.replica_.empty()) {
+      // A replica writes a job only while it holds the job's claim.
+      Query q(store_.conn_,
+              "UPDATE jobs SET state = $2::integer, job = $3, "
+              "owner = CASE WHEN $2::integer = 2 THEN owner END, "
+              "lease_until = CASE WHEN $2::integer = 2 THEN lease_until END "
+              "WHERE seq = $1::bigint AND owner = $4 AND state = 2",
+              {integer(seq), integer(job.state()), bytes(job.SerializeAsString()), text(store_.replica_)});
+      if (!q.ok()) return fail(q.error());
+      if (q.affected() != 1)
+        return fail("job " + job.job_id() + " is not this replica's any more (its lease expired and it went "
+                    "back to the queue, or another replica took it): this replica's late write is dropped");
       return true;
     }
     Query q(store_.conn_, "UPDATE jobs SET state = $2::integer, job = $3 WHERE seq = $1::bigint",
@@ -446,5 +451,286 @@ class PgStore::PgBatch final : public JobStore::Batch {
 };
 
 std::unique_ptr<JobStore::Batch> PgStore::begin() { return std::make_unique<PgBatch>(*this); }
+
+// ---------------------------------------------------------------- the shared queue
+
+namespace {
+
+// A job read from its row: the state column is the truth (a re-queue sets
+// only the column); a job back in the queue has not started.
+StoredJob row_job(std::int64_t seq, const std::string& blob, const std::string& job_id, std::int64_t state) {
+  StoredJob j;
+  j.seq = seq;
+  if (!j.job.ParseFromString(blob) || j.job.job_id() != job_id) {
+    j = StoredJob();
+    j.seq = seq;
+    j.job.set_job_id(job_id);
+    j.damaged = true;
+    return j;
+  }
+  const auto st = static_cast<v1::JobState>(state);
+  if (j.job.state() != st && st == v1::JOB_STATE_QUEUED) {
+    j.job.set_progress(0);
+    j.job.set_sim_time(0);
+    j.job.clear_started_at();
+  }
+  j.job.set_state(st);
+  return j;
+}
+
+Param seconds(double s) { return Param{std::to_string(s), false, false}; }
+
+}  // namespace
+
+void PgStore::set_replica(const std::string& replica) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  replica_ = replica;
+}
+
+std::int64_t PgStore::next_value(const char* sequence) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string sql = std::string("SELECT nextval('") + sequence + "')::bigint";
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, sql.c_str());
+    if (q.ok() && q.rows() == 1) return q.integer(0, 0);
+    set_error(q.error());
+  }
+  return 0;
+}
+
+std::int64_t PgStore::next_job_seq() { return next_value("job_seq"); }
+std::int64_t PgStore::next_sweep_seq() { return next_value("sweep_seq"); }
+
+std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return std::nullopt;
+  Query q(conn_,
+          "UPDATE jobs SET state = 2, owner = $1, lease_until = now() + make_interval(secs => $2::float8), "
+          "cancel_requested = false "
+          "WHERE seq = (SELECT seq FROM jobs WHERE state = 1 AND ($3::boolean OR NOT paced) "
+          "ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) "
+          "RETURNING seq, job, job_id, scenario",
+          {text(replica_), seconds(lease_seconds), text(paced_ok ? "true" : "false")});
+  if (!q.ok()) {
+    set_error(q.error());
+    return std::nullopt;
+  }
+  if (q.rows() != 1) return std::nullopt;
+  StoredJob j = row_job(q.integer(0, 0), q.bytes(0, 1), q.bytes(0, 2), v1::JOB_STATE_RUNNING);
+  if (!j.damaged && !j.scenario.ParseFromString(q.bytes(0, 3))) {
+    j.damaged = true;
+    j.job = v1::Job();
+    j.job.set_job_id(q.bytes(0, 2));
+  }
+  return j;
+}
+
+std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_seconds) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return std::nullopt;
+  Query q(conn_,
+          "UPDATE jobs SET lease_until = now() + make_interval(secs => $2::float8) "
+          "WHERE owner = $1 AND state = 2 RETURNING job_id, cancel_requested::integer::bigint",
+          {text(replica_), seconds(lease_seconds)});
+  if (!q.ok()) {
+    set_error(q.error());
+    return std::nullopt;
+  }
+  std::vector<Held> held;
+  for (int r = 0; r < q.rows(); ++r) held.push_back({q.bytes(r, 0), q.integer(r, 1) != 0});
+  return held;
+}
+
+int PgStore::requeue_expired() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return 0;
+  auto run = [&](const char* sql, const std::vector<Param>& params) {
+    Query q(conn_, sql, params);
+    if (!q.ok()) set_error(q.error());
+    return q.ok();
+  };
+  if (!run("BEGIN", {})) return 0;
+  Query expired(conn_,
+                "SELECT seq, job, job_id, cancel_requested::integer::bigint FROM jobs "
+                "WHERE state = 2 AND lease_until < now() FOR UPDATE SKIP LOCKED");
+  bool ok = expired.ok();
+  if (!ok) set_error(expired.error());
+  for (int r = 0; ok && r < expired.rows(); ++r) {
+    const std::int64_t seq = expired.integer(r, 0);
+    if (expired.integer(r, 3) == 0) {
+      ok = run("UPDATE jobs SET state = 1, owner = NULL, lease_until = NULL WHERE seq = $1::bigint", {integer(seq)});
+      continue;
+    }
+    // A cancel was asked for while it ran: it ends here, not in the queue.
+    StoredJob j = row_job(seq, expired.bytes(r, 1), expired.bytes(r, 2), v1::JOB_STATE_CANCELLED);
+    j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
+    j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
+    *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+    ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, lease_until = NULL WHERE seq = $1::bigint",
+             {integer(seq), bytes(j.job.SerializeAsString())});
+  }
+  if (!ok || !run("COMMIT", {})) {
+    run("ROLLBACK", {});
+    return 0;
+  }
+  return expired.rows();
+}
+
+int PgStore::release_mine() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return 0;
+  Query q(conn_,
+          "UPDATE jobs SET state = 1, owner = NULL, lease_until = NULL WHERE owner = $1 AND state = 2",
+          {text(replica_)});
+  if (!q.ok()) set_error(q.error());
+  return q.ok() ? static_cast<int>(q.affected()) : 0;
+}
+
+std::optional<StoredJob> PgStore::job_where(const char* sql, const std::string& arg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, sql, {text(arg)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    if (q.rows() != 1) return std::nullopt;
+    return row_job(q.integer(0, 0), q.bytes(0, 1), q.bytes(0, 2), q.integer(0, 3));
+  }
+  return std::nullopt;
+}
+
+std::optional<StoredJob> PgStore::get_job(const std::string& job_id) {
+  return job_where("SELECT seq, job, job_id, state::bigint FROM jobs WHERE job_id = $1", job_id);
+}
+
+std::optional<StoredJob> PgStore::find_by_key(const std::string& key) {
+  return job_where("SELECT seq, job, job_id, state::bigint FROM jobs WHERE idempotency_key = $1", key);
+}
+
+bool PgStore::list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
+                   std::vector<StoredJob>& out) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const char* sql = newest_first
+                        ? "SELECT seq, job, job_id, state::bigint FROM jobs WHERE ($1::bigint = 0 OR seq < $1::bigint) "
+                          "AND ($2::integer = 0 OR state = $2::integer) ORDER BY seq DESC LIMIT $3::integer"
+                        : "SELECT seq, job, job_id, state::bigint FROM jobs WHERE seq > $1::bigint "
+                          "AND ($2::integer = 0 OR state = $2::integer) ORDER BY seq LIMIT $3::integer";
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, sql, {integer(from), integer(state), integer(limit)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    for (int r = 0; r < q.rows(); ++r)
+      out.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3)));
+    return true;
+  }
+  return false;
+}
+
+std::optional<v1::Sweep> PgStore::get_sweep(const std::string& sweep_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT sweep FROM sweeps WHERE sweep_id = $1", {text(sweep_id)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    v1::Sweep s;
+    if (q.rows() != 1 || !s.ParseFromString(q.bytes(0, 0))) return std::nullopt;
+    return s;
+  }
+  return std::nullopt;
+}
+
+std::vector<v1::Job> PgStore::sweep_jobs(const std::string& sweep_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<v1::Job> jobs;
+  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
+    Query q(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE sweep_id = $1", {text(sweep_id)});
+    if (!q.ok()) {
+      set_error(q.error());
+      continue;
+    }
+    for (int r = 0; r < q.rows(); ++r)
+      jobs.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3)).job);
+    break;
+  }
+  return jobs;
+}
+
+SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return Cancel::failed;
+  auto run = [&](const char* sql, const std::vector<Param>& params) {
+    Query q(conn_, sql, params);
+    if (!q.ok()) set_error(q.error());
+    return q.ok();
+  };
+  if (!run("BEGIN", {})) return Cancel::failed;
+  Query row(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE job_id = $1 FOR UPDATE", {text(job_id)});
+  if (!row.ok() || row.rows() != 1) {
+    if (!row.ok()) set_error(row.error());
+    run("ROLLBACK", {});
+    return row.ok() ? Cancel::not_found : Cancel::failed;
+  }
+  StoredJob j = row_job(row.integer(0, 0), row.bytes(0, 1), row.bytes(0, 2), row.integer(0, 3));
+  Cancel outcome = Cancel::finished;
+  bool ok = true;
+  if (j.job.state() == v1::JOB_STATE_QUEUED) {
+    j.job.set_state(v1::JOB_STATE_CANCELLED);
+    j.job.set_error("cancelled by request before it started");
+    j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
+    *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+    ok = run("UPDATE jobs SET state = 5, job = $2 WHERE seq = $1::bigint",
+             {integer(j.seq), bytes(j.job.SerializeAsString())});
+    outcome = Cancel::cancelled;
+  } else if (j.job.state() == v1::JOB_STATE_RUNNING) {
+    ok = run("UPDATE jobs SET cancel_requested = true WHERE seq = $1::bigint", {integer(j.seq)});
+    outcome = Cancel::requested;
+  }
+  if (!ok || !run("COMMIT", {})) {
+    run("ROLLBACK", {});
+    return Cancel::failed;
+  }
+  job = j.job;
+  return outcome;
+}
+
+void PgStore::on_change(std::function<void()> wake) {
+  wake_ = std::move(wake);
+  listener_ = std::thread([this] { listen_loop(); });
+}
+
+void PgStore::listen_loop() {
+  pg_conn* conn = nullptr;
+  while (!stop_listening_) {
+    if (conn == nullptr || PQstatus(conn) != CONNECTION_OK) {
+      PQfinish(conn);
+      const char* keys[] = {"application_name", "connect_timeout", "dbname", nullptr};
+      const char* values[] = {"impactsim-server listener", "10", uri_.c_str(), nullptr};
+      conn = PQconnectdbParams(keys, values, 1);
+      PGresult* r = PQstatus(conn) == CONNECTION_OK ? PQexec(conn, "LISTEN impactsim_jobs") : nullptr;
+      const bool listening = r != nullptr && PQresultStatus(r) == PGRES_COMMAND_OK;
+      PQclear(r);
+      if (!listening) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+        continue;
+      }
+      wake_();  // whatever happened while this replica was not listening
+    }
+    pollfd fd{PQsocket(conn), POLLIN, 0};
+    if (poll(&fd, 1, 200) <= 0) continue;  // 200 ms: the stop flag is seen
+    if (PQconsumeInput(conn) == 0) continue;  // broken: connect again
+    bool any = false;
+    while (PGnotify* n = PQnotifies(conn)) {
+      any = true;
+      PQfreemem(n);
+    }
+    if (any) wake_();
+  }
+  PQfinish(conn);
+}
 
 }  // namespace impactsim::server

@@ -1,8 +1,6 @@
-// The PostgreSQL job store (libpq): `--store postgresql://user@host:port/db`.
-// One server per database for now, held by a session advisory lock that
-// goes with the holder's connection (a second server is refused, naming the
-// holder); the job queue in the database, for replicas that share one, is
-// not built yet (docs/roadmap.md).
+// The PostgreSQL job store (libpq): `--store postgresql://user@host:port/db`,
+// one database that any number of impactsim-server replicas share, with the
+// job queue in it (shared_queue.hpp).
 // the password never on the command line: libpq takes it from PGPASSWORD or
 // a password file (PGPASSFILE, ~/.pgpass, or passfile=... in the URI).
 //
@@ -10,20 +8,25 @@
 // table says which version a database has; a database newer than this
 // server is refused). One connection, serialized by a mutex; a broken
 // connection (a PostgreSQL restart) is re-established at the next use, and
-// a read that failed on it is tried once more.
+// a read that failed on it is tried once more. A second connection LISTENs
+// for the other replicas' changes.
 #pragma once
 
+#include <atomic>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 
 #include "job_store.hpp"
+#include "shared_queue.hpp"
 
 struct pg_conn;
 
 namespace impactsim::server {
 
-class PgStore final : public JobStore {
+class PgStore final : public JobStore, public SharedQueue {
  public:
   // The schema version this server writes.
   static constexpr int kSchemaVersion = 1;
@@ -42,6 +45,25 @@ class PgStore final : public JobStore {
   std::map<std::string, std::size_t> load_result_sizes() override;
   std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr) override;
   std::optional<v1::Scenario> get_scenario(const std::string& job_id) override;
+  SharedQueue* queue() override { return this; }
+
+  // SharedQueue
+  void set_replica(const std::string& replica) override;
+  const std::string& replica() const override { return replica_; }
+  std::int64_t next_job_seq() override;
+  std::int64_t next_sweep_seq() override;
+  std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) override;
+  std::optional<std::vector<Held>> renew(double lease_seconds) override;
+  int requeue_expired() override;
+  int release_mine() override;
+  std::optional<StoredJob> get_job(const std::string& job_id) override;
+  std::optional<StoredJob> find_by_key(const std::string& idempotency_key) override;
+  bool list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
+            std::vector<StoredJob>& out) override;
+  std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) override;
+  std::vector<v1::Job> sweep_jobs(const std::string& sweep_id) override;
+  Cancel cancel(const std::string& job_id, v1::Job& job) override;
+  void on_change(std::function<void()> wake) override;
 
  protected:
   std::unique_ptr<Batch> begin() override;
@@ -53,14 +75,21 @@ class PgStore final : public JobStore {
   // mutex_ held. Re-establishes a broken connection; false (error set) if
   // it cannot.
   bool connected();
-  // mutex_ held. Takes the server lock; else `error` says who holds it.
-  bool lock(std::string& error);
   bool migrate(std::string& error);
+  std::int64_t next_value(const char* sequence);
+  // One job row (seq, job, job_id, state) as readers see it.
+  std::optional<StoredJob> job_where(const char* sql, const std::string& arg);
+  void listen_loop();
 
   std::string uri_;
   std::string where_;  // db@host:port, no credentials
+  std::string replica_;  // set: this store is a replica's, and writes only the jobs it claimed
   pg_conn* conn_ = nullptr;
   std::mutex mutex_;
+  // The listener: its own connection, its own thread.
+  std::function<void()> wake_;
+  std::atomic<bool> stop_listening_{false};
+  std::thread listener_;
 };
 
 }  // namespace impactsim::server

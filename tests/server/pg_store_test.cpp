@@ -1,15 +1,24 @@
 // The PostgreSQL backend's own cases, against a real PostgreSQL the test
 // starts: no password on the command line, an unreachable server and a
 // refused login named, the schema created once and versioned (a newer one
-// refused), a second server on the same database refused naming the holder,
-// and a PostgreSQL restart survived (the lock taken again). What every backend must do is job_store_test.cpp's.
+// refused), a PostgreSQL restart survived, and the shared queue: claims
+// that never hand one job to two replicas, leases renewed, expired and
+// re-queued, a late writer refused, cancels, listing and the notifications
+// that wake the other replicas. What every backend must do is job_store_test.cpp's.
 #include "pg_store.hpp"
 
 #include <gtest/gtest.h>
 
 #include <unistd.h>
 
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <memory>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <vector>
 #include <string>
 
 #include "support/postgres.hpp"
@@ -85,22 +94,6 @@ TEST(PgStore, TheSchemaIsCreatedOnceAndVersioned) {
                          std::to_string(PgStore::kSchemaVersion) + " THEN RAISE EXCEPTION 'bad'; END IF; END $$",
                      db),
             "");
-}
-
-TEST(PgStore, ASecondServerOnTheSameDatabaseIsRefusedNamingTheHolder) {
-  const std::string uri = pg().fresh_database();
-  const std::string other = pg().fresh_database();
-  auto first = open_ok(uri);
-  ASSERT_NE(first, nullptr);
-  std::string error;
-  EXPECT_EQ(JobStore::open(uri, error), nullptr);
-  EXPECT_NE(error.find("is in use by another impactsim-server (pid " + std::to_string(getpid()) + " on "),
-            std::string::npos)
-      << error;
-  EXPECT_NE(error.find("one server per database"), std::string::npos) << error;
-  EXPECT_NE(open_ok(other), nullptr) << "the lock is the database's, not the PostgreSQL server's";
-  first.reset();  // the lock goes with its holder's connection
-  EXPECT_NE(open_ok(uri), nullptr);
 }
 
 TEST(PgStore, WhatAStoreWroteIsReadAfterAReopen) {
@@ -200,6 +193,230 @@ TEST(PgStore, WhileTheServerIsDownWritesFailNamingTheReason) {
   JobStore::Transaction tx(*store);
   EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
   EXPECT_TRUE(tx.commit());
+}
+
+// ---------------------------------------------------------------- the shared queue
+
+std::unique_ptr<JobStore> replica(const std::string& uri, const std::string& name) {
+  auto store = open_ok(uri);
+  if (store) store->queue()->set_replica(name);
+  return store;
+}
+
+// `n` queued jobs, seq 1..n, written by a store that is no replica.
+void queue_jobs(const std::string& uri, int n, bool paced = false, int first = 1) {
+  auto store = open_ok(uri);
+  ASSERT_NE(store, nullptr);
+  v1::Scenario sc;
+  if (paced) sc.mutable_stream()->set_realtime_factor(1);
+  JobStore::Transaction tx(*store);
+  for (int i = first; i < first + n; ++i)
+    ASSERT_TRUE(tx.put_job(i, job("q-" + std::to_string(i), v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+  ASSERT_TRUE(tx.commit());
+}
+
+TEST(PgQueue, ClaimsNeverHandOneJobToTwoReplicas) {
+  const std::string uri = pg().fresh_database();
+  constexpr int kJobs = 300;
+  queue_jobs(uri, kJobs);
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  std::mutex mu;
+  std::vector<std::string> claimed;
+  std::vector<std::thread> workers;
+  for (JobStore* store : {a.get(), b.get()})
+    for (int w = 0; w < 3; ++w)
+      workers.emplace_back([&, store] {
+        while (std::optional<StoredJob> j = store->queue()->claim(true, 30)) {
+          EXPECT_EQ(j->job.state(), v1::JOB_STATE_RUNNING);
+          std::lock_guard<std::mutex> lock(mu);
+          claimed.push_back(j->job.job_id());
+        }
+      });
+  for (auto& t : workers) t.join();
+  EXPECT_EQ(claimed.size(), static_cast<std::size_t>(kJobs));
+  EXPECT_EQ(std::set<std::string>(claimed.begin(), claimed.end()).size(), static_cast<std::size_t>(kJobs))
+      << "a job was claimed twice";
+  const auto held_a = a->queue()->renew(30), held_b = b->queue()->renew(30);
+  ASSERT_TRUE(held_a && held_b);
+  EXPECT_EQ(held_a->size() + held_b->size(), static_cast<std::size_t>(kJobs));
+  EXPECT_GT(held_a->size(), 0u);
+  EXPECT_GT(held_b->size(), 0u);
+}
+
+TEST(PgQueue, OldestFirstAndPacedJobsOnlyWhenAllowed) {
+  const std::string uri = pg().fresh_database();
+  queue_jobs(uri, 1, /*paced=*/true, 1);
+  queue_jobs(uri, 1, /*paced=*/false, 2);
+  auto a = replica(uri, "a");
+  ASSERT_NE(a, nullptr);
+  std::optional<StoredJob> j = a->queue()->claim(/*paced_ok=*/false, 30);
+  ASSERT_TRUE(j);
+  EXPECT_EQ(j->seq, 2) << "the paced one is skipped";
+  EXPECT_FALSE(a->queue()->claim(false, 30));
+  j = a->queue()->claim(true, 30);
+  ASSERT_TRUE(j);
+  EXPECT_EQ(j->seq, 1);
+  EXPECT_TRUE(j->scenario.stream().realtime_factor() > 0) << "the claim brings the scenario";
+}
+
+TEST(PgQueue, AnExpiredLeaseRequeuesTheJobAndTheLateWriterLoses) {
+  const std::string uri = pg().fresh_database();
+  queue_jobs(uri, 1);
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  std::optional<StoredJob> mine = a->queue()->claim(true, 0.3);
+  ASSERT_TRUE(mine);
+  EXPECT_EQ(b->queue()->requeue_expired(), 0) << "not expired yet";
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  EXPECT_EQ(b->queue()->requeue_expired(), 1);
+  EXPECT_EQ(b->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_QUEUED);
+  std::optional<StoredJob> theirs = b->queue()->claim(true, 30);
+  ASSERT_TRUE(theirs);
+  EXPECT_EQ(theirs->job.job_id(), "q-1");
+  // a wakes up and writes its end: refused, and told why.
+  v1::Job done = mine->job;
+  done.set_state(v1::JOB_STATE_SUCCEEDED);
+  {
+    JobStore::Transaction tx(*a);
+    EXPECT_FALSE(tx.put_job(mine->seq, done, nullptr));
+    EXPECT_FALSE(tx.commit());
+  }
+  EXPECT_NE(a->last_error().find("is not this replica's any more"), std::string::npos) << a->last_error();
+  EXPECT_TRUE(a->queue()->renew(30)->empty()) << "a holds nothing";
+  ASSERT_EQ(b->queue()->renew(30)->size(), 1u);
+  {
+    JobStore::Transaction tx(*b);
+    EXPECT_TRUE(tx.put_job(theirs->seq, done, nullptr)) << b->last_error();
+    EXPECT_TRUE(tx.commit());
+  }
+  EXPECT_EQ(a->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(b->queue()->renew(30)->empty()) << "a finished job holds no lease";
+}
+
+TEST(PgQueue, CancelQueuedRunningAndFinishedJobs) {
+  const std::string uri = pg().fresh_database();
+  queue_jobs(uri, 3);
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  std::optional<StoredJob> running = a->queue()->claim(true, 30);  // q-1
+  ASSERT_TRUE(running);
+  v1::Job j;
+  EXPECT_EQ(b->queue()->cancel("q-2", j), SharedQueue::Cancel::cancelled);
+  EXPECT_EQ(j.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(a->queue()->get_job("q-2")->job.error(), "cancelled by request before it started");
+  EXPECT_EQ(b->queue()->cancel("q-1", j), SharedQueue::Cancel::requested);
+  const auto held = a->queue()->renew(30);
+  ASSERT_TRUE(held);
+  ASSERT_EQ(held->size(), 1u);
+  EXPECT_TRUE((*held)[0].cancel_requested) << "the replica running it reads the request at its renewal";
+  EXPECT_EQ(b->queue()->cancel("q-2", j), SharedQueue::Cancel::finished);
+  EXPECT_EQ(b->queue()->cancel("nope", j), SharedQueue::Cancel::not_found);
+  // A cancel asked for at a replica that then died: the job ends at lease expiry.
+  std::optional<StoredJob> orphan = b->queue()->claim(true, 0.2);  // q-3
+  ASSERT_TRUE(orphan);
+  EXPECT_EQ(a->queue()->cancel("q-3", j), SharedQueue::Cancel::requested);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  EXPECT_EQ(a->queue()->requeue_expired(), 1);
+  EXPECT_EQ(a->queue()->get_job("q-3")->job.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_FALSE(a->queue()->claim(true, 30)) << "a cancelled job is not queued again";
+}
+
+TEST(PgQueue, ListGetAndKeysAreEveryReplicas) {
+  const std::string uri = pg().fresh_database();
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  const std::int64_t s1 = a->queue()->next_job_seq(), s2 = b->queue()->next_job_seq(), s3 = a->queue()->next_job_seq();
+  EXPECT_LT(s1, s2);
+  EXPECT_LT(s2, s3) << "one sequence for every replica";
+  v1::Scenario sc;
+  for (int i = 1; i <= 5; ++i) {
+    JobStore& by = i % 2 ? *a : *b;
+    JobStore::Transaction tx(by);
+    v1::Job q = job("k-" + std::to_string(i), v1::JOB_STATE_QUEUED);
+    q.set_idempotency_key("key-" + std::to_string(i));
+    q.set_sweep_id(i <= 3 ? "sw" : "");
+    ASSERT_TRUE(tx.put_job(i, q, &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  {
+    // The same key at the other replica is refused by the database.
+    JobStore::Transaction tx(*b);
+    v1::Job dup = job("k-9", v1::JOB_STATE_QUEUED);
+    dup.set_idempotency_key("key-1");
+    EXPECT_FALSE(tx.put_job(9, dup, &sc));
+  }
+  EXPECT_EQ(b->queue()->find_by_key("key-1")->job.job_id(), "k-1");
+  EXPECT_FALSE(b->queue()->find_by_key("key-9"));
+  std::vector<StoredJob> page;
+  ASSERT_TRUE(b->queue()->list(v1::JOB_STATE_UNSPECIFIED, 0, 2, false, page));
+  ASSERT_EQ(page.size(), 2u);
+  EXPECT_EQ(page[0].seq, 1);
+  EXPECT_EQ(page[1].seq, 2);
+  page.clear();
+  ASSERT_TRUE(b->queue()->list(v1::JOB_STATE_UNSPECIFIED, 2, 10, false, page));
+  ASSERT_EQ(page.size(), 3u);
+  EXPECT_EQ(page[0].seq, 3);
+  page.clear();
+  ASSERT_TRUE(b->queue()->list(v1::JOB_STATE_UNSPECIFIED, 0, 2, true, page));
+  ASSERT_EQ(page.size(), 2u);
+  EXPECT_EQ(page[0].seq, 5);
+  EXPECT_EQ(page[1].seq, 4);
+  page.clear();
+  ASSERT_TRUE(b->queue()->list(v1::JOB_STATE_UNSPECIFIED, 4, 10, true, page));
+  ASSERT_EQ(page.size(), 3u);
+  EXPECT_EQ(page[0].seq, 3);
+  ASSERT_TRUE(a->queue()->claim(true, 30));  // k-1 runs
+  page.clear();
+  ASSERT_TRUE(b->queue()->list(v1::JOB_STATE_RUNNING, 0, 10, false, page));
+  ASSERT_EQ(page.size(), 1u);
+  EXPECT_EQ(page[0].job.job_id(), "k-1");
+  EXPECT_EQ(page[0].job.state(), v1::JOB_STATE_RUNNING) << "the state column wins over the blob";
+  EXPECT_EQ(b->queue()->sweep_jobs("sw").size(), 3u);
+  EXPECT_FALSE(b->queue()->get_job("nope"));
+}
+
+TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
+  const std::string uri = pg().fresh_database();
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  std::mutex mu;
+  std::condition_variable cv;
+  int wakes = 0;
+  b->queue()->on_change([&] {
+    std::lock_guard<std::mutex> lock(mu);
+    ++wakes;
+    cv.notify_all();
+  });
+  auto wait_for_wake = [&](int n) {
+    std::unique_lock<std::mutex> lock(mu);
+    return cv.wait_for(lock, std::chrono::seconds(10), [&] { return wakes >= n; });
+  };
+  ASSERT_TRUE(wait_for_wake(1)) << "the listener's first wake, once it listens";
+  int before;
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    before = wakes;
+  }
+  v1::Scenario sc;
+  {
+    JobStore::Transaction tx(*a);
+    ASSERT_TRUE(tx.put_job(1, job("w-1", v1::JOB_STATE_QUEUED), &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  EXPECT_TRUE(wait_for_wake(before + 1)) << "a's insert did not wake b";
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    before = wakes;
+  }
+  ASSERT_TRUE(a->queue()->claim(true, 30));
+  EXPECT_TRUE(wait_for_wake(before + 1)) << "a's claim did not wake b";
+  b.reset();  // stops its listener
 }
 
 }  // namespace

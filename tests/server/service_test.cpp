@@ -1120,7 +1120,9 @@ class OnPostgres : public Fixture {
 };
 
 TEST_F(OnPostgres, JobsAndResultsSurviveASigkillOfTheServer) {
-  start_on_pg(kLongJobs);
+  std::vector<std::string> args = kLongJobs;
+  args.insert(args.end(), {"--lease-seconds", "2"});
+  start_on_pg(args);
   EXPECT_NE(server_->log().find("store PostgreSQL "), std::string::npos) << server_->log();
   const v1::Scenario proposed = paper(core::Preset::proposed);
   const v1::Job finished = submit(proposed);
@@ -1129,12 +1131,21 @@ TEST_F(OnPostgres, JobsAndResultsSurviveASigkillOfTheServer) {
   EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(got.summary(), in_process(proposed).summary()));
   const std::string before = got.SerializeAsString();
   const v1::Job interrupted = submit(long_job());
-  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);
+  const std::string first_start = wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING).started_at().SerializeAsString();
   EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
 
-  start_on_pg(kLongJobs);  // the same database
+  start_on_pg(args);  // the same database
   EXPECT_EQ(result(finished.job_id(), true).SerializeAsString(), before);
-  wait_for(interrupted.job_id(), v1::JOB_STATE_RUNNING);  // re-queued, runs again
+  // Its lease (2 s) expires and it runs again, claimed by the new server.
+  v1::Job again;
+  for (int i = 0; i < 3000; ++i) {
+    again = get(interrupted.job_id());
+    if (again.state() == v1::JOB_STATE_RUNNING && again.started_at().SerializeAsString() != first_start) break;
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_EQ(again.state(), v1::JOB_STATE_RUNNING);
+  ASSERT_NE(again.started_at().SerializeAsString(), first_start) << "never claimed again";
+  EXPECT_NE(server_->log().find("went back to the queue"), std::string::npos) << server_->log();
   v1::CancelJobRequest cancel;
   cancel.set_job_id(interrupted.job_id());
   v1::Job resp;
@@ -1184,18 +1195,6 @@ TEST_F(OnPostgres, APostgresRestartMidRunLosesNothing) {
   }
 }
 
-TEST_F(OnPostgres, ASecondServerOnTheSameDatabaseRefusesToStartNamingTheHolder) {
-  start_on_pg();
-  const testing::ProcessResult second = testing::run_command(
-      "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store " + uri_);
-  EXPECT_EQ(second.exit_code, 1) << second.err;
-  EXPECT_NE(second.err.find("is in use by another impactsim-server (pid " + std::to_string(server_->pid())),
-            std::string::npos)
-      << second.err;
-  v1::ListJobsResponse jobs;
-  EXPECT_TRUE(stub_->ListJobs(ctx().get(), v1::ListJobsRequest(), &jobs).ok()) << "the first still serves";
-}
-
 TEST_F(OnPostgres, AnUnreachableDatabaseOrAPasswordInTheUriRefusesToStart) {
   const testing::ProcessResult down = testing::run_command(
       "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store postgresql://postgres@127.0.0.1:1/x");
@@ -1206,6 +1205,186 @@ TEST_F(OnPostgres, AnUnreachableDatabaseOrAPasswordInTheUriRefusesToStart) {
       std::to_string(pg_->port()) + "/postgres");
   EXPECT_EQ(password.exit_code, 1) << password.err;
   EXPECT_NE(password.err.find("carries a password"), std::string::npos) << password.err;
+}
+
+// ---------------------------------------------------------------- replicas
+
+// Two or three servers on one PostgreSQL database: any replica answers for
+// any job, and the queue is the database's.
+class Replicas : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string error;
+    pg_ = testing::PostgresServer::start(error);
+    ASSERT_NE(pg_, nullptr) << error;
+    uri_ = pg_->fresh_database();
+    ASSERT_FALSE(uri_.empty());
+  }
+  void TearDown() override {
+    servers_.clear();
+    for (const std::string& d : dirs_) std::filesystem::remove_all(d);
+    pg_.reset();
+  }
+  // Starts replica i (again, if it was stopped).
+  void start(std::size_t i, std::vector<std::string> args = {}) {
+    if (dirs_.size() <= i) dirs_.resize(i + 1), servers_.resize(i + 1), stubs_.resize(i + 1);
+    if (dirs_[i].empty()) dirs_[i] = testing::make_temp_dir();
+    args.insert(args.end(), {"--no-dds", "--store", uri_, "--log-level", "debug"});
+    servers_[i] = std::make_unique<ServerProcess>(kServer, dirs_[i], args);
+    ASSERT_TRUE(servers_[i]->started()) << servers_[i]->log();
+    stubs_[i] = v1::Simulation::NewStub(
+        grpc::CreateChannel(servers_[i]->address(), grpc::InsecureChannelCredentials()));
+  }
+  v1::Simulation::Stub& at(std::size_t i) { return *stubs_[i]; }
+  static std::unique_ptr<grpc::ClientContext> ctx() {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + 120s);
+    return c;
+  }
+  v1::Job get(std::size_t i, const std::string& id) {
+    v1::GetJobRequest req;
+    req.set_job_id(id);
+    v1::Job job;
+    const grpc::Status st = at(i).GetJob(ctx().get(), req, &job);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return job;
+  }
+  v1::Job wait_for(std::size_t i, const std::string& id, v1::JobState state) {
+    v1::Job job;
+    for (int k = 0; k < 12000; ++k) {
+      job = get(i, id);
+      if (job.state() == state) return job;
+      std::this_thread::sleep_for(10ms);
+    }
+    ADD_FAILURE() << "job " << id << " never reached state " << state << " at replica " << i;
+    return job;
+  }
+  // The result and the scenario it was run with, from replica i.
+  v1::Result result(std::size_t i, const std::string& id, v1::Scenario* scenario = nullptr) {
+    v1::GetResultRequest req;
+    req.set_job_id(id);
+    req.set_include_scenario(scenario != nullptr);
+    auto c = ctx();
+    auto reader = at(i).GetResult(c.get(), req);
+    v1::ResultChunk chunk;
+    v1::Result r;
+    while (reader->Read(&chunk)) {
+      if (chunk.has_summary()) *r.mutable_summary() = chunk.summary();
+      if (chunk.has_scenario() && scenario) *scenario = chunk.scenario();
+    }
+    const grpc::Status st = reader->Finish();
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return r;
+  }
+  // How many jobs replica i's log says it claimed.
+  int claims(std::size_t i) const {
+    const std::string log = servers_[i]->log();
+    int n = 0;
+    for (std::size_t p = log.find(" claimed, running"); p != std::string::npos; p = log.find(" claimed, running", p + 1))
+      ++n;
+    return n;
+  }
+
+  std::unique_ptr<testing::PostgresServer> pg_;
+  std::string uri_;
+  std::vector<std::string> dirs_;
+  std::vector<std::unique_ptr<ServerProcess>> servers_;
+  std::vector<std::unique_ptr<v1::Simulation::Stub>> stubs_;
+};
+
+TEST_F(Replicas, AJobSubmittedAtAIsReadWatchedCancelledAndFetchedAtB) {
+  start(0, kLongJobs);
+  start(1, kLongJobs);
+  const v1::Scenario proposed = paper(core::Preset::proposed);
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = proposed;
+  req.set_idempotency_key("once");
+  v1::Job job;
+  ASSERT_TRUE(at(0).SubmitScenario(ctx().get(), req, &job).ok());
+  // The same key at the other replica is the same job.
+  v1::Job again;
+  ASSERT_TRUE(at(1).SubmitScenario(ctx().get(), req, &again).ok());
+  EXPECT_EQ(again.job_id(), job.job_id());
+  // Watched at B to its end.
+  {
+    v1::WatchJobRequest w;
+    w.set_job_id(job.job_id());
+    auto c = ctx();
+    auto reader = at(1).WatchJob(c.get(), w);
+    v1::JobUpdate u;
+    v1::Job last;
+    while (reader->Read(&u)) last = u.job();
+    ASSERT_TRUE(reader->Finish().ok());
+    EXPECT_EQ(last.state(), v1::JOB_STATE_SUCCEEDED);
+  }
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(result(1, job.job_id()).summary(),
+                                                                 in_process(proposed).summary()));
+  // A long job submitted at A, cancelled at B, wherever it runs.
+  *req.mutable_scenario() = long_job();
+  req.clear_idempotency_key();
+  v1::Job long_one;
+  ASSERT_TRUE(at(0).SubmitScenario(ctx().get(), req, &long_one).ok());
+  wait_for(1, long_one.job_id(), v1::JOB_STATE_RUNNING);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(long_one.job_id());
+  v1::Job resp;
+  ASSERT_TRUE(at(1).CancelJob(ctx().get(), cancel, &resp).ok());
+  const v1::Job cancelled = wait_for(0, long_one.job_id(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(cancelled.error(), "cancelled by request");
+  // Both replicas list both jobs.
+  for (std::size_t i : {0u, 1u}) {
+    v1::ListJobsResponse list;
+    ASSERT_TRUE(at(i).ListJobs(ctx().get(), v1::ListJobsRequest(), &list).ok());
+    ASSERT_EQ(list.jobs_size(), 2) << i;
+    EXPECT_EQ(list.jobs(0).job_id(), job.job_id());
+    EXPECT_EQ(list.jobs(1).job_id(), long_one.job_id());
+  }
+}
+
+// A 60-point sweep of paced points (one at a time per replica, 0.12 s each)
+// submitted at A is run by all three replicas; B is SIGKILLed mid-sweep and
+// its claimed points go back to the queue when their leases (2 s) expire:
+// every point ends SUCCEEDED with the result of its in-process run.
+TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
+  const std::vector<std::string> args = {"--lease-seconds", "2", "--max-paced-workers", "1"};
+  for (std::size_t i = 0; i < 3; ++i) start(i, args);
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper(core::Preset::proposed);
+  req.mutable_scenario()->mutable_stream()->set_realtime_factor(10);
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("controller.kappa");
+  axis->set_start(1);
+  axis->set_stop(60);
+  axis->set_count(60);
+  v1::Sweep sweep;
+  ASSERT_TRUE(at(0).SubmitSweep(ctx().get(), req, &sweep).ok());
+  ASSERT_EQ(sweep.rows_size(), 60);
+  v1::GetSweepRequest get_sweep;
+  get_sweep.set_sweep_id(sweep.sweep_id());
+  for (int k = 0; k < 12000; ++k) {
+    ASSERT_TRUE(at(2).GetSweep(ctx().get(), get_sweep, &sweep).ok());
+    if (sweep.finished() >= 12) break;
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_GE(sweep.finished(), 12);
+  ASSERT_EQ(servers_[1]->stop(SIGKILL), 128 + SIGKILL);
+  for (int k = 0; k < 12000; ++k) {
+    ASSERT_TRUE(at(2).GetSweep(ctx().get(), get_sweep, &sweep).ok());
+    if (sweep.finished() == 60) break;
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_EQ(sweep.finished(), 60);
+  for (const v1::SweepRow& row : sweep.rows()) {
+    ASSERT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+    v1::Scenario ran;
+    const v1::Result r = result(0, row.job_id(), &ran);
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(r.summary(), in_process(ran).summary()))
+        << row.job_id();
+  }
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_GT(claims(i), 0) << "replica " << i << " ran none of the sweep";
+  EXPECT_TRUE(servers_[0]->log().find("went back to the queue") != std::string::npos ||
+              servers_[2]->log().find("went back to the queue") != std::string::npos)
+      << "B's claims were never re-queued (was it idle when killed?)";
 }
 
 }  // namespace

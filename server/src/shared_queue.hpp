@@ -1,0 +1,77 @@
+// The job queue in a database that several impactsim-server replicas share
+// (JobStore::queue(): the PostgreSQL store has one, SQLite none).
+//
+// Every replica inserts the jobs it is given as QUEUED rows; any replica's
+// idle worker claims the oldest one (FOR UPDATE SKIP LOCKED: two replicas
+// never take the same row) and holds it with a lease that the replica
+// renews while the job runs. A replica that dies stops renewing; once its
+// lease expires any other replica puts the job back in the queue. A job's
+// updates are written only while its claimant still owns it, so a late
+// writer whose lease expired loses and is told so. Job and sweep numbers
+// come from database sequences, so ids are unique across replicas.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "impactsim/v1/service.pb.h"
+#include "job_store.hpp"
+
+namespace impactsim::server {
+
+class SharedQueue {
+ public:
+  virtual ~SharedQueue() = default;
+
+  // This replica's name in the database (owner of what it claims); set
+  // before anything is claimed.
+  virtual void set_replica(const std::string& replica) = 0;
+  virtual const std::string& replica() const = 0;
+  // The next job (or sweep) number, from the database; 0 if it cannot be read.
+  virtual std::int64_t next_job_seq() = 0;
+  virtual std::int64_t next_sweep_seq() = 0;
+
+  // Claims the oldest queued job (not a paced one unless `paced_ok`): it is
+  // RUNNING, this replica's, leased for `lease_seconds`. nullopt if none.
+  virtual std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) = 0;
+  struct Held {
+    std::string job_id;
+    bool cancel_requested = false;
+  };
+  // Renews the leases of this replica's running jobs; which ones it still
+  // holds (a job missing here was lost: its lease expired), and whether a
+  // cancel was asked for at another replica. nullopt if the store failed.
+  virtual std::optional<std::vector<Held>> renew(double lease_seconds) = 0;
+  // Puts running jobs whose lease expired back in the queue; how many.
+  virtual int requeue_expired() = 0;
+  // Gives this replica's unfinished claims back to the queue (shutdown).
+  virtual int release_mine() = 0;
+
+  // The job as the database has it now (the state column wins over the
+  // blob's). nullopt if there is no such job.
+  virtual std::optional<StoredJob> get_job(const std::string& job_id) = 0;
+  virtual std::optional<StoredJob> find_by_key(const std::string& idempotency_key) = 0;
+  // Jobs after (oldest first) or before (newest first) sequence `from` (0:
+  // the start), at most `limit`, of `state` (UNSPECIFIED: any). false on a
+  // store error.
+  virtual bool list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
+                    std::vector<StoredJob>& out) = 0;
+  virtual std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) = 0;
+  // The jobs of a sweep, by job id.
+  virtual std::vector<v1::Job> sweep_jobs(const std::string& sweep_id) = 0;
+
+  enum class Cancel { not_found, cancelled, requested, finished, failed };
+  // A queued job is cancelled at once (`job` is what it became); a running
+  // one gets its cancel_requested flag, which its replica reads at its next
+  // renewal; a finished one is left alone.
+  virtual Cancel cancel(const std::string& job_id, v1::Job& job) = 0;
+
+  // Called (from the store's listener thread) when another replica queued,
+  // re-queued or changed a job: idle workers claim, watchers read again.
+  virtual void on_change(std::function<void()> wake) = 0;
+};
+
+}  // namespace impactsim::server
