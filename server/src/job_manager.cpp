@@ -71,6 +71,7 @@ JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* 
 }
 
 JobManager::~JobManager() {
+  if (shared_) shared_->on_change(nullptr);  // the store outlives this manager: no call after here
   {
     std::lock_guard<std::mutex> lock(mu_);
     stopping_ = true;

@@ -699,8 +699,12 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
 }
 
 void PgStore::on_change(std::function<void()> wake) {
+  // One listener at a time; nullptr stops it (its owner is going away).
+  stop_listening_ = true;
+  if (listener_.joinable()) listener_.join();
+  stop_listening_ = false;
   wake_ = std::move(wake);
-  listener_ = std::thread([this] { listen_loop(); });
+  if (wake_) listener_ = std::thread([this] { listen_loop(); });
 }
 
 void PgStore::listen_loop() {

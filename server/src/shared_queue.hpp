@@ -71,6 +71,7 @@ class SharedQueue {
 
   // Called (from the store's listener thread) when another replica queued,
   // re-queued or changed a job: idle workers claim, watchers read again.
+  // nullptr stops the calls, and returns once none is running.
   virtual void on_change(std::function<void()> wake) = 0;
 };
 

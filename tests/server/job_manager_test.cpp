@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "support/postgres.hpp"
 #include "support/temp_dir.hpp"
 
 #include <google/protobuf/util/time_util.h>
@@ -1601,6 +1602,58 @@ TEST_F(RestartTest, JobsThatFinishedLongerAgoThanTheRetentionAreEvictedAtStart) 
   EXPECT_TRUE(m.get(sid_ + "-00000004", job).ok());
   EXPECT_TRUE(m.get(running_id_, job).ok()) << "an unfinished job is never evicted";
   m.drain(0ms);
+}
+
+// ---------------------------------------------------------------- replicas
+
+// Two managers on one PostgreSQL database, in one process (so that the
+// thread sanitizer sees the workers, the lease rounds and the listeners of
+// both): every job of a batch submitted at A is run by one of them, once,
+// read at B with A's result, and a job cancelled at B while A runs it ends
+// CANCELLED.
+TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store_a = open_store(uri), store_b = open_store(uri);
+  ASSERT_NE(store_a, nullptr);
+  ASSERT_NE(store_b, nullptr);
+  JobManagerOptions o = options(2);
+  o.lease_seconds = 3;
+  JobManager a(*store_a, o), b(*store_b, o);
+  a.start();
+  b.start();
+  std::vector<std::string> ids;
+  std::vector<v1::Scenario> scenarios;
+  for (int i = 0; i < 24; ++i) {
+    core::Scenario s = core::paper_scenario(i % 2 ? core::Preset::proposed : core::Preset::baseline);
+    s.theta0[2] += i * 1e-9;
+    s.simulation.sample_every = 50;
+    scenarios.push_back(schema::to_proto(s));
+    v1::Job job;
+    ASSERT_TRUE(a.submit(scenarios.back(), "", job).ok());
+    ids.push_back(job.job_id());
+  }
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    const v1::Job end = wait_terminal(b, ids[i]);
+    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << end.error();
+    std::shared_ptr<const v1::Result> r;
+    ASSERT_TRUE(b.result(ids[i], r).ok());
+    const core::Result expected = simulate_proto(scenarios[i]);
+    EXPECT_EQ(r->summary().first_impact().impulse(), expected.summary.first_impact->impulse) << ids[i];
+  }
+  v1::Job long_job;
+  ASSERT_TRUE(a.submit(long_proto(), "", long_job).ok());
+  wait_running(b, long_job.job_id());
+  v1::Job now;
+  ASSERT_TRUE(b.cancel(long_job.job_id(), now).ok());
+  EXPECT_EQ(wait_terminal(a, long_job.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  v1::ListJobsResponse list;
+  ASSERT_TRUE(b.list(v1::JOB_STATE_UNSPECIFIED, 1000, "", list).ok());
+  EXPECT_EQ(list.jobs_size(), 25);
+  a.drain(1000ms);
+  b.drain(1000ms);
 }
 
 }  // namespace
