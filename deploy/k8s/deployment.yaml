@@ -21,12 +21,26 @@ spec:
           image: impactsim:latest
           # Off loopback only with a token and TLS: the pods do not start until
           # the two Secrets exist (docs/deployment.md shows how to make them).
-          args: ["--listen", "0.0.0.0:50051", "--store", "/data/jobs.db", "--grace-period", "20",
+          # The store: every replica on one PostgreSQL (postgres-statefulset.yaml),
+          # its URI and password from the impactsim-store Secret
+          # (docs/deployment.md); the job queue is the database's, so any pod
+          # answers for any job.
+          args: ["--listen", "0.0.0.0:50051", "--grace-period", "20",
                  "--token-file", "/etc/impactsim/auth/token",
                  "--tls-cert", "/etc/impactsim/tls/tls.crt", "--tls-key", "/etc/impactsim/tls/tls.key"]
           env:
             - name: CYCLONEDDS_URI
               value: file:///etc/impactsim/dds/cyclonedds.xml
+            - name: IMPACTSIM_STORE
+              valueFrom:
+                secretKeyRef:
+                  name: impactsim-store
+                  key: uri
+            - name: PGPASSWORD
+              valueFrom:
+                secretKeyRef:
+                  name: impactsim-store
+                  key: password
           ports:
             - name: grpc
               containerPort: 50051
@@ -57,8 +71,6 @@ spec:
             capabilities:
               drop: ["ALL"]
           volumeMounts:
-            - name: data
-              mountPath: /data
             - name: dds
               mountPath: /etc/impactsim/dds
             - name: auth
@@ -69,9 +81,6 @@ spec:
               readOnly: true
       terminationGracePeriodSeconds: 30
       volumes:
-        # One store per pod (SQLite is not shared across replicas; docs/deployment.md).
-        - name: data
-          emptyDir: {}
         - name: dds
           configMap:
             name: impactsim-dds

@@ -7,6 +7,8 @@ commonLabels:
 resources:
   - namespace.yaml
   - configmap-dds.yaml
+  - postgres-statefulset.yaml
+  - postgres-service.yaml
   - deployment.yaml
   - service-headless.yaml
   - pdb.yaml

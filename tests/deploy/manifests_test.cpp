@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -64,6 +65,33 @@ TEST(Deploy, DeploymentHasReplicasGrpcProbesAndResources) {
   EXPECT_EQ(d["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"].as<bool>(), true);
   EXPECT_EQ(d["spec"]["selector"]["matchLabels"]["app"].as<std::string>(),
             d["spec"]["template"]["metadata"]["labels"]["app"].as<std::string>());
+}
+
+TEST(Deploy, TheReplicasShareOnePostgresWhoseUriAndPasswordComeFromASecret) {
+  const YAML::Node d = k8s("deployment.yaml");
+  const YAML::Node c = d["spec"]["template"]["spec"]["containers"][0];
+  for (const auto& a : c["args"]) EXPECT_NE(a.as<std::string>(), "--store") << "the store comes from the Secret";
+  std::map<std::string, std::string> from_secret;  // env name -> secret/key
+  for (const auto& e : c["env"])
+    if (e["valueFrom"] && e["valueFrom"]["secretKeyRef"])
+      from_secret[e["name"].as<std::string>()] = e["valueFrom"]["secretKeyRef"]["name"].as<std::string>() + "/" +
+                                                 e["valueFrom"]["secretKeyRef"]["key"].as<std::string>();
+  EXPECT_EQ(from_secret["IMPACTSIM_STORE"], "impactsim-store/uri");
+  EXPECT_EQ(from_secret["PGPASSWORD"], "impactsim-store/password");
+  const YAML::Node pg = k8s("postgres-statefulset.yaml");
+  EXPECT_EQ(pg["kind"].as<std::string>(), "StatefulSet");
+  EXPECT_EQ(pg["spec"]["replicas"].as<int>(), 1);
+  EXPECT_EQ(pg["spec"]["volumeClaimTemplates"][0]["spec"]["accessModes"][0].as<std::string>(), "ReadWriteOnce");
+  const YAML::Node pc = pg["spec"]["template"]["spec"]["containers"][0];
+  std::string password_from;
+  for (const auto& e : pc["env"])
+    if (e["name"].as<std::string>() == "POSTGRES_PASSWORD")
+      password_from = e["valueFrom"]["secretKeyRef"]["name"].as<std::string>("");
+  EXPECT_EQ(password_from, "impactsim-store") << "the same Secret, never a literal";
+  const YAML::Node svc = k8s("postgres-service.yaml");
+  EXPECT_EQ(svc["spec"]["ports"][0]["port"].as<int>(), 5432);
+  EXPECT_EQ(svc["spec"]["selector"]["app"].as<std::string>(),
+            pg["spec"]["template"]["metadata"]["labels"]["app"].as<std::string>());
 }
 
 TEST(Deploy, HeadlessServicePdbHpaAndDdsConfig) {
