@@ -31,6 +31,18 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   "$build/tests/load_bench" --clients 8 --jobs 400 --samples none
   echo '```'
   echo
+  echo "## Stores and replicas (\`load_bench --samples none --clients 8 --jobs 400\`: one server on SQLite, then 1, 2 and 3 replicas on one PostgreSQL with fsync on; client c talks to replica c mod N; three rounds)"
+  echo
+  echo '```'
+  for run in 1 2 3; do
+    "$build/tests/load_bench" --clients 8 --jobs 400 --samples none | grep 'jobs ok'
+    for r in 1 2 3; do
+      "$build/tests/load_bench" --clients 8 --jobs 400 --samples none --store postgresql --replicas "$r" | grep 'jobs ok'
+    done
+  done
+  "$build/tests/load_bench" --clients 8 --jobs 400 --store postgresql | grep 'jobs ok'
+  echo '```'
+  echo
   echo "## Hostile load (\`$build/tests/hostile_bench\`: ordinary jobs alone, then beside big-wall validations, oversized sweeps, 8 stalled GetResult readers and 2 paced jobs)"
   echo
   echo '```'

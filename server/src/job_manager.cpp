@@ -93,14 +93,7 @@ std::string JobManager::start() {
     char name[64] = {0};
     gethostname(name, sizeof name - 1);
     shared_->set_replica(std::string(name) + "/" + std::to_string(getpid()) + "/" + new_store_id());
-    shared_->on_change([this] {
-      {
-        std::lock_guard<std::mutex> lock(mu_);
-        ++wake_gen_;
-      }
-      work_.notify_all();
-      changed_.notify_all();
-    });
+    shared_->on_change([this](const std::vector<SharedQueue::Change>& changes) { on_shared_change(changes); });
     for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { shared_worker_loop(); });
     janitor_ = std::thread([this] { janitor_loop(); });
     return "store: shared (" + store_.describe() + "), replica " + shared_->replica() + ", lease " +
@@ -381,6 +374,13 @@ Status JobManager::get(const std::string& job_id, v1::Job& job) const {
   if (!rec) return Status::error(Code::not_found, "no job " + quoted(job_id));
   if (rec->damaged) return Status::error(Code::data_loss, rec->job.error());
   job = rec->job;
+  if (shared_ && !terminal(job.state())) {
+    // Running here, and its end maybe just committed (the database is told
+    // before this replica's memory): never older than what others read.
+    lock.unlock();
+    StoredJob j;
+    if (shared_get(job_id, j).ok() && terminal(j.job.state())) job = std::move(j.job);
+  }
   return {};
 }
 
@@ -475,9 +475,15 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     std::lock_guard<std::mutex> lock(mu_);
     rec = find(job_id);
   }
-  if (!rec && shared_) {
-    // Another replica's job (or one of this replica's, finished): the
-    // database has it, and its result once it is finished.
+  bool running_here = false;
+  if (rec && shared_) {
+    std::lock_guard<std::mutex> lock(mu_);
+    running_here = !terminal(rec->job.state());
+  }
+  if (shared_ && (!rec || running_here)) {
+    // Another replica's job (or one of this replica's, finished, or whose
+    // end the database has before this replica's memory): the database
+    // has it, and its result once it is finished.
     StoredJob j;
     if (Status st = shared_get(job_id, j); !st.ok()) return st;
     if (!terminal(j.job.state()))
@@ -540,10 +546,21 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
     // Not this replica's: read from the database whenever a replica says a
     // job changed (its listener wakes changed_), until this one has.
     const auto until = std::chrono::steady_clock::now() + timeout;
+    Watched& w = watched_[job_id];  // unordered_map: stays put while others come and go
+    ++w.watchers;
+    struct Unwatch {
+      std::unordered_map<std::string, Watched>& watched;
+      const std::string& id;
+      ~Unwatch() {  // mu_ held
+        auto it = watched.find(id);
+        if (it != watched.end() && --it->second.watchers == 0) watched.erase(it);
+      }
+    } unwatch{watched_, job_id};
     while (true) {
-      const std::uint64_t gen = wake_gen_;
+      const std::uint64_t gen = w.gen, all = all_gen_;
       lock.unlock();
       std::optional<StoredJob> j = shared_->get_job(job_id);
+      lock.lock();
       if (!j) return false;
       const std::uint64_t seen = std::hash<std::string>()(j->job.SerializeAsString()) | 1;
       if (seen != version || std::chrono::steady_clock::now() >= until) {
@@ -551,8 +568,9 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
         job = std::move(j->job);
         return true;
       }
-      lock.lock();
-      changed_.wait_until(lock, until, [&] { return wake_gen_ != gen || stopping_; });
+      // Until a replica changes this job (its notification), or the
+      // listener was away, or the timeout.
+      changed_.wait_until(lock, until, [&] { return w.gen != gen || all_gen_ != all || stopping_; });
       if (stopping_) return true;
     }
   }
@@ -667,6 +685,24 @@ void JobManager::worker_loop() {
   }
 }
 
+void JobManager::on_shared_change(const std::vector<SharedQueue::Change>& changes) {
+  bool work = changes.empty(), watchers = changes.empty();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (changes.empty()) ++all_gen_;
+    for (const SharedQueue::Change& c : changes) {
+      if (c.state == v1::JOB_STATE_QUEUED) work = true;
+      if (auto it = watched_.find(c.job_id); it != watched_.end()) {
+        ++it->second.gen;
+        watchers = true;
+      }
+    }
+    if (work) ++work_gen_;
+  }
+  if (work) work_.notify_all();
+  if (watchers) changed_.notify_all();
+}
+
 void JobManager::shared_worker_loop() {
   while (true) {
     bool paced_ok;
@@ -679,7 +715,7 @@ void JobManager::shared_worker_loop() {
         return;
       }
       paced_ok = running_paced_ < static_cast<std::size_t>(options_.max_paced_workers);
-      gen = wake_gen_;
+      gen = work_gen_;
     }
     std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds);
     if (!claimed) {
@@ -687,7 +723,7 @@ void JobManager::shared_worker_loop() {
       // store's listener), or a second passes (a missed notification, the
       // store away).
       std::unique_lock<std::mutex> lock(mu_);
-      work_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_ || draining_ || wake_gen_ != gen; });
+      work_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_ || draining_ || work_gen_ != gen; });
       continue;
     }
     if (claimed->damaged) {
@@ -722,7 +758,8 @@ void JobManager::shared_worker_loop() {
       bump(*rec);
       snapshot = rec->job;
     }
-    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false);
+    // The claim made it RUNNING in the database; its start time and
+    // progress follow with the next lease round (shared_tick), or its end.
     if (listener_) listener_->on_job(snapshot);
     if (log().enabled(LogLevel::debug)) log().debug("job " + snapshot.job_id() + " claimed, running");
     run(rec);
@@ -756,8 +793,15 @@ void JobManager::shared_tick() {
       progress.emplace_back(seq, rec->job);
     }
   }
-  // The running jobs' progress, for watchers at other replicas.
-  for (const auto& [seq, job] : progress) persist(seq, job, nullptr, nullptr, nullptr, false);
+  // The running jobs' progress, for watchers at other replicas; a job's end
+  // may overtake it, and then it is dropped without a word.
+  for (const auto& [seq, job] : progress) {
+    auto w = std::make_shared<StoreWrite>();
+    w->seq = seq;
+    w->job = job;
+    w->best_effort = true;
+    writer_.queue(w);
+  }
   if (const int n = shared_->requeue_expired(); n > 0)
     log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases went back to the queue");
 }

@@ -200,7 +200,17 @@ class JobManager {
   std::size_t retained_bytes_ = 0;
   std::thread janitor_;
   std::condition_variable janitor_wake_;
-  std::uint64_t wake_gen_ = 0;  // bumped by the shared store's listener (mu_)
+  // The shared store's listener (mu_): a job queued anywhere (workers
+  // claim), anything may have changed, and the changes of the jobs that
+  // watchers here follow at other replicas (per job, so that a change wakes
+  // that job's watchers to read it, not every watcher).
+  std::uint64_t work_gen_ = 0, all_gen_ = 0;
+  struct Watched {
+    int watchers = 0;
+    std::uint64_t gen = 0;
+  };
+  mutable std::unordered_map<std::string, Watched> watched_;
+  void on_shared_change(const std::vector<SharedQueue::Change>& changes);
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -64,10 +65,18 @@ CREATE INDEX jobs_sweep ON jobs(sweep_id) WHERE sweep_id IS NOT NULL;
 CREATE TABLE results(job_id text PRIMARY KEY, result bytea NOT NULL);
 CREATE TABLE sweeps(sweep_id text PRIMARY KEY, pos bigserial, sweep bytea NOT NULL);
 -- A job queued, claimed, re-queued, changed or deleted wakes every replica
--- that listens (idle workers claim, watchers read again). Lease renewals
--- touch neither column and wake nobody.
+-- that listens, saying which job and its state ("STATE JOB_ID"; 0 when
+-- deleted): idle workers claim on a queued one, that job's watchers read it
+-- again. Lease renewals touch neither column and wake nobody.
 CREATE FUNCTION impactsim_notify() RETURNS trigger LANGUAGE plpgsql AS $$
-BEGIN PERFORM pg_notify('impactsim_jobs', ''); RETURN NULL; END $$;
+BEGIN
+  IF TG_OP = 'DELETE' THEN
+    PERFORM pg_notify('impactsim_jobs', '0 ' || OLD.job_id);
+  ELSE
+    PERFORM pg_notify('impactsim_jobs', NEW.state || ' ' || NEW.job_id);
+  END IF;
+  RETURN NULL;
+END $$;
 CREATE TRIGGER jobs_changed AFTER INSERT OR DELETE OR UPDATE OF state, job ON jobs
   FOR EACH ROW EXECUTE FUNCTION impactsim_notify();
 )sql";
@@ -698,7 +707,7 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
   return outcome;
 }
 
-void PgStore::on_change(std::function<void()> wake) {
+void PgStore::on_change(std::function<void(const std::vector<Change>&)> wake) {
   // One listener at a time; nullptr stops it (its owner is going away).
   stop_listening_ = true;
   if (listener_.joinable()) listener_.join();
@@ -722,17 +731,21 @@ void PgStore::listen_loop() {
         std::this_thread::sleep_for(std::chrono::milliseconds(200));
         continue;
       }
-      wake_();  // whatever happened while this replica was not listening
+      wake_({});  // whatever happened while this replica was not listening
     }
     pollfd fd{PQsocket(conn), POLLIN, 0};
     if (poll(&fd, 1, 200) <= 0) continue;  // 200 ms: the stop flag is seen
     if (PQconsumeInput(conn) == 0) continue;  // broken: connect again
-    bool any = false;
+    std::vector<Change> changes;
     while (PGnotify* n = PQnotifies(conn)) {
-      any = true;
+      const std::string payload = n->extra ? n->extra : "";
+      const std::size_t space = payload.find(' ');
+      if (space != std::string::npos)
+        changes.push_back({payload.substr(space + 1),
+                           static_cast<v1::JobState>(std::atoi(payload.substr(0, space).c_str()))});
       PQfreemem(n);
     }
-    if (any) wake_();
+    if (!changes.empty()) wake_(changes);
   }
   PQfinish(conn);
 }

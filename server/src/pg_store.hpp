@@ -63,7 +63,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) override;
   std::vector<v1::Job> sweep_jobs(const std::string& sweep_id) override;
   Cancel cancel(const std::string& job_id, v1::Job& job) override;
-  void on_change(std::function<void()> wake) override;
+  void on_change(std::function<void(const std::vector<Change>&)> wake) override;
 
  protected:
   std::unique_ptr<Batch> begin() override;
@@ -87,7 +87,7 @@ class PgStore final : public JobStore, public SharedQueue {
   pg_conn* conn_ = nullptr;
   std::mutex mutex_;
   // The listener: its own connection, its own thread.
-  std::function<void()> wake_;
+  std::function<void(const std::vector<Change>&)> wake_;
   std::atomic<bool> stop_listening_{false};
   std::thread listener_;
 };

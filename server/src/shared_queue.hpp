@@ -69,10 +69,16 @@ class SharedQueue {
   // renewal; a finished one is left alone.
   virtual Cancel cancel(const std::string& job_id, v1::Job& job) = 0;
 
-  // Called (from the store's listener thread) when another replica queued,
-  // re-queued or changed a job: idle workers claim, watchers read again.
-  // nullptr stops the calls, and returns once none is running.
-  virtual void on_change(std::function<void()> wake) = 0;
+  // Called (from the store's listener thread) when any replica queued,
+  // claimed, re-queued, changed or deleted jobs: which, and their states now
+  // (UNSPECIFIED: deleted). An empty list: anything may have changed (the
+  // listener was away). nullptr stops the calls, and returns once none is
+  // running.
+  struct Change {
+    std::string job_id;
+    v1::JobState state = v1::JOB_STATE_UNSPECIFIED;
+  };
+  virtual void on_change(std::function<void(const std::vector<Change>&)> wake) = 0;
 };
 
 }  // namespace impactsim::server

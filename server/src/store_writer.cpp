@@ -55,13 +55,14 @@ void StoreWriter::loop() {
         // kRetries times with a doubling pause (12.75 s in all), before it
         // counts as failed.
         auto pause = std::chrono::milliseconds(50);
-        for (int attempt = 0; !written[i] && attempt < kRetries && store_.unreachable(); ++attempt) {
+        for (int attempt = 0; !written[i] && !batch[i]->best_effort && attempt < kRetries && store_.unreachable();
+             ++attempt) {
           if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
           std::this_thread::sleep_for(pause);
           pause *= 2;
           written[i] = apply({batch[i]});
         }
-        if (!written[i])
+        if (!written[i] && !batch[i]->best_effort)
           log_.error("store write for job " + batch[i]->job.job_id() + " failed: " + store_.last_error());
       }
     }

@@ -29,6 +29,9 @@ struct StoreWrite {
   std::shared_ptr<const v1::Result> result;
   std::optional<v1::Sweep> sweep;
   std::vector<std::string> evict;  // jobs (and results) to delete: retention
+  // A write that may fail without harm (a running job's progress, which
+  // its end may overtake): neither retried nor logged as an error.
+  bool best_effort = false;
   // Run on the writer thread once this write is done, committed or not
   // (then the writer has logged why) ...
   std::function<void(bool committed)> after_write;

@@ -5,7 +5,9 @@
 //   build/tests/load_bench --server 127.0.0.1:50051 --clients 8 --jobs 400
 // --samples none stores only every 1000th sample (the summary-only case).
 // --store postgresql runs the spawned server on a PostgreSQL of its own
-// (Debian's, started on 127.0.0.1 with fsync on) instead of SQLite.
+// (Debian's, started on 127.0.0.1 with fsync on) instead of SQLite;
+// --replicas N spawns N servers on that one database, client c talking to
+// replica c mod N (every replica claims from the shared queue).
 //
 // The reliability run (scripts/load-test.sh) adds --verify: job i runs one
 // of the four presets from a start pose perturbed by i, and every result is
@@ -80,6 +82,9 @@ int main(int argc, char** argv) {
   std::string store_backend = "sqlite";
   app.add_option("--store", store_backend, "Spawned server's store: sqlite (a file) or postgresql (a local PostgreSQL, fsync on)")
       ->check(CLI::IsMember({"sqlite", "postgresql"}))->capture_default_str();
+  int replicas = 1;
+  app.add_option("--replicas", replicas, "With --store postgresql: spawned servers on the one database")
+      ->check(CLI::Range(1, 8))->capture_default_str();
   std::vector<std::string> server_args;
   app.add_option("--server-arg", server_args, "Extra argument for the spawned server (repeatable)");
   double max_growth = 0;
@@ -87,6 +92,10 @@ int main(int argc, char** argv) {
                  "Fail if the spawned server's RSS grows by more than this many KiB per job after the "
                  "warm-up (0: report only)")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (replicas > 1 && (store_backend != "postgresql" || !server.empty())) {
+    std::fprintf(stderr, "load_bench: --replicas needs --store postgresql and the spawned servers (no --server)\n");
+    return 2;
+  }
   if (watch && !server.empty()) {
     std::fprintf(stderr, "load_bench: --watch needs the spawned server (no --server)\n");
     return 2;
@@ -119,6 +128,20 @@ int main(int argc, char** argv) {
       return 1;
     }
     server = spawned->address();
+  }
+  std::vector<std::string> addresses{server};
+  std::vector<std::unique_ptr<testing::ServerProcess>> more;
+  std::vector<std::string> more_dirs;
+  for (int r = 1; r < replicas; ++r) {
+    more_dirs.push_back(testing::make_temp_dir("impactsim-load-"));
+    std::vector<std::string> a{"--workers", std::to_string(workers), "--log-level", "warn", "--no-dds"};
+    a.insert(a.end(), server_args.begin(), server_args.end());
+    more.push_back(std::make_unique<testing::ServerProcess>(IMPACTSIM_SERVER_PATH, more_dirs.back(), a));
+    if (!more.back()->started()) {
+      std::fprintf(stderr, "load_bench: replica %d did not start:\n%s", r + 1, more.back()->log().c_str());
+      return 1;
+    }
+    addresses.push_back(more.back()->address());
   }
   core::Scenario scenario = core::paper_scenario(core::Preset::proposed);
   const bool full = samples == "full";
@@ -153,14 +176,16 @@ int main(int argc, char** argv) {
   std::atomic<long> rss_warm{0};
   std::mutex report_mu;
 
-  auto channel = grpc::CreateChannel(server, grpc::InsecureChannelCredentials());
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  for (const std::string& a : addresses) channels.push_back(grpc::CreateChannel(a, grpc::InsecureChannelCredentials()));
   std::atomic<int> next{0}, failures{0};
+  std::vector<std::string> failed_ids;  // report_mu
   std::vector<std::vector<double>> latencies(static_cast<std::size_t>(clients));
   const auto start = Clock::now();
   std::vector<std::thread> threads;
   for (int c = 0; c < clients; ++c) {
     threads.emplace_back([&, c] {
-      auto stub = v1::Simulation::NewStub(channel);
+      auto stub = v1::Simulation::NewStub(channels[static_cast<std::size_t>(c) % channels.size()]);
       for (int i = next++; i < jobs; i = next++) {
         const auto t0 = Clock::now();
         grpc::ClientContext sc;
@@ -174,8 +199,10 @@ int main(int argc, char** argv) {
           *req.mutable_scenario() = proto;
         }
         v1::Job job;
-        if (!stub->SubmitScenario(&sc, req, &job).ok()) {
+        if (const grpc::Status st = stub->SubmitScenario(&sc, req, &job); !st.ok()) {
           ++failures;
+          std::lock_guard<std::mutex> lock(report_mu);
+          std::fprintf(stderr, "load_bench: submit failed: %s\n", st.error_message().c_str());
           continue;
         }
         grpc::ClientContext wc;
@@ -186,8 +213,12 @@ int main(int argc, char** argv) {
         v1::JobUpdate u;
         while (watch->Read(&u)) {
         }
-        if (!watch->Finish().ok() || u.job().state() != v1::JOB_STATE_SUCCEEDED) {
+        if (const grpc::Status st = watch->Finish(); !st.ok() || u.job().state() != v1::JOB_STATE_SUCCEEDED) {
           ++failures;
+          std::lock_guard<std::mutex> lock(report_mu);
+          failed_ids.push_back(job.job_id());
+          std::fprintf(stderr, "load_bench: job %s: watch ended %s, state %d: %s\n", job.job_id().c_str(),
+                       st.ok() ? "ok" : st.error_message().c_str(), u.job().state(), u.job().error().c_str());
           continue;
         }
         grpc::ClientContext rc;
@@ -204,8 +235,12 @@ int main(int argc, char** argv) {
           if (verify && chunk.has_summary()) *remote.mutable_summary() = chunk.summary();
           if (verify && chunk.has_samples()) schema::append_samples(chunk.samples(), remote);
         }
-        if (!reader->Finish().ok() || got == 0) {
+        if (const grpc::Status st = reader->Finish(); !st.ok() || got == 0) {
           ++failures;
+          std::lock_guard<std::mutex> lock(report_mu);
+          failed_ids.push_back(job.job_id());
+          std::fprintf(stderr, "load_bench: job %s: result %s, %d rows\n", job.job_id().c_str(),
+                       st.ok() ? "ok" : st.error_message().c_str(), got);
           continue;
         }
         if (verify) {
@@ -239,10 +274,12 @@ int main(int argc, char** argv) {
   const bench::Latencies sorted(latencies);
   const std::vector<double>& all = sorted.all;
   auto pct = [&](double p) { return sorted.percentile(p); };
+  const std::string store_label =
+      !spawned ? "(not spawned)" : store_backend + (replicas > 1 ? " x" + std::to_string(replicas) + " replicas" : "");
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, store %s, %.2f s: "
               "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms\n",
               clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
-              spawned ? store_backend.c_str() : "(not spawned)", seconds,
+              store_label.c_str(), seconds,
               static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99));
   bool ok = failures.load() == 0 && mismatches.load() == 0;
   if (verify)
@@ -283,7 +320,23 @@ int main(int argc, char** argv) {
                 jobs, exited && WIFEXITED(status) ? WEXITSTATUS(status) : -1);
     ok = ok && succeeded == jobs;
   }
+  if (failures.load() > 0) {
+    // What the spawned servers said, for the failed jobs.
+    std::vector<const testing::ServerProcess*> all_servers;
+    if (spawned) all_servers.push_back(spawned.get());
+    for (const auto& m : more) all_servers.push_back(m.get());
+    for (std::size_t r = 0; r < all_servers.size(); ++r) {
+      std::istringstream log(all_servers[r]->log());
+      for (std::string line; std::getline(log, line);)
+        if (line.find("error") != std::string::npos || line.find("warning") != std::string::npos ||
+            std::any_of(failed_ids.begin(), failed_ids.end(),
+                        [&](const std::string& id) { return line.find(id) != std::string::npos; }))
+          std::fprintf(stderr, "load_bench: server %zu: %s\n", r + 1, line.c_str());
+    }
+  }
+  more.clear();
   spawned.reset();
+  for (const std::string& d : more_dirs) std::filesystem::remove_all(d);
   if (!dir.empty()) std::filesystem::remove_all(dir);
   return ok ? 0 : 1;
 }

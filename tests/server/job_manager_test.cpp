@@ -1636,10 +1636,14 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
     ids.push_back(job.job_id());
   }
   for (std::size_t i = 0; i < ids.size(); ++i) {
-    const v1::Job end = wait_terminal(b, ids[i]);
+    // Read where it was submitted and where it was not: a replica seen to
+    // report the end also has the result (the database is told first).
+    JobManager& reader = i % 2 ? a : b;
+    const v1::Job end = wait_terminal(reader, ids[i]);
     ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << end.error();
     std::shared_ptr<const v1::Result> r;
-    ASSERT_TRUE(b.result(ids[i], r).ok());
+    const Status st = reader.result(ids[i], r);
+    ASSERT_TRUE(st.ok()) << ids[i] << ": " << st.message;
     const core::Result expected = simulate_proto(scenarios[i]);
     EXPECT_EQ(r->summary().first_impact().impulse(), expected.summary.first_impact->impulse) << ids[i];
   }

@@ -388,9 +388,11 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
   std::mutex mu;
   std::condition_variable cv;
   int wakes = 0;
-  b->queue()->on_change([&] {
+  std::vector<SharedQueue::Change> seen;
+  b->queue()->on_change([&](const std::vector<SharedQueue::Change>& changes) {
     std::lock_guard<std::mutex> lock(mu);
     ++wakes;
+    seen.insert(seen.end(), changes.begin(), changes.end());
     cv.notify_all();
   });
   auto wait_for_wake = [&](int n) {
@@ -413,9 +415,34 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
   {
     std::lock_guard<std::mutex> lock(mu);
     before = wakes;
+    ASSERT_FALSE(seen.empty());
+    EXPECT_EQ(seen.back().job_id, "w-1");
+    EXPECT_EQ(seen.back().state, v1::JOB_STATE_QUEUED);
   }
   ASSERT_TRUE(a->queue()->claim(true, 30));
   EXPECT_TRUE(wait_for_wake(before + 1)) << "a's claim did not wake b";
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    EXPECT_EQ(seen.back().job_id, "w-1");
+    EXPECT_EQ(seen.back().state, v1::JOB_STATE_RUNNING);
+  }
+  // A lease renewal says nothing: it changes neither the state nor the job.
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    before = wakes;
+  }
+  ASSERT_EQ(a->queue()->renew(30)->size(), 1u);
+  {
+    JobStore::Transaction tx(*a);  // a change that does notify, after the renewal
+    ASSERT_TRUE(tx.delete_job("w-1"));
+    ASSERT_TRUE(tx.commit());
+  }
+  EXPECT_TRUE(wait_for_wake(before + 1));
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    EXPECT_EQ(seen.back().state, v1::JOB_STATE_UNSPECIFIED) << "deleted";
+    EXPECT_EQ(wakes, before + 1) << "the renewal woke b";
+  }
   b.reset();  // stops its listener
 }
 
