@@ -1647,8 +1647,12 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
     const core::Result expected = simulate_proto(scenarios[i]);
     EXPECT_EQ(r->summary().first_impact().impulse(), expected.summary.first_impact->impulse) << ids[i];
   }
+  // Paced to real time (500 s): still running when the cancel, read at
+  // the runner's next lease round, arrives.
+  v1::Scenario paced_long = long_proto();
+  paced_long.mutable_stream()->set_realtime_factor(1);
   v1::Job long_job;
-  ASSERT_TRUE(a.submit(long_proto(), "", long_job).ok());
+  ASSERT_TRUE(a.submit(paced_long, "", long_job).ok());
   wait_running(b, long_job.job_id());
   v1::Job now;
   ASSERT_TRUE(b.cancel(long_job.job_id(), now).ok());

@@ -1367,6 +1367,20 @@ TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
     std::this_thread::sleep_for(10ms);
   }
   ASSERT_GE(sweep.finished(), 12);
+  // Killed while it holds a running point: the last one its log says it
+  // claimed, still RUNNING.
+  bool holding = false;
+  for (int k = 0; k < 12000 && !holding; ++k) {
+    const std::string log = servers_[1]->log();
+    const std::size_t end = log.rfind(" claimed, running");
+    const std::size_t start = end == std::string::npos ? end : log.rfind("debug: job ", end);
+    if (start != std::string::npos) {
+      const std::string id = log.substr(start + 11, end - start - 11);
+      holding = get(0, id).state() == v1::JOB_STATE_RUNNING;
+    }
+    if (!holding) std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_TRUE(holding) << "replica B never held a running point";
   ASSERT_EQ(servers_[1]->stop(SIGKILL), 128 + SIGKILL);
   for (int k = 0; k < 12000; ++k) {
     ASSERT_TRUE(at(2).GetSweep(ctx().get(), get_sweep, &sweep).ok());
