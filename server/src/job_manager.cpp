@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <future>
+#include <set>
 
 #include <unistd.h>
 
@@ -53,6 +54,7 @@ struct JobManager::Record {
   std::size_t stored_bytes = 0;  // its result's, once persisted (retention)
   std::atomic<bool> cancel{false};
   std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
+  std::int64_t claim = 0;  // the shared queue's claim it runs under (0: none)
   std::uint64_t version = 1;
   std::vector<v1::ImpactEvent> impacts;
   // Kept in memory until the store has it (and when the store failed), then
@@ -271,6 +273,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
   if (log().enabled(LogLevel::debug))
     log().debug("job " + snapshot.job_id() + " queued" +
                 (snapshot.scenario_name().empty() ? "" : " (" + snapshot.scenario_name() + ")"));
+  bool cancelled_by_drain = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (draining_ && rec->job.state() == v1::JOB_STATE_QUEUED) {
@@ -282,13 +285,15 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
       *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
       bump(*rec);
       job = rec->job;
-      persist(rec->seq, job, nullptr, nullptr, nullptr, false);
+      cancelled_by_drain = true;
     } else {
       // Cancelled while its insert was being written: it stays cancelled.
       if (rec->job.state() == v1::JOB_STATE_QUEUED) queue_.push_back(rec);
       job = rec->job;
     }
   }
+  // Not under mu_: persist() takes it.
+  if (cancelled_by_drain) persist(rec->seq, job, nullptr, nullptr, nullptr, false);
   if (draining_ && job.state() == v1::JOB_STATE_CANCELLED) {
     if (listener_) listener_->on_job(job);
     return Status::draining();
@@ -456,10 +461,10 @@ Status JobManager::scenario(const std::string& job_id, v1::Scenario& out) const 
       out = rec->scenario;
       return {};
     }
-    if (!rec) {
-      StoredJob j;
-      if (Status st = shared_get(job_id, j); !st.ok()) return st;
-    }
+  }
+  if (shared_) {
+    StoredJob j;
+    if (Status st = shared_get(job_id, j); !st.ok()) return st;
   }
   std::optional<v1::Scenario> stored = store_.get_scenario(job_id);
   if (!stored)
@@ -495,6 +500,9 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     if (damaged)
       return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
                                                  " is in the store but does not parse (damaged): it is lost");
+    if (!stored && (j.job.state() == v1::JOB_STATE_SUCCEEDED || store_.unreachable()))
+      return Status::error(Code::unavailable, "the result of job " + quoted(job_id) +
+                                                  " cannot be read from the store: " + store_.last_error());
     auto r = std::make_shared<v1::Result>();
     if (stored) *r = std::move(*stored);
     else *r->mutable_summary() = j.job.summary();  // cancelled before it ran
@@ -543,35 +551,43 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
   std::unique_lock<std::mutex> lock(mu_);
   auto rec = find(job_id);
   if (!rec && shared_) {
-    // Not this replica's: read from the database whenever a replica says a
-    // job changed (its listener wakes changed_), until this one has.
+    // Not this replica's: read from the database when a replica says this
+    // job changed (its notification), once for all of its watchers here.
     const auto until = std::chrono::steady_clock::now() + timeout;
     Watched& w = watched_[job_id];  // unordered_map: stays put while others come and go
     ++w.watchers;
     struct Unwatch {
-      std::unordered_map<std::string, Watched>& watched;
-      const std::string& id;
-      ~Unwatch() {  // mu_ held
-        auto it = watched.find(id);
-        if (it != watched.end() && --it->second.watchers == 0) watched.erase(it);
+      Watched& w;
+      ~Unwatch() {  // mu_ held; the entry goes in a lease round once idle
+        if (--w.watchers == 0) w.idle_since = std::chrono::steady_clock::now();
       }
-    } unwatch{watched_, job_id};
+    } unwatch{w};
     while (true) {
-      const std::uint64_t gen = w.gen, all = all_gen_;
-      lock.unlock();
-      std::optional<StoredJob> j = shared_->get_job(job_id);
-      lock.lock();
-      if (!j) return false;
-      const std::uint64_t seen = std::hash<std::string>()(j->job.SerializeAsString()) | 1;
-      if (seen != version || std::chrono::steady_clock::now() >= until) {
-        version = seen;
-        job = std::move(j->job);
+      if (!w.copy || w.copy_gen != w.gen || w.copy_all != all_gen_) {
+        const std::uint64_t gen = w.gen, all = all_gen_;
+        lock.unlock();
+        std::optional<StoredJob> j = shared_->get_job(job_id);
+        lock.lock();
+        if (!j) {
+          if (!store_.unreachable()) return false;
+          // The store is away: no change to tell (the version stays) until
+          // it is back.
+          job = w.copy ? *w.copy : v1::Job();
+          job.set_job_id(job_id);
+          changed_.wait_until(lock, until, [&] { return stopping_; });
+          return true;
+        }
+        w.copy = std::make_shared<const v1::Job>(std::move(j->job));
+        w.copy_gen = gen;
+        w.copy_all = all;
+        w.copy_version = std::hash<std::string>()(w.copy->SerializeAsString()) | 1;
+      }
+      if (w.copy_version != version || std::chrono::steady_clock::now() >= until || stopping_) {
+        version = w.copy_version;
+        job = *w.copy;
         return true;
       }
-      // Until a replica changes this job (its notification), or the
-      // listener was away, or the timeout.
-      changed_.wait_until(lock, until, [&] { return w.gen != gen || all_gen_ != all || stopping_; });
-      if (stopping_) return true;
+      changed_.wait_until(lock, until, [&] { return w.gen != w.copy_gen || all_gen_ != w.copy_all || stopping_; });
     }
   }
   if (!rec) return false;
@@ -620,6 +636,12 @@ Status JobManager::cancel(const std::string& job_id, v1::Job& job) {
       rec->cancel = true;  // the worker ends it within one control period
     }
     if (rec) job = rec->job;
+  }
+  if (rec && shared_ && job.state() == v1::JOB_STATE_RUNNING) {
+    // Also in the database: should this replica lose the job meanwhile, the
+    // cancel still holds wherever it runs next.
+    v1::Job ignored;
+    shared_->cancel(job_id, ignored);
   }
   if (!rec) {
     // Not running here. Queued: cancelled in the database at once; running
@@ -714,10 +736,27 @@ void JobManager::shared_worker_loop() {
         work_.wait(lock, [&] { return stopping_; });
         return;
       }
+      // A paced slot is reserved before the claim, so that workers claiming
+      // at once stay within --max-paced-workers.
       paced_ok = running_paced_ < static_cast<std::size_t>(options_.max_paced_workers);
+      if (paced_ok) ++running_paced_;
       gen = work_gen_;
     }
     std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds);
+    const bool paced_job = claimed && !claimed->damaged && paced(claimed->scenario);
+    if (paced_ok && !paced_job) {
+      std::lock_guard<std::mutex> lock(mu_);
+      --running_paced_;  // the reservation was not needed
+    }
+    if (claimed) {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (draining_ || stopping_) {
+        // Claimed as the drain began: given back at once, not run.
+        if (paced_job) --running_paced_;
+        shared_->give_back(claimed->claim);
+        continue;
+      }
+    }
     if (!claimed) {
       // Nothing to claim: until a replica queues or changes a job (the
       // store's listener), or a second passes (a missed notification, the
@@ -736,13 +775,14 @@ void JobManager::shared_worker_loop() {
       failed.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
       *failed.mutable_finished_at() = TimeUtil::GetCurrentTime();
       log().error(failed.error() + "; not run");
-      persist(claimed->seq, failed, nullptr, nullptr, nullptr, false);
+      persist(claimed->seq, failed, nullptr, nullptr, nullptr, false, nullptr, {claimed->claim, false});
       continue;
     }
     auto rec = std::make_shared<Record>();
     rec->seq = claimed->seq;
     rec->job = std::move(claimed->job);
     rec->scenario = std::move(claimed->scenario);
+    rec->claim = claimed->claim;
     v1::Job snapshot;
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -751,9 +791,12 @@ void JobManager::shared_worker_loop() {
       rec->job.set_progress(0);
       rec->job.set_sim_time(0);
       *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
+      // Claimed again while an older run of it is still here (this replica
+      // was cut off longer than its lease): the older run stops, and its
+      // writes are refused under its lost claim.
+      if (auto old = by_seq_.find(rec->seq); old != by_seq_.end()) old->second->cancel = true;
       by_id_[rec->job.job_id()] = rec;
       by_seq_[rec->seq] = rec;
-      if (paced(rec->scenario)) ++running_paced_;
       ++running_;
       bump(*rec);
       snapshot = rec->job;
@@ -768,15 +811,31 @@ void JobManager::shared_worker_loop() {
 }
 
 void JobManager::shared_tick() {
-  std::optional<std::vector<SharedQueue::Held>> held = shared_->renew(options_.lease_seconds);
-  std::vector<std::pair<std::int64_t, v1::Job>> progress;
+  // What runs here, taken before the renewal: a job claimed meanwhile is not
+  // taken for a lost one.
+  std::vector<std::shared_ptr<Record>> mine;
+  std::vector<std::int64_t> claims;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    for (auto& [seq, rec] : by_seq_) {
-      if (rec->job.state() != v1::JOB_STATE_RUNNING) continue;
+    // Copies of other replicas' jobs that nobody here has watched for 10 s.
+    const auto now = std::chrono::steady_clock::now();
+    for (auto it = watched_.begin(); it != watched_.end();)
+      it = it->second.watchers == 0 && now - it->second.idle_since > std::chrono::seconds(10) ? watched_.erase(it)
+                                                                                                : std::next(it);
+    for (auto& [seq, rec] : by_seq_)
+      if (rec->job.state() == v1::JOB_STATE_RUNNING && rec->claim > 0) {
+        mine.push_back(rec);
+        claims.push_back(rec->claim);
+      }
+  }
+  std::optional<std::vector<SharedQueue::Held>> held = shared_->renew(options_.lease_seconds, claims);
+  std::vector<std::pair<std::shared_ptr<Record>, v1::Job>> progress;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& rec : mine) {
       if (held) {
         const auto h = std::find_if(held->begin(), held->end(),
-                                    [&](const SharedQueue::Held& x) { return x.job_id == rec->job.job_id(); });
+                                    [&](const SharedQueue::Held& x) { return x.claim == rec->claim; });
         if (h == held->end()) {
           // Not renewed: the lease expired (this replica was cut off for
           // longer than it) and the job went back to the queue. Stopped here;
@@ -790,20 +849,21 @@ void JobManager::shared_tick() {
           rec->cancel = true;
         }
       }
-      progress.emplace_back(seq, rec->job);
+      if (rec->job.state() == v1::JOB_STATE_RUNNING) progress.emplace_back(rec, rec->job);
     }
   }
   // The running jobs' progress, for watchers at other replicas; a job's end
   // may overtake it, and then it is dropped without a word.
-  for (const auto& [seq, job] : progress) {
+  for (const auto& [rec, job] : progress) {
     auto w = std::make_shared<StoreWrite>();
-    w->seq = seq;
+    w->seq = rec->seq;
     w->job = job;
-    w->best_effort = true;
+    w->guard = {rec->claim, /*may_miss=*/true};
     writer_.queue(w);
   }
   if (const int n = shared_->requeue_expired(); n > 0)
-    log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases went back to the queue");
+    log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases went back to the queue "
+               "(or ended CANCELLED, where a cancel had been asked for)");
 }
 
 void JobManager::run(const std::shared_ptr<Record>& rec) {
@@ -895,49 +955,69 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     *job.mutable_finished_at() = TimeUtil::GetCurrentTime();
   }
   const bool was_paced = paced(rec->scenario);
+  // Its map entries, unless a newer claim of the same job took them (mu_ held).
+  auto forget = [this, rec] {
+    if (auto it = by_seq_.find(rec->seq); it != by_seq_.end() && it->second == rec) by_seq_.erase(it);
+    if (auto it = by_id_.find(rec->job.job_id()); it != by_id_.end() && it->second == rec) by_id_.erase(it);
+  };
   if (shared_ && draining_ && snapshot.state() == v1::JOB_STATE_CANCELLED && !rec->cancel_requested) {
     // A replica shutting down gives the job back to the queue (drain() does,
     // once every worker is done), for another replica to run from the start.
     std::lock_guard<std::mutex> lock(mu_);
     --running_;
     if (was_paced) --running_paced_;
-    by_id_.erase(rec->job.job_id());
-    by_seq_.erase(rec->seq);
+    forget();
     release_scenario(*rec);
     bump(*rec);
     return;
   }
-  persist(rec->seq, snapshot, nullptr, result, nullptr, false, [this, rec, snapshot, result, was_paced](bool) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      rec->job = snapshot;
-      rec->result = result;
-      bump(*rec);
-      if (shared_) {
-        // Its end is in the database, where every replica reads it.
-        by_id_.erase(rec->job.job_id());
-        by_seq_.erase(rec->seq);
-      }
-      // In the same critical section as the terminal state: whoever sees the
-      // job finished sees it no longer counted as running.
-      --running_;
-      if (was_paced) --running_paced_;
-    }
-    work_.notify_all();  // a paced job's worker share is free again
-    if (listener_) listener_->on_job(snapshot);
-    if (log().enabled(LogLevel::debug))
-      log().debug("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
-                  (snapshot.error().empty() ? "" : ": " + snapshot.error()));
-  });
+  persist(
+      rec->seq, snapshot, nullptr, result, nullptr, false,
+      [this, rec, snapshot, result, was_paced, forget](bool committed) {
+        if (shared_ && !committed) {
+          // Not durable, so not reported: in the database the job is still
+          // this claim's, and goes back to the queue at the next lease round
+          // (or the claim was lost already). The writer logged why.
+          {
+            std::lock_guard<std::mutex> lock(mu_);
+            forget();
+            release_scenario(*rec);
+            --running_;
+            if (was_paced) --running_paced_;
+            bump(*rec);
+          }
+          work_.notify_all();
+          log().warn("job " + snapshot.job_id() + ": its end could not be written; it is not reported, and runs again");
+          return;
+        }
+        {
+          std::lock_guard<std::mutex> lock(mu_);
+          rec->job = snapshot;
+          rec->result = result;
+          bump(*rec);
+          if (shared_) forget();  // its end is in the database, where every replica reads it
+          // In the same critical section as the terminal state: whoever sees
+          // the job finished sees it no longer counted as running.
+          --running_;
+          if (was_paced) --running_paced_;
+        }
+        work_.notify_all();  // a paced job's worker share is free again
+        if (listener_) listener_->on_job(snapshot);
+        if (log().enabled(LogLevel::debug))
+          log().debug("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
+                      (snapshot.error().empty() ? "" : ": " + snapshot.error()));
+      },
+      {rec->claim, false});
 }
 
 // ---------------------------------------------------------------- the store
 
 bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                          std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep,
-                         bool wait, std::function<void(bool)> after_write) {
+                         bool wait, std::function<void(bool)> after_write, JobStore::Guard guard) {
   auto w = std::make_shared<StoreWrite>();
   w->after_write = std::move(after_write);
+  w->guard = guard;
   w->seq = seq;
   w->job = job;
   if (scenario) w->scenario = *scenario;
@@ -1103,8 +1183,13 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   }
   v1::Sweep s;
   {
-    std::lock_guard<std::mutex> lock(mu_);
-    const std::int64_t n = shared_ ? shared_->next_sweep_seq() : next_sweep_++;
+    std::int64_t n;
+    if (shared_) {
+      n = shared_->next_sweep_seq();  // not under mu_: a database call
+    } else {
+      std::lock_guard<std::mutex> lock(mu_);
+      n = next_sweep_++;
+    }
     if (n <= 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
     char id[64];
     std::snprintf(id, sizeof id, "%s-s%06lld", store_.server_id().c_str(), static_cast<long long>(n));
@@ -1123,6 +1208,27 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     row->set_job_id(job.job_id());
   }
   s.set_total(s.rows_size());
+  if (shared_) {
+    // Every point in the database before the sweep is: a point whose insert
+    // failed because another replica holds its key (a retried SubmitSweep)
+    // is that replica's job; any other failure fails the sweep.
+    persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // the points' inserts, committed or not
+    std::optional<std::vector<v1::Job>> stored = shared_->sweep_jobs(s.sweep_id());
+    if (!stored) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    std::set<std::string> present;
+    for (const v1::Job& j : *stored) present.insert(j.job_id());
+    for (int p = 0; p < s.rows_size(); ++p) {
+      v1::SweepRow& row = *s.mutable_rows(p);
+      if (present.count(row.job_id())) continue;
+      std::optional<StoredJob> same;
+      if (!request.idempotency_key().empty())
+        same = shared_->find_by_key(request.idempotency_key() + "/" + std::to_string(p));
+      if (!same)
+        return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
+                                                 "): " + store_.last_error());
+      row.set_job_id(same->job.job_id());
+    }
+  }
   // Acknowledged once the store has the sweep and, before it, all its jobs.
   if (!persist(0, v1::Job(), nullptr, nullptr, &s, /*wait=*/true))
     return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
@@ -1143,8 +1249,14 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) cons
       return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
     }
     sweep = std::move(*stored);
+    std::optional<std::vector<v1::Job>> rows = shared_->sweep_jobs(sweep_id);
+    if (!rows) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
     std::unordered_map<std::string, v1::Job> jobs;
-    for (v1::Job& j : shared_->sweep_jobs(sweep_id)) jobs[j.job_id()] = std::move(j);
+    // A point that another replica's (retried) SubmitSweep holds is read by its id.
+    for (v1::Job& j : *rows) jobs[j.job_id()] = std::move(j);
+    for (const v1::SweepRow& row : sweep.rows())
+      if (!jobs.count(row.job_id()))
+        if (std::optional<StoredJob> j = shared_->get_job(row.job_id())) jobs[row.job_id()] = std::move(j->job);
     int finished = 0;
     for (v1::SweepRow& row : *sweep.mutable_rows()) {
       auto it = jobs.find(row.job_id());

@@ -162,9 +162,10 @@ class JobManager {
   void run(const std::shared_ptr<Record>& rec);
   // Queues a store write; with `wait`, blocks until it is committed.
   // `after_write` runs on the writer thread once it is done (committed or not).
+  // `guard`: the claim a shared queue's job is written under.
   bool persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait,
-               std::function<void(bool)> after_write = nullptr);
+               std::function<void(bool)> after_write = nullptr, JobStore::Guard guard = JobStore::Guard());
   // A persisted result stays in memory among the most recent ones.
   void cache_result(const std::shared_ptr<Record>& rec);
   // A job whose end is persisted gives its scenario back (mu_ held).
@@ -207,7 +208,11 @@ class JobManager {
   std::uint64_t work_gen_ = 0, all_gen_ = 0;
   struct Watched {
     int watchers = 0;
-    std::uint64_t gen = 0;
+    std::uint64_t gen = 0;  // its notifications
+    // The last copy read, and the generations it was read at.
+    std::shared_ptr<const v1::Job> copy;
+    std::uint64_t copy_gen = 0, copy_all = 0, copy_version = 0;
+    std::chrono::steady_clock::time_point idle_since;  // since its last watcher left
   };
   mutable std::unordered_map<std::string, Watched> watched_;
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);

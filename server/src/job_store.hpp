@@ -24,6 +24,7 @@ namespace impactsim::server {
 
 struct StoredJob {
   std::int64_t seq = 0;
+  std::int64_t claim = 0;  // a shared queue's claim of it (shared_queue.hpp); 0: none
   v1::Job job;
   v1::Scenario scenario;
   // The row is there but does not parse: only `seq` and job.job_id() are
@@ -69,11 +70,21 @@ class JobStore {
   // a write that failed for that reason is worth retrying. Never for SQLite.
   virtual bool unreachable() { return false; }
 
+  // An update of a job that a replica claimed from a shared queue: written
+  // only while that claim still holds the job (else the write is refused,
+  // "late"); with `may_miss`, a refused write is no error (a running job's
+  // progress, which the job's end may overtake). claim 0: unconditional.
+  struct Guard {
+    std::int64_t claim = 0;
+    bool may_miss = false;
+  };
+
   // What a backend does inside one transaction; see Transaction.
   class Batch {
    public:
     virtual ~Batch() = default;
-    virtual bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) = 0;
+    virtual bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
+                         const Guard& guard) = 0;
     virtual bool put_result(const std::string& job_id, const v1::Result& result) = 0;
     virtual bool put_sweep(const v1::Sweep& sweep) = 0;
     virtual bool delete_job(const std::string& job_id) = 0;
@@ -88,8 +99,11 @@ class JobStore {
     explicit Transaction(JobStore& store) : batch_(store.begin()) {}
     // Inserts the job (with its scenario) or, with scenario == nullptr,
     // replaces the job of that sequence number.
+    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard& guard) {
+      return batch_->put_job(seq, job, scenario, guard);
+    }
     bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) {
-      return batch_->put_job(seq, job, scenario);
+      return batch_->put_job(seq, job, scenario, Guard());
     }
     // Inserts or replaces the job's result.
     bool put_result(const std::string& job_id, const v1::Result& result) {

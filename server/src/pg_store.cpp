@@ -46,6 +46,7 @@ constexpr const char* kSchemaV1 = R"sql(
 CREATE TABLE meta(key text PRIMARY KEY, value text NOT NULL);
 CREATE SEQUENCE job_seq;
 CREATE SEQUENCE sweep_seq;
+CREATE SEQUENCE claim_seq;
 CREATE TABLE jobs(
   seq bigint PRIMARY KEY,
   job_id text NOT NULL UNIQUE,
@@ -56,6 +57,7 @@ CREATE TABLE jobs(
   job bytea NOT NULL,
   scenario bytea NOT NULL,
   owner text,
+  claim bigint,
   lease_until timestamptz,
   cancel_requested boolean NOT NULL DEFAULT false);
 CREATE UNIQUE INDEX jobs_idempotency_key ON jobs(idempotency_key) WHERE idempotency_key IS NOT NULL;
@@ -380,7 +382,7 @@ class PgStore::PgBatch final : public JobStore::Batch {
     }
   }
 
-  bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) override {
+  bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard& guard) override {
     if (!open_ || failed_) return false;
     if (scenario != nullptr) {
       if (!run("INSERT INTO jobs(seq, job_id, state, idempotency_key, sweep_id, paced, job, scenario) "
@@ -394,18 +396,18 @@ class PgStore::PgBatch final : public JobStore::Batch {
       store_.note_seq(seq);
       return true;
     }
-    if (!store_.replica_.empty()) {
-      // A replica writes a job only while it holds the job's claim.
+    if (guard.claim > 0) {
+      // A claimed job is written only under the claim that holds it.
       Query q(store_.conn_,
               "UPDATE jobs SET state = $2::integer, job = $3, "
               "owner = CASE WHEN $2::integer = 2 THEN owner END, "
               "lease_until = CASE WHEN $2::integer = 2 THEN lease_until END "
-              "WHERE seq = $1::bigint AND owner = $4 AND state = 2",
-              {integer(seq), integer(job.state()), bytes(job.SerializeAsString()), text(store_.replica_)});
+              "WHERE seq = $1::bigint AND claim = $4::bigint AND state = 2",
+              {integer(seq), integer(job.state()), bytes(job.SerializeAsString()), integer(guard.claim)});
       if (!q.ok()) return fail(q.error());
-      if (q.affected() != 1)
+      if (q.affected() != 1 && !guard.may_miss)
         return fail("job " + job.job_id() + " is not this replica's any more (its lease expired and it went "
-                    "back to the queue, or another replica took it): this replica's late write is dropped");
+                    "back to the queue, or was claimed again): this replica's late write is dropped");
       return true;
     }
     Query q(store_.conn_, "UPDATE jobs SET state = $2::integer, job = $3 WHERE seq = $1::bigint",
@@ -514,11 +516,11 @@ std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return std::nullopt;
   Query q(conn_,
-          "UPDATE jobs SET state = 2, owner = $1, lease_until = now() + make_interval(secs => $2::float8), "
-          "cancel_requested = false "
+          "UPDATE jobs SET state = 2, owner = $1, claim = nextval('claim_seq'), "
+          "lease_until = now() + make_interval(secs => $2::float8) "
           "WHERE seq = (SELECT seq FROM jobs WHERE state = 1 AND ($3::boolean OR NOT paced) "
           "ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) "
-          "RETURNING seq, job, job_id, scenario",
+          "RETURNING seq, job, job_id, scenario, claim",
           {text(replica_), seconds(lease_seconds), text(paced_ok ? "true" : "false")});
   if (!q.ok()) {
     set_error(q.error());
@@ -531,68 +533,107 @@ std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
     j.job = v1::Job();
     j.job.set_job_id(q.bytes(0, 2));
   }
+  j.claim = q.integer(0, 4);
   return j;
 }
 
-std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_seconds) {
+namespace {
+// A set of claims as a PostgreSQL array literal: {1,2,3}.
+std::string array_of(const std::vector<std::int64_t>& v) {
+  std::string a = "{";
+  for (std::size_t i = 0; i < v.size(); ++i) a += (i ? "," : "") + std::to_string(v[i]);
+  return a + "}";
+}
+}  // namespace
+
+std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_seconds,
+                                                             const std::vector<std::int64_t>& claims) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return std::nullopt;
   Query q(conn_,
           "UPDATE jobs SET lease_until = now() + make_interval(secs => $2::float8) "
-          "WHERE owner = $1 AND state = 2 RETURNING job_id, cancel_requested::integer::bigint",
-          {text(replica_), seconds(lease_seconds)});
+          "WHERE owner = $1 AND state = 2 AND claim = ANY($3::bigint[]) "
+          "RETURNING job_id, claim, cancel_requested::integer::bigint",
+          {text(replica_), seconds(lease_seconds), text(array_of(claims))});
   if (!q.ok()) {
     set_error(q.error());
     return std::nullopt;
   }
   std::vector<Held> held;
-  for (int r = 0; r < q.rows(); ++r) held.push_back({q.bytes(r, 0), q.integer(r, 1) != 0});
+  for (int r = 0; r < q.rows(); ++r) held.push_back({q.bytes(r, 0), q.integer(r, 1), q.integer(r, 2) != 0});
+  // This replica's claims that nothing here runs: back to the queue.
+  Query begin(conn_, "BEGIN");
+  if (begin.ok()) {
+    const int n = requeue_where("owner = $1 AND NOT (claim = ANY($2::bigint[]))", {replica_, array_of(claims)});
+    Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
+  }
   return held;
+}
+
+int PgStore::requeue_where(const std::string& where, const std::vector<std::string>& params) {
+  std::vector<Param> p;
+  for (const std::string& v : params) p.push_back(text(v));
+  auto run = [&](const char* sql, const std::vector<Param>& ps) {
+    Query q(conn_, sql, ps);
+    if (!q.ok()) set_error(q.error());
+    return q.ok();
+  };
+  const std::string select = "SELECT seq, job, job_id, cancel_requested::integer::bigint FROM jobs "
+                             "WHERE state = 2 AND " + where + " FOR UPDATE SKIP LOCKED";
+  Query rows(conn_, select.c_str(), p);
+  if (!rows.ok()) {
+    set_error(rows.error());
+    return -1;
+  }
+  for (int r = 0; r < rows.rows(); ++r) {
+    const std::int64_t seq = rows.integer(r, 0);
+    bool ok;
+    if (rows.integer(r, 3) == 0) {
+      ok = run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL WHERE seq = $1::bigint",
+               {integer(seq)});
+    } else {
+      // A cancel was asked for while it ran: it ends here, not in the queue.
+      StoredJob j = row_job(seq, rows.bytes(r, 1), rows.bytes(r, 2), v1::JOB_STATE_CANCELLED);
+      j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
+      j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
+      *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+      ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, claim = NULL, lease_until = NULL "
+               "WHERE seq = $1::bigint",
+               {integer(seq), bytes(j.job.SerializeAsString())});
+    }
+    if (!ok) return -1;
+  }
+  return rows.rows();
 }
 
 int PgStore::requeue_expired() {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return 0;
-  auto run = [&](const char* sql, const std::vector<Param>& params) {
-    Query q(conn_, sql, params);
-    if (!q.ok()) set_error(q.error());
-    return q.ok();
-  };
-  if (!run("BEGIN", {})) return 0;
-  Query expired(conn_,
-                "SELECT seq, job, job_id, cancel_requested::integer::bigint FROM jobs "
-                "WHERE state = 2 AND lease_until < now() FOR UPDATE SKIP LOCKED");
-  bool ok = expired.ok();
-  if (!ok) set_error(expired.error());
-  for (int r = 0; ok && r < expired.rows(); ++r) {
-    const std::int64_t seq = expired.integer(r, 0);
-    if (expired.integer(r, 3) == 0) {
-      ok = run("UPDATE jobs SET state = 1, owner = NULL, lease_until = NULL WHERE seq = $1::bigint", {integer(seq)});
-      continue;
-    }
-    // A cancel was asked for while it ran: it ends here, not in the queue.
-    StoredJob j = row_job(seq, expired.bytes(r, 1), expired.bytes(r, 2), v1::JOB_STATE_CANCELLED);
-    j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
-    j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-    *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
-    ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, lease_until = NULL WHERE seq = $1::bigint",
-             {integer(seq), bytes(j.job.SerializeAsString())});
-  }
-  if (!ok || !run("COMMIT", {})) {
-    run("ROLLBACK", {});
-    return 0;
-  }
-  return expired.rows();
+  Query begin(conn_, "BEGIN");
+  if (!begin.ok()) return 0;
+  const int n = requeue_where("lease_until < now()", {});
+  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
+  return n >= 0 && end.ok() ? n : 0;
+}
+
+int PgStore::give_back(std::int64_t claim) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return 0;
+  Query begin(conn_, "BEGIN");
+  if (!begin.ok()) return 0;
+  const int n = requeue_where("claim = $1::bigint", {std::to_string(claim)});
+  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
+  return n >= 0 && end.ok() ? n : 0;
 }
 
 int PgStore::release_mine() {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return 0;
-  Query q(conn_,
-          "UPDATE jobs SET state = 1, owner = NULL, lease_until = NULL WHERE owner = $1 AND state = 2",
-          {text(replica_)});
-  if (!q.ok()) set_error(q.error());
-  return q.ok() ? static_cast<int>(q.affected()) : 0;
+  Query begin(conn_, "BEGIN");
+  if (!begin.ok()) return 0;
+  const int n = requeue_where("owner = $1", {replica_});
+  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
+  return n >= 0 && end.ok() ? n : 0;
 }
 
 std::optional<StoredJob> PgStore::job_where(const char* sql, const std::string& arg) {
@@ -653,20 +694,20 @@ std::optional<v1::Sweep> PgStore::get_sweep(const std::string& sweep_id) {
   return std::nullopt;
 }
 
-std::vector<v1::Job> PgStore::sweep_jobs(const std::string& sweep_id) {
+std::optional<std::vector<v1::Job>> PgStore::sweep_jobs(const std::string& sweep_id) {
   std::lock_guard<std::mutex> lock(mutex_);
-  std::vector<v1::Job> jobs;
   for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
     Query q(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE sweep_id = $1", {text(sweep_id)});
     if (!q.ok()) {
       set_error(q.error());
       continue;
     }
+    std::vector<v1::Job> jobs;
     for (int r = 0; r < q.rows(); ++r)
       jobs.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3)).job);
-    break;
+    return jobs;
   }
-  return jobs;
+  return std::nullopt;
 }
 
 SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {

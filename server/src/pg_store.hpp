@@ -33,8 +33,8 @@ class PgStore final : public JobStore, public SharedQueue {
 
   // Returns nullptr and sets `error`, naming the database and the reason,
   // if the URI carries a password, the server cannot be reached or refuses
-  // the login, another server holds the database, the schema is newer than
-  // this server's, or the database cannot be written.
+  // the login, the schema is newer than this server's, or the database
+  // cannot be written.
   static std::unique_ptr<PgStore> open(const std::string& uri, std::string& error);
   ~PgStore() override;
 
@@ -53,15 +53,16 @@ class PgStore final : public JobStore, public SharedQueue {
   std::int64_t next_job_seq() override;
   std::int64_t next_sweep_seq() override;
   std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) override;
-  std::optional<std::vector<Held>> renew(double lease_seconds) override;
+  std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) override;
   int requeue_expired() override;
+  int give_back(std::int64_t claim) override;
   int release_mine() override;
   std::optional<StoredJob> get_job(const std::string& job_id) override;
   std::optional<StoredJob> find_by_key(const std::string& idempotency_key) override;
   bool list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
             std::vector<StoredJob>& out) override;
   std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) override;
-  std::vector<v1::Job> sweep_jobs(const std::string& sweep_id) override;
+  std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) override;
   Cancel cancel(const std::string& job_id, v1::Job& job) override;
   void on_change(std::function<void(const std::vector<Change>&)> wake) override;
 
@@ -80,6 +81,10 @@ class PgStore final : public JobStore, public SharedQueue {
   // One job row (seq, job, job_id, state) as readers see it.
   std::optional<StoredJob> job_where(const char* sql, const std::string& arg);
   void listen_loop();
+  // mutex_ held, inside a transaction. Puts the running jobs that `where`
+  // selects back in the queue, or ends them CANCELLED if a cancel was asked
+  // for; how many (-1 on a store error).
+  int requeue_where(const std::string& where, const std::vector<std::string>& params);
 
   std::string uri_;
   std::string where_;  // db@host:port, no credentials

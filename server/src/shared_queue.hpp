@@ -5,10 +5,13 @@
 // idle worker claims the oldest one (FOR UPDATE SKIP LOCKED: two replicas
 // never take the same row) and holds it with a lease that the replica
 // renews while the job runs. A replica that dies stops renewing; once its
-// lease expires any other replica puts the job back in the queue. A job's
-// updates are written only while its claimant still owns it, so a late
-// writer whose lease expired loses and is told so. Job and sweep numbers
-// come from database sequences, so ids are unique across replicas.
+// lease expires any other replica puts the job back in the queue. Every
+// claim has its own number (StoredJob::claim), and a job's updates are
+// written only under the claim that holds it (JobStore::Guard), so a late
+// writer whose claim was lost loses and is told so, even against a later
+// claim of the same job by the same replica. Job and sweep numbers come
+// from database sequences, so ids are unique across replicas. A job whose
+// cancel was asked for never goes back to the queue: it ends CANCELLED.
 #pragma once
 
 #include <cstdint>
@@ -35,19 +38,25 @@ class SharedQueue {
   virtual std::int64_t next_sweep_seq() = 0;
 
   // Claims the oldest queued job (not a paced one unless `paced_ok`): it is
-  // RUNNING, this replica's, leased for `lease_seconds`. nullopt if none.
+  // RUNNING, this replica's, leased for `lease_seconds`, with a new claim
+  // number. nullopt if none.
   virtual std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) = 0;
   struct Held {
     std::string job_id;
+    std::int64_t claim = 0;
     bool cancel_requested = false;
   };
-  // Renews the leases of this replica's running jobs; which ones it still
-  // holds (a job missing here was lost: its lease expired), and whether a
-  // cancel was asked for at another replica. nullopt if the store failed.
-  virtual std::optional<std::vector<Held>> renew(double lease_seconds) = 0;
+  // Renews the leases of `claims` (the ones this replica runs); which of
+  // them it still holds (one missing was lost: its lease expired), and
+  // whether a cancel was asked for at another replica. Any other claim of
+  // this replica's (a claim whose answer the connection lost, a job whose
+  // end could not be written) goes back to the queue. nullopt if the store
+  // failed.
+  virtual std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) = 0;
   // Puts running jobs whose lease expired back in the queue; how many.
   virtual int requeue_expired() = 0;
-  // Gives this replica's unfinished claims back to the queue (shutdown).
+  // Gives one claim, or all of this replica's (shutdown), back to the queue.
+  virtual int give_back(std::int64_t claim) = 0;
   virtual int release_mine() = 0;
 
   // The job as the database has it now (the state column wins over the
@@ -60,8 +69,8 @@ class SharedQueue {
   virtual bool list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
                     std::vector<StoredJob>& out) = 0;
   virtual std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) = 0;
-  // The jobs of a sweep, by job id.
-  virtual std::vector<v1::Job> sweep_jobs(const std::string& sweep_id) = 0;
+  // The jobs of a sweep; nullopt if the store failed.
+  virtual std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) = 0;
 
   enum class Cancel { not_found, cancelled, requested, finished, failed };
   // A queued job is cancelled at once (`job` is what it became); a running

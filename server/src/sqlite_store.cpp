@@ -253,7 +253,7 @@ class SqliteStore::SqliteBatch final : public JobStore::Batch {
  public:
   explicit SqliteBatch(SqliteStore& store);
   ~SqliteBatch() override;  // rolls back unless committed
-  bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) override;
+  bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard& guard) override;
   bool put_result(const std::string& job_id, const v1::Result& result) override;
   bool put_sweep(const v1::Sweep& sweep) override;
   bool delete_job(const std::string& job_id) override;
@@ -287,8 +287,8 @@ bool SqliteStore::SqliteBatch::fail() {
   return false;
 }
 
-bool SqliteStore::SqliteBatch::put_job(std::int64_t seq, const v1::Job& job,
-                                    const v1::Scenario* scenario) {
+bool SqliteStore::SqliteBatch::put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
+                                       const Guard& /*guard: no claims without a shared queue*/) {
   if (!open_ || failed_) return false;
   std::string job_blob, scenario_blob;
   job.SerializeToString(&job_blob);

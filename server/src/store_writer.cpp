@@ -31,7 +31,7 @@ bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
   bool ok = true;
   for (const auto& w : writes) {
     if (w->sweep) ok = tx.put_sweep(*w->sweep) && ok;
-    if (w->seq > 0) ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr) && ok;
+    if (w->seq > 0) ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr, w->guard) && ok;
     if (w->result) ok = tx.put_result(w->job.job_id(), *w->result) && ok;
     for (const auto& id : w->evict) ok = tx.delete_job(id) && ok;
   }
@@ -48,21 +48,22 @@ void StoreWriter::loop() {
       batch.swap(writes_);
     }
     std::vector<bool> written(batch.size(), true);
-    if (!apply(batch)) {
+    bool ok = apply(batch);
+    // The store's server is away (restarting): the batch waits for it,
+    // kRetries times with a doubling pause (12.75 s in all), ...
+    auto pause = std::chrono::milliseconds(50);
+    for (int attempt = 0; !ok && attempt < kRetries && store_.unreachable(); ++attempt) {
+      if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
+      std::this_thread::sleep_for(pause);
+      pause *= 2;
+      ok = apply(batch);
+    }
+    // ... and if it still fails, each write is tried alone: one bad write
+    // fails only itself.
+    if (!ok) {
       for (std::size_t i = 0; i < batch.size(); ++i) {
         written[i] = apply({batch[i]});
-        // The store's server is away (restarting): the write waits for it,
-        // kRetries times with a doubling pause (12.75 s in all), before it
-        // counts as failed.
-        auto pause = std::chrono::milliseconds(50);
-        for (int attempt = 0; !written[i] && !batch[i]->best_effort && attempt < kRetries && store_.unreachable();
-             ++attempt) {
-          if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
-          std::this_thread::sleep_for(pause);
-          pause *= 2;
-          written[i] = apply({batch[i]});
-        }
-        if (!written[i] && !batch[i]->best_effort)
+        if (!written[i])
           log_.error("store write for job " + batch[i]->job.job_id() + " failed: " + store_.last_error());
       }
     }

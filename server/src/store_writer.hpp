@@ -29,9 +29,10 @@ struct StoreWrite {
   std::shared_ptr<const v1::Result> result;
   std::optional<v1::Sweep> sweep;
   std::vector<std::string> evict;  // jobs (and results) to delete: retention
-  // A write that may fail without harm (a running job's progress, which
-  // its end may overtake): neither retried nor logged as an error.
-  bool best_effort = false;
+  // The claim it is written under (a shared queue's job), and whether a
+  // write refused as late is no error (a running job's progress, which its
+  // end may overtake).
+  JobStore::Guard guard;
   // Run on the writer thread once this write is done, committed or not
   // (then the writer has logged why) ...
   std::function<void(bool committed)> after_write;

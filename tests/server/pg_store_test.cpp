@@ -14,6 +14,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -224,21 +225,24 @@ TEST(PgQueue, ClaimsNeverHandOneJobToTwoReplicas) {
   ASSERT_NE(b, nullptr);
   std::mutex mu;
   std::vector<std::string> claimed;
+  std::map<JobStore*, std::vector<std::int64_t>> claims;
   std::vector<std::thread> workers;
   for (JobStore* store : {a.get(), b.get()})
     for (int w = 0; w < 3; ++w)
       workers.emplace_back([&, store] {
         while (std::optional<StoredJob> j = store->queue()->claim(true, 30)) {
           EXPECT_EQ(j->job.state(), v1::JOB_STATE_RUNNING);
+          EXPECT_GT(j->claim, 0);
           std::lock_guard<std::mutex> lock(mu);
           claimed.push_back(j->job.job_id());
+          claims[store].push_back(j->claim);
         }
       });
   for (auto& t : workers) t.join();
   EXPECT_EQ(claimed.size(), static_cast<std::size_t>(kJobs));
   EXPECT_EQ(std::set<std::string>(claimed.begin(), claimed.end()).size(), static_cast<std::size_t>(kJobs))
       << "a job was claimed twice";
-  const auto held_a = a->queue()->renew(30), held_b = b->queue()->renew(30);
+  const auto held_a = a->queue()->renew(30, claims[a.get()]), held_b = b->queue()->renew(30, claims[b.get()]);
   ASSERT_TRUE(held_a && held_b);
   EXPECT_EQ(held_a->size() + held_b->size(), static_cast<std::size_t>(kJobs));
   EXPECT_GT(held_a->size(), 0u);
@@ -276,24 +280,85 @@ TEST(PgQueue, AnExpiredLeaseRequeuesTheJobAndTheLateWriterLoses) {
   std::optional<StoredJob> theirs = b->queue()->claim(true, 30);
   ASSERT_TRUE(theirs);
   EXPECT_EQ(theirs->job.job_id(), "q-1");
+  EXPECT_NE(theirs->claim, mine->claim);
   // a wakes up and writes its end: refused, and told why.
   v1::Job done = mine->job;
   done.set_state(v1::JOB_STATE_SUCCEEDED);
   {
     JobStore::Transaction tx(*a);
-    EXPECT_FALSE(tx.put_job(mine->seq, done, nullptr));
+    EXPECT_FALSE(tx.put_job(mine->seq, done, nullptr, {mine->claim, false}));
     EXPECT_FALSE(tx.commit());
   }
   EXPECT_NE(a->last_error().find("is not this replica's any more"), std::string::npos) << a->last_error();
-  EXPECT_TRUE(a->queue()->renew(30)->empty()) << "a holds nothing";
-  ASSERT_EQ(b->queue()->renew(30)->size(), 1u);
+  {
+    // A progress write under the lost claim is dropped without an error.
+    JobStore::Transaction tx(*a);
+    EXPECT_TRUE(tx.put_job(mine->seq, mine->job, nullptr, {mine->claim, true}));
+    EXPECT_TRUE(tx.commit());
+  }
+  EXPECT_EQ(b->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_RUNNING) << "b's claim is untouched";
+  EXPECT_TRUE(a->queue()->renew(30, {mine->claim})->empty()) << "a holds nothing";
+  ASSERT_EQ(b->queue()->renew(30, {theirs->claim})->size(), 1u);
   {
     JobStore::Transaction tx(*b);
-    EXPECT_TRUE(tx.put_job(theirs->seq, done, nullptr)) << b->last_error();
+    EXPECT_TRUE(tx.put_job(theirs->seq, done, nullptr, {theirs->claim, false})) << b->last_error();
     EXPECT_TRUE(tx.commit());
   }
   EXPECT_EQ(a->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_SUCCEEDED);
-  EXPECT_TRUE(b->queue()->renew(30)->empty()) << "a finished job holds no lease";
+  EXPECT_TRUE(b->queue()->renew(30, {theirs->claim})->empty()) << "a finished job holds no lease";
+}
+
+// One replica claims the same job twice (it was cut off longer than its
+// lease, the job went back to the queue, and a worker of the same replica
+// took it again): the first claim's writes are refused, not mistaken for
+// the second's.
+TEST(PgQueue, AClaimIsItsOwnNotTheReplicas) {
+  const std::string uri = pg().fresh_database();
+  queue_jobs(uri, 1);
+  auto a = replica(uri, "a");
+  ASSERT_NE(a, nullptr);
+  std::optional<StoredJob> first = a->queue()->claim(true, 0.2);
+  ASSERT_TRUE(first);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  ASSERT_EQ(a->queue()->requeue_expired(), 1);
+  std::optional<StoredJob> second = a->queue()->claim(true, 30);
+  ASSERT_TRUE(second);
+  EXPECT_NE(first->claim, second->claim);
+  v1::Job done = first->job;
+  done.set_state(v1::JOB_STATE_CANCELLED);
+  {
+    JobStore::Transaction tx(*a);
+    EXPECT_FALSE(tx.put_job(first->seq, done, nullptr, {first->claim, false}));
+  }
+  EXPECT_EQ(a->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_RUNNING);
+}
+
+// A claim that the replica does not run (its answer was lost with the
+// connection, or the job's end could not be written) is not renewed for
+// ever: the next renewal gives it back to the queue.
+TEST(PgQueue, ARenewalGivesBackTheClaimsNothingRuns) {
+  const std::string uri = pg().fresh_database();
+  queue_jobs(uri, 2);
+  auto a = replica(uri, "a");
+  ASSERT_NE(a, nullptr);
+  std::optional<StoredJob> runs = a->queue()->claim(true, 30), orphan = a->queue()->claim(true, 30);
+  ASSERT_TRUE(runs && orphan);
+  const auto held = a->queue()->renew(30, {runs->claim});
+  ASSERT_TRUE(held);
+  ASSERT_EQ(held->size(), 1u);
+  EXPECT_EQ((*held)[0].job_id, runs->job.job_id());
+  EXPECT_EQ(a->queue()->get_job(orphan->job.job_id())->job.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(a->queue()->get_job(runs->job.job_id())->job.state(), v1::JOB_STATE_RUNNING);
+  // A drain gives back the rest; a cancel asked for meanwhile ends it instead.
+  v1::Job j;
+  ASSERT_EQ(a->queue()->cancel(runs->job.job_id(), j), SharedQueue::Cancel::requested);
+  EXPECT_EQ(a->queue()->release_mine(), 1);
+  EXPECT_EQ(a->queue()->get_job(runs->job.job_id())->job.state(), v1::JOB_STATE_CANCELLED);
+  std::optional<StoredJob> again = a->queue()->claim(true, 30);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->job.job_id(), orphan->job.job_id());
+  EXPECT_EQ(a->queue()->give_back(again->claim), 1);
+  EXPECT_EQ(a->queue()->get_job(orphan->job.job_id())->job.state(), v1::JOB_STATE_QUEUED);
 }
 
 TEST(PgQueue, CancelQueuedRunningAndFinishedJobs) {
@@ -309,7 +374,7 @@ TEST(PgQueue, CancelQueuedRunningAndFinishedJobs) {
   EXPECT_EQ(j.state(), v1::JOB_STATE_CANCELLED);
   EXPECT_EQ(a->queue()->get_job("q-2")->job.error(), "cancelled by request before it started");
   EXPECT_EQ(b->queue()->cancel("q-1", j), SharedQueue::Cancel::requested);
-  const auto held = a->queue()->renew(30);
+  const auto held = a->queue()->renew(30, {running->claim});
   ASSERT_TRUE(held);
   ASSERT_EQ(held->size(), 1u);
   EXPECT_TRUE((*held)[0].cancel_requested) << "the replica running it reads the request at its renewal";
@@ -376,7 +441,7 @@ TEST(PgQueue, ListGetAndKeysAreEveryReplicas) {
   ASSERT_EQ(page.size(), 1u);
   EXPECT_EQ(page[0].job.job_id(), "k-1");
   EXPECT_EQ(page[0].job.state(), v1::JOB_STATE_RUNNING) << "the state column wins over the blob";
-  EXPECT_EQ(b->queue()->sweep_jobs("sw").size(), 3u);
+  EXPECT_EQ(b->queue()->sweep_jobs("sw")->size(), 3u);
   EXPECT_FALSE(b->queue()->get_job("nope"));
 }
 
@@ -419,7 +484,8 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
     EXPECT_EQ(seen.back().job_id, "w-1");
     EXPECT_EQ(seen.back().state, v1::JOB_STATE_QUEUED);
   }
-  ASSERT_TRUE(a->queue()->claim(true, 30));
+  const std::optional<StoredJob> claimed = a->queue()->claim(true, 30);
+  ASSERT_TRUE(claimed);
   EXPECT_TRUE(wait_for_wake(before + 1)) << "a's claim did not wake b";
   {
     std::lock_guard<std::mutex> lock(mu);
@@ -431,7 +497,7 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
     std::lock_guard<std::mutex> lock(mu);
     before = wakes;
   }
-  ASSERT_EQ(a->queue()->renew(30)->size(), 1u);
+  ASSERT_EQ(a->queue()->renew(30, {claimed->claim})->size(), 1u);
   {
     JobStore::Transaction tx(*a);  // a change that does notify, after the renewal
     ASSERT_TRUE(tx.delete_job("w-1"));

@@ -1145,6 +1145,9 @@ TEST_F(OnPostgres, JobsAndResultsSurviveASigkillOfTheServer) {
   }
   ASSERT_EQ(again.state(), v1::JOB_STATE_RUNNING);
   ASSERT_NE(again.started_at().SerializeAsString(), first_start) << "never claimed again";
+  // Logged by the lease round that re-queued it, maybe just after a worker claimed it.
+  for (int i = 0; i < 1000 && server_->log().find("went back to the queue") == std::string::npos; ++i)
+    std::this_thread::sleep_for(10ms);
   EXPECT_NE(server_->log().find("went back to the queue"), std::string::npos) << server_->log();
   v1::CancelJobRequest cancel;
   cancel.set_job_id(interrupted.job_id());
