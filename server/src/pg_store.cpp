@@ -561,12 +561,9 @@ std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_second
   }
   std::vector<Held> held;
   for (int r = 0; r < q.rows(); ++r) held.push_back({q.bytes(r, 0), q.integer(r, 1), q.integer(r, 2) != 0});
-  // This replica's claims that nothing here runs: back to the queue.
-  Query begin(conn_, "BEGIN");
-  if (begin.ok()) {
-    const int n = requeue_where("owner = $1 AND NOT (claim = ANY($2::bigint[]))", {replica_, array_of(claims)});
-    Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
-  }
+  // A claim of this replica's that is not listed (nothing here runs it, or
+  // a worker is still taking it on) is not renewed: it expires, and goes
+  // back to the queue, unless a later round lists it.
   return held;
 }
 

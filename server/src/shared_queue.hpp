@@ -50,8 +50,8 @@ class SharedQueue {
   // them it still holds (one missing was lost: its lease expired), and
   // whether a cancel was asked for at another replica. Any other claim of
   // this replica's (a claim whose answer the connection lost, a job whose
-  // end could not be written) goes back to the queue. nullopt if the store
-  // failed.
+  // end could not be written) is not renewed, so it expires and goes back
+  // to the queue. nullopt if the store failed.
   virtual std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) = 0;
   // Puts running jobs whose lease expired back in the queue; how many.
   virtual int requeue_expired() = 0;

@@ -335,18 +335,20 @@ TEST(PgQueue, AClaimIsItsOwnNotTheReplicas) {
 
 // A claim that the replica does not run (its answer was lost with the
 // connection, or the job's end could not be written) is not renewed for
-// ever: the next renewal gives it back to the queue.
-TEST(PgQueue, ARenewalGivesBackTheClaimsNothingRuns) {
+// ever: it is not listed, so it expires and goes back to the queue.
+TEST(PgQueue, AClaimNothingRunsIsNotRenewedAndExpires) {
   const std::string uri = pg().fresh_database();
   queue_jobs(uri, 2);
   auto a = replica(uri, "a");
   ASSERT_NE(a, nullptr);
-  std::optional<StoredJob> runs = a->queue()->claim(true, 30), orphan = a->queue()->claim(true, 30);
+  std::optional<StoredJob> runs = a->queue()->claim(true, 0.3), orphan = a->queue()->claim(true, 0.3);
   ASSERT_TRUE(runs && orphan);
   const auto held = a->queue()->renew(30, {runs->claim});
   ASSERT_TRUE(held);
   ASSERT_EQ(held->size(), 1u);
   EXPECT_EQ((*held)[0].job_id, runs->job.job_id());
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  EXPECT_EQ(a->queue()->requeue_expired(), 1) << "only the one nothing renewed";
   EXPECT_EQ(a->queue()->get_job(orphan->job.job_id())->job.state(), v1::JOB_STATE_QUEUED);
   EXPECT_EQ(a->queue()->get_job(runs->job.job_id())->job.state(), v1::JOB_STATE_RUNNING);
   // A drain gives back the rest; a cancel asked for meanwhile ends it instead.
