@@ -55,7 +55,11 @@ struct JobManager::Record {
   std::atomic<bool> cancel{false};
   std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
   std::int64_t claim = 0;  // the shared queue's claim it runs under (0: none)
+  bool paced_slot = false;  // it holds one of --max-paced-workers' slots
+  std::atomic<bool> ending{false};  // its end is being written
   std::uint64_t version = 1;
+  // Its own wait list: a change of this job wakes this job's watchers only.
+  std::condition_variable changed;
   std::vector<v1::ImpactEvent> impacts;
   // Kept in memory until the store has it (and when the store failed), then
   // among the most recent results while they fit in --result-cache-bytes.
@@ -563,35 +567,45 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
       }
     } unwatch{w};
     while (true) {
-      if (!w.copy || w.copy_gen != w.gen || w.copy_all != all_gen_) {
-        const std::uint64_t gen = w.gen, all = all_gen_;
+      // A copy is read again when its job changed, when the listener was
+      // away, and at least every 5 s (a listener cut off without a word).
+      const auto now = std::chrono::steady_clock::now();
+      if (!w.copy || w.copy_gen != w.gen || w.copy_all != all_gen_ || now - w.copy_read_at > std::chrono::seconds(5)) {
+        const std::uint64_t gen = w.gen, all = all_gen_, ticket = ++w.read_ticket;
         lock.unlock();
         std::optional<StoredJob> j = shared_->get_job(job_id);
+        const bool away = !j && store_.unreachable();  // not under mu_: the store's lock
         lock.lock();
         if (!j) {
-          if (!store_.unreachable()) return false;
+          if (!away) return false;
           // The store is away: no change to tell (the version stays) until
           // it is back.
           job = w.copy ? *w.copy : v1::Job();
           job.set_job_id(job_id);
-          changed_.wait_until(lock, until, [&] { return stopping_; });
+          w.changed.wait_until(lock, until, [&] { return stopping_; });
           return true;
         }
-        w.copy = std::make_shared<const v1::Job>(std::move(j->job));
-        w.copy_gen = gen;
-        w.copy_all = all;
-        w.copy_version = std::hash<std::string>()(w.copy->SerializeAsString()) | 1;
+        // A read that began later won: never a copy older than the one kept.
+        if (ticket > w.copy_ticket) {
+          w.copy = std::make_shared<const v1::Job>(std::move(j->job));
+          w.copy_gen = gen;
+          w.copy_all = all;
+          w.copy_ticket = ticket;
+          w.copy_read_at = now;
+          w.copy_version = std::hash<std::string>()(w.copy->SerializeAsString()) | 1;
+        }
       }
       if (w.copy_version != version || std::chrono::steady_clock::now() >= until || stopping_) {
         version = w.copy_version;
         job = *w.copy;
         return true;
       }
-      changed_.wait_until(lock, until, [&] { return w.gen != w.copy_gen || all_gen_ != w.copy_all || stopping_; });
+      w.changed.wait_until(lock, std::min(until, w.copy_read_at + std::chrono::seconds(5)),
+                           [&] { return w.gen != w.copy_gen || all_gen_ != w.copy_all || stopping_; });
     }
   }
   if (!rec) return false;
-  changed_.wait_for(lock, timeout, [&] { return rec->version != version; });
+  rec->changed.wait_for(lock, timeout, [&] { return rec->version != version; });
   version = rec->version;
   job = rec->job;
   for (std::size_t i = impacts_seen; i < rec->impacts.size(); ++i) new_impacts.push_back(rec->impacts[i]);
@@ -611,7 +625,7 @@ std::size_t JobManager::running() const {
 
 void JobManager::bump(Record& rec) {
   ++rec.version;
-  changed_.notify_all();
+  rec.changed.notify_all();
 }
 
 // ---------------------------------------------------------------- cancel
@@ -691,7 +705,10 @@ void JobManager::worker_loop() {
       const auto it = next_job();
       rec = *it;
       queue_.erase(it);
-      if (paced(rec->scenario)) ++running_paced_;
+      if (paced(rec->scenario)) {
+        ++running_paced_;
+        rec->paced_slot = true;
+      }
       rec->job.set_state(v1::JOB_STATE_RUNNING);
       *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
       ++running_;
@@ -708,21 +725,23 @@ void JobManager::worker_loop() {
 }
 
 void JobManager::on_shared_change(const std::vector<SharedQueue::Change>& changes) {
-  bool work = changes.empty(), watchers = changes.empty();
+  bool work = changes.empty();
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (changes.empty()) ++all_gen_;
+    if (changes.empty()) {
+      ++all_gen_;
+      for (auto& [id, w] : watched_) w.changed.notify_all();
+    }
     for (const SharedQueue::Change& c : changes) {
       if (c.state == v1::JOB_STATE_QUEUED) work = true;
       if (auto it = watched_.find(c.job_id); it != watched_.end()) {
         ++it->second.gen;
-        watchers = true;
+        it->second.changed.notify_all();  // that job's watchers only
       }
     }
     if (work) ++work_gen_;
   }
   if (work) work_.notify_all();
-  if (watchers) changed_.notify_all();
 }
 
 void JobManager::shared_worker_loop() {
@@ -743,19 +762,11 @@ void JobManager::shared_worker_loop() {
       gen = work_gen_;
     }
     std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds);
-    const bool paced_job = claimed && !claimed->damaged && paced(claimed->scenario);
-    if (paced_ok && !paced_job) {
+    // The slot is kept only by a paced job claimed with it.
+    const bool slot = paced_ok && claimed && !claimed->damaged && paced(claimed->scenario);
+    if (paced_ok && !slot) {
       std::lock_guard<std::mutex> lock(mu_);
       --running_paced_;  // the reservation was not needed
-    }
-    if (claimed) {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (draining_ || stopping_) {
-        // Claimed as the drain began: given back at once, not run.
-        if (paced_job) --running_paced_;
-        shared_->give_back(claimed->claim);
-        continue;
-      }
     }
     if (!claimed) {
       // Nothing to claim: until a replica queues or changes a job (the
@@ -783,23 +794,36 @@ void JobManager::shared_worker_loop() {
     rec->job = std::move(claimed->job);
     rec->scenario = std::move(claimed->scenario);
     rec->claim = claimed->claim;
+    rec->paced_slot = slot;
     v1::Job snapshot;
+    bool give_back = false;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      ++scenarios_in_memory_;
-      rec->job.set_state(v1::JOB_STATE_RUNNING);
-      rec->job.set_progress(0);
-      rec->job.set_sim_time(0);
-      *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
-      // Claimed again while an older run of it is still here (this replica
-      // was cut off longer than its lease): the older run stops, and its
-      // writes are refused under its lost claim.
-      if (auto old = by_seq_.find(rec->seq); old != by_seq_.end()) old->second->cancel = true;
-      by_id_[rec->job.job_id()] = rec;
-      by_seq_[rec->seq] = rec;
-      ++running_;
-      bump(*rec);
-      snapshot = rec->job;
+      if (draining_ || stopping_) {
+        // Claimed as the drain began: registered now, it would never be
+        // cancelled. Given back instead (below, not under mu_), not run.
+        if (slot) --running_paced_;
+        give_back = true;
+      } else {
+        ++scenarios_in_memory_;
+        rec->job.set_state(v1::JOB_STATE_RUNNING);
+        rec->job.set_progress(0);
+        rec->job.set_sim_time(0);
+        *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
+        // Claimed again while an older run of it is still here (this replica
+        // was cut off longer than its lease): the older run stops, and its
+        // writes are refused under its lost claim.
+        if (auto old = by_seq_.find(rec->seq); old != by_seq_.end()) old->second->cancel = true;
+        by_id_[rec->job.job_id()] = rec;
+        by_seq_[rec->seq] = rec;
+        ++running_;
+        bump(*rec);
+        snapshot = rec->job;
+      }
+    }
+    if (give_back) {
+      shared_->give_back(claimed->claim);
+      continue;
     }
     // The claim made it RUNNING in the database; its start time and
     // progress follow with the next lease round (shared_tick), or its end.
@@ -833,6 +857,7 @@ void JobManager::shared_tick() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (const auto& rec : mine) {
+      if (rec->ending || rec->job.state() != v1::JOB_STATE_RUNNING) continue;  // its end is on its way
       if (held) {
         const auto h = std::find_if(held->begin(), held->end(),
                                     [&](const SharedQueue::Held& x) { return x.claim == rec->claim; });
@@ -849,7 +874,7 @@ void JobManager::shared_tick() {
           rec->cancel = true;
         }
       }
-      if (rec->job.state() == v1::JOB_STATE_RUNNING) progress.emplace_back(rec, rec->job);
+      progress.emplace_back(rec, rec->job);
     }
   }
   // The running jobs' progress, for watchers at other replicas; a job's end
@@ -954,7 +979,8 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     }
     *job.mutable_finished_at() = TimeUtil::GetCurrentTime();
   }
-  const bool was_paced = paced(rec->scenario);
+  const bool was_paced = rec->paced_slot;
+  rec->ending = true;  // a lease round from here on takes it for ending, not lost
   // Its map entries, unless a newer claim of the same job took them (mu_ held).
   auto forget = [this, rec] {
     if (auto it = by_seq_.find(rec->seq); it != by_seq_.end() && it->second == rec) by_seq_.erase(it);
@@ -966,6 +992,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     std::lock_guard<std::mutex> lock(mu_);
     --running_;
     if (was_paced) --running_paced_;
+    changed_.notify_all();  // drain() waits for running_ to reach 0
     forget();
     release_scenario(*rec);
     bump(*rec);
@@ -984,6 +1011,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
             release_scenario(*rec);
             --running_;
             if (was_paced) --running_paced_;
+            changed_.notify_all();  // drain() waits for running_ to reach 0
             bump(*rec);
           }
           work_.notify_all();
@@ -1000,6 +1028,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           // the job finished sees it no longer counted as running.
           --running_;
           if (was_paced) --running_paced_;
+          changed_.notify_all();  // drain() waits for running_ to reach 0
         }
         work_.notify_all();  // a paced job's worker share is free again
         if (listener_) listener_->on_job(snapshot);
@@ -1086,6 +1115,7 @@ std::size_t JobManager::enforce_retention() {
                            TimeUtil::DurationToSeconds(now - r.job.finished_at()) > options_.retain_seconds;
       if (!over_bytes && !too_old) break;
       evicted.push_back(r.job.job_id());
+      r.changed.notify_all();  // its watchers see it gone
       if (auto sw = sweeps_.find(r.job.sweep_id()); !r.job.sweep_id().empty() && sw != sweeps_.end()) {
         for (v1::SweepRow& row : *sw->second.mutable_rows())
           if (row.job_id() == r.job.job_id()) fill_row(r.job, row);
@@ -1221,11 +1251,16 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       v1::SweepRow& row = *s.mutable_rows(p);
       if (present.count(row.job_id())) continue;
       std::optional<StoredJob> same;
-      if (!request.idempotency_key().empty())
-        same = shared_->find_by_key(request.idempotency_key() + "/" + std::to_string(p));
+      const std::string key = request.idempotency_key() + "/" + std::to_string(p);
+      if (!request.idempotency_key().empty()) same = shared_->find_by_key(key);
       if (!same)
         return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
                                                  "): " + store_.last_error());
+      core::Scenario converted;
+      check(scenarios[static_cast<std::size_t>(p)], &converted);
+      if (same->job.scenario_hash() != scenario_hash(converted))
+        return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
+                                                            same->job.job_id() + " with a different scenario");
       row.set_job_id(same->job.job_id());
     }
   }

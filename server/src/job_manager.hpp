@@ -178,7 +178,7 @@ class JobManager {
   void shared_tick();
   // A job this replica does not hold, as the shared store has it.
   Status shared_get(const std::string& job_id, StoredJob& out) const;
-  void bump(Record& rec);  // mu_ held: new version, wake watchers
+  void bump(Record& rec);  // mu_ held: new version, wake that job's watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
 
@@ -188,6 +188,8 @@ class JobManager {
   JobListener* listener_;
 
   mutable std::mutex mu_;
+  // running_ went down (drain waits on it); each job has its own wait
+  // list for its watchers (Record::changed, Watched::changed).
   mutable std::condition_variable changed_;
   std::condition_variable work_;
   std::unordered_map<std::string, std::shared_ptr<Record>> by_id_;
@@ -212,7 +214,10 @@ class JobManager {
     // The last copy read, and the generations it was read at.
     std::shared_ptr<const v1::Job> copy;
     std::uint64_t copy_gen = 0, copy_all = 0, copy_version = 0;
+    std::uint64_t read_ticket = 0, copy_ticket = 0;  // reads in order of their start
+    std::chrono::steady_clock::time_point copy_read_at;
     std::chrono::steady_clock::time_point idle_since;  // since its last watcher left
+    std::condition_variable changed;  // this job's watchers here
   };
   mutable std::unordered_map<std::string, Watched> watched_;
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);

@@ -759,8 +759,11 @@ void PgStore::listen_loop() {
   while (!stop_listening_) {
     if (conn == nullptr || PQstatus(conn) != CONNECTION_OK) {
       PQfinish(conn);
-      const char* keys[] = {"application_name", "connect_timeout", "dbname", nullptr};
-      const char* values[] = {"impactsim-server listener", "10", uri_.c_str(), nullptr};
+      // TCP keepalives: a connection cut off without a word is noticed
+      // within about 11 s, and then made again.
+      const char* keys[] = {"application_name", "connect_timeout", "keepalives", "keepalives_idle",
+                            "keepalives_interval", "keepalives_count", "dbname", nullptr};
+      const char* values[] = {"impactsim-server listener", "10", "1", "5", "2", "3", uri_.c_str(), nullptr};
       conn = PQconnectdbParams(keys, values, 1);
       PGresult* r = PQstatus(conn) == CONNECTION_OK ? PQexec(conn, "LISTEN impactsim_jobs") : nullptr;
       const bool listening = r != nullptr && PQresultStatus(r) == PGRES_COMMAND_OK;

@@ -63,6 +63,13 @@ void StoreWriter::loop() {
     if (!ok) {
       for (std::size_t i = 0; i < batch.size(); ++i) {
         written[i] = apply({batch[i]});
+        // The store went away meanwhile: a few more tries (1.4 s).
+        auto again = std::chrono::milliseconds(200);
+        for (int attempt = 0; !written[i] && attempt < 3 && store_.unreachable(); ++attempt) {
+          std::this_thread::sleep_for(again);
+          again *= 2;
+          written[i] = apply({batch[i]});
+        }
         if (!written[i])
           log_.error("store write for job " + batch[i]->job.job_id() + " failed: " + store_.last_error());
       }
