@@ -1073,7 +1073,7 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
               rec->stored_bytes = result_bytes;
             }
           }
-          enforce_retention();
+          if (!shared_) enforce_retention();  // a shared store's runs once a minute (janitor_loop)
         }
       };
   }
@@ -1094,7 +1094,14 @@ std::size_t JobManager::retained_bytes() const {
 }
 
 std::size_t JobManager::enforce_retention() {
-  if (shared_) return 0;  // not on a shared store yet (docs/server.md)
+  if (shared_) {
+    // In the database, for every replica's jobs, one replica at a time.
+    const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes);
+    if (n < 0) log().warn("retention: the store could not be cleaned: " + store_.last_error());
+    if (n > 0 && log().enabled(LogLevel::debug))
+      log().debug("retention: " + std::to_string(n) + " finished job(s) evicted");
+    return n > 0 ? static_cast<std::size_t>(n) : 0;
+  }
   std::vector<std::string> evicted;
   std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
   {
@@ -1156,14 +1163,21 @@ void JobManager::janitor_loop() {
   const auto period = shared_ ? std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::duration<double>(
                                     std::min(1.0, options_.lease_seconds / 3)))
                               : std::chrono::milliseconds(60000);
+  auto last_retention = std::chrono::steady_clock::now();
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mu_);
       janitor_wake_.wait_for(lock, period, [&] { return stopping_; });
       if (stopping_) return;
     }
-    if (shared_) shared_tick();
-    else enforce_retention();  // age: also when no job finishes
+    if (shared_) {
+      shared_tick();
+      // Retention once a minute (not after every job: the query reads every
+      // finished job's size).
+      if (std::chrono::steady_clock::now() - last_retention < std::chrono::seconds(60)) continue;
+      last_retention = std::chrono::steady_clock::now();
+    }
+    enforce_retention();  // age: also when no job finishes
   }
 }
 

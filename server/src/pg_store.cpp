@@ -1,5 +1,7 @@
 #include "pg_store.hpp"
 
+#include "sweep_planner.hpp"
+
 #include <google/protobuf/util/time_util.h>
 
 #include <libpq-fe.h>
@@ -59,11 +61,13 @@ CREATE TABLE jobs(
   owner text,
   claim bigint,
   lease_until timestamptz,
+  finished timestamptz,
   cancel_requested boolean NOT NULL DEFAULT false);
 CREATE UNIQUE INDEX jobs_idempotency_key ON jobs(idempotency_key) WHERE idempotency_key IS NOT NULL;
 CREATE INDEX jobs_queued ON jobs(seq) WHERE state = 1;
 CREATE INDEX jobs_running ON jobs(owner) WHERE state = 2;
 CREATE INDEX jobs_sweep ON jobs(sweep_id) WHERE sweep_id IS NOT NULL;
+CREATE INDEX jobs_finished ON jobs(finished) WHERE finished IS NOT NULL;
 CREATE TABLE results(job_id text PRIMARY KEY, result bytea NOT NULL);
 CREATE TABLE sweeps(sweep_id text PRIMARY KEY, pos bigserial, sweep bytea NOT NULL);
 -- A job queued, claimed, re-queued, changed or deleted wakes every replica
@@ -401,7 +405,8 @@ class PgStore::PgBatch final : public JobStore::Batch {
       Query q(store_.conn_,
               "UPDATE jobs SET state = $2::integer, job = $3, "
               "owner = CASE WHEN $2::integer = 2 THEN owner END, "
-              "lease_until = CASE WHEN $2::integer = 2 THEN lease_until END "
+              "lease_until = CASE WHEN $2::integer = 2 THEN lease_until END, "
+              "finished = CASE WHEN $2::integer IN (3, 4, 5) THEN now() END "
               "WHERE seq = $1::bigint AND claim = $4::bigint AND state = 2",
               {integer(seq), integer(job.state()), bytes(job.SerializeAsString()), integer(guard.claim)});
       if (!q.ok()) return fail(q.error());
@@ -410,7 +415,10 @@ class PgStore::PgBatch final : public JobStore::Batch {
                     "back to the queue, or was claimed again): this replica's late write is dropped");
       return true;
     }
-    Query q(store_.conn_, "UPDATE jobs SET state = $2::integer, job = $3 WHERE seq = $1::bigint",
+    Query q(store_.conn_,
+            "UPDATE jobs SET state = $2::integer, job = $3, "
+            "finished = CASE WHEN $2::integer IN (3, 4, 5) THEN COALESCE(finished, now()) END "
+            "WHERE seq = $1::bigint",
             {integer(seq), integer(job.state()), bytes(job.SerializeAsString())});
     if (!q.ok()) return fail(q.error());
     if (q.affected() != 1) return fail("no job with sequence number " + std::to_string(seq) + " to update");
@@ -594,8 +602,8 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
       j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
       j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
       *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
-      ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, claim = NULL, lease_until = NULL "
-               "WHERE seq = $1::bigint",
+      ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, claim = NULL, lease_until = NULL, "
+               "finished = now() WHERE seq = $1::bigint",
                {integer(seq), bytes(j.job.SerializeAsString())});
     }
     if (!ok) return -1;
@@ -730,7 +738,7 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
     j.job.set_error("cancelled by request before it started");
     j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
     *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
-    ok = run("UPDATE jobs SET state = 5, job = $2 WHERE seq = $1::bigint",
+    ok = run("UPDATE jobs SET state = 5, job = $2, finished = now() WHERE seq = $1::bigint",
              {integer(j.seq), bytes(j.job.SerializeAsString())});
     outcome = Cancel::cancelled;
   } else if (j.job.state() == v1::JOB_STATE_RUNNING) {
@@ -743,6 +751,94 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
   }
   job = j.job;
   return outcome;
+}
+
+namespace {
+// Job ids as a PostgreSQL text[] literal, each quoted.
+std::string text_array(const std::vector<std::string>& ids) {
+  std::string a = "{";
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    a += i ? ",\"" : "\"";
+    for (char c : ids[i]) {
+      if (c == '"' || c == '\\') a += '\\';
+      a += c;
+    }
+    a += '"';
+  }
+  return a + "}";
+}
+}  // namespace
+
+int PgStore::evict(double retain_seconds, std::size_t retain_bytes) {
+  if (retain_seconds <= 0 && retain_bytes == 0) return 0;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return -1;
+  auto run = [&](const char* sql, const std::vector<Param>& params) {
+    Query q(conn_, sql, params);
+    if (!q.ok()) set_error(q.error());
+    return q.ok();
+  };
+  if (!run("BEGIN", {})) return -1;
+  auto fail = [&] {
+    run("ROLLBACK", {});
+    return -1;
+  };
+  // One replica at a time; the others skip this round.
+  Query turn(conn_, "SELECT pg_try_advisory_xact_lock(727001702)::integer::bigint");
+  if (!turn.ok() || turn.rows() != 1) return fail();
+  if (turn.integer(0, 0) == 0) {
+    run("ROLLBACK", {});
+    return 0;
+  }
+  // Finished jobs, newest first, with the bytes of their results and of all
+  // newer ones: past the age, or past the byte budget, they go.
+  Query old(conn_,
+            "SELECT job_id FROM (SELECT j.job_id, j.finished, "
+            "sum(COALESCE(octet_length(r.result), 0)) OVER (ORDER BY j.finished DESC, j.seq DESC) AS upto "
+            "FROM jobs j LEFT JOIN results r USING (job_id) WHERE j.finished IS NOT NULL) t "
+            "WHERE ($1::float8 > 0 AND finished < now() - make_interval(secs => $1::float8)) "
+            "OR ($2::bigint > 0 AND upto > $2::bigint)",
+            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes))});
+  if (!old.ok()) {
+    set_error(old.error());
+    return fail();
+  }
+  if (old.rows() == 0) {
+    run("ROLLBACK", {});
+    return 0;
+  }
+  std::vector<std::string> ids;
+  for (int r = 0; r < old.rows(); ++r) ids.push_back(old.bytes(r, 0));
+  const std::string id_array = text_array(ids);
+  // A sweep's rows keep what their jobs said.
+  Query of_sweeps(conn_,
+                  "SELECT seq, job, job_id, state::bigint, sweep_id FROM jobs "
+                  "WHERE job_id = ANY($1::text[]) AND sweep_id IS NOT NULL ORDER BY sweep_id",
+                  {text(id_array)});
+  if (!of_sweeps.ok()) {
+    set_error(of_sweeps.error());
+    return fail();
+  }
+  for (int r = 0; r < of_sweeps.rows();) {
+    const std::string sweep_id = of_sweeps.bytes(r, 4);
+    Query row(conn_, "SELECT sweep FROM sweeps WHERE sweep_id = $1 FOR UPDATE", {text(sweep_id)});
+    v1::Sweep sweep;
+    const bool have = row.ok() && row.rows() == 1 && sweep.ParseFromString(row.bytes(0, 0));
+    for (; r < of_sweeps.rows() && of_sweeps.bytes(r, 4) == sweep_id; ++r) {
+      if (!have) continue;
+      const StoredJob j = row_job(of_sweeps.integer(r, 0), of_sweeps.bytes(r, 1), of_sweeps.bytes(r, 2),
+                                  of_sweeps.integer(r, 3));
+      for (v1::SweepRow& sr : *sweep.mutable_rows())
+        if (sr.job_id() == j.job.job_id()) fill_row(j.job, sr);
+    }
+    if (have && !run("UPDATE sweeps SET sweep = $2 WHERE sweep_id = $1",
+                     {text(sweep_id), bytes(sweep.SerializeAsString())}))
+      return fail();
+  }
+  if (!run("DELETE FROM results WHERE job_id = ANY($1::text[])", {text(id_array)}) ||
+      !run("DELETE FROM jobs WHERE job_id = ANY($1::text[])", {text(id_array)}) || !run("COMMIT", {}))
+    return fail();
+  return static_cast<int>(ids.size());
 }
 
 void PgStore::on_change(std::function<void(const std::vector<Change>&)> wake) {

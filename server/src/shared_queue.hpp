@@ -72,6 +72,13 @@ class SharedQueue {
   // The jobs of a sweep; nullopt if the store failed.
   virtual std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) = 0;
 
+  // Retention: deletes finished jobs (and their results) that finished
+  // longer ago than `retain_seconds` (0: no age limit) or, oldest first,
+  // while all finished jobs' results take more than `retain_bytes` (0: no
+  // limit); a sweep's rows keep what their deleted jobs said. One replica
+  // at a time (the others skip the round). How many went; -1 on a store error.
+  virtual int evict(double retain_seconds, std::size_t retain_bytes) = 0;
+
   enum class Cancel { not_found, cancelled, requested, finished, failed };
   // A queued job is cancelled at once (`job` is what it became); a running
   // one gets its cancel_requested flag, which its replica reads at its next

@@ -1664,5 +1664,43 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
   b.drain(1000ms);
 }
 
+// Retention on a shared store: the database's finished jobs go by age, at
+// every replica (enforce_retention() runs it; the janitor once a minute).
+TEST(JobManagerReplicas, RetentionOnASharedStore) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store_a = open_store(uri), store_b = open_store(uri);
+  ASSERT_NE(store_a, nullptr);
+  ASSERT_NE(store_b, nullptr);
+  JobManagerOptions o = options(2);
+  o.retain_seconds = 0.5;
+  o.retain_bytes = 0;
+  JobManager a(*store_a, o), b(*store_b, o);
+  a.start();
+  b.start();
+  std::vector<std::string> ids;
+  for (int i = 0; i < 3; ++i) {
+    v1::Job job;
+    ASSERT_TRUE(a.submit(paper_proto(core::Preset::baseline), "k" + std::to_string(i), job).ok());
+    ids.push_back(job.job_id());
+  }
+  for (const std::string& id : ids) ASSERT_EQ(wait_terminal(b, id).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(b.enforce_retention(), 0u) << "finished less than 0.5 s ago";
+  std::this_thread::sleep_for(800ms);
+  EXPECT_EQ(b.enforce_retention(), 3u);
+  v1::Job gone;
+  for (const std::string& id : ids) {
+    EXPECT_EQ(a.get(id, gone).code, Code::not_found) << id;
+    EXPECT_EQ(b.get(id, gone).code, Code::not_found) << id;
+  }
+  v1::Job again;
+  ASSERT_TRUE(b.submit(paper_proto(core::Preset::min_norm), "k0", again).ok()) << "a freed key is a new job";
+  EXPECT_NE(again.job_id(), ids[0]);
+  a.drain(1000ms);
+  b.drain(1000ms);
+}
+
 }  // namespace
 }  // namespace impactsim::server

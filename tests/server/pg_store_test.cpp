@@ -514,5 +514,64 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
   b.reset();  // stops its listener
 }
 
+// Retention in the database: by age and, oldest first, by the bytes of the
+// finished jobs' results; unfinished jobs never go; a sweep's rows keep
+// what their deleted jobs said; a freed idempotency key can be used again.
+TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
+  const std::string uri = pg().fresh_database();
+  auto a = replica(uri, "a");
+  ASSERT_NE(a, nullptr);
+  v1::Scenario sc;
+  v1::Result r;
+  r.mutable_summary()->set_end_reason(v1::END_REASON_IMPACT);
+  r.mutable_summary()->set_steps(1);
+  for (int i = 0; i < 200; ++i) r.add_impacts()->set_impulse(i);  // a result of some size
+  const std::size_t each = r.ByteSizeLong();
+  {
+    JobStore::Transaction tx(*a);
+    for (int i = 1; i <= 4; ++i) {
+      v1::Job q = job("r-" + std::to_string(i), v1::JOB_STATE_QUEUED);
+      q.set_sweep_id("sw");
+      q.set_idempotency_key("key-" + std::to_string(i));
+      ASSERT_TRUE(tx.put_job(i, q, &sc));
+    }
+    ASSERT_TRUE(tx.put_job(5, job("r-5", v1::JOB_STATE_QUEUED), &sc));  // stays unfinished
+    v1::Sweep sweep;
+    sweep.set_sweep_id("sw");
+    for (int i = 1; i <= 4; ++i) sweep.add_rows()->set_job_id("r-" + std::to_string(i));
+    ASSERT_TRUE(tx.put_sweep(sweep));
+    ASSERT_TRUE(tx.commit());
+  }
+  for (int i = 1; i <= 4; ++i) {  // finished one after another, r-1 first
+    JobStore::Transaction tx(*a);
+    v1::Job done = job("r-" + std::to_string(i), v1::JOB_STATE_SUCCEEDED);
+    done.set_sweep_id("sw");
+    done.set_idempotency_key("key-" + std::to_string(i));
+    *done.mutable_summary() = r.summary();
+    ASSERT_TRUE(tx.put_job(i, done, nullptr));
+    ASSERT_TRUE(tx.put_result(done.job_id(), r));
+    ASSERT_TRUE(tx.commit());
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(a->queue()->evict(0, 0), 0) << "no limits, nothing goes";
+  // Room for two results: the two oldest go.
+  EXPECT_EQ(a->queue()->evict(0, 2 * each + each / 2), 2);
+  EXPECT_FALSE(a->queue()->get_job("r-1"));
+  EXPECT_FALSE(a->queue()->get_job("r-2"));
+  EXPECT_TRUE(a->queue()->get_job("r-3"));
+  EXPECT_FALSE(a->get_result("r-1"));
+  EXPECT_TRUE(a->get_result("r-3"));
+  const std::optional<v1::Sweep> sweep = a->queue()->get_sweep("sw");
+  ASSERT_TRUE(sweep);
+  EXPECT_EQ(sweep->rows(0).state(), v1::JOB_STATE_SUCCEEDED) << "the row keeps what its job said";
+  EXPECT_EQ(sweep->rows(0).end_reason(), v1::END_REASON_IMPACT);
+  // By age: everything finished more than 0.2 s ago; the unfinished job stays.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(a->queue()->evict(0.2, 0), 2);
+  EXPECT_FALSE(a->queue()->get_job("r-4"));
+  EXPECT_TRUE(a->queue()->get_job("r-5"));
+  EXPECT_FALSE(a->queue()->find_by_key("key-1")) << "its key is free again";
+}
+
 }  // namespace
 }  // namespace impactsim::server
