@@ -1404,5 +1404,47 @@ TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
       << "B's claims were never re-queued (was it idle when killed?)";
 }
 
+// PostgreSQL restarted while two replicas run a sweep: both reconnect (the
+// listener too) and every point ends SUCCEEDED with its in-process result.
+TEST_F(Replicas, APostgresRestartMidSweepIsSurvivedByEveryReplica) {
+  const std::vector<std::string> args = {"--lease-seconds", "5", "--max-paced-workers", "1"};
+  for (std::size_t i = 0; i < 2; ++i) start(i, args);
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper(core::Preset::proposed);
+  req.mutable_scenario()->mutable_stream()->set_realtime_factor(10);
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("controller.kappa");
+  axis->set_start(1);
+  axis->set_stop(24);
+  axis->set_count(24);
+  v1::Sweep sweep;
+  ASSERT_TRUE(at(0).SubmitSweep(ctx().get(), req, &sweep).ok());
+  v1::GetSweepRequest get_sweep;
+  get_sweep.set_sweep_id(sweep.sweep_id());
+  for (int k = 0; k < 12000; ++k) {
+    ASSERT_TRUE(at(1).GetSweep(ctx().get(), get_sweep, &sweep).ok());
+    if (sweep.finished() >= 4) break;
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_GE(sweep.finished(), 4);
+  ASSERT_LT(sweep.finished(), 24) << "the sweep ended before the restart";
+  std::string error;
+  ASSERT_TRUE(pg_->restart(error)) << error;
+  for (int k = 0; k < 12000; ++k) {
+    const grpc::Status st = at(1).GetSweep(ctx().get(), get_sweep, &sweep);
+    if (st.ok() && sweep.finished() == 24) break;
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_EQ(sweep.finished(), 24);
+  for (const v1::SweepRow& row : sweep.rows()) {
+    ASSERT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+    v1::Scenario ran;
+    const v1::Result r = result(1, row.job_id(), &ran);
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(r.summary(), in_process(ran).summary()))
+        << row.job_id();
+  }
+  for (std::size_t i = 0; i < 2; ++i) EXPECT_GT(claims(i), 0) << "replica " << i << " ran none of the sweep";
+}
+
 }  // namespace
 }  // namespace impactsim
