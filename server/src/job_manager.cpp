@@ -772,8 +772,13 @@ void JobManager::shared_worker_loop() {
       // Nothing to claim: until a replica queues or changes a job (the
       // store's listener), or a second passes (a missed notification, the
       // store away).
+      // Also when a paced slot this claim lacked is free again: the queue may
+      // hold only paced jobs.
       std::unique_lock<std::mutex> lock(mu_);
-      work_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_ || draining_ || work_gen_ != gen; });
+      work_.wait_for(lock, std::chrono::seconds(1), [&] {
+        return stopping_ || draining_ || work_gen_ != gen ||
+               (!paced_ok && running_paced_ < static_cast<std::size_t>(options_.max_paced_workers));
+      });
       continue;
     }
     if (claimed->damaged) {
