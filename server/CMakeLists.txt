@@ -10,6 +10,7 @@ add_library(impactsim_jobs
   src/job_store.cpp
   src/sqlite_store.cpp
   src/pg_store.cpp
+  src/pg_queue.cpp
   src/request_checks.cpp
   src/sweep_planner.cpp
   src/job_observer.cpp

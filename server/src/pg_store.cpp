@@ -1,49 +1,23 @@
+// The PostgreSQL store: connection, schema, reads and the write batch. Its
+// shared queue (claims, leases, LISTEN) is pg_queue.cpp.
 #include "pg_store.hpp"
 
-#include "sweep_planner.hpp"
-
-#include <google/protobuf/util/time_util.h>
-
 #include <libpq-fe.h>
-#include <poll.h>
 #include <unistd.h>
 
-#include <chrono>
-#include <cstdlib>
 #include <cstring>
 #include <vector>
 
+#include "pg_query.hpp"
+
 namespace impactsim::server {
+
+using namespace pg;
 
 namespace {
 
-// A parameter of a statement: text, or bytes sent as binary (bytea).
-struct Param {
-  std::string value;
-  bool binary = false;
-  bool null = false;
-};
-
-Param text(std::string v) { return Param{std::move(v), false, false}; }
-Param bytes(std::string v) { return Param{std::move(v), true, false}; }
-Param integer(std::int64_t v) { return Param{std::to_string(v), false, false}; }
-Param null_param() { return Param{"", false, true}; }
-
-std::string trimmed(const char* s) {
-  std::string e = s ? s : "";
-  while (!e.empty() && (e.back() == '\n' || e.back() == ' ')) e.pop_back();
-  return e;
-}
-
-std::int64_t big_endian_int(const char* p, int n) {
-  std::int64_t v = 0;
-  for (int i = 0; i < n; ++i) v = (v << 8) | static_cast<unsigned char>(p[i]);
-  if (n == 4) v = static_cast<std::int32_t>(v);  // sign of an int4
-  return v;
-}
-
 // The v1 schema. Every integer a query reads is cast to bigint (binary
-// results: 8 bytes, big-endian).
+// results: 8 bytes, big-endian: pg_query.hpp).
 constexpr const char* kSchemaV1 = R"sql(
 CREATE TABLE meta(key text PRIMARY KEY, value text NOT NULL);
 CREATE SEQUENCE job_seq;
@@ -96,44 +70,6 @@ std::string host_name() {
 }
 
 }  // namespace
-
-// One statement and its result (binary result format).
-class PgStore::Query {
- public:
-  Query(pg_conn* conn, const char* sql, const std::vector<Param>& params = {}) {
-    std::vector<const char*> values;
-    std::vector<int> lengths, formats;
-    for (const Param& p : params) {
-      values.push_back(p.null ? nullptr : p.value.data());
-      lengths.push_back(static_cast<int>(p.value.size()));
-      formats.push_back(p.binary ? 1 : 0);
-    }
-    res_ = PQexecParams(conn, sql, static_cast<int>(params.size()), nullptr, values.data(), lengths.data(),
-                        formats.data(), 1);
-    if (!ok()) error_ = trimmed(res_ ? PQresultErrorMessage(res_) : PQerrorMessage(conn));
-  }
-  ~Query() { PQclear(res_); }
-  Query(const Query&) = delete;
-  Query& operator=(const Query&) = delete;
-
-  bool ok() const {
-    const ExecStatusType s = res_ ? PQresultStatus(res_) : PGRES_FATAL_ERROR;
-    return s == PGRES_COMMAND_OK || s == PGRES_TUPLES_OK;
-  }
-  const std::string& error() const { return error_; }
-  int rows() const { return res_ ? PQntuples(res_) : 0; }
-  bool is_null(int r, int c) const { return PQgetisnull(res_, r, c) != 0; }
-  std::string bytes(int r, int c) const {
-    return std::string(PQgetvalue(res_, r, c), static_cast<std::size_t>(PQgetlength(res_, r, c)));
-  }
-  std::int64_t integer(int r, int c) const { return big_endian_int(PQgetvalue(res_, r, c), PQgetlength(res_, r, c)); }
-  // Rows an INSERT/UPDATE/DELETE touched.
-  long affected() const { return res_ ? std::strtol(PQcmdTuples(res_), nullptr, 10) : 0; }
-
- private:
-  PGresult* res_ = nullptr;
-  std::string error_;
-};
 
 std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& error) {
   // The password, if any, must not be on the command line, where every user
@@ -269,98 +205,68 @@ bool PgStore::migrate(std::string& error) {
 }
 
 std::vector<StoredJob> PgStore::load_jobs() {
-  std::lock_guard<std::mutex> lock(mutex_);
   std::vector<StoredJob> jobs;
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT seq, job, scenario, job_id FROM jobs ORDER BY seq");
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    for (int r = 0; r < q.rows(); ++r) {
-      StoredJob j;
-      j.seq = q.integer(r, 0);
-      if (!j.job.ParseFromString(q.bytes(r, 1)) || !j.scenario.ParseFromString(q.bytes(r, 2)) ||
-          j.job.job_id() != q.bytes(r, 3)) {
-        j = StoredJob();
-        j.seq = q.integer(r, 0);
-        j.job.set_job_id(q.bytes(r, 3));
-        j.damaged = true;
-      }
-      jobs.push_back(std::move(j));
-    }
-    break;
-  }
+  read("SELECT seq, job, job_id, state::bigint, scenario FROM jobs ORDER BY seq", {}, [&](const Query& q) {
+    for (int r = 0; r < q.rows(); ++r)
+      jobs.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3), q.bytes(r, 4)));
+  });
   return jobs;
 }
 
 std::map<std::string, std::size_t> PgStore::load_result_sizes() {
-  std::lock_guard<std::mutex> lock(mutex_);
   std::map<std::string, std::size_t> sizes;
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT job_id, octet_length(result)::bigint FROM results");
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
+  read("SELECT job_id, octet_length(result)::bigint FROM results", {}, [&](const Query& q) {
     for (int r = 0; r < q.rows(); ++r) sizes[q.bytes(r, 0)] = static_cast<std::size_t>(q.integer(r, 1));
-    break;
-  }
+  });
   return sizes;
 }
 
 std::vector<v1::Sweep> PgStore::load_sweeps() {
-  std::lock_guard<std::mutex> lock(mutex_);
   std::vector<v1::Sweep> sweeps;
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT sweep FROM sweeps ORDER BY pos");
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
+  read("SELECT sweep FROM sweeps ORDER BY pos", {}, [&](const Query& q) {
     for (int r = 0; r < q.rows(); ++r) {
       v1::Sweep s;
       if (s.ParseFromString(q.bytes(r, 0))) sweeps.push_back(std::move(s));
     }
-    break;
-  }
+  });
   return sweeps;
 }
 
 std::optional<v1::Result> PgStore::get_result(const std::string& job_id, bool* damaged) {
-  std::lock_guard<std::mutex> lock(mutex_);
   if (damaged) *damaged = false;
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT result FROM results WHERE job_id = $1", {text(job_id)});
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    if (q.rows() != 1) return std::nullopt;
-    v1::Result r;
-    if (!r.ParseFromString(q.bytes(0, 0))) {
+  std::optional<v1::Result> result;
+  read("SELECT result FROM results WHERE job_id = $1", {text(job_id)}, [&](const Query& q) {
+    if (q.rows() != 1) return;
+    if (!result.emplace().ParseFromString(q.bytes(0, 0))) {
+      result.reset();
       if (damaged) *damaged = true;
-      return std::nullopt;
     }
-    return r;
-  }
-  return std::nullopt;
+  });
+  return result;
 }
 
 std::optional<v1::Scenario> PgStore::get_scenario(const std::string& job_id) {
+  std::optional<v1::Scenario> scenario;
+  read("SELECT scenario FROM jobs WHERE job_id = $1", {text(job_id)}, [&](const Query& q) {
+    if (q.rows() == 1 && !scenario.emplace().ParseFromString(q.bytes(0, 0))) scenario.reset();
+  });
+  return scenario;
+}
+
+bool PgStore::read(const char* sql, const std::vector<Param>& params, const std::function<void(const Query&)>& use) {
   std::lock_guard<std::mutex> lock(mutex_);
+  // A connection broken since its last use (a PostgreSQL restart) fails
+  // once; the read is tried again on a new one.
   for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT scenario FROM jobs WHERE job_id = $1", {text(job_id)});
+    Query q(conn_, sql, params);
     if (!q.ok()) {
       set_error(q.error());
       continue;
     }
-    if (q.rows() != 1) return std::nullopt;
-    v1::Scenario s;
-    if (!s.ParseFromString(q.bytes(0, 0))) return std::nullopt;
-    return s;
+    use(q);
+    return true;
   }
-  return std::nullopt;
+  return false;
 }
 
 // One transaction, holding the store's connection from BEGIN to COMMIT or
@@ -470,421 +376,5 @@ class PgStore::PgBatch final : public JobStore::Batch {
 };
 
 std::unique_ptr<JobStore::Batch> PgStore::begin() { return std::make_unique<PgBatch>(*this); }
-
-// ---------------------------------------------------------------- the shared queue
-
-namespace {
-
-// A job read from its row: the state column is the truth (a re-queue sets
-// only the column); a job back in the queue has not started.
-StoredJob row_job(std::int64_t seq, const std::string& blob, const std::string& job_id, std::int64_t state) {
-  StoredJob j;
-  j.seq = seq;
-  if (!j.job.ParseFromString(blob) || j.job.job_id() != job_id) {
-    j = StoredJob();
-    j.seq = seq;
-    j.job.set_job_id(job_id);
-    j.damaged = true;
-    return j;
-  }
-  const auto st = static_cast<v1::JobState>(state);
-  if (j.job.state() != st && st == v1::JOB_STATE_QUEUED) {
-    j.job.set_progress(0);
-    j.job.set_sim_time(0);
-    j.job.clear_started_at();
-  }
-  j.job.set_state(st);
-  return j;
-}
-
-Param seconds(double s) { return Param{std::to_string(s), false, false}; }
-
-}  // namespace
-
-void PgStore::set_replica(const std::string& replica) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  replica_ = replica;
-}
-
-std::int64_t PgStore::next_value(const char* sequence) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const std::string sql = std::string("SELECT nextval('") + sequence + "')::bigint";
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, sql.c_str());
-    if (q.ok() && q.rows() == 1) return q.integer(0, 0);
-    set_error(q.error());
-  }
-  return 0;
-}
-
-std::int64_t PgStore::next_job_seq() { return next_value("job_seq"); }
-std::int64_t PgStore::next_sweep_seq() { return next_value("sweep_seq"); }
-
-std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return std::nullopt;
-  Query q(conn_,
-          "UPDATE jobs SET state = 2, owner = $1, claim = nextval('claim_seq'), "
-          "lease_until = now() + make_interval(secs => $2::float8) "
-          "WHERE seq = (SELECT seq FROM jobs WHERE state = 1 AND ($3::boolean OR NOT paced) "
-          "ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) "
-          "RETURNING seq, job, job_id, scenario, claim",
-          {text(replica_), seconds(lease_seconds), text(paced_ok ? "true" : "false")});
-  if (!q.ok()) {
-    set_error(q.error());
-    return std::nullopt;
-  }
-  if (q.rows() != 1) return std::nullopt;
-  StoredJob j = row_job(q.integer(0, 0), q.bytes(0, 1), q.bytes(0, 2), v1::JOB_STATE_RUNNING);
-  if (!j.damaged && !j.scenario.ParseFromString(q.bytes(0, 3))) {
-    j.damaged = true;
-    j.job = v1::Job();
-    j.job.set_job_id(q.bytes(0, 2));
-  }
-  j.claim = q.integer(0, 4);
-  return j;
-}
-
-namespace {
-// A set of claims as a PostgreSQL array literal: {1,2,3}.
-std::string array_of(const std::vector<std::int64_t>& v) {
-  std::string a = "{";
-  for (std::size_t i = 0; i < v.size(); ++i) a += (i ? "," : "") + std::to_string(v[i]);
-  return a + "}";
-}
-}  // namespace
-
-std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_seconds,
-                                                             const std::vector<std::int64_t>& claims) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return std::nullopt;
-  Query q(conn_,
-          "UPDATE jobs SET lease_until = now() + make_interval(secs => $2::float8) "
-          "WHERE owner = $1 AND state = 2 AND claim = ANY($3::bigint[]) "
-          "RETURNING job_id, claim, cancel_requested::integer::bigint",
-          {text(replica_), seconds(lease_seconds), text(array_of(claims))});
-  if (!q.ok()) {
-    set_error(q.error());
-    return std::nullopt;
-  }
-  std::vector<Held> held;
-  for (int r = 0; r < q.rows(); ++r) held.push_back({q.bytes(r, 0), q.integer(r, 1), q.integer(r, 2) != 0});
-  // A claim of this replica's that is not listed (nothing here runs it, or
-  // a worker is still taking it on) is not renewed: it expires, and goes
-  // back to the queue, unless a later round lists it.
-  return held;
-}
-
-int PgStore::requeue_where(const std::string& where, const std::vector<std::string>& params) {
-  std::vector<Param> p;
-  for (const std::string& v : params) p.push_back(text(v));
-  auto run = [&](const char* sql, const std::vector<Param>& ps) {
-    Query q(conn_, sql, ps);
-    if (!q.ok()) set_error(q.error());
-    return q.ok();
-  };
-  const std::string select = "SELECT seq, job, job_id, cancel_requested::integer::bigint FROM jobs "
-                             "WHERE state = 2 AND " + where + " FOR UPDATE SKIP LOCKED";
-  Query rows(conn_, select.c_str(), p);
-  if (!rows.ok()) {
-    set_error(rows.error());
-    return -1;
-  }
-  for (int r = 0; r < rows.rows(); ++r) {
-    const std::int64_t seq = rows.integer(r, 0);
-    bool ok;
-    if (rows.integer(r, 3) == 0) {
-      ok = run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL WHERE seq = $1::bigint",
-               {integer(seq)});
-    } else {
-      // A cancel was asked for while it ran: it ends here, not in the queue.
-      StoredJob j = row_job(seq, rows.bytes(r, 1), rows.bytes(r, 2), v1::JOB_STATE_CANCELLED);
-      j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
-      j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-      *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
-      ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, claim = NULL, lease_until = NULL, "
-               "finished = now() WHERE seq = $1::bigint",
-               {integer(seq), bytes(j.job.SerializeAsString())});
-    }
-    if (!ok) return -1;
-  }
-  return rows.rows();
-}
-
-int PgStore::requeue_expired() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return 0;
-  Query begin(conn_, "BEGIN");
-  if (!begin.ok()) return 0;
-  const int n = requeue_where("lease_until < now()", {});
-  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
-  return n >= 0 && end.ok() ? n : 0;
-}
-
-int PgStore::give_back(std::int64_t claim) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return 0;
-  Query begin(conn_, "BEGIN");
-  if (!begin.ok()) return 0;
-  const int n = requeue_where("claim = $1::bigint", {std::to_string(claim)});
-  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
-  return n >= 0 && end.ok() ? n : 0;
-}
-
-int PgStore::release_mine() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return 0;
-  Query begin(conn_, "BEGIN");
-  if (!begin.ok()) return 0;
-  const int n = requeue_where("owner = $1", {replica_});
-  Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
-  return n >= 0 && end.ok() ? n : 0;
-}
-
-std::optional<StoredJob> PgStore::job_where(const char* sql, const std::string& arg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, sql, {text(arg)});
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    if (q.rows() != 1) return std::nullopt;
-    return row_job(q.integer(0, 0), q.bytes(0, 1), q.bytes(0, 2), q.integer(0, 3));
-  }
-  return std::nullopt;
-}
-
-std::optional<StoredJob> PgStore::get_job(const std::string& job_id) {
-  return job_where("SELECT seq, job, job_id, state::bigint FROM jobs WHERE job_id = $1", job_id);
-}
-
-std::optional<StoredJob> PgStore::find_by_key(const std::string& key) {
-  return job_where("SELECT seq, job, job_id, state::bigint FROM jobs WHERE idempotency_key = $1", key);
-}
-
-bool PgStore::list(v1::JobState state, std::int64_t from, int limit, bool newest_first,
-                   std::vector<StoredJob>& out) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const char* sql = newest_first
-                        ? "SELECT seq, job, job_id, state::bigint FROM jobs WHERE ($1::bigint = 0 OR seq < $1::bigint) "
-                          "AND ($2::integer = 0 OR state = $2::integer) ORDER BY seq DESC LIMIT $3::integer"
-                        : "SELECT seq, job, job_id, state::bigint FROM jobs WHERE seq > $1::bigint "
-                          "AND ($2::integer = 0 OR state = $2::integer) ORDER BY seq LIMIT $3::integer";
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, sql, {integer(from), integer(state), integer(limit)});
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    for (int r = 0; r < q.rows(); ++r)
-      out.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3)));
-    return true;
-  }
-  return false;
-}
-
-std::optional<v1::Sweep> PgStore::get_sweep(const std::string& sweep_id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT sweep FROM sweeps WHERE sweep_id = $1", {text(sweep_id)});
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    v1::Sweep s;
-    if (q.rows() != 1 || !s.ParseFromString(q.bytes(0, 0))) return std::nullopt;
-    return s;
-  }
-  return std::nullopt;
-}
-
-std::optional<std::vector<v1::Job>> PgStore::sweep_jobs(const std::string& sweep_id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE sweep_id = $1", {text(sweep_id)});
-    if (!q.ok()) {
-      set_error(q.error());
-      continue;
-    }
-    std::vector<v1::Job> jobs;
-    for (int r = 0; r < q.rows(); ++r)
-      jobs.push_back(row_job(q.integer(r, 0), q.bytes(r, 1), q.bytes(r, 2), q.integer(r, 3)).job);
-    return jobs;
-  }
-  return std::nullopt;
-}
-
-SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return Cancel::failed;
-  auto run = [&](const char* sql, const std::vector<Param>& params) {
-    Query q(conn_, sql, params);
-    if (!q.ok()) set_error(q.error());
-    return q.ok();
-  };
-  if (!run("BEGIN", {})) return Cancel::failed;
-  Query row(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE job_id = $1 FOR UPDATE", {text(job_id)});
-  if (!row.ok() || row.rows() != 1) {
-    if (!row.ok()) set_error(row.error());
-    run("ROLLBACK", {});
-    return row.ok() ? Cancel::not_found : Cancel::failed;
-  }
-  StoredJob j = row_job(row.integer(0, 0), row.bytes(0, 1), row.bytes(0, 2), row.integer(0, 3));
-  Cancel outcome = Cancel::finished;
-  bool ok = true;
-  if (j.job.state() == v1::JOB_STATE_QUEUED) {
-    j.job.set_state(v1::JOB_STATE_CANCELLED);
-    j.job.set_error("cancelled by request before it started");
-    j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-    *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
-    ok = run("UPDATE jobs SET state = 5, job = $2, finished = now() WHERE seq = $1::bigint",
-             {integer(j.seq), bytes(j.job.SerializeAsString())});
-    outcome = Cancel::cancelled;
-  } else if (j.job.state() == v1::JOB_STATE_RUNNING) {
-    ok = run("UPDATE jobs SET cancel_requested = true WHERE seq = $1::bigint", {integer(j.seq)});
-    outcome = Cancel::requested;
-  }
-  if (!ok || !run("COMMIT", {})) {
-    run("ROLLBACK", {});
-    return Cancel::failed;
-  }
-  job = j.job;
-  return outcome;
-}
-
-namespace {
-// Job ids as a PostgreSQL text[] literal, each quoted.
-std::string text_array(const std::vector<std::string>& ids) {
-  std::string a = "{";
-  for (std::size_t i = 0; i < ids.size(); ++i) {
-    a += i ? ",\"" : "\"";
-    for (char c : ids[i]) {
-      if (c == '"' || c == '\\') a += '\\';
-      a += c;
-    }
-    a += '"';
-  }
-  return a + "}";
-}
-}  // namespace
-
-int PgStore::evict(double retain_seconds, std::size_t retain_bytes) {
-  if (retain_seconds <= 0 && retain_bytes == 0) return 0;
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (!connected()) return -1;
-  auto run = [&](const char* sql, const std::vector<Param>& params) {
-    Query q(conn_, sql, params);
-    if (!q.ok()) set_error(q.error());
-    return q.ok();
-  };
-  if (!run("BEGIN", {})) return -1;
-  auto fail = [&] {
-    run("ROLLBACK", {});
-    return -1;
-  };
-  // One replica at a time; the others skip this round.
-  Query turn(conn_, "SELECT pg_try_advisory_xact_lock(727001702)::integer::bigint");
-  if (!turn.ok() || turn.rows() != 1) return fail();
-  if (turn.integer(0, 0) == 0) {
-    run("ROLLBACK", {});
-    return 0;
-  }
-  // Finished jobs, newest first, with the bytes of their results and of all
-  // newer ones: past the age, or past the byte budget, they go.
-  Query old(conn_,
-            "SELECT job_id FROM (SELECT j.job_id, j.finished, "
-            "sum(COALESCE(octet_length(r.result), 0)) OVER (ORDER BY j.finished DESC, j.seq DESC) AS upto "
-            "FROM jobs j LEFT JOIN results r USING (job_id) WHERE j.finished IS NOT NULL) t "
-            "WHERE ($1::float8 > 0 AND finished < now() - make_interval(secs => $1::float8)) "
-            "OR ($2::bigint > 0 AND upto > $2::bigint)",
-            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes))});
-  if (!old.ok()) {
-    set_error(old.error());
-    return fail();
-  }
-  if (old.rows() == 0) {
-    run("ROLLBACK", {});
-    return 0;
-  }
-  std::vector<std::string> ids;
-  for (int r = 0; r < old.rows(); ++r) ids.push_back(old.bytes(r, 0));
-  const std::string id_array = text_array(ids);
-  // A sweep's rows keep what their jobs said.
-  Query of_sweeps(conn_,
-                  "SELECT seq, job, job_id, state::bigint, sweep_id FROM jobs "
-                  "WHERE job_id = ANY($1::text[]) AND sweep_id IS NOT NULL ORDER BY sweep_id",
-                  {text(id_array)});
-  if (!of_sweeps.ok()) {
-    set_error(of_sweeps.error());
-    return fail();
-  }
-  for (int r = 0; r < of_sweeps.rows();) {
-    const std::string sweep_id = of_sweeps.bytes(r, 4);
-    Query row(conn_, "SELECT sweep FROM sweeps WHERE sweep_id = $1 FOR UPDATE", {text(sweep_id)});
-    v1::Sweep sweep;
-    const bool have = row.ok() && row.rows() == 1 && sweep.ParseFromString(row.bytes(0, 0));
-    for (; r < of_sweeps.rows() && of_sweeps.bytes(r, 4) == sweep_id; ++r) {
-      if (!have) continue;
-      const StoredJob j = row_job(of_sweeps.integer(r, 0), of_sweeps.bytes(r, 1), of_sweeps.bytes(r, 2),
-                                  of_sweeps.integer(r, 3));
-      for (v1::SweepRow& sr : *sweep.mutable_rows())
-        if (sr.job_id() == j.job.job_id()) fill_row(j.job, sr);
-    }
-    if (have && !run("UPDATE sweeps SET sweep = $2 WHERE sweep_id = $1",
-                     {text(sweep_id), bytes(sweep.SerializeAsString())}))
-      return fail();
-  }
-  if (!run("DELETE FROM results WHERE job_id = ANY($1::text[])", {text(id_array)}) ||
-      !run("DELETE FROM jobs WHERE job_id = ANY($1::text[])", {text(id_array)}) || !run("COMMIT", {}))
-    return fail();
-  return static_cast<int>(ids.size());
-}
-
-void PgStore::on_change(std::function<void(const std::vector<Change>&)> wake) {
-  // One listener at a time; nullptr stops it (its owner is going away).
-  stop_listening_ = true;
-  if (listener_.joinable()) listener_.join();
-  stop_listening_ = false;
-  wake_ = std::move(wake);
-  if (wake_) listener_ = std::thread([this] { listen_loop(); });
-}
-
-void PgStore::listen_loop() {
-  pg_conn* conn = nullptr;
-  while (!stop_listening_) {
-    if (conn == nullptr || PQstatus(conn) != CONNECTION_OK) {
-      PQfinish(conn);
-      // TCP keepalives: a connection cut off without a word is noticed
-      // within about 11 s, and then made again.
-      const char* keys[] = {"application_name", "connect_timeout", "keepalives", "keepalives_idle",
-                            "keepalives_interval", "keepalives_count", "dbname", nullptr};
-      const char* values[] = {"impactsim-server listener", "10", "1", "5", "2", "3", uri_.c_str(), nullptr};
-      conn = PQconnectdbParams(keys, values, 1);
-      PGresult* r = PQstatus(conn) == CONNECTION_OK ? PQexec(conn, "LISTEN impactsim_jobs") : nullptr;
-      const bool listening = r != nullptr && PQresultStatus(r) == PGRES_COMMAND_OK;
-      PQclear(r);
-      if (!listening) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(200));
-        continue;
-      }
-      wake_({});  // whatever happened while this replica was not listening
-    }
-    pollfd fd{PQsocket(conn), POLLIN, 0};
-    if (poll(&fd, 1, 200) <= 0) continue;  // 200 ms: the stop flag is seen
-    if (PQconsumeInput(conn) == 0) continue;  // broken: connect again
-    std::vector<Change> changes;
-    while (PGnotify* n = PQnotifies(conn)) {
-      const std::string payload = n->extra ? n->extra : "";
-      const std::size_t space = payload.find(' ');
-      if (space != std::string::npos)
-        changes.push_back({payload.substr(space + 1),
-                           static_cast<v1::JobState>(std::atoi(payload.substr(0, space).c_str()))});
-      PQfreemem(n);
-    }
-    if (!changes.empty()) wake_(changes);
-  }
-  PQfinish(conn);
-}
 
 }  // namespace impactsim::server

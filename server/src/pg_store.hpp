@@ -18,6 +18,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "job_store.hpp"
 #include "shared_queue.hpp"
@@ -25,6 +26,11 @@
 struct pg_conn;
 
 namespace impactsim::server {
+
+namespace pg {
+struct Param;
+class Query;
+}  // namespace pg
 
 class PgStore final : public JobStore, public SharedQueue {
  public:
@@ -72,12 +78,14 @@ class PgStore final : public JobStore, public SharedQueue {
 
  private:
   class PgBatch;
-  class Query;
   PgStore() = default;
   // mutex_ held. Re-establishes a broken connection; false (error set) if
   // it cannot.
   bool connected();
   bool migrate(std::string& error);
+  // A read: the statement, tried once more on a new connection if the old
+  // one broke; `use` gets its result. False (the error set) if it failed.
+  bool read(const char* sql, const std::vector<pg::Param>& params, const std::function<void(const pg::Query&)>& use);
   std::int64_t next_value(const char* sequence);
   // One job row (seq, job, job_id, state) as readers see it.
   std::optional<StoredJob> job_where(const char* sql, const std::string& arg);

@@ -18,6 +18,7 @@
 #include "impactsim/core/simulate.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "support/postgres.hpp"
+#include "support/store_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
 namespace impactsim::server {
@@ -25,6 +26,7 @@ namespace {
 
 using impactsim::testing::PostgresServer;
 using impactsim::testing::TempDir;
+using namespace store_testing;
 
 // What the suite needs of a backend: a new empty store, and SQL run beside
 // the store (to damage a row).
@@ -70,12 +72,7 @@ class PostgresBackend final : public Backend {
   }
   std::string bytes_literal(const std::string& hex) const override { return "'\\x" + hex + "'::bytea"; }
 
-  static PostgresServer* server() {
-    static std::string error;
-    static std::unique_ptr<PostgresServer> pg = PostgresServer::start(error);
-    EXPECT_NE(pg, nullptr) << error;
-    return pg.get();
-  }
+  static PostgresServer* server() { return &store_testing::postgres(); }
 };
 
 class JobStoreTest : public ::testing::TestWithParam<std::string> {
@@ -93,56 +90,6 @@ class JobStoreTest : public ::testing::TestWithParam<std::string> {
 
 INSTANTIATE_TEST_SUITE_P(Backends, JobStoreTest, ::testing::Values("sqlite", "postgresql"),
                          [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
-
-std::unique_ptr<JobStore> open_ok(const std::string& spec) {
-  std::string error;
-  auto store = JobStore::open(spec, error);
-  EXPECT_NE(store, nullptr) << error;
-  EXPECT_TRUE(store == nullptr || error.empty()) << error;
-  return store;
-}
-
-v1::Scenario paper_proto(core::Preset preset) {
-  return schema::to_proto(core::paper_scenario(preset));
-}
-
-v1::Job make_job(const std::string& id, v1::JobState state, const std::string& key = "") {
-  v1::Job job;
-  job.set_job_id(id);
-  job.set_state(state);
-  job.set_scenario_name("paper");
-  job.set_idempotency_key(key);
-  *job.mutable_submitted_at() = google::protobuf::util::TimeUtil::SecondsToTimestamp(1700000000);
-  return job;
-}
-
-// A real result: the paper's baseline run, samples included.
-v1::Result paper_result() {
-  const core::Scenario s = core::paper_scenario(core::Preset::baseline);
-  v1::Result r;
-  schema::to_proto(core::simulate(s), s.name, r);
-  return r;
-}
-
-v1::Sweep make_sweep(const std::string& id, int rows) {
-  v1::Sweep s;
-  s.set_sweep_id(id);
-  s.add_axis_paths("simulation.dt");
-  for (int i = 0; i < rows; ++i) {
-    v1::SweepRow* row = s.add_rows();
-    row->add_values(std::to_string(i));
-    row->set_job_id(id + "-job" + std::to_string(i));
-  }
-  s.set_total(rows);
-  return s;
-}
-
-bool is_hex_id(const std::string& s) {
-  if (s.empty()) return false;
-  for (char c : s)
-    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
-  return true;
-}
 
 TEST_P(JobStoreTest, AFreshStoreIsEmpty) {
   auto store = open_ok(fresh());

@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include "support/store_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
 #include <google/protobuf/util/time_util.h>
@@ -30,56 +31,7 @@ namespace {
 namespace fs = std::filesystem;
 
 using impactsim::testing::TempDir;
-
-std::unique_ptr<JobStore> open_ok(const std::string& path) {
-  std::string error;
-  auto store = JobStore::open(path, error);
-  EXPECT_NE(store, nullptr) << error;
-  EXPECT_TRUE(store == nullptr || error.empty()) << error;
-  return store;
-}
-
-v1::Scenario paper_proto(core::Preset preset) {
-  return schema::to_proto(core::paper_scenario(preset));
-}
-
-v1::Job make_job(const std::string& id, v1::JobState state, const std::string& key = "") {
-  v1::Job job;
-  job.set_job_id(id);
-  job.set_state(state);
-  job.set_scenario_name("paper");
-  job.set_idempotency_key(key);
-  *job.mutable_submitted_at() = google::protobuf::util::TimeUtil::SecondsToTimestamp(1700000000);
-  return job;
-}
-
-// A real result: the paper's baseline run, samples included.
-v1::Result paper_result() {
-  const core::Scenario s = core::paper_scenario(core::Preset::baseline);
-  v1::Result r;
-  schema::to_proto(core::simulate(s), s.name, r);
-  return r;
-}
-
-[[maybe_unused]] v1::Sweep make_sweep(const std::string& id, int rows) {
-  v1::Sweep s;
-  s.set_sweep_id(id);
-  s.add_axis_paths("simulation.dt");
-  for (int i = 0; i < rows; ++i) {
-    v1::SweepRow* row = s.add_rows();
-    row->add_values(std::to_string(i));
-    row->set_job_id(id + "-job" + std::to_string(i));
-  }
-  s.set_total(rows);
-  return s;
-}
-
-[[maybe_unused]] bool is_hex_id(const std::string& s) {
-  if (s.empty()) return false;
-  for (char c : s)
-    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
-  return true;
-}
+using namespace store_testing;
 
 // ---------------------------------------------------------------- opening
 
