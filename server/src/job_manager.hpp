@@ -3,7 +3,8 @@
 // run core::Simulator, with cancellation through the core's observer. Its
 // parts are their own components: request checks (request_checks.hpp), the
 // sweep planner (sweep_planner.hpp), the job observer (job_observer.hpp) and
-// the store writer (store_writer.hpp). No gRPC here.
+// the store writer (store_writer.hpp); on a shared store (replicas),
+// job_manager_shared.cpp. No gRPC here.
 #pragma once
 
 #include <atomic>
@@ -17,6 +18,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -178,6 +180,11 @@ class JobManager {
   void shared_tick();
   // A job this replica does not hold, as the shared store has it.
   Status shared_get(const std::string& job_id, StoredJob& out) const;
+  // wait_for_change() and result() for a job this replica does not run
+  // (mu_ held by `lock` for the first).
+  bool wait_for_shared_change(std::unique_lock<std::mutex>& lock, const std::string& job_id, std::uint64_t& version,
+                              std::chrono::milliseconds timeout, v1::Job& job) const;
+  Status shared_result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
   void bump(Record& rec);  // mu_ held: new version, wake that job's watchers
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
@@ -197,6 +204,7 @@ class JobManager {
   std::unordered_map<std::string, std::shared_ptr<Record>> by_key_;
   std::deque<std::shared_ptr<Record>> queue_;
   std::map<std::string, v1::Sweep> sweeps_;
+  std::set<std::string> pending_sweeps_;  // being submitted: not recorded in sweeps_ yet
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::size_t cached_bytes_ = 0;
   std::size_t scenarios_in_memory_ = 0;
@@ -220,6 +228,8 @@ class JobManager {
     std::condition_variable changed;  // this job's watchers here
   };
   mutable std::unordered_map<std::string, Watched> watched_;
+  // Results of jobs read from a shared store, while some reader holds them.
+  mutable std::unordered_map<std::string, std::weak_ptr<const v1::Result>> shared_results_;
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;

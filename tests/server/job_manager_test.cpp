@@ -10,7 +10,7 @@
 
 #include <gtest/gtest.h>
 
-#include "support/postgres.hpp"
+#include "support/job_manager_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
 #include <google/protobuf/util/time_util.h>
@@ -39,42 +39,16 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
+using namespace manager_testing;
 
-constexpr auto kPatience = 60s;  // bound on every wait for a state; never a timing assertion
 
 // ---------------------------------------------------------------- helpers
 
 using impactsim::testing::TempDir;
 
-std::unique_ptr<JobStore> open_store(const std::string& path) {
-  std::string error;
-  auto store = JobStore::open(path, error);
-  EXPECT_NE(store, nullptr) << error;
-  return store;
-}
 
-v1::Scenario paper_proto(core::Preset preset) {
-  return schema::to_proto(core::paper_scenario(preset));
-}
 
-// Runs until cancelled: no wall (so no impact and baseline, whose impact term
-// is off) and 500 s of simulated time at 1 kHz. Thinned samples keep a
-// partial result small.
-v1::Scenario long_proto() {
-  v1::Scenario s = paper_proto(core::Preset::baseline);
-  s.set_name("long");
-  s.clear_walls();
-  s.mutable_simulation()->set_duration(500.0);
-  s.mutable_simulation()->set_sample_every(100);
-  return s;
-}
 
-core::Result simulate_proto(const v1::Scenario& proto) {
-  core::Scenario s;
-  const auto issues = schema::to_core(proto, s);
-  EXPECT_TRUE(issues.empty()) << schema::format_issues(issues);
-  return core::simulate(s);
-}
 
 bool has_issue(const Status& st, const std::string& path_fragment,
                const std::string& message_fragment = "") {
@@ -99,47 +73,11 @@ double last_sample_time(const v1::Result& r) {
   return r.samples(r.samples_size() - 1).t();
 }
 
-bool terminal(v1::JobState s) {
-  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
-}
 
-// Polls get() until `done` holds or kPatience passes; returns the last job seen.
-v1::Job wait_until(const JobManager& m, const std::string& id,
-                   const std::function<bool(const v1::Job&)>& done) {
-  v1::Job job;
-  const auto deadline = std::chrono::steady_clock::now() + kPatience;
-  while (true) {
-    const Status st = m.get(id, job);
-    if (!st.ok()) {
-      ADD_FAILURE() << "get(" << id << "): " << st.message;
-      return job;
-    }
-    if (done(job) || std::chrono::steady_clock::now() > deadline) return job;
-    std::this_thread::sleep_for(2ms);
-  }
-}
 
-v1::Job wait_terminal(const JobManager& m, const std::string& id) {
-  return wait_until(m, id, [](const v1::Job& j) { return terminal(j.state()); });
-}
 
-// Running and past its first progress update, so some samples exist.
-v1::Job wait_running_with_progress(const JobManager& m, const std::string& id) {
-  return wait_until(m, id, [](const v1::Job& j) {
-    return terminal(j.state()) || (j.state() == v1::JOB_STATE_RUNNING && j.sim_time() > 0.0);
-  });
-}
 
-v1::Job wait_running(const JobManager& m, const std::string& id) {
-  return wait_until(m, id, [](const v1::Job& j) { return j.state() != v1::JOB_STATE_QUEUED; });
-}
 
-JobManagerOptions options(int workers, std::size_t queue_capacity = 1000) {
-  JobManagerOptions o;
-  o.workers = workers;
-  o.queue_capacity = queue_capacity;
-  return o;
-}
 
 // A manager on an in-memory store, started.
 class JobManagerTest : public ::testing::Test {
@@ -1602,104 +1540,6 @@ TEST_F(RestartTest, JobsThatFinishedLongerAgoThanTheRetentionAreEvictedAtStart) 
   EXPECT_TRUE(m.get(sid_ + "-00000004", job).ok());
   EXPECT_TRUE(m.get(running_id_, job).ok()) << "an unfinished job is never evicted";
   m.drain(0ms);
-}
-
-// ---------------------------------------------------------------- replicas
-
-// Two managers on one PostgreSQL database, in one process (so that the
-// thread sanitizer sees the workers, the lease rounds and the listeners of
-// both): every job of a batch submitted at A is run by one of them, once,
-// read at B with A's result, and a job cancelled at B while A runs it ends
-// CANCELLED.
-TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store_a = open_store(uri), store_b = open_store(uri);
-  ASSERT_NE(store_a, nullptr);
-  ASSERT_NE(store_b, nullptr);
-  JobManagerOptions o = options(2);
-  o.lease_seconds = 3;
-  JobManager a(*store_a, o), b(*store_b, o);
-  a.start();
-  b.start();
-  std::vector<std::string> ids;
-  std::vector<v1::Scenario> scenarios;
-  for (int i = 0; i < 24; ++i) {
-    core::Scenario s = core::paper_scenario(i % 2 ? core::Preset::proposed : core::Preset::baseline);
-    s.theta0[2] += i * 1e-9;
-    s.simulation.sample_every = 50;
-    scenarios.push_back(schema::to_proto(s));
-    v1::Job job;
-    ASSERT_TRUE(a.submit(scenarios.back(), "", job).ok());
-    ids.push_back(job.job_id());
-  }
-  for (std::size_t i = 0; i < ids.size(); ++i) {
-    // Read where it was submitted and where it was not: a replica seen to
-    // report the end also has the result (the database is told first).
-    JobManager& reader = i % 2 ? a : b;
-    const v1::Job end = wait_terminal(reader, ids[i]);
-    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << end.error();
-    std::shared_ptr<const v1::Result> r;
-    const Status st = reader.result(ids[i], r);
-    ASSERT_TRUE(st.ok()) << ids[i] << ": " << st.message;
-    const core::Result expected = simulate_proto(scenarios[i]);
-    EXPECT_EQ(r->summary().first_impact().impulse(), expected.summary.first_impact->impulse) << ids[i];
-  }
-  // Paced to real time (500 s): still running when the cancel, read at
-  // the runner's next lease round, arrives.
-  v1::Scenario paced_long = long_proto();
-  paced_long.mutable_stream()->set_realtime_factor(1);
-  v1::Job long_job;
-  ASSERT_TRUE(a.submit(paced_long, "", long_job).ok());
-  wait_running(b, long_job.job_id());
-  v1::Job now;
-  ASSERT_TRUE(b.cancel(long_job.job_id(), now).ok());
-  EXPECT_EQ(wait_terminal(a, long_job.job_id()).state(), v1::JOB_STATE_CANCELLED);
-  v1::ListJobsResponse list;
-  ASSERT_TRUE(b.list(v1::JOB_STATE_UNSPECIFIED, 1000, "", list).ok());
-  EXPECT_EQ(list.jobs_size(), 25);
-  a.drain(1000ms);
-  b.drain(1000ms);
-}
-
-// Retention on a shared store: the database's finished jobs go by age, at
-// every replica (enforce_retention() runs it; the janitor once a minute).
-TEST(JobManagerReplicas, RetentionOnASharedStore) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store_a = open_store(uri), store_b = open_store(uri);
-  ASSERT_NE(store_a, nullptr);
-  ASSERT_NE(store_b, nullptr);
-  JobManagerOptions o = options(2);
-  o.retain_seconds = 0.5;
-  o.retain_bytes = 0;
-  JobManager a(*store_a, o), b(*store_b, o);
-  a.start();
-  b.start();
-  std::vector<std::string> ids;
-  for (int i = 0; i < 3; ++i) {
-    v1::Job job;
-    ASSERT_TRUE(a.submit(paper_proto(core::Preset::baseline), "k" + std::to_string(i), job).ok());
-    ids.push_back(job.job_id());
-  }
-  for (const std::string& id : ids) ASSERT_EQ(wait_terminal(b, id).state(), v1::JOB_STATE_SUCCEEDED);
-  EXPECT_EQ(b.enforce_retention(), 0u) << "finished less than 0.5 s ago";
-  std::this_thread::sleep_for(800ms);
-  EXPECT_EQ(b.enforce_retention(), 3u);
-  v1::Job gone;
-  for (const std::string& id : ids) {
-    EXPECT_EQ(a.get(id, gone).code, Code::not_found) << id;
-    EXPECT_EQ(b.get(id, gone).code, Code::not_found) << id;
-  }
-  v1::Job again;
-  ASSERT_TRUE(b.submit(paper_proto(core::Preset::min_norm), "k0", again).ok()) << "a freed key is a new job";
-  EXPECT_NE(again.job_id(), ids[0]);
-  a.drain(1000ms);
-  b.drain(1000ms);
 }
 
 }  // namespace

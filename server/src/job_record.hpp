@@ -1,0 +1,62 @@
+// What job_manager.cpp and job_manager_shared.cpp share: a job's record
+// in memory and a few words about jobs. Private to the job manager.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "impactsim/schema/document.hpp"
+#include "impactsim/v1/service.pb.h"
+#include "job_manager.hpp"
+#include "request_checks.hpp"
+
+namespace impactsim::server {
+
+namespace job_detail {
+
+inline std::string damaged_message(const std::string& job_id) {
+  return "data loss: the store's row for job " + quoted(job_id) +
+         " does not parse (damaged); its state, scenario and result are lost";
+}
+
+inline bool terminal(v1::JobState s) {
+  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
+inline std::string state_name(v1::JobState s) {
+  return schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(s));
+}
+
+inline bool paced(const v1::Scenario& s) { return s.stream().realtime_factor() > 0; }
+
+}  // namespace job_detail
+
+struct JobManager::Record {
+  std::int64_t seq = 0;
+  v1::Job job;
+  v1::Scenario scenario;  // as submitted; cleared once the job's end is persisted
+  bool scenario_in_store_only = false;
+  bool damaged = false;  // its row in the store does not parse: every read answers DATA_LOSS
+  std::size_t stored_bytes = 0;  // its result's, once persisted (retention)
+  std::atomic<bool> cancel{false};
+  std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
+  std::int64_t claim = 0;  // the shared queue's claim it runs under (0: none)
+  bool paced_slot = false;  // it holds one of --max-paced-workers' slots
+  std::atomic<bool> ending{false};  // its end is being written
+  std::uint64_t version = 1;
+  // Its own wait list: a change of this job wakes this job's watchers only.
+  std::condition_variable changed;
+  std::vector<v1::ImpactEvent> impacts;
+  // Kept in memory until the store has it (and when the store failed), then
+  // among the most recent results while they fit in --result-cache-bytes.
+  std::shared_ptr<const v1::Result> result;
+  std::size_t cached_bytes = 0;
+  // A copy read back from the store, shared by the readers that hold it.
+  std::weak_ptr<const v1::Result> loaded;
+};
+
+}  // namespace impactsim::server

@@ -1,0 +1,126 @@
+// The job manager on a shared store (job_manager_shared.cpp): two managers
+// on one real PostgreSQL, in one process, so that the thread sanitizer sees
+// the workers, lease rounds and listeners of both.
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "job_manager.hpp"
+#include "support/job_manager_fixtures.hpp"
+#include "support/postgres.hpp"
+
+namespace impactsim::server {
+namespace {
+
+using namespace std::chrono_literals;
+using namespace manager_testing;
+
+// Two managers on one PostgreSQL database, in one process (so that the
+// thread sanitizer sees the workers, the lease rounds and the listeners of
+// both): every job of a batch submitted at A is run by one of them, once,
+// read at B with A's result, and a job cancelled at B while A runs it ends
+// CANCELLED.
+TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store_a = open_store(uri), store_b = open_store(uri);
+  ASSERT_NE(store_a, nullptr);
+  ASSERT_NE(store_b, nullptr);
+  JobManagerOptions o = options(2);
+  o.lease_seconds = 3;
+  JobManager a(*store_a, o), b(*store_b, o);
+  a.start();
+  b.start();
+  std::vector<std::string> ids;
+  std::vector<v1::Scenario> scenarios;
+  for (int i = 0; i < 24; ++i) {
+    core::Scenario s = core::paper_scenario(i % 2 ? core::Preset::proposed : core::Preset::baseline);
+    s.theta0[2] += i * 1e-9;
+    s.simulation.sample_every = 50;
+    scenarios.push_back(schema::to_proto(s));
+    v1::Job job;
+    ASSERT_TRUE(a.submit(scenarios.back(), "", job).ok());
+    ids.push_back(job.job_id());
+  }
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    // Read where it was submitted and where it was not: a replica seen to
+    // report the end also has the result (the database is told first).
+    JobManager& reader = i % 2 ? a : b;
+    const v1::Job end = wait_terminal(reader, ids[i]);
+    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED) << ids[i] << ": " << end.error();
+    std::shared_ptr<const v1::Result> r;
+    const Status st = reader.result(ids[i], r);
+    ASSERT_TRUE(st.ok()) << ids[i] << ": " << st.message;
+    const core::Result expected = simulate_proto(scenarios[i]);
+    EXPECT_EQ(r->summary().first_impact().impulse(), expected.summary.first_impact->impulse) << ids[i];
+  }
+  // Paced to real time (500 s): still running when the cancel, read at
+  // the runner's next lease round, arrives.
+  v1::Scenario paced_long = long_proto();
+  paced_long.mutable_stream()->set_realtime_factor(1);
+  {
+    // Readers of one result share one copy while they hold it (a slow
+    // reader of a big result costs its bytes once, not once per reader).
+    std::shared_ptr<const v1::Result> first, second;
+    ASSERT_TRUE(b.result(ids[0], first).ok());
+    ASSERT_TRUE(b.result(ids[0], second).ok());
+    EXPECT_EQ(first.get(), second.get());
+    ASSERT_TRUE(a.result(ids[0], second).ok());
+    EXPECT_NE(first.get(), second.get()) << "each replica has its own";
+  }
+  v1::Job long_job;
+  ASSERT_TRUE(a.submit(paced_long, "", long_job).ok());
+  wait_running(b, long_job.job_id());
+  v1::Job now;
+  ASSERT_TRUE(b.cancel(long_job.job_id(), now).ok());
+  EXPECT_EQ(wait_terminal(a, long_job.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  v1::ListJobsResponse list;
+  ASSERT_TRUE(b.list(v1::JOB_STATE_UNSPECIFIED, 1000, "", list).ok());
+  EXPECT_EQ(list.jobs_size(), 25);
+  a.drain(1000ms);
+  b.drain(1000ms);
+}
+
+// Retention on a shared store: the database's finished jobs go by age, at
+// every replica (enforce_retention() runs it; the janitor once a minute).
+TEST(JobManagerReplicas, RetentionOnASharedStore) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store_a = open_store(uri), store_b = open_store(uri);
+  ASSERT_NE(store_a, nullptr);
+  ASSERT_NE(store_b, nullptr);
+  JobManagerOptions o = options(2);
+  o.retain_seconds = 0.5;
+  o.retain_bytes = 0;
+  JobManager a(*store_a, o), b(*store_b, o);
+  a.start();
+  b.start();
+  std::vector<std::string> ids;
+  for (int i = 0; i < 3; ++i) {
+    v1::Job job;
+    ASSERT_TRUE(a.submit(paper_proto(core::Preset::baseline), "k" + std::to_string(i), job).ok());
+    ids.push_back(job.job_id());
+  }
+  for (const std::string& id : ids) ASSERT_EQ(wait_terminal(b, id).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(b.enforce_retention(), 0u) << "finished less than 0.5 s ago";
+  std::this_thread::sleep_for(800ms);
+  EXPECT_EQ(b.enforce_retention(), 3u);
+  v1::Job gone;
+  for (const std::string& id : ids) {
+    EXPECT_EQ(a.get(id, gone).code, Code::not_found) << id;
+    EXPECT_EQ(b.get(id, gone).code, Code::not_found) << id;
+  }
+  v1::Job again;
+  ASSERT_TRUE(b.submit(paper_proto(core::Preset::min_norm), "k0", again).ok()) << "a freed key is a new job";
+  EXPECT_NE(again.job_id(), ids[0]);
+  a.drain(1000ms);
+  b.drain(1000ms);
+}
+
+}  // namespace
+}  // namespace impactsim::server
