@@ -17,6 +17,7 @@ add_library(impactsim_jobs
   src/store_writer.cpp
   src/job_manager.cpp
   src/job_manager_shared.cpp
+  src/watch_pump.cpp
 )
 target_include_directories(impactsim_jobs PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_proto SQLite::SQLite3 PkgConfig::LIBPQ Threads::Threads)

@@ -460,6 +460,12 @@ std::size_t JobManager::running() const {
 void JobManager::bump(Record& rec) {
   ++rec.version;
   rec.changed.notify_all();
+  if (change_hook_) change_hook_(rec.job.job_id());
+}
+
+void JobManager::set_change_hook(std::function<void(const std::string&)> hook) {
+  std::lock_guard<std::mutex> lock(mu_);
+  change_hook_ = std::move(hook);
 }
 
 // ---------------------------------------------------------------- cancel

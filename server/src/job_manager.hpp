@@ -121,6 +121,12 @@ class JobManager {
   bool wait_for_change(const std::string& job_id, std::uint64_t& version,
                        std::size_t& impacts_seen, std::chrono::milliseconds timeout,
                        v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts) const;
+  // For watchers that do not block in wait_for_change() (the streams'
+  // pump): `hook` is called with the id of a job that changed here, or that
+  // a replica says changed (an empty id: any job may have). It is called
+  // under the manager's lock, so it must not block or call the manager;
+  // once set_change_hook() returns, the previous hook is not called again.
+  void set_change_hook(std::function<void(const std::string& job_id)> hook);
 
   Status submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep);
   Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const;
@@ -231,6 +237,7 @@ class JobManager {
   // Results of jobs read from a shared store, while some reader holds them.
   mutable std::unordered_map<std::string, std::weak_ptr<const v1::Result>> shared_results_;
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);
+  std::function<void(const std::string&)> change_hook_;  // mu_
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;

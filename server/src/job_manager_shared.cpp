@@ -81,12 +81,14 @@ void JobManager::on_shared_change(const std::vector<SharedQueue::Change>& change
     if (changes.empty()) {
       ++all_gen_;
       for (auto& [id, w] : watched_) w.changed.notify_all();
+      if (change_hook_) change_hook_("");
     }
     for (const SharedQueue::Change& c : changes) {
       if (c.state == v1::JOB_STATE_QUEUED) work = true;
       if (auto it = watched_.find(c.job_id); it != watched_.end()) {
         ++it->second.gen;
         it->second.changed.notify_all();  // that job's watchers only
+        if (change_hook_) change_hook_(c.job_id);
       }
     }
     if (work) ++work_gen_;

@@ -30,6 +30,9 @@
 
 namespace {
 
+// Sync threads for unary calls in progress at once (the streams take none).
+constexpr int kUnaryThreads = 64;
+
 // SIGTERM/SIGINT → a byte on this pipe; the shutdown thread reads it. (A
 // handler works whichever thread the signal lands on, including threads that
 // libraries start before main.)
@@ -316,10 +319,10 @@ int main(int argc, char** argv) {
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(std::min(max_message, max_request));
   builder.SetMaxSendMessageSize(max_message);
-  // The sync API takes a thread per call in progress: the open streams (at
-  // most --max-streams, the rest refused) and a margin for unary calls.
+  // Unary calls take a sync thread each while they run; the streams take
+  // none (the callback API and the streams' pump), however many are open.
   grpc::ResourceQuota quota("impactsim-server");
-  quota.SetMaxThreads(static_cast<int>(std::min<std::size_t>(opts.limits.max_streams + 64, 1 << 20)));
+  quota.SetMaxThreads(kUnaryThreads);
   builder.SetResourceQuota(quota);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {

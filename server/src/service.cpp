@@ -1,6 +1,8 @@
 #include "service.hpp"
 
 #include <chrono>
+#include <deque>
+#include <mutex>
 
 #include "impactsim/schema/convert.hpp"
 
@@ -54,16 +56,16 @@ grpc::Status to_grpc(const Status& s) {
   return grpc::Status(code, message);
 }
 
-grpc::Status respond(grpc::ServerContext* ctx, const Status& s) {
+grpc::Status respond(grpc::ServerContextBase* ctx, const Status& s) {
   if (s.reason == Reason::draining) ctx->AddTrailingMetadata(kDrainingTrailer, "1");
   return to_grpc(s);
 }
 
-grpc::Status SimulationService::finish(grpc::ServerContext* ctx, const char* rpc, const Status& s) const {
+grpc::Status SimulationService::finish(grpc::ServerContextBase* ctx, const char* rpc, const Status& s) const {
   return finish(ctx, rpc, respond(ctx, s));
 }
 
-grpc::Status SimulationService::finish(grpc::ServerContext* ctx, const char* rpc, grpc::Status st) const {
+grpc::Status SimulationService::finish(grpc::ServerContextBase* ctx, const char* rpc, grpc::Status st) const {
   if (!st.ok() && log_ != nullptr && log_->enabled(LogLevel::debug)) {
     std::string message = st.error_message();
     if (const std::size_t nl = message.find('\n'); nl != std::string::npos) message = message.substr(0, nl) + " ...";
@@ -73,7 +75,7 @@ grpc::Status SimulationService::finish(grpc::ServerContext* ctx, const char* rpc
   return st;
 }
 
-grpc::Status SimulationService::authorize(const grpc::ServerContext* ctx) const {
+grpc::Status SimulationService::authorize(const grpc::ServerContextBase* ctx) const {
   if (token_.empty()) return grpc::Status::OK;
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
@@ -93,7 +95,7 @@ grpc::Status SimulationService::SubmitScenario(grpc::ServerContext* ctx,
   return finish(ctx, "SubmitScenario", jobs_.submit(req->scenario(), req->idempotency_key(), *out));
 }
 
-grpc::Status SimulationService::streams_exhausted(grpc::ServerContext* ctx, const char* rpc) const {
+grpc::Status SimulationService::streams_exhausted(grpc::ServerContextBase* ctx, const char* rpc) const {
   return finish(ctx, rpc,
                 Status::error(Code::resource_exhausted,
                               std::to_string(limits_.max_streams) +
@@ -108,78 +110,245 @@ grpc::Status SimulationService::GetJob(grpc::ServerContext* ctx, const v1::GetJo
   return finish(ctx, "GetJob", jobs_.get(req->job_id(), *out));
 }
 
-grpc::Status SimulationService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
-                                         grpc::ServerWriter<v1::JobUpdate>* writer) {
-  if (auto a = authorize(ctx); !a.ok()) return finish(ctx, "WatchJob", a);
-  if (Status s = check_request(*req); !s.ok()) return finish(ctx, "WatchJob", s);
-  const StreamSlot slot(open_streams_, limits_.max_streams);
-  if (!slot.held()) return streams_exhausted(ctx, "WatchJob");
-  std::uint64_t version = 0, sent_version = 0;
-  std::size_t impacts = 0;
-  auto last_sent = std::chrono::steady_clock::now() - kWatchInterval;
-  while (!ctx->IsCancelled()) {
+// ---------------------------------------------------------------- streams
+//
+// A stream is a reactor that the pump polls: it writes one message (or a
+// short queue of them) at a time, and asks to be polled again when the write
+// is done. All of its calls into the job manager are made on the pump's
+// threads, never on gRPC's. It ends once: Finish() from a poll, from a
+// write's completion, or from OnCancel(); OnDone() takes it off the pump and
+// deletes it.
+
+template <class Message>
+class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump::Client {
+ public:
+  using Clock = WatchPump::Clock;
+  PumpedStream(SimulationService& service, grpc::CallbackServerContext* ctx)
+      : service_(service), ctx_(ctx), slot_(service.open_streams_, service.limits_.max_streams) {}
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (ended_) return;
+    if (!ok) return end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    queue_.pop_front();
+    if (!queue_.empty()) return this->StartWrite(&queue_.front());
+    writing_ = false;
+    if (last_) return end(lock, grpc::Status::OK);
+    lock.unlock();
+    service_.pump_.wake(this);
+  }
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mu_);
+    // A write in progress completes (not ok) and ends the stream.
+    if (!ended_ && !writing_) end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+  }
+  void OnDone() override {
+    service_.pump_.remove(this);
+    delete this;
+  }
+
+ protected:
+  // Starts in the constructor of the stream, once it is complete: a refusal
+  // ends it at once, else the pump polls it.
+  void begin(const char* rpc, const grpc::Status& refusal, const std::string& job_id) {
+    if (!refusal.ok() || !slot_.held()) {
+      ended_ = true;
+      this->Finish(refusal.ok() ? service_.streams_exhausted(ctx_, rpc) : service_.finish(ctx_, rpc, refusal));
+      return;
+    }
+    service_.pump_.add(this, job_id);
+  }
+  // From a poll: writes `messages` (the stream ends after them when `last`),
+  // or, with none, ends the stream when `last`. False once it has ended:
+  // the poll must return at once, without touching the stream.
+  bool send(std::deque<Message> messages, bool last) {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (ended_) return false;
+    if (messages.empty()) {
+      if (!last) return true;
+      end(lock, grpc::Status::OK);
+      return false;
+    }
+    queue_ = std::move(messages);
+    last_ = last;
+    writing_ = true;
+    this->StartWrite(&queue_.front());
+    return true;
+  }
+  // From a poll: ends the stream with `status`.
+  void fail(const char* rpc, const grpc::Status& status) {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (!ended_) end(lock, service_.finish(ctx_, rpc, status));
+  }
+  // From a poll: true while the stream has not ended and no write is in
+  // progress (a poll during a write is answered by the write's wake()).
+  bool idle() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return !ended_ && !writing_;
+  }
+
+  SimulationService& service_;
+  grpc::CallbackServerContext* const ctx_;
+
+ private:
+  // Finish() outside the lock: OnDone() (and the delete) may follow at once.
+  void end(std::unique_lock<std::mutex>& lock, const grpc::Status& status) {
+    ended_ = true;
+    lock.unlock();
+    this->Finish(status);
+  }
+
+  std::mutex mu_;
+  bool ended_ = false, writing_ = false, last_ = false;
+  std::deque<Message> queue_;
+  SimulationService::StreamSlot slot_;
+};
+
+class SimulationService::WatchStream final : public PumpedStream<v1::JobUpdate> {
+ public:
+  WatchStream(SimulationService& service, grpc::CallbackServerContext* ctx, const v1::WatchJobRequest& req)
+      : PumpedStream(service, ctx), job_id_(req.job_id()) {
+    grpc::Status refusal = service.authorize(ctx);
+    if (refusal.ok()) refusal = to_grpc(check_request(req));
+    begin("WatchJob", refusal, job_id_);
+  }
+
+  Clock::time_point poll() override {
+    if (!idle()) return Clock::time_point::max();
     v1::Job job;
     std::vector<v1::ImpactEvent> new_impacts;
-    if (!jobs_.wait_for_change(req->job_id(), version, impacts, kWatchInterval, job, new_impacts))
-      return grpc::Status(grpc::StatusCode::NOT_FOUND, "no job " + quoted(req->job_id()));
+    if (!service_.jobs_.wait_for_change(job_id_, version_, impacts_, std::chrono::milliseconds(0), job, new_impacts)) {
+      fail("WatchJob", grpc::Status(grpc::StatusCode::NOT_FOUND, "no job " + quoted(job_id_)));
+      return Clock::time_point::max();
+    }
+    std::deque<v1::JobUpdate> out;
     for (const v1::ImpactEvent& ev : new_impacts) {
-      v1::JobUpdate u;
+      v1::JobUpdate& u = out.emplace_back();
       *u.mutable_job() = job;
       *u.mutable_impact() = ev;
-      if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
     }
-    const auto now = std::chrono::steady_clock::now();
+    const auto now = Clock::now();
     const bool done = terminal(job.state());
-    if (version != sent_version && (done || !new_impacts.empty() || now - last_sent >= kWatchInterval)) {
-      v1::JobUpdate u;
-      *u.mutable_job() = job;
-      if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-      sent_version = version;
-      last_sent = now;
+    // Polled again at least every second (a shared store's copy is read
+    // again every 5 s), or when a held-back update is due.
+    Clock::time_point due = now + std::chrono::seconds(1);
+    if (version_ != sent_version_) {
+      if (done || !new_impacts.empty() || now - last_sent_ >= kWatchInterval) {
+        *out.emplace_back().mutable_job() = job;
+        sent_version_ = version_;
+        last_sent_ = now;
+      } else {
+        due = last_sent_ + kWatchInterval;
+      }
     }
-    if (done) return grpc::Status::OK;
+    return send(std::move(out), done) ? due : Clock::time_point::max();
   }
-  return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+
+ private:
+  const std::string job_id_;
+  std::uint64_t version_ = 0, sent_version_ = 0;
+  std::size_t impacts_ = 0;
+  Clock::time_point last_sent_ = Clock::now() - kWatchInterval;
+};
+
+class SimulationService::ResultStream final : public PumpedStream<v1::ResultChunk> {
+ public:
+  ResultStream(SimulationService& service, grpc::CallbackServerContext* ctx, const v1::GetResultRequest& req)
+      : PumpedStream(service, ctx), req_(req) {
+    grpc::Status refusal = service.authorize(ctx);
+    if (refusal.ok()) refusal = to_grpc(check_request(req));
+    begin("GetResult", refusal, "");
+  }
+
+  // One message per poll: the summary, the scenario, the impacts, then the
+  // samples in chunks cut from the shared result itself (a reader holds one
+  // chunk of its own at a time, never a copy of the result; thinning with
+  // sample_every > 1 copies every k-th row first, at most half of it).
+  Clock::time_point poll() override {
+    constexpr auto kNever = Clock::time_point::max();
+    if (!idle()) return kNever;
+    std::deque<v1::ResultChunk> out(1);
+    v1::ResultChunk& chunk = out.front();
+    switch (step_) {
+      case Step::summary:
+        if (Status s = service_.jobs_.result(req_.job_id(), result_); !s.ok()) {
+          fail("GetResult", respond(ctx_, s));
+          return kNever;
+        }
+        *chunk.mutable_summary() = result_->summary();
+        advance();
+        break;
+      case Step::scenario:
+        if (Status s = service_.jobs_.scenario(req_.job_id(), *chunk.mutable_scenario()); !s.ok()) {
+          fail("GetResult", respond(ctx_, s));
+          return kNever;
+        }
+        advance();
+        break;
+      case Step::impacts:
+        *chunk.mutable_impacts()->mutable_events() = result_->impacts();
+        advance();
+        break;
+      case Step::samples: {
+        const int n = schema::rows(rows());
+        const std::size_t row_bytes = (4 * static_cast<std::size_t>(rows().dof()) + 10) * sizeof(double);
+        const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
+        const int end = std::min(n, begin_ + per_chunk);
+        schema::slice(rows(), begin_, end, *chunk.mutable_samples());
+        begin_ = end;
+        if (begin_ >= n) advance();
+        break;
+      }
+      case Step::done:
+        out.clear();
+        break;
+    }
+    send(std::move(out), step_ == Step::done);
+    return kNever;  // woken when the write is done
+  }
+
+ private:
+  enum class Step { summary, scenario, impacts, samples, done };
+  const v1::SampleColumns& rows() const { return req_.sample_every() > 1 ? thinned_ : result_->columns(); }
+  // To the next step with something to write (the result is loaded).
+  void advance() {
+    while (step_ != Step::done) {
+      step_ = static_cast<Step>(static_cast<int>(step_) + 1);
+      if (step_ == Step::scenario && req_.include_scenario()) return;
+      if (step_ == Step::impacts && result_->impacts_size() > 0) return;
+      if (step_ == Step::samples && req_.include_samples()) {
+        if (req_.sample_every() > 1) schema::thin(result_->columns(), req_.sample_every(), thinned_);
+        if (schema::rows(rows()) > 0) return;
+      }
+    }
+  }
+
+  const v1::GetResultRequest req_;
+  Step step_ = Step::summary;
+  std::shared_ptr<const v1::Result> result_;
+  v1::SampleColumns thinned_;
+  int begin_ = 0;
+};
+
+SimulationService::SimulationService(JobManager& jobs, std::string token, Limits limits, const Logger* log,
+                                     int pump_threads)
+    : jobs_(jobs), token_(std::move(token)), limits_(limits), log_(log), pump_(pump_threads) {
+  jobs_.set_change_hook([this](const std::string& job_id) { pump_.changed(job_id); });
 }
 
-grpc::Status SimulationService::GetResult(grpc::ServerContext* ctx, const v1::GetResultRequest* req,
-                                          grpc::ServerWriter<v1::ResultChunk>* writer) {
-  if (auto a = authorize(ctx); !a.ok()) return finish(ctx, "GetResult", a);
-  if (Status s = check_request(*req); !s.ok()) return finish(ctx, "GetResult", s);
-  const StreamSlot slot(open_streams_, limits_.max_streams);
-  if (!slot.held()) return streams_exhausted(ctx, "GetResult");
-  std::shared_ptr<const v1::Result> result;
-  if (Status s = jobs_.result(req->job_id(), result); !s.ok()) return finish(ctx, "GetResult", s);
-  v1::ResultChunk chunk;
-  *chunk.mutable_summary() = result->summary();
-  if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-  if (req->include_scenario()) {
-    chunk.Clear();
-    if (Status s = jobs_.scenario(req->job_id(), *chunk.mutable_scenario()); !s.ok()) return finish(ctx, "GetResult", s);
-    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-  }
-  if (result->impacts_size() > 0) {
-    chunk.Clear();
-    *chunk.mutable_impacts()->mutable_events() = result->impacts();
-    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-  }
-  if (!req->include_samples()) return grpc::Status::OK;
-  // Chunks are cut from the shared result itself: a reader holds one chunk
-  // of its own at a time, never a copy of the result. Thinning (sample_every
-  // > 1) copies every k-th row first, at most half the result.
-  v1::SampleColumns thinned;
-  if (req->sample_every() > 1) schema::thin(result->columns(), req->sample_every(), thinned);
-  const v1::SampleColumns& rows = req->sample_every() > 1 ? thinned : result->columns();
-  const int n = schema::rows(rows);
-  const std::size_t row_bytes = (4 * static_cast<std::size_t>(rows.dof()) + 10) * sizeof(double);
-  const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
-  for (int begin = 0; begin < n; begin += per_chunk) {
-    if (ctx->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-    chunk.Clear();
-    schema::slice(rows, begin, std::min(n, begin + per_chunk), *chunk.mutable_samples());
-    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-  }
-  return grpc::Status::OK;
+SimulationService::~SimulationService() {
+  jobs_.set_change_hook(nullptr);
+  pump_.stop();
+}
+
+grpc::ServerWriteReactor<v1::JobUpdate>* SimulationService::WatchJob(grpc::CallbackServerContext* ctx,
+                                                                     const v1::WatchJobRequest* req) {
+  return new WatchStream(*this, ctx, *req);
+}
+
+grpc::ServerWriteReactor<v1::ResultChunk>* SimulationService::GetResult(grpc::CallbackServerContext* ctx,
+                                                                        const v1::GetResultRequest* req) {
+  return new ResultStream(*this, ctx, *req);
 }
 
 grpc::Status SimulationService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,

@@ -9,6 +9,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -482,6 +483,82 @@ TEST_F(Fixture, StreamsPastTheLimitAreRefusedWithResourceExhausted) {
   cancel.set_job_id(job.job_id());
   v1::Job after;
   stub_->CancelJob(ctx().get(), cancel, &after);
+}
+
+// Threads of a process (/proc/PID/task).
+std::size_t thread_count(pid_t pid) {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task")) ++n;
+  return n;
+}
+
+TEST_F(Fixture, OpenStreamsHoldNoServerThreadEach) {
+  // 300 WatchJob streams and 20 stalled GetResult readers at once: with
+  // the sync API each held a server thread (320 more threads); with the
+  // callback API they are served by the streams' pump.
+  start({"--max-streams", "400", "--no-dds", "--workers", "2"});
+  v1::Scenario paced = paper(core::Preset::baseline);
+  paced.clear_walls();
+  paced.mutable_simulation()->set_duration(50.0);
+  paced.mutable_stream()->set_realtime_factor(0.1);  // 500 s of wall time: still running
+  const v1::Job job = submit(paced);
+  v1::Scenario big = paper(core::Preset::baseline);
+  big.clear_walls();
+  big.mutable_simulation()->set_duration(30.0);  // ~5 MB of samples: more than one chunk
+  const v1::Job finished = submit(big);
+  ASSERT_EQ(wait_for(finished.job_id(), v1::JOB_STATE_SUCCEEDED).state(), v1::JOB_STATE_SUCCEEDED);
+  v1::WatchJobRequest watch;
+  watch.set_job_id(job.job_id());
+  v1::GetResultRequest fetch;
+  fetch.set_job_id(finished.job_id());
+  fetch.set_include_samples(true);
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::JobUpdate>>> watchers;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::ResultChunk>>> fetchers;
+  auto open_watcher = [&] {
+    contexts.push_back(ctx(120s));
+    watchers.push_back(stub_->WatchJob(contexts.back().get(), watch));
+    v1::JobUpdate u;
+    return watchers.back()->Read(&u);
+  };
+  // One of each first, so that the threads gRPC starts once are counted before.
+  ASSERT_TRUE(open_watcher());
+  contexts.push_back(ctx(120s));
+  fetchers.push_back(stub_->GetResult(contexts.back().get(), fetch));
+  v1::ResultChunk chunk;
+  ASSERT_TRUE(fetchers.back()->Read(&chunk));
+  const std::size_t before = thread_count(server_->pid());
+  for (int i = 1; i < 300; ++i) ASSERT_TRUE(open_watcher()) << "stream " << i;
+  for (int i = 1; i < 20; ++i) {
+    contexts.push_back(ctx(120s));
+    fetchers.push_back(stub_->GetResult(contexts.back().get(), fetch));
+    ASSERT_TRUE(fetchers.back()->Read(&chunk)) << "reader " << i;  // and then stalls
+  }
+  const std::size_t during = thread_count(server_->pid());
+  EXPECT_LT(during, before + 20) << before << " threads -> " << during << " with 319 more streams open";
+  // Unary calls are answered meanwhile, and every stream still works: the
+  // job's end reaches all 300 watchers, and each stalled reader reads on to
+  // the end.
+  EXPECT_EQ(get(job.job_id()).state(), v1::JOB_STATE_RUNNING);
+  v1::CancelJobRequest cancel;
+  cancel.set_job_id(job.job_id());
+  v1::Job after;
+  ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &after).ok());
+  int ended = 0;
+  for (auto& w : watchers) {
+    v1::JobUpdate u, last;
+    while (w->Read(&u)) last = u;
+    EXPECT_TRUE(w->Finish().ok());
+    ended += last.job().state() == v1::JOB_STATE_CANCELLED;
+  }
+  EXPECT_EQ(ended, 300);
+  const v1::Result whole = result(finished.job_id(), true);
+  for (auto& f : fetchers) {
+    int rows = 0;  // each read its summary first, then stalled
+    while (f->Read(&chunk)) rows += schema::rows(chunk.samples());
+    EXPECT_TRUE(f->Finish().ok());
+    EXPECT_EQ(rows, whole.samples_size());
+  }
 }
 
 TEST_F(Fixture, ErrorCodesNameTheProblem) {
