@@ -194,10 +194,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
         return {};
       }
     }
-    if (queue_.size() >= options_.queue_capacity)
-      return Status::error(Code::resource_exhausted,
-                           "the job queue is full (" + std::to_string(options_.queue_capacity) +
-                               " queued, --queue-capacity); retry later");
+    if (queue_.size() >= options_.queue_capacity) return queue_full(queue_.size());
     rec = std::make_shared<Record>();
     rec->seq = next_seq_++;
     rec->scenario = scenario;
@@ -448,8 +445,16 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
 }
 
 std::size_t JobManager::queued() const {
+  if (shared_) return static_cast<std::size_t>(std::max<std::int64_t>(0, shared_->queued_count()));
   std::lock_guard<std::mutex> lock(mu_);
   return queue_.size();
+}
+
+Status JobManager::queue_full(std::size_t queued) const {
+  return Status::error(Code::resource_exhausted,
+                       "the job queue is full (" + std::to_string(queued) + " queued, --queue-capacity " +
+                           std::to_string(options_.queue_capacity) + (shared_ ? ", counted over every replica" : "") +
+                           "); retry later");
 }
 
 std::size_t JobManager::running() const {
@@ -883,7 +888,13 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   // The room in the queue first: a sweep that cannot fit is refused before
   // its scenarios are built.
   std::size_t room = 0;
-  {
+  if (shared_) {
+    // Every replica's queue; replicas that submit at once may overshoot the
+    // bound by what they submit meanwhile (docs/replicas.md).
+    const std::int64_t queued = shared_->queued_count();
+    if (queued < 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    room = options_.queue_capacity - std::min<std::size_t>(options_.queue_capacity, static_cast<std::size_t>(queued));
+  } else {
     std::lock_guard<std::mutex> lock(mu_);
     room = options_.queue_capacity - std::min(options_.queue_capacity, queue_.size());
   }
@@ -892,7 +903,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   const std::vector<schema::Axis>& axes = plan.axes;
   const std::vector<schema::GridPoint>& grid = plan.grid;
   const std::vector<v1::Scenario>& scenarios = plan.scenarios;
-  {
+  if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);  // again: others may have queued meanwhile
     if (queue_.size() + grid.size() > options_.queue_capacity)
       return Status::error(Code::resource_exhausted,

@@ -192,6 +192,7 @@ class JobManager {
                               std::chrono::milliseconds timeout, v1::Job& job) const;
   Status shared_result(const std::string& job_id, std::shared_ptr<const v1::Result>& out) const;
   void bump(Record& rec);  // mu_ held: new version, wake that job's watchers
+  Status queue_full(std::size_t queued) const;  // RESOURCE_EXHAUSTED, naming --queue-capacity
   std::shared_ptr<Record> find(const std::string& job_id) const;  // mu_ held
   const Logger& log() const;
 

@@ -32,6 +32,16 @@ Status JobManager::enqueue_shared(const v1::Scenario& scenario, const core::Scen
   };
   if (!key.empty())
     if (std::optional<StoredJob> j = shared_->find_by_key(key)) return same_key(*j);
+  // --queue-capacity bounds the database's queue, every replica's jobs (a
+  // sweep's points were counted once, as a whole, by submit_sweep()).
+  // Replicas that submit at once may overshoot it by what they submit
+  // meanwhile: it bounds the queue's growth, not its exact size.
+  if (sweep_id.empty()) {
+    const std::int64_t queued = shared_->queued_count();
+    if (queued < 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    if (static_cast<std::size_t>(queued) >= options_.queue_capacity)
+      return queue_full(static_cast<std::size_t>(queued));
+  }
   const std::int64_t seq = shared_->next_job_seq();
   if (seq <= 0)
     return Status::error(Code::internal, "the job store could not be read: " + store_.last_error());

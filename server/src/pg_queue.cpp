@@ -32,6 +32,14 @@ std::int64_t PgStore::next_value(const char* sequence) {
 std::int64_t PgStore::next_job_seq() { return next_value("job_seq"); }
 std::int64_t PgStore::next_sweep_seq() { return next_value("sweep_seq"); }
 
+std::int64_t PgStore::queued_count() {
+  std::int64_t n = -1;
+  read("SELECT count(*)::bigint FROM jobs WHERE state = 1", {}, [&](const Query& q) {
+    if (q.rows() == 1) n = q.integer(0, 0);
+  });
+  return n;
+}
+
 std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return std::nullopt;

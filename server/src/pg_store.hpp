@@ -57,6 +57,7 @@ class PgStore final : public JobStore, public SharedQueue {
   void set_replica(const std::string& replica) override;
   const std::string& replica() const override { return replica_; }
   std::int64_t next_job_seq() override;
+  std::int64_t queued_count() override;
   std::int64_t next_sweep_seq() override;
   std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) override;
   std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) override;

@@ -36,6 +36,8 @@ class SharedQueue {
   // The next job (or sweep) number, from the database; 0 if it cannot be read.
   virtual std::int64_t next_job_seq() = 0;
   virtual std::int64_t next_sweep_seq() = 0;
+  // Jobs queued now, at every replica; -1 if it cannot be read.
+  virtual std::int64_t queued_count() = 0;
 
   // Claims the oldest queued job (not a paced one unless `paced_ok`): it is
   // RUNNING, this replica's, leased for `lease_seconds`, with a new claim

@@ -84,6 +84,69 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
   b.drain(1000ms);
 }
 
+// --queue-capacity bounds the database's queue: every replica's queued
+// jobs count, for single jobs and for sweeps, and queued() says how many
+// there are at every replica.
+TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store_a = open_store(uri), store_b = open_store(uri);
+  ASSERT_NE(store_a, nullptr);
+  ASSERT_NE(store_b, nullptr);
+  JobManager a(*store_a, options(1, 3)), b(*store_b, options(1, 3));
+  a.start();
+  b.start();
+  std::vector<std::string> ids;
+  // Paced to real time (500 s), the first two hold the one worker of each
+  // replica until they are cancelled, so that the others stay queued.
+  v1::Scenario paced = long_proto();
+  paced.mutable_stream()->set_realtime_factor(1);
+  auto submit = [&](JobManager& at) {
+    v1::Job job;
+    const Status st = at.submit(ids.size() < 2 ? paced : long_proto(), "", job);
+    if (st.ok()) ids.push_back(job.job_id());
+    return st;
+  };
+  // One running at each replica, then three queued.
+  ASSERT_TRUE(submit(a).ok());
+  ASSERT_TRUE(submit(b).ok());
+  for (const std::string& id : ids) wait_running(a, id);
+  ASSERT_TRUE(submit(a).ok());
+  ASSERT_TRUE(submit(b).ok());
+  ASSERT_TRUE(submit(a).ok());
+  EXPECT_EQ(a.queued(), 3u);
+  EXPECT_EQ(b.queued(), 3u);
+  const Status full = submit(b);
+  EXPECT_EQ(full.code, Code::resource_exhausted);
+  EXPECT_NE(full.message.find("the job queue is full (3 queued, --queue-capacity 3, counted over every replica)"),
+            std::string::npos)
+      << full.message;
+  // A sweep is counted as a whole, against the same queue.
+  v1::SubmitSweepRequest sweep_req;
+  *sweep_req.mutable_scenario() = long_proto();
+  v1::SweepAxis* dt = sweep_req.add_axes();
+  dt->set_path("simulation.dt");
+  dt->add_values("0.001");
+  v1::Sweep sweep;
+  EXPECT_EQ(b.submit_sweep(sweep_req, sweep).code, Code::resource_exhausted);
+  // A cancelled queued job makes room, at whichever replica asks.
+  v1::Job now;
+  ASSERT_TRUE(b.cancel(ids[2], now).ok());
+  EXPECT_EQ(a.queued(), 2u);
+  const Status fits = b.submit_sweep(sweep_req, sweep);
+  EXPECT_TRUE(fits.ok()) << fits.message;
+  EXPECT_EQ(a.queued(), 3u);
+  EXPECT_EQ(submit(a).code, Code::resource_exhausted);
+  for (const auto& row : sweep.rows()) ids.push_back(row.job_id());
+  for (const std::string& id : ids) b.cancel(id, now);
+  for (const std::string& id : ids) EXPECT_EQ(wait_terminal(a, id).state(), v1::JOB_STATE_CANCELLED) << id;
+  EXPECT_EQ(b.queued(), 0u);
+  a.drain(1000ms);
+  b.drain(1000ms);
+}
+
 // Retention on a shared store: the database's finished jobs go by age, at
 // every replica (enforce_retention() runs it; the janitor once a minute).
 TEST(JobManagerReplicas, RetentionOnASharedStore) {

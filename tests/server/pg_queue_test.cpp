@@ -92,6 +92,21 @@ TEST(PgQueue, OldestFirstAndPacedJobsOnlyWhenAllowed) {
   EXPECT_TRUE(j->scenario.stream().realtime_factor() > 0) << "the claim brings the scenario";
 }
 
+TEST(PgQueue, TheQueuedCountIsEveryReplicasQueuedJobsOnly) {
+  const std::string uri = postgres().fresh_database();
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  EXPECT_EQ(a->queue()->queued_count(), 0);
+  queue_jobs(uri, 4);
+  EXPECT_EQ(b->queue()->queued_count(), 4);
+  ASSERT_TRUE(a->queue()->claim(true, 30));  // running: not queued
+  v1::Job j;
+  EXPECT_EQ(b->queue()->cancel("q-4", j), SharedQueue::Cancel::cancelled);
+  EXPECT_EQ(a->queue()->queued_count(), 2);
+  EXPECT_EQ(b->queue()->queued_count(), 2);
+}
+
 TEST(PgQueue, AnExpiredLeaseRequeuesTheJobAndTheLateWriterLoses) {
   const std::string uri = postgres().fresh_database();
   queue_jobs(uri, 1);
