@@ -132,6 +132,7 @@ PgStore::~PgStore() {
   stop_listening_ = true;
   if (listener_.joinable()) listener_.join();
   PQfinish(conn_);
+  PQfinish(read_conn_);
 }
 
 bool PgStore::unreachable() {
@@ -139,27 +140,30 @@ bool PgStore::unreachable() {
   return conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK;
 }
 
-bool PgStore::connected() {
-  if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) return true;
-  if (conn_ != nullptr) {
-    PQreset(conn_);
+bool PgStore::connected() { return connect(conn_, true); }
+
+bool PgStore::connect(pg_conn*& conn, bool main) {
+  if (conn != nullptr && PQstatus(conn) == CONNECTION_OK) return true;
+  if (conn != nullptr) {
+    PQreset(conn);
   } else {
     // The URI last, so that what it says wins over these defaults.
     const char* keys[] = {"application_name", "connect_timeout", "dbname", nullptr};
     const char* values[] = {"impactsim-server", "10", uri_.c_str(), nullptr};
-    conn_ = PQconnectdbParams(keys, values, 1);
+    conn = PQconnectdbParams(keys, values, 1);
   }
-  if (conn_ != nullptr && PQstatus(conn_) == CONNECTION_OK) {
+  if (conn != nullptr && PQstatus(conn) == CONNECTION_OK) {
     // PostgreSQL's NOTICEs ("relation ... already exists, skipping") are not
     // the server's to print.
-    PQsetNoticeProcessor(conn_, [](void*, const char*) {}, nullptr);
-    const char* host = PQhost(conn_);
-    where_ = std::string(PQdb(conn_)) + "@" + (host && host[0] == '/' ? std::string(host) : std::string(host ? host : "")) +
-             ":" + PQport(conn_);
+    PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
+    if (!main) return true;
+    const char* host = PQhost(conn);
+    where_ = std::string(PQdb(conn)) + "@" + (host && host[0] == '/' ? std::string(host) : std::string(host ? host : "")) +
+             ":" + PQport(conn);
     return true;
   }
-  set_error(conn_ ? trimmed(PQerrorMessage(conn_)) : "out of memory");
-  if (where_.empty()) {
+  set_error(conn ? trimmed(PQerrorMessage(conn)) : "out of memory");
+  if (main && where_.empty()) {
     // Where it was meant to go, for the message: the URI without credentials.
     const std::size_t at = uri_.rfind('@');
     where_ = at == std::string::npos ? uri_ : uri_.substr(at + 1);
@@ -254,11 +258,13 @@ std::optional<v1::Scenario> PgStore::get_scenario(const std::string& job_id) {
 }
 
 bool PgStore::read(const char* sql, const std::vector<Param>& params, const std::function<void(const Query&)>& use) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  // A connection broken since its last use (a PostgreSQL restart) fails
-  // once; the read is tried again on a new one.
-  for (int attempt = 0; attempt < 2 && connected(); ++attempt) {
-    Query q(conn_, sql, params);
+  // Reads have their own connection, so that they do not wait behind the
+  // writes, claims and lease rounds on the main one. A connection broken
+  // since its last use (a PostgreSQL restart) fails once; the read is tried
+  // again on a new one.
+  std::lock_guard<std::mutex> lock(read_mutex_);
+  for (int attempt = 0; attempt < 2 && connect(read_conn_, false); ++attempt) {
+    Query q(read_conn_, sql, params);
     if (!q.ok()) {
       set_error(q.error());
       continue;

@@ -6,10 +6,11 @@
 //
 // The server creates and migrates the schema itself (the schema_version
 // table says which version a database has; a database newer than this
-// server is refused). One connection, serialized by a mutex; a broken
-// connection (a PostgreSQL restart) is re-established at the next use, and
-// a read that failed on it is tried once more. A second connection LISTENs
-// for the other replicas' changes.
+// server is refused). Three connections: one for writes (batches, claims,
+// lease rounds), serialized by a mutex; one for reads, serialized by its
+// own; and one that LISTENs for the other replicas' changes. A broken
+// connection (a PostgreSQL restart) is re-established at its next use, and
+// a read that failed on it is tried once more.
 #pragma once
 
 #include <atomic>
@@ -83,6 +84,9 @@ class PgStore final : public JobStore, public SharedQueue {
   // mutex_ held. Re-establishes a broken connection; false (error set) if
   // it cannot.
   bool connected();
+  // Either connection (`main`: conn_, mutex_ held; else read_conn_,
+  // read_mutex_ held).
+  bool connect(pg_conn*& conn, bool main);
   bool migrate(std::string& error);
   // A read: the statement, tried once more on a new connection if the old
   // one broke; `use` gets its result. False (the error set) if it failed.
@@ -99,8 +103,10 @@ class PgStore final : public JobStore, public SharedQueue {
   std::string uri_;
   std::string where_;  // db@host:port, no credentials
   std::string replica_;  // set: this store is a replica's, and writes only the jobs it claimed
-  pg_conn* conn_ = nullptr;
+  pg_conn* conn_ = nullptr;  // writes, claims, lease rounds
   std::mutex mutex_;
+  pg_conn* read_conn_ = nullptr;  // read(): reads, on their own connection
+  std::mutex read_mutex_;
   // The listener: its own connection, its own thread.
   std::function<void(const std::vector<Change>&)> wake_;
   std::atomic<bool> stop_listening_{false};

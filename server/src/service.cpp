@@ -131,9 +131,16 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
     if (ended_) return;
     if (!ok) return end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
     queue_.pop_front();
-    if (!queue_.empty()) return this->StartWrite(&queue_.front());
-    writing_ = false;
+    if (!queue_.empty()) return write_front(lock);
     if (last_) return end(lock, grpc::Status::OK);
+    // What needs no store nor job manager (the next chunk of a result held
+    // in memory) is written from here, without a round through the pump.
+    if (Message next; follow_on(next)) {
+      queue_.push_back(std::move(next));
+      last_ = follows_last();
+      return write_front(lock);
+    }
+    writing_ = false;
     lock.unlock();
     service_.pump_.wake(this);
   }
@@ -148,6 +155,12 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
   }
 
  protected:
+  // The message to write right after the last one, if it can be made at
+  // once (from OnWriteDone(), under the stream's lock: nothing that blocks);
+  // follows_last(): the stream ends after it.
+  virtual bool follow_on(Message& /*next*/) { return false; }
+  virtual bool follows_last() const { return false; }
+
   // Starts in the constructor of the stream, once it is complete: a refusal
   // ends it at once, else the pump polls it.
   void begin(const char* rpc, const grpc::Status& refusal, const std::string& job_id) {
@@ -172,8 +185,9 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
     queue_ = std::move(messages);
     last_ = last;
     writing_ = true;
-    this->StartWrite(&queue_.front());
-    return true;
+    const bool ends = last && queue_.size() == 1;
+    write_front(lock);
+    return !ends;
   }
   // From a poll: ends the stream with `status`.
   void fail(const char* rpc, const grpc::Status& status) {
@@ -191,6 +205,15 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
   grpc::CallbackServerContext* const ctx_;
 
  private:
+  // Writes queue_'s first message; the last one of the stream goes with
+  // its end (StartWriteLast() and Finish() at once: one flush, not two).
+  void write_front(std::unique_lock<std::mutex>& lock) {
+    if (last_ && queue_.size() == 1) {
+      this->StartWriteLast(&queue_.front(), grpc::WriteOptions());
+      return end(lock, grpc::Status::OK);
+    }
+    this->StartWrite(&queue_.front());
+  }
   // Finish() outside the lock: OnDone() (and the delete) may follow at once.
   void end(std::unique_lock<std::mutex>& lock, const grpc::Status& status) {
     ended_ = true;
@@ -289,16 +312,9 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
         *chunk.mutable_impacts()->mutable_events() = result_->impacts();
         advance();
         break;
-      case Step::samples: {
-        const int n = schema::rows(rows());
-        const std::size_t row_bytes = (4 * static_cast<std::size_t>(rows().dof()) + 10) * sizeof(double);
-        const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
-        const int end = std::min(n, begin_ + per_chunk);
-        schema::slice(rows(), begin_, end, *chunk.mutable_samples());
-        begin_ = end;
-        if (begin_ >= n) advance();
+      case Step::samples:
+        next_samples(chunk);
         break;
-      }
       case Step::done:
         out.clear();
         break;
@@ -307,8 +323,32 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
     return kNever;  // woken when the write is done
   }
 
+ protected:
+  // The samples (and the impacts before them) are cut from the result in
+  // memory: written on from OnWriteDone().
+  bool follow_on(v1::ResultChunk& next) override {
+    if (step_ == Step::impacts) {
+      *next.mutable_impacts()->mutable_events() = result_->impacts();
+      advance();
+      return true;
+    }
+    if (step_ != Step::samples) return false;
+    next_samples(next);
+    return true;
+  }
+  bool follows_last() const override { return step_ == Step::done; }
+
  private:
   enum class Step { summary, scenario, impacts, samples, done };
+  void next_samples(v1::ResultChunk& chunk) {
+    const int n = schema::rows(rows());
+    const std::size_t row_bytes = (4 * static_cast<std::size_t>(rows().dof()) + 10) * sizeof(double);
+    const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
+    const int end = std::min(n, begin_ + per_chunk);
+    schema::slice(rows(), begin_, end, *chunk.mutable_samples());
+    begin_ = end;
+    if (begin_ >= n) advance();
+  }
   const v1::SampleColumns& rows() const { return req_.sample_every() > 1 ? thinned_ : result_->columns(); }
   // To the next step with something to write (the result is loaded).
   void advance() {
