@@ -3,6 +3,7 @@
 #include <chrono>
 #include <deque>
 #include <mutex>
+#include <optional>
 
 #include "impactsim/schema/convert.hpp"
 
@@ -123,13 +124,14 @@ template <class Message>
 class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump::Client {
  public:
   using Clock = WatchPump::Clock;
-  PumpedStream(SimulationService& service, grpc::CallbackServerContext* ctx)
-      : service_(service), ctx_(ctx), slot_(service.open_streams_, service.limits_.max_streams) {}
+  PumpedStream(SimulationService& service, grpc::CallbackServerContext* ctx) : service_(service), ctx_(ctx) {}
 
   void OnWriteDone(bool ok) override {
     std::unique_lock<std::mutex> lock(mu_);
     if (ended_) return;
-    if (!ok) return end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    // A cancel that came while the write was in progress (OnCancel() saw it
+    // writing, and gRPC tells a cancel once) ends the stream here.
+    if (!ok || cancelled_) return end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
     queue_.pop_front();
     if (!queue_.empty()) return write_front(lock);
     if (last_) return end(lock, grpc::Status::OK);
@@ -146,7 +148,8 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
   }
   void OnCancel() override {
     std::unique_lock<std::mutex> lock(mu_);
-    // A write in progress completes (not ok) and ends the stream.
+    cancelled_ = true;
+    // A write in progress ends the stream when it completes.
     if (!ended_ && !writing_) end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
   }
   void OnDone() override {
@@ -163,9 +166,12 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
 
   // Starts in the constructor of the stream, once it is complete: a refusal
   // ends it at once, else the pump polls it.
+  // A refused call takes no place among --max-streams.
   void begin(const char* rpc, const grpc::Status& refusal, const std::string& job_id) {
-    if (!refusal.ok() || !slot_.held()) {
+    if (refusal.ok()) slot_.emplace(service_.open_streams_, service_.limits_.max_streams);
+    if (!refusal.ok() || !slot_->held()) {
       ended_ = true;
+      slot_.reset();
       this->Finish(refusal.ok() ? service_.streams_exhausted(ctx_, rpc) : service_.finish(ctx_, rpc, refusal));
       return;
     }
@@ -177,6 +183,10 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
   bool send(std::deque<Message> messages, bool last) {
     std::unique_lock<std::mutex> lock(mu_);
     if (ended_) return false;
+    if (cancelled_) {
+      end(lock, grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+      return false;
+    }
     if (messages.empty()) {
       if (!last) return true;
       end(lock, grpc::Status::OK);
@@ -189,8 +199,13 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
     write_front(lock);
     return !ends;
   }
-  // From a poll: ends the stream with `status`.
+  // From a poll: ends the stream with `status` (its trailing metadata is
+  // added only to a stream that has not ended).
   void fail(const char* rpc, const grpc::Status& status) {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (!ended_) end(lock, service_.finish(ctx_, rpc, status));
+  }
+  void fail(const char* rpc, const Status& status) {
     std::unique_lock<std::mutex> lock(mu_);
     if (!ended_) end(lock, service_.finish(ctx_, rpc, status));
   }
@@ -215,16 +230,18 @@ class PumpedStream : public grpc::ServerWriteReactor<Message>, public WatchPump:
     this->StartWrite(&queue_.front());
   }
   // Finish() outside the lock: OnDone() (and the delete) may follow at once.
+  // The stream's place among --max-streams is free once its end is decided.
   void end(std::unique_lock<std::mutex>& lock, const grpc::Status& status) {
     ended_ = true;
+    slot_.reset();
     lock.unlock();
     this->Finish(status);
   }
 
   std::mutex mu_;
-  bool ended_ = false, writing_ = false, last_ = false;
+  bool ended_ = false, writing_ = false, last_ = false, cancelled_ = false;
   std::deque<Message> queue_;
-  SimulationService::StreamSlot slot_;
+  std::optional<SimulationService::StreamSlot> slot_;
 };
 
 class SimulationService::WatchStream final : public PumpedStream<v1::JobUpdate> {
@@ -295,15 +312,18 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
     switch (step_) {
       case Step::summary:
         if (Status s = service_.jobs_.result(req_.job_id(), result_); !s.ok()) {
-          fail("GetResult", respond(ctx_, s));
+          fail("GetResult", s);
           return kNever;
         }
         *chunk.mutable_summary() = result_->summary();
+        // Thinned here, on the pump, not in a write's completion.
+        if (req_.include_samples() && req_.sample_every() > 1)
+          schema::thin(result_->columns(), req_.sample_every(), thinned_);
         advance();
         break;
       case Step::scenario:
         if (Status s = service_.jobs_.scenario(req_.job_id(), *chunk.mutable_scenario()); !s.ok()) {
-          fail("GetResult", respond(ctx_, s));
+          fail("GetResult", s);
           return kNever;
         }
         advance();
@@ -356,10 +376,7 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
       step_ = static_cast<Step>(static_cast<int>(step_) + 1);
       if (step_ == Step::scenario && req_.include_scenario()) return;
       if (step_ == Step::impacts && result_->impacts_size() > 0) return;
-      if (step_ == Step::samples && req_.include_samples()) {
-        if (req_.sample_every() > 1) schema::thin(result_->columns(), req_.sample_every(), thinned_);
-        if (schema::rows(rows()) > 0) return;
-      }
+      if (step_ == Step::samples && req_.include_samples() && schema::rows(rows()) > 0) return;
     }
   }
 

@@ -19,9 +19,11 @@ class SimulationService final
  public:
   // An empty token disables authentication. `log` (may be null) gets, at
   // debug, every refused call.
-  // `pump_threads`: the threads that make every open stream's writes.
+  // `pump_threads`: the threads that make every open stream's writes and
+  // its store reads (a result loaded, another replica's job read): a slow
+  // read holds one of them.
   SimulationService(JobManager& jobs, std::string token, Limits limits, const Logger* log = nullptr,
-                    int pump_threads = 2);
+                    int pump_threads = 4);
   ~SimulationService() override;
 
   grpc::Status SubmitScenario(grpc::ServerContext*, const v1::SubmitScenarioRequest*, v1::Job*) override;

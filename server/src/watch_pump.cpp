@@ -91,8 +91,10 @@ std::size_t WatchPump::clients() const {
 void WatchPump::loop() {
   std::unique_lock<std::mutex> lock(mu_);
   while (!stopping_) {
-    if (ready_.empty()) {
-      // The clients whose deadline passed; the earliest one still ahead.
+    // The clients whose deadline passed join the ready ones (also while
+    // others are ready: a busy job's watchers must not starve the rest);
+    // next_due_ is the earliest deadline still ahead, or earlier.
+    if (ready_.empty() || Clock::now() >= next_due_) {
       const auto now = Clock::now();
       auto next = Clock::time_point::max();
       for (auto& [c, e] : clients_) {
@@ -102,6 +104,7 @@ void WatchPump::loop() {
         else
           next = std::min(next, e.due);
       }
+      next_due_ = next;
       if (ready_.empty()) {
         if (next == Clock::time_point::max())
           work_.wait(lock);
@@ -130,6 +133,7 @@ void WatchPump::loop() {
       Entry& e = it->second;
       e.polling = false;
       e.due = due;
+      next_due_ = std::min(next_due_, due);
       if (e.again) make_ready(c, e);
     }
     polled_.notify_all();

@@ -31,7 +31,7 @@ class WatchPump {
     virtual Clock::time_point poll() = 0;
   };
 
-  explicit WatchPump(int threads = 2);
+  explicit WatchPump(int threads = 4);
   ~WatchPump();
   WatchPump(const WatchPump&) = delete;
   WatchPump& operator=(const WatchPump&) = delete;
@@ -73,6 +73,7 @@ class WatchPump {
   std::unordered_multimap<std::string, Client*> by_job_;
   std::deque<Client*> ready_;
   std::uint64_t serial_ = 0;
+  Clock::time_point next_due_ = Clock::time_point::max();  // no deadline before it
   bool stopping_ = false;
   std::vector<std::thread> threads_;
 };

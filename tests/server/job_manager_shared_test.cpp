@@ -140,7 +140,9 @@ TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
   EXPECT_EQ(a.queued(), 3u);
   EXPECT_EQ(submit(a).code, Code::resource_exhausted);
   for (const auto& row : sweep.rows()) ids.push_back(row.job_id());
-  for (const std::string& id : ids) b.cancel(id, now);
+  // The queued ones first: a worker freed by a cancelled paced job would
+  // claim one and might finish it before its cancel.
+  for (auto id = ids.rbegin(); id != ids.rend(); ++id) b.cancel(*id, now);
   for (const std::string& id : ids) EXPECT_EQ(wait_terminal(a, id).state(), v1::JOB_STATE_CANCELLED) << id;
   EXPECT_EQ(b.queued(), 0u);
   a.drain(1000ms);

@@ -561,6 +561,79 @@ TEST_F(Fixture, OpenStreamsHoldNoServerThreadEach) {
   }
 }
 
+TEST_F(Fixture, EveryEndedStreamGivesItsPlaceBackAndRefusedOnesTakeNone) {
+  // One place (--max-streams 1) and a job that does not change (queued
+  // behind a paced one on the only worker): a stream cancelled at any moment
+  // (while its first update is being written, after it was read) must free
+  // its place, or every later open is refused for good.
+  start({"--max-streams", "1", "--no-dds", "--workers", "1"});
+  v1::Scenario paced = paper(core::Preset::baseline);
+  paced.clear_walls();
+  paced.mutable_simulation()->set_duration(50.0);
+  paced.mutable_stream()->set_realtime_factor(0.1);
+  const v1::Job running = submit(paced);
+  wait_for(running.job_id(), v1::JOB_STATE_RUNNING);
+  const v1::Job queued = submit(paper(core::Preset::baseline));
+  v1::WatchJobRequest req;
+  req.set_job_id(queued.job_id());
+  int opened = 0;
+  for (int i = 0; i < 100; ++i) {
+    bool open = false;
+    // Bounded: the place of the stream before is freed once the server has
+    // seen its cancel.
+    for (int attempt = 0; attempt < 500 && !open; ++attempt) {
+      auto c = ctx();
+      auto r = stub_->WatchJob(c.get(), req);
+      if (i % 2 == 0) {
+        v1::JobUpdate u;
+        open = r->Read(&u);
+        c->TryCancel();
+      } else {
+        c->TryCancel();  // perhaps while the first update is being written
+        v1::JobUpdate u;
+        while (r->Read(&u)) {
+        }
+      }
+      const grpc::Status st = r->Finish();
+      if (i % 2 == 1) open = st.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED;
+      if (!open) std::this_thread::sleep_for(10ms);
+    }
+    opened += open;
+    if (!open) break;
+  }
+  EXPECT_EQ(opened, 100);
+  // A refused call takes no place: with the one place held, a request
+  // without a job id is INVALID_ARGUMENT, not RESOURCE_EXHAUSTED.
+  std::unique_ptr<grpc::ClientContext> holder;
+  std::unique_ptr<grpc::ClientReader<v1::JobUpdate>> held;
+  v1::JobUpdate u;
+  bool holding = false;
+  for (int attempt = 0; attempt < 500 && !holding; ++attempt) {  // the last one's place, once freed
+    holder = ctx();
+    held = stub_->WatchJob(holder.get(), req);
+    holding = held->Read(&u);
+    if (!holding) {
+      held->Finish();
+      std::this_thread::sleep_for(10ms);
+    }
+  }
+  ASSERT_TRUE(holding);
+  v1::WatchJobRequest empty;
+  auto c = ctx();
+  auto r = stub_->WatchJob(c.get(), empty);
+  while (r->Read(&u)) {
+  }
+  EXPECT_EQ(r->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  holder->TryCancel();
+  held->Finish();
+  for (const auto& id : {queued.job_id(), running.job_id()}) {
+    v1::CancelJobRequest cancel;
+    cancel.set_job_id(id);
+    v1::Job after;
+    stub_->CancelJob(ctx().get(), cancel, &after);
+  }
+}
+
 TEST_F(Fixture, ErrorCodesNameTheProblem) {
   start({"--max-duration", "10"});
   v1::SubmitScenarioRequest req;

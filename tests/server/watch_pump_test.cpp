@@ -110,6 +110,28 @@ TEST(WatchPump, AChangeWakesThatJobsClientsOnly) {
   EXPECT_EQ(pump.clients(), 0u);
 }
 
+TEST(WatchPump, AClientWokenWithoutPauseDoesNotStarveTheDeadlinesOfOthers) {
+  WatchPump pump(1);
+  // Wakes itself in every poll: with one thread, the ready queue is never
+  // empty again.
+  Counter* self = nullptr;
+  std::atomic<bool> stop{false};
+  Counter busy([&] {
+    if (!stop) pump.wake(self);
+    return Clock::time_point::max();
+  });
+  self = &busy;
+  Counter timed([] { return Clock::now() + 2ms; });
+  pump.add(&timed, "2");
+  ASSERT_TRUE(timed.wait_for(1));
+  pump.add(&busy, "1");
+  EXPECT_TRUE(timed.wait_for(5)) << "polled " << timed.polls() << " times at its deadlines beside " << busy.polls()
+                                 << " polls of the busy one";
+  stop = true;
+  pump.remove(&busy);
+  pump.remove(&timed);
+}
+
 TEST(WatchPump, AWakeDuringAPollPollsAgainAfterIt) {
   WatchPump pump(2);
   Gate gate;

@@ -1,0 +1,115 @@
+// The job manager's retention (--retain-seconds, --retain-bytes) and its
+// janitor thread: finished jobs and their results evicted by age and size,
+// from memory and the store; on a shared store, in the database.
+#include "job_manager.hpp"
+
+#include <google/protobuf/util/time_util.h>
+
+#include <algorithm>
+#include <map>
+
+#include "job_record.hpp"
+
+namespace impactsim::server {
+
+using google::protobuf::util::TimeUtil;
+using namespace job_detail;
+
+std::size_t JobManager::retained_bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return retained_bytes_;
+}
+
+std::size_t JobManager::enforce_retention() {
+  if (shared_) {
+    // In the database, for every replica's jobs, one replica at a time.
+    const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes);
+    if (n < 0) log().warn("retention: the store could not be cleaned: " + store_.last_error());
+    if (n > 0 && log().enabled(LogLevel::debug))
+      log().debug("retention: " + std::to_string(n) + " finished job(s) evicted");
+    return n > 0 ? static_cast<std::size_t>(n) : 0;
+  }
+  std::vector<std::string> evicted;
+  std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return 0;
+    const google::protobuf::Timestamp now = TimeUtil::GetCurrentTime();
+    // Oldest first, and only jobs whose end is persisted (a job's end and its
+    // eviction reach the store in that order). The scan stops at the first
+    // finished job that may stay: what follows finished later.
+    for (auto it = by_seq_.begin(); it != by_seq_.end();) {
+      Record& r = *it->second;
+      // Nor a job of a sweep still being submitted: its row is not there yet
+      // to keep what the job said (submit_sweep runs the rules again once it is).
+      if (!terminal(r.job.state()) || !r.scenario_in_store_only ||
+          (!r.job.sweep_id().empty() && pending_sweeps_.count(r.job.sweep_id()))) {
+        ++it;
+        continue;
+      }
+      const bool over_bytes = options_.retain_bytes > 0 && retained_bytes_ > options_.retain_bytes;
+      const bool too_old = options_.retain_seconds > 0 && r.job.has_finished_at() &&
+                           TimeUtil::DurationToSeconds(now - r.job.finished_at()) > options_.retain_seconds;
+      if (!over_bytes && !too_old) break;
+      evicted.push_back(r.job.job_id());
+      r.changed.notify_all();  // its watchers see it gone
+      if (change_hook_) change_hook_(r.job.job_id());
+      if (auto sw = sweeps_.find(r.job.sweep_id()); !r.job.sweep_id().empty() && sw != sweeps_.end()) {
+        for (v1::SweepRow& row : *sw->second.mutable_rows())
+          if (row.job_id() == r.job.job_id()) fill_row(r.job, row);
+        sweeps[sw->first] = sw->second;
+      }
+      by_id_.erase(r.job.job_id());
+      if (!r.job.idempotency_key().empty()) {
+        auto k = by_key_.find(r.job.idempotency_key());
+        if (k != by_key_.end() && k->second.get() == &r) by_key_.erase(k);
+      }
+      auto c = std::find(cached_.begin(), cached_.end(), it->second);
+      if (c != cached_.end()) {
+        cached_bytes_ -= r.cached_bytes;
+        cached_.erase(c);
+      }
+      retained_bytes_ -= std::min(retained_bytes_, r.stored_bytes);
+      it = by_seq_.erase(it);
+    }
+  }
+  if (evicted.empty()) return 0;
+  changed_.notify_all();  // watchers of an evicted job see it gone
+  auto w = std::make_shared<StoreWrite>();
+  w->evict = evicted;
+  writer_.queue(w);
+  for (auto& [id, sweep] : sweeps) {
+    auto sw = std::make_shared<StoreWrite>();
+    sw->sweep = std::move(sweep);
+    writer_.queue(sw);
+  }
+  if (log().enabled(LogLevel::debug))
+    log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted, oldest " + evicted.front());
+  return evicted.size();
+}
+
+void JobManager::janitor_loop() {
+  // Retention once a minute; with a shared store, a lease round every
+  // min(1 s, lease / 3).
+  const auto period = shared_ ? std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::duration<double>(
+                                    std::min(1.0, options_.lease_seconds / 3)))
+                              : std::chrono::milliseconds(60000);
+  auto last_retention = std::chrono::steady_clock::now();
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      janitor_wake_.wait_for(lock, period, [&] { return stopping_; });
+      if (stopping_) return;
+    }
+    if (shared_) {
+      shared_tick();
+      // Retention once a minute (not after every job: the query reads every
+      // finished job's size).
+      if (std::chrono::steady_clock::now() - last_retention < std::chrono::seconds(60)) continue;
+      last_retention = std::chrono::steady_clock::now();
+    }
+    enforce_retention();  // age: also when no job finishes
+  }
+}
+
+}  // namespace impactsim::server

@@ -1,0 +1,172 @@
+// The job manager's sweeps: a sweep's grid planned (sweep_planner.hpp),
+// checked against the queue's room, queued as one, and its rows read back.
+#include "job_manager.hpp"
+
+#include <google/protobuf/util/time_util.h>
+
+#include <algorithm>
+#include <map>
+
+#include "job_record.hpp"
+
+namespace impactsim::server {
+
+using google::protobuf::util::TimeUtil;
+using namespace job_detail;
+
+Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep) {
+  if (draining_) return Status::draining();
+  // The room in the queue first: a sweep that cannot fit is refused before
+  // its scenarios are built.
+  std::size_t room = 0;
+  if (shared_) {
+    // Every replica's queue; replicas that submit at once may overshoot the
+    // bound by what they submit meanwhile (docs/replicas.md).
+    const std::int64_t queued = shared_->queued_count();
+    if (queued < 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    room = options_.queue_capacity - std::min<std::size_t>(options_.queue_capacity, static_cast<std::size_t>(queued));
+  } else {
+    std::lock_guard<std::mutex> lock(mu_);
+    room = options_.queue_capacity - std::min(options_.queue_capacity, queue_.size());
+  }
+  SweepPlan plan;
+  if (Status st = server::plan_sweep(request, options_.limits, plan, room); !st.ok()) return st;
+  const std::vector<schema::Axis>& axes = plan.axes;
+  const std::vector<schema::GridPoint>& grid = plan.grid;
+  const std::vector<v1::Scenario>& scenarios = plan.scenarios;
+  if (!shared_) {
+    std::lock_guard<std::mutex> lock(mu_);  // again: others may have queued meanwhile
+    if (queue_.size() + grid.size() > options_.queue_capacity)
+      return Status::error(Code::resource_exhausted,
+                           "the sweep's " + std::to_string(grid.size()) + " jobs do not fit in the "
+                           "queue (" + std::to_string(queue_.size()) + " of " +
+                           std::to_string(options_.queue_capacity) + " taken); retry later");
+  }
+  v1::Sweep s;
+  {
+    std::int64_t n;
+    if (shared_) {
+      n = shared_->next_sweep_seq();  // not under mu_: a database call
+    } else {
+      std::lock_guard<std::mutex> lock(mu_);
+      n = next_sweep_++;
+    }
+    if (n <= 0) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    char id[64];
+    std::snprintf(id, sizeof id, "%s-s%06lld", store_.server_id().c_str(), static_cast<long long>(n));
+    s.set_sweep_id(id);
+  }
+  // Its points may finish before it is recorded: retention leaves them
+  // alone until it is (or its submission failed).
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    pending_sweeps_.insert(s.sweep_id());
+  }
+  struct Pending {
+    JobManager& m;
+    const std::string id;
+    ~Pending() {
+      {
+        std::lock_guard<std::mutex> lock(m.mu_);
+        m.pending_sweeps_.erase(id);
+      }
+      if (!m.shared_) m.enforce_retention();  // a shared store's runs once a minute
+    }
+  } pending{*this, s.sweep_id()};
+  for (const schema::Axis& a : axes) s.add_axis_paths(a.path);
+  for (std::size_t p = 0; p < grid.size(); ++p) {
+    v1::Job job;
+    const std::string key = request.idempotency_key().empty()
+                                ? std::string()
+                                : request.idempotency_key() + "/" + std::to_string(p);
+    Status st = enqueue(scenarios[p], key, /*wait=*/false, s.sweep_id(), job);
+    if (!st.ok()) return st;  // jobs already queued stay; the sweep is not recorded
+    v1::SweepRow* row = s.add_rows();
+    for (const std::string& l : grid[p].labels) row->add_values(l);
+    row->set_job_id(job.job_id());
+  }
+  s.set_total(s.rows_size());
+  if (shared_) {
+    // Every point in the database before the sweep is: a point whose insert
+    // failed because another replica holds its key (a retried SubmitSweep)
+    // is that replica's job; any other failure fails the sweep.
+    persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // the points' inserts, committed or not
+    std::optional<std::vector<v1::Job>> stored = shared_->sweep_jobs(s.sweep_id());
+    if (!stored) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    std::set<std::string> present;
+    for (const v1::Job& j : *stored) present.insert(j.job_id());
+    for (int p = 0; p < s.rows_size(); ++p) {
+      v1::SweepRow& row = *s.mutable_rows(p);
+      if (present.count(row.job_id())) continue;
+      std::optional<StoredJob> same;
+      const std::string key = request.idempotency_key() + "/" + std::to_string(p);
+      if (!request.idempotency_key().empty()) same = shared_->find_by_key(key);
+      if (!same)
+        return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
+                                                 "): " + store_.last_error());
+      core::Scenario converted;
+      check(scenarios[static_cast<std::size_t>(p)], &converted);
+      if (same->job.scenario_hash() != scenario_hash(converted))
+        return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
+                                                            same->job.job_id() + " with a different scenario");
+      row.set_job_id(same->job.job_id());
+    }
+  }
+  // Acknowledged once the store has the sweep and, before it, all its jobs.
+  if (!persist(0, v1::Job(), nullptr, nullptr, &s, /*wait=*/true))
+    return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
+  if (!shared_) {
+    std::lock_guard<std::mutex> lock(mu_);
+    sweeps_[s.sweep_id()] = s;
+  }
+  return get_sweep(s.sweep_id(), sweep);
+}
+
+Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const {
+  if (shared_) {
+    // Its points run at every replica: their states are the database's.
+    std::optional<v1::Sweep> stored = shared_->get_sweep(sweep_id);
+    if (!stored) {
+      if (store_.unreachable())
+        return Status::error(Code::unavailable, "the job store cannot be reached: " + store_.last_error());
+      return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
+    }
+    sweep = std::move(*stored);
+    std::optional<std::vector<v1::Job>> rows = shared_->sweep_jobs(sweep_id);
+    if (!rows) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    std::unordered_map<std::string, v1::Job> jobs;
+    // A point that another replica's (retried) SubmitSweep holds is read by its id.
+    for (v1::Job& j : *rows) jobs[j.job_id()] = std::move(j);
+    for (const v1::SweepRow& row : sweep.rows())
+      if (!jobs.count(row.job_id()))
+        if (std::optional<StoredJob> j = shared_->get_job(row.job_id())) jobs[row.job_id()] = std::move(j->job);
+    int finished = 0;
+    for (v1::SweepRow& row : *sweep.mutable_rows()) {
+      auto it = jobs.find(row.job_id());
+      if (it != jobs.end()) fill_row(it->second, row);
+      if (terminal(row.state())) ++finished;
+    }
+    sweep.set_finished(finished);
+    sweep.set_total(sweep.rows_size());
+    return {};
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = sweeps_.find(sweep_id);
+  if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
+  sweep = it->second;
+  int finished = 0;
+  for (v1::SweepRow& row : *sweep.mutable_rows()) {
+    auto rec = find(row.job_id());
+    if (!rec) {  // evicted (retention): the row was filled then
+      if (terminal(row.state())) ++finished;
+      continue;
+    }
+    fill_row(rec->job, row);
+    if (terminal(rec->job.state())) ++finished;
+  }
+  sweep.set_finished(finished);
+  sweep.set_total(sweep.rows_size());
+  return {};
+}
+
+}  // namespace impactsim::server

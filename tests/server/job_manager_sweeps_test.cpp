@@ -1,0 +1,283 @@
+// The job manager's sweeps (job_manager_sweeps.cpp): rows equal to
+// in-process runs, a sweep refused whole (an invalid point, axes, sizes,
+// the queue's room), and sweep ids that survive a restart.
+#include <gtest/gtest.h>
+
+#include <google/protobuf/util/time_util.h>
+
+#include <algorithm>
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include "impactsim/schema/convert.hpp"
+#include "job_manager.hpp"
+#include "support/job_manager_fixtures.hpp"
+#include "support/temp_dir.hpp"
+
+namespace impactsim::server {
+namespace {
+
+using namespace std::chrono_literals;
+using namespace manager_testing;
+
+TEST_F(JobManagerTest, SweepRowsMatchInProcessRuns) {
+  ASSERT_NO_FATAL_FAILURE(start(options(2)));
+  const v1::SubmitSweepRequest req = dt_by_preset_sweep();
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  ASSERT_TRUE(st.ok()) << dump(st);
+  ASSERT_EQ(sweep.rows_size(), 4);
+  EXPECT_EQ(sweep.total(), 4);
+  EXPECT_EQ(sweep.axis_paths_size(), 2);
+  EXPECT_FALSE(sweep.sweep_id().empty());
+
+  const auto deadline = std::chrono::steady_clock::now() + kPatience;
+  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(5ms);
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), sweep).ok());
+  }
+  ASSERT_EQ(sweep.finished(), sweep.total());
+  ASSERT_EQ(sweep.total(), 4);
+
+  // First axis slowest.
+  const std::vector<std::vector<std::string>> labels = {
+      {"0.0005", "baseline"}, {"0.0005", "proposed"}, {"0.001", "baseline"}, {"0.001", "proposed"}};
+  std::vector<double> impulses;
+  for (int r = 0; r < 4; ++r) {
+    const v1::SweepRow& row = sweep.rows(r);
+    ASSERT_EQ(row.values_size(), 2);
+    EXPECT_EQ(row.values(0), labels[r][0]);
+    EXPECT_EQ(row.values(1), labels[r][1]);
+    EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(row.end_reason(), v1::END_REASON_IMPACT);
+    ASSERT_TRUE(row.has_impact());
+
+    v1::Scenario s = req.scenario();
+    ASSERT_TRUE(schema::apply_assignment(s, "simulation.dt=" + labels[r][0]).empty());
+    ASSERT_TRUE(schema::apply_assignment(s, "controller.preset=" + labels[r][1]).empty());
+    const core::Result expected = simulate_proto(s);
+    ASSERT_TRUE(expected.summary.first_impact.has_value());
+    EXPECT_EQ(row.impulse(), expected.summary.first_impact->impulse) << "row " << r;
+    EXPECT_EQ(row.impact_time(), expected.summary.first_impact->time) << "row " << r;
+    impulses.push_back(row.impulse());
+
+    v1::Job job;
+    ASSERT_TRUE(m().get(row.job_id(), job).ok());
+    EXPECT_EQ(job.sweep_id(), sweep.sweep_id());
+  }
+  // The axes took effect: the baseline at 1 kHz is the paper scenario itself,
+  // and the presets differ.
+  EXPECT_EQ(impulses[2], core::simulate(core::paper_scenario(core::Preset::baseline))
+                             .summary.first_impact->impulse);
+  EXPECT_NE(impulses[0], impulses[1]);
+  EXPECT_NE(impulses[2], impulses[3]);
+  EXPECT_NE(impulses[0], impulses[2]);
+}
+
+TEST_F(JobManagerTest, SweepWithAnInvalidPointQueuesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  dt->add_values("0.001");
+  dt->add_values("-1");
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 1u) << dump(st);
+  EXPECT_TRUE(has_issue(st, "point 1 (simulation.dt=-1): simulation.dt")) << dump(st);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+}
+
+TEST_F(JobManagerTest, MalformedSweepsNameTheirAxes) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Sweep sweep;
+  v1::SubmitSweepRequest none;
+  *none.mutable_scenario() = paper_proto(core::Preset::baseline);
+  EXPECT_TRUE(has_issue(m().submit_sweep(none, sweep), "axes"));
+
+  v1::SubmitSweepRequest both = none;
+  v1::SweepAxis* a = both.add_axes();
+  a->set_path("simulation.dt");
+  a->add_values("0.001");
+  a->set_count(3);
+  const Status st = m().submit_sweep(both, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes[0]", "not both")) << dump(st);
+
+  v1::SubmitSweepRequest unknown = none;
+  v1::SweepAxis* u = unknown.add_axes();
+  u->set_path("simulation.no_such_field");
+  u->add_values("1");
+  EXPECT_EQ(m().submit_sweep(unknown, sweep).code, Code::invalid_argument);
+
+  JobManagerOptions o = options(1);
+  o.limits.max_sweep_points = 3;
+  auto store = open_store(":memory:");
+  ASSERT_NE(store, nullptr);
+  JobManager small(*store, o);
+  small.start();
+  const Status big = small.submit_sweep(dt_by_preset_sweep(), sweep);  // 4 points
+  EXPECT_EQ(big.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(big, "axes", "3")) << dump(big);
+}
+
+TEST_F(JobManagerTest, SweepThatDoesNotFitTheQueueIsResourceExhausted) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1, /*queue_capacity=*/3)));
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(dt_by_preset_sweep(), sweep);  // 4 points
+  EXPECT_EQ(st.code, Code::resource_exhausted);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+}
+
+// Found by tests/fuzz/request_fuzz: point p's job gets the key KEY/p, which
+// enqueue() holds to 128 characters. A key that fitted alone but not with the
+// longest suffix queued the first points and then failed the sweep, leaving
+// jobs that belong to no recorded sweep.
+TEST_F(JobManagerTest, SweepKeyTooLongForItsPointsQueuesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  for (int i = 0; i < 12; ++i) dt->add_values(std::to_string(0.001 + 1.0e-5 * i));
+  req.set_idempotency_key(std::string(126, 'k'));  // ".../9" has 128 characters, ".../10" 129
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "idempotency_key", "at most 125 characters for a sweep of 12 points"))
+      << dump(st);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 0);
+
+  req.set_idempotency_key(std::string(125, 'k'));  // ".../11" has 128
+  const Status fits = m().submit_sweep(req, sweep);
+  ASSERT_TRUE(fits.ok()) << dump(fits);
+  EXPECT_EQ(sweep.rows_size(), 12);
+}
+
+// Found by tests/fuzz/request_fuzz: a 3.6 kB request of 400 start/stop/count
+// axes of 100000 values each made the server build 40 million values (18 s,
+// 1.2 GB) before it compared the grid with its limit (32 such axes, as many
+// as a sweep may have now, made 3.2 million). Sizes come first now.
+TEST_F(JobManagerTest, SweepOverTheLimitIsRefusedBeforeItsAxesAreBuilt) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  for (int i = 0; i < 32; ++i) {  // the most axes a sweep may have
+    v1::SweepAxis* a = req.add_axes();
+    a->set_path("simulation.dt");
+    a->set_start(0.001);
+    a->set_stop(0.002);
+    a->set_count(100000);
+  }
+  v1::Sweep sweep;
+  SweepPlan plan;
+  const Status st = m().plan_sweep(req, plan);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "1099511627776 points, more than this server's limit of 10000"))
+      << dump(st);
+  EXPECT_TRUE(plan.axes.empty());  // not one value built
+  EXPECT_EQ(m().submit_sweep(req, sweep).code, Code::invalid_argument);
+}
+
+// Found by tests/fuzz/request_fuzz: every point applies every axis, so the
+// number of axes, the bytes of a point's assignments and the problems one
+// invalid sweep lists are bounded (20000 one-value axes in a 480 kB request
+// took 18 s before; a 16 MB one would have run for hours).
+TEST_F(JobManagerTest, SweepAxesAssignmentsAndListedProblemsAreBounded) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  for (int i = 0; i < 33; ++i) {
+    v1::SweepAxis* a = req.add_axes();
+    a->set_path("simulation.dt");
+    a->add_values("0.001");
+  }
+  v1::Sweep sweep;
+  Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "33 axes, more than the limit of 32 per sweep")) << dump(st);
+  req.mutable_axes()->DeleteSubrange(0, 1);  // 32 axes: fine
+  st = m().submit_sweep(req, sweep);
+  EXPECT_TRUE(st.ok()) << dump(st);
+
+  v1::SubmitSweepRequest names;
+  *names.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* name = names.add_axes();
+  name->set_path("name");
+  name->add_values("short");
+  name->add_values(std::string(70000, 'n'));
+  st = m().submit_sweep(names, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_TRUE(has_issue(st, "axes", "up to 70005 bytes, more than this server's limit of 65536"))
+      << dump(st);
+
+  v1::SubmitSweepRequest bad;
+  *bad.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = bad.add_axes();
+  dt->set_path("simulation.dt");
+  for (int i = 0; i < 300; ++i) dt->add_values(std::to_string(-1 - i));
+  st = m().submit_sweep(bad, sweep);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 101u);
+  EXPECT_TRUE(has_issue(st, "point 99 (simulation.dt=-100): simulation.dt")) << dump(st);
+  EXPECT_EQ(st.issues.back().path, "axes");
+  EXPECT_NE(st.issues.back().message.find("not listed (the first 100 are)"), std::string::npos);
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  EXPECT_EQ(all.jobs_size(), 1);  // the 32-axis sweep's one point
+}
+
+// submit_sweep queues the points before it sets their sweep_id, and sets it
+// in memory only: a point that has already finished (and been persisted) by
+// then keeps no sweep_id after a restart. Zero-duration points finish at once.
+TEST(JobManagerFixedBugs, SweepIdOfFinishedPointsSurvivesARestart) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("jobs.db");
+  v1::Sweep sweep;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(2));
+    m.start();
+    v1::SubmitSweepRequest req;
+    *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+    req.mutable_scenario()->mutable_simulation()->set_duration(0.0);
+    v1::SweepAxis* dt = req.add_axes();
+    dt->set_path("simulation.dt");
+    dt->set_start(0.001);
+    dt->set_stop(0.002);
+    dt->set_count(200);
+    const Status st = m.submit_sweep(req, sweep);
+    ASSERT_TRUE(st.ok()) << dump(st);
+    const auto deadline = std::chrono::steady_clock::now() + kPatience;
+    while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(5ms);
+      ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), sweep).ok());
+    }
+    ASSERT_EQ(sweep.finished(), 200);
+  }
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));
+  m.start();
+  int without = 0;
+  for (const v1::SweepRow& row : sweep.rows()) {
+    v1::Job job;
+    ASSERT_TRUE(m.get(row.job_id(), job).ok());
+    if (job.sweep_id() != sweep.sweep_id()) ++without;
+  }
+  EXPECT_EQ(without, 0) << "of " << sweep.rows_size() << " points lost their sweep_id";
+}
+
+}  // namespace
+}  // namespace impactsim::server
