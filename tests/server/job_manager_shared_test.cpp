@@ -3,6 +3,7 @@
 // the workers, lease rounds and listeners of both.
 #include <gtest/gtest.h>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -16,22 +17,35 @@ namespace {
 using namespace std::chrono_literals;
 using namespace manager_testing;
 
+// A PostgreSQL of the test's own, a fresh database on it, and two stores
+// (two replicas' connections) on that database.
+struct TwoStores {
+  std::unique_ptr<impactsim::testing::PostgresServer> pg;
+  std::unique_ptr<JobStore> a, b;
+  ::testing::AssertionResult open() {
+    std::string error;
+    pg = impactsim::testing::PostgresServer::start(error);
+    if (!pg) return ::testing::AssertionFailure() << error;
+    const std::string uri = pg->fresh_database();
+    a = open_store(uri);
+    b = open_store(uri);
+    if (!a || !b) return ::testing::AssertionFailure() << "cannot open " << uri;
+    return ::testing::AssertionSuccess();
+  }
+};
+
 // Two managers on one PostgreSQL database, in one process (so that the
 // thread sanitizer sees the workers, the lease rounds and the listeners of
 // both): every job of a batch submitted at A is run by one of them, once,
 // read at B with A's result, and a job cancelled at B while A runs it ends
 // CANCELLED.
 TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store_a = open_store(uri), store_b = open_store(uri);
-  ASSERT_NE(store_a, nullptr);
-  ASSERT_NE(store_b, nullptr);
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  JobStore &store_a = *stores.a, &store_b = *stores.b;
   JobManagerOptions o = options(2);
   o.lease_seconds = 3;
-  JobManager a(*store_a, o), b(*store_b, o);
+  JobManager a(store_a, o), b(store_b, o);
   a.start();
   b.start();
   std::vector<std::string> ids;
@@ -88,14 +102,10 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
 // jobs count, for single jobs and for sweeps, and queued() says how many
 // there are at every replica.
 TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store_a = open_store(uri), store_b = open_store(uri);
-  ASSERT_NE(store_a, nullptr);
-  ASSERT_NE(store_b, nullptr);
-  JobManager a(*store_a, options(1, 3)), b(*store_b, options(1, 3));
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  JobStore &store_a = *stores.a, &store_b = *stores.b;
+  JobManager a(store_a, options(1, 3)), b(store_b, options(1, 3));
   a.start();
   b.start();
   std::vector<std::string> ids;
@@ -152,17 +162,13 @@ TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
 // Retention on a shared store: the database's finished jobs go by age, at
 // every replica (enforce_retention() runs it; the janitor once a minute).
 TEST(JobManagerReplicas, RetentionOnASharedStore) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store_a = open_store(uri), store_b = open_store(uri);
-  ASSERT_NE(store_a, nullptr);
-  ASSERT_NE(store_b, nullptr);
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  JobStore &store_a = *stores.a, &store_b = *stores.b;
   JobManagerOptions o = options(2);
   o.retain_seconds = 0.5;
   o.retain_bytes = 0;
-  JobManager a(*store_a, o), b(*store_b, o);
+  JobManager a(store_a, o), b(store_b, o);
   a.start();
   b.start();
   std::vector<std::string> ids;
