@@ -18,6 +18,7 @@
 #include "impactsim/schema/document.hpp"
 #include "job_observer.hpp"
 #include "job_record.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -102,7 +103,7 @@ std::string JobManager::start() {
         rec->job.set_state(v1::JOB_STATE_FAILED);
         rec->job.set_error("interrupted: the server stopped while the job was " + state_name(st));
         rec->job.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
-        *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+        *rec->job.mutable_finished_at() = now_timestamp();
         ++failed;
       }
       changed.push_back(rec);
@@ -204,7 +205,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
                   static_cast<long long>(rec->seq));
     rec->job.set_job_id(id);
     rec->job.set_state(v1::JOB_STATE_QUEUED);
-    *rec->job.mutable_submitted_at() = TimeUtil::GetCurrentTime();
+    *rec->job.mutable_submitted_at() = now_timestamp();
     rec->job.set_scenario_hash(hash);
     rec->job.set_scenario_name(converted.name);
     rec->job.set_idempotency_key(key);
@@ -244,7 +245,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
       rec->job.set_error("cancelled: the server shut down before it started");
       rec->job.set_cancelled_by_shutdown(true);
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-      *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      *rec->job.mutable_finished_at() = now_timestamp();
       bump(*rec);
       job = rec->job;
       cancelled_by_drain = true;
@@ -487,7 +488,7 @@ Status JobManager::cancel(const std::string& job_id, v1::Job& job) {
       rec->job.set_state(v1::JOB_STATE_CANCELLED);
       rec->job.set_error("cancelled by request before it started");
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-      *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      *rec->job.mutable_finished_at() = now_timestamp();
       bump(*rec);
       persist_now = true;
     } else if (rec && rec->job.state() == v1::JOB_STATE_RUNNING) {
@@ -551,7 +552,7 @@ void JobManager::worker_loop() {
         rec->paced_slot = true;
       }
       rec->job.set_state(v1::JOB_STATE_RUNNING);
-      *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
+      *rec->job.mutable_started_at() = now_timestamp();
       ++running_;
       bump(*rec);
       snapshot = rec->job;
@@ -654,7 +655,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
       job.set_state(v1::JOB_STATE_SUCCEEDED);
       job.set_progress(1.0);
     }
-    *job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+    *job.mutable_finished_at() = now_timestamp();
   }
   const bool was_paced = rec->paced_slot;
   rec->ending = true;  // a lease round from here on takes it for ending, not lost
@@ -800,7 +801,7 @@ void JobManager::drain(std::chrono::milliseconds grace) {
       rec->job.set_error("cancelled: the server shut down before it started");
       rec->job.set_cancelled_by_shutdown(true);
       rec->job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-      *rec->job.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      *rec->job.mutable_finished_at() = now_timestamp();
       bump(*rec);
       cancelled.push_back(rec->job);
       seqs.push_back(rec->seq);

@@ -9,6 +9,7 @@
 #include <map>
 
 #include "job_record.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -34,7 +35,7 @@ std::size_t JobManager::enforce_retention() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (stopping_) return 0;
-    const google::protobuf::Timestamp now = TimeUtil::GetCurrentTime();
+    const google::protobuf::Timestamp now = now_timestamp();
     // Oldest first, and only jobs whose end is persisted (a job's end and its
     // eviction reach the store in that order). The scan stops at the first
     // finished job that may stay: what follows finished later.

@@ -11,6 +11,7 @@
 #include "impactsim/core/number_format.hpp"
 #include "job_manager.hpp"
 #include "job_record.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -50,7 +51,7 @@ Status JobManager::enqueue_shared(const v1::Scenario& scenario, const core::Scen
   v1::Job fresh;
   fresh.set_job_id(id);
   fresh.set_state(v1::JOB_STATE_QUEUED);
-  *fresh.mutable_submitted_at() = TimeUtil::GetCurrentTime();
+  *fresh.mutable_submitted_at() = now_timestamp();
   fresh.set_scenario_hash(hash);
   fresh.set_scenario_name(converted.name);
   fresh.set_idempotency_key(key);
@@ -151,7 +152,7 @@ void JobManager::shared_worker_loop() {
       failed.set_state(v1::JOB_STATE_FAILED);
       failed.set_error(damaged_message(failed.job_id()));
       failed.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
-      *failed.mutable_finished_at() = TimeUtil::GetCurrentTime();
+      *failed.mutable_finished_at() = now_timestamp();
       log().error(failed.error() + "; not run");
       persist(claimed->seq, failed, nullptr, nullptr, nullptr, false, nullptr, {claimed->claim, false});
       continue;
@@ -176,7 +177,7 @@ void JobManager::shared_worker_loop() {
         rec->job.set_state(v1::JOB_STATE_RUNNING);
         rec->job.set_progress(0);
         rec->job.set_sim_time(0);
-        *rec->job.mutable_started_at() = TimeUtil::GetCurrentTime();
+        *rec->job.mutable_started_at() = now_timestamp();
         // Claimed again while an older run of it is still here (this replica
         // was cut off longer than its lease): the older run stops, and its
         // writes are refused under its lost claim.

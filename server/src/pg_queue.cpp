@@ -11,6 +11,7 @@
 #include "pg_query.hpp"
 #include "pg_store.hpp"
 #include "sweep_planner.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -116,7 +117,7 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
       StoredJob j = row_job(seq, rows.bytes(r, 1), rows.bytes(r, 2), v1::JOB_STATE_CANCELLED);
       j.job.set_error("cancelled by request; the replica running it stopped before it could end it");
       j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-      *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+      *j.job.mutable_finished_at() = now_timestamp();
       ok = run("UPDATE jobs SET state = 5, job = $2, owner = NULL, claim = NULL, lease_until = NULL, "
                "finished = now() WHERE seq = $1::bigint",
                {integer(seq), bytes(j.job.SerializeAsString())});
@@ -226,7 +227,7 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
     j.job.set_state(v1::JOB_STATE_CANCELLED);
     j.job.set_error("cancelled by request before it started");
     j.job.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
-    *j.job.mutable_finished_at() = google::protobuf::util::TimeUtil::GetCurrentTime();
+    *j.job.mutable_finished_at() = now_timestamp();
     ok = run("UPDATE jobs SET state = 5, job = $2, finished = now() WHERE seq = $1::bigint",
              {integer(j.seq), bytes(j.job.SerializeAsString())});
     outcome = Cancel::cancelled;

@@ -181,6 +181,18 @@ int main(int argc, char** argv) {
   std::atomic<int> next{0}, failures{0};
   std::vector<std::string> failed_ids;  // report_mu
   std::vector<std::vector<double>> latencies(static_cast<std::size_t>(clients));
+  // Where a job's time goes, ms: the submit call; queued and running (the
+  // server's own timestamps); from its end to the watcher's last update
+  // (made durable, then reported); the result's fetch. Wall clocks of one
+  // machine.
+  enum Phase { kSubmit, kQueued, kRun, kReported, kFetch, kPhases };
+  std::vector<std::vector<std::vector<double>>> phases(kPhases, std::vector<std::vector<double>>(static_cast<std::size_t>(clients)));
+  auto wall_ms = [] {
+    return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
+  };
+  auto stamp_ms = [](const google::protobuf::Timestamp& t) {
+    return static_cast<double>(t.seconds()) * 1e3 + static_cast<double>(t.nanos()) * 1e-6;
+  };
   const auto start = Clock::now();
   std::vector<std::thread> threads;
   for (int c = 0; c < clients; ++c) {
@@ -188,6 +200,7 @@ int main(int argc, char** argv) {
       auto stub = v1::Simulation::NewStub(channels[static_cast<std::size_t>(c) % channels.size()]);
       for (int i = next++; i < jobs; i = next++) {
         const auto t0 = Clock::now();
+        const double w0 = wall_ms();
         grpc::ClientContext sc;
         sc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
         v1::SubmitScenarioRequest req;
@@ -205,14 +218,14 @@ int main(int argc, char** argv) {
           std::fprintf(stderr, "load_bench: submit failed: %s\n", st.error_message().c_str());
           continue;
         }
+        const double w_submitted = wall_ms();
         grpc::ClientContext wc;
         wc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
         v1::WatchJobRequest wr;
         wr.set_job_id(job.job_id());
         auto watch = stub->WatchJob(&wc, wr);
-        v1::JobUpdate u;
-        while (watch->Read(&u)) {
-        }
+        v1::JobUpdate u, read;
+        while (watch->Read(&read)) u = read;  // the last update (a failed Read may clear its message)
         if (const grpc::Status st = watch->Finish(); !st.ok() || u.job().state() != v1::JOB_STATE_SUCCEEDED) {
           ++failures;
           std::lock_guard<std::mutex> lock(report_mu);
@@ -221,6 +234,7 @@ int main(int argc, char** argv) {
                        st.ok() ? "ok" : st.error_message().c_str(), u.job().state(), u.job().error().c_str());
           continue;
         }
+        const double w_reported = wall_ms();
         grpc::ClientContext rc;
         rc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
         v1::GetResultRequest rr;
@@ -266,6 +280,13 @@ int main(int argc, char** argv) {
         if (++done == warmup && server_pid > 0) rss_warm = rss_kib(server_pid);
         latencies[static_cast<std::size_t>(c)].push_back(
             std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        const v1::Job& end = u.job();
+        const std::size_t ci = static_cast<std::size_t>(c);
+        phases[kSubmit][ci].push_back(w_submitted - w0);
+        phases[kQueued][ci].push_back(stamp_ms(end.started_at()) - stamp_ms(end.submitted_at()));
+        phases[kRun][ci].push_back(stamp_ms(end.finished_at()) - stamp_ms(end.started_at()));
+        phases[kReported][ci].push_back(w_reported - stamp_ms(end.finished_at()));
+        phases[kFetch][ci].push_back(wall_ms() - w_reported);
       }
     });
   }
@@ -281,6 +302,12 @@ int main(int argc, char** argv) {
               clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
               store_label.c_str(), seconds,
               static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99));
+  {
+    const char* names[kPhases] = {"submit", "queued", "run", "end->reported", "fetch"};
+    std::printf("load_bench: p50 per phase, ms:");
+    for (int ph = 0; ph < kPhases; ++ph) std::printf(" %s %.2f", names[ph], bench::Latencies(phases[ph]).percentile(0.5));
+    std::printf("\n");
+  }
   bool ok = failures.load() == 0 && mismatches.load() == 0;
   if (verify)
     std::printf("load_bench: %d of %d results equal to their in-process runs (%d differ)\n",

@@ -146,6 +146,28 @@ TEST(JobManagerListener, SeesEverySampleTheImpactAndTheFinalState) {
 
 // ---------------------------------------------------------------- validation
 
+// A job's times are to the sub-second (protobuf's TimeUtil::GetCurrentTime()
+// gives whole seconds here: every stamp had nanos 0, and a job's queue wait
+// and run time read 0 s or 1 s), in order, and its run time is about what
+// the run took.
+TEST_F(JobManagerTest, AJobsTimesHaveSubSecondResolutionAndAreInOrder) {
+  start(options(1));
+  int with_nanos = 0;
+  for (int i = 0; i < 4; ++i) {
+    v1::Job job;
+    ASSERT_TRUE(m().submit(paper_proto(core::Preset::baseline), "", job).ok());
+    const v1::Job end = wait_terminal(m(), job.job_id());
+    ASSERT_EQ(end.state(), v1::JOB_STATE_SUCCEEDED);
+    using google::protobuf::util::TimeUtil;
+    EXPECT_LE(end.submitted_at(), end.started_at());
+    EXPECT_LE(end.started_at(), end.finished_at());
+    EXPECT_LT(TimeUtil::DurationToMilliseconds(end.finished_at() - end.submitted_at()), 60000);
+    for (const auto* t : {&end.submitted_at(), &end.started_at(), &end.finished_at()}) with_nanos += t->nanos() != 0;
+  }
+  // 12 stamps: all of them on a whole second is a one-in-10^36 event.
+  EXPECT_GT(with_nanos, 0) << "every time stamp falls on a whole second";
+}
+
 TEST_F(JobManagerTest, InvalidScenarioNamesEveryFieldPath) {
   ASSERT_NO_FATAL_FAILURE(start(options(1)));
   v1::Scenario s = paper_proto(core::Preset::baseline);
