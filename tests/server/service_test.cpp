@@ -1330,7 +1330,9 @@ TEST_F(OnPostgres, APostgresRestartMidRunLosesNothing) {
   for (int i = 0; i < 12000 && get(ids[3]).state() != v1::JOB_STATE_SUCCEEDED; ++i) std::this_thread::sleep_for(5ms);
   std::string error;
   ASSERT_TRUE(pg_->restart(error)) << error;
-  const auto restarted = google::protobuf::util::TimeUtil::GetCurrentTime();
+  // To the nanosecond (TimeUtil::GetCurrentTime() has whole seconds here).
+  const auto restarted = google::protobuf::util::TimeUtil::NanosecondsToTimestamp(
+      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count());
   int after_restart = 0;
   for (int i = 0; i < kJobs; ++i) {
     const v1::Job end = wait_for(ids[i], v1::JOB_STATE_SUCCEEDED);
