@@ -136,8 +136,14 @@ PgStore::~PgStore() {
 }
 
 bool PgStore::unreachable() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK;
+  // Either connection: a read that found the server gone broke only the
+  // read connection (and its caller must say UNAVAILABLE, not NOT_FOUND).
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (conn_ == nullptr || PQstatus(conn_) != CONNECTION_OK) return true;
+  }
+  std::lock_guard<std::mutex> lock(read_mutex_);
+  return read_conn_ != nullptr && PQstatus(read_conn_) != CONNECTION_OK;
 }
 
 bool PgStore::connected() { return connect(conn_, true); }

@@ -156,6 +156,30 @@ TEST(PgStore, APostgresRestartIsSurvived) {
   EXPECT_EQ(store->load_jobs().size(), 3u);
 }
 
+// Reads have their own connection: a read that finds the server gone makes
+// the store unreachable (a caller says UNAVAILABLE, not NOT_FOUND), even
+// though the write connection has not noticed yet.
+TEST(PgStore, AReadThatFindsTheServerDownMakesTheStoreUnreachable) {
+  const std::string uri = postgres().fresh_database();
+  auto store = open_ok(uri);
+  ASSERT_NE(store, nullptr);
+  v1::Scenario sc;
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  ASSERT_TRUE(store->queue()->get_job("x-00000001"));
+  EXPECT_FALSE(store->unreachable());
+  postgres().stop();
+  EXPECT_FALSE(store->queue()->get_job("x-00000001"));
+  EXPECT_TRUE(store->unreachable()) << "a failed read taken for a missing job";
+  std::string error;
+  ASSERT_TRUE(postgres().restart(error)) << error;
+  EXPECT_TRUE(store->queue()->get_job("x-00000001")) << store->last_error();
+  EXPECT_FALSE(store->unreachable());
+}
+
 TEST(PgStore, WhileTheServerIsDownWritesFailNamingTheReason) {
   const std::string uri = postgres().fresh_database();
   auto store = open_ok(uri);
