@@ -9,6 +9,7 @@
 
 #include "impactsim/v1/service.grpc.pb.h"
 #include "support/certificates.hpp"
+#include "support/postgres.hpp"
 #include "support/process.hpp"
 #include "support/server_fixture.hpp"
 #include "support/server_process.hpp"
@@ -150,6 +151,76 @@ TEST_F(ScaleOut, OtherCommandsStayOnOneServerOfAList) {
   const auto r = run_command(kCtl + " --server " + target() + " run " + kExamples + "/paper-baseline.yaml --quiet");
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("135.351"), std::string::npos);
+}
+
+// impactctl against a replica set on one PostgreSQL: each command may reach
+// either replica (as through a Service), and every command sees the same
+// jobs; a sweep and a compare through the replica list print what --local
+// prints.
+class OnReplicas : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string error;
+    pg_ = impactsim::testing::PostgresServer::start(error);
+    ASSERT_NE(pg_, nullptr) << error;
+    const std::string uri = pg_->fresh_database();
+    ASSERT_FALSE(uri.empty());
+    dir_ = impactsim::testing::make_temp_dir();
+    for (int i = 0; i < 2; ++i) {
+      const std::string d = dir_ + "/r" + std::to_string(i);
+      std::filesystem::create_directories(d);
+      replicas_.push_back(std::make_unique<ServerProcess>(
+          kServer, d, std::vector<std::string>{"--no-dds", "--workers", "1", "--max-duration", "100000", "--max-steps", "1e9", "--store", uri}));
+      ASSERT_TRUE(replicas_.back()->started()) << replicas_.back()->log();
+    }
+  }
+  void TearDown() override {
+    replicas_.clear();  // the servers first, then their database
+    pg_.reset();
+    std::filesystem::remove_all(dir_);
+  }
+  impactsim::testing::ProcessResult at(int replica, const std::string& args) {
+    return run_command(kCtl + " --server " + replicas_[static_cast<std::size_t>(replica)]->address() + " " + args);
+  }
+  std::unique_ptr<impactsim::testing::PostgresServer> pg_;
+  std::string dir_;
+  std::vector<std::unique_ptr<ServerProcess>> replicas_;
+};
+
+TEST_F(OnReplicas, EveryCommandAtEitherReplicaSeesTheSameJobs) {
+  const auto submitted = at(0, "submit " + kExamples + "/paper-baseline.yaml");
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
+  const std::string id = submitted.out.substr(0, submitted.out.find('\n'));
+  ASSERT_FALSE(id.empty());
+  const auto waited = at(1, "wait " + id + " --quiet");
+  EXPECT_EQ(waited.exit_code, 0) << waited.err;
+  EXPECT_NE(waited.out.find("succeeded"), std::string::npos) << waited.out;
+  const auto result = at(1, "result " + id);
+  EXPECT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_NE(result.out.find("135.351"), std::string::npos) << result.out;
+  EXPECT_EQ(at(0, "result " + id).out, result.out) << "either replica, the same result";
+  EXPECT_NE(at(1, "list").out.find(id), std::string::npos);
+  // A cancel at one replica of a job the other may be running.
+  const auto long_job = run_command(kCtl + " --server " + replicas_[1]->address() +
+                                        " submit - --set simulation.duration=20000 --set simulation.sample_every=10000",
+                                    "trajectory: {bang_bang: {acceleration: [3, -2]}}\ncontroller: {preset: baseline}\n");
+  ASSERT_EQ(long_job.exit_code, 0) << long_job.err;
+  const std::string long_id = long_job.out.substr(0, long_job.out.find('\n'));
+  EXPECT_EQ(at(0, "cancel " + long_id).exit_code, 0);
+  const auto cancelled = at(0, "wait " + long_id + " --quiet");
+  EXPECT_EQ(cancelled.exit_code, 1);
+  EXPECT_NE(cancelled.out.find("cancelled"), std::string::npos) << cancelled.out;
+  // A sweep and a compare through the list of replicas: what --local prints.
+  const std::string target = "ipv4:" + replicas_[0]->address() + "," + replicas_[1]->address();
+  const std::string axes = " --axis simulation.dt=0.0005,0.001 --axis controller.kappa=0:10000:3";
+  const auto local_sweep = run_command(kCtl + " sweep --local " + kExamples + "/paper-proposed.yaml" + axes);
+  const auto sweep = run_command(kCtl + " --server " + target + " sweep " + kExamples + "/paper-proposed.yaml" + axes);
+  ASSERT_EQ(sweep.exit_code, 0) << sweep.err;
+  EXPECT_EQ(sweep.out, local_sweep.out);
+  const auto local_compare = run_command(kCtl + " compare --local " + kExamples + "/paper-proposed.yaml");
+  const auto compare = run_command(kCtl + " --server " + target + " compare " + kExamples + "/paper-proposed.yaml");
+  ASSERT_EQ(compare.exit_code, 0) << compare.err;
+  EXPECT_EQ(compare.out, local_compare.out);
 }
 
 }  // namespace
