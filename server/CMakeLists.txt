@@ -17,6 +17,7 @@ add_library(impactsim_jobs
   src/store_writer.cpp
   src/job_manager.cpp
   src/job_manager_shared.cpp
+  src/job_manager_queries.cpp
   src/job_manager_sweeps.cpp
   src/job_manager_retention.cpp
   src/watch_pump.cpp

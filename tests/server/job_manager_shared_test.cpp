@@ -42,10 +42,9 @@ struct TwoStores {
 TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
   TwoStores stores;
   ASSERT_TRUE(stores.open());
-  JobStore &store_a = *stores.a, &store_b = *stores.b;
   JobManagerOptions o = options(2);
   o.lease_seconds = 3;
-  JobManager a(store_a, o), b(store_b, o);
+  JobManager a(*stores.a, o), b(*stores.b, o);
   a.start();
   b.start();
   std::vector<std::string> ids;
@@ -104,8 +103,7 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
 TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
   TwoStores stores;
   ASSERT_TRUE(stores.open());
-  JobStore &store_a = *stores.a, &store_b = *stores.b;
-  JobManager a(store_a, options(1, 3)), b(store_b, options(1, 3));
+  JobManager a(*stores.a, options(1, 3)), b(*stores.b, options(1, 3));
   a.start();
   b.start();
   std::vector<std::string> ids;
@@ -164,11 +162,10 @@ TEST(JobManagerReplicas, TheQueueBoundCountsEveryReplicasJobs) {
 TEST(JobManagerReplicas, RetentionOnASharedStore) {
   TwoStores stores;
   ASSERT_TRUE(stores.open());
-  JobStore &store_a = *stores.a, &store_b = *stores.b;
   JobManagerOptions o = options(2);
   o.retain_seconds = 0.5;
   o.retain_bytes = 0;
-  JobManager a(store_a, o), b(store_b, o);
+  JobManager a(*stores.a, o), b(*stores.b, o);
   a.start();
   b.start();
   std::vector<std::string> ids;
