@@ -20,9 +20,24 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   echo "## Core (\`$build/tests/core_bench\`)"
   echo
   echo '```'
-  "$build/tests/core_bench" --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
-    --benchmark_min_time=0.2 2>/dev/null | grep -E '_median|^Benchmark|^-'
+  "$build/tests/core_bench" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+    --benchmark_min_time=0.2 2>/dev/null | grep -E '_median|_stddev|^Benchmark|^-' | tee "$tmp/core.txt"
   echo '```'
+  echo
+  # The ratios of issue 13, each from medians of the run above.
+  awk '
+    function ns(v, u) { return u == "ms" ? v * 1e6 : u == "us" ? v * 1e3 : u == "s" ? v * 1e9 : v }
+    /_median/ { name = $1; sub(/_median$/, "", name); t[name] = ns($2, $3) }
+    END {
+      if (("BM_PaperScenario/robust" in t) && ("BM_PaperScenario/baseline" in t))
+        printf "- robust / baseline, whole paper scenario: %.2f×\n", t["BM_PaperScenario/robust"] / t["BM_PaperScenario/baseline"]
+      for (n = 3; n <= 7; n += 4) {
+        if (("BM_DartPeer/" n in t) && ("BM_ControlStepDof/" n in t))
+          printf "- n = %d: DART 6.12'"'"'s M + N + J + one forward dynamics take %.0f ns; one whole control period of ours (controller, ∇H, RK4) %.0f ns: ours is %.1f× faster\n", n, t["BM_DartPeer/" n], t["BM_ControlStepDof/" n], t["BM_DartPeer/" n] / t["BM_ControlStepDof/" n]
+        else if (n == 3)
+          print "- no DART peer in this build (apt-get install libdart-dev, then rebuild core_bench)"
+      }
+    }' "$tmp/core.txt"
   echo
   echo "## Server load (\`$build/tests/load_bench\`, client and server on the same cores)"
   echo

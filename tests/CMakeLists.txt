@@ -16,7 +16,7 @@ function(impactsim_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${props})
 endfunction()
 
-foreach(t arm impact impulse_floor trajectory root_finding null_space_terms torque_term impact_term damping_term floor_term box_qp
+foreach(t arm plant impact impulse_floor trajectory root_finding null_space_terms torque_term impact_term damping_term floor_term box_qp
           kappa_bound controller preset validation sample_table result run_health simulator paper_scenario
           evaluate_state)
   impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core LABELS tsan)
@@ -51,6 +51,16 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_executable(core_bench bench/core_bench.cpp)
   target_link_libraries(core_bench PRIVATE impactsim_core benchmark::benchmark)
+  # DART (Debian's libdart-dev), when installed, as the benchmark's peer:
+  # BM_DartPeer beside BM_ControlStepDof. Optional; nothing else uses it.
+  find_package(DART 6.12 QUIET CONFIG COMPONENTS dart)
+  if(DART_FOUND)
+    target_sources(core_bench PRIVATE bench/dart_peer.cpp)
+    target_link_libraries(core_bench PRIVATE dart)
+    message(STATUS "core_bench: DART ${DART_VERSION} as the benchmark's peer")
+  else()
+    message(STATUS "core_bench: no DART peer (apt-get install libdart-dev to measure beside it)")
+  endif()
 endif()
 
 # Server: the job store and manager without gRPC, then the service through a

@@ -15,23 +15,54 @@ ArmModel ArmModel::paper() {
   return m;
 }
 
-ArmData::ArmData(const ArmModel& model)
+template <int N>
+ArmDataT<N>::ArmDataT(const ArmModel& model)
     : n(model.dof()),
-      abs_angle(JointVec::Zero(n)),
-      joints(PointList::Zero(2, n + 1)),
-      coms(TaskJointMat::Zero(2, n)),
-      jacobian(TaskJointMat::Zero(2, n)),
-      abs_rate(JointVec::Zero(n)),
-      joint_vel(PointList::Zero(2, n + 1)),
-      com_vel(TaskJointMat::Zero(2, n)),
-      mass(JointMat::Identity(n, n)),
-      bias(JointVec::Zero(n)),
+      abs_angle(Vec::Zero(n)),
+      joints(Points::Zero(2, n + 1)),
+      coms(Task::Zero(2, n)),
+      jacobian(Task::Zero(2, n)),
+      abs_rate(Vec::Zero(n)),
+      joint_vel(Points::Zero(2, n + 1)),
+      com_vel(Task::Zero(2, n)),
+      mass(Mat::Identity(n, n)),
+      bias(Vec::Zero(n)),
       mass_factor(n),
-      scratch_acc(TaskJointMat::Zero(2, n)),
-      scratch_force(TaskJointMat::Zero(2, n)) {}
+      scratch_acc(Task::Zero(2, n)),
+      scratch_force(Task::Zero(2, n)) {}
 
-void kinematics(const ArmModel& model, ArmData& data, const JointVec& theta) {
-  const int n = data.n;
+template <int N>
+template <int M>
+void ArmDataT<N>::assign(const ArmDataT<M>& o) {
+  n = o.n;
+  abs_angle = o.abs_angle;
+  joints = o.joints;
+  coms = o.coms;
+  jacobian = o.jacobian;
+  abs_rate = o.abs_rate;
+  joint_vel = o.joint_vel;
+  com_vel = o.com_vel;
+  jdot_qdot = o.jdot_qdot;
+  mass = o.mass;
+  bias = o.bias;
+  mass_factor.assign(o.mass_factor);
+  scratch_acc = o.scratch_acc;
+  scratch_force = o.scratch_force;
+}
+
+namespace {
+
+// The loops' bound: a compile-time constant on the fixed-size path.
+template <int N>
+int size_of(const ArmDataT<N>& data) {
+  return N == Eigen::Dynamic ? data.n : N;
+}
+
+}  // namespace
+
+template <int N>
+void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+  const int n = size_of(data);
   double phi = 0.0;
   data.joints.col(0).setZero();
   for (int i = 0; i < n; ++i) {
@@ -47,9 +78,11 @@ void kinematics(const ArmModel& model, ArmData& data, const JointVec& theta) {
   for (int j = 0; j < n; ++j) data.jacobian.col(j) = perp(tip - data.joints.col(j));
 }
 
-void velocities(const ArmModel& model, ArmData& data, const JointVec& theta_dot) {
+template <int N>
+void velocities(const ArmModel& model, ArmDataT<N>& data,
+                const typename ArmSizes<N>::Vec& theta_dot) {
   (void)model;
-  const int n = data.n;
+  const int n = size_of(data);
   double omega = 0.0;
   Vec2 v = Vec2::Zero();
   Vec2 jdot_qdot = Vec2::Zero();
@@ -73,12 +106,13 @@ namespace {
 
 // Backward Newton-Euler pass given each link's angular acceleration (α) and
 // centre-of-mass linear acceleration (data.scratch_acc).
-void newton_euler_backward(const ArmModel& model, ArmData& data, const JointVec& alpha,
-                           JointVec& tau) {
+template <int N>
+void newton_euler_backward(const ArmModel& model, ArmDataT<N>& data,
+                           const typename ArmSizes<N>::Vec& alpha, typename ArmSizes<N>::Vec& tau) {
   // Force and moment that link i exerts on link i+1 through joint i+1.
   Vec2 f_next = Vec2::Zero();
   double n_next = 0.0;
-  for (int i = data.n - 1; i >= 0; --i) {
+  for (int i = size_of(data) - 1; i >= 0; --i) {
     const Link& link = model.links[i];
     const Vec2 base = data.joints.col(i);
     const Vec2 r_com = data.coms.col(i) - base;
@@ -96,10 +130,12 @@ void newton_euler_backward(const ArmModel& model, ArmData& data, const JointVec&
 
 }  // namespace
 
-void inverse_dynamics(const ArmModel& model, ArmData& data, const JointVec& theta_ddot,
-                      bool with_gravity, JointVec& tau) {
-  const int n = data.n;
-  JointVec alpha(n);
+template <int N>
+void inverse_dynamics(const ArmModel& model, ArmDataT<N>& data,
+                      const typename ArmSizes<N>::Vec& theta_ddot, bool with_gravity,
+                      typename ArmSizes<N>::Vec& tau) {
+  const int n = size_of(data);
+  typename ArmSizes<N>::Vec alpha(n);
   // Gravity enters as an upward acceleration of the base.
   Vec2 a_joint = with_gravity ? Vec2(-model.gravity) : Vec2::Zero();
   double acc = 0.0;
@@ -117,10 +153,11 @@ void inverse_dynamics(const ArmModel& model, ArmData& data, const JointVec& thet
   newton_euler_backward(model, data, alpha, tau);
 }
 
-void dynamics(const ArmModel& model, ArmData& data) {
-  const int n = data.n;
+template <int N>
+void dynamics(const ArmModel& model, ArmDataT<N>& data) {
+  const int n = size_of(data);
   // N(θ, θ̇) = inverse dynamics at θ̈ = 0, with gravity.
-  inverse_dynamics(model, data, JointVec::Zero(n), true, data.bias);
+  inverse_dynamics(model, data, ArmSizes<N>::Vec::Zero(n), true, data.bias);
 
   // Composite rigid body: links i..n-1 lumped into one body of mass m_c,
   // centre c_c and centroidal inertia i_c. For j ≤ i,
@@ -147,14 +184,17 @@ void dynamics(const ArmModel& model, ArmData& data) {
   data.mass_factor.compute(data.mass);
 }
 
-void compute_all(const ArmModel& model, ArmData& data, const JointVec& theta,
-                 const JointVec& theta_dot) {
+template <int N>
+void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                 const typename ArmSizes<N>::Vec& theta_dot) {
   kinematics(model, data, theta);
   velocities(model, data, theta_dot);
   dynamics(model, data);
 }
 
-void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot) {
+template <int N>
+void forward_dynamics(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& tau,
+                      typename ArmSizes<N>::Vec& theta_ddot) {
   theta_ddot = tau - data.bias;
   data.mass_factor.solve_in_place(theta_ddot);
 }
@@ -179,5 +219,27 @@ double jacobian_sigma_min(const TaskJointMat& jacobian) {
   const double det = g(0, 0) * g(1, 1) - g(0, 1) * g(0, 1);
   return std::sqrt(std::max(det / lambda_max, 0.0));
 }
+
+// The generic workspace and the fixed sizes of the plant's fast path.
+#define IMPACTSIM_ARM_SIZE(N)                                                                      \
+  template struct ArmDataT<N>;                                                                     \
+  template void ArmData::assign<N>(const ArmDataT<N>&);                                            \
+  template void kinematics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&);             \
+  template void velocities<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&);             \
+  template void dynamics<N>(const ArmModel&, ArmDataT<N>&);                                        \
+  template void compute_all<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,             \
+                               const ArmSizes<N>::Vec&);                                           \
+  template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
+                                    ArmSizes<N>::Vec&);                                            \
+  template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&);
+IMPACTSIM_ARM_SIZE(Eigen::Dynamic)
+IMPACTSIM_ARM_SIZE(2)
+IMPACTSIM_ARM_SIZE(3)
+IMPACTSIM_ARM_SIZE(4)
+IMPACTSIM_ARM_SIZE(5)
+IMPACTSIM_ARM_SIZE(6)
+IMPACTSIM_ARM_SIZE(7)
+#undef IMPACTSIM_ARM_SIZE
+static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "instantiate every fixed size above");
 
 }  // namespace impactsim::core

@@ -10,16 +10,20 @@
 #include "impactsim/core/run_health.hpp"
 #include "impactsim/core/validation.hpp"
 #include "impactsim/core/number_format.hpp"
+#include "impactsim/core/plant.hpp"
+#include "impactsim/core/rk4.hpp"
 
 namespace impactsim::core {
 
 struct Simulator::Impl {
-  explicit Impl(const Scenario& s);
+  Impl(const Scenario& s, DynamicsPath path);
 
   const Scenario& sc;
   const ArmModel& model;
   const int n;
   ArmData data;
+  ArmData probe_data;  // the hold prediction's mid-period state
+  std::unique_ptr<Plant> plant;
   std::optional<Controller> controller;
   ControlOutput out;        // the period's control, held under zoh
   ControlOutput stage_out;  // per_stage evaluations
@@ -35,7 +39,7 @@ struct Simulator::Impl {
   // Integrator scratch.
   JointVec previous_acc;  // θ̈ at the previous period's start (hold prediction)
   bool predict_hold = false;
-  JointVec acc0, acc, th_stage, thd_stage, dth_sum, dthd_sum, th_new, thd_new, th_probe, thd_probe;
+  JointVec acc0, acc, th_new, thd_new, th_probe, thd_probe;
   RunMonitor monitor;
 
   // Where the integration of one control period stands: it is split at
@@ -69,7 +73,9 @@ struct Simulator::Impl {
   // `h` overrides the period's H (the impact sample is not at the period start).
   void record_sample(double time, const JointVec& th, const JointVec& thd, const JointVec& thdd,
                      std::optional<double> h = std::nullopt);
-  void plant_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
+  // θ̈ at an integrator stage under the per-stage hold: the controller
+  // evaluated at the stage's state.
+  void stage_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
   // Integrates (θ, θ̇) from `time` over h; the acceleration at the start (a0)
   // is passed in so that root finding reuses it.
   void advance(const JointVec& th, const JointVec& thd, const JointVec& a0, double time, double h,
@@ -117,8 +123,13 @@ constexpr std::size_t kMaxReservedImpacts = 1024;
 
 }  // namespace
 
-Simulator::Impl::Impl(const Scenario& s)
-    : sc(s), model(s.arm), n(s.arm.dof()), data(sizable(s.arm)) {
+Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
+    : sc(s),
+      model(s.arm),
+      n(s.arm.dof()),
+      data(sizable(s.arm)),
+      probe_data(sizable(s.arm)),
+      plant(Plant::make(sizable(s.arm), path)) {
   Summary& sum = result.summary;
   sum.redundant = model.redundant();
   if (!sum.redundant)
@@ -163,8 +174,7 @@ Simulator::Impl::Impl(const Scenario& s)
   for (Warning& w : predicted_warnings(s)) sum.warnings.push_back(std::move(w));
   monitor = RunMonitor(s, controller->config().torque_limit);
   sum.torque_limit_norm = controller->config().torque_limit.norm();
-  for (JointVec* v : {&acc0, &acc, &th_stage, &thd_stage, &dth_sum, &dthd_sum, &th_new, &thd_new,
-                      &th_probe, &thd_probe})
+  for (JointVec* v : {&acc0, &acc, &th_new, &thd_new, &th_probe, &thd_probe})
     v->setZero(n);
 }
 
@@ -195,16 +205,11 @@ bool Simulator::Impl::check_finite(const char* quantity, const JointVec& v) {
   return true;
 }
 
-void Simulator::Impl::plant_acceleration(const JointVec& th, const JointVec& thd, double time,
+void Simulator::Impl::stage_acceleration(const JointVec& th, const JointVec& thd, double time,
                                          JointVec& a) {
-  compute_all(model, data, th, thd);
-  if (sc.simulation.control_hold == ControlHold::per_stage) {
-    controller->compute(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point),
-                        stage_out);
-    forward_dynamics(data, stage_out.tau, a);
-  } else {
-    forward_dynamics(data, out.tau, a);
-  }
+  plant->compute_all(th, thd, data);
+  controller->compute(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
+  forward_dynamics(data, stage_out.tau, a);
 }
 
 void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const JointVec& a0,
@@ -214,26 +219,18 @@ void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const Joi
     th_out = th + h * thd_out;
     return;
   }
-  // Classical RK4 on (θ, θ̇).
-  dth_sum = thd;
-  dthd_sum = a0;
-  th_stage = th + 0.5 * h * thd;
-  thd_stage = thd + 0.5 * h * a0;
-  plant_acceleration(th_stage, thd_stage, time + 0.5 * h, acc);  // k2
-  dth_sum += 2.0 * thd_stage;
-  dthd_sum += 2.0 * acc;
-  th_stage = th + 0.5 * h * thd_stage;
-  thd_stage = thd + 0.5 * h * acc;
-  plant_acceleration(th_stage, thd_stage, time + 0.5 * h, acc);  // k3
-  dth_sum += 2.0 * thd_stage;
-  dthd_sum += 2.0 * acc;
-  th_stage = th + h * thd_stage;
-  thd_stage = thd + h * acc;
-  plant_acceleration(th_stage, thd_stage, time + h, acc);  // k4
-  dth_sum += thd_stage;
-  dthd_sum += acc;
-  th_out = th + (h / 6.0) * dth_sum;
-  thd_out = thd + (h / 6.0) * dthd_sum;
+  // Classical RK4 on (θ, θ̇): under a zero-order hold, all of it in the
+  // plant; per stage, with the controller in every stage.
+  if (sc.simulation.control_hold == ControlHold::zoh) {
+    plant->rk4(th, thd, a0, out.tau, h, th_out, thd_out);
+    return;
+  }
+  rk4_step(
+      th, thd, a0, h,
+      [&](const JointVec& th_s, const JointVec& thd_s, double s, JointVec& a) {
+        stage_acceleration(th_s, thd_s, time + s * h, a);
+      },
+      th_out, thd_out);
 }
 
 void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd,
@@ -288,7 +285,7 @@ bool Simulator::Impl::step(Observer* observer) {
 bool Simulator::Impl::control(Vec2& tracking_error) {
   const SimulationConfig& cfg = sc.simulation;
   if (!check_finite("theta", theta) || !check_finite("theta_dot", theta_dot)) return false;
-  compute_all(model, data, theta, theta_dot);
+  plant->compute_all(theta, theta_dot, data);
   if (!data.mass_factor.ok()) {
     fail(Failure::Kind::non_finite, "mass_matrix", -1, "mass matrix not positive definite");
     return false;
@@ -298,16 +295,16 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
   tracking_error = target.x - data.joints.col(n);
   if (predict_hold) {
     // Two passes: predict with the previous period's acceleration, then
-    // again with the acceleration the first pass's torque gives here.
+    // again with the acceleration the first pass's torque gives here. The
+    // predicted state has its own workspace: `data` stays at the actual one.
     const double half = 0.5 * cfg.dt;
     const TaskTarget mid = sc.trajectory.at(t + half, start_point);
     acc = previous_acc;
     for (int pass = 0; pass < 2; ++pass) {
       th_probe = theta + half * theta_dot + (0.5 * half * half) * acc;
       thd_probe = theta_dot + half * acc;
-      compute_all(model, data, th_probe, thd_probe);
-      controller->compute(data, thd_probe, data.joints.col(n), mid, out);
-      compute_all(model, data, theta, theta_dot);  // back to the actual state
+      plant->compute_all(th_probe, thd_probe, probe_data);
+      controller->compute(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
       if (pass == 0) forward_dynamics(data, out.tau, acc);
     }
   } else {
@@ -360,7 +357,7 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
   while (true) {
     if (!at_period_start) forward_dynamics(data, out.tau, acc0);
     if (sc.simulation.control_hold == ControlHold::per_stage && !at_period_start)
-      plant_acceleration(theta, theta_dot, p.time, acc0);
+      stage_acceleration(theta, theta_dot, p.time, acc0);
     at_period_start = false;
     advance(theta, theta_dot, acc0, p.time, p.remaining, th_new, thd_new);
     if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
@@ -432,7 +429,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   p.remaining -= hit_h;
   t = p.time;
   const Wall& wall = sc.walls[static_cast<std::size_t>(wall_index)];
-  compute_all(model, data, theta, theta_dot);
+  plant->compute_all(theta, theta_dot, data);
   ImpactModel im;
   impact_model(model, data, wall.normal, im);
   ImpactEvent ev;
@@ -487,7 +484,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   theta_dot += ev.delta_theta_dot;  // eq. 20
   resting[static_cast<std::size_t>(wall_index)] = true;
   if (p.remaining <= 0.0) return ImpactOutcome::period_done;
-  compute_all(model, data, theta, theta_dot);
+  plant->compute_all(theta, theta_dot, data);
   return ImpactOutcome::go_on;
 }
 
@@ -504,7 +501,8 @@ void Simulator::Impl::record_jump(const ImpactEvent& ev) {
   if (monitor.observe_impact(ev)) ++sum.impact_limit_exceedances;
 }
 
-Simulator::Simulator(const Scenario& scenario) : impl_(std::make_unique<Impl>(scenario)) {}
+Simulator::Simulator(const Scenario& scenario, DynamicsPath path)
+    : impl_(std::make_unique<Impl>(scenario, path)) {}
 Simulator::~Simulator() = default;
 Simulator::Simulator(Simulator&&) noexcept = default;
 Simulator& Simulator::operator=(Simulator&&) noexcept = default;
@@ -526,8 +524,10 @@ Result Simulator::take_result() {
   return std::move(impl_->result);
 }
 
-Result simulate(const Scenario& scenario, Observer* observer) {
-  Simulator sim(scenario);
+bool Simulator::fixed_size_dynamics() const { return impl_->plant->fixed_size(); }
+
+Result simulate(const Scenario& scenario, Observer* observer, DynamicsPath path) {
+  Simulator sim(scenario, path);
   while (sim.step(observer)) {
   }
   return sim.take_result();

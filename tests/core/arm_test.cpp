@@ -146,7 +146,29 @@ TEST_P(RandomArms, MassMatrixSymmetricPositiveDefinite) {
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(m);
     EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
     EXPECT_TRUE(data.mass_factor.ok());
+    // The factor solves M x = b, for a vector and for an n × 2 matrix.
+    const JointVec b = random_vec(n, rng, 10.0);
+    const Eigen::VectorXd x = data.mass_factor.solve(b);
+    EXPECT_LT((m * x - Eigen::VectorXd(b)).norm(), 1e-12 * (1.0 + b.norm()));
+    JointTaskMat b2 = data.jacobian.transpose();
+    const Eigen::MatrixXd rhs = b2;
+    data.mass_factor.solve_in_place(b2);
+    EXPECT_LT((m * Eigen::MatrixXd(b2) - rhs).norm(), 1e-12 * (1.0 + rhs.norm()));
   }
+}
+
+TEST(Arm, TheMassFactorRefusesAMatrixThatIsNotPositiveDefinite) {
+  CholeskyFactor f;
+  JointMat a(3, 3);
+  a << 4, 1, 0, 1, 3, 0, 0, 0, 2;
+  EXPECT_TRUE(f.compute(a));
+  a(2, 2) = 0.0;
+  EXPECT_FALSE(f.compute(a));
+  EXPECT_FALSE(f.ok());
+  a(2, 2) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(f.compute(a));
+  a << 1, 2, 0, 2, 1, 0, 0, 0, 1;  // symmetric, eigenvalues 3, -1, 1
+  EXPECT_FALSE(f.compute(a));
 }
 
 TEST_P(RandomArms, MassDotMinusTwoCoriolisIsSkewSymmetric) {

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <algorithm>
+#include <random>
 #include <tuple>
 
 #include "test_arms.hpp"
@@ -58,6 +59,35 @@ namespace impactsim::core {
 namespace {
 
 using testing::degrees;
+
+// A user's arm (issue 16, part 0): 4 unequal links with gravity, a wall
+// tilted 15°, rebound, tight unequal limits.
+Scenario users_arm(Preset preset) {
+  Scenario user = paper_scenario(preset);
+  user.arm.links = {Link::rod(0.9, 9), Link::rod(0.7, 6), Link::rod(0.5, 3), Link::rod(0.4, 2)};
+  user.arm.gravity = Vec2(0, -9.81);
+  user.theta0 = testing::degrees({100, -60, -40, -30});
+  user.controller.torque_limit = JointVec(4);
+  user.controller.torque_limit << 300, 200, 100, 50;
+  user.walls[0].point = Vec2(1.5, 0);
+  user.walls[0].normal = Vec2(-0.9659258262890683, 0.25881904510252074);
+  user.walls[0].restitution = 0.8;
+  user.trajectory.acceleration = Vec2(1.0, -0.5);
+  user.simulation.on_impact = OnImpact::rebound;
+  user.simulation.duration = 2.5;
+  return user;
+}
+
+// |a − b| ≤ 1e-12 · max(1, |b|).
+bool same_to_1e12(double a, double b) { return std::abs(a - b) <= 1e-12 * std::max(1.0, std::abs(b)); }
+
+::testing::AssertionResult same_vec(const char* what, const JointVec& a, const JointVec& b) {
+  if (a.size() != b.size()) return ::testing::AssertionFailure() << what << ": sizes differ";
+  for (int i = 0; i < a.size(); ++i)
+    if (!same_to_1e12(a[i], b[i]))
+      return ::testing::AssertionFailure() << what << "[" << i << "] " << a[i] << " against " << b[i];
+  return ::testing::AssertionSuccess();
+}
 
 // ---------------------------------------------------------------- the paper
 
@@ -174,21 +204,7 @@ TEST(Simulate, QpAndRobustPresetsKeepEveryTorqueWithinItsLimitOnEveryArm) {
   Scenario tilted = paper_scenario(Preset::qp);
   tilted.walls[0].normal = Vec2(-0.9396926207859084, 0.3420201433256687);
   arms.push_back(tilted);
-  // A user's arm (issue 16, part 0): 4 unequal links with gravity, a wall
-  // tilted 15°, rebound, tight unequal limits.
-  Scenario user = paper_scenario(Preset::qp);
-  user.arm.links = {Link::rod(0.9, 9), Link::rod(0.7, 6), Link::rod(0.5, 3), Link::rod(0.4, 2)};
-  user.arm.gravity = Vec2(0, -9.81);
-  user.theta0 = testing::degrees({100, -60, -40, -30});
-  user.controller.torque_limit = JointVec(4);
-  user.controller.torque_limit << 300, 200, 100, 50;
-  user.walls[0].point = Vec2(1.5, 0);
-  user.walls[0].normal = Vec2(-0.9659258262890683, 0.25881904510252074);
-  user.walls[0].restitution = 0.8;
-  user.trajectory.acceleration = Vec2(1.0, -0.5);
-  user.simulation.on_impact = OnImpact::rebound;
-  user.simulation.duration = 2.5;
-  arms.push_back(user);
+  arms.push_back(users_arm(Preset::qp));
   const std::size_t qp_arms = arms.size();
   for (std::size_t i = 0; i < qp_arms; ++i) {
     Scenario robust = arms[i];
@@ -212,6 +228,71 @@ TEST(Simulate, QpAndRobustPresetsKeepEveryTorqueWithinItsLimitOnEveryArm) {
   EXPECT_LT(qp.summary.first_impact->impulse, baseline.summary.first_impact->impulse);
   EXPECT_GT(qp.summary.branches.with(Term::floor), 0);
   EXPECT_EQ(qp.summary.task_over_limit_periods, 0);
+}
+
+TEST(Simulate, EveryPresetRunsTheSameOnTheFixedSizeAndTheGenericPath) {
+  // Arms of 2…7 joints, every preset: the paper's arm, the user's arm of
+  // 4 links, and random arms with gravity, a tilted wall and rebounds.
+  std::vector<Scenario> scenarios;
+  std::mt19937 rng(11);
+  for (Preset p : kPresets) {
+    scenarios.push_back(paper_scenario(p));
+    scenarios.push_back(users_arm(p));
+    for (int n : {2, 5, 7}) {
+      Scenario s = paper_scenario(p);
+      s.arm = testing::random_arm(n, rng, true);
+      double reach = 0.0;
+      for (const Link& l : s.arm.links) reach += l.length;
+      s.theta0 = JointVec::Constant(n, 2.4 / n);
+      s.theta0[0] = 0.3;
+      s.controller.torque_limit = JointVec::Constant(n, 400.0);
+      s.walls[0].point = Vec2(0.85 * reach, 0.0);
+      s.walls[0].normal = Vec2(-0.9659258262890683, 0.25881904510252074);
+      s.trajectory.acceleration = Vec2(1.5, -0.5);
+      s.simulation.on_impact = OnImpact::rebound;
+      s.simulation.duration = 1.5;
+      scenarios.push_back(s);
+    }
+  }
+  int impacts = 0;
+  for (std::size_t i = 0; i < scenarios.size(); ++i) {
+    const Scenario& s = scenarios[i];
+    SCOPED_TRACE("scenario " + std::to_string(i) + ", " + std::to_string(s.arm.dof()) + " joints, preset " +
+                 std::string(to_string(kPresets[i / 5])));
+    ASSERT_TRUE(validate(s).empty());
+    Simulator fast_sim(s, DynamicsPath::fastest), generic_sim(s, DynamicsPath::generic);
+    EXPECT_TRUE(fast_sim.fixed_size_dynamics());
+    EXPECT_FALSE(generic_sim.fixed_size_dynamics());
+    while (fast_sim.step()) {
+    }
+    while (generic_sim.step()) {
+    }
+    const Result fast = fast_sim.take_result(), generic = generic_sim.take_result();
+    EXPECT_EQ(fast.summary.end_reason, generic.summary.end_reason);
+    EXPECT_EQ(fast.summary.steps, generic.summary.steps);
+    EXPECT_EQ(fast.summary.impact_count, generic.summary.impact_count);
+    EXPECT_EQ(fast.summary.branches.periods, generic.summary.branches.periods);
+    EXPECT_TRUE(same_vec("peak_abs_tau", fast.summary.peak_abs_tau, generic.summary.peak_abs_tau));
+    ASSERT_EQ(fast.impacts.size(), generic.impacts.size());
+    for (std::size_t k = 0; k < fast.impacts.size(); ++k) {
+      EXPECT_TRUE(same_to_1e12(fast.impacts[k].time, generic.impacts[k].time)) << "impact " << k;
+      EXPECT_TRUE(same_to_1e12(fast.impacts[k].impulse, generic.impacts[k].impulse)) << "impact " << k;
+      EXPECT_TRUE(same_vec("theta_dot_after", fast.impacts[k].theta_dot_after, generic.impacts[k].theta_dot_after));
+    }
+    impacts += static_cast<int>(fast.impacts.size());
+    ASSERT_EQ(fast.samples.size(), generic.samples.size());
+    for (std::size_t k = 0; k < fast.samples.size(); ++k) {
+      const Sample a = fast.samples.at(k), b = generic.samples.at(k);
+      ASSERT_TRUE(same_to_1e12(a.t, b.t)) << "sample " << k;
+      ASSERT_TRUE(same_vec("theta", a.theta, b.theta)) << "sample " << k;
+      ASSERT_TRUE(same_vec("theta_dot", a.theta_dot, b.theta_dot)) << "sample " << k;
+      ASSERT_TRUE(same_vec("theta_ddot", a.theta_ddot, b.theta_ddot)) << "sample " << k;
+      ASSERT_TRUE(same_vec("tau", a.tau, b.tau)) << "sample " << k;
+      ASSERT_TRUE(same_to_1e12(a.h, b.h)) << "sample " << k;
+      ASSERT_EQ(a.terms, b.terms) << "sample " << k;
+    }
+  }
+  EXPECT_GT(impacts, static_cast<int>(scenarios.size()));  // rebounds: more than one impact per run
 }
 
 TEST(Simulate, WhereNoAdmissibleCommandTracksThePathTheQpSaysSo) {

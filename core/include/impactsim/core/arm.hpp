@@ -44,50 +44,94 @@ struct ArmModel {
   static ArmModel paper();
 };
 
+// The workspace's types for an arm of N joints: fixed-size when N is a
+// compile-time number (the fast path of 2…7 joints), fixed-capacity
+// (kMaxJoints) when N is Eigen::Dynamic. With N = Dynamic they are exactly
+// JointVec, JointMat, TaskJointMat and PointList.
+template <int N>
+struct ArmSizes {
+  static constexpr int max = N == Eigen::Dynamic ? kMaxJoints : N;
+  static constexpr int points = N == Eigen::Dynamic ? Eigen::Dynamic : N + 1;
+  using Vec = Eigen::Matrix<double, N, 1, Eigen::ColMajor, max, 1>;
+  using Mat = Eigen::Matrix<double, N, N, Eigen::ColMajor, max, max>;
+  using Task = Eigen::Matrix<double, 2, N, Eigen::ColMajor, 2, max>;
+  using Points = Eigen::Matrix<double, 2, points, Eigen::ColMajor, 2, max + 1>;
+};
+
 // Workspace for one arm. Sized once; every function below reuses it.
-struct ArmData {
-  explicit ArmData(const ArmModel& model);
+// ArmData (N = Dynamic) is the one the controller and every other part of
+// the core read; ArmDataT<2…7> is the fixed-size plant's (see plant.hpp).
+// The functions below are one algorithm for both.
+template <int N>
+struct ArmDataT {
+  using Vec = typename ArmSizes<N>::Vec;
+  using Mat = typename ArmSizes<N>::Mat;
+  using Task = typename ArmSizes<N>::Task;
+  using Points = typename ArmSizes<N>::Points;
+
+  explicit ArmDataT(const ArmModel& model);
 
   int n;
   // Kinematics (kinematics()).
-  JointVec abs_angle;     // φ_i = θ_1 + … + θ_i
-  PointList joints;       // p_0 (base) … p_n (tip)
-  TaskJointMat coms;      // centre of mass of each link
-  TaskJointMat jacobian;  // J, eq. 2
+  Vec abs_angle;   // φ_i = θ_1 + … + θ_i
+  Points joints;   // p_0 (base) … p_n (tip)
+  Task coms;       // centre of mass of each link
+  Task jacobian;   // J, eq. 2
   // Velocity-dependent kinematics (velocities()).
-  JointVec abs_rate;       // ω_i = θ̇_1 + … + θ̇_i
-  PointList joint_vel;     // velocity of p_0 … p_n
-  TaskJointMat com_vel;    // velocity of each centre of mass
+  Vec abs_rate;     // ω_i = θ̇_1 + … + θ̇_i
+  Points joint_vel;  // velocity of p_0 … p_n
+  Task com_vel;     // velocity of each centre of mass
   Vec2 jdot_qdot = Vec2::Zero();  // J̇θ̇
   // Dynamics (dynamics()).
-  JointMat mass;  // M(θ), eq. 4
-  JointVec bias;  // N(θ, θ̇): Coriolis, centripetal and gravity torques
-  CholeskyFactor mass_factor;  // M = L Lᵀ
+  Mat mass;  // M(θ), eq. 4
+  Vec bias;  // N(θ, θ̇): Coriolis, centripetal and gravity torques
+  CholeskyFactorT<N> mass_factor;  // M = Uᵀ D U
 
   // Scratch for the recursive algorithms.
-  TaskJointMat scratch_acc;  // linear acceleration of each centre of mass
-  TaskJointMat scratch_force;
+  Task scratch_acc;  // linear acceleration of each centre of mass
+  Task scratch_force;
+
+  // Every field of a workspace of another size for the same arm (the
+  // fixed-size plant hands its results to the controller's workspace).
+  template <int M>
+  void assign(const ArmDataT<M>& other);
 };
 
+using ArmData = ArmDataT<Eigen::Dynamic>;
+
 // Joint and centre-of-mass positions and the tip Jacobian J(θ).
-void kinematics(const ArmModel& model, ArmData& data, const JointVec& theta);
+template <int N>
+void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta);
 // Joint and centre-of-mass velocities and J̇θ̇. Needs kinematics() first.
-void velocities(const ArmModel& model, ArmData& data, const JointVec& theta_dot);
+template <int N>
+void velocities(const ArmModel& model, ArmDataT<N>& data,
+                const typename ArmSizes<N>::Vec& theta_dot);
 // M(θ) by the composite-rigid-body recursion and N(θ, θ̇) by recursive
 // Newton-Euler with θ̈ = 0, plus the Cholesky factor of M. Needs kinematics()
 // and velocities() first.
-void dynamics(const ArmModel& model, ArmData& data);
+template <int N>
+void dynamics(const ArmModel& model, ArmDataT<N>& data);
 // kinematics + velocities + dynamics.
-void compute_all(const ArmModel& model, ArmData& data, const JointVec& theta,
-                 const JointVec& theta_dot);
+template <int N>
+void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                 const typename ArmSizes<N>::Vec& theta_dot);
 
 // Recursive Newton-Euler inverse dynamics: τ = M(θ)θ̈ + N(θ, θ̇). Needs
 // kinematics() and velocities() at (θ, θ̇) first.
-void inverse_dynamics(const ArmModel& model, ArmData& data, const JointVec& theta_ddot,
-                      bool with_gravity, JointVec& tau);
+template <int N>
+void inverse_dynamics(const ArmModel& model, ArmDataT<N>& data,
+                      const typename ArmSizes<N>::Vec& theta_ddot, bool with_gravity,
+                      typename ArmSizes<N>::Vec& tau);
 
 // θ̈ = M⁻¹(τ − N). Needs dynamics() first.
-void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot);
+template <int N>
+void forward_dynamics(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& tau,
+                      typename ArmSizes<N>::Vec& theta_ddot);
+
+// The sizes compiled (explicitly instantiated in arm.cpp): the generic one
+// and the fixed sizes of the plant's fast path.
+inline constexpr int kMinFixedJoints = 2;
+inline constexpr int kMaxFixedJoints = 7;
 
 // Tip position only (no workspace needed): x = f(θ), eq. 1.
 Vec2 tip_position(const ArmModel& model, const JointVec& theta);

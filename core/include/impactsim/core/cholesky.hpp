@@ -1,5 +1,5 @@
-// Cholesky factorization M = Uᵀ U for the small symmetric positive-definite
-// matrices of the core. Plain loops over the actual size: for n ≲ 30 this is
+// Cholesky factorization M = Uᵀ D U (the square-root-free LDLᵀ form) for the
+// small symmetric positive-definite matrices of the core. Plain loops over the actual size: for n ≲ 30 this is
 // several times faster than Eigen's general-size LLT dispatch, and it never
 // allocates.
 #pragma once
@@ -10,31 +10,43 @@
 
 namespace impactsim::core {
 
-class CholeskyFactor {
+// N is the size when it is known at compile time (the fixed-size plant,
+// whose loops then unroll), Eigen::Dynamic otherwise.
+template <int N>
+class CholeskyFactorT {
  public:
-  explicit CholeskyFactor(int n = 0) : n_(n), u_(JointMat::Zero(n, n)), inv_diag_(JointVec::Zero(n)) {}
+  static constexpr int kMax = N == Eigen::Dynamic ? kMaxJoints : N;
+  using Vec = Eigen::Matrix<double, N, 1, Eigen::ColMajor, kMax, 1>;
+  using Mat = Eigen::Matrix<double, N, N, Eigen::ColMajor, kMax, kMax>;
 
-  // Factors the lower triangle of `a`. False if `a` is not positive definite.
-  bool compute(const JointMat& a) {
+  explicit CholeskyFactorT(int n = N == Eigen::Dynamic ? 0 : N)
+      : n_(n), u_(Mat::Zero(n, n)), inv_diag_(Vec::Zero(n)) {}
+
+  // Factors the lower triangle of `a` as M = Uᵀ D U (U unit upper
+  // triangular, D diagonal): no square roots, one division per column. False
+  // if `a` is not positive definite.
+  template <typename Matrix>
+  bool compute(const Matrix& a) {
     n_ = static_cast<int>(a.rows());
     u_.resize(n_, n_);
     inv_diag_.resize(n_);
     ok_ = true;
-    // u_ holds U = Lᵀ column-major, so that every inner loop runs down a column.
-    for (int j = 0; j < n_; ++j) {
+    const int n = size();
+    // u_ holds U column-major (every inner loop runs down a column); its
+    // strict lower part holds D U, the products the next columns reuse.
+    for (int j = 0; j < n; ++j) {
       double d = a(j, j);
-      for (int k = 0; k < j; ++k) d -= u_(k, j) * u_(k, j);
+      for (int k = 0; k < j; ++k) d -= u_(j, k) * u_(k, j);
       if (!(d > 0.0)) {
         ok_ = false;
         return false;
       }
-      const double ujj = std::sqrt(d);
-      u_(j, j) = ujj;
-      inv_diag_[j] = 1.0 / ujj;
-      for (int i = j + 1; i < n_; ++i) {
+      inv_diag_[j] = 1.0 / d;
+      for (int i = j + 1; i < n; ++i) {
         double s = a(i, j);
-        for (int k = 0; k < j; ++k) s -= u_(k, i) * u_(k, j);
-        u_(j, i) = s * inv_diag_[j];
+        for (int k = 0; k < j; ++k) s -= u_(i, k) * u_(k, j);
+        u_(i, j) = s;                  // (D U)_ji
+        u_(j, i) = s * inv_diag_[j];  // U_ji
       }
     }
     return true;
@@ -45,20 +57,21 @@ class CholeskyFactor {
   // b ← M⁻¹ b
   template <typename Vector>
   void solve_in_place(Vector& b) const {
-    for (int i = 0; i < n_; ++i) {  // Uᵀ y = b
+    const int n = size();
+    for (int i = 0; i < n; ++i) {  // Uᵀ y = b
       double s = b[i];
       for (int k = 0; k < i; ++k) s -= u_(k, i) * b[k];
-      b[i] = s * inv_diag_[i];
+      b[i] = s;
     }
-    for (int i = n_ - 1; i >= 0; --i) {  // U x = y
-      const double x = b[i] * inv_diag_[i];
-      b[i] = x;
+    for (int i = 0; i < n; ++i) b[i] *= inv_diag_[i];  // D z = y
+    for (int i = n - 1; i >= 0; --i) {  // U x = z
+      const double x = b[i];
       for (int k = 0; k < i; ++k) b[k] -= u_(k, i) * x;
     }
   }
 
-  JointVec solve(const JointVec& b) const {
-    JointVec x = b;
+  Vec solve(const Vec& b) const {
+    Vec x = b;
     solve_in_place(x);
     return x;
   }
@@ -72,11 +85,28 @@ class CholeskyFactor {
     }
   }
 
+  // The same factor held at another size (the fixed-size plant hands its
+  // factor to the controller's workspace).
+  template <int M>
+  void assign(const CholeskyFactorT<M>& other) {
+    n_ = other.n_;
+    u_ = other.u_;
+    inv_diag_ = other.inv_diag_;
+    ok_ = other.ok_;
+  }
+
  private:
+  template <int>
+  friend class CholeskyFactorT;
+  // The loops' bound: a constant the compiler unrolls when N is fixed.
+  int size() const { return N == Eigen::Dynamic ? n_ : N; }
+
   int n_;
-  JointMat u_;
-  JointVec inv_diag_;
+  Mat u_;
+  Vec inv_diag_;
   bool ok_ = false;
 };
+
+using CholeskyFactor = CholeskyFactorT<Eigen::Dynamic>;
 
 }  // namespace impactsim::core

@@ -4,6 +4,7 @@
 
 #include <memory>
 
+#include "impactsim/core/plant.hpp"
 #include "impactsim/core/result.hpp"
 #include "impactsim/core/scenario.hpp"
 
@@ -23,7 +24,10 @@ class Observer {
 // it to the end. The scenario must outlive the simulator.
 class Simulator {
  public:
-  explicit Simulator(const Scenario& scenario);
+  // `path`: the arm's dynamics on the compile-time-sized path where the
+  // arm's size has one (the default), or always on the generic one. Both
+  // give the same run to round-off (plant.hpp).
+  explicit Simulator(const Scenario& scenario, DynamicsPath path = DynamicsPath::fastest);
   ~Simulator();
   Simulator(Simulator&&) noexcept;
   Simulator& operator=(Simulator&&) noexcept;
@@ -36,12 +40,15 @@ class Simulator {
   // The result so far; once finished, with its run-health warnings.
   const Result& result() const;
   Result take_result();
+  // True when the run's dynamics are on the compile-time-sized path.
+  bool fixed_size_dynamics() const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 
-Result simulate(const Scenario& scenario, Observer* observer = nullptr);
+Result simulate(const Scenario& scenario, Observer* observer = nullptr,
+                DynamicsPath path = DynamicsPath::fastest);
 
 }  // namespace impactsim::core

@@ -1,0 +1,91 @@
+#include "impactsim/core/plant.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <string>
+
+#include "test_arms.hpp"
+
+namespace impactsim::core {
+namespace {
+
+// |a − b| ≤ 1e-12 · max(1, |b|), coefficient by coefficient.
+template <typename A, typename B>
+::testing::AssertionResult close(const char* what, const A& a, const B& b) {
+  if (a.rows() != b.rows() || a.cols() != b.cols())
+    return ::testing::AssertionFailure() << what << ": size " << a.rows() << "x" << a.cols()
+                                         << " against " << b.rows() << "x" << b.cols();
+  for (Eigen::Index i = 0; i < a.rows(); ++i)
+    for (Eigen::Index j = 0; j < a.cols(); ++j) {
+      const double x = a(i, j), y = b(i, j);
+      if (!(std::abs(x - y) <= 1e-12 * std::max(1.0, std::abs(y))))
+        return ::testing::AssertionFailure() << what << "(" << i << "," << j << ") = " << x
+                                             << " on the fixed-size path, " << y << " on the generic";
+    }
+  return ::testing::AssertionSuccess();
+}
+
+TEST(Plant, TheFixedSizePathIsTakenForTwoToSevenJointsAndTheGenericOneOtherwise) {
+  std::mt19937 rng(1);
+  for (int n = 1; n <= 9; ++n) {
+    const ArmModel arm = testing::random_arm(n, rng, true);
+    EXPECT_EQ(Plant::make(arm, DynamicsPath::fastest)->fixed_size(),
+              n >= kMinFixedJoints && n <= kMaxFixedJoints)
+        << n << " joints";
+    EXPECT_FALSE(Plant::make(arm, DynamicsPath::generic)->fixed_size()) << n << " joints";
+  }
+}
+
+TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
+  std::mt19937 rng(7);
+  for (int n = 1; n <= 9; ++n) {
+    for (int trial = 0; trial < 20; ++trial) {
+      SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
+      const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
+      const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
+                     tau = testing::random_vec(n, rng, 200.0);
+      auto fast = Plant::make(arm, DynamicsPath::fastest);
+      auto generic = Plant::make(arm, DynamicsPath::generic);
+      ArmData a(arm), b(arm);
+      // A workspace left at another state first: every field is rewritten.
+      fast->compute_all(JointVec::Constant(n, 0.4), JointVec::Constant(n, -1.0), a);
+      fast->compute_all(q, qd, a);
+      generic->compute_all(q, qd, b);
+      EXPECT_EQ(a.n, n);
+      EXPECT_TRUE(close("abs_angle", a.abs_angle, b.abs_angle));
+      EXPECT_TRUE(close("joints", a.joints, b.joints));
+      EXPECT_TRUE(close("coms", a.coms, b.coms));
+      EXPECT_TRUE(close("jacobian", a.jacobian, b.jacobian));
+      EXPECT_TRUE(close("abs_rate", a.abs_rate, b.abs_rate));
+      EXPECT_TRUE(close("joint_vel", a.joint_vel, b.joint_vel));
+      EXPECT_TRUE(close("com_vel", a.com_vel, b.com_vel));
+      EXPECT_TRUE(close("jdot_qdot", a.jdot_qdot, b.jdot_qdot));
+      EXPECT_TRUE(close("mass", a.mass, b.mass));
+      EXPECT_TRUE(close("bias", a.bias, b.bias));
+      ASSERT_TRUE(a.mass_factor.ok());
+      // The factor handed over solves as the generic one does.
+      EXPECT_TRUE(close("M^-1 tau", a.mass_factor.solve(tau), b.mass_factor.solve(tau)));
+      // One RK4 step under a held τ, on both paths.
+      JointVec a0(n);
+      b.mass_factor.solve_in_place(a0 = tau - b.bias);
+      JointVec th_fast, thd_fast, th_generic, thd_generic;
+      fast->rk4(q, qd, a0, tau, 1e-3, th_fast, thd_fast);
+      generic->rk4(q, qd, a0, tau, 1e-3, th_generic, thd_generic);
+      EXPECT_TRUE(close("rk4 theta", th_fast, th_generic));
+      EXPECT_TRUE(close("rk4 theta_dot", thd_fast, thd_generic));
+      // And it is a high-order step: two half steps land where the whole
+      // step does, to a millionth of the step's own change of θ̇.
+      JointVec th_mid, thd_mid, th_half, thd_half, a_mid(n);
+      generic->rk4(q, qd, a0, tau, 5e-4, th_mid, thd_mid);
+      ArmData mid(arm);
+      generic->compute_all(th_mid, thd_mid, mid);
+      mid.mass_factor.solve_in_place(a_mid = tau - mid.bias);
+      generic->rk4(th_mid, thd_mid, a_mid, tau, 5e-4, th_half, thd_half);
+      EXPECT_LT((thd_half - thd_generic).norm(), 1e-6 * (thd_generic - qd).norm());
+    }
+  }
+}
+
+}  // namespace
+}  // namespace impactsim::core
