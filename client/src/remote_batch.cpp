@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <ctime>
@@ -36,6 +37,16 @@ namespace impactsim::client {
 
 namespace {
 
+// How long to wait before asking again how a sweep stands: a quarter of the
+// time the rate so far says is left, between 5 ms and 100 ms.
+std::chrono::milliseconds poll_interval(std::chrono::steady_clock::duration elapsed, int finished, int total) {
+  using std::chrono::milliseconds;
+  if (finished <= 0) return milliseconds(20);
+  const double left = std::chrono::duration<double, std::milli>(elapsed).count() *
+                      static_cast<double>(total - finished) / finished;
+  return milliseconds(static_cast<long>(std::clamp(left / 4.0, 5.0, 100.0)));
+}
+
 // Submits the points as a sweep, follows it, and prints the table.
 int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::string> names,
                  const std::vector<v1::SweepAxis>& axes, std::ostream& out, std::ostream& err) {
@@ -62,6 +73,9 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
   grpc::Status st = client.call(&v1::Simulation::Stub::SubmitSweep, req, &sweep);
   if (!st.ok()) return report(st, c, err, client.draining());
   const bool tty = isatty(STDERR_FILENO);
+  // Polled often while the sweep is short of its end, at most every 100 ms:
+  // the wait is a quarter of what the rate so far says is left.
+  const auto started = std::chrono::steady_clock::now();
   while (sweep.finished() < sweep.total()) {
     if (tty) {
       char buf[96];
@@ -69,26 +83,51 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
                     sweep.finished(), sweep.total());
       err << buf << std::flush;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::this_thread::sleep_for(poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(),
+                                              sweep.total()));
     v1::GetSweepRequest get;
     get.set_sweep_id(sweep.sweep_id());
-    st = client.call(&v1::Simulation::Stub::GetSweep, get, &sweep);
+    get.set_progress_only(true);
+    v1::Sweep progress;
+    st = client.call(&v1::Simulation::Stub::GetSweep, get, &progress);
     if (!st.ok()) return report(st, c, err, client.draining());
+    sweep.set_finished(progress.finished());
   }
   if (tty) err << "\n";
   if (names.empty()) names.assign(sweep.axis_paths().begin(), sweep.axis_paths().end());
+  // The finished jobs, a page of rows per GetSweep; a row without its job
+  // (evicted by the server's retention) is asked for by GetJob, which says
+  // what became of it.
   std::vector<BatchRow> rows;
-  for (const v1::SweepRow& r : sweep.rows()) {
-    BatchRow row;
-    row.labels.assign(r.values().begin(), r.values().end());
-    v1::GetJobRequest get;
-    get.set_job_id(r.job_id());
-    v1::Job job;
-    st = client.call(&v1::Simulation::Stub::GetJob, get, &job);
+  rows.reserve(static_cast<std::size_t>(sweep.rows_size()));
+  for (int from = 0; from < sweep.rows_size();) {
+    v1::GetSweepRequest get;
+    get.set_sweep_id(sweep.sweep_id());
+    get.set_include_jobs(true);
+    get.set_jobs_from(from);
+    v1::Sweep page;
+    st = client.call(&v1::Simulation::Stub::GetSweep, get, &page);
     if (!st.ok()) return report(st, c, err, client.draining());
-    row.valid = true;
-    row.summary = summary_of(job);
-    rows.push_back(std::move(row));
+    // A server older than include_jobs sends no jobs_end: every row by GetJob.
+    const bool paged = page.rows_size() == sweep.rows_size() && page.jobs_end() > from;
+    if (!paged) page = sweep;
+    const int end = paged ? page.jobs_end() : sweep.rows_size();
+    for (int i = from; i < end; ++i) {
+      const v1::SweepRow& r = page.rows(i);
+      BatchRow row;
+      row.labels.assign(r.values().begin(), r.values().end());
+      v1::Job job = r.job();
+      if (!r.has_job()) {
+        v1::GetJobRequest one;
+        one.set_job_id(r.job_id());
+        st = client.call(&v1::Simulation::Stub::GetJob, one, &job);
+        if (!st.ok()) return report(st, c, err, client.draining());
+      }
+      row.valid = true;
+      row.summary = summary_of(job);
+      rows.push_back(std::move(row));
+    }
+    from = end;
   }
   return finish_batch(o, names, rows, out, err);
 }

@@ -67,6 +67,9 @@ struct JobManagerOptions {
   // replica renews it every min(1 s, lease / 3); a replica that stops
   // renewing for this long has its running jobs re-queued by the others.
   double lease_seconds = 10.0;
+  // GetSweep with include_jobs: about this many bytes of jobs per response,
+  // well under gRPC's 4 MiB message limit beside the rows themselves.
+  std::size_t sweep_page_bytes = std::size_t{1} << 20;
   // What the manager cannot return to a caller (a failed store write, jobs
   // the drain cancelled) and, at debug, each job's states. nullptr: stderr,
   // at info.
@@ -129,7 +132,10 @@ class JobManager {
   void set_change_hook(std::function<void(const std::string& job_id)> hook);
 
   Status submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep);
-  Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const;
+  // With `jobs_from`: rows from there on carry their finished job in full,
+  // up to kSweepJobsBytes of jobs; sweep.jobs_end says where they stopped.
+  Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep,
+                   std::optional<int> jobs_from = std::nullopt) const;
 
   // Validation and the server limits, without submitting.
   Status check(const v1::Scenario& scenario, core::Scenario* converted = nullptr) const;

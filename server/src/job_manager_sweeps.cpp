@@ -122,7 +122,34 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   return get_sweep(s.sweep_id(), sweep);
 }
 
-Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) const {
+namespace {
+
+// The rows from `from` on get their finished job (`job_of(row)`, null if
+// it has none) until `budget` bytes of them are spent; at least one row is
+// looked at, so that every request moves on.
+template <typename JobOf>
+Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, JobOf&& job_of) {
+  if (from < 0 || from > sweep.rows_size())
+    return {Code::invalid_argument, "invalid request",
+            {{"jobs_from", "must be between 0 and the sweep's " + std::to_string(sweep.rows_size()) +
+                               " rows, got " + std::to_string(from)}}};
+  std::size_t bytes = 0;
+  int end = from;
+  while (end < sweep.rows_size() && (end == from || bytes < budget)) {
+    v1::SweepRow& row = *sweep.mutable_rows(end++);
+    if (!terminal(row.state())) continue;
+    if (const v1::Job* job = job_of(row)) {
+      *row.mutable_job() = *job;
+      bytes += row.job().ByteSizeLong();
+    }
+  }
+  sweep.set_jobs_end(end);
+  return {};
+}
+
+}  // namespace
+
+Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from) const {
   if (shared_) {
     // Its points run at every replica: their states are the database's.
     std::optional<v1::Sweep> stored = shared_->get_sweep(sweep_id);
@@ -148,7 +175,11 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) cons
     }
     sweep.set_finished(finished);
     sweep.set_total(sweep.rows_size());
-    return {};
+    if (!jobs_from) return {};
+    return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, [&](const v1::SweepRow& row) -> const v1::Job* {
+      auto it = jobs.find(row.job_id());
+      return it == jobs.end() ? nullptr : &it->second;
+    });
   }
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);
@@ -166,7 +197,12 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep) cons
   }
   sweep.set_finished(finished);
   sweep.set_total(sweep.rows_size());
-  return {};
+  if (!jobs_from) return {};
+  // An evicted job has no row job: GetJob says what became of it.
+  return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, [&](const v1::SweepRow& row) -> const v1::Job* {
+    auto rec = find(row.job_id());
+    return rec && !rec->damaged ? &rec->job : nullptr;
+  });
 }
 
 }  // namespace impactsim::server

@@ -137,7 +137,14 @@ Status check_request(const v1::CancelJobRequest& request) {
 }
 
 Status check_request(const v1::GetSweepRequest& request) {
-  return request.sweep_id().empty() ? missing("sweep_id") : Status{};
+  if (request.sweep_id().empty()) return missing("sweep_id");
+  if (request.jobs_from() != 0 && !request.include_jobs())
+    return Status::error(Code::invalid_argument, "jobs_from: only with include_jobs, got " +
+                                                     std::to_string(request.jobs_from()));
+  if (request.progress_only() && request.include_jobs())
+    return Status::error(Code::invalid_argument, "progress_only: a progress-only request has no rows to carry jobs "
+                                                 "(include_jobs is set too)");
+  return {};
 }
 
 Status check_request(const v1::EvaluateStateRequest& request, const Limits& limits,

@@ -461,7 +461,11 @@ grpc::Status SimulationService::GetSweep(grpc::ServerContext* ctx, const v1::Get
                                          v1::Sweep* out) {
   if (auto a = authorize(ctx); !a.ok()) return finish(ctx, "GetSweep", a);
   if (Status s = check_request(*req); !s.ok()) return finish(ctx, "GetSweep", s);
-  return finish(ctx, "GetSweep", jobs_.get_sweep(req->sweep_id(), *out));
+  std::optional<int> jobs_from;
+  if (req->include_jobs()) jobs_from = req->jobs_from();
+  Status st = jobs_.get_sweep(req->sweep_id(), *out, jobs_from);
+  if (st.ok() && req->progress_only()) out->clear_rows();
+  return finish(ctx, "GetSweep", st);
 }
 
 }  // namespace impactsim::server

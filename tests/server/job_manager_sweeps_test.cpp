@@ -75,6 +75,66 @@ TEST_F(JobManagerTest, SweepRowsMatchInProcessRuns) {
   EXPECT_NE(impulses[0], impulses[2]);
 }
 
+TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
+  JobManagerOptions o = options(2);
+  o.sweep_page_bytes = 64 << 10;
+  ASSERT_NO_FATAL_FAILURE(start(o));
+  // 800 short points: more than one page of jobs (64 KiB each here).
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = schema::to_proto(core::paper_scenario(core::Preset::baseline));
+  req.mutable_scenario()->mutable_simulation()->set_duration(0.01);
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("controller.kappa");
+  axis->set_start(0);
+  axis->set_stop(1000);
+  axis->set_count(800);
+  v1::Sweep sweep;
+  ASSERT_TRUE(m().submit_sweep(req, sweep).ok());
+  // While points are still queued or running, they come without a job.
+  v1::Sweep early;
+  ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early, 0).ok());
+  for (int i = 0; i < early.jobs_end(); ++i)
+    EXPECT_EQ(early.rows(i).has_job(), early.rows(i).state() == v1::JOB_STATE_SUCCEEDED) << "row " << i;
+  const auto deadline = std::chrono::steady_clock::now() + kPatience;
+  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(5ms);
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), sweep).ok());
+  }
+  ASSERT_EQ(sweep.finished(), 800);
+  EXPECT_FALSE(sweep.rows(0).has_job()) << "without jobs_from, rows carry no jobs";
+  int pages = 0, with_job = 0;
+  for (int from = 0; from < 800; ++pages) {
+    v1::Sweep page;
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), page, from).ok());
+    ASSERT_GT(page.jobs_end(), from);
+    ASSERT_LE(page.jobs_end(), 800);
+    std::size_t job_bytes = 0;
+    for (const v1::SweepRow& row : page.rows()) job_bytes += row.job().ByteSizeLong();
+    EXPECT_LT(job_bytes, (64u << 10) + 4096) << "the budget, overshot by one job at most";
+    for (int i = 0; i < page.rows_size(); ++i) {
+      const v1::SweepRow& row = page.rows(i);
+      ASSERT_EQ(row.has_job(), i >= from && i < page.jobs_end()) << "row " << i;
+      if (!row.has_job()) continue;
+      ++with_job;
+      v1::Job job;
+      ASSERT_TRUE(m().get(row.job_id(), job).ok());
+      EXPECT_EQ(row.job().SerializeAsString(), job.SerializeAsString()) << "row " << i << ": GetJob's job";
+    }
+    from = page.jobs_end();
+  }
+  EXPECT_EQ(with_job, 800);
+  EXPECT_GE(pages, 3) << "800 jobs are several pages of 64 KiB";
+  v1::Sweep page;
+  EXPECT_TRUE(m().get_sweep(sweep.sweep_id(), page, 800).ok());
+  EXPECT_EQ(page.jobs_end(), 800);
+  const Status past = m().get_sweep(sweep.sweep_id(), page, 801);
+  EXPECT_EQ(past.code, Code::invalid_argument);
+  ASSERT_EQ(past.issues.size(), 1u);
+  EXPECT_EQ(past.issues[0].path, "jobs_from");
+  EXPECT_EQ(past.issues[0].message, "must be between 0 and the sweep's 800 rows, got 801");
+  EXPECT_EQ(m().get_sweep(sweep.sweep_id(), page, -1).code, Code::invalid_argument);
+}
+
 TEST_F(JobManagerTest, SweepWithAnInvalidPointQueuesNothing) {
   ASSERT_NO_FATAL_FAILURE(start(options(1)));
   v1::SubmitSweepRequest req;

@@ -28,6 +28,25 @@ TEST(RequestChecks, MissingFieldsAreNamed) {
   EXPECT_TRUE(check_request(r).ok());
 }
 
+TEST(RequestChecks, GetSweepsJobsAndProgressOptionsAreChecked) {
+  v1::GetSweepRequest r;
+  r.set_sweep_id("s");
+  EXPECT_TRUE(check_request(r).ok());
+  r.set_jobs_from(3);
+  Status st = check_request(r);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_EQ(st.message, "jobs_from: only with include_jobs, got 3");
+  r.set_include_jobs(true);
+  EXPECT_TRUE(check_request(r).ok());
+  r.set_progress_only(true);
+  st = check_request(r);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_EQ(st.message.rfind("progress_only: ", 0), 0u) << st.message;
+  r.set_include_jobs(false);
+  r.set_jobs_from(0);
+  EXPECT_TRUE(check_request(r).ok());
+}
+
 TEST(RequestChecks, ScenarioAgainstTheLimitsNamesTheFieldAndTheFlag) {
   Limits limits;
   core::Scenario s;
