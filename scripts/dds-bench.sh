@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Live-state figures (a benchmark, not a test), all on loopback:
 #  1. impactsim's joint-state topic: samples/s to a subscriber process and
-#     publish→receive latency (build/tests/dds_bench), with and without the
-#     ROS 2 mirror;
+#     publish→receive latency (build/tests/dds_bench), with the ROS 2 mirror
+#     (not written while no ROS 2 reader listens), without it, and with a
+#     ROS 2 reader too (both topics carry every sample);
 #  2. ddsperf (cyclonedds-tools) with the same payload size in the same run,
 #     and the ratio;
 #  3. real-time pacing: the wall-clock span of a job streamed with
@@ -21,6 +22,9 @@ ours_ros=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain")
 echo "$ours_ros"
 ours=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain" --no-ros)
 echo "$ours"
+# Both topics read: every sample crosses loopback twice.
+ours_both=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain" --ros-reader)
+echo "$ours_both"
 
 echo "== ddsperf, 200-byte samples, same loopback configuration, 5 s"
 export CYCLONEDDS_URI="file://$PWD/deploy/dds/cyclonedds-loopback.xml"
@@ -32,7 +36,7 @@ unset CYCLONEDDS_URI
 perf_rate=$(grep -o 'rate [0-9.]* kS/s' "$out/sub.txt" | awk '{print $2}' | sort -n | tail -1)
 echo "ddsperf: best one-second rate ${perf_rate} kS/s"
 rate_of() { echo "$1" | grep -o '[0-9.]* kS/s' | awk '{print $1}'; }
-for line in "$ours_ros" "$ours"; do
+for line in "$ours_ros" "$ours" "$ours_both"; do
   r=$(rate_of "$line")
   awk -v a="$r" -v b="$perf_rate" -v l="$line" 'BEGIN { printf "ratio to ddsperf: %.0f %%  (%s)\n", 100 * a / b, substr(l, 12, 40) }'
 done

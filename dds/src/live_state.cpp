@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <atomic>
 #include <mutex>
 #include <set>
 
@@ -71,14 +72,36 @@ dds_qos_t* status_qos() {
 }
 
 
+// A sequence over the vector's own doubles: dds_write reads them and keeps
+// nothing (_release false), so nothing is copied.
 template <typename V>
-dds_sequence_double seq_of(const V& v, int n, std::vector<double>& storage) {
-  storage.assign(v.data(), v.data() + n);
+dds_sequence_double seq_of(const V& v, int n) {
   dds_sequence_double s;
   s._maximum = s._length = static_cast<uint32_t>(n);
-  s._buffer = storage.data();
+  s._buffer = const_cast<double*>(v.data());
   s._release = false;
   return s;
+}
+
+// The readers a writer is matched with, kept by Cyclone's listener thread.
+void on_publication_matched(dds_entity_t, const dds_publication_matched_status_t status, void* arg) {
+  static_cast<std::atomic<int>*>(arg)->store(static_cast<int>(status.current_count), std::memory_order_relaxed);
+}
+
+// A writer whose matched readers are counted into `matched`.
+dds_entity_t counted_writer(dds_entity_t participant, dds_entity_t topic, const dds_qos_t* qos,
+                            std::atomic<int>& matched) {
+  dds_listener_t* l = dds_create_listener(&matched);
+  dds_lset_publication_matched(l, on_publication_matched);
+  const dds_entity_t w = dds_create_writer(participant, topic, qos, l);
+  dds_delete_listener(l);
+  if (w > 0) {
+    // Matches made before the listener was attached.
+    dds_publication_matched_status_t st;
+    if (dds_get_publication_matched_status(w, &st) == DDS_RETCODE_OK)
+      matched.store(static_cast<int>(st.current_count), std::memory_order_relaxed);
+  }
+  return w;
 }
 
 std::vector<double> vec_of(const dds_sequence_double& s) {
@@ -121,6 +144,11 @@ std::int64_t now_ns() {
 
 struct Publisher::Impl {
   dds_entity_t participant = 0, state = 0, status = 0, ros = 0;
+  // Readers matched with the state and the ROS 2 writers. Both topics are
+  // VOLATILE: a state written while no reader is matched reaches no one, now
+  // or later, so it is not written at all (issue 13: the mirror costs
+  // nothing while no ROS 2 node listens).
+  std::atomic<int> state_readers{0}, ros_readers{0};
   // "joint1" … "joint32", built once: ROS 2 JointState names.
   std::vector<std::string> names;
   std::vector<char*> name_ptrs;
@@ -148,8 +176,8 @@ std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& erro
   if (!create_topics(d.participant, t, error)) return nullptr;
   dds_qos_t* sq = state_qos(o, true);
   dds_qos_t* jq = status_qos();
-  d.state = dds_create_writer(d.participant, t.state, sq, nullptr);
-  d.ros = o.ros_writer ? dds_create_writer(d.participant, t.ros, sq, nullptr) : 0;
+  d.state = counted_writer(d.participant, t.state, sq, d.state_readers);
+  d.ros = o.ros_writer ? counted_writer(d.participant, t.ros, sq, d.ros_readers) : 0;
   d.status = dds_create_writer(d.participant, t.status, jq, nullptr);
   dds_delete_qos(sq);
   dds_delete_qos(jq);
@@ -165,15 +193,17 @@ Publisher::~Publisher() = default;
 void Publisher::publish_state(const std::string& job_id, std::int64_t index, const core::Sample& s,
                               double progress) {
   const int n = static_cast<int>(s.theta.size());
-  std::vector<double> b_theta, b_theta_dot, b_tau;
+  const bool to_state = impl_->state_readers.load(std::memory_order_relaxed) > 0;
+  const bool to_ros = impl_->ros != 0 && impl_->ros_readers.load(std::memory_order_relaxed) > 0;
+  if (!to_state && !to_ros) return;
   impactsim_dds_JointState msg{};
   msg.job_id = const_cast<char*>(job_id.c_str());
   msg.sample_index = index;
   msg.sim_time = s.t;
   msg.wall_time_ns = now_ns();
-  msg.theta = seq_of(s.theta, n, b_theta);
-  msg.theta_dot = seq_of(s.theta_dot, n, b_theta_dot);
-  msg.tau = seq_of(s.tau, n, b_tau);
+  msg.theta = seq_of(s.theta, n);
+  msg.theta_dot = seq_of(s.theta_dot, n);
+  msg.tau = seq_of(s.tau, n);
   msg.x[0] = s.x.x();
   msg.x[1] = s.x.y();
   msg.xdot[0] = s.xdot.x();
@@ -182,8 +212,8 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   msg.kappa = s.kappa;
   msg.terms_added = s.terms;
   msg.progress = progress;
-  dds_write(impl_->state, &msg);
-  if (impl_->ros == 0) return;
+  if (to_state) dds_write(impl_->state, &msg);
+  if (!to_ros) return;
 
   // ROS 2 sensor_msgs/JointState: frame_id carries the job id.
   sensor_msgs_msg_dds__JointState_ ros{};
@@ -198,6 +228,9 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   ros.effort = msg.tau;
   dds_write(impl_->ros, &ros);
 }
+
+int Publisher::state_readers() const { return impl_->state_readers.load(std::memory_order_relaxed); }
+int Publisher::ros_readers() const { return impl_->ros_readers.load(std::memory_order_relaxed); }
 
 void Publisher::end_states(const std::string& job_id) {
   impactsim_dds_JointState key{};

@@ -25,9 +25,16 @@ int main(int argc, char** argv) {
   app.add_option("--samples", samples, "Samples to publish (bounded)")->check(CLI::Range(1LL, 10000000LL))->capture_default_str();
   app.add_option("--domain", domain, "DDS domain id")->capture_default_str();
   app.add_flag("--best-effort", best_effort, "BEST_EFFORT instead of RELIABLE");
-  bool no_ros = false;
+  bool no_ros = false, ros_reader = false;
   app.add_flag("--no-ros", no_ros, "Do not mirror the samples to the ROS 2 topic (one write per sample)");
+  app.add_flag("--ros-reader", ros_reader,
+               "The subscriber reads the ROS 2 mirror too (both topics carry every sample; without a ROS 2 "
+               "reader the mirror is not written)");
   CLI11_PARSE(app, argc, argv);
+  if (no_ros && ros_reader) {
+    std::fprintf(stderr, "dds_bench: --ros-reader needs the mirror (drop --no-ros)\n");
+    return 2;
+  }
   dds::Options o;
   o.domain = domain;
   o.best_effort_state = best_effort;
@@ -39,7 +46,9 @@ int main(int argc, char** argv) {
   const pid_t child = fork();  // before any DDS initialisation in this process
   if (child == 0) {
     std::string error;
-    auto sub = dds::Subscriber::create(o, error);
+    dds::Options so = o;
+    so.ros_reader = ros_reader;
+    auto sub = dds::Subscriber::create(so, error);
     if (!sub) {
       std::fprintf(stderr, "dds_bench: %s\n", error.c_str());
       _exit(1);
@@ -49,10 +58,10 @@ int main(int argc, char** argv) {
     if (write(ready[1], &r, 1) != 1) _exit(1);
     std::vector<double> latency_us;
     latency_us.reserve(static_cast<std::size_t>(samples));
-    long long got = 0;
+    long long got = 0, got_ros = 0;
     std::chrono::steady_clock::time_point first{}, last{};
     auto idle_since = std::chrono::steady_clock::now();
-    while (got < samples) {
+    while (got < samples || (ros_reader && got_ros < samples)) {
       if (sub->wait(std::chrono::milliseconds(100))) idle_since = std::chrono::steady_clock::now();
       for (const dds::StateRecord& s : sub->take_states()) {
         const auto now = std::chrono::steady_clock::now();
@@ -61,6 +70,7 @@ int main(int argc, char** argv) {
         latency_us.push_back(static_cast<double>(dds::now_ns() - s.wall_time_ns) / 1000.0);
         ++got;
       }
+      if (ros_reader) got_ros += static_cast<long long>(sub->take_ros_states().size());
       if (std::chrono::steady_clock::now() - idle_since > std::chrono::seconds(3)) break;  // stops by itself
     }
     std::sort(latency_us.begin(), latency_us.end());
@@ -68,11 +78,15 @@ int main(int argc, char** argv) {
     auto pct = [&](double p) {
       return latency_us.empty() ? 0.0 : latency_us[std::min(latency_us.size() - 1, static_cast<std::size_t>(p * latency_us.size()))];
     };
-    std::printf("dds_bench: %s%s, %lld of %lld samples received (%lld lost), %.1f kS/s, latency p50 %.1f us, p99 %.1f us\n",
-                best_effort ? "best effort" : "reliable", no_ros ? ", no ROS 2 mirror" : ", with the ROS 2 mirror", got, samples, samples - got,
+    const char* mirror = no_ros ? ", no ROS 2 mirror" : ros_reader ? ", with the ROS 2 mirror read too" : ", with the ROS 2 mirror";
+    std::printf("dds_bench: %s%s, %lld of %lld samples received (%lld lost), %.1f kS/s, latency p50 %.1f us, p99 %.1f us",
+                best_effort ? "best effort" : "reliable", mirror, got, samples, samples - got,
                 span > 0 ? got / span / 1000.0 : 0.0, pct(0.5), pct(0.99));
+    if (ros_reader) std::printf("; ROS 2 topic: %lld of %lld samples", got_ros, samples);
+    std::printf("\n");
     std::fflush(stdout);
-    _exit(got == samples || best_effort ? 0 : 1);
+    const bool all = got == samples && (!ros_reader || got_ros == samples);
+    _exit(all || best_effort ? 0 : 1);
   }
   std::string error;
   auto pub = dds::Publisher::create(o, error);

@@ -103,6 +103,51 @@ TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
     EXPECT_EQ(statuses.back().term_names[static_cast<std::size_t>(t.term)], t.name);
 }
 
+TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
+  Options o;
+  o.domain = test_domain(3);
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  EXPECT_EQ(pub->state_readers(), 0);
+  EXPECT_EQ(pub->ros_readers(), 0);
+  for (int i = 0; i < 10; ++i) pub->publish_state("job-x", i, sample(i * 1e-3, 3), 0.1);  // to no one
+  // A reader of the state topic alone: the mirror stays unwritten.
+  auto sub = Subscriber::create(o, error);
+  ASSERT_TRUE(sub) << error;
+  ASSERT_TRUE(eventually([&] { return pub->state_readers() == 1; }));
+  EXPECT_EQ(pub->ros_readers(), 0);
+  for (int i = 0; i < 100; ++i) pub->publish_state("job-y", i, sample(i * 1e-3, 3), 0.2);
+  std::vector<StateRecord> states;
+  ASSERT_TRUE(eventually([&] {
+    sub->wait(10ms);
+    for (auto& s : sub->take_states()) states.push_back(std::move(s));
+    return states.size() >= 100;
+  })) << states.size();
+  EXPECT_EQ(states.size(), 100u);
+  EXPECT_EQ(states.front().job_id, "job-y");
+  EXPECT_EQ(states.front().sample_index, 0);
+  // A ROS 2 reader joins: both topics are written.
+  Options ro = o;
+  ro.ros_reader = true;
+  auto ros_sub = Subscriber::create(ro, error);
+  ASSERT_TRUE(ros_sub) << error;
+  ASSERT_TRUE(eventually([&] { return pub->ros_readers() == 1 && pub->state_readers() == 2; }));
+  for (int i = 0; i < 50; ++i) pub->publish_state("job-z", i, sample(i * 1e-3, 3), 0.3);
+  std::vector<StateRecord> ros;
+  ASSERT_TRUE(eventually([&] {
+    ros_sub->wait(10ms);
+    for (auto& s : ros_sub->take_ros_states()) ros.push_back(std::move(s));
+    return ros.size() >= 50;
+  })) << ros.size();
+  EXPECT_EQ(ros.size(), 50u);
+  EXPECT_EQ(ros.front().job_id, "job-z");
+  // And the readers gone, the counts go back to 0.
+  sub.reset();
+  ros_sub.reset();
+  EXPECT_TRUE(eventually([&] { return pub->state_readers() == 0 && pub->ros_readers() == 0; }));
+}
+
 TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
   Options o;
   o.domain = test_domain(2);

@@ -95,6 +95,11 @@ class Publisher {
   // the writer's per-instance history (KEEP_LAST depth slots) is released.
   // Samples already written are still delivered.
   void end_states(const std::string& job_id);
+  // Readers matched with the state and the ROS 2 writers. Both topics are
+  // VOLATILE, so a state is written to each only while it has a reader:
+  // with nobody listening, publish_state costs nothing.
+  int state_readers() const;
+  int ros_readers() const;
 
  private:
   Publisher() = default;
