@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Regenerates BENCHMARKS.md: core (Google Benchmark), server load (1, 8 and
-# 16 clients), live state beside ddsperf, sweep throughput over 1-3 servers,
+# Regenerates BENCHMARKS.md: core (Google Benchmark, DART as its peer when
+# built with it), the service against in-process sweeps, server load (1, 8
+# and 16 clients), live state beside ddsperf, sweep throughput over 1-3 servers,
 # the 10,000-job load test, with the machine's facts. Needs a build (scripts/build.sh). Bounded: a few
 # minutes on 2 cores. All traffic on loopback.
 set -euo pipefail
@@ -38,6 +39,40 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
           print "- no DART peer in this build (apt-get install libdart-dev, then rebuild core_bench)"
       }
     }' "$tmp/core.txt"
+  echo
+  echo "## Service against in-process (\`impactctl sweep\` of the paper baseline through one server, SQLite file store, DDS on with no subscriber, against \`sweep --local\`; three rounds each)"
+  echo
+  mkdir -p "$tmp/svc"
+  "$build/server/impactsim-server" --listen 127.0.0.1:0 --port-file "$tmp/svc/port" --store "$tmp/svc/jobs.db" \
+    --dds-domain 93 --log-level warn &
+  svc_pid=$!
+  for _ in $(seq 1 100); do [ -s "$tmp/svc/port" ] && break; sleep 0.1; done
+  svc="127.0.0.1:$(cat "$tmp/svc/port")"
+  rate() {  # jobs/s of one impactctl sweep: rate JOBS ARGS...
+    local jobs=$1 start end
+    shift
+    start=$(date +%s.%N)
+    "$build/client/impactctl" "$@" > /dev/null 2>&1
+    end=$(date +%s.%N)
+    awk -v n="$jobs" -v s="$start" -v e="$end" 'BEGIN { printf "%.0f", n / (e - s) }'
+  }
+  median3() { printf '%s\n' "$@" | sort -n | sed -n 2p; }
+  echo "| samples stored | jobs | server jobs/s | --local jobs/s | ratio of medians |"
+  echo "|---|---|---|---|---|"
+  for mode in "summaries 1000 simulation.sample_every=1000" "every 300 simulation.sample_every=1"; do
+    set -- $mode
+    srv=() loc=()
+    for _ in 1 2 3; do
+      srv+=("$(rate "$2" --server "$svc" sweep examples/paper-baseline.yaml --set "$3" --axis "controller.kappa=0:10000:$2")")
+      loc+=("$(rate "$2" sweep examples/paper-baseline.yaml --local --set "$3" --axis "controller.kappa=0:10000:$2")")
+    done
+    s_med=$(median3 "${srv[@]}")
+    l_med=$(median3 "${loc[@]}")
+    awk -v m="$1" -v n="$2" -v s="${srv[*]}" -v l="${loc[*]}" -v sm="$s_med" -v lm="$l_med" \
+      'BEGIN { printf "| %s | %d | %s | %s | %.0f %% |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, 100 * sm / lm }'
+  done
+  kill "$svc_pid" 2>/dev/null || true
+  wait "$svc_pid" 2>/dev/null || true
   echo
   echo "## Server load (\`$build/tests/load_bench\`, client and server on the same cores)"
   echo

@@ -1,5 +1,7 @@
 #include "impactsim/core/arm.hpp"
 
+#include "impactsim/core/sincos.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -68,7 +70,8 @@ void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSize
   for (int i = 0; i < n; ++i) {
     phi += theta[i];
     data.abs_angle[i] = phi;
-    const Vec2 u(std::cos(phi), std::sin(phi));
+    Vec2 u;
+    sin_cos(phi, u.y(), u.x());
     const Vec2 base = data.joints.col(i);
     data.coms.col(i) = base + model.links[i].com * u;
     data.joints.col(i + 1) = base + model.links[i].length * u;
@@ -204,7 +207,9 @@ Vec2 tip_position(const ArmModel& model, const JointVec& theta) {
   Vec2 x = Vec2::Zero();
   for (int i = 0; i < model.dof(); ++i) {
     phi += theta[i];
-    x += model.links[i].length * Vec2(std::cos(phi), std::sin(phi));
+    Vec2 u;
+    sin_cos(phi, u.y(), u.x());
+    x += model.links[i].length * u;
   }
   return x;
 }

@@ -1,0 +1,49 @@
+// sin and cos of one angle together, for the arm's kinematics: the angles
+// of a planar chain are moderate (|x| < 1e5 rad), where a Cody–Waite
+// reduction by π/2 and fdlibm's minimax kernels on [−π/4, π/4] (Sun
+// Microsystems' fdlibm 5.3, __kernel_sin / __kernel_cos) are within an ulp
+// or so of the correctly rounded values, in a fraction of libm's
+// instructions (its sincos costs ~160 instructions a call here, a sixth of
+// a control period's dynamics). Larger or non-finite angles go to libm.
+#pragma once
+
+#include <cmath>
+
+namespace impactsim::core {
+
+inline void sin_cos(double x, double& s, double& c) {
+  if (!(std::abs(x) < 1.0e5)) {  // also NaN and ±inf
+    s = std::sin(x);
+    c = std::cos(x);
+    return;
+  }
+  // x = k·π/2 + y, |y| ≤ π/4 (to round-off). π/2 in three parts of 33 bits,
+  // so that k·part is exact for |k| < 2^20, and the tail of the third.
+  constexpr double kTwoOverPi = 6.36619772367581382433e-01;
+  constexpr double kPio2_1 = 1.57079632673412561417e+00;   // 0x3FF921FB54400000
+  constexpr double kPio2_2 = 6.07710050630396597660e-11;   // 0x3DD0B4611A600000
+  constexpr double kPio2_2t = 2.02226624879595063154e-21;  // π/2 − (kPio2_1 + kPio2_2)
+  const double k = std::floor(x * kTwoOverPi + 0.5);
+  const double y = ((x - k * kPio2_1) - k * kPio2_2) - k * kPio2_2t;
+  const double z = y * y;
+  // __kernel_sin(y, 0, 0): y + y³·P(z).
+  constexpr double S1 = -1.66666666666666324348e-01, S2 = 8.33333333332248946124e-03,
+                   S3 = -1.98412698298579493134e-04, S4 = 2.75573137070700676789e-06,
+                   S5 = -2.50507602534068634195e-08, S6 = 1.58969099521155010221e-10;
+  const double sin_y = y + y * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+  // __kernel_cos(y, 0): 1 − z/2 + z²·Q(z), the 1 − z/2 split as fdlibm does.
+  constexpr double C1 = 4.16666666666666019037e-02, C2 = -1.38888888888741095749e-03,
+                   C3 = 2.48015872894767294178e-05, C4 = -2.75573143513906633035e-07,
+                   C5 = 2.08757232129817482790e-09, C6 = -1.13596475577881948265e-11;
+  const double r = z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))));
+  const double hz = 0.5 * z, w = 1.0 - hz;
+  const double cos_y = w + (((1.0 - w) - hz) + z * r);
+  switch (static_cast<long>(k) & 3) {
+    case 0: s = sin_y; c = cos_y; break;
+    case 1: s = cos_y; c = -sin_y; break;
+    case 2: s = -sin_y; c = -cos_y; break;
+    default: s = -cos_y; c = sin_y; break;
+  }
+}
+
+}  // namespace impactsim::core
