@@ -48,11 +48,14 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   svc_pid=$!
   for _ in $(seq 1 100); do [ -s "$tmp/svc/port" ] && break; sleep 0.1; done
   svc="127.0.0.1:$(cat "$tmp/svc/port")"
-  rate() {  # jobs/s of one impactctl sweep: rate JOBS ARGS...
+  rate() {  # jobs/s of one impactctl sweep, or "failed": rate JOBS ARGS...
     local jobs=$1 start end
     shift
     start=$(date +%s.%N)
-    "$build/client/impactctl" "$@" > /dev/null 2>&1
+    if ! "$build/client/impactctl" "$@" > /dev/null 2>&1; then
+      echo failed
+      return
+    fi
     end=$(date +%s.%N)
     awk -v n="$jobs" -v s="$start" -v e="$end" 'BEGIN { printf "%.0f", n / (e - s) }'
   }

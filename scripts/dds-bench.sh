@@ -17,14 +17,20 @@ samples=${SAMPLES:-200000}
 out=$(mktemp -d)
 trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$out"' EXIT
 
-echo "== impactsim joint states ($samples samples, 3 joints, ~190 bytes each)"
-ours_ros=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain")
-echo "$ours_ros"
-ours=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain" --no-ros)
-echo "$ours"
-# Both topics read: every sample crosses loopback twice.
-ours_both=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain" --ros-reader)
-echo "$ours_both"
+echo "== impactsim joint states ($samples samples, 3 joints, ~190 bytes each; three rounds, interleaved)"
+# Mirror on (written only while a ROS 2 reader listens: none here), off,
+# and read too (both topics carry every sample). The runs swing ±20 % on
+# this shared machine, so each mode runs three times and its median counts.
+modes=("" "--no-ros" "--ros-reader")
+names=("with the ROS 2 mirror (no ROS 2 reader)" "without the ROS 2 mirror" "with the ROS 2 mirror read too (per topic)")
+declare -A rates
+for round in 1 2 3; do
+  for m in 0 1 2; do
+    line=$("$build/tests/dds_bench" --samples "$samples" --domain "$domain" ${modes[$m]})
+    echo "$line"
+    rates[$m]+="$(echo "$line" | grep -o '[0-9.]* kS/s' | head -1 | awk '{print $1}') "
+  done
+done
 
 echo "== ddsperf, 200-byte samples, same loopback configuration, 5 s"
 export CYCLONEDDS_URI="file://$PWD/deploy/dds/cyclonedds-loopback.xml"
@@ -35,10 +41,10 @@ wait || true
 unset CYCLONEDDS_URI
 perf_rate=$(grep -o 'rate [0-9.]* kS/s' "$out/sub.txt" | awk '{print $2}' | sort -n | tail -1)
 echo "ddsperf: best one-second rate ${perf_rate} kS/s"
-rate_of() { echo "$1" | grep -o '[0-9.]* kS/s' | awk '{print $1}'; }
-for line in "$ours_ros" "$ours" "$ours_both"; do
-  r=$(rate_of "$line")
-  awk -v a="$r" -v b="$perf_rate" -v l="$line" 'BEGIN { printf "ratio to ddsperf: %.0f %%  (%s)\n", 100 * a / b, substr(l, 12, 40) }'
+for m in 0 1 2; do
+  med=$(echo "${rates[$m]}" | tr ' ' '\n' | grep . | sort -n | sed -n 2p)
+  awk -v a="$med" -v b="$perf_rate" -v l="${names[$m]}" -v all="${rates[$m]}" \
+    'BEGIN { printf "ratio to ddsperf: %.0f %%  %s: median %s kS/s of %s\n", 100 * a / b, l, a, all }'
 done
 
 echo "== real-time pacing (realtime_factor 1, 3 s of simulated time)"

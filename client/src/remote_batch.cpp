@@ -38,10 +38,11 @@ namespace impactsim::client {
 namespace {
 
 // How long to wait before asking again how a sweep stands: a quarter of the
-// time the rate so far says is left, between 5 ms and 100 ms.
+// time the rate so far says is left, between 5 ms and 100 ms; 50 ms while
+// no point has finished (a sweep queued behind others is not polled hard).
 std::chrono::milliseconds poll_interval(std::chrono::steady_clock::duration elapsed, int finished, int total) {
   using std::chrono::milliseconds;
-  if (finished <= 0) return milliseconds(20);
+  if (finished <= 0) return milliseconds(50);
   const double left = std::chrono::duration<double, std::milli>(elapsed).count() *
                       static_cast<double>(total - finished) / finished;
   return milliseconds(static_cast<long>(std::clamp(left / 4.0, 5.0, 100.0)));
@@ -109,7 +110,8 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
     st = client.call(&v1::Simulation::Stub::GetSweep, get, &page);
     if (!st.ok()) return report(st, c, err, client.draining());
     // A server older than include_jobs sends no jobs_end: every row by GetJob.
-    const bool paged = page.rows_size() == sweep.rows_size() && page.jobs_end() > from;
+    const bool paged =
+        page.rows_size() == sweep.rows_size() && page.jobs_end() > from && page.jobs_end() <= page.rows_size();
     if (!paged) page = sweep;
     const int end = paged ? page.jobs_end() : sweep.rows_size();
     for (int i = from; i < end; ++i) {

@@ -93,14 +93,11 @@ dds_entity_t counted_writer(dds_entity_t participant, dds_entity_t topic, const 
                             std::atomic<int>& matched) {
   dds_listener_t* l = dds_create_listener(&matched);
   dds_lset_publication_matched(l, on_publication_matched);
+  // The listener is in place before the writer matches any reader, so every
+  // match, the first included, goes through it (a status read here could
+  // overwrite a newer count with an older one).
   const dds_entity_t w = dds_create_writer(participant, topic, qos, l);
   dds_delete_listener(l);
-  if (w > 0) {
-    // Matches made before the listener was attached.
-    dds_publication_matched_status_t st;
-    if (dds_get_publication_matched_status(w, &st) == DDS_RETCODE_OK)
-      matched.store(static_cast<int>(st.current_count), std::memory_order_relaxed);
-  }
   return w;
 }
 
@@ -149,6 +146,7 @@ struct Publisher::Impl {
   // or later, so it is not written at all (issue 13: the mirror costs
   // nothing while no ROS 2 node listens).
   std::atomic<int> state_readers{0}, ros_readers{0};
+  std::atomic<std::int64_t> state_writes{0}, ros_writes{0};
   // "joint1" … "joint32", built once: ROS 2 JointState names.
   std::vector<std::string> names;
   std::vector<char*> name_ptrs;
@@ -212,7 +210,10 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   msg.kappa = s.kappa;
   msg.terms_added = s.terms;
   msg.progress = progress;
-  if (to_state) dds_write(impl_->state, &msg);
+  if (to_state) {
+    dds_write(impl_->state, &msg);
+    impl_->state_writes.fetch_add(1, std::memory_order_relaxed);
+  }
   if (!to_ros) return;
 
   // ROS 2 sensor_msgs/JointState: frame_id carries the job id.
@@ -227,10 +228,13 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   ros.velocity = msg.theta_dot;
   ros.effort = msg.tau;
   dds_write(impl_->ros, &ros);
+  impl_->ros_writes.fetch_add(1, std::memory_order_relaxed);
 }
 
 int Publisher::state_readers() const { return impl_->state_readers.load(std::memory_order_relaxed); }
 int Publisher::ros_readers() const { return impl_->ros_readers.load(std::memory_order_relaxed); }
+std::int64_t Publisher::state_writes() const { return impl_->state_writes.load(std::memory_order_relaxed); }
+std::int64_t Publisher::ros_writes() const { return impl_->ros_writes.load(std::memory_order_relaxed); }
 
 void Publisher::end_states(const std::string& job_id) {
   impactsim_dds_JointState key{};

@@ -133,9 +133,12 @@ class JobManager {
 
   Status submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep& sweep);
   // With `jobs_from`: rows from there on carry their finished job in full,
-  // up to kSweepJobsBytes of jobs; sweep.jobs_end says where they stopped.
-  Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep,
-                   std::optional<int> jobs_from = std::nullopt) const;
+  // up to options().sweep_page_bytes of jobs; sweep.jobs_end says where they
+  // stopped. With `progress_only`: finished and total only, no rows (on
+  // SQLite without copying the sweep; a shared store reads every point as
+  // for the rows).
+  Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from = std::nullopt,
+                   bool progress_only = false) const;
 
   // Validation and the server limits, without submitting.
   Status check(const v1::Scenario& scenario, core::Scenario* converted = nullptr) const;

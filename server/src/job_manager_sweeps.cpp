@@ -149,7 +149,8 @@ Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, JobOf&& job_o
 
 }  // namespace
 
-Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from) const {
+Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from,
+                             bool progress_only) const {
   if (shared_) {
     // Its points run at every replica: their states are the database's.
     std::optional<v1::Sweep> stored = shared_->get_sweep(sweep_id);
@@ -175,6 +176,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
     }
     sweep.set_finished(finished);
     sweep.set_total(sweep.rows_size());
+    if (progress_only) sweep.clear_rows();
     if (!jobs_from) return {};
     return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, [&](const v1::SweepRow& row) -> const v1::Job* {
       auto it = jobs.find(row.job_id());
@@ -184,6 +186,19 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
+  if (progress_only) {  // a poll: the states alone, nothing copied
+    int finished = 0;
+    for (const v1::SweepRow& row : it->second.rows()) {
+      auto rec = find(row.job_id());
+      if (terminal(rec ? rec->job.state() : row.state())) ++finished;  // evicted: the row was filled then
+    }
+    sweep.Clear();
+    sweep.set_sweep_id(it->second.sweep_id());
+    *sweep.mutable_axis_paths() = it->second.axis_paths();
+    sweep.set_finished(finished);
+    sweep.set_total(it->second.rows_size());
+    return {};
+  }
   sweep = it->second;
   int finished = 0;
   for (v1::SweepRow& row : *sweep.mutable_rows()) {

@@ -463,9 +463,7 @@ grpc::Status SimulationService::GetSweep(grpc::ServerContext* ctx, const v1::Get
   if (Status s = check_request(*req); !s.ok()) return finish(ctx, "GetSweep", s);
   std::optional<int> jobs_from;
   if (req->include_jobs()) jobs_from = req->jobs_from();
-  Status st = jobs_.get_sweep(req->sweep_id(), *out, jobs_from);
-  if (st.ok() && req->progress_only()) out->clear_rows();
-  return finish(ctx, "GetSweep", st);
+  return finish(ctx, "GetSweep", jobs_.get_sweep(req->sweep_id(), *out, jobs_from, req->progress_only()));
 }
 
 }  // namespace impactsim::server

@@ -254,11 +254,21 @@ TEST(Simulate, EveryPresetRunsTheSameOnTheFixedSizeAndTheGenericPath) {
       scenarios.push_back(s);
     }
   }
+  // The per-stage hold (the controller in every RK4 stage) on the paper's
+  // and the user's arm.
+  const std::size_t zoh = scenarios.size();
+  for (std::size_t i = 0; i < zoh; i += 5)
+    for (std::size_t j : {i, i + 1}) {
+      Scenario s = scenarios[j];
+      s.simulation.control_hold = ControlHold::per_stage;
+      scenarios.push_back(s);
+    }
   int impacts = 0;
   for (std::size_t i = 0; i < scenarios.size(); ++i) {
     const Scenario& s = scenarios[i];
     SCOPED_TRACE("scenario " + std::to_string(i) + ", " + std::to_string(s.arm.dof()) + " joints, preset " +
-                 std::string(to_string(kPresets[i / 5])));
+                 std::string(to_string(kPresets[(i < zoh ? i : (i - zoh) / 2 * 5) / 5])) +
+                 (i < zoh ? ", zero-order hold" : ", per-stage hold"));
     ASSERT_TRUE(validate(s).empty());
     Simulator fast_sim(s, DynamicsPath::fastest), generic_sim(s, DynamicsPath::generic);
     EXPECT_TRUE(fast_sim.fixed_size_dynamics());

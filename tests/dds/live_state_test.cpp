@@ -112,6 +112,8 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   EXPECT_EQ(pub->state_readers(), 0);
   EXPECT_EQ(pub->ros_readers(), 0);
   for (int i = 0; i < 10; ++i) pub->publish_state("job-x", i, sample(i * 1e-3, 3), 0.1);  // to no one
+  EXPECT_EQ(pub->state_writes(), 0);
+  EXPECT_EQ(pub->ros_writes(), 0);
   // A reader of the state topic alone: the mirror stays unwritten.
   auto sub = Subscriber::create(o, error);
   ASSERT_TRUE(sub) << error;
@@ -127,6 +129,8 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   EXPECT_EQ(states.size(), 100u);
   EXPECT_EQ(states.front().job_id, "job-y");
   EXPECT_EQ(states.front().sample_index, 0);
+  EXPECT_EQ(pub->state_writes(), 100);
+  EXPECT_EQ(pub->ros_writes(), 0) << "no ROS 2 reader: the mirror is not written";
   // A ROS 2 reader joins: both topics are written.
   Options ro = o;
   ro.ros_reader = true;
@@ -142,6 +146,8 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   })) << ros.size();
   EXPECT_EQ(ros.size(), 50u);
   EXPECT_EQ(ros.front().job_id, "job-z");
+  EXPECT_EQ(pub->state_writes(), 150);
+  EXPECT_EQ(pub->ros_writes(), 50);
   // And the readers gone, the counts go back to 0.
   sub.reset();
   ros_sub.reset();

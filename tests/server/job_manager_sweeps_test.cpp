@@ -12,6 +12,7 @@
 
 #include "impactsim/schema/convert.hpp"
 #include "job_manager.hpp"
+#include "job_record.hpp"
 #include "support/job_manager_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
@@ -94,7 +95,7 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   v1::Sweep early;
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early, 0).ok());
   for (int i = 0; i < early.jobs_end(); ++i)
-    EXPECT_EQ(early.rows(i).has_job(), early.rows(i).state() == v1::JOB_STATE_SUCCEEDED) << "row " << i;
+    EXPECT_EQ(early.rows(i).has_job(), job_detail::terminal(early.rows(i).state())) << "row " << i;
   const auto deadline = std::chrono::steady_clock::now() + kPatience;
   while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(5ms);
@@ -102,6 +103,13 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   }
   ASSERT_EQ(sweep.finished(), 800);
   EXPECT_FALSE(sweep.rows(0).has_job()) << "without jobs_from, rows carry no jobs";
+  // A progress-only read: the counts and no rows.
+  v1::Sweep progress;
+  ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), progress, std::nullopt, /*progress_only=*/true).ok());
+  EXPECT_EQ(progress.sweep_id(), sweep.sweep_id());
+  EXPECT_EQ(progress.finished(), 800);
+  EXPECT_EQ(progress.total(), 800);
+  EXPECT_EQ(progress.rows_size(), 0);
   int pages = 0, with_job = 0;
   for (int from = 0; from < 800; ++pages) {
     v1::Sweep page;

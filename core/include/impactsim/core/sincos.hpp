@@ -17,8 +17,11 @@ inline void sin_cos(double x, double& s, double& c) {
     c = std::cos(x);
     return;
   }
-  // x = k·π/2 + y, |y| ≤ π/4 (to round-off). π/2 in three parts of 33 bits,
-  // so that k·part is exact for |k| < 2^20, and the tail of the third.
+  // x = k·π/2 + y, |y| ≤ π/4 (to round-off). π/2 as two parts of 33 bits,
+  // so that k·part is exact for |k| < 2^20, and a 53-bit tail: y is good to
+  // ~k·1e-37 absolute (no further step for heavy cancellation, as fdlibm's
+  // for x within ~1e-10 of a multiple of π/2: there the error in ulps of a
+  // tiny sine can exceed 2, while the absolute error stays ~1e-32).
   constexpr double kTwoOverPi = 6.36619772367581382433e-01;
   constexpr double kPio2_1 = 1.57079632673412561417e+00;   // 0x3FF921FB54400000
   constexpr double kPio2_2 = 6.07710050630396597660e-11;   // 0x3DD0B4611A600000

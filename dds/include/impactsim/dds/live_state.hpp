@@ -100,6 +100,9 @@ class Publisher {
   // with nobody listening, publish_state costs nothing.
   int state_readers() const;
   int ros_readers() const;
+  // States written so far to each topic.
+  std::int64_t state_writes() const;
+  std::int64_t ros_writes() const;
 
  private:
   Publisher() = default;
