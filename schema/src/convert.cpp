@@ -1,6 +1,8 @@
 #include "impactsim/schema/convert.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <tuple>
 
@@ -596,31 +598,38 @@ void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns
   const std::size_t count = in.size();
   const std::size_t every = static_cast<std::size_t>(std::max(1, sample_every));
   const int rows = static_cast<int>(count == 0 ? 0 : (count - 1) / every + 1 + ((count - 1) % every != 0));
-  for (auto* f : {out.mutable_t(), out.mutable_h(), out.mutable_kappa(), out.mutable_kappa_max(),
-                  out.mutable_tau_norm()})
-    f->Reserve(rows);
-  for (auto* f : {out.mutable_theta(), out.mutable_theta_dot(), out.mutable_theta_ddot(), out.mutable_tau()})
-    f->Reserve(rows * n);
-  for (auto* f : {out.mutable_x(), out.mutable_xdot(), out.mutable_x_desired()}) f->Reserve(rows * 2);
-  out.mutable_terms_added()->Reserve(rows);
+  // Every column sized once and written in place, row by row from the
+  // table's own storage (a Sample per row and an Add per value cost as
+  // much as a fifth of a full-sample job).
+  auto sized = [](auto* field, int size) {
+    field->Resize(size, 0);
+    return field->mutable_data();
+  };
+  double* t = sized(out.mutable_t(), rows);
+  double* h = sized(out.mutable_h(), rows);
+  double* kappa = sized(out.mutable_kappa(), rows);
+  double* kappa_max = sized(out.mutable_kappa_max(), rows);
+  double* tau_norm = sized(out.mutable_tau_norm(), rows);
+  std::uint32_t* terms = sized(out.mutable_terms_added(), rows);
+  double* joint[4] = {sized(out.mutable_theta(), rows * n), sized(out.mutable_theta_dot(), rows * n),
+                      sized(out.mutable_theta_ddot(), rows * n), sized(out.mutable_tau(), rows * n)};
+  double* task[3] = {sized(out.mutable_x(), rows * 2), sized(out.mutable_xdot(), rows * 2),
+                     sized(out.mutable_x_desired(), rows * 2)};
+  int r = 0;
   auto emit = [&](std::size_t i) {
-    const core::Sample s = in.at(i);
-    out.add_t(s.t);
-    for (int j = 0; j < n; ++j) out.add_theta(s.theta[j]);
-    for (int j = 0; j < n; ++j) out.add_theta_dot(s.theta_dot[j]);
-    for (int j = 0; j < n; ++j) out.add_theta_ddot(s.theta_ddot[j]);
-    for (int j = 0; j < n; ++j) out.add_tau(s.tau[j]);
-    out.add_x(s.x.x());
-    out.add_x(s.x.y());
-    out.add_xdot(s.xdot.x());
-    out.add_xdot(s.xdot.y());
-    out.add_x_desired(s.x_desired.x());
-    out.add_x_desired(s.x_desired.y());
-    out.add_h(s.h);
-    out.add_kappa(s.kappa);
-    out.add_kappa_max(s.kappa_max.value_or(std::numeric_limits<double>::quiet_NaN()));
-    out.add_terms_added(s.terms);
-    out.add_tau_norm(s.tau_norm);
+    const core::SampleTable::Row s = in.row(i);
+    t[r] = s.t;
+    h[r] = s.h;
+    kappa[r] = s.kappa;
+    kappa_max[r] = s.kappa_max;
+    tau_norm[r] = s.tau_norm;
+    terms[r] = s.terms;
+    for (int b = 0; b < 4; ++b) std::copy(s.joints + b * n, s.joints + (b + 1) * n, joint[b] + r * n);
+    for (int b = 0; b < 3; ++b) {
+      task[b][2 * r] = s.task[2 * b];
+      task[b][2 * r + 1] = s.task[2 * b + 1];
+    }
+    ++r;
   };
   for (std::size_t i = 0; i < count; i += every) emit(i);
   // Keep the final sample (the impact instant) whatever the thinning.

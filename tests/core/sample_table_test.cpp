@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace impactsim::core {
 namespace {
 
@@ -40,6 +42,23 @@ TEST(SampleTable, RowsComeBackAsTheyWentIn) {
   EXPECT_FALSE(rb.kappa_max);
   EXPECT_EQ(rb.terms, 0u);
   EXPECT_EQ(rb.t, 0.6);
+
+  // The stored row: the same values in their blocks.
+  a.theta << 1, 2, 3;
+  a.tau << -1, -2, -3;
+  table.append(a);
+  const SampleTable::Row row = table.row(2);
+  EXPECT_EQ(row.t, 0.5);
+  EXPECT_EQ(row.h, 0.1);
+  EXPECT_EQ(row.kappa, 7.0);
+  EXPECT_EQ(row.kappa_max, 9.0);
+  EXPECT_EQ(row.tau_norm, 6.9);
+  EXPECT_EQ(row.terms, a.terms);
+  const double joints[12] = {1, 2, 3, 2, 2, 2, 3, 3, 3, -1, -2, -3};
+  for (int k = 0; k < 12; ++k) EXPECT_EQ(row.joints[k], joints[k]) << k;
+  const double task[6] = {1, 2, 3, 4, 5, 6};
+  for (int k = 0; k < 6; ++k) EXPECT_EQ(row.task[k], task[k]) << k;
+  EXPECT_TRUE(std::isnan(table.row(1).kappa_max)) << "none: NaN";
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include "impactsim/core/simulate.hpp"
 
 #include <cctype>
+#include <cmath>
 #include <gtest/gtest.h>
 
 #include "impactsim/schema/document.hpp"
@@ -183,6 +184,53 @@ TEST(Convert, ResultCarriesSummaryImpactsAndThinnedSamples) {
   EXPECT_EQ(all.impacts_size(), 1);
   EXPECT_EQ(all.summary().scenario_name(), "x");
   EXPECT_EQ(all.samples(0).terms_added(0), v1::TERM_TORQUE);
+}
+
+TEST(Convert, SampleColumnsHoldEveryKeptRowValueByValue) {
+  // A rebound run of the paper scenario: several impacts, the terms switching.
+  core::Scenario s = core::paper_scenario(core::Preset::proposed);
+  s.simulation.on_impact = core::OnImpact::rebound;
+  s.simulation.duration = 1.6;
+  const core::Result r = core::simulate(s);
+  ASSERT_GT(r.samples.size(), 1000u);
+  for (int every : {1, 7, 100000}) {
+    SCOPED_TRACE("every " + std::to_string(every));
+    v1::SampleColumns c;
+    to_columns(r.samples, every, c);
+    std::vector<std::size_t> kept;
+    for (std::size_t i = 0; i < r.samples.size(); i += static_cast<std::size_t>(every)) kept.push_back(i);
+    if (kept.back() != r.samples.size() - 1) kept.push_back(r.samples.size() - 1);  // the last, always
+    ASSERT_EQ(rows(c), static_cast<int>(kept.size()));
+    ASSERT_EQ(c.dof(), 3);
+    for (int k = 0; k < rows(c); ++k) {
+      const core::Sample e = r.samples.at(kept[static_cast<std::size_t>(k)]);
+      ASSERT_EQ(c.t(k), e.t) << k;
+      for (int j = 0; j < 3; ++j) {
+        ASSERT_EQ(c.theta(3 * k + j), e.theta[j]) << k;
+        ASSERT_EQ(c.theta_dot(3 * k + j), e.theta_dot[j]) << k;
+        ASSERT_EQ(c.theta_ddot(3 * k + j), e.theta_ddot[j]) << k;
+        ASSERT_EQ(c.tau(3 * k + j), e.tau[j]) << k;
+      }
+      for (int d = 0; d < 2; ++d) {
+        ASSERT_EQ(c.x(2 * k + d), e.x[d]) << k;
+        ASSERT_EQ(c.xdot(2 * k + d), e.xdot[d]) << k;
+        ASSERT_EQ(c.x_desired(2 * k + d), e.x_desired[d]) << k;
+      }
+      ASSERT_EQ(c.h(k), e.h) << k;
+      ASSERT_EQ(c.kappa(k), e.kappa) << k;
+      if (e.kappa_max) {
+        ASSERT_EQ(c.kappa_max(k), *e.kappa_max) << k;
+      } else {
+        ASSERT_TRUE(std::isnan(c.kappa_max(k))) << k;
+      }
+      ASSERT_EQ(c.terms_added(k), e.terms) << k;
+      ASSERT_EQ(c.tau_norm(k), e.tau_norm) << k;
+    }
+  }
+  v1::SampleColumns empty;
+  to_columns(core::SampleTable(), 1, empty);
+  EXPECT_EQ(rows(empty), 0);
+  EXPECT_EQ(empty.theta_size(), 0);
 }
 
 TEST(Convert, StateQueryDefaultsAndChecks) {

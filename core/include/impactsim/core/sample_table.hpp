@@ -28,6 +28,19 @@ class SampleTable {
   void reset(int dof, std::size_t capacity);
   void append(const Sample& s);
   Sample at(std::size_t i) const;
+  // Row i as stored, for bulk copies (schema::to_columns) that at() would
+  // cost a Sample per row: its joint block is θ, θ̇, θ̈, τ (dof each), its
+  // task block x, ẋ, x_d (2 each); kappa_max is NaN where there is none.
+  struct Row {
+    double t, h, kappa, kappa_max, tau_norm;
+    TermSet terms;
+    const double* joints;  // 4·dof
+    const double* task;    // 6
+  };
+  Row row(std::size_t i) const {
+    return Row{t_[i],      h_[i],      kappa_[i], kappa_max_[i], tau_norm_[i], terms_[i],
+               joint_.data() + i * 4 * static_cast<std::size_t>(dof_), task_.data() + i * 6};
+  }
   std::size_t size() const { return t_.size(); }
   int dof() const { return dof_; }
 
