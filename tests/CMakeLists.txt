@@ -61,6 +61,16 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
   else()
     message(STATUS "core_bench: no DART peer (apt-get install libdart-dev to measure beside it)")
   endif()
+  # NLopt (Debian's libnlopt-cxx-dev), when installed, beside the torque QP's
+  # own solvers: BM_QpProjection, BM_BoxQp. Optional; nothing else uses it.
+  find_package(NLopt QUIET CONFIG)
+  if(NLopt_FOUND)
+    target_sources(core_bench PRIVATE bench/qp_peer.cpp)
+    target_link_libraries(core_bench PRIVATE NLopt::nlopt)
+    message(STATUS "core_bench: NLopt ${NLopt_VERSION} beside the torque QP's solvers")
+  else()
+    message(STATUS "core_bench: no NLopt peer (apt-get install libnlopt-cxx-dev to measure beside it)")
+  endif()
 endif()
 
 # Server: the job store and manager without gRPC, then the service through a
