@@ -108,6 +108,23 @@ void problems(int n, std::vector<Projection>& projections, std::vector<Box>& box
   }
 }
 
+// The tolerances of every NLopt solve here: tight, within 500 evaluations.
+void configure(nlopt::opt& opt) {
+  opt.set_xtol_rel(1e-12);
+  opt.set_ftol_rel(1e-14);
+  opt.set_maxeval(500);
+}
+
+// One solve from x, in place; a round-off stop still leaves NLopt's best
+// point in x.
+void optimize(nlopt::opt& opt, std::vector<double>& x) {
+  double f = 0.0;
+  try {
+    opt.optimize(x, f);
+  } catch (const std::exception&) {
+  }
+}
+
 // SLSQP on the projection: f = ½‖z − z0‖², c(z) = A z − b ≤ 0. Set up once
 // per problem size, as a controller would; a solve is one optimize().
 class NloptProjection {
@@ -140,19 +157,12 @@ class NloptProjection {
           }
         },
         this, std::vector<double>(static_cast<std::size_t>(rows), 1e-9));
-    opt_.set_xtol_rel(1e-12);
-    opt_.set_ftol_rel(1e-14);
-    opt_.set_maxeval(500);
+    configure(opt_);
   }
   const std::vector<double>& solve(const Projection& p) {
     p_ = &p;
     for (std::size_t i = 0; i < z_.size(); ++i) z_[i] = p.start[static_cast<int>(i)];
-    double f = 0.0;
-    try {
-      opt_.optimize(z_, f);
-    } catch (const std::exception&) {
-      // A round-off stop still leaves its best point in z.
-    }
+    optimize(opt_, z_);
     return z_;
   }
   long evaluations_ = 0;
@@ -184,9 +194,7 @@ class NloptBox {
           return 0.5 * e.dot(ge);
         },
         this);
-    opt_.set_xtol_rel(1e-12);
-    opt_.set_ftol_rel(1e-14);
-    opt_.set_maxeval(500);
+    configure(opt_);
   }
   const std::vector<double>& solve(const Box& b) {
     b_ = &b;
@@ -198,11 +206,7 @@ class NloptBox {
     }
     opt_.set_lower_bounds(lo_);
     opt_.set_upper_bounds(hi_);
-    double f = 0.0;
-    try {
-      opt_.optimize(x_, f);
-    } catch (const std::exception&) {
-    }
+    optimize(opt_, x_);
     return x_;
   }
   long evaluations_ = 0;
@@ -236,6 +240,25 @@ const Solver kSolvers[] = {{"ours", true, nlopt::LD_SLSQP},
                            {"nlopt_ccsaq", false, nlopt::LD_CCSAQ},
                            {"nlopt_mma", false, nlopt::LD_MMA}};
 
+// One solve per iteration, of the problems in turn (`solve(problem)`), with
+// the heap allocations per solve and, for NLopt, its evaluations per solve.
+template <typename Problem, typename Peer, typename Solve>
+void time_solves(benchmark::State& state, const std::vector<Problem>& set, Peer& peer, bool ours,
+                 Solve&& solve) {
+  peer.evaluations_ = 0;
+  std::size_t k = 0;
+  long solves = 0;
+  g_mallocs = 0;
+  g_counting = true;
+  for (auto _ : state) {
+    solve(set[k++ % set.size()]);
+    ++solves;
+  }
+  g_counting = false;
+  state.counters["mallocs_per_solve"] = static_cast<double>(g_mallocs.load()) / std::max<long>(1, solves);
+  if (!ours) state.counters["evaluations"] = static_cast<double>(peer.evaluations_) / std::max<long>(1, solves);
+}
+
 // Counters: the share of the 64 problems on which the solver's point is
 // ours to 1e-6 (relative), the share on which it keeps every constraint
 // (to 1e-6 N·m), and the heap allocations per solve.
@@ -245,33 +268,25 @@ void projection_bench(benchmark::State& state, Solver solver) {
   std::vector<Box> bs;
   problems(n, ps, bs);
   NloptProjection peer(solver.algorithm, n - 2, 2 * n);
-  int agree = 0, feasible = 0;
-  for (const Projection& p : ps) {
+  auto ours = [](const Projection& p) {
     JointVec z = p.start;
     project_onto_polytope(p.a, p.b, p.z0, z);
+    return z;
+  };
+  int agree = 0, feasible = 0;
+  for (const Projection& p : ps) {
+    const JointVec z = ours(p);
     const JointVec got = solver.ours ? z : to_vec(peer.solve(p));
     if (relative_gap(got, z) < 1e-6) ++agree;
     if ((p.a * got - p.b).maxCoeff() <= 1e-6) ++feasible;
   }
-  peer.evaluations_ = 0;
-  std::size_t k = 0;
-  long solves = 0;
-  g_mallocs = 0;
-  g_counting = true;
-  for (auto _ : state) {
-    const Projection& p = ps[k++ % ps.size()];
+  time_solves(state, ps, peer, solver.ours, [&](const Projection& p) {
     if (solver.ours) {
-      JointVec z = p.start;
-      benchmark::DoNotOptimize(project_onto_polytope(p.a, p.b, p.z0, z));
-      benchmark::DoNotOptimize(z.data());
+      benchmark::DoNotOptimize(ours(p).data());
     } else {
       benchmark::DoNotOptimize(peer.solve(p).data());
     }
-    ++solves;
-  }
-  g_counting = false;
-  state.counters["mallocs_per_solve"] = static_cast<double>(g_mallocs.load()) / std::max<long>(1, solves);
-  if (!solver.ours) state.counters["evaluations"] = static_cast<double>(peer.evaluations_) / std::max<long>(1, solves);
+  });
   state.counters["agree"] = agree / 64.0;
   state.counters["feasible"] = feasible / 64.0;
 }
@@ -284,35 +299,27 @@ void box_bench(benchmark::State& state, Solver solver) {
   std::vector<Box> bs;
   problems(n, ps, bs);
   NloptBox peer(solver.algorithm, n);
+  auto ours = [](const Box& b) {
+    JointVec x;
+    solve_box_qp(b.g, b.r, b.lo, b.hi, x);
+    return x;
+  };
   int agree = 0;
   double excess = 0.0;
   for (const Box& b : bs) {
-    JointVec x;
-    solve_box_qp(b.g, b.r, b.lo, b.hi, x);
+    const JointVec x = ours(b);
     const JointVec got = solver.ours ? x : to_vec(peer.solve(b));
     if (relative_gap(got, x) < 1e-6) ++agree;
     auto f = [&](const JointVec& v) { return 0.5 * (v - b.r).dot(b.g * (v - b.r)); };
     excess = std::max(excess, (f(got) - f(x)) / std::max(f(x), 1e-300));
   }
-  peer.evaluations_ = 0;
-  std::size_t k = 0;
-  long solves = 0;
-  g_mallocs = 0;
-  g_counting = true;
-  for (auto _ : state) {
-    const Box& b = bs[k++ % bs.size()];
+  time_solves(state, bs, peer, solver.ours, [&](const Box& b) {
     if (solver.ours) {
-      JointVec x;
-      benchmark::DoNotOptimize(solve_box_qp(b.g, b.r, b.lo, b.hi, x));
-      benchmark::DoNotOptimize(x.data());
+      benchmark::DoNotOptimize(ours(b).data());
     } else {
       benchmark::DoNotOptimize(peer.solve(b).data());
     }
-    ++solves;
-  }
-  g_counting = false;
-  state.counters["mallocs_per_solve"] = static_cast<double>(g_mallocs.load()) / std::max<long>(1, solves);
-  if (!solver.ours) state.counters["evaluations"] = static_cast<double>(peer.evaluations_) / std::max<long>(1, solves);
+  });
   state.counters["agree"] = agree / 64.0;
   state.counters["excess"] = excess;
 }
