@@ -37,6 +37,19 @@ bool eventually(F&& pred) {
   return pred();
 }
 
+// What `take` brings in until there are at least `count` records (bounded
+// by eventually()'s patience).
+std::vector<StateRecord> take_at_least(std::size_t count, Subscriber& sub,
+                                       std::vector<StateRecord> (Subscriber::*take)()) {
+  std::vector<StateRecord> got;
+  eventually([&] {
+    sub.wait(10ms);
+    for (auto& s : (sub.*take)()) got.push_back(std::move(s));
+    return got.size() >= count;
+  });
+  return got;
+}
+
 TEST(LiveState, LoopbackConfigPinsLoopback) {
   const std::string xml = loopback_config();
   EXPECT_NE(xml.find("<NetworkInterface name=\"lo\"/>"), std::string::npos);
@@ -120,13 +133,8 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   ASSERT_TRUE(eventually([&] { return pub->state_readers() == 1; }));
   EXPECT_EQ(pub->ros_readers(), 0);
   for (int i = 0; i < 100; ++i) pub->publish_state("job-y", i, sample(i * 1e-3, 3), 0.2);
-  std::vector<StateRecord> states;
-  ASSERT_TRUE(eventually([&] {
-    sub->wait(10ms);
-    for (auto& s : sub->take_states()) states.push_back(std::move(s));
-    return states.size() >= 100;
-  })) << states.size();
-  EXPECT_EQ(states.size(), 100u);
+  const std::vector<StateRecord> states = take_at_least(100, *sub, &Subscriber::take_states);
+  ASSERT_EQ(states.size(), 100u);
   EXPECT_EQ(states.front().job_id, "job-y");
   EXPECT_EQ(states.front().sample_index, 0);
   EXPECT_EQ(pub->state_writes(), 100);
@@ -138,13 +146,8 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   ASSERT_TRUE(ros_sub) << error;
   ASSERT_TRUE(eventually([&] { return pub->ros_readers() == 1 && pub->state_readers() == 2; }));
   for (int i = 0; i < 50; ++i) pub->publish_state("job-z", i, sample(i * 1e-3, 3), 0.3);
-  std::vector<StateRecord> ros;
-  ASSERT_TRUE(eventually([&] {
-    ros_sub->wait(10ms);
-    for (auto& s : ros_sub->take_ros_states()) ros.push_back(std::move(s));
-    return ros.size() >= 50;
-  })) << ros.size();
-  EXPECT_EQ(ros.size(), 50u);
+  const std::vector<StateRecord> ros = take_at_least(50, *ros_sub, &Subscriber::take_ros_states);
+  ASSERT_EQ(ros.size(), 50u);
   EXPECT_EQ(ros.front().job_id, "job-z");
   EXPECT_EQ(pub->state_writes(), 150);
   EXPECT_EQ(pub->ros_writes(), 50);

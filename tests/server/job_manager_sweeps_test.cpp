@@ -12,7 +12,6 @@
 
 #include "impactsim/schema/convert.hpp"
 #include "job_manager.hpp"
-#include "job_record.hpp"
 #include "support/job_manager_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
@@ -33,11 +32,7 @@ TEST_F(JobManagerTest, SweepRowsMatchInProcessRuns) {
   EXPECT_EQ(sweep.axis_paths_size(), 2);
   EXPECT_FALSE(sweep.sweep_id().empty());
 
-  const auto deadline = std::chrono::steady_clock::now() + kPatience;
-  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(5ms);
-    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), sweep).ok());
-  }
+  sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), sweep.total());
   ASSERT_EQ(sweep.total(), 4);
 
@@ -81,26 +76,17 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   o.sweep_page_bytes = 64 << 10;
   ASSERT_NO_FATAL_FAILURE(start(o));
   // 800 short points: more than one page of jobs (64 KiB each here).
-  v1::SubmitSweepRequest req;
-  *req.mutable_scenario() = schema::to_proto(core::paper_scenario(core::Preset::baseline));
-  req.mutable_scenario()->mutable_simulation()->set_duration(0.01);
-  v1::SweepAxis* axis = req.add_axes();
-  axis->set_path("controller.kappa");
-  axis->set_start(0);
-  axis->set_stop(1000);
-  axis->set_count(800);
+  v1::Scenario shortened = paper_proto(core::Preset::baseline);
+  shortened.mutable_simulation()->set_duration(0.01);
+  const v1::SubmitSweepRequest req = range_sweep(shortened, "controller.kappa", 0, 1000, 800);
   v1::Sweep sweep;
   ASSERT_TRUE(m().submit_sweep(req, sweep).ok());
   // While points are still queued or running, they come without a job.
   v1::Sweep early;
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early, 0).ok());
   for (int i = 0; i < early.jobs_end(); ++i)
-    EXPECT_EQ(early.rows(i).has_job(), job_detail::terminal(early.rows(i).state())) << "row " << i;
-  const auto deadline = std::chrono::steady_clock::now() + kPatience;
-  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(5ms);
-    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), sweep).ok());
-  }
+    EXPECT_EQ(early.rows(i).has_job(), terminal(early.rows(i).state())) << "row " << i;
+  sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), 800);
   EXPECT_FALSE(sweep.rows(0).has_job()) << "without jobs_from, rows carry no jobs";
   // A progress-only read: the counts and no rows.
@@ -317,21 +303,12 @@ TEST(JobManagerFixedBugs, SweepIdOfFinishedPointsSurvivesARestart) {
     ASSERT_NE(store, nullptr);
     JobManager m(*store, options(2));
     m.start();
-    v1::SubmitSweepRequest req;
-    *req.mutable_scenario() = paper_proto(core::Preset::baseline);
-    req.mutable_scenario()->mutable_simulation()->set_duration(0.0);
-    v1::SweepAxis* dt = req.add_axes();
-    dt->set_path("simulation.dt");
-    dt->set_start(0.001);
-    dt->set_stop(0.002);
-    dt->set_count(200);
+    v1::Scenario still = paper_proto(core::Preset::baseline);
+    still.mutable_simulation()->set_duration(0.0);
+    const v1::SubmitSweepRequest req = range_sweep(still, "simulation.dt", 0.001, 0.002, 200);
     const Status st = m.submit_sweep(req, sweep);
     ASSERT_TRUE(st.ok()) << dump(st);
-    const auto deadline = std::chrono::steady_clock::now() + kPatience;
-    while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
-      std::this_thread::sleep_for(5ms);
-      ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), sweep).ok());
-    }
+    sweep = wait_sweep(m, sweep);
     ASSERT_EQ(sweep.finished(), 200);
   }
   auto store = open_store(path);

@@ -567,11 +567,7 @@ TEST(JobManagerRestart, FinishedJobsAndResultsAreServedUnchanged) {
     v1::Sweep sweep;
     ASSERT_TRUE(m.submit_sweep(req, sweep).ok());
     sweep_id = sweep.sweep_id();
-    const auto deadline = std::chrono::steady_clock::now() + kPatience;
-    while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
-      std::this_thread::sleep_for(5ms);
-      ASSERT_TRUE(m.get_sweep(sweep_id, sweep).ok());
-    }
+    sweep = wait_sweep(m, sweep);
     ASSERT_EQ(sweep.finished(), 2);
     sweep_bytes = sweep.SerializeAsString();
   }

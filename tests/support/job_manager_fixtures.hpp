@@ -204,4 +204,27 @@ inline v1::SubmitSweepRequest dt_by_preset_sweep() {
   return req;
 }
 
+// A sweep of `scenario` over one axis: count values from start to stop.
+inline v1::SubmitSweepRequest range_sweep(const v1::Scenario& scenario, const std::string& path, double start,
+                                          double stop, int count) {
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = scenario;
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path(path);
+  axis->set_start(start);
+  axis->set_stop(stop);
+  axis->set_count(count);
+  return req;
+}
+
+// The sweep as it stands once every point has finished (or after kPatience).
+inline v1::Sweep wait_sweep(const JobManager& m, v1::Sweep sweep) {
+  const auto deadline = std::chrono::steady_clock::now() + kPatience;
+  while (sweep.finished() < sweep.total() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (!m.get_sweep(sweep.sweep_id(), sweep).ok()) break;
+  }
+  return sweep;
+}
+
 }  // namespace impactsim::server::manager_testing
