@@ -132,6 +132,9 @@ int main(int argc, char** argv) {
   app.add_option("--result-cache-bytes", opts.result_cache_bytes,
                  "Finished results kept in memory once persisted, at most this many bytes; older ones are read back from the store")
       ->envname("IMPACTSIM_RESULT_CACHE_BYTES")->capture_default_str();
+  app.add_option("--sweep-page-bytes", opts.sweep_page_bytes,
+                 "GetSweep with include_jobs: about this many bytes of finished jobs per response (1 KiB to 2 MiB)")
+      ->envname("IMPACTSIM_SWEEP_PAGE_BYTES")->capture_default_str()->check(CLI::Range(1024.0, 2097152.0));
   app.add_option("--retain-seconds", opts.retain_seconds,
                  "Finished jobs and their results are deleted this long after they finished, s (0: kept for ever)")
       ->envname("IMPACTSIM_RETAIN_SECONDS")->capture_default_str()->check(CLI::NonNegativeNumber);

@@ -2,6 +2,7 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <filesystem>
 #include <fstream>
@@ -31,6 +32,31 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   const auto remote_sweep = ctl("sweep " + kExamples + "/paper-proposed.yaml" + axes);
   ASSERT_EQ(remote_sweep.exit_code, 0) << remote_sweep.err;
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
+}
+
+// A sweep whose finished jobs come back a few per GetSweep (the server's
+// smallest page, 1 KiB, about two jobs): the client reads every page and
+// prints what --local prints, and a progress poll never carries rows.
+TEST(RemotePages, ASweepReadInSmallPagesPrintsWhatLocalPrints) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  {
+    ServerProcess server(kServer, dir, {"--no-dds", "--sweep-page-bytes", "1024"});
+    ASSERT_TRUE(server.started()) << server.log();
+    const std::string args = " sweep " + kExamples + "/paper-baseline.yaml --set simulation.sample_every=1000" +
+                             " --axis controller.kappa=0:10000:200";
+    const auto local = run_command(kCtl + args + " --local");
+    const auto remote = run_command(kCtl + " --server " + server.address() + args);
+    ASSERT_EQ(remote.exit_code, 0) << remote.err;
+    EXPECT_EQ(remote.out, local.out);
+    EXPECT_EQ(std::count(remote.out.begin(), remote.out.end(), '\n'), 201) << "a header and 200 rows";
+  }
+  std::filesystem::remove_all(dir);
+  // Outside its range the flag is refused by name.
+  const std::string bad_dir = impactsim::testing::make_temp_dir();
+  const auto bad = run_command(kServer + " --listen 127.0.0.1:0 --store " + bad_dir + "/jobs.db --no-dds --sweep-page-bytes 100");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE((bad.out + bad.err).find("--sweep-page-bytes"), std::string::npos) << bad.out << bad.err;
+  std::filesystem::remove_all(bad_dir);
 }
 
 // Monte Carlo trials: the server draws them (SubmitSweep's random) with the
@@ -170,7 +196,9 @@ class OnReplicas : public ::testing::Test {
       const std::string d = dir_ + "/r" + std::to_string(i);
       std::filesystem::create_directories(d);
       replicas_.push_back(std::make_unique<ServerProcess>(
-          kServer, d, std::vector<std::string>{"--no-dds", "--workers", "1", "--max-duration", "100000", "--max-steps", "1e9", "--store", uri}));
+          kServer, d,
+          std::vector<std::string>{"--no-dds", "--workers", "1", "--max-duration", "100000", "--max-steps", "1e9",
+                                   "--sweep-page-bytes", "1024", "--store", uri}));
       ASSERT_TRUE(replicas_.back()->started()) << replicas_.back()->log();
     }
   }
@@ -210,6 +238,14 @@ TEST_F(OnReplicas, EveryCommandAtEitherReplicaSeesTheSameJobs) {
   const auto cancelled = at(0, "wait " + long_id + " --quiet");
   EXPECT_EQ(cancelled.exit_code, 1);
   EXPECT_NE(cancelled.out.find("cancelled"), std::string::npos) << cancelled.out;
+  // A sweep submitted at one replica (SubmitSweep: its points run at both)
+  // and read back in pages of about two jobs from the database: what
+  // --local prints.
+  const std::string points = " --axis controller.kappa=0:10000:12";
+  const auto local_points = run_command(kCtl + " sweep --local " + kExamples + "/paper-baseline.yaml" + points);
+  const auto at_one = at(0, "sweep " + kExamples + "/paper-baseline.yaml" + points);
+  ASSERT_EQ(at_one.exit_code, 0) << at_one.err;
+  EXPECT_EQ(at_one.out, local_points.out);
   // A sweep and a compare through the list of replicas: what --local prints.
   const std::string target = "ipv4:" + replicas_[0]->address() + "," + replicas_[1]->address();
   const std::string axes = " --axis simulation.dt=0.0005,0.001 --axis controller.kappa=0:10000:3";
