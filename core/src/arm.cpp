@@ -214,8 +214,7 @@ Vec2 tip_position(const ArmModel& model, const JointVec& theta) {
   return x;
 }
 
-double jacobian_sigma_min(const TaskJointMat& jacobian) {
-  const Mat2 g = jacobian * jacobian.transpose();
+double sigma_min_of_gram(const Mat2& g) {
   const double mean = 0.5 * (g(0, 0) + g(1, 1));
   const double half_diff = 0.5 * (g(0, 0) - g(1, 1));
   const double lambda_max = mean + std::sqrt(half_diff * half_diff + g(0, 1) * g(0, 1));
@@ -237,13 +236,7 @@ double jacobian_sigma_min(const TaskJointMat& jacobian) {
   template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
                                     ArmSizes<N>::Vec&);                                            \
   template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&);
-IMPACTSIM_ARM_SIZE(Eigen::Dynamic)
-IMPACTSIM_ARM_SIZE(2)
-IMPACTSIM_ARM_SIZE(3)
-IMPACTSIM_ARM_SIZE(4)
-IMPACTSIM_ARM_SIZE(5)
-IMPACTSIM_ARM_SIZE(6)
-IMPACTSIM_ARM_SIZE(7)
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_ARM_SIZE)
 #undef IMPACTSIM_ARM_SIZE
 static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "instantiate every fixed size above");
 

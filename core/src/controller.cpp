@@ -9,33 +9,90 @@
 
 namespace impactsim::core {
 
-Controller::Controller(const ArmModel& model, const ControllerConfig& config,
-                       std::optional<Vec2> normal)
-    : model_(&model), config_(config), normal_(normal) {
-  const int n = model.dof();
-  if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, kDefaultTorqueLimit);
-  torque_limit_sq_ = config_.torque_limit.squaredNorm();
-  impact_.grad_h = JointVec::Zero(n);
-  impact_.inv_inertia_normal = JointVec::Zero(n);
-  inverse_ = JointTaskMat::Zero(n, 2);
-  projector_ = JointMat::Zero(n, n);
-}
+class Controller::Sized {
+ public:
+  virtual ~Sized() = default;
+  virtual bool fixed_size() const = 0;
+  // eqs. 29-37 and τ = M θ̈d + N into `out`.
+  virtual void compute(const Context& c, const ArmData& data, const JointVec& theta_dot,
+                       const Vec2& tip, const TaskTarget& target, ControlOutput& out) = 0;
+};
+
+namespace {
+
+// The algorithm at size N (Eigen::Dynamic: the generic one, straight on the
+// caller's workspace and output; a fixed N: on a fixed-size copy of the
+// fields it reads, its output copied back).
+template <int N>
+class SizedController final : public Controller::Sized {
+ public:
+  using Vec = typename ArmSizes<N>::Vec;
+  using Mat = typename ArmSizes<N>::Mat;
+  using JointTask = typename ArmSizes<N>::JointTask;
+  using Context = Controller::Context;
+
+  explicit SizedController(const ArmModel& model) : data_(model) {
+    const int n = model.dof();
+    impact_.grad_h = Vec::Zero(n);
+    impact_.inv_inertia_normal = Vec::Zero(n);
+    inverse_ = JointTask::Zero(n, 2);
+    projector_ = Mat::Zero(n, n);
+  }
+
+  bool fixed_size() const override { return N != Eigen::Dynamic; }
+
+  void compute(const Context& c, const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
+               const TaskTarget& target, ControlOutput& out) override {
+    if constexpr (N == Eigen::Dynamic) {
+      run(c, data, theta_dot, tip, target, out);
+    } else {
+      // What the algorithm reads of the workspace (not the velocities'
+      // fields nor the scratch).
+      data_.abs_angle = data.abs_angle;
+      data_.joints = data.joints;
+      data_.coms = data.coms;
+      data_.jacobian = data.jacobian;
+      data_.jdot_qdot = data.jdot_qdot;
+      data_.mass = data.mass;
+      data_.bias = data.bias;
+      data_.mass_factor.assign(data.mass_factor);
+      const Vec qd = theta_dot;
+      run(c, data_, qd, tip, target, out_);
+      out.assign(out_);
+    }
+  }
+
+ private:
+  void generalized_inverse(const Context& c, const ArmDataT<N>& data);
+  void add_terms(const Context& c, const ArmDataT<N>& data, ControlOutputT<N>& out);
+  void run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot, const Vec2& tip,
+           const TaskTarget& target, ControlOutputT<N>& out);
+
+  ArmDataT<N> data_;  // the fixed size's copy (unused when N = Dynamic)
+  ControlOutputT<N> out_;
+  ImpactModelT<N> impact_;
+  JointTask inverse_;  // generalized inverse of J
+  Mat projector_;      // I − J⁺J
+};
 
 // J_W⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ and the null-space projector I − J_W⁺J.
-void Controller::generalized_inverse(const ArmData& data) {
+template <int N>
+void SizedController<N>::generalized_inverse(const Context& c, const ArmDataT<N>& data) {
   const int n = data.n;
-  const TaskJointMat& J = data.jacobian;
-  if (config_.inverse == GeneralizedInverse::pseudoinverse) {
-    const Mat2 jjt = J * J.transpose();
+  const auto& J = data.jacobian;
+  if (c.config.inverse == GeneralizedInverse::pseudoinverse) {
+    Mat2 jjt;
+    ordered_matrix_product(J, J.transpose(), jjt);
     inverse_.noalias() = J.transpose() * jjt.inverse();
   } else {
-    JointTaskMat weighted = J.transpose();
+    JointTask weighted = J.transpose();
     data.mass_factor.solve_in_place(weighted);  // M⁻¹Jᵀ
     data.mass_factor.solve_in_place(weighted);  // M⁻²Jᵀ
-    const Mat2 jwj = J * weighted;
+    Mat2 jwj;
+    ordered_matrix_product(J, weighted, jwj);
     inverse_.noalias() = weighted * jwj.inverse();
   }
-  if (model_->redundant()) {
+  if (c.model.redundant()) {
     projector_.setIdentity(n, n);
     projector_.noalias() -= inverse_.lazyProduct(J);
   } else {
@@ -46,19 +103,20 @@ void Controller::generalized_inverse(const ArmData& data) {
 // Every term of the list, in evaluation order, each added by its mode and
 // switching rule (eqs. 38-40); then eq. 37 sums θ̈m and the added terms in
 // list order.
-void Controller::add_terms(const ArmData& data, ControlOutput& out) {
+template <int N>
+void SizedController<N>::add_terms(const Context& c, const ArmDataT<N>& data, ControlOutputT<N>& out) {
   // Without redundancy every term is identically zero: never "added".
-  const bool redundant = model_->redundant();
-  JointVec committed = out.thdd_min_norm;
+  const bool redundant = c.model.redundant();
+  Vec committed = out.thdd_min_norm;
   out.added = 0;
-  for (const TermStep& step : kEvaluationOrder) {
-    const TermInputs in{*model_, data, config_, projector_, normal_, torque_limit_sq_, committed,
-                        floor_pose_ ? &*floor_pose_ : nullptr};
-    JointVec& acc = out.term_acceleration[step.term];
+  for (const TermStepT<N>& step : kEvaluationOrderT<N>) {
+    const TermInputsT<N> in{c.model, data, c.config, projector_, c.normal, c.torque_limit_sq, committed,
+                            c.floor_pose};
+    Vec& acc = out.term_acceleration[step.term];
     const bool can_add = step.kernel(in, out, acc);
     out.switch_product[step.term] = out.thetadot_null.dot(acc);
     if (redundant && can_add &&
-        switched_on(config_.term_mode[step.term], out.switch_product[step.term])) {
+        switched_on(c.config.term_mode[step.term], out.switch_product[step.term])) {
       out.added |= term_bit(step.term);
       committed += acc;
     }
@@ -68,6 +126,76 @@ void Controller::add_terms(const ArmData& data, ControlOutput& out) {
   for (const TermInfo& t : kTerms)
     if (contains(out.added, t.term)) out.thdd_command += out.term_acceleration[t.term];
 }
+
+// eqs. 29, 28, 41 and 37, then eq. 4: τ = M θ̈d + N (the rest of τ's rules
+// are Controller::finish_torque's, on the generic workspace).
+template <int N>
+void SizedController<N>::run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot,
+                             const Vec2& tip, const TaskTarget& target, ControlOutputT<N>& out) {
+  const int n = data.n;
+  const auto& J = data.jacobian;
+  out.sigma_min = jacobian_sigma_min(J);
+  generalized_inverse(c, data);
+
+  // eq. 29: θ̈m = J⁺(ẍd + Kv ė + Kp e − J̇θ̇)
+  out.tracking_error = target.x - tip;
+  Vec2 tip_rate;
+  ordered_product(J, theta_dot, tip_rate);
+  const Vec2 error_rate = target.xdot - tip_rate;
+  const Vec2 task_acc = target.xddot + c.config.kv.cwiseProduct(error_rate) +
+                        c.config.kp.cwiseProduct(out.tracking_error) - data.jdot_qdot;
+  out.thdd_min_norm.noalias() = inverse_ * task_acc;
+
+  // eq. 28 and ∇H, reported whatever terms are on.
+  if (c.normal) {
+    impact_model(c.model, data, *c.normal, impact_);
+    out.h = impact_.h;
+    out.grad_h = impact_.grad_h;
+  } else {
+    out.h = 0.0;
+    out.grad_h.setZero(n);
+  }
+
+  // eq. 41
+  ordered_product(projector_, theta_dot, out.thetadot_null);
+
+  add_terms(c, data, out);
+  ordered_product(data.mass, out.thdd_command, out.tau);
+  out.tau += data.bias;
+}
+
+}  // namespace
+
+Controller::Controller(const ArmModel& model, const ControllerConfig& config,
+                       std::optional<Vec2> normal, DynamicsPath path)
+    : model_(&model), config_(config), normal_(normal) {
+  const int n = model.dof();
+  if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, kDefaultTorqueLimit);
+  torque_limit_sq_ = config_.torque_limit.squaredNorm();
+  const bool fixed = path == DynamicsPath::fastest;
+  switch (fixed ? n : 0) {
+#define IMPACTSIM_CONTROLLER_SIZE(N)                               \
+  case N:                                                          \
+    sized_ = std::make_unique<SizedController<N>>(model);          \
+    break;
+    IMPACTSIM_CONTROLLER_SIZE(2)
+    IMPACTSIM_CONTROLLER_SIZE(3)
+    IMPACTSIM_CONTROLLER_SIZE(4)
+    IMPACTSIM_CONTROLLER_SIZE(5)
+    IMPACTSIM_CONTROLLER_SIZE(6)
+    IMPACTSIM_CONTROLLER_SIZE(7)
+#undef IMPACTSIM_CONTROLLER_SIZE
+    default:
+      sized_ = std::make_unique<SizedController<Eigen::Dynamic>>(model);
+  }
+  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
+}
+
+Controller::~Controller() = default;
+Controller::Controller(Controller&&) noexcept = default;
+Controller& Controller::operator=(Controller&&) noexcept = default;
+
+bool Controller::fixed_size() const { return sized_->fixed_size(); }
 
 // The torque QP, with the task first:
 // - the command a_d within ±τL: a_d itself;
@@ -171,10 +299,8 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
   out.task_over_limit = (got - wanted).norm() > 1e-6 * (1.0 + wanted.norm());
 }
 
-// eq. 4: τ = M θ̈d + N, the torque QP or saturation if asked for, and the limits.
-void Controller::torque(const ArmData& data, ControlOutput& out) {
-  out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
-  out.tau += data.bias;
+// After τ = M θ̈d + N: the torque QP or saturation if asked for, and the limits.
+void Controller::finish_torque(const ArmData& data, ControlOutput& out) {
   out.task_over_limit = false;
   if (config_.torque_qp) torque_qp(data, out);
   out.joints_over_limit = 0;
@@ -190,33 +316,9 @@ void Controller::torque(const ArmData& data, ControlOutput& out) {
 
 void Controller::compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
                          const TaskTarget& target, ControlOutput& out) {
-  const int n = data.n;
-  const TaskJointMat& J = data.jacobian;
-  out.sigma_min = jacobian_sigma_min(J);
-  generalized_inverse(data);
-
-  // eq. 29: θ̈m = J⁺(ẍd + Kv ė + Kp e − J̇θ̇)
-  out.tracking_error = target.x - tip;
-  const Vec2 error_rate = target.xdot - J * theta_dot;
-  const Vec2 task_acc = target.xddot + config_.kv.cwiseProduct(error_rate) +
-                        config_.kp.cwiseProduct(out.tracking_error) - data.jdot_qdot;
-  out.thdd_min_norm.noalias() = inverse_ * task_acc;
-
-  // eq. 28 and ∇H, reported whatever terms are on.
-  if (normal_) {
-    impact_model(*model_, data, *normal_, impact_);
-    out.h = impact_.h;
-    out.grad_h = impact_.grad_h;
-  } else {
-    out.h = 0.0;
-    out.grad_h.setZero(n);
-  }
-
-  // eq. 41
-  out.thetadot_null.noalias() = projector_.lazyProduct(theta_dot);
-
-  add_terms(data, out);
-  torque(data, out);
+  const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr};
+  sized_->compute(c, data, theta_dot, tip, target, out);
+  finish_torque(data, out);
 }
 
 }  // namespace impactsim::core

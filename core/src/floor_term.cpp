@@ -10,14 +10,15 @@ namespace impactsim::core {
 // short way round (in (−π, π]): a revolute joint is the same a turn away;
 // but for a joint with angle limits, whose floor angle is within them.
 // Zero without a floor or with kf = 0; the damping term damps it.
-bool floor_term(const TermInputs& in, ControlOutput& /*out*/, JointVec& acc) {
+template <int N>
+bool floor_term(const TermInputsT<N>& in, ControlOutputT<N>& /*out*/, typename ArmSizes<N>::Vec& acc) {
   const int n = in.data.n;
   if (in.floor_pose == nullptr || in.floor_pose->size() != n || !(in.config.floor_gain > 0.0)) {
     acc.setZero(n);
     return false;
   }
   constexpr double kTurn = 6.283185307179586476925;
-  JointVec difference(n);
+  typename ArmSizes<N>::Vec difference(n);
   double previous = 0.0;  // θ_i from the absolute angles: φ_i − φ_{i−1}
   for (int i = 0; i < n; ++i) {
     const double theta = in.data.abs_angle[i] - previous;
@@ -28,8 +29,11 @@ bool floor_term(const TermInputs& in, ControlOutput& /*out*/, JointVec& acc) {
     difference[i] = std::isfinite(l.angle_min) ? (*in.floor_pose)[i] - theta
                                                : std::remainder((*in.floor_pose)[i] - theta, kTurn);
   }
-  acc.noalias() = in.config.floor_gain * in.projector.lazyProduct(difference);
+  ordered_product(in.projector, difference, acc);
+  acc *= in.config.floor_gain;
   return true;
 }
+
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_FLOOR_TERM_SIZE)
 
 }  // namespace impactsim::core

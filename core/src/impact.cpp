@@ -8,21 +8,23 @@ double impact_measure(const ArmData& data, const Vec2& normal) {
   return w.dot(y);
 }
 
-void impact_model(const ArmModel& model, const ArmData& data, const Vec2& normal,
-                  ImpactModel& out) {
-  const int n = data.n;
-  const JointVec w = data.jacobian.transpose() * normal;  // Jᵀn
-  out.inv_inertia_normal = data.mass_factor.solve(w);        // y = M⁻¹Jᵀn
-  const JointVec& y = out.inv_inertia_normal;
+template <int N>
+void impact_model(const ArmModel& model, const ArmDataT<N>& data, const Vec2& normal,
+                  ImpactModelT<N>& out) {
+  using Vec = typename ArmSizes<N>::Vec;
+  const int n = N == Eigen::Dynamic ? data.n : N;
+  const Vec w = data.jacobian.transpose() * normal;  // Jᵀn
+  out.inv_inertia_normal = data.mass_factor.solve(w);  // y = M⁻¹Jᵀn
+  const Vec& y = out.inv_inertia_normal;
   out.h = w.dot(y);
 
   // Point velocities when the joints move with velocity y.
-  PointList joint_vel(2, n + 1);
+  typename ArmSizes<N>::Points joint_vel(2, n + 1);
   joint_vel.col(0).setZero();
   double omega = 0.0;
   Vec2 v = Vec2::Zero();
   // Linear momentum of links k..n, accumulated from the tip inwards below.
-  TaskJointMat com_momentum(2, n);
+  typename ArmSizes<N>::Task com_momentum(2, n);
   for (int i = 0; i < n; ++i) {
     omega += y[i];
     const Vec2 base = data.joints.col(i);
@@ -39,6 +41,11 @@ void impact_model(const ArmModel& model, const ArmData& data, const Vec2& normal
     out.grad_h[k] = 2.0 * normal.dot(perp(tip_vel - v_k)) + 2.0 * cross2(v_k, momentum);
   }
 }
+
+#define IMPACTSIM_IMPACT_SIZE(N) \
+  template void impact_model<N>(const ArmModel&, const ArmDataT<N>&, const Vec2&, ImpactModelT<N>&);
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_IMPACT_SIZE)
+#undef IMPACTSIM_IMPACT_SIZE
 
 double impulse_magnitude(double h, const Vec2& tip_velocity, const Wall& wall) {
   // eq. 27

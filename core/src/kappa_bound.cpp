@@ -6,12 +6,17 @@
 
 namespace impactsim::core {
 
-KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVec& direction,
-                       const JointVec& base_acceleration, double torque_limit_sq) {
+template <int N>
+KappaBound kappa_bound(const typename ArmSizes<N>::Mat& mass, const typename ArmSizes<N>::Vec& bias,
+                       const typename ArmSizes<N>::Vec& direction,
+                       const typename ArmSizes<N>::Vec& base_acceleration, double torque_limit_sq) {
+  using Vec = typename ArmSizes<N>::Vec;
   // eq. 33: ‖M(θ̈b + κp) + N‖² ≤ ‖τL‖², expands to eq. 34.
   KappaBound bound;
-  const JointVec mp = mass.lazyProduct(direction);
-  const JointVec base_torque = mass.lazyProduct(base_acceleration) + bias;
+  Vec mp, base_torque;
+  ordered_product(mass, direction, mp);
+  ordered_product(mass, base_acceleration, base_torque);
+  base_torque += bias;
   bound.a = mp.squaredNorm();
   bound.b = mp.dot(base_torque);
   bound.c = base_torque.squaredNorm() - torque_limit_sq;
@@ -31,15 +36,20 @@ KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVe
   return bound;
 }
 
-double bounded_kappa(const JointMat& mass, const JointVec& bias, const JointVec& direction,
-                     const JointVec& base_acceleration, const JointVec& torque_limit,
+template <int N>
+double bounded_kappa(const typename ArmSizes<N>::Mat& mass, const typename ArmSizes<N>::Vec& bias,
+                     const typename ArmSizes<N>::Vec& direction,
+                     const typename ArmSizes<N>::Vec& base_acceleration, const JointVec& torque_limit,
                      double torque_limit_sq, double kappa, double fraction) {
+  using Vec = typename ArmSizes<N>::Vec;
   const KappaBound norm =
-      kappa_bound(mass, bias, direction, base_acceleration, torque_limit_sq);
+      kappa_bound<N>(mass, bias, direction, base_acceleration, torque_limit_sq);
   if (norm.status == KappaBound::Status::unbounded) return kappa;  // p = 0: κ has no effect
   // Per joint, |τ_i(κ)| ≤ τL_i with τ(κ) = a + κ b.
-  const JointVec a = mass.lazyProduct(base_acceleration) + bias;
-  const JointVec b = mass.lazyProduct(direction);
+  Vec a, b;
+  ordered_product(mass, base_acceleration, a);
+  a += bias;
+  ordered_product(mass, direction, b);
   double lo = 0.0, hi = std::numeric_limits<double>::infinity();
   for (int i = 0; i < a.size(); ++i) {
     const double L = torque_limit[i];
@@ -67,5 +77,14 @@ double bounded_kappa(const JointMat& mass, const JointVec& bias, const JointVec&
   const double inside = lo + 1e-6 * (hi - lo);  // off the boundary, away from round-off
   return inside <= kappa ? inside : 0.0;
 }
+
+#define IMPACTSIM_KAPPA_SIZE(N)                                                                    \
+  template KappaBound kappa_bound<N>(const ArmSizes<N>::Mat&, const ArmSizes<N>::Vec&,             \
+                                     const ArmSizes<N>::Vec&, const ArmSizes<N>::Vec&, double);    \
+  template double bounded_kappa<N>(const ArmSizes<N>::Mat&, const ArmSizes<N>::Vec&,               \
+                                   const ArmSizes<N>::Vec&, const ArmSizes<N>::Vec&, const JointVec&, \
+                                   double, double, double);
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_KAPPA_SIZE)
+#undef IMPACTSIM_KAPPA_SIZE
 
 }  // namespace impactsim::core

@@ -151,7 +151,7 @@ Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
   }
   std::optional<Vec2> normal;
   if (!s.walls.empty()) normal = s.walls[static_cast<std::size_t>(s.controller.impact_wall)].normal;
-  controller.emplace(model, s.controller, normal);
+  controller.emplace(model, s.controller, normal, path);
   // The floor term pulls toward the impulse floor's pose (cached; the
   // summary reports the same floor).
   if (s.controller.term_mode[Term::floor] != TermMode::off && s.controller.floor_gain > 0.0)
@@ -524,7 +524,9 @@ Result Simulator::take_result() {
   return std::move(impl_->result);
 }
 
-bool Simulator::fixed_size_dynamics() const { return impl_->plant->fixed_size(); }
+bool Simulator::fixed_size_dynamics() const {
+  return impl_->plant->fixed_size() && (!impl_->controller || impl_->controller->fixed_size());
+}
 
 Result simulate(const Scenario& scenario, Observer* observer, DynamicsPath path) {
   Simulator sim(scenario, path);

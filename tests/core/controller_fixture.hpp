@@ -16,10 +16,11 @@ struct Evaluated {
 
 inline Evaluated evaluate(const ArmModel& arm, const ControllerConfig& cfg, const JointVec& q,
                    const JointVec& qd, const TaskTarget& target,
-                   std::optional<Vec2> normal = Vec2(-1, 0)) {
+                   std::optional<Vec2> normal = Vec2(-1, 0),
+                   DynamicsPath path = DynamicsPath::fastest) {
   Evaluated e{ArmData(arm), {}};
   compute_all(arm, e.data, q, qd);
-  Controller c(arm, cfg, normal);
+  Controller c(arm, cfg, normal, path);
   c.compute(e.data, qd, e.data.joints.col(arm.dof()), target, e.out);
   return e;
 }

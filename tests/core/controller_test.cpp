@@ -7,6 +7,7 @@
 #include <Eigen/LU>
 
 #include "controller_fixture.hpp"
+#include "impactsim/core/preset.hpp"
 #include "test_arms.hpp"
 
 namespace impactsim::core {
@@ -224,6 +225,55 @@ TEST(Controller, TorqueQpKeepsTheLimitsAndTheTaskWhereItCan) {
   const Evaluated t = evaluate(arm, tight, q, random_vec(3, rng, 1.0), target);
   EXPECT_LE(t.out.tau.cwiseAbs().maxCoeff(), 5.0);
   EXPECT_EQ(t.out.joints_over_limit, 0);
+}
+
+// The controller at its compile-time size and on the generic path: the same
+// output, field by field, at random states of arms of 2…7 joints, for every
+// preset's settings and both generalized inverses. (Both sum in the same
+// order, ordered_product: the bits agree; 1e-13 leaves room for a compiler
+// that contracts some multiply-adds on one path only.)
+TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
+  std::mt19937 rng(5);
+  for (int n = kMinFixedJoints; n <= kMaxFixedJoints; ++n) {
+    for (Preset p : {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust, Preset::qp}) {
+      for (auto inverse : {GeneralizedInverse::pseudoinverse, GeneralizedInverse::inertia_squared}) {
+        SCOPED_TRACE(std::to_string(n) + " joints, preset " + std::string(to_string(p)));
+        const ArmModel arm = random_arm(n, rng, true);
+        ControllerConfig cfg;
+        apply_preset(p, cfg);
+        cfg.inverse = inverse;
+        cfg.null_damping = 3.0;
+        cfg.torque_limit = JointVec::Constant(n, 60.0);  // the torque QP's branches too
+        const JointVec q = random_vec(n, rng, 2.0), qd = random_vec(n, rng, 1.0);
+        const TaskTarget target = random_target(rng);
+        const Evaluated fast = evaluate(arm, cfg, q, qd, target, Vec2(-0.8, 0.6), DynamicsPath::fastest);
+        const Evaluated generic = evaluate(arm, cfg, q, qd, target, Vec2(-0.8, 0.6), DynamicsPath::generic);
+        const ControlOutput &a = fast.out, &b = generic.out;
+        auto same = [&](const char* what, const JointVec& x, const JointVec& y) {
+          ASSERT_EQ(x.size(), n) << what;
+          ASSERT_EQ(y.size(), n) << what;
+          for (int i = 0; i < n; ++i)
+            if (!(std::abs(x[i] - y[i]) <= 1e-13 * (1.0 + std::abs(y[i])))) {
+              ADD_FAILURE() << what << "[" << i << "]: " << x[i] << " against " << y[i];
+              return;
+            }
+        };
+        same("thdd_min_norm", a.thdd_min_norm, b.thdd_min_norm);
+        same("thetadot_null", a.thetadot_null, b.thetadot_null);
+        same("grad_h", a.grad_h, b.grad_h);
+        for (const TermInfo& t : kTerms) same(t.name.data(), a.term_acceleration[t.term], b.term_acceleration[t.term]);
+        same("impact_direction", a.impact_direction, b.impact_direction);
+        same("thdd_command", a.thdd_command, b.thdd_command);
+        same("tau", a.tau, b.tau);
+        EXPECT_EQ(a.added, b.added);
+        EXPECT_EQ(a.joints_over_limit, b.joints_over_limit);
+        EXPECT_EQ(a.task_over_limit, b.task_over_limit);
+        EXPECT_NEAR(a.h, b.h, 1e-13 * (1 + b.h));
+        EXPECT_NEAR(a.kappa, b.kappa, 1e-13 * (1 + b.kappa));
+        EXPECT_NEAR(a.sigma_min, b.sigma_min, 1e-13);
+      }
+    }
+  }
 }
 
 }  // namespace

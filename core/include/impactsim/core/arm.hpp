@@ -56,6 +56,7 @@ struct ArmSizes {
   using Mat = Eigen::Matrix<double, N, N, Eigen::ColMajor, max, max>;
   using Task = Eigen::Matrix<double, 2, N, Eigen::ColMajor, 2, max>;
   using Points = Eigen::Matrix<double, 2, points, Eigen::ColMajor, 2, max + 1>;
+  using JointTask = Eigen::Matrix<double, N, 2, Eigen::ColMajor, max, 2>;  // n × 2
 };
 
 // Workspace for one arm. Sized once; every function below reuses it.
@@ -128,15 +129,21 @@ template <int N>
 void forward_dynamics(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& tau,
                       typename ArmSizes<N>::Vec& theta_ddot);
 
-// The sizes compiled (explicitly instantiated in arm.cpp): the generic one
-// and the fixed sizes of the plant's fast path.
+// The sizes compiled (explicitly instantiated in arm.cpp, and in the
+// controller's files): the generic one and the fixed sizes of the fast path.
 inline constexpr int kMinFixedJoints = 2;
 inline constexpr int kMaxFixedJoints = 7;
+// X(N) for every size compiled, the generic one first.
+#define IMPACTSIM_FOR_EACH_ARM_SIZE(X) X(Eigen::Dynamic) X(2) X(3) X(4) X(5) X(6) X(7)
 
 // Tip position only (no workspace needed): x = f(θ), eq. 1.
 Vec2 tip_position(const ArmModel& model, const JointVec& theta);
 
-// Smallest singular value of the 2 × n task Jacobian.
-double jacobian_sigma_min(const TaskJointMat& jacobian);
+// Smallest singular value of the 2 × n task Jacobian, from its Gram matrix J Jᵀ.
+double sigma_min_of_gram(const Mat2& gram);
+template <typename Jacobian>
+double jacobian_sigma_min(const Jacobian& jacobian) {
+  return sigma_min_of_gram(jacobian * jacobian.transpose());
+}
 
 }  // namespace impactsim::core

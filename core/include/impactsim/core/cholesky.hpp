@@ -77,9 +77,10 @@ class CholeskyFactorT {
   }
 
   // Column by column: B ← M⁻¹ B for an n × 2 matrix.
-  void solve_in_place(JointTaskMat& b) const {
-    for (int c = 0; c < b.cols(); ++c) {
-      JointVec col = b.col(c);
+  template <int R, int MaxR>
+  void solve_in_place(Eigen::Matrix<double, R, 2, Eigen::ColMajor, MaxR, 2>& b) const {
+    for (int c = 0; c < 2; ++c) {
+      Eigen::Matrix<double, R, 1, Eigen::ColMajor, MaxR, 1> col = b.col(c);
       solve_in_place(col);
       b.col(c) = col;
     }

@@ -1,36 +1,68 @@
 // Everything the controller computes in one control period.
 #pragma once
 
+#include "impactsim/core/arm.hpp"
 #include "impactsim/core/kappa_bound.hpp"
 #include "impactsim/core/null_space_terms.hpp"
 #include "impactsim/core/types.hpp"
 
 namespace impactsim::core {
 
-struct ControlOutput {
+// N as in ArmDataT: ControlOutput (N = Dynamic) is what every caller reads;
+// the fixed sizes are the controller's own on its fast path.
+template <int N>
+struct ControlOutputT {
+  using Vec = typename ArmSizes<N>::Vec;
+
   double sigma_min = 0.0;      // smallest singular value of J
   Vec2 tracking_error = Vec2::Zero();  // e = x_d − x
-  JointVec thdd_min_norm;      // θ̈m, eq. 29
-  JointVec thetadot_null;      // θ̇h, eq. 41
+  Vec thdd_min_norm;           // θ̈m, eq. 29
+  Vec thetadot_null;           // θ̇h, eq. 41
   double h = 0.0;              // H(θ), eq. 28 (0 without a wall)
-  JointVec grad_h;             // ∇H(θ)
+  Vec grad_h;                  // ∇H(θ)
   // Every null-space term's acceleration and switching product θ̇h·θ̈h
   // (eqs. 39-40), computed whether or not it was added, and the set added.
-  PerTerm<JointVec> term_acceleration;
+  PerTerm<Vec> term_acceleration;
   PerTerm<double> switch_product;
   TermSet added = 0;
   // The impact term's own quantities.
-  JointVec impact_direction;   // p = (I − J⁺J)M⁻¹∇H, so θ̈h2 = κp
+  Vec impact_direction;        // p = (I − J⁺J)M⁻¹∇H, so θ̈h2 = κp
   KappaBound kappa_bound;      // eqs. 33-35 as printed: with θ̈m + θ̈h1 whatever is added
   double kappa = 0.0;          // κ used this period
-  JointVec thdd_command;       // θ̈d, eq. 37: θ̈m plus the added terms
-  JointVec tau;                // τ = M θ̈d + N (after saturation, if on)
+  Vec thdd_command;            // θ̈d, eq. 37: θ̈m plus the added terms
+  Vec tau;                     // τ = M θ̈d + N (after saturation, if on)
   double tau_norm = 0.0;
   bool exceeds_norm_limit = false;   // ‖τ‖ > ‖τL‖
   int joints_over_limit = 0;         // count of |τ_i| > τL_i (before saturation)
   // The torque QP found the task acceleration alone over a limit and gave
   // up tracking to keep the limits (ControllerConfig::torque_qp).
   bool task_over_limit = false;
+
+  // Every field of an output of another size.
+  template <int M>
+  void assign(const ControlOutputT<M>& o) {
+    sigma_min = o.sigma_min;
+    tracking_error = o.tracking_error;
+    thdd_min_norm = o.thdd_min_norm;
+    thetadot_null = o.thetadot_null;
+    h = o.h;
+    grad_h = o.grad_h;
+    for (std::size_t t = 0; t < term_acceleration.values.size(); ++t)
+      term_acceleration.values[t] = o.term_acceleration.values[t];
+    switch_product = o.switch_product;
+    added = o.added;
+    impact_direction = o.impact_direction;
+    kappa_bound = o.kappa_bound;
+    kappa = o.kappa;
+    thdd_command = o.thdd_command;
+    tau = o.tau;
+    tau_norm = o.tau_norm;
+    exceeds_norm_limit = o.exceeds_norm_limit;
+    joints_over_limit = o.joints_over_limit;
+    task_over_limit = o.task_over_limit;
+  }
 };
+
+using ControlOutput = ControlOutputT<Eigen::Dynamic>;
 
 }  // namespace impactsim::core

@@ -5,6 +5,7 @@
 // the kernels of term_kernels.hpp.
 #pragma once
 
+#include <memory>
 #include <optional>
 
 #include <Eigen/QR>
@@ -14,6 +15,7 @@
 #include "impactsim/core/control_output.hpp"
 #include "impactsim/core/controller_config.hpp"
 #include "impactsim/core/impact.hpp"
+#include "impactsim/core/plant.hpp"
 #include "impactsim/core/trajectory.hpp"
 
 namespace impactsim::core {
@@ -21,9 +23,14 @@ namespace impactsim::core {
 class Controller {
  public:
   // `normal` is the wall normal that defines H; nullopt when there is no wall
-  // (H = 0, no impact term).
+  // (H = 0, no impact term). `path` as the plant's: for 2…7 joints the
+  // controller runs at its compile-time size unless `generic` is asked for;
+  // both give the same output to round-off (tests hold them to 1e-12).
   Controller(const ArmModel& model, const ControllerConfig& config,
-             std::optional<Vec2> normal);
+             std::optional<Vec2> normal, DynamicsPath path = DynamicsPath::fastest);
+  ~Controller();
+  Controller(Controller&&) noexcept;
+  Controller& operator=(Controller&&) noexcept;
 
   // Needs compute_all(model, data, θ, θ̇) first.
   void compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
@@ -32,11 +39,24 @@ class Controller {
   const ControllerConfig& config() const { return config_; }
   // The impulse floor's pose, for the floor term (none: the term is zero).
   void set_floor_pose(const JointVec& theta) { floor_pose_ = theta; }
+  // True when it runs at a compile-time size.
+  bool fixed_size() const;
+
+  // What one period's algorithm needs besides the workspace.
+  struct Context {
+    const ArmModel& model;
+    const ControllerConfig& config;
+    const std::optional<Vec2>& normal;
+    double torque_limit_sq;
+    const JointVec* floor_pose;
+  };
+  // eqs. 29-37 and τ = M θ̈d + N at one size (controller.cpp).
+  class Sized;
 
  private:
-  void generalized_inverse(const ArmData& data);
-  void add_terms(const ArmData& data, ControlOutput& out);
-  void torque(const ArmData& data, ControlOutput& out);
+  // After the sized part, on the generic workspace: the torque QP (if on),
+  // the limits counted, saturation (if on).
+  void finish_torque(const ArmData& data, ControlOutput& out);
   // The torque QP: τ within ±τL nearest to the command (ControllerConfig::torque_qp).
   void torque_qp(const ArmData& data, ControlOutput& out);
   void null_space_basis(const ArmData& data);
@@ -46,10 +66,8 @@ class Controller {
   ControllerConfig config_;
   std::optional<Vec2> normal_;
   double torque_limit_sq_;
-  ImpactModel impact_;
-  JointTaskMat inverse_;  // generalized inverse of J
-  JointMat projector_;    // I − J⁺J
   std::optional<JointVec> floor_pose_;
+  std::unique_ptr<Sized> sized_;
   // Scratch of the torque QP.
   JointMat qp_inverse_mass_, qp_metric_, qp_basis_;
   JointVec qp_tau_, qp_target_, qp_z_, qp_start_;

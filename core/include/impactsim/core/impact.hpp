@@ -16,11 +16,15 @@ struct Wall {
 };
 
 // Quantities of the impact model at one configuration, for one normal.
-struct ImpactModel {
-  double h = 0.0;               // eq. 28: H = nᵀ J M⁻¹ Jᵀ n
-  JointVec grad_h;              // ∇H(θ), analytic
-  JointVec inv_inertia_normal;  // M⁻¹ Jᵀ n: joint velocity change per unit impulse
+// N as in ArmDataT (ImpactModel: N = Dynamic).
+template <int N>
+struct ImpactModelT {
+  using Vec = typename ArmSizes<N>::Vec;
+  double h = 0.0;          // eq. 28: H = nᵀ J M⁻¹ Jᵀ n
+  Vec grad_h;              // ∇H(θ), analytic
+  Vec inv_inertia_normal;  // M⁻¹ Jᵀ n: joint velocity change per unit impulse
 };
+using ImpactModel = ImpactModelT<Eigen::Dynamic>;
 
 // eq. 28: H(θ) = nᵀ J M⁻¹ Jᵀ n. Needs kinematics() and dynamics().
 double impact_measure(const ArmData& data, const Vec2& normal);
@@ -35,7 +39,10 @@ double impact_measure(const ArmData& data, const Vec2& normal);
 // where v are the point velocities and P_k the linear momentum of links k..n
 // when the joints move with velocity y. Hence
 //   ∂H/∂θ_k = 2 nᵀ ẑ×(v_tip − v_k) + 2 v_k × P_k.
-void impact_model(const ArmModel& model, const ArmData& data, const Vec2& normal, ImpactModel& out);
+// For every size of arm.hpp.
+template <int N>
+void impact_model(const ArmModel& model, const ArmDataT<N>& data, const Vec2& normal,
+                  ImpactModelT<N>& out);
 
 // eq. 27: magnitude of the impulse for pre-impact tip velocity ẋ; positive
 // when the tip approaches the wall (ẋ·n < 0). Units N·s.

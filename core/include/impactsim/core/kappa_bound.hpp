@@ -3,6 +3,7 @@
 
 #include <optional>
 
+#include "impactsim/core/arm.hpp"
 #include "impactsim/core/types.hpp"
 
 namespace impactsim::core {
@@ -27,15 +28,30 @@ struct KappaBound {
 
 // eqs. 33-35 for a given direction p, base acceleration θ̈b and bias N:
 // ‖M(θ̈b + κp) + N‖² ≤ ‖τL‖².
-KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVec& direction,
-                       const JointVec& base_acceleration, double torque_limit_sq);
+// For every size of arm.hpp (N = Dynamic: JointMat and JointVec).
+template <int N>
+KappaBound kappa_bound(const typename ArmSizes<N>::Mat& mass, const typename ArmSizes<N>::Vec& bias,
+                       const typename ArmSizes<N>::Vec& direction,
+                       const typename ArmSizes<N>::Vec& base_acceleration, double torque_limit_sq);
+inline KappaBound kappa_bound(const JointMat& mass, const JointVec& bias, const JointVec& direction,
+                              const JointVec& base_acceleration, double torque_limit_sq) {
+  return kappa_bound<Eigen::Dynamic>(mass, bias, direction, base_acceleration, torque_limit_sq);
+}
 
 // KappaMode::bounded: the κ to use with τ(κ) = M(θ̈b + κp) + N, given the
 // requested κ and fraction: min(kappa, fraction·κ_hi) where κ_hi bounds both
 // the norm (eq. 33) and every |τ_i| ≤ τL_i; the smallest admissible κ when
 // κ = 0 is already over the limit (if kappa allows); 0 if none is admissible.
-double bounded_kappa(const JointMat& mass, const JointVec& bias, const JointVec& direction,
-                     const JointVec& base_acceleration, const JointVec& torque_limit,
+template <int N>
+double bounded_kappa(const typename ArmSizes<N>::Mat& mass, const typename ArmSizes<N>::Vec& bias,
+                     const typename ArmSizes<N>::Vec& direction,
+                     const typename ArmSizes<N>::Vec& base_acceleration, const JointVec& torque_limit,
                      double torque_limit_sq, double kappa, double fraction);
+inline double bounded_kappa(const JointMat& mass, const JointVec& bias, const JointVec& direction,
+                            const JointVec& base_acceleration, const JointVec& torque_limit,
+                            double torque_limit_sq, double kappa, double fraction) {
+  return bounded_kappa<Eigen::Dynamic>(mass, bias, direction, base_acceleration, torque_limit,
+                                       torque_limit_sq, kappa, fraction);
+}
 
 }  // namespace impactsim::core

@@ -40,7 +40,7 @@ class Simulator {
   // The result so far; once finished, with its run-health warnings.
   const Result& result() const;
   Result take_result();
-  // True when the run's dynamics are on the compile-time-sized path.
+  // True when the run's dynamics and controller are on the compile-time-sized path.
   bool fixed_size_dynamics() const;
 
  private:
