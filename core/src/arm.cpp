@@ -203,9 +203,15 @@ void forward_dynamics(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& 
 }
 
 Vec2 tip_position(const ArmModel& model, const JointVec& theta) {
+  return sized_tip_position<Eigen::Dynamic>(model, theta);
+}
+
+template <int N>
+Vec2 sized_tip_position(const ArmModel& model, const JointVec& theta) {
+  const int n = N == Eigen::Dynamic ? model.dof() : N;
   double phi = 0.0;
   Vec2 x = Vec2::Zero();
-  for (int i = 0; i < model.dof(); ++i) {
+  for (int i = 0; i < n; ++i) {
     phi += theta[i];
     Vec2 u;
     sin_cos(phi, u.y(), u.x());
@@ -235,7 +241,8 @@ double sigma_min_of_gram(const Mat2& g) {
                                const ArmSizes<N>::Vec&);                                           \
   template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
                                     ArmSizes<N>::Vec&);                                            \
-  template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&);
+  template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&); \
+  template Vec2 sized_tip_position<N>(const ArmModel&, const JointVec&);
 IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_ARM_SIZE)
 #undef IMPACTSIM_ARM_SIZE
 static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "instantiate every fixed size above");

@@ -31,7 +31,8 @@ class SizedController final : public Controller::Sized {
   using JointTask = typename ArmSizes<N>::JointTask;
   using Context = Controller::Context;
 
-  explicit SizedController(const ArmModel& model) : data_(model) {
+  explicit SizedController(const ArmModel& model) {
+    if constexpr (N != Eigen::Dynamic) data_.emplace(model);
     const int n = model.dof();
     impact_.grad_h = Vec::Zero(n);
     impact_.inv_inertia_normal = Vec::Zero(n);
@@ -48,16 +49,17 @@ class SizedController final : public Controller::Sized {
     } else {
       // What the algorithm reads of the workspace (not the velocities'
       // fields nor the scratch).
-      data_.abs_angle = data.abs_angle;
-      data_.joints = data.joints;
-      data_.coms = data.coms;
-      data_.jacobian = data.jacobian;
-      data_.jdot_qdot = data.jdot_qdot;
-      data_.mass = data.mass;
-      data_.bias = data.bias;
-      data_.mass_factor.assign(data.mass_factor);
+      ArmDataT<N>& d = *data_;
+      d.abs_angle = data.abs_angle;
+      d.joints = data.joints;
+      d.coms = data.coms;
+      d.jacobian = data.jacobian;
+      d.jdot_qdot = data.jdot_qdot;
+      d.mass = data.mass;
+      d.bias = data.bias;
+      d.mass_factor.assign(data.mass_factor);
       const Vec qd = theta_dot;
-      run(c, data_, qd, tip, target, out_);
+      run(c, d, qd, tip, target, out_);
       out.assign(out_);
     }
   }
@@ -68,8 +70,8 @@ class SizedController final : public Controller::Sized {
   void run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot, const Vec2& tip,
            const TaskTarget& target, ControlOutputT<N>& out);
 
-  ArmDataT<N> data_;  // the fixed size's copy (unused when N = Dynamic)
-  ControlOutputT<N> out_;
+  std::optional<ArmDataT<N>> data_;  // the fixed size's copy (none when N = Dynamic)
+  ControlOutputT<N> out_;            // its output (unused when N = Dynamic)
   ImpactModelT<N> impact_;
   JointTask inverse_;  // generalized inverse of J
   Mat projector_;      // I − J⁺J
@@ -114,7 +116,7 @@ void SizedController<N>::add_terms(const Context& c, const ArmDataT<N>& data, Co
                             c.floor_pose};
     Vec& acc = out.term_acceleration[step.term];
     const bool can_add = step.kernel(in, out, acc);
-    out.switch_product[step.term] = out.thetadot_null.dot(acc);
+    out.switch_product[step.term] = ordered_dot(out.thetadot_null, acc);
     if (redundant && can_add &&
         switched_on(c.config.term_mode[step.term], out.switch_product[step.term])) {
       out.added |= term_bit(step.term);

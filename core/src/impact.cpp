@@ -16,7 +16,7 @@ void impact_model(const ArmModel& model, const ArmDataT<N>& data, const Vec2& no
   const Vec w = data.jacobian.transpose() * normal;  // Jᵀn
   out.inv_inertia_normal = data.mass_factor.solve(w);  // y = M⁻¹Jᵀn
   const Vec& y = out.inv_inertia_normal;
-  out.h = w.dot(y);
+  out.h = ordered_dot(w, y);
 
   // Point velocities when the joints move with velocity y.
   typename ArmSizes<N>::Points joint_vel(2, n + 1);

@@ -17,9 +17,9 @@ KappaBound kappa_bound(const typename ArmSizes<N>::Mat& mass, const typename Arm
   ordered_product(mass, direction, mp);
   ordered_product(mass, base_acceleration, base_torque);
   base_torque += bias;
-  bound.a = mp.squaredNorm();
-  bound.b = mp.dot(base_torque);
-  bound.c = base_torque.squaredNorm() - torque_limit_sq;
+  bound.a = ordered_dot(mp, mp);
+  bound.b = ordered_dot(mp, base_torque);
+  bound.c = ordered_dot(base_torque, base_torque) - torque_limit_sq;
   if (!(bound.a > 0.0)) {
     bound.status = KappaBound::Status::unbounded;
     return bound;

@@ -34,12 +34,25 @@ class SizedPlant final : public Plant {
         th_, thd_, acc_, h,
         [this](const Vec& th, const Vec& thd, double, Vec& acc) {
           core::compute_all(model_, data_, th, thd);
-          forward_dynamics(data_, tau_, acc);
+          core::forward_dynamics(data_, tau_, acc);
         },
         th_out_, thd_out_);
     theta_out = th_out_;
     theta_dot_out = thd_out_;
   }
+
+  void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot) override {
+    if constexpr (N == Eigen::Dynamic) {
+      core::forward_dynamics(data, tau, theta_ddot);
+    } else {
+      // As core::forward_dynamics, with the solve's loops unrolled.
+      for (int i = 0; i < N; ++i) acc_[i] = tau[i] - data.bias[i];
+      data.mass_factor.template solve_sized<N>(acc_);
+      theta_ddot = acc_;
+    }
+  }
+
+  Vec2 tip(const JointVec& theta) const override { return sized_tip_position<N>(model_, theta); }
 
   bool fixed_size() const override { return N != Eigen::Dynamic; }
 

@@ -26,12 +26,11 @@ void SampleTable::append(const Sample& s) {
   kappa_max_.push_back(s.kappa_max.value_or(std::numeric_limits<double>::quiet_NaN()));
   tau_norm_.push_back(s.tau_norm);
   terms_.push_back(s.terms);
+  // A row at once: one capacity check per column block, not one per value.
   for (const JointVec* v : {&s.theta, &s.theta_dot, &s.theta_ddot, &s.tau})
-    for (int i = 0; i < dof_; ++i) joint_.push_back((*v)[i]);
-  for (const Vec2* v : {&s.x, &s.xdot, &s.x_desired}) {
-    task_.push_back(v->x());
-    task_.push_back(v->y());
-  }
+    joint_.insert(joint_.end(), v->data(), v->data() + dof_);
+  const double task[6] = {s.x.x(), s.x.y(), s.xdot.x(), s.xdot.y(), s.x_desired.x(), s.x_desired.y()};
+  task_.insert(task_.end(), task, task + 6);
 }
 
 Sample SampleTable::at(std::size_t i) const {

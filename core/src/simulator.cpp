@@ -69,7 +69,14 @@ struct Simulator::Impl {
   // impact bounds' tally.
   void record_jump(const ImpactEvent& ev);
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
-  bool check_finite(const char* quantity, const JointVec& v);
+  // False (and the run failed) if some v_i is NaN or infinite.
+  bool check_finite(const char* quantity, const JointVec& v) {
+    // x·0 is 0 for finite x and NaN otherwise: one branch for the vector.
+    double zero = 0.0;
+    for (int i = 0; i < v.size(); ++i) zero += v[i] * 0.0;
+    return zero == 0.0 || report_non_finite(quantity, v);
+  }
+  bool report_non_finite(const char* quantity, const JointVec& v);
   // `h` overrides the period's H (the impact sample is not at the period start).
   void record_sample(double time, const JointVec& th, const JointVec& thd, const JointVec& thdd,
                      std::optional<double> h = std::nullopt);
@@ -194,7 +201,7 @@ void Simulator::Impl::fail(Failure::Kind kind, std::string quantity, int joint,
   finish(EndReason::failed);
 }
 
-bool Simulator::Impl::check_finite(const char* quantity, const JointVec& v) {
+bool Simulator::Impl::report_non_finite(const char* quantity, const JointVec& v) {
   for (int i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) {
       fail(Failure::Kind::non_finite, quantity, i,
@@ -209,7 +216,7 @@ void Simulator::Impl::stage_acceleration(const JointVec& th, const JointVec& thd
                                          JointVec& a) {
   plant->compute_all(th, thd, data);
   controller->compute(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
-  forward_dynamics(data, stage_out.tau, a);
+  plant->forward_dynamics(data, stage_out.tau, a);
 }
 
 void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const JointVec& a0,
@@ -261,7 +268,7 @@ bool Simulator::Impl::step(Observer* observer) {
   if (!control(tracking_error)) return false;
 
   // θ̈ at the period start: the sample's and the integrator's first stage.
-  forward_dynamics(data, out.tau, acc0);
+  plant->forward_dynamics(data, out.tau, acc0);
   previous_acc = acc0;
   const bool last = k >= periods;
   if (k % sc.simulation.sample_every == 0 || last) {
@@ -305,7 +312,7 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
       thd_probe = theta_dot + half * acc;
       plant->compute_all(th_probe, thd_probe, probe_data);
       controller->compute(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
-      if (pass == 0) forward_dynamics(data, out.tau, acc);
+      if (pass == 0) plant->forward_dynamics(data, out.tau, acc);
     }
   } else {
     controller->compute(data, theta_dot, data.joints.col(n), target, out);
@@ -355,14 +362,14 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
   p.tip = data.joints.col(n);
   bool at_period_start = true;
   while (true) {
-    if (!at_period_start) forward_dynamics(data, out.tau, acc0);
+    if (!at_period_start) plant->forward_dynamics(data, out.tau, acc0);
     if (sc.simulation.control_hold == ControlHold::per_stage && !at_period_start)
       stage_acceleration(theta, theta_dot, p.time, acc0);
     at_period_start = false;
     advance(theta, theta_dot, acc0, p.time, p.remaining, th_new, thd_new);
     if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
     double hit_h = p.remaining;
-    const Vec2 tip_end = tip_position(model, th_new);
+    const Vec2 tip_end = plant->tip(th_new);
     const int hit = first_crossing(p, tip_end, hit_h);
     if (hit < 0) {
       if (!settle_resting_walls(p, tip_end)) return false;
@@ -389,7 +396,7 @@ int Simulator::Impl::first_crossing(const Period& p, const Vec2& tip_end, double
     if (resting[w] || d_end >= 0.0) continue;
     auto distance_at = [&](double h) {
       advance(theta, theta_dot, acc0, p.time, h, th_probe, thd_probe);
-      return wall.signed_distance(tip_position(model, th_probe));
+      return wall.signed_distance(plant->tip(th_probe));
     };
     const double h = locate_crossing(distance_at, 0.0, wall.signed_distance(p.tip), p.remaining,
                                      d_end, kImpactTimeTolerance);
@@ -470,7 +477,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   if (observer) observer->on_impact(ev);
 
   if (cfg.on_impact == OnImpact::stop) {
-    forward_dynamics(data, out.tau, acc);
+    plant->forward_dynamics(data, out.tau, acc);
     record_sample(p.time, theta, theta_dot, acc, ev.h);
     if (observer) observer->on_sample(sample);
     finish(EndReason::impact);

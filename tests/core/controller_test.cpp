@@ -229,48 +229,70 @@ TEST(Controller, TorqueQpKeepsTheLimitsAndTheTaskWhereItCan) {
 
 // The controller at its compile-time size and on the generic path: the same
 // output, field by field, at random states of arms of 2…7 joints, for every
-// preset's settings and both generalized inverses. (Both sum in the same
-// order, ordered_product: the bits agree; 1e-13 leaves room for a compiler
-// that contracts some multiply-adds on one path only.)
+// preset's settings (the floor term on), both generalized inverses and tight
+// limits (the torque QP's branches). Both sum in the same order
+// (ordered_product): the same bits, unless the compiler contracts
+// multiply-adds (then 1e-13).
 TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
+#ifdef __FMA__
+  constexpr double kTolerance = 1e-13;
+#else
+  constexpr double kTolerance = 0.0;
+#endif
+  auto same = [&](double x, double y) { return std::abs(x - y) <= kTolerance * (1.0 + std::abs(y)); };
   std::mt19937 rng(5);
   for (int n = kMinFixedJoints; n <= kMaxFixedJoints; ++n) {
     for (Preset p : {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust, Preset::qp}) {
       for (auto inverse : {GeneralizedInverse::pseudoinverse, GeneralizedInverse::inertia_squared}) {
-        SCOPED_TRACE(std::to_string(n) + " joints, preset " + std::string(to_string(p)));
+        SCOPED_TRACE(std::to_string(n) + " joints, preset " + std::string(to_string(p)) +
+                     (inverse == GeneralizedInverse::pseudoinverse ? ", J+" : ", J+_M2"));
         const ArmModel arm = random_arm(n, rng, true);
         ControllerConfig cfg;
         apply_preset(p, cfg);
         cfg.inverse = inverse;
         cfg.null_damping = 3.0;
-        cfg.torque_limit = JointVec::Constant(n, 60.0);  // the torque QP's branches too
-        const JointVec q = random_vec(n, rng, 2.0), qd = random_vec(n, rng, 1.0);
+        cfg.floor_gain = 5.0;
+        cfg.term_mode[Term::floor] = TermMode::switched;
+        cfg.torque_limit = JointVec::Constant(n, 60.0);
+        const JointVec q = random_vec(n, rng, 2.0), qd = random_vec(n, rng, 1.0), floor = random_vec(n, rng, 2.0);
         const TaskTarget target = random_target(rng);
-        const Evaluated fast = evaluate(arm, cfg, q, qd, target, Vec2(-0.8, 0.6), DynamicsPath::fastest);
-        const Evaluated generic = evaluate(arm, cfg, q, qd, target, Vec2(-0.8, 0.6), DynamicsPath::generic);
-        const ControlOutput &a = fast.out, &b = generic.out;
-        auto same = [&](const char* what, const JointVec& x, const JointVec& y) {
+        ArmData data(arm);
+        compute_all(arm, data, q, qd);
+        Controller fast(arm, cfg, Vec2(-0.8, 0.6), DynamicsPath::fastest);
+        Controller generic(arm, cfg, Vec2(-0.8, 0.6), DynamicsPath::generic);
+        ASSERT_TRUE(fast.fixed_size());
+        ASSERT_FALSE(generic.fixed_size());
+        fast.set_floor_pose(floor);
+        generic.set_floor_pose(floor);
+        ControlOutput a, b;
+        fast.compute(data, qd, data.joints.col(n), target, a);
+        generic.compute(data, qd, data.joints.col(n), target, b);
+        auto same_vec = [&](const char* what, const JointVec& x, const JointVec& y) {
           ASSERT_EQ(x.size(), n) << what;
           ASSERT_EQ(y.size(), n) << what;
-          for (int i = 0; i < n; ++i)
-            if (!(std::abs(x[i] - y[i]) <= 1e-13 * (1.0 + std::abs(y[i])))) {
-              ADD_FAILURE() << what << "[" << i << "]: " << x[i] << " against " << y[i];
-              return;
-            }
+          for (int i = 0; i < n; ++i) EXPECT_TRUE(same(x[i], y[i])) << what << "[" << i << "]: " << x[i] << " against " << y[i];
         };
-        same("thdd_min_norm", a.thdd_min_norm, b.thdd_min_norm);
-        same("thetadot_null", a.thetadot_null, b.thetadot_null);
-        same("grad_h", a.grad_h, b.grad_h);
-        for (const TermInfo& t : kTerms) same(t.name.data(), a.term_acceleration[t.term], b.term_acceleration[t.term]);
-        same("impact_direction", a.impact_direction, b.impact_direction);
-        same("thdd_command", a.thdd_command, b.thdd_command);
-        same("tau", a.tau, b.tau);
+        same_vec("thdd_min_norm", a.thdd_min_norm, b.thdd_min_norm);
+        same_vec("thetadot_null", a.thetadot_null, b.thetadot_null);
+        same_vec("grad_h", a.grad_h, b.grad_h);
+        for (const TermInfo& t : kTerms) {
+          same_vec(t.name.data(), a.term_acceleration[t.term], b.term_acceleration[t.term]);
+          EXPECT_TRUE(same(a.switch_product[t.term], b.switch_product[t.term])) << t.name;
+        }
+        same_vec("impact_direction", a.impact_direction, b.impact_direction);
+        same_vec("thdd_command", a.thdd_command, b.thdd_command);
+        same_vec("tau", a.tau, b.tau);
         EXPECT_EQ(a.added, b.added);
         EXPECT_EQ(a.joints_over_limit, b.joints_over_limit);
         EXPECT_EQ(a.task_over_limit, b.task_over_limit);
-        EXPECT_NEAR(a.h, b.h, 1e-13 * (1 + b.h));
-        EXPECT_NEAR(a.kappa, b.kappa, 1e-13 * (1 + b.kappa));
-        EXPECT_NEAR(a.sigma_min, b.sigma_min, 1e-13);
+        EXPECT_EQ(a.exceeds_norm_limit, b.exceeds_norm_limit);
+        EXPECT_EQ(a.kappa_bound.status, b.kappa_bound.status);
+        for (auto [x, y] : {std::pair{a.h, b.h}, {a.kappa, b.kappa}, {a.sigma_min, b.sigma_min}, {a.tau_norm, b.tau_norm},
+                            {a.kappa_bound.value, b.kappa_bound.value}, {a.kappa_bound.lower, b.kappa_bound.lower},
+                            {a.kappa_bound.a, b.kappa_bound.a}, {a.kappa_bound.b, b.kappa_bound.b},
+                            {a.kappa_bound.c, b.kappa_bound.c}, {a.tracking_error.x(), b.tracking_error.x()},
+                            {a.tracking_error.y(), b.tracking_error.y()}})
+          EXPECT_TRUE(same(x, y)) << x << " against " << y;
       }
     }
   }

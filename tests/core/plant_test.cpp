@@ -66,9 +66,16 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
       ASSERT_TRUE(a.mass_factor.ok());
       // The factor handed over solves as the generic one does.
       EXPECT_TRUE(close("M^-1 tau", a.mass_factor.solve(tau), b.mass_factor.solve(tau)));
-      // One RK4 step under a held τ, on both paths.
-      JointVec a0(n);
+      // θ̈ = M⁻¹(τ − N) and the tip, at the plant's size: arm.hpp's.
+      JointVec a0(n), acc_fast(n), acc_generic(n);
       b.mass_factor.solve_in_place(a0 = tau - b.bias);
+      fast->forward_dynamics(a, tau, acc_fast);
+      generic->forward_dynamics(b, tau, acc_generic);
+      EXPECT_TRUE(close("forward_dynamics, fixed size", acc_fast, a0));
+      EXPECT_TRUE(close("forward_dynamics, generic", acc_generic, a0));
+      EXPECT_TRUE(close("tip, fixed size", fast->tip(q), tip_position(arm, q)));
+      EXPECT_TRUE(close("tip, generic", generic->tip(q), b.joints.col(n)));
+      // One RK4 step under a held τ, on both paths.
       JointVec th_fast, thd_fast, th_generic, thd_generic;
       fast->rk4(q, qd, a0, tau, 1e-3, th_fast, thd_fast);
       generic->rk4(q, qd, a0, tau, 1e-3, th_generic, thd_generic);

@@ -60,9 +60,10 @@ struct ArmSizes {
 };
 
 // Workspace for one arm. Sized once; every function below reuses it.
-// ArmData (N = Dynamic) is the one the controller and every other part of
-// the core read; ArmDataT<2…7> is the fixed-size plant's (see plant.hpp).
-// The functions below are one algorithm for both.
+// ArmData (N = Dynamic) is the one every part of the core reads;
+// ArmDataT<2…7> is the fixed-size plant's (see plant.hpp) and the
+// fixed-size controller's (controller.hpp). The functions below are one
+// algorithm for both.
 template <int N>
 struct ArmDataT {
   using Vec = typename ArmSizes<N>::Vec;
@@ -138,12 +139,17 @@ inline constexpr int kMaxFixedJoints = 7;
 
 // Tip position only (no workspace needed): x = f(θ), eq. 1.
 Vec2 tip_position(const ArmModel& model, const JointVec& theta);
+// The same with the joint count N known at compile time (N = model.dof()).
+template <int N>
+Vec2 sized_tip_position(const ArmModel& model, const JointVec& theta);
 
 // Smallest singular value of the 2 × n task Jacobian, from its Gram matrix J Jᵀ.
 double sigma_min_of_gram(const Mat2& gram);
 template <typename Jacobian>
 double jacobian_sigma_min(const Jacobian& jacobian) {
-  return sigma_min_of_gram(jacobian * jacobian.transpose());
+  Mat2 gram;
+  ordered_matrix_product(jacobian, jacobian.transpose(), gram);
+  return sigma_min_of_gram(gram);
 }
 
 }  // namespace impactsim::core

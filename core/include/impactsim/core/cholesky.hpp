@@ -10,8 +10,8 @@
 
 namespace impactsim::core {
 
-// N is the size when it is known at compile time (the fixed-size plant,
-// whose loops then unroll), Eigen::Dynamic otherwise.
+// N is the size when it is known at compile time (the fixed-size plant and
+// controller, whose loops then unroll), Eigen::Dynamic otherwise.
 template <int N>
 class CholeskyFactorT {
  public:
@@ -57,7 +57,13 @@ class CholeskyFactorT {
   // b ← M⁻¹ b
   template <typename Vector>
   void solve_in_place(Vector& b) const {
-    const int n = size();
+    solve_sized<N>(b);
+  }
+  // The same solve with its loops' bound M known at compile time (M = the
+  // factor's size; the fixed-size plant on a generic factor).
+  template <int M, typename Vector>
+  void solve_sized(Vector& b) const {
+    const int n = M == Eigen::Dynamic ? n_ : M;
     for (int i = 0; i < n; ++i) {  // Uᵀ y = b
       double s = b[i];
       for (int k = 0; k < i; ++k) s -= u_(k, i) * b[k];

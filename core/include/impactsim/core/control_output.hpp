@@ -38,7 +38,8 @@ struct ControlOutputT {
   // up tracking to keep the limits (ControllerConfig::torque_qp).
   bool task_over_limit = false;
 
-  // Every field of an output of another size.
+  // Every field of an output of another size (a field added above goes
+  // here too: the fixed-size controller hands its output back with it).
   template <int M>
   void assign(const ControlOutputT<M>& o) {
     sigma_min = o.sigma_min;

@@ -24,8 +24,9 @@ class Controller {
  public:
   // `normal` is the wall normal that defines H; nullopt when there is no wall
   // (H = 0, no impact term). `path` as the plant's: for 2…7 joints the
-  // controller runs at its compile-time size unless `generic` is asked for;
-  // both give the same output to round-off (tests hold them to 1e-12).
+  // controller runs at its compile-time size unless `generic` is asked for.
+  // Both sum in the same order (ordered_product): the same output, bit for
+  // bit without multiply-add contraction (controller_test).
   Controller(const ArmModel& model, const ControllerConfig& config,
              std::optional<Vec2> normal, DynamicsPath path = DynamicsPath::fastest);
   ~Controller();

@@ -29,6 +29,11 @@ class Plant {
   // held over the step: the simulator's integrator under a zero-order hold.
   virtual void rk4(const JointVec& theta, const JointVec& theta_dot, const JointVec& a0,
                    const JointVec& tau, double h, JointVec& theta_out, JointVec& theta_dot_out) = 0;
+  // θ̈ = M⁻¹(τ − N) from `data` (as compute_all left it), and the tip's
+  // position at θ (eq. 1): arm.hpp's forward_dynamics and tip_position, at
+  // the plant's size.
+  virtual void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot) = 0;
+  virtual Vec2 tip(const JointVec& theta) const = 0;
   // True on the compile-time-sized path.
   virtual bool fixed_size() const = 0;
 

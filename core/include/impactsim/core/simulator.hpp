@@ -24,9 +24,10 @@ class Observer {
 // it to the end. The scenario must outlive the simulator.
 class Simulator {
  public:
-  // `path`: the arm's dynamics on the compile-time-sized path where the
-  // arm's size has one (the default), or always on the generic one. Both
-  // give the same run to round-off (plant.hpp).
+  // `path`: the arm's dynamics and the controller on the compile-time-sized
+  // path where the arm's size has one (the default), or always on the
+  // generic one. Both give the same run to round-off (plant.hpp,
+  // controller.hpp).
   explicit Simulator(const Scenario& scenario, DynamicsPath path = DynamicsPath::fastest);
   ~Simulator();
   Simulator(Simulator&&) noexcept;

@@ -26,7 +26,11 @@ inline void sin_cos(double x, double& s, double& c) {
   constexpr double kPio2_1 = 1.57079632673412561417e+00;   // 0x3FF921FB54400000
   constexpr double kPio2_2 = 6.07710050630396597660e-11;   // 0x3DD0B4611A600000
   constexpr double kPio2_2t = 2.02226624879595063154e-21;  // π/2 − (kPio2_1 + kPio2_2)
-  const double k = std::floor(x * kTwoOverPi + 0.5);
+  // k = x·2/π rounded to the nearest integer (ties to even) by the 1.5·2^52
+  // shift, three instructions where floor() takes ~18 without SSE4.1; exact
+  // for |x·2/π| < 2^51, far beyond 1e5.
+  constexpr double kShift = 6755399441055744.0;  // 1.5 · 2^52
+  const double k = (x * kTwoOverPi + kShift) - kShift;
   const double y = ((x - k * kPio2_1) - k * kPio2_2) - k * kPio2_2t;
   const double z = y * y;
   // __kernel_sin(y, 0, 0): y + y³·P(z).

@@ -32,20 +32,31 @@ inline Vec2 perp(const Vec2& v) { return Vec2(-v.y(), v.x()); }
 // z-component of the planar cross product a × b.
 inline double cross2(const Vec2& a, const Vec2& b) { return a.x() * b.y() - a.y() * b.x(); }
 
-// out = A v, column by column: every out_i summed in the order of k. Eigen's
-// own products sum in an order that depends on whether the size is known at
-// compile time; this one gives the same bits at every size (the controller's
-// fixed-size and generic paths agree exactly where it is used).
+// Sums in index order. Eigen's own products and reductions (dot, squaredNorm)
+// sum in an order that depends on whether the size is known at compile time;
+// these give the same bits at every size, so the controller's fixed-size and
+// generic paths agree exactly. a has at least one column.
+//
+// out = A v, column by column: every out_i summed in the order of k.
 template <typename Mat, typename Vec, typename Out>
 void ordered_product(const Mat& a, const Vec& v, Out& out) {
+  eigen_assert(a.cols() > 0);
   out.noalias() = a.col(0) * v[0];
   for (Eigen::Index k = 1; k < a.cols(); ++k) out.noalias() += a.col(k) * v[k];
 }
 // out = A B for a matrix B, in the same order.
 template <typename MatA, typename MatB, typename Out>
 void ordered_matrix_product(const MatA& a, const MatB& b, Out& out) {
+  eigen_assert(a.cols() > 0);
   out.noalias() = a.col(0) * b.row(0);
   for (Eigen::Index k = 1; k < a.cols(); ++k) out.noalias() += a.col(k) * b.row(k);
+}
+// aᵀb
+template <typename VecA, typename VecB>
+double ordered_dot(const VecA& a, const VecB& b) {
+  double s = 0.0;
+  for (Eigen::Index i = 0; i < a.size(); ++i) s += a[i] * b[i];
+  return s;
 }
 
 }  // namespace impactsim::core
