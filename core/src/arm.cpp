@@ -60,10 +60,9 @@ int size_of(const ArmDataT<N>& data) {
   return N == Eigen::Dynamic ? data.n : N;
 }
 
-}  // namespace
-
+// Joint and centre-of-mass positions (the first half of kinematics()).
 template <int N>
-void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+void positions(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
   const int n = size_of(data);
   double phi = 0.0;
   data.joints.col(0).setZero();
@@ -76,6 +75,14 @@ void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSize
     data.coms.col(i) = base + model.links[i].com * u;
     data.joints.col(i + 1) = base + model.links[i].length * u;
   }
+}
+
+}  // namespace
+
+template <int N>
+void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+  const int n = size_of(data);
+  positions(model, data, theta);
   // eq. 2: column j of J is ẑ × (tip − p_j), the tip velocity per unit θ̇_j.
   const Vec2 tip = data.joints.col(n);
   for (int j = 0; j < n; ++j) data.jacobian.col(j) = perp(tip - data.joints.col(j));
@@ -156,11 +163,44 @@ void inverse_dynamics(const ArmModel& model, ArmDataT<N>& data,
   newton_euler_backward(model, data, alpha, tau);
 }
 
+namespace {
+
+// N(θ, θ̇): inverse_dynamics at θ̈ = 0 with gravity, without its terms in
+// θ̈ (zeros: the same values).
+template <int N>
+void bias_forces(const ArmModel& model, ArmDataT<N>& data) {
+  const int n = size_of(data);
+  Vec2 a_joint = -model.gravity;
+  for (int i = 0; i < n; ++i) {
+    const double omega = data.abs_rate[i];
+    const Vec2 base = data.joints.col(i);
+    const Vec2 r_com = data.coms.col(i) - base;
+    const Vec2 r_link = data.joints.col(i + 1) - base;
+    data.scratch_acc.col(i) = a_joint - omega * omega * r_com;
+    a_joint -= omega * omega * r_link;
+  }
+  Vec2 f_next = Vec2::Zero();
+  double n_next = 0.0;
+  for (int i = n - 1; i >= 0; --i) {
+    const Link& link = model.links[i];
+    const Vec2 base = data.joints.col(i);
+    const Vec2 r_com = data.coms.col(i) - base;
+    const Vec2 r_link = data.joints.col(i + 1) - base;
+    const Vec2 f_inertial = link.mass * data.scratch_acc.col(i);
+    const double moment = n_next + cross2(r_com, f_inertial) + cross2(r_link, f_next);
+    data.bias[i] = moment;
+    f_next = f_inertial + f_next;
+    n_next = moment;
+  }
+}
+
+}  // namespace
+
 template <int N>
 void dynamics(const ArmModel& model, ArmDataT<N>& data) {
   const int n = size_of(data);
   // N(θ, θ̇) = inverse dynamics at θ̈ = 0, with gravity.
-  inverse_dynamics(model, data, ArmSizes<N>::Vec::Zero(n), true, data.bias);
+  bias_forces(model, data);
 
   // Composite rigid body: links i..n-1 lumped into one body of mass m_c,
   // centre c_c and centroidal inertia i_c. For j ≤ i,
@@ -192,6 +232,18 @@ void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSiz
                  const typename ArmSizes<N>::Vec& theta_dot) {
   kinematics(model, data, theta);
   velocities(model, data, theta_dot);
+  dynamics(model, data);
+}
+
+template <int N>
+void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                    const typename ArmSizes<N>::Vec& theta_dot) {
+  positions(model, data, theta);
+  double omega = 0.0;
+  for (int i = 0; i < size_of(data); ++i) {
+    omega += theta_dot[i];
+    data.abs_rate[i] = omega;
+  }
   dynamics(model, data);
 }
 
@@ -239,6 +291,8 @@ double sigma_min_of_gram(const Mat2& g) {
   template void dynamics<N>(const ArmModel&, ArmDataT<N>&);                                        \
   template void compute_all<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,             \
                                const ArmSizes<N>::Vec&);                                           \
+  template void stage_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,          \
+                                  const ArmSizes<N>::Vec&);                                        \
   template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
                                     ArmSizes<N>::Vec&);                                            \
   template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&); \

@@ -33,7 +33,7 @@ class SizedPlant final : public Plant {
     rk4_step(
         th_, thd_, acc_, h,
         [this](const Vec& th, const Vec& thd, double, Vec& acc) {
-          core::compute_all(model_, data_, th, thd);
+          core::stage_dynamics(model_, data_, th, thd);
           core::forward_dynamics(data_, tau_, acc);
         },
         th_out_, thd_out_);

@@ -261,6 +261,27 @@ TEST_P(RandomArms, EnergyConservedUnderZeroTorque) {
   }
 }
 
+// The integrator's stages: stage_dynamics gives compute_all's M, N and
+// factor exactly, and N is inverse dynamics at θ̈ = 0.
+TEST_P(RandomArms, StageDynamicsGiveTheSameMassBiasAndFactorAsComputeAll) {
+  const int n = GetParam();
+  std::mt19937 rng(3000 + n);
+  for (int trial = 0; trial < 5; ++trial) {
+    const ArmModel arm = random_arm(n, rng, /*gravity=*/trial % 2 == 0);
+    const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0), tau = random_vec(n, rng, 50.0);
+    ArmData full(arm), stage(arm);
+    compute_all(arm, full, q, qd);
+    compute_all(arm, stage, JointVec::Constant(n, 0.7), JointVec::Constant(n, -0.4));  // another state first
+    stage_dynamics(arm, stage, q, qd);
+    EXPECT_EQ(stage.mass, full.mass);
+    EXPECT_EQ(stage.bias, full.bias);
+    EXPECT_EQ(stage.mass_factor.solve(tau), full.mass_factor.solve(tau));
+    JointVec rnea;
+    inverse_dynamics(arm, full, JointVec::Zero(n), true, rnea);
+    EXPECT_LT((rnea - full.bias).norm(), 1e-12 * (1.0 + rnea.norm()));
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(N2to7, RandomArms, ::testing::Range(2, 8));
 
 TEST(Arm, PaperArmAtStartPose) {

@@ -118,6 +118,14 @@ template <int N>
 void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                  const typename ArmSizes<N>::Vec& theta_dot);
 
+// M, N and the mass factor at (θ, θ̇) with only what they need: the joint
+// and centre-of-mass positions and the absolute rates (the Jacobian, the
+// point velocities and J̇θ̇ are left as they were). The same M and N as
+// compute_all: the integrator's stages, which need only θ̈ = M⁻¹(τ − N).
+template <int N>
+void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                    const typename ArmSizes<N>::Vec& theta_dot);
+
 // Recursive Newton-Euler inverse dynamics: τ = M(θ)θ̈ + N(θ, θ̇). Needs
 // kinematics() and velocities() at (θ, θ̇) first.
 template <int N>
