@@ -22,6 +22,9 @@ struct Simulator::Impl {
   const ArmModel& model;
   const int n;
   ArmData data;
+  // `data` is already at (θ, θ̇) (compute_all at the period's end, for the
+  // tip): the next period's control need not compute it again.
+  bool data_at_state = false;
   ArmData probe_data;  // the hold prediction's mid-period state
   std::unique_ptr<Plant> plant;
   std::optional<Controller> controller;
@@ -292,7 +295,8 @@ bool Simulator::Impl::step(Observer* observer) {
 bool Simulator::Impl::control(Vec2& tracking_error) {
   const SimulationConfig& cfg = sc.simulation;
   if (!check_finite("theta", theta) || !check_finite("theta_dot", theta_dot)) return false;
-  plant->compute_all(theta, theta_dot, data);
+  if (!data_at_state) plant->compute_all(theta, theta_dot, data);
+  data_at_state = false;
   if (!data.mass_factor.ok()) {
     fail(Failure::Kind::non_finite, "mass_matrix", -1, "mass matrix not positive definite");
     return false;
@@ -369,12 +373,25 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
     advance(theta, theta_dot, acc0, p.time, p.remaining, th_new, thd_new);
     if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
     double hit_h = p.remaining;
-    const Vec2 tip_end = plant->tip(th_new);
+    // Under a zero-order hold, the tip at the period's end from the
+    // workspace there, which the next period's control then reuses (the
+    // same bits as tip_position: the same sums in the same order). Under
+    // the per-stage hold the integrator's stages, and the root finder's,
+    // use `data` themselves: the tip alone.
+    const bool zoh = sc.simulation.control_hold == ControlHold::zoh;
+    Vec2 tip_end;
+    if (zoh) {
+      plant->compute_all(th_new, thd_new, data);
+      tip_end = data.joints.col(n);
+    } else {
+      tip_end = plant->tip(th_new);
+    }
     const int hit = first_crossing(p, tip_end, hit_h);
     if (hit < 0) {
       if (!settle_resting_walls(p, tip_end)) return false;
       theta = th_new;
       theta_dot = thd_new;
+      data_at_state = zoh;
       return true;
     }
     switch (impact(hit, hit_h, p, observer)) {
