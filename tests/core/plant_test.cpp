@@ -75,6 +75,12 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
       EXPECT_TRUE(close("forward_dynamics, generic", acc_generic, a0));
       EXPECT_TRUE(close("tip, fixed size", fast->tip(q), tip_position(arm, q)));
       EXPECT_TRUE(close("tip, generic", generic->tip(q), b.joints.col(n)));
+      // The same bits as the workspace's tip, on either path: the simulator
+      // takes the wall check's tip from the period-end workspace and the
+      // root finder's from tip(), and they must agree exactly.
+      EXPECT_EQ(fast->tip(q), a.joints.col(n));
+      EXPECT_EQ(generic->tip(q), b.joints.col(n));
+      EXPECT_EQ(tip_position(arm, q), b.joints.col(n));
       // One RK4 step under a held τ, on both paths.
       JointVec th_fast, thd_fast, th_generic, thd_generic;
       fast->rk4(q, qd, a0, tau, 1e-3, th_fast, thd_fast);
