@@ -299,6 +299,15 @@ double sigma_min_of_gram(const Mat2& g) {
   template Vec2 sized_tip_position<N>(const ArmModel&, const JointVec&);
 IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_ARM_SIZE)
 #undef IMPACTSIM_ARM_SIZE
+// The fixed sizes from the generic workspace (the fixed-size controller's copy).
+#define IMPACTSIM_ARM_FROM_GENERIC(N) template void ArmDataT<N>::assign<Eigen::Dynamic>(const ArmData&);
+IMPACTSIM_ARM_FROM_GENERIC(2)
+IMPACTSIM_ARM_FROM_GENERIC(3)
+IMPACTSIM_ARM_FROM_GENERIC(4)
+IMPACTSIM_ARM_FROM_GENERIC(5)
+IMPACTSIM_ARM_FROM_GENERIC(6)
+IMPACTSIM_ARM_FROM_GENERIC(7)
+#undef IMPACTSIM_ARM_FROM_GENERIC
 static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "instantiate every fixed size above");
 
 }  // namespace impactsim::core

@@ -47,17 +47,10 @@ class SizedController final : public Controller::Sized {
     if constexpr (N == Eigen::Dynamic) {
       run(c, data, theta_dot, tip, target, out);
     } else {
-      // What the algorithm reads of the workspace (not the velocities'
-      // fields nor the scratch).
+      // Every field (ArmDataT::assign), so a kernel that starts reading
+      // another one cannot read a stale copy on this path.
       ArmDataT<N>& d = *data_;
-      d.abs_angle = data.abs_angle;
-      d.joints = data.joints;
-      d.coms = data.coms;
-      d.jacobian = data.jacobian;
-      d.jdot_qdot = data.jdot_qdot;
-      d.mass = data.mass;
-      d.bias = data.bias;
-      d.mass_factor.assign(data.mass_factor);
+      d.assign(data);
       const Vec qd = theta_dot;
       run(c, d, qd, tip, target, out_);
       out.assign(out_);
