@@ -4,9 +4,12 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <atomic>
 #include <mutex>
+#include <deque>
 #include <set>
+#include <unordered_map>
 
 #include "impactsim_live.h"
 #include "loopback_config.h"  // kLoopbackConfigXml, from deploy/dds/cyclonedds-loopback.xml
@@ -147,6 +150,12 @@ struct Publisher::Impl {
   // nothing while no ROS 2 node listens).
   std::atomic<int> state_readers{0}, ros_readers{0};
   std::atomic<std::int64_t> state_writes{0}, ros_writes{0};
+  // Finished jobs whose status the writer keeps, oldest first
+  // (Options::finished_statuses), and the jobs it keeps a status of.
+  std::mutex status_mu;
+  std::deque<std::string> finished;
+  std::size_t finished_limit = 1024;
+  std::unordered_map<std::string, bool> kept;  // job -> its finished status was written
   // "joint1" … "joint32", built once: ROS 2 JointState names.
   std::vector<std::string> names;
   std::vector<char*> name_ptrs;
@@ -177,6 +186,7 @@ std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& erro
   d.state = counted_writer(d.participant, t.state, sq, d.state_readers);
   d.ros = o.ros_writer ? counted_writer(d.participant, t.ros, sq, d.ros_readers) : 0;
   d.status = dds_create_writer(d.participant, t.status, jq, nullptr);
+  d.finished_limit = static_cast<std::size_t>(std::max(0, o.finished_statuses));
   dds_delete_qos(sq);
   dds_delete_qos(jq);
   if (d.state < 0 || d.status < 0 || d.ros < 0) {
@@ -271,8 +281,24 @@ void Publisher::publish_status(const StatusRecord& s) {
   msg.term_names._maximum = msg.term_names._length = static_cast<uint32_t>(impl_->term_name_ptrs.size());
   msg.term_names._buffer = impl_->term_name_ptrs.data();
   msg.term_names._release = false;
+  // Under the lock, so that a job's write and the unregistration that may
+  // drop it are never reordered.
+  std::lock_guard<std::mutex> lock(impl_->status_mu);
   dds_write(impl_->status, &msg);
+  Impl& d = *impl_;
+  const auto job = d.kept.emplace(s.job_id, false).first;
+  if (!s.finished || job->second) return;
+  job->second = true;
+  d.finished.push_back(s.job_id);
+  while (d.finished.size() > d.finished_limit) {
+    impactsim_dds_JobStatus key{};
+    key.job_id = const_cast<char*>(d.finished.front().c_str());
+    dds_unregister_instance(d.status, &key);
+    d.kept.erase(d.finished.front());
+    d.finished.pop_front();
+  }
 }
+
 
 // ---------------------------------------------------------------- subscriber
 

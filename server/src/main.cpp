@@ -217,6 +217,10 @@ int main(int argc, char** argv) {
   app.add_option("--dds-state-depth", dds_opts.state_depth,
                  "KEEP_LAST depth of the joint-state writers, per job (samples a slow reader may lag)")
       ->envname("IMPACTSIM_DDS_STATE_DEPTH")->check(CLI::Range(1, 1000000))->capture_default_str();
+  app.add_option("--dds-finished-statuses", dds_opts.finished_statuses,
+                 "Finished jobs whose last status the job-status writer keeps for late-joining readers "
+                 "(every unfinished job's is kept); older ones are unregistered, which bounds the writer's memory")
+      ->envname("IMPACTSIM_DDS_FINISHED_STATUSES")->check(CLI::Range(0, 1000000))->capture_default_str();
   app.add_option("--log-level", log_level,
                  "error, warn, info or debug: the messages of this level and of the levels before it")
       ->check(CLI::IsMember(log_level_names()))->envname("IMPACTSIM_LOG_LEVEL")

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <set>
 #include <thread>
 
 namespace impactsim::dds {
@@ -187,6 +188,44 @@ TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
     EXPECT_EQ(s.state_name, "succeeded");
     EXPECT_TRUE(s.finished);
   }
+}
+
+// The status writer keeps every unfinished job's status and the last
+// Options::finished_statuses finished ones: a late joiner sees exactly
+// those, so the writer's history is bounded however many jobs have run.
+TEST(LiveState, TheStatusWriterKeepsTheLastFinishedStatusesAndEveryUnfinishedOne) {
+  Options o;
+  o.domain = test_domain(3);
+  o.finished_statuses = 4;
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  auto status = [&](const std::string& id, bool finished) {
+    StatusRecord st;
+    st.job_id = id;
+    st.state_name = finished ? "succeeded" : "running";
+    st.finished = finished;
+    pub->publish_status(st);
+  };
+  status("running-1", false);
+  for (int i = 1; i <= 10; ++i) {
+    status("j" + std::to_string(i), false);
+    status("j" + std::to_string(i), true);
+    if (i == 9) status("j9", true);  // a finished status written twice counts once
+  }
+  status("running-2", false);
+  auto late = Subscriber::create(o, error);
+  ASSERT_TRUE(late) << error;
+  std::set<std::string> got;
+  ASSERT_TRUE(eventually([&] {
+    late->wait(10ms);
+    for (auto& s : late->take_statuses()) got.insert(s.job_id + ":" + s.state_name);
+    return got.size() >= 6;
+  }));
+  std::this_thread::sleep_for(100ms);
+  for (auto& s : late->take_statuses()) got.insert(s.job_id + ":" + s.state_name);
+  EXPECT_EQ(got, (std::set<std::string>{"running-1:running", "running-2:running", "j7:succeeded", "j8:succeeded",
+                                        "j9:succeeded", "j10:succeeded"}));
 }
 
 }  // namespace

@@ -4,7 +4,9 @@
 //   impactsim/joint_state      impactsim::dds::JointState   RELIABLE (or BEST_EFFORT),
 //                                                           KEEP_LAST depth, keyed by job_id
 //   impactsim/job_status       impactsim::dds::JobStatus    RELIABLE, TRANSIENT_LOCAL,
-//                                                           KEEP_LAST 1 per job
+//                                                           KEEP_LAST 1 per job (every
+//                                                           unfinished job and the last
+//                                                           finished_statuses finished ones)
 //   rt/impactsim/joint_states  sensor_msgs::msg::dds_::JointState_  (ROS 2), as joint_state
 //
 // Loopback only unless CYCLONEDDS_URI says otherwise: the participant is
@@ -32,6 +34,12 @@ struct Options {
   int state_depth = 10000;         // KEEP_LAST depth of the state topic, per job
   bool ros_reader = false;         // Subscriber: also read the ROS 2 topic
   bool ros_writer = true;          // Publisher: mirror states to the ROS 2 topic (a second write each)
+  // Publisher: the finished jobs whose last status the status writer keeps
+  // for late joiners. Beyond it the oldest finished job's instance is
+  // unregistered, which drops its status from the writer's history: the
+  // history is bounded by the unfinished jobs plus this many, however long
+  // the server runs (before, it kept one status per job ever run).
+  int finished_statuses = 1024;
 };
 
 // The loopback configuration used when CYCLONEDDS_URI is unset.
@@ -90,6 +98,8 @@ class Publisher {
   // Never blocks beyond Cyclone's own queueing (KEEP_LAST writers).
   void publish_state(const std::string& job_id, std::int64_t index, const core::Sample& sample,
                      double progress);
+  // A finished status (`status.finished`) counts against
+  // Options::finished_statuses.
   void publish_status(const StatusRecord& status);
   // A job's states are over: unregisters its JointState instance, so that
   // the writer's per-instance history (KEEP_LAST depth slots) is released.
