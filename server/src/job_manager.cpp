@@ -375,7 +375,8 @@ void JobManager::worker_loop() {
       bump(*rec);
       snapshot = rec->job;
     }
-    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false);
+    // Lazy: it rides with the next commit (or the job's end replaces it).
+    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false, nullptr, JobStore::Guard(), /*lazy=*/true);
     if (listener_) listener_->on_job(snapshot);
     if (log().enabled(LogLevel::debug)) log().debug("job " + snapshot.job_id() + " running");
     run(rec);  // leaves running_ (and running_paced_) decremented
@@ -539,8 +540,10 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
 
 bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                          std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep,
-                         bool wait, std::function<void(bool)> after_write, JobStore::Guard guard) {
+                         bool wait, std::function<void(bool)> after_write, JobStore::Guard guard,
+                         bool lazy) {
   auto w = std::make_shared<StoreWrite>();
+  w->lazy = lazy && scenario == nullptr && !wait;
   w->after_write = std::move(after_write);
   w->guard = guard;
   w->seq = seq;

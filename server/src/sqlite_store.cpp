@@ -13,11 +13,20 @@ namespace impactsim::server {
 
 namespace {
 
-// RAII prepared statement.
+// RAII prepared statement: prepared here and finalized at the end of its
+// scope, or (`cached`) one the store prepared once, only reset here.
 class Statement {
  public:
   Statement(sqlite3* db, const char* sql) { sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr); }
-  ~Statement() { sqlite3_finalize(stmt_); }
+  explicit Statement(sqlite3_stmt* cached) : stmt_(cached), owned_(false) {}
+  ~Statement() {
+    if (owned_) {
+      sqlite3_finalize(stmt_);
+    } else if (stmt_ != nullptr) {
+      sqlite3_reset(stmt_);
+      sqlite3_clear_bindings(stmt_);
+    }
+  }
   Statement(const Statement&) = delete;
   Statement& operator=(const Statement&) = delete;
   sqlite3_stmt* get() const { return stmt_; }
@@ -28,6 +37,10 @@ class Statement {
   }
   void bind_blob(int i, const std::string& v) {
     sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+  // Not copied: `v` must outlive this Statement (declared before it).
+  void bind_blob_static(int i, const std::string& v) {
+    sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_STATIC);
   }
   void bind_null(int i) { sqlite3_bind_null(stmt_, i); }
   int step() { return sqlite3_step(stmt_); }
@@ -44,6 +57,7 @@ class Statement {
 
  private:
   sqlite3_stmt* stmt_ = nullptr;
+  bool owned_ = true;
 };
 
 constexpr const char* kSchema = R"sql(
@@ -162,8 +176,18 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
 }
 
 SqliteStore::~SqliteStore() {
+  for (const auto& [sql, stmt] : prepared_) sqlite3_finalize(stmt);
   sqlite3_close_v2(db_);
   if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
+}
+
+sqlite3_stmt* SqliteStore::prepared(const char* sql) {
+  auto it = prepared_.find(sql);
+  if (it != prepared_.end()) return it->second;
+  sqlite3_stmt* stmt = nullptr;
+  if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr) != SQLITE_OK) return nullptr;
+  prepared_.emplace(sql, stmt);
+  return stmt;
 }
 
 bool SqliteStore::exec(const char* sql) {
@@ -226,7 +250,7 @@ std::vector<v1::Sweep> SqliteStore::load_sweeps() {
 std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, bool* damaged) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (damaged) *damaged = false;
-  Statement q(db_, "SELECT result FROM results WHERE job_id = ?1");
+  Statement q(prepared("SELECT result FROM results WHERE job_id = ?1"));
   q.bind(1, job_id);
   if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
   v1::Result r;
@@ -239,7 +263,7 @@ std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, boo
 
 std::optional<v1::Scenario> SqliteStore::get_scenario(const std::string& job_id) {
   std::lock_guard<std::mutex> lock(mutex_);
-  Statement q(db_, "SELECT scenario FROM jobs WHERE job_id = ?1");
+  Statement q(prepared("SELECT scenario FROM jobs WHERE job_id = ?1"));
   q.bind(1, job_id);
   if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
   v1::Scenario s;
@@ -295,22 +319,21 @@ bool SqliteStore::SqliteBatch::put_job(std::int64_t seq, const v1::Job& job, con
   bool ok;
   if (scenario != nullptr) {
     scenario->SerializeToString(&scenario_blob);
-    Statement s(store_.db_,
-                "INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) "
-                "VALUES(?1, ?2, ?3, ?4, ?5, ?6)");
+    Statement s(store_.prepared(
+        "INSERT INTO jobs(seq, job_id, state, idempotency_key, job, scenario) VALUES(?1, ?2, ?3, ?4, ?5, ?6)"));
     s.bind(1, seq);
     s.bind(2, job.job_id());
     s.bind(3, static_cast<std::int64_t>(job.state()));
     if (job.idempotency_key().empty()) s.bind_null(4); else s.bind(4, job.idempotency_key());
-    s.bind_blob(5, job_blob);
-    s.bind_blob(6, scenario_blob);
+    s.bind_blob_static(5, job_blob);
+    s.bind_blob_static(6, scenario_blob);
     ok = s.ok() && s.step() == SQLITE_DONE;
     if (ok) store_.note_seq(seq);
   } else {
-    Statement s(store_.db_, "UPDATE jobs SET state = ?2, job = ?3 WHERE seq = ?1");
+    Statement s(store_.prepared("UPDATE jobs SET state = ?2, job = ?3 WHERE seq = ?1"));
     s.bind(1, seq);
     s.bind(2, static_cast<std::int64_t>(job.state()));
-    s.bind_blob(3, job_blob);
+    s.bind_blob_static(3, job_blob);
     ok = s.ok() && s.step() == SQLITE_DONE;
     if (ok && sqlite3_changes(store_.db_) != 1) {
       store_.set_error("no job with sequence number " + std::to_string(seq) + " to update");
@@ -328,9 +351,9 @@ bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const v1::R
   if (!open_ || failed_) return false;
   std::string blob;
   result.SerializeToString(&blob);
-  Statement s(store_.db_, "INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)");
+  Statement s(store_.prepared("INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)"));
   s.bind(1, job_id);
-  s.bind_blob(2, blob);
+  s.bind_blob_static(2, blob);
   if (s.ok() && s.step() == SQLITE_DONE) return true;
   store_.set_error(store_.sqlite_error());
   return fail();
@@ -339,7 +362,7 @@ bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const v1::R
 bool SqliteStore::SqliteBatch::delete_job(const std::string& job_id) {
   if (!open_ || failed_) return false;
   for (const char* sql : {"DELETE FROM results WHERE job_id = ?1", "DELETE FROM jobs WHERE job_id = ?1"}) {
-    Statement s(store_.db_, sql);
+    Statement s(store_.prepared(sql));
     s.bind(1, job_id);
     if (!s.ok() || s.step() != SQLITE_DONE) {
       store_.set_error(store_.sqlite_error());
@@ -353,9 +376,9 @@ bool SqliteStore::SqliteBatch::put_sweep(const v1::Sweep& sweep) {
   if (!open_ || failed_) return false;
   std::string blob;
   sweep.SerializeToString(&blob);
-  Statement s(store_.db_, "INSERT OR REPLACE INTO sweeps(sweep_id, sweep) VALUES(?1, ?2)");
+  Statement s(store_.prepared("INSERT OR REPLACE INTO sweeps(sweep_id, sweep) VALUES(?1, ?2)"));
   s.bind(1, sweep.sweep_id());
-  s.bind_blob(2, blob);
+  s.bind_blob_static(2, blob);
   if (s.ok() && s.step() == SQLITE_DONE) return true;
   store_.set_error(store_.sqlite_error());
   return fail();

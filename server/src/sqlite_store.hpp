@@ -6,10 +6,12 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <unordered_map>
 
 #include "job_store.hpp"
 
 struct sqlite3;
+struct sqlite3_stmt;
 
 namespace impactsim::server {
 
@@ -37,12 +39,16 @@ class SqliteStore final : public JobStore {
   class SqliteBatch;
   SqliteStore() = default;
   bool exec(const char* sql);
+  // `sql` (a string literal) prepared once for this connection and kept
+  // until the store closes; nullptr if it cannot be prepared. mutex_ held.
+  sqlite3_stmt* prepared(const char* sql);
   std::string sqlite_error() const;
 
   std::string path_;
   sqlite3* db_ = nullptr;
   int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:
   std::mutex mutex_;
+  std::unordered_map<const char*, sqlite3_stmt*> prepared_;
 };
 
 }  // namespace impactsim::server

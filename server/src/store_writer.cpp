@@ -1,6 +1,7 @@
 #include "store_writer.hpp"
 
 #include <chrono>
+#include <unordered_map>
 #include <vector>
 
 namespace impactsim::server {
@@ -18,20 +19,34 @@ void StoreWriter::stop() {
 
 std::future<bool> StoreWriter::queue(const std::shared_ptr<StoreWrite>& write) {
   std::future<bool> done = write->done.get_future();
+  bool wake;
   {
     std::lock_guard<std::mutex> lock(mu_);
+    wake = !write->lazy || writes_.empty();  // a first lazy write sets the writer's deadline
+    if (writes_.empty()) lazy_since_ = std::chrono::steady_clock::now();
     writes_.push_back(write);
+    if (!write->lazy) ++urgent_;
   }
-  cv_.notify_one();
+  if (wake) cv_.notify_one();
   return done;
 }
 
 bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
+  // The last write of each job in this batch, for the lazy ones it replaces.
+  std::unordered_map<std::int64_t, const StoreWrite*> last;
+  for (const auto& w : writes)
+    if (w->seq > 0) last[w->seq] = w.get();
+  auto replaced = [&](const StoreWrite& w) {
+    if (!w.lazy || w.scenario) return false;
+    const StoreWrite* later = last[w.seq];
+    return later != &w && later->guard.claim == w.guard.claim && later->guard.may_miss == w.guard.may_miss;
+  };
   JobStore::Transaction tx(store_);
   bool ok = true;
   for (const auto& w : writes) {
     if (w->sweep) ok = tx.put_sweep(*w->sweep) && ok;
-    if (w->seq > 0) ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr, w->guard) && ok;
+    if (w->seq > 0 && !replaced(*w))
+      ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr, w->guard) && ok;
     if (w->result) ok = tx.put_result(w->job.job_id(), *w->result) && ok;
     for (const auto& id : w->evict) ok = tx.delete_job(id) && ok;
   }
@@ -43,9 +58,17 @@ void StoreWriter::loop() {
     std::deque<std::shared_ptr<StoreWrite>> batch;
     {
       std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait(lock, [&] { return stop_ || !writes_.empty(); });
+      while (!stop_ && urgent_ == 0) {
+        if (writes_.empty()) {
+          cv_.wait(lock);
+        } else if (cv_.wait_until(lock, lazy_since_ + kLazyDelay) == std::cv_status::timeout &&
+                   urgent_ == 0 && !writes_.empty()) {
+          break;  // lazy writes alone, kLazyDelay old: a commit of their own
+        }
+      }
       if (writes_.empty() && stop_) return;
       batch.swap(writes_);
+      urgent_ = 0;
     }
     std::vector<bool> written(batch.size(), true);
     bool ok = apply(batch);

@@ -3,8 +3,19 @@
 // never stall the workers; if a batch fails, each write is retried alone, so
 // that one bad write fails only itself, and a write that failed because the
 // store was unreachable (a PostgreSQL restart) is tried again for a while.
+//
+// A lazy write (a job's RUNNING state, which nobody waits for) does not wake
+// the writer: it goes into the next commit of a write that does, or, if
+// none comes, into a commit of its own kLazyDelay after it was queued. A
+// lazy update of a job followed in the same commit by a later write of the
+// same job under the same guard is not written at all: the later one
+// replaces it in the same transaction. So a job costs two commits, not
+// three, and its RUNNING row is durable at most kLazyDelay late (after a
+// crash in between, the job reads QUEUED, which a restart treats as it
+// treats RUNNING).
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -38,6 +49,9 @@ struct StoreWrite {
   std::function<void(bool committed)> after_write;
   // ... and then, only if it was committed.
   std::function<void()> after_commit;
+  // See the top of this file: nothing waits for it, and a later write of
+  // the same job may replace it. Only an update (no scenario) may be lazy.
+  bool lazy = false;
   std::promise<bool> done;
 };
 
@@ -45,6 +59,8 @@ class StoreWriter {
  public:
   // Tries of a write while the store is unreachable (StoreWriter::loop).
   static constexpr int kRetries = 8;
+  // The longest a lazy write waits for another write's commit.
+  static constexpr std::chrono::milliseconds kLazyDelay{20};
   // Failed writes are logged as errors on `log`.
   StoreWriter(JobStore& store, const Logger& log) : store_(store), log_(log) {}
   ~StoreWriter() { stop(); }
@@ -67,6 +83,8 @@ class StoreWriter {
   std::mutex mu_;
   std::condition_variable cv_;
   std::deque<std::shared_ptr<StoreWrite>> writes_;
+  std::size_t urgent_ = 0;  // writes_ that are not lazy
+  std::chrono::steady_clock::time_point lazy_since_{};  // when writes_ last became non-empty
   bool stop_ = false;
   std::thread thread_;
 };

@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <vector>
 
 #include "support/temp_dir.hpp"
@@ -45,6 +48,130 @@ TEST(StoreWriter, CommitsEveryWriteInOrderAndRunsWhatFollowsACommit) {
     if (j.job.job_id() == "j-1") {
       EXPECT_EQ(j.job.state(), v1::JOB_STATE_SUCCEEDED);
     }
+}
+
+// A store that records what it is asked to write; the first commit can be
+// held back, so that the writes queued meanwhile form one batch.
+class RecordingStore final : public JobStore {
+ public:
+  struct Put {
+    std::int64_t seq;
+    v1::JobState state;
+    bool insert;
+    bool operator==(const Put& o) const { return seq == o.seq && state == o.state && insert == o.insert; }
+  };
+  std::mutex mu;
+  std::condition_variable cv;
+  std::vector<Put> puts;
+  int commits = 0;
+  bool hold_first_commit = false;
+  bool first_commit_started = false;
+
+  std::string describe() const override { return "recording"; }
+  std::vector<StoredJob> load_jobs() override { return {}; }
+  std::vector<v1::Sweep> load_sweeps() override { return {}; }
+  std::map<std::string, std::size_t> load_result_sizes() override { return {}; }
+  std::optional<v1::Result> get_result(const std::string&, bool*) override { return std::nullopt; }
+  std::optional<v1::Scenario> get_scenario(const std::string&) override { return std::nullopt; }
+
+  void release() {
+    std::lock_guard<std::mutex> lock(mu);
+    hold_first_commit = false;
+    cv.notify_all();
+  }
+  bool wait_first_commit() {
+    std::unique_lock<std::mutex> lock(mu);
+    return cv.wait_for(lock, std::chrono::seconds(30), [&] { return first_commit_started; });
+  }
+
+ protected:
+  class RecordingBatch final : public Batch {
+   public:
+    explicit RecordingBatch(RecordingStore& s) : s_(s) {}
+    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard&) override {
+      std::lock_guard<std::mutex> lock(s_.mu);
+      s_.puts.push_back({seq, job.state(), scenario != nullptr});
+      return true;
+    }
+    bool put_result(const std::string&, const v1::Result&) override { return true; }
+    bool put_sweep(const v1::Sweep&) override { return true; }
+    bool delete_job(const std::string&) override { return true; }
+    bool commit() override {
+      std::unique_lock<std::mutex> lock(s_.mu);
+      if (s_.commits == 0) {
+        s_.first_commit_started = true;
+        s_.cv.notify_all();
+        s_.cv.wait(lock, [&] { return !s_.hold_first_commit; });
+      }
+      ++s_.commits;
+      return true;
+    }
+
+   private:
+    RecordingStore& s_;
+  };
+  std::unique_ptr<Batch> begin() override { return std::make_unique<RecordingBatch>(*this); }
+};
+
+std::shared_ptr<StoreWrite> job_write(std::int64_t seq, v1::JobState state, bool insert, bool lazy) {
+  auto w = std::make_shared<StoreWrite>();
+  w->seq = seq;
+  w->job.set_job_id("j-" + std::to_string(seq));
+  w->job.set_state(state);
+  if (insert) w->scenario = v1::Scenario();
+  w->lazy = lazy;
+  return w;
+}
+
+// A job's RUNNING state (lazy) waits for the next commit of a write that is
+// waited for; its end, in the same commit, replaces it: one statement, not
+// two. A lazy write of another job in that commit is written.
+TEST(StoreWriter, ALazyUpdateRidesWithTheNextCommitAndALaterWriteOfTheSameJobReplacesIt) {
+  RecordingStore store;
+  store.hold_first_commit = true;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log);
+  writer.start();
+  auto inserted = writer.queue(job_write(1, v1::JOB_STATE_QUEUED, true, false));
+  ASSERT_TRUE(store.wait_first_commit());
+  // The writer is inside the first commit: these three form the next batch.
+  auto running1 = writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, true));
+  auto running2 = writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, true));
+  auto done1 = writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, false));
+  store.release();
+  EXPECT_TRUE(inserted.get());
+  EXPECT_TRUE(running1.get()) << "replaced, and committed with what replaced it";
+  EXPECT_TRUE(running2.get());
+  EXPECT_TRUE(done1.get());
+  writer.stop();
+  using Put = RecordingStore::Put;
+  EXPECT_EQ(store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
+                                          {2, v1::JOB_STATE_RUNNING, false},
+                                          {1, v1::JOB_STATE_SUCCEEDED, false}}));
+  EXPECT_EQ(store.commits, 2);
+}
+
+// With no other write to ride with, a lazy write is committed on its own
+// (within StoreWriter::kLazyDelay; the test only waits for it, bounded).
+TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
+  RecordingStore store;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log);
+  writer.start();
+  auto running = writer.queue(job_write(7, v1::JOB_STATE_RUNNING, false, true));
+  ASSERT_EQ(running.wait_for(std::chrono::seconds(30)), std::future_status::ready);
+  EXPECT_TRUE(running.get());
+  EXPECT_EQ(store.commits, 1);
+  // An update that is not lazy is not replaced by a later one.
+  store.hold_first_commit = false;
+  auto a = writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
+  auto b = writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
+  EXPECT_TRUE(a.get());
+  EXPECT_TRUE(b.get());
+  writer.stop();
+  ASSERT_EQ(store.puts.size(), 3u);
+  EXPECT_EQ(store.puts[1].state, v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(store.puts[2].state, v1::JOB_STATE_SUCCEEDED);
 }
 
 }  // namespace
