@@ -21,8 +21,10 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   echo "## Core (\`$build/tests/core_bench\`)"
   echo
   echo '```'
+  # Repetitions interleaved at random, so that a noisy minute on this shared
+  # machine falls on ours and on DART's alike, not on one side of a ratio.
   "$build/tests/core_bench" --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
-    --benchmark_min_time=0.2 2>/dev/null | grep -E '_median|_stddev|^Benchmark|^-' | tee "$tmp/core.txt"
+    --benchmark_enable_random_interleaving=true --benchmark_min_time=0.2 2>/dev/null | grep -E '_median|_stddev|^Benchmark|^-' | tee "$tmp/core.txt"
   echo '```'
   echo
   # The ratios of issue 13, each from medians of the run above.

@@ -163,7 +163,6 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
   EXPECT_TRUE(running.get());
   EXPECT_EQ(store.commits, 1);
   // An update that is not lazy is not replaced by a later one.
-  store.hold_first_commit = false;
   auto a = writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
   auto b = writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
   EXPECT_TRUE(a.get());
