@@ -1,10 +1,14 @@
 #include "impactsim/core/controller.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/LU>
 
 #include "impactsim/core/box_qp.hpp"
+#include "impactsim/core/impulse_floor.hpp"
+#include "impactsim/core/scenario.hpp"
 #include "impactsim/core/term_kernels.hpp"
 
 namespace impactsim::core {
@@ -162,11 +166,25 @@ void SizedController<N>::run(const Context& c, const ArmDataT<N>& data, const Ve
 }  // namespace
 
 Controller::Controller(const ArmModel& model, const ControllerConfig& config,
-                       std::optional<Vec2> normal, DynamicsPath path)
+                       std::optional<Vec2> normal, DynamicsPath path, std::optional<Readiness> readiness)
     : model_(&model), config_(config), normal_(normal) {
   const int n = model.dof();
   if (config_.torque_limit.size() != n) config_.torque_limit = JointVec::Constant(n, kDefaultTorqueLimit);
   torque_limit_sq_ = config_.torque_limit.squaredNorm();
+  if (readiness && config_.torque_qp && normal_) {
+    speed_bound_.resize(n);
+    impulse_bound_.resize(n);
+    bool any = false;
+    for (int i = 0; i < n; ++i) {
+      const Link& l = model.links[static_cast<std::size_t>(i)];
+      speed_bound_[i] = l.impact_speed_limit;
+      impulse_bound_[i] = l.impulse_limit;
+      any = any || std::isfinite(l.impulse_limit) || std::isfinite(l.impact_speed_limit);
+    }
+    // Room in the QP (box_qp.hpp's capacity): n + r variables, 2n + 2r rows.
+    speed_rows_ = n <= kReadinessSpeedJoints;
+    if (any && 2 * n + 2 <= 2 * kMaxJoints) readiness_ = readiness;
+  }
   const bool fixed = path == DynamicsPath::fastest;
   switch (fixed ? n : 0) {
 #define IMPACTSIM_CONTROLLER_SIZE(N)                               \
@@ -294,10 +312,107 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
   out.task_over_limit = (got - wanted).norm() > 1e-6 * (1.0 + wanted.norm());
 }
 
+void Controller::impact_ready(const ArmData& data, const JointVec& theta_dot, ControlOutput& out) {
+  const int n = data.n;
+  const double h = readiness_->horizon;
+  const JointVec g = data.jacobian.transpose() * *normal_;  // Jᵀn
+  JointVec y = g;
+  data.mass_factor.solve_in_place(y);  // M⁻¹Jᵀn
+  const double H = g.dot(y);
+  if (!(H > 0.0)) return;
+  const double c = (1.0 + readiness_->wall.restitution) / H;  // F = c·vn'
+  // The approach speed at the period's end, vn' = −nᵀ(ẋ + h ẍ) with
+  // ẍ = J θ̈ + J̇θ̇: −gᵀθ̇ − h·drift − h gᵀθ̈. If the command does not move the
+  // tip into the wall by then, there is no impact to be ready for.
+  const double drift = normal_->dot(data.jdot_qdot);
+  if (!(-g.dot(theta_dot + h * out.thdd_command) - h * drift > 0.0)) return;
+  // 2·a_b·d, d the gap to the wall one period after this period's end:
+  // then an impact anywhere in the next period, between this end's speed
+  // and the next end's, keeps the bound too (with d at this period's end,
+  // an impact early in a period would meet a bound still widened by its
+  // start's gap: ~1 % over on the paper scenario).
+  const double gap = readiness_->wall.signed_distance(data.joints.col(n)) + 2.0 * g.dot(theta_dot) * h;
+  const double room = 2.0 * config_.impact_braking * std::max(0.0, gap);
+  // The rows, each divided by its (widened) bound: row·θ̈ ≤ bound.
+  ready_rows_.resize(1 + 2 * n, n);
+  ready_bounds_.resize(1 + 2 * n);
+  int r = 0;
+  double f_max = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < n; ++i)
+    if (std::isfinite(impulse_bound_[i]) && g[i] != 0.0) f_max = std::min(f_max, impulse_bound_[i] / std::abs(g[i]));
+  if (std::isfinite(f_max)) {
+    // c·(−gᵀ)(θ̇ + hθ̈) ≤ √(F_max² + c²·2a_b·d)
+    const double f = std::sqrt(f_max * f_max + c * c * room);
+    ready_rows_.row(r) = (-c * h / f) * g.transpose();
+    ready_bounds_[r] = 1.0 + c * (g.dot(theta_dot) + h * drift) / f;
+    ++r;
+  }
+  if (speed_rows_) {
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(speed_bound_[i])) continue;
+      // θ̇⁺ = θ̇' + y·c·vn' = P θ̇' − c y h·drift, P = I − c y gᵀ: row i.
+      JointVec p = (-c * y[i]) * g;
+      p[i] += 1.0;
+      const double s = std::sqrt(speed_bound_[i] * speed_bound_[i] + c * c * y[i] * y[i] * room);
+      const double now = p.dot(theta_dot) - c * y[i] * h * drift;
+      ready_rows_.row(r) = (h / s) * p.transpose();
+      ready_bounds_[r] = 1.0 - now / s;
+      ready_rows_.row(r + 1) = -ready_rows_.row(r);
+      ready_bounds_[r + 1] = 1.0 + now / s;
+      r += 2;
+    }
+  }
+  if (r == 0) return;
+  // The command as it is keeps them all (to round-off): nothing to do.
+  const JointVec a0 = out.thdd_command;
+  double worst = 0.0;
+  for (int k = 0; k < r; ++k) worst = std::max(worst, ready_rows_.row(k).dot(a0) - ready_bounds_[k]);
+  if (worst <= 1e-12) return;
+
+  // θ̈ = a0 + Bᵀu, LLᵀ = w JᵀJ + I, B = L⁻¹: the metric becomes ‖u‖²; the
+  // slack s = kReadinessWeight·σ. Variables (u, s): a projection of 0.
+  qp_metric_.noalias() = kQpTaskWeight * data.jacobian.transpose() * data.jacobian;
+  qp_metric_.diagonal().array() += 1.0;
+  const Eigen::LLT<JointMat> llt(qp_metric_);
+  qp_basis_.setIdentity(n, n);
+  llt.matrixL().solveInPlace(qp_basis_);  // B = L⁻¹
+  const int vars = n + r;
+  qp_constraints_.setZero(2 * n + 2 * r, vars);
+  qp_bounds_.resize(2 * n + 2 * r);
+  // Torque rows: ±M(a0 + Bᵀu) + N within ±τL.
+  qp_constraints_.topLeftCorner(n, n).noalias() = data.mass * qp_basis_.transpose();
+  qp_constraints_.block(n, 0, n, n) = -qp_constraints_.topLeftCorner(n, n);
+  qp_tau_.noalias() = data.mass * a0;
+  qp_tau_ += data.bias;
+  qp_bounds_.head(n) = config_.torque_limit - qp_tau_;
+  qp_bounds_.segment(n, n) = config_.torque_limit + qp_tau_;
+  // Readiness rows: row·(a0 + Bᵀu) − s/kReadinessWeight ≤ bound; and s ≥ 0.
+  JointVec start = JointVec::Zero(vars);
+  for (int k = 0; k < r; ++k) {
+    qp_constraints_.block(2 * n + k, 0, 1, n).noalias() = ready_rows_.row(k) * qp_basis_.transpose();
+    qp_constraints_(2 * n + k, n + k) = -1.0 / kReadinessWeight;
+    const double slack = ready_bounds_[k] - ready_rows_.row(k).dot(a0);
+    qp_bounds_[2 * n + k] = slack;
+    qp_constraints_(2 * n + r + k, n + k) = -1.0;
+    qp_bounds_[2 * n + r + k] = 0.0;
+    start[n + k] = kReadinessWeight * std::max(0.0, -slack);  // a0 with the slack it needs: feasible
+  }
+  qp_z_ = start;
+  project_onto_polytope(qp_constraints_, qp_bounds_, JointVec::Zero(vars), qp_z_);
+  out.thdd_command = a0;
+  out.thdd_command.noalias() += qp_basis_.transpose() * qp_z_.head(n);
+  out.tau.noalias() = data.mass * out.thdd_command;
+  out.tau += data.bias;
+  out.tau = out.tau.cwiseMax(-config_.torque_limit).cwiseMin(config_.torque_limit);
+  out.thdd_command = out.tau - data.bias;
+  data.mass_factor.solve_in_place(out.thdd_command);
+}
+
 // After τ = M θ̈d + N: the torque QP or saturation if asked for, and the limits.
-void Controller::finish_torque(const ArmData& data, ControlOutput& out) {
+void Controller::finish_torque(const ArmData& data, const JointVec& theta_dot, ControlOutput& out) {
   out.task_over_limit = false;
   if (config_.torque_qp) torque_qp(data, out);
+  if (readiness_) impact_ready(data, theta_dot, out);
   out.joints_over_limit = 0;
   for (int i = 0; i < data.n; ++i) {
     if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;
@@ -313,7 +428,23 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
                          const TaskTarget& target, ControlOutput& out) {
   const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr};
   sized_->compute(c, data, theta_dot, tip, target, out);
-  finish_torque(data, out);
+  finish_torque(data, theta_dot, out);
+}
+
+Controller scenario_controller(const Scenario& s, DynamicsPath path) {
+  std::optional<Vec2> normal;
+  std::optional<Controller::Readiness> readiness;
+  const auto wall = static_cast<std::size_t>(s.controller.impact_wall);
+  if (wall < s.walls.size()) {
+    normal = s.walls[wall].normal;
+    readiness = Controller::Readiness{s.walls[wall], s.simulation.dt};
+  }
+  Controller c(s.arm, s.controller, normal, path, readiness);
+  // The floor term pulls toward the impulse floor's pose (cached; the
+  // summary reports the same floor).
+  if (s.controller.term_mode[Term::floor] != TermMode::off && s.controller.floor_gain > 0.0)
+    if (const std::optional<ImpulseFloor> f = impulse_floor(s)) c.set_floor_pose(f->maximum.theta);
+  return c;
 }
 
 }  // namespace impactsim::core

@@ -14,10 +14,8 @@ std::optional<StateEvaluation> evaluate_state(const Scenario& scenario, const St
   ArmData data(model);
   const JointVec theta_dot = query.theta_dot.size() == n ? query.theta_dot : JointVec::Zero(n);
   compute_all(model, data, query.theta, theta_dot);
-  std::optional<Vec2> normal;
-  const auto wall = static_cast<std::size_t>(scenario.controller.impact_wall);
-  if (wall < scenario.walls.size()) normal = scenario.walls[wall].normal;
-  Controller controller(model, scenario.controller, normal);
+  // The run's controller, floor pose and impact readiness included.
+  Controller controller = scenario_controller(scenario);
   StateEvaluation ev;
   controller.compute(data, theta_dot, data.joints.col(n), query.target, ev.control);
   ev.mass = data.mass;

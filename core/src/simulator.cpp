@@ -159,13 +159,7 @@ Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
     sum.end_reason = EndReason::failed;
     return;
   }
-  std::optional<Vec2> normal;
-  if (!s.walls.empty()) normal = s.walls[static_cast<std::size_t>(s.controller.impact_wall)].normal;
-  controller.emplace(model, s.controller, normal, path);
-  // The floor term pulls toward the impulse floor's pose (cached; the
-  // summary reports the same floor).
-  if (s.controller.term_mode[Term::floor] != TermMode::off && s.controller.floor_gain > 0.0)
-    if (const std::optional<ImpulseFloor> f = impulse_floor(s)) controller->set_floor_pose(f->maximum.theta);
+  controller.emplace(scenario_controller(s, path));
   theta = s.theta0;
   theta_dot = s.theta_dot0.size() == n ? s.theta_dot0 : JointVec::Zero(n);
   previous_acc = JointVec::Zero(n);

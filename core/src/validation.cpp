@@ -130,6 +130,7 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
   check.non_negative("controller.kappa", c.kappa);
   check.non_negative("controller.null_damping", c.null_damping);
   check.non_negative("controller.floor_gain", c.floor_gain);
+  check.positive("controller.impact_braking", c.impact_braking);
   if (c.kappa_fraction <= 0.0 || c.kappa_fraction > 1.0 || !std::isfinite(c.kappa_fraction))
     check.fail("controller.kappa_fraction", "must be in (0, 1], got " + fmt(c.kappa_fraction));
   for (int i = 0; i < 2; ++i) {

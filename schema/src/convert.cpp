@@ -159,6 +159,7 @@ void write_preset_fields(const core::ControllerConfig& c, const core::Controller
   if (!d || d->hold_prediction != c.hold_prediction) out.set_hold_prediction(c.hold_prediction);
   if (!d || d->floor_gain != c.floor_gain) out.set_floor_gain(c.floor_gain);
   if (!d || d->torque_qp != c.torque_qp) out.set_torque_qp(c.torque_qp);
+  if (!d || d->impact_braking != c.impact_braking) out.set_impact_braking(c.impact_braking);
 }
 
 std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
@@ -300,6 +301,7 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
   if (c.has_hold_prediction()) cc.hold_prediction = c.hold_prediction();
   if (c.has_floor_gain()) cc.floor_gain = c.floor_gain();
   if (c.has_torque_qp()) cc.torque_qp = c.torque_qp();
+  if (c.has_impact_braking()) cc.impact_braking = c.impact_braking();
 
   // Simulation.
   const v1::SimulationSettings& s = in.simulation();

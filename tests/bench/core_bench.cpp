@@ -14,9 +14,26 @@ using namespace impactsim::core;
 
 const Preset kPresets[] = {Preset::min_norm, Preset::baseline, Preset::proposed, Preset::robust, Preset::qp};
 
+// The qp preset with the impact bounds of docs/impulse-floor.md's table
+// (60 % of the unbounded run's impulsive joint torques, 80 % of its
+// post-impact speeds): the impact-ready constraints bind near the wall.
+Scenario impact_ready_scenario() {
+  Scenario s = paper_scenario(Preset::qp);
+  const double impulse[] = {6.15, 3.06, 9.07}, speed[] = {2.63, 1.49, 4.08};
+  for (std::size_t i = 0; i < 3; ++i) {
+    s.arm.links[i].impulse_limit = impulse[i];
+    s.arm.links[i].impact_speed_limit = speed[i];
+  }
+  return s;
+}
+
+Scenario bench_scenario(Preset preset, bool impact_ready) {
+  return impact_ready ? impact_ready_scenario() : paper_scenario(preset);
+}
+
 // One control period of the paper scenario; the run restarts at its end.
-void control_step(benchmark::State& state, Preset preset) {
-  const Scenario s = paper_scenario(preset);
+void control_step(benchmark::State& state, Preset preset, bool impact_ready) {
+  const Scenario s = bench_scenario(preset, impact_ready);
   auto sim = std::make_unique<Simulator>(s);
   for (auto _ : state) {
     if (!sim->step()) {
@@ -29,8 +46,8 @@ void control_step(benchmark::State& state, Preset preset) {
 }
 
 // The whole paper scenario, from θ0 to the impact (≈ 1184 periods).
-void paper_scenario_run(benchmark::State& state, Preset preset) {
-  const Scenario s = paper_scenario(preset);
+void paper_scenario_run(benchmark::State& state, Preset preset, bool impact_ready) {
+  const Scenario s = bench_scenario(preset, impact_ready);
   std::int64_t steps = 0;
   for (auto _ : state) {
     const Result r = simulate(s);
@@ -123,10 +140,13 @@ void controller_qp(benchmark::State& state, bool qp, bool task_fits) {
 int register_all = [] {
   for (Preset p : kPresets) {
     const std::string name(to_string(p));
-    benchmark::RegisterBenchmark(("BM_ControlStep/" + name).c_str(), control_step, p);
-    benchmark::RegisterBenchmark(("BM_PaperScenario/" + name).c_str(), paper_scenario_run, p)
+    benchmark::RegisterBenchmark(("BM_ControlStep/" + name).c_str(), control_step, p, false);
+    benchmark::RegisterBenchmark(("BM_PaperScenario/" + name).c_str(), paper_scenario_run, p, false)
         ->Unit(benchmark::kMicrosecond);
   }
+  benchmark::RegisterBenchmark("BM_ControlStep/qp_impact_ready", control_step, Preset::qp, true);
+  benchmark::RegisterBenchmark("BM_PaperScenario/qp_impact_ready", paper_scenario_run, Preset::qp, true)
+      ->Unit(benchmark::kMicrosecond);
   benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_ComputeAllDof", compute_all_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_Controller/plain", controller_qp, false, true);

@@ -227,6 +227,101 @@ TEST(Controller, TorqueQpKeepsTheLimitsAndTheTaskWhereItCan) {
   EXPECT_EQ(t.out.joints_over_limit, 0);
 }
 
+// The impact-ready constraints (Controller::impact_ready): the impact that
+// would end the period, predicted with Walker's model at the output's
+// acceleration, keeps the impulsive joint torques and the joint speeds just
+// after within their bounds, the torques within theirs; bounds the command
+// keeps change nothing, bit for bit; a bound no admissible torque reaches in
+// one period is approached as far as the limits allow.
+TEST(Controller, ImpactReadyConstraintsKeepThePredictedImpactWithinItsBounds) {
+  ArmModel arm = ArmModel::paper();
+  const int n = 3;
+  const JointVec q = degrees({170, -80, 10});
+  const Vec2 normal(-1, 0);  // the tip approaches it moving along +x
+  const double e = 0.5, h = 1e-3;
+  ArmData d(arm);
+  compute_all(arm, d, q, JointVec::Zero(n));
+  const JointVec qd = d.jacobian.transpose() * (d.jacobian * d.jacobian.transpose()).inverse() * Vec2(0.5, 0.1);
+  compute_all(arm, d, q, qd);
+  TaskTarget target;
+  target.x = d.joints.col(n);
+  target.xdot = d.jacobian * qd;
+  target.xddot = Vec2(3, -2);
+  ControllerConfig cfg;
+  apply_preset(Preset::qp, cfg);
+  const JointVec g = d.jacobian.transpose() * normal;
+  JointVec y = g;
+  d.mass_factor.solve_in_place(y);
+  const double c = (1 + e) / g.dot(y);
+  // The impact at the period's end under `a`: F (the tip's normal speed
+  // then, −nᵀ(J(θ̇ + h a) + h J̇θ̇)) and θ̇⁺.
+  auto impulse = [&](const JointVec& a) { return -c * (g.dot(qd + h * a) + h * normal.dot(d.jdot_qdot)); };
+  auto after = [&](const JointVec& a) -> JointVec { return qd + h * a + y * impulse(a); };
+  // The wall through the tip: no gap left, so the bounds bind as they are
+  // (ControllerConfig::impact_braking widens them only with a gap).
+  Controller::Readiness ready_at_tip;
+  ready_at_tip.wall.point = d.joints.col(n);
+  ready_at_tip.wall.normal = normal;
+  ready_at_tip.wall.restitution = e;
+  ready_at_tip.horizon = h;
+  auto run = [&](const ArmModel& model, bool ready) {
+    ControlOutput out;
+    Controller ctl(model, cfg, normal, DynamicsPath::fastest,
+                   ready ? std::optional<Controller::Readiness>(ready_at_tip) : std::nullopt);
+    ctl.compute(d, qd, d.joints.col(n), target, out);
+    return out;
+  };
+  const ControlOutput free = run(arm, false);
+  const double f_free = impulse(free.thdd_command);
+  ASSERT_GT(f_free, 0.0);
+
+  // An impulse bound 2 % under the command's: the output decelerates to it.
+  ArmModel bounded = arm;
+  for (int i = 0; i < n; ++i) bounded.links[static_cast<std::size_t>(i)].impulse_limit = 0.98 * f_free * std::abs(g[i]);
+  const ControlOutput out = run(bounded, true);
+  EXPECT_LE(impulse(out.thdd_command), 0.98 * f_free * (1 + 1e-6));
+  EXPECT_LE(out.tau.cwiseAbs().maxCoeff(), 1000.0);
+  EXPECT_LT((d.mass * out.thdd_command + d.bias - out.tau).norm(), 1e-9 * 1000);
+  // Loose bounds: the same output as without them, bit for bit.
+  ArmModel loose = arm;
+  for (auto& l : loose.links) {
+    l.impulse_limit = 1e3 * f_free;
+    l.impact_speed_limit = 1e3;
+  }
+  const ControlOutput same = run(loose, true);
+  EXPECT_EQ(same.tau, free.tau);
+  EXPECT_EQ(same.thdd_command, free.thdd_command);
+  // A speed bound on joint 3 just under the command's |θ̇⁺_3|.
+  const double v3 = after(free.thdd_command)[2];
+  ASSERT_GT(std::abs(v3), 0.1);
+  ArmModel slow = arm;
+  slow.links[2].impact_speed_limit = std::abs(v3) - 0.02;
+  const ControlOutput s = run(slow, true);
+  EXPECT_LE(std::abs(after(s.thdd_command)[2]), (std::abs(v3) - 0.02) * (1 + 1e-6));
+  EXPECT_LE(s.tau.cwiseAbs().maxCoeff(), 1000.0);
+  // Half the impulse: out of one period's reach within ±τL. The torque
+  // limits hold, and the impulse comes down as far as they let it.
+  ArmModel tight = arm;
+  for (int i = 0; i < n; ++i) tight.links[static_cast<std::size_t>(i)].impulse_limit = 0.5 * f_free * std::abs(g[i]);
+  const ControlOutput t = run(tight, true);
+  EXPECT_LE(t.tau.cwiseAbs().maxCoeff(), 1000.0 * (1 + 1e-12));
+  EXPECT_LT(impulse(t.thdd_command), impulse(out.thdd_command));
+  EXPECT_GT(impulse(t.thdd_command), 0.5 * f_free);
+  EXPECT_NEAR(t.tau.cwiseAbs().maxCoeff(), 1000.0, 1e-6) << "some joint at its limit";
+  // Moving away from the wall: nothing to be ready for.
+  ArmModel any = tight;
+  ArmData away(arm);
+  compute_all(arm, away, q, -qd);
+  ControlOutput a1, a2;
+  TaskTarget back = target;
+  back.xdot = -target.xdot;
+  back.xddot = Vec2(-3, 2);
+  Controller(arm, cfg, normal).compute(away, -qd, away.joints.col(n), back, a1);
+  Controller(any, cfg, normal, DynamicsPath::fastest, ready_at_tip)
+      .compute(away, -qd, away.joints.col(n), back, a2);
+  EXPECT_EQ(a1.tau, a2.tau);
+}
+
 // The controller at its compile-time size and on the generic path: the same
 // output, field by field, at random states of arms of 2…7 joints, for every
 // preset's settings (the floor term on), both generalized inverses and tight

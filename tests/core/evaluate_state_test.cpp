@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include "impactsim/core/paper_scenario.hpp"
+#include "impactsim/core/preset.hpp"
+#include "impactsim/core/simulate.hpp"
 #include "test_arms.hpp"
 
 namespace impactsim::core {
@@ -20,6 +22,29 @@ TEST(EvaluateState, IsTheControllerAtThatState) {
   EXPECT_FALSE(contains(ev->control.added, Term::damping));  // Kd = 0
   const JointVec tau = ev->mass * ev->control.thdd_command + ev->bias;
   EXPECT_LT((tau - ev->control.tau).norm(), 1e-9 * (1 + tau.norm()));
+}
+
+// eval and simulate build the controller in one place (scenario_controller):
+// at the start state, eval's torque is the run's first, for every preset
+// without the hold prediction (which computes it at a predicted state), the
+// qp preset's floor pose and impact-ready constraints included (before, eval
+// left the floor pose out, so qp's floor term was zero there).
+TEST(EvaluateState, GivesTheRunsFirstTorqueForEveryPreset) {
+  for (Preset p : kPresets) {
+    SCOPED_TRACE(to_string(p));
+    Scenario s = paper_scenario(p);
+    if (p == Preset::qp)
+      for (auto& l : s.arm.links) l.impulse_limit = 5.0;  // the impact-ready constraints on
+    if (s.controller.hold_prediction) continue;
+    const Result r = simulate(s);
+    ASSERT_GT(r.samples.size(), 0u);
+    StateQuery q;
+    q.theta = s.theta0;
+    q.target = s.trajectory.at(0.0, tip_position(s.arm, s.theta0));
+    const auto ev = evaluate_state(s, q);
+    ASSERT_TRUE(ev);
+    EXPECT_EQ(ev->control.tau, r.samples.at(0).tau) << "eval and the run's first period";
+  }
 }
 
 TEST(EvaluateState, RefusesAQueryOfTheWrongSize) {

@@ -230,6 +230,49 @@ TEST(Simulate, QpAndRobustPresetsKeepEveryTorqueWithinItsLimitOnEveryArm) {
   EXPECT_EQ(qp.summary.task_over_limit_periods, 0);
 }
 
+// The qp preset with impulse and joint-speed bounds on the paper scenario:
+// its impact-ready constraints slow the approach so that the impact keeps
+// them (to the one-period prediction's error: 2 %), the torques within
+// their limits, on either path; without them the same run breaks them.
+TEST(Simulate, TheQpPresetsImpactReadyConstraintsKeepTheImpactWithinItsBounds) {
+  Scenario s = paper_scenario(Preset::qp);
+  const Result free = simulate(s);
+  ASSERT_TRUE(free.summary.first_impact);
+  const JointVec free_impulse = free.summary.peak_abs_joint_impulse;
+  const JointVec free_speed = free.summary.peak_abs_theta_dot_after;
+  for (std::size_t i = 0; i < s.arm.links.size(); ++i) {
+    s.arm.links[i].impulse_limit = 0.6 * free_impulse[static_cast<int>(i)];
+    s.arm.links[i].impact_speed_limit = 0.8 * free_speed[static_cast<int>(i)];
+  }
+  ASSERT_TRUE(validate(s).empty());
+  const Result ready = simulate(s);
+  ASSERT_NE(ready.summary.end_reason, EndReason::failed);
+  ASSERT_TRUE(ready.summary.first_impact) << "it still reaches the wall";
+  for (int i = 0; i < 3; ++i) {
+    SCOPED_TRACE("joint " + std::to_string(i + 1));
+    const Link& l = s.arm.links[static_cast<std::size_t>(i)];
+    EXPECT_LE(ready.summary.peak_abs_joint_impulse[i], 1.02 * l.impulse_limit);
+    EXPECT_LE(ready.summary.peak_abs_theta_dot_after[i], 1.02 * l.impact_speed_limit);
+  }
+  EXPECT_EQ(ready.summary.joint_limit_exceedances, 0);
+  EXPECT_LT(ready.summary.first_impact->impulse, 0.65 * free.summary.first_impact->impulse);
+  EXPECT_GT(ready.summary.first_impact->time, free.summary.first_impact->time) << "a slower approach";
+  // Without the bounds' constraints (the torque QP off: only counted) the
+  // same run breaks them.
+  Scenario counted = s;
+  counted.controller.torque_qp = false;
+  const Result over = simulate(counted);
+  EXPECT_GT(over.summary.impact_limit_exceedances, 0);
+  // The same on the generic path.
+  Simulator generic_sim(s, DynamicsPath::generic);
+  while (generic_sim.step()) {
+  }
+  const Result generic = generic_sim.take_result();
+  ASSERT_TRUE(generic.summary.first_impact);
+  EXPECT_NEAR(generic.summary.first_impact->impulse, ready.summary.first_impact->impulse,
+              1e-12 * ready.summary.first_impact->impulse);
+}
+
 TEST(Simulate, EveryPresetRunsTheSameOnTheFixedSizeAndTheGenericPath) {
   // Arms of 2…7 joints, every preset: the paper's arm, the user's arm of
   // 4 links, and random arms with gravity, a tilted wall and rebounds.

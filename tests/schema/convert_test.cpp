@@ -48,6 +48,7 @@ void expect_same(const core::Scenario& a, const core::Scenario& b) {
   EXPECT_EQ(a.controller.kappa_fraction, b.controller.kappa_fraction);
   EXPECT_EQ(a.controller.null_damping, b.controller.null_damping);
   EXPECT_EQ(a.controller.hold_prediction, b.controller.hold_prediction);
+  EXPECT_EQ(a.controller.impact_braking, b.controller.impact_braking);
   EXPECT_EQ(a.controller.kp, b.controller.kp);
   EXPECT_EQ(a.controller.kv, b.controller.kv);
   EXPECT_EQ(a.controller.torque_limit, b.controller.torque_limit);
@@ -150,12 +151,24 @@ TEST(Convert, UnknownEnumNumbersFromTheWire) {
   EXPECT_TRUE(has(issues, "simulation.integrator", "unknown value -3"));
 }
 
+TEST(Convert, ImpactBrakingIsReadAndDefaultsToTen) {
+  core::Scenario s;
+  const char* base = "trajectory: {bang_bang: {acceleration: [3, -2]}}\nwalls: [{point: [1, 0], normal: [-1, 0]}]\n";
+  ASSERT_TRUE(convert(base, s).empty());
+  EXPECT_EQ(s.controller.impact_braking, 10.0);
+  ASSERT_TRUE(convert(std::string(base) + "controller: {preset: qp, impact_braking: 2.5}", s).empty());
+  EXPECT_EQ(s.controller.impact_braking, 2.5);
+  const auto issues = convert(std::string(base) + "controller: {impact_braking: 0}", s);
+  EXPECT_TRUE(has(issues, "controller.impact_braking", "must be > 0, got 0")) << format_issues(issues);
+}
+
 TEST(Convert, CoreToProtoToCoreIsTheIdentity) {
   for (core::Preset p : {core::Preset::min_norm, core::Preset::baseline, core::Preset::proposed}) {
     core::Scenario original = core::paper_scenario(p);
     original.arm.gravity = core::Vec2(0, -9.81);
     original.arm.links[1].com = 0.3;
     original.simulation.sample_every = 7;
+    if (p == core::Preset::baseline) original.controller.impact_braking = 2.5;
     core::Scenario back;
     const auto issues = to_core(to_proto(original), back);
     ASSERT_TRUE(issues.empty()) << format_issues(issues);

@@ -20,6 +20,8 @@
 
 namespace impactsim::core {
 
+struct Scenario;
+
 class Controller {
  public:
   // `normal` is the wall normal that defines H; nullopt when there is no wall
@@ -27,8 +29,18 @@ class Controller {
   // controller runs at its compile-time size unless `generic` is asked for.
   // Both sum in the same order (ordered_product): the same output, bit for
   // bit without multiply-add contraction (controller_test).
+  //
+  // With the torque QP on, `readiness` (the impact wall, the control period
+  // and ControllerConfig::impact_braking) adds the impact-ready
+  // constraints: see impact_ready() below. Without it, or without any
+  // Link::impact_speed_limit / impulse_limit, there are none.
+  struct Readiness {
+    Wall wall;
+    double horizon = 0.0;  // s: the prediction is for the end of the period
+  };
   Controller(const ArmModel& model, const ControllerConfig& config,
-             std::optional<Vec2> normal, DynamicsPath path = DynamicsPath::fastest);
+             std::optional<Vec2> normal, DynamicsPath path = DynamicsPath::fastest,
+             std::optional<Readiness> readiness = std::nullopt);
   ~Controller();
   Controller(Controller&&) noexcept;
   Controller& operator=(Controller&&) noexcept;
@@ -55,9 +67,28 @@ class Controller {
   class Sized;
 
  private:
-  // After the sized part, on the generic workspace: the torque QP (if on),
-  // the limits counted, saturation (if on).
-  void finish_torque(const ArmData& data, ControlOutput& out);
+  // After the sized part, on the generic workspace: the torque QP (if on)
+  // and its impact-ready constraints, the limits counted, saturation (if on).
+  void finish_torque(const ArmData& data, const JointVec& theta_dot, ControlOutput& out);
+  // The impact-ready constraints (issue 16, part 3, after Wang & Kheddar):
+  // at every period in which the tip approaches the impact wall, the impact
+  // predicted at the end of the period (θ̇' = θ̇ + h θ̈, Walker's model at the
+  // current pose) must keep the impulsive joint torques |(Jᵀn F)_i| within
+  // Link::impulse_limit and the joint speeds just after, |θ̇⁺_i|, within
+  // Link::impact_speed_limit, each bound widened by what braking at
+  // a_b = ControllerConfig::impact_braking over the gap left, d, could still
+  // take off: F ≤ √(F_max² + c²·2a_b·d) with F = c·vn (c = (1+e)/H), and
+  // |θ̇⁺_i| ≤ √(s_i² + (c·y_i)²·2a_b·d) (y = M⁻¹Jᵀn). At the wall (d = 0)
+  // they are the bounds themselves; far from it they do not bind, so the
+  // arm is slowed only as the wall nears. All are linear in θ̈. If the
+  // torque QP's command breaks one, the QP
+  //   min ½(θ̈ − θ̈0)ᵀ(w JᵀJ + I)(θ̈ − θ̈0) + ½ρ‖σ‖²
+  //   s.t. −τL ≤ M θ̈ + N ≤ τL, (each bound's row)/bound ≤ 1 + σ, σ ≥ 0
+  // gives the admissible acceleration nearest to the command θ̈0 (the task
+  // weighted w) that keeps them, or, where none does (the state already too
+  // fast), breaks them least (ρ = kReadinessWeight²): the task yields, the
+  // torque limits never do.
+  void impact_ready(const ArmData& data, const JointVec& theta_dot, ControlOutput& out);
   // The torque QP: τ within ±τL nearest to the command (ControllerConfig::torque_qp).
   void torque_qp(const ArmData& data, ControlOutput& out);
   void null_space_basis(const ArmData& data);
@@ -68,13 +99,34 @@ class Controller {
   std::optional<Vec2> normal_;
   double torque_limit_sq_;
   std::optional<JointVec> floor_pose_;
+  // Impact readiness (none unless the torque QP is on and some bound is
+  // finite); the bounds per joint, +inf for none; the speed rows only for
+  // arms of up to kReadinessSpeedJoints joints (the QP's fixed capacity).
+  std::optional<Readiness> readiness_;
+  JointVec speed_bound_, impulse_bound_;
+  bool speed_rows_ = false;
   std::unique_ptr<Sized> sized_;
   // Scratch of the torque QP.
   JointMat qp_inverse_mass_, qp_metric_, qp_basis_;
   JointVec qp_tau_, qp_target_, qp_z_, qp_start_;
-  ConstraintMat qp_constraints_;
-  ConstraintVec qp_bounds_;
+  ConstraintMat qp_constraints_, ready_rows_;
+  ConstraintVec qp_bounds_, ready_bounds_;
   Eigen::HouseholderQR<JointTaskMat> qp_qr_;
 };
+
+// The relative weight of the impact-ready constraints' slack (see
+// Controller::impact_ready): a slack of 1e-8 of a bound costs as much as the
+// task weight w on 1 m/s² of tip acceleration.
+inline constexpr double kReadinessWeight = 1.0e8;
+// Up to this many joints the impact-ready QP has room for the joint-speed
+// rows (2 per joint) besides the torque rows and the impulse row; for larger
+// arms only the impulsive-torque bound is kept.
+inline constexpr int kReadinessSpeedJoints = 10;
+
+// The controller a scenario's run uses: its config, the impact wall's
+// normal, the impulse floor's pose (when the floor term is on), the
+// impact-ready constraints (when the torque QP is on). The one place that
+// builds it, so that simulate and eval (evaluate_state) run the same one.
+Controller scenario_controller(const Scenario& scenario, DynamicsPath path = DynamicsPath::fastest);
 
 }  // namespace impactsim::core

@@ -64,6 +64,12 @@ struct ControllerConfig {
   // else the box QP min ½(a − θ̈m)ᵀ(w JᵀJ + I)(a − θ̈m), w = kQpTaskWeight
   // (Controller::torque_qp, box_qp.hpp).
   bool torque_qp = false;
+  // With the torque QP and a Link::impulse_limit or impact_speed_limit: the
+  // deceleration a_b > 0 of the tip toward the wall the impact-ready
+  // constraints count on (Controller::impact_ready): a bound binds from the
+  // gap at which braking at a_b would just bring the approach down to it.
+  // Smaller: the arm slows earlier and more gently.
+  double impact_braking = 10.0;  // m/s²
 };
 
 // The weight of the task acceleration J·a against the rest in the torque QP.
