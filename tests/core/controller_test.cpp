@@ -308,8 +308,10 @@ TEST(Controller, ImpactReadyConstraintsKeepThePredictedImpactWithinItsBounds) {
   EXPECT_LT(impulse(t.thdd_command), impulse(out.thdd_command));
   EXPECT_GT(impulse(t.thdd_command), 0.5 * f_free);
   EXPECT_NEAR(t.tau.cwiseAbs().maxCoeff(), 1000.0, 1e-6) << "some joint at its limit";
-  // Moving away from the wall: nothing to be ready for.
+  // Moving away from the wall: nothing to be ready for, even with a speed
+  // bound the state breaks (|θ̇_3| is far over 0.01 rad/s).
   ArmModel any = tight;
+  any.links[2].impact_speed_limit = 0.01;
   ArmData away(arm);
   compute_all(arm, away, q, -qd);
   ControlOutput a1, a2;

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/core/preset.hpp"
 #include "impactsim/core/simulate.hpp"
@@ -45,6 +47,32 @@ TEST(EvaluateState, GivesTheRunsFirstTorqueForEveryPreset) {
     ASSERT_TRUE(ev);
     EXPECT_EQ(ev->control.tau, r.samples.at(0).tau) << "eval and the run's first period";
   }
+}
+
+// Near the wall, where the qp preset's impact-ready constraints bind, eval
+// at a recorded state gives the torque the run applied there; without the
+// bounds it gives another.
+TEST(EvaluateState, HasTheRunsImpactReadyConstraints) {
+  Scenario s = paper_scenario(Preset::qp);
+  const double limit[] = {6.15, 3.06, 9.07};
+  for (std::size_t i = 0; i < 3; ++i) s.arm.links[i].impulse_limit = limit[i];
+  const Result r = simulate(s);
+  ASSERT_TRUE(r.summary.first_impact);
+  ASSERT_GT(r.samples.size(), 3u);
+  const Sample before = r.samples.at(r.samples.size() - 3);  // a control period's start, just before the impact
+  ASSERT_LT(before.t, r.summary.first_impact->time);
+  StateQuery q;
+  q.theta = before.theta;
+  q.theta_dot = before.theta_dot;
+  q.target = s.trajectory.at(before.t, tip_position(s.arm, s.theta0));
+  const auto ev = evaluate_state(s, q);
+  ASSERT_TRUE(ev);
+  EXPECT_LT((ev->control.tau - before.tau).norm(), 1e-9 * (1 + before.tau.norm()));
+  Scenario unbounded = s;
+  for (auto& l : unbounded.arm.links) l.impulse_limit = std::numeric_limits<double>::infinity();
+  const auto free = evaluate_state(unbounded, q);
+  ASSERT_TRUE(free);
+  EXPECT_GT((free->control.tau - before.tau).norm(), 1e-3) << "the constraints bind at that state";
 }
 
 TEST(EvaluateState, RefusesAQueryOfTheWrongSize) {

@@ -162,15 +162,31 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
   ASSERT_EQ(running.wait_for(std::chrono::seconds(30)), std::future_status::ready);
   EXPECT_TRUE(running.get());
   EXPECT_EQ(store.commits, 1);
-  // An update that is not lazy is not replaced by a later one.
+  writer.stop();
+}
+
+// An update that is not lazy is written even when a later write of the same
+// job is in the same commit.
+TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
+  RecordingStore store;
+  store.hold_first_commit = true;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log);
+  writer.start();
+  auto first = writer.queue(job_write(9, v1::JOB_STATE_QUEUED, true, false));
+  ASSERT_TRUE(store.wait_first_commit());
   auto a = writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
   auto b = writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
+  store.release();
+  EXPECT_TRUE(first.get());
   EXPECT_TRUE(a.get());
   EXPECT_TRUE(b.get());
   writer.stop();
-  ASSERT_EQ(store.puts.size(), 3u);
-  EXPECT_EQ(store.puts[1].state, v1::JOB_STATE_RUNNING);
-  EXPECT_EQ(store.puts[2].state, v1::JOB_STATE_SUCCEEDED);
+  using Put = RecordingStore::Put;
+  EXPECT_EQ(store.puts, (std::vector<Put>{{9, v1::JOB_STATE_QUEUED, true},
+                                          {8, v1::JOB_STATE_RUNNING, false},
+                                          {8, v1::JOB_STATE_SUCCEEDED, false}}));
+  EXPECT_EQ(store.commits, 2) << "a and b in one commit";
 }
 
 }  // namespace

@@ -115,12 +115,14 @@ class Controller {
 };
 
 // The relative weight of the impact-ready constraints' slack (see
-// Controller::impact_ready): a slack of 1e-8 of a bound costs as much as the
-// task weight w on 1 m/s² of tip acceleration.
+// Controller::impact_ready), √ρ: a slack of 1e-5 of a bound costs as much as
+// 1 m/s² off the task's tip acceleration (weighted w = kQpTaskWeight).
 inline constexpr double kReadinessWeight = 1.0e8;
 // Up to this many joints the impact-ready QP has room for the joint-speed
-// rows (2 per joint) besides the torque rows and the impulse row; for larger
-// arms only the impulsive-torque bound is kept.
+// rows (2 per joint) besides the torque rows and the impulse row; arms of
+// 11…31 joints keep only the impulsive-torque bound, and 32-joint arms have
+// no impact-ready constraints (box_qp.hpp's capacity): their bounds are only
+// counted and warned about.
 inline constexpr int kReadinessSpeedJoints = 10;
 
 // The controller a scenario's run uses: its config, the impact wall's
