@@ -123,32 +123,41 @@ std::shared_ptr<StoreWrite> job_write(std::int64_t seq, v1::JobState state, bool
   return w;
 }
 
+// A writer on a recording store, its first write's commit held: what is
+// queued after wait_first_commit() forms the next batch, once released.
+struct HeldWriter {
+  RecordingStore store;
+  const Logger log{LogLevel::error};
+  StoreWriter writer{store, log};
+  std::future<bool> first;
+  explicit HeldWriter(const std::shared_ptr<StoreWrite>& w) {
+    store.hold_first_commit = true;
+    writer.start();
+    first = writer.queue(w);
+  }
+  ~HeldWriter() { store.release(); }  // a failed assertion must not leave the writer held
+};
+using Put = RecordingStore::Put;
+
 // A job's RUNNING state (lazy) waits for the next commit of a write that is
 // waited for; its end, in the same commit, replaces it: one statement, not
 // two. A lazy write of another job in that commit is written.
 TEST(StoreWriter, ALazyUpdateRidesWithTheNextCommitAndALaterWriteOfTheSameJobReplacesIt) {
-  RecordingStore store;
-  store.hold_first_commit = true;
-  const Logger log(LogLevel::error);
-  StoreWriter writer(store, log);
-  writer.start();
-  auto inserted = writer.queue(job_write(1, v1::JOB_STATE_QUEUED, true, false));
-  ASSERT_TRUE(store.wait_first_commit());
-  // The writer is inside the first commit: these three form the next batch.
-  auto running1 = writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, true));
-  auto running2 = writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, true));
-  auto done1 = writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, false));
-  store.release();
-  EXPECT_TRUE(inserted.get());
+  HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, false));
+  ASSERT_TRUE(h.store.wait_first_commit());
+  auto running1 = h.writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, true));
+  auto running2 = h.writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, true));
+  auto done1 = h.writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, false));
+  h.store.release();
+  EXPECT_TRUE(h.first.get());
   EXPECT_TRUE(running1.get()) << "replaced, and committed with what replaced it";
   EXPECT_TRUE(running2.get());
   EXPECT_TRUE(done1.get());
-  writer.stop();
-  using Put = RecordingStore::Put;
-  EXPECT_EQ(store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
-                                          {2, v1::JOB_STATE_RUNNING, false},
-                                          {1, v1::JOB_STATE_SUCCEEDED, false}}));
-  EXPECT_EQ(store.commits, 2);
+  h.writer.stop();
+  EXPECT_EQ(h.store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
+                                            {2, v1::JOB_STATE_RUNNING, false},
+                                            {1, v1::JOB_STATE_SUCCEEDED, false}}));
+  EXPECT_EQ(h.store.commits, 2);
 }
 
 // With no other write to ride with, a lazy write is committed on its own
@@ -168,25 +177,19 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
 // An update that is not lazy is written even when a later write of the same
 // job is in the same commit.
 TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
-  RecordingStore store;
-  store.hold_first_commit = true;
-  const Logger log(LogLevel::error);
-  StoreWriter writer(store, log);
-  writer.start();
-  auto first = writer.queue(job_write(9, v1::JOB_STATE_QUEUED, true, false));
-  ASSERT_TRUE(store.wait_first_commit());
-  auto a = writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
-  auto b = writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
-  store.release();
-  EXPECT_TRUE(first.get());
+  HeldWriter h(job_write(9, v1::JOB_STATE_QUEUED, true, false));
+  ASSERT_TRUE(h.store.wait_first_commit());
+  auto a = h.writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
+  auto b = h.writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
+  h.store.release();
+  EXPECT_TRUE(h.first.get());
   EXPECT_TRUE(a.get());
   EXPECT_TRUE(b.get());
-  writer.stop();
-  using Put = RecordingStore::Put;
-  EXPECT_EQ(store.puts, (std::vector<Put>{{9, v1::JOB_STATE_QUEUED, true},
-                                          {8, v1::JOB_STATE_RUNNING, false},
-                                          {8, v1::JOB_STATE_SUCCEEDED, false}}));
-  EXPECT_EQ(store.commits, 2) << "a and b in one commit";
+  h.writer.stop();
+  EXPECT_EQ(h.store.puts, (std::vector<Put>{{9, v1::JOB_STATE_QUEUED, true},
+                                            {8, v1::JOB_STATE_RUNNING, false},
+                                            {8, v1::JOB_STATE_SUCCEEDED, false}}));
+  EXPECT_EQ(h.store.commits, 2) << "a and b in one commit";
 }
 
 }  // namespace
