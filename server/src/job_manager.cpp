@@ -376,7 +376,7 @@ void JobManager::worker_loop() {
       snapshot = rec->job;
     }
     // Lazy: it rides with the next commit (or the job's end replaces it).
-    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false, nullptr, JobStore::Guard(), /*lazy=*/true);
+    persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false, nullptr, JobStore::Guard(), StoreWrite::Timing::lazy);
     if (listener_) listener_->on_job(snapshot);
     if (log().enabled(LogLevel::debug)) log().debug("job " + snapshot.job_id() + " running");
     run(rec);  // leaves running_ (and running_paced_) decremented
@@ -533,7 +533,11 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           log().debug("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
                       (snapshot.error().empty() ? "" : ": " + snapshot.error()));
       },
-      {rec->claim, false});
+      {rec->claim, false},
+      // A sweep's points are read in pages (GetSweep): their ends share
+      // commits. A job of its own is committed, and reported, at once. A
+      // shared store's writes stay as they are (its claims, its replicas).
+      shared_ || snapshot.sweep_id().empty() ? StoreWrite::Timing::now : StoreWrite::Timing::deferred);
 }
 
 // ---------------------------------------------------------------- the store
@@ -541,9 +545,9 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
 bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                          std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep,
                          bool wait, std::function<void(bool)> after_write, JobStore::Guard guard,
-                         bool lazy) {
+                         StoreWrite::Timing timing) {
   auto w = std::make_shared<StoreWrite>();
-  w->lazy = lazy && scenario == nullptr && !wait;
+  w->timing = scenario == nullptr && !wait ? timing : StoreWrite::Timing::now;
   w->after_write = std::move(after_write);
   w->guard = guard;
   w->seq = seq;

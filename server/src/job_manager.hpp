@@ -179,12 +179,14 @@ class JobManager {
   void run(const std::shared_ptr<Record>& rec);
   // Queues a store write; with `wait`, blocks until it is committed.
   // `after_write` runs on the writer thread once it is done (committed or not).
-  // `guard`: the claim a shared queue's job is written under. `lazy`: see
-  // StoreWrite::lazy (a RUNNING state nobody waits for).
+  // `guard`: the claim a shared queue's job is written under. `timing`: see
+  // StoreWrite::timing (lazy: a RUNNING state nobody waits for; deferred: a
+  // sweep point's end). A write that is waited for, or inserts, is never
+  // deferred.
   bool persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                std::shared_ptr<const v1::Result> result, const v1::Sweep* sweep, bool wait,
                std::function<void(bool)> after_write = nullptr, JobStore::Guard guard = JobStore::Guard(),
-               bool lazy = false);
+               StoreWrite::Timing timing = StoreWrite::Timing::now);
   // A persisted result stays in memory among the most recent ones.
   void cache_result(const std::shared_ptr<Record>& rec);
   // A job whose end is persisted gives its scenario back (mu_ held).

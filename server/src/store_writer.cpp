@@ -22,10 +22,11 @@ std::future<bool> StoreWriter::queue(const std::shared_ptr<StoreWrite>& write) {
   bool wake;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    wake = !write->lazy || writes_.empty();  // a first lazy write sets the writer's deadline
+    const bool now = write->timing == StoreWrite::Timing::now;
+    wake = now || writes_.empty();  // a first deferred write sets the writer's deadline
     if (writes_.empty()) lazy_since_ = std::chrono::steady_clock::now();
     writes_.push_back(write);
-    if (!write->lazy) ++urgent_;
+    if (now) ++urgent_;
   }
   if (wake) cv_.notify_one();
   return done;
@@ -37,7 +38,7 @@ bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
   for (const auto& w : writes)
     if (w->seq > 0) last[w->seq] = w.get();
   auto replaced = [&](const StoreWrite& w) {
-    if (!w.lazy || w.scenario) return false;
+    if (w.timing != StoreWrite::Timing::lazy || w.scenario) return false;
     const StoreWrite* later = last[w.seq];
     return later != &w && later->guard.claim == w.guard.claim && later->guard.may_miss == w.guard.may_miss;
   };
@@ -61,9 +62,9 @@ void StoreWriter::loop() {
       while (!stop_ && urgent_ == 0) {
         if (writes_.empty()) {
           cv_.wait(lock);
-        } else if (cv_.wait_until(lock, lazy_since_ + kLazyDelay) == std::cv_status::timeout &&
+        } else if (cv_.wait_until(lock, lazy_since_ + delay_) == std::cv_status::timeout &&
                    urgent_ == 0 && !writes_.empty()) {
-          break;  // lazy writes alone, kLazyDelay old: a commit of their own
+          break;  // deferred writes alone, kLazyDelay old: a commit of their own
         }
       }
       if (writes_.empty() && stop_) return;

@@ -4,15 +4,22 @@
 // that one bad write fails only itself, and a write that failed because the
 // store was unreachable (a PostgreSQL restart) is tried again for a while.
 //
-// A lazy write (a job's RUNNING state, which nobody waits for) does not wake
-// the writer: it goes into the next commit of a write that does, or, if
-// none comes, into a commit of its own kLazyDelay after it was queued. A
-// lazy update of a job followed in the same commit by a later write of the
-// same job under the same guard is not written at all: the later one
-// replaces it in the same transaction. So a job costs two commits, not
-// three, and its RUNNING row is durable at most kLazyDelay late (after a
-// crash in between, the job reads QUEUED, which a restart treats as it
-// treats RUNNING).
+// A deferred write (the end of a sweep's point, which the sweep's client
+// reads in pages, not one by one) does not wake the writer: it goes into
+// the next commit of a write that does, or, if none comes, into a commit
+// of its own kLazyDelay after it was queued. Its after_write (the job's end
+// reported) runs after that commit, as for any write: deferred changes when
+// the end is durable and reported, never the order. A sweep's points thus
+// share commits (a 2000-point summaries-only sweep: about one commit per
+// 20 ms instead of one per job).
+//
+// A lazy write (a job's RUNNING state, which nobody waits for) is deferred
+// and more: a lazy update of a job followed in the same commit by a later
+// write of the same job under the same guard is not written at all; the
+// later one replaces it in the same transaction. So a job costs two
+// commits, not three, and its RUNNING row is durable at most kLazyDelay
+// late (after a crash in between, the job reads QUEUED, which a restart
+// treats as it treats RUNNING).
 #pragma once
 
 #include <chrono>
@@ -49,9 +56,12 @@ struct StoreWrite {
   std::function<void(bool committed)> after_write;
   // ... and then, only if it was committed.
   std::function<void()> after_commit;
-  // See the top of this file: nothing waits for it, and a later write of
-  // the same job may replace it. Only an update (no scenario) may be lazy.
-  bool lazy = false;
+  // See the top of this file. now: committed as soon as the writer is
+  // free; deferred: rides with the next commit (kLazyDelay at most); lazy:
+  // deferred, and a later write of the same job in that commit replaces
+  // it. Only an update (no scenario) may be lazy.
+  enum class Timing { now, deferred, lazy };
+  Timing timing = Timing::now;
   std::promise<bool> done;
 };
 
@@ -59,10 +69,12 @@ class StoreWriter {
  public:
   // Tries of a write while the store is unreachable (StoreWriter::loop).
   static constexpr int kRetries = 8;
-  // The longest a lazy write waits for another write's commit.
+  // The longest a deferred (or lazy) write waits for another write's commit.
   static constexpr std::chrono::milliseconds kLazyDelay{20};
   // Failed writes are logged as errors on `log`.
-  StoreWriter(JobStore& store, const Logger& log) : store_(store), log_(log) {}
+  // `delay`: kLazyDelay but in tests.
+  StoreWriter(JobStore& store, const Logger& log, std::chrono::milliseconds delay = kLazyDelay)
+      : store_(store), log_(log), delay_(delay) {}
   ~StoreWriter() { stop(); }
   StoreWriter(const StoreWriter&) = delete;
   StoreWriter& operator=(const StoreWriter&) = delete;
@@ -80,10 +92,11 @@ class StoreWriter {
 
   JobStore& store_;
   const Logger& log_;
+  const std::chrono::milliseconds delay_;
   std::mutex mu_;
   std::condition_variable cv_;
   std::deque<std::shared_ptr<StoreWrite>> writes_;
-  std::size_t urgent_ = 0;  // writes_ that are not lazy
+  std::size_t urgent_ = 0;  // writes_ to commit now
   std::chrono::steady_clock::time_point lazy_since_{};  // when writes_ last became non-empty
   bool stop_ = false;
   std::thread thread_;

@@ -113,13 +113,15 @@ class RecordingStore final : public JobStore {
   std::unique_ptr<Batch> begin() override { return std::make_unique<RecordingBatch>(*this); }
 };
 
-std::shared_ptr<StoreWrite> job_write(std::int64_t seq, v1::JobState state, bool insert, bool lazy) {
+using Timing = StoreWrite::Timing;
+
+std::shared_ptr<StoreWrite> job_write(std::int64_t seq, v1::JobState state, bool insert, Timing timing) {
   auto w = std::make_shared<StoreWrite>();
   w->seq = seq;
   w->job.set_job_id("j-" + std::to_string(seq));
   w->job.set_state(state);
   if (insert) w->scenario = v1::Scenario();
-  w->lazy = lazy;
+  w->timing = timing;
   return w;
 }
 
@@ -143,11 +145,11 @@ using Put = RecordingStore::Put;
 // waited for; its end, in the same commit, replaces it: one statement, not
 // two. A lazy write of another job in that commit is written.
 TEST(StoreWriter, ALazyUpdateRidesWithTheNextCommitAndALaterWriteOfTheSameJobReplacesIt) {
-  HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, false));
+  HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
-  auto running1 = h.writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, true));
-  auto running2 = h.writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, true));
-  auto done1 = h.writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, false));
+  auto running1 = h.writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, Timing::lazy));
+  auto running2 = h.writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, Timing::lazy));
+  auto done1 = h.writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, Timing::now));
   h.store.release();
   EXPECT_TRUE(h.first.get());
   EXPECT_TRUE(running1.get()) << "replaced, and committed with what replaced it";
@@ -167,7 +169,7 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
   const Logger log(LogLevel::error);
   StoreWriter writer(store, log);
   writer.start();
-  auto running = writer.queue(job_write(7, v1::JOB_STATE_RUNNING, false, true));
+  auto running = writer.queue(job_write(7, v1::JOB_STATE_RUNNING, false, Timing::lazy));
   ASSERT_EQ(running.wait_for(std::chrono::seconds(30)), std::future_status::ready);
   EXPECT_TRUE(running.get());
   EXPECT_EQ(store.commits, 1);
@@ -177,10 +179,10 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
 // An update that is not lazy is written even when a later write of the same
 // job is in the same commit.
 TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
-  HeldWriter h(job_write(9, v1::JOB_STATE_QUEUED, true, false));
+  HeldWriter h(job_write(9, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
-  auto a = h.writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, false));
-  auto b = h.writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, false));
+  auto a = h.writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, Timing::now));
+  auto b = h.writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, Timing::now));
   h.store.release();
   EXPECT_TRUE(h.first.get());
   EXPECT_TRUE(a.get());
@@ -190,6 +192,63 @@ TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
                                             {8, v1::JOB_STATE_RUNNING, false},
                                             {8, v1::JOB_STATE_SUCCEEDED, false}}));
   EXPECT_EQ(h.store.commits, 2) << "a and b in one commit";
+}
+
+// A sweep point's end (deferred) waits for the next commit and is written
+// in it, never replaced, even by a later write of its job in that commit;
+// it is done (its end reported) only once that commit is.
+TEST(StoreWriter, ADeferredWriteRidesWithTheNextCommitAndIsNeverReplaced) {
+  HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
+  ASSERT_TRUE(h.store.wait_first_commit());
+  auto end2 = h.writer.queue(job_write(2, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
+  auto end3 = h.writer.queue(job_write(3, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
+  auto again3 = h.writer.queue(job_write(3, v1::JOB_STATE_FAILED, false, Timing::now));
+  EXPECT_EQ(end2.wait_for(std::chrono::seconds(0)), std::future_status::timeout)
+      << "done before any commit of it";
+  h.store.release();
+  EXPECT_TRUE(h.first.get());
+  EXPECT_TRUE(end2.get());
+  EXPECT_TRUE(end3.get());
+  EXPECT_TRUE(again3.get());
+  h.writer.stop();
+  EXPECT_EQ(h.store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
+                                            {2, v1::JOB_STATE_SUCCEEDED, false},
+                                            {3, v1::JOB_STATE_SUCCEEDED, false},
+                                            {3, v1::JOB_STATE_FAILED, false}}));
+  EXPECT_EQ(h.store.commits, 2);
+}
+
+// A deferred write does not wake the writer for a commit of its own: with
+// an hour's delay it waits for the next write to commit now (or the
+// writer's stop), and goes into that commit.
+TEST(StoreWriter, ADeferredWriteWaitsForTheNextCommitOrTheStop) {
+  RecordingStore store;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log, std::chrono::hours(1));
+  writer.start();
+  auto end1 = writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
+  auto end2 = writer.queue(job_write(2, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
+  // Not committed by itself: a wait that correct code always outlasts (an
+  // hour's delay), and that a writer woken for it would not.
+  EXPECT_EQ(end1.wait_for(std::chrono::milliseconds(100)), std::future_status::timeout);
+  EXPECT_EQ(store.commits, 0);
+  auto cancel3 = writer.queue(job_write(3, v1::JOB_STATE_CANCELLED, false, Timing::now));
+  ASSERT_EQ(cancel3.wait_for(std::chrono::seconds(30)), std::future_status::ready);
+  EXPECT_TRUE(cancel3.get());
+  EXPECT_EQ(end1.wait_for(std::chrono::seconds(0)), std::future_status::ready) << "in the same commit";
+  EXPECT_TRUE(end1.get());
+  EXPECT_TRUE(end2.get());
+  EXPECT_EQ(store.commits, 1);
+
+  auto end4 = writer.queue(job_write(4, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
+  writer.stop();  // flushes it
+  ASSERT_EQ(end4.wait_for(std::chrono::seconds(0)), std::future_status::ready);
+  EXPECT_TRUE(end4.get());
+  EXPECT_EQ(store.commits, 2);
+  EXPECT_EQ(store.puts, (std::vector<Put>{{1, v1::JOB_STATE_SUCCEEDED, false},
+                                          {2, v1::JOB_STATE_SUCCEEDED, false},
+                                          {3, v1::JOB_STATE_CANCELLED, false},
+                                          {4, v1::JOB_STATE_SUCCEEDED, false}}));
 }
 
 }  // namespace
