@@ -74,63 +74,88 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
   grpc::Status st = client.call(&v1::Simulation::Stub::SubmitSweep, req, &sweep);
   if (!st.ok()) return report(st, c, err, client.draining());
   const bool tty = isatty(STDERR_FILENO);
+  if (names.empty()) names.assign(sweep.axis_paths().begin(), sweep.axis_paths().end());
+  const int total = sweep.rows_size();
+  // The finished jobs, a page of rows per GetSweep, read while the sweep
+  // runs: each poll takes the finished rows from `from` on, up to the first
+  // unfinished one, so that at the end only the last page is left. A row
+  // without its job (evicted by the server's retention) is asked for by
+  // GetJob, which says what became of it.
+  std::vector<BatchRow> rows;
+  rows.reserve(static_cast<std::size_t>(total));
+  auto take = [&](const v1::Job& job) {
+    BatchRow row;
+    const v1::SweepRow& r = sweep.rows(static_cast<int>(rows.size()));
+    row.labels.assign(r.values().begin(), r.values().end());
+    row.valid = true;
+    row.summary = summary_of(job);
+    rows.push_back(std::move(row));
+  };
+  auto get_job = [&](const std::string& id, v1::Job& job) {
+    v1::GetJobRequest one;
+    one.set_job_id(id);
+    return client.call(&v1::Simulation::Stub::GetJob, one, &job);
+  };
   // Polled often while the sweep is short of its end, at most every 100 ms:
   // the wait is a quarter of what the rate so far says is left.
   const auto started = std::chrono::steady_clock::now();
-  while (sweep.finished() < sweep.total()) {
-    if (tty) {
-      char buf[96];
-      std::snprintf(buf, sizeof buf, "\rsweep %s: %d/%d jobs done", sweep.sweep_id().c_str(),
-                    sweep.finished(), sweep.total());
-      err << buf << std::flush;
+  bool paged = true;  // false: a server older than include_jobs (then every row by GetJob, at the end)
+  bool stalled = false;  // the last page took no row: wait before the next
+  for (int from = 0; from < total;) {
+    if (sweep.finished() < total || stalled) {
+      if (tty) {
+        char buf[96];
+        std::snprintf(buf, sizeof buf, "\rsweep %s: %d/%d jobs done", sweep.sweep_id().c_str(),
+                      sweep.finished(), total);
+        err << buf << std::flush;
+      }
+      std::this_thread::sleep_for(
+          poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(), total));
     }
-    std::this_thread::sleep_for(poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(),
-                                              sweep.total()));
     v1::GetSweepRequest get;
     get.set_sweep_id(sweep.sweep_id());
-    get.set_progress_only(true);
-    v1::Sweep progress;
-    st = client.call(&v1::Simulation::Stub::GetSweep, get, &progress);
-    if (!st.ok()) return report(st, c, err, client.draining());
-    sweep.set_finished(progress.finished());
-  }
-  if (tty) err << "\n";
-  if (names.empty()) names.assign(sweep.axis_paths().begin(), sweep.axis_paths().end());
-  // The finished jobs, a page of rows per GetSweep; a row without its job
-  // (evicted by the server's retention) is asked for by GetJob, which says
-  // what became of it.
-  std::vector<BatchRow> rows;
-  rows.reserve(static_cast<std::size_t>(sweep.rows_size()));
-  for (int from = 0; from < sweep.rows_size();) {
-    v1::GetSweepRequest get;
-    get.set_sweep_id(sweep.sweep_id());
-    get.set_include_jobs(true);
-    get.set_jobs_from(from);
+    if (paged) {
+      get.set_include_jobs(true);
+      get.set_jobs_from(from);
+      get.set_page_rows_only(true);
+    } else {
+      get.set_progress_only(true);
+    }
     v1::Sweep page;
     st = client.call(&v1::Simulation::Stub::GetSweep, get, &page);
     if (!st.ok()) return report(st, c, err, client.draining());
-    // A server older than include_jobs sends no jobs_end: every row by GetJob.
-    const bool paged =
-        page.rows_size() == sweep.rows_size() && page.jobs_end() > from && page.jobs_end() <= page.rows_size();
-    if (!paged) page = sweep;
-    const int end = paged ? page.jobs_end() : sweep.rows_size();
-    for (int i = from; i < end; ++i) {
-      const v1::SweepRow& r = page.rows(i);
-      BatchRow row;
-      row.labels.assign(r.values().begin(), r.values().end());
-      v1::Job job = r.job();
-      if (!r.has_job()) {
-        v1::GetJobRequest one;
-        one.set_job_id(r.job_id());
-        st = client.call(&v1::Simulation::Stub::GetJob, one, &job);
+    sweep.set_finished(page.finished());
+    // The page's rows are rows(i − rows_from): a server older than
+    // page_rows_only sends every row (rows_from 0).
+    const int base = page.rows_from();
+    const int end = page.jobs_end();
+    paged = paged && end > from && end <= total && base <= from && end - base <= page.rows_size();
+    if (!paged) {
+      if (page.finished() < total) continue;  // progress alone, until the end
+      for (; from < total; ++from) {
+        v1::Job job;
+        st = get_job(sweep.rows(from).job_id(), job);
         if (!st.ok()) return report(st, c, err, client.draining());
+        take(job);
       }
-      row.valid = true;
-      row.summary = summary_of(job);
-      rows.push_back(std::move(row));
+      break;
     }
-    from = end;
+    const int first = from;
+    for (; from < end; ++from) {
+      const v1::SweepRow& r = page.rows(from - base);
+      if (!terminal(r.state())) break;  // the next poll reads from here
+      if (r.has_job()) {
+        take(r.job());
+        continue;
+      }
+      v1::Job job;
+      st = get_job(r.job_id(), job);
+      if (!st.ok()) return report(st, c, err, client.draining());
+      take(job);
+    }
+    stalled = from == first;
   }
+  if (tty) err << "\n";
   return finish_batch(o, names, rows, out, err);
 }
 

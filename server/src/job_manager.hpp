@@ -136,9 +136,11 @@ class JobManager {
   // up to options().sweep_page_bytes of jobs; sweep.jobs_end says where they
   // stopped. With `progress_only`: finished and total only, no rows (on
   // SQLite without copying the sweep; a shared store reads every point as
-  // for the rows).
+  // for the rows). With `page_only` (and `jobs_from`): the page's rows
+  // alone, sweep.rows_from the index of the first (on SQLite only those
+  // rows are copied).
   Status get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from = std::nullopt,
-                   bool progress_only = false) const;
+                   bool progress_only = false, bool page_only = false) const;
 
   // Validation and the server limits, without submitting.
   Status check(const v1::Scenario& scenario, core::Scenario* converted = nullptr) const;

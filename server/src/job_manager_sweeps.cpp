@@ -126,31 +126,52 @@ namespace {
 
 // The rows from `from` on get their finished job (`job_of(row)`, null if
 // it has none) until `budget` bytes of them are spent; at least one row is
-// looked at, so that every request moves on.
-template <typename JobOf>
-Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, JobOf&& job_of) {
-  if (from < 0 || from > sweep.rows_size())
-    return {Code::invalid_argument, "invalid request",
-            {{"jobs_from", "must be between 0 and the sweep's " + std::to_string(sweep.rows_size()) +
-                               " rows, got " + std::to_string(from)}}};
+// looked at, so that every request moves on. `row_at(i)` is where row i is
+// (the sweep's own row, or one added to a page). Returns the page's end.
+template <typename RowAt, typename JobOf>
+int page_jobs(int from, int rows, std::size_t budget, RowAt&& row_at, JobOf&& job_of) {
   std::size_t bytes = 0;
   int end = from;
-  while (end < sweep.rows_size() && (end == from || bytes < budget)) {
-    v1::SweepRow& row = *sweep.mutable_rows(end++);
+  while (end < rows && (end == from || bytes < budget)) {
+    v1::SweepRow& row = row_at(end++);
     if (!terminal(row.state())) continue;
     if (const v1::Job* job = job_of(row)) {
       *row.mutable_job() = *job;
       bytes += row.job().ByteSizeLong();
     }
   }
+  return end;
+}
+
+Status check_jobs_from(int from, int rows) {
+  if (from >= 0 && from <= rows) return {};
+  return {Code::invalid_argument, "invalid request",
+          {{"jobs_from", "must be between 0 and the sweep's " + std::to_string(rows) + " rows, got " +
+                             std::to_string(from)}}};
+}
+
+// Attaches jobs to the sweep's rows in place; with `page_only`, the rows
+// outside the page are dropped after.
+template <typename JobOf>
+Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_only, JobOf&& job_of) {
+  if (Status st = check_jobs_from(from, sweep.rows_size()); !st.ok()) return st;
+  const int end = page_jobs(
+      from, sweep.rows_size(), budget, [&](int i) -> v1::SweepRow& { return *sweep.mutable_rows(i); }, job_of);
   sweep.set_jobs_end(end);
+  if (page_only) {
+    auto* rows = sweep.mutable_rows();
+    rows->DeleteSubrange(end, rows->size() - end);
+    rows->DeleteSubrange(0, from);
+    sweep.set_rows_from(from);
+  }
   return {};
 }
 
 }  // namespace
 
 Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from,
-                             bool progress_only) const {
+                             bool progress_only, bool page_only) const {
+  page_only = page_only && jobs_from.has_value();
   if (shared_) {
     // Its points run at every replica: their states are the database's.
     std::optional<v1::Sweep> stored = shared_->get_sweep(sweep_id);
@@ -178,7 +199,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
     sweep.set_total(sweep.rows_size());
     if (progress_only) sweep.clear_rows();
     if (!jobs_from) return {};
-    return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, [&](const v1::SweepRow& row) -> const v1::Job* {
+    return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, page_only, [&](const v1::SweepRow& row) -> const v1::Job* {
       auto it = jobs.find(row.job_id());
       return it == jobs.end() ? nullptr : &it->second;
     });
@@ -186,20 +207,39 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
-  if (progress_only) {  // a poll: the states alone, nothing copied
+  // An evicted job has no row job: GetJob says what became of it.
+  auto job_of = [&](const v1::SweepRow& row) -> const v1::Job* {
+    auto rec = find(row.job_id());
+    return rec && !rec->damaged ? &rec->job : nullptr;
+  };
+  const v1::Sweep& all = it->second;
+  if (progress_only || page_only) {  // a poll, or a page: the states counted, no other row copied
+    if (page_only)
+      if (Status st = check_jobs_from(*jobs_from, all.rows_size()); !st.ok()) return st;
     int finished = 0;
-    for (const v1::SweepRow& row : it->second.rows()) {
+    for (const v1::SweepRow& row : all.rows()) {
       auto rec = find(row.job_id());
       if (terminal(rec ? rec->job.state() : row.state())) ++finished;  // evicted: the row was filled then
     }
     sweep.Clear();
-    sweep.set_sweep_id(it->second.sweep_id());
-    *sweep.mutable_axis_paths() = it->second.axis_paths();
+    sweep.set_sweep_id(all.sweep_id());
+    *sweep.mutable_axis_paths() = all.axis_paths();
     sweep.set_finished(finished);
-    sweep.set_total(it->second.rows_size());
+    sweep.set_total(all.rows_size());
+    if (progress_only) return {};
+    sweep.set_rows_from(*jobs_from);
+    sweep.set_jobs_end(page_jobs(
+        *jobs_from, all.rows_size(), options_.sweep_page_bytes,
+        [&](int i) -> v1::SweepRow& {
+          v1::SweepRow& row = *sweep.add_rows();
+          row = all.rows(i);
+          if (auto rec = find(row.job_id())) fill_row(rec->job, row);
+          return row;
+        },
+        job_of));
     return {};
   }
-  sweep = it->second;
+  sweep = all;
   int finished = 0;
   for (v1::SweepRow& row : *sweep.mutable_rows()) {
     auto rec = find(row.job_id());
@@ -213,11 +253,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   sweep.set_finished(finished);
   sweep.set_total(sweep.rows_size());
   if (!jobs_from) return {};
-  // An evicted job has no row job: GetJob says what became of it.
-  return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, [&](const v1::SweepRow& row) -> const v1::Job* {
-    auto rec = find(row.job_id());
-    return rec && !rec->damaged ? &rec->job : nullptr;
-  });
+  return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, false, job_of);
 }
 
 }  // namespace impactsim::server

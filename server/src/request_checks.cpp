@@ -141,6 +141,9 @@ Status check_request(const v1::GetSweepRequest& request) {
   if (request.jobs_from() != 0 && !request.include_jobs())
     return Status::error(Code::invalid_argument, "jobs_from: only with include_jobs, got " +
                                                      std::to_string(request.jobs_from()));
+  if (request.page_rows_only() && !request.include_jobs())
+    return Status::error(Code::invalid_argument,
+                         "page_rows_only: only with include_jobs (a page is the rows that carry jobs)");
   if (request.progress_only() && request.include_jobs())
     return Status::error(Code::invalid_argument, "progress_only: a progress-only request has no rows to carry jobs "
                                                  "(include_jobs is set too)");

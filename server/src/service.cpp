@@ -463,7 +463,7 @@ grpc::Status SimulationService::GetSweep(grpc::ServerContext* ctx, const v1::Get
   if (Status s = check_request(*req); !s.ok()) return finish(ctx, "GetSweep", s);
   std::optional<int> jobs_from;
   if (req->include_jobs()) jobs_from = req->jobs_from();
-  return finish(ctx, "GetSweep", jobs_.get_sweep(req->sweep_id(), *out, jobs_from, req->progress_only()));
+  return finish(ctx, "GetSweep", jobs_.get_sweep(req->sweep_id(), *out, jobs_from, req->progress_only(), req->page_rows_only()));
 }
 
 }  // namespace impactsim::server

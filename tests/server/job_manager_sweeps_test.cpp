@@ -81,11 +81,17 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   const v1::SubmitSweepRequest req = range_sweep(shortened, "controller.kappa", 0, 1000, 800);
   v1::Sweep sweep;
   ASSERT_TRUE(m().submit_sweep(req, sweep).ok());
-  // While points are still queued or running, they come without a job.
-  v1::Sweep early;
+  // While points are still queued or running, they come without a job,
+  // in a page of its rows alone too.
+  v1::Sweep early, early_page;
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early, 0).ok());
   for (int i = 0; i < early.jobs_end(); ++i)
     EXPECT_EQ(early.rows(i).has_job(), terminal(early.rows(i).state())) << "row " << i;
+  ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early_page, 0, false, /*page_only=*/true).ok());
+  EXPECT_EQ(early_page.total(), 800);
+  EXPECT_EQ(early_page.rows_size(), early_page.jobs_end());
+  for (int i = 0; i < early_page.rows_size(); ++i)
+    EXPECT_EQ(early_page.rows(i).has_job(), terminal(early_page.rows(i).state())) << "row " << i;
   sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), 800);
   EXPECT_FALSE(sweep.rows(0).has_job()) << "without jobs_from, rows carry no jobs";
@@ -114,10 +120,32 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
       ASSERT_TRUE(m().get(row.job_id(), job).ok());
       EXPECT_EQ(row.job().SerializeAsString(), job.SerializeAsString()) << "row " << i << ": GetJob's job";
     }
+    // The same page with its rows alone: those rows, the same bytes.
+    v1::Sweep alone;
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), alone, from, false, /*page_only=*/true).ok());
+    EXPECT_EQ(alone.rows_from(), from);
+    EXPECT_EQ(alone.jobs_end(), page.jobs_end());
+    EXPECT_EQ(alone.finished(), 800);
+    EXPECT_EQ(alone.total(), 800);
+    EXPECT_EQ(alone.axis_paths_size(), 1);
+    ASSERT_EQ(alone.rows_size(), page.jobs_end() - from);
+    for (int i = 0; i < alone.rows_size(); ++i)
+      EXPECT_EQ(alone.rows(i).SerializeAsString(), page.rows(from + i).SerializeAsString()) << "row " << from + i;
+    EXPECT_EQ(page.rows_from(), 0) << "every row, without page_only";
     from = page.jobs_end();
   }
   EXPECT_EQ(with_job, 800);
   EXPECT_GE(pages, 3) << "800 jobs are several pages of 64 KiB";
+  {
+    v1::Sweep alone;
+    const Status past = m().get_sweep(sweep.sweep_id(), alone, 801, false, /*page_only=*/true);
+    EXPECT_EQ(past.code, Code::invalid_argument);
+    ASSERT_EQ(past.issues.size(), 1u);
+    EXPECT_EQ(past.issues[0].path, "jobs_from");
+    ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), alone, 800, false, /*page_only=*/true).ok());
+    EXPECT_EQ(alone.rows_size(), 0);
+    EXPECT_EQ(alone.jobs_end(), 800);
+  }
   v1::Sweep page;
   EXPECT_TRUE(m().get_sweep(sweep.sweep_id(), page, 800).ok());
   EXPECT_EQ(page.jobs_end(), 800);

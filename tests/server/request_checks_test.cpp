@@ -45,6 +45,13 @@ TEST(RequestChecks, GetSweepsJobsAndProgressOptionsAreChecked) {
   r.set_include_jobs(false);
   r.set_jobs_from(0);
   EXPECT_TRUE(check_request(r).ok());
+  r.set_progress_only(false);
+  r.set_page_rows_only(true);
+  st = check_request(r);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_EQ(st.message.rfind("page_rows_only: only with include_jobs", 0), 0u) << st.message;
+  r.set_include_jobs(true);
+  EXPECT_TRUE(check_request(r).ok());
 }
 
 TEST(RequestChecks, ScenarioAgainstTheLimitsNamesTheFieldAndTheFlag) {

@@ -1543,6 +1543,21 @@ TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
     std::this_thread::sleep_for(10ms);
   }
   ASSERT_EQ(sweep.finished(), 60);
+  // A page with its rows alone, read from the database: rows 10 to 60.
+  v1::GetSweepRequest page_of = get_sweep;
+  page_of.set_include_jobs(true);
+  page_of.set_jobs_from(10);
+  page_of.set_page_rows_only(true);
+  v1::Sweep page;
+  ASSERT_TRUE(at(2).GetSweep(ctx().get(), page_of, &page).ok());
+  EXPECT_EQ(page.rows_from(), 10);
+  EXPECT_EQ(page.jobs_end(), 60);
+  EXPECT_EQ(page.finished(), 60);
+  ASSERT_EQ(page.rows_size(), 50);
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_EQ(page.rows(i).job_id(), sweep.rows(10 + i).job_id());
+    EXPECT_TRUE(page.rows(i).has_job()) << "row " << 10 + i;
+  }
   for (const v1::SweepRow& row : sweep.rows()) {
     ASSERT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
     v1::Scenario ran;
