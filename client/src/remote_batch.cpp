@@ -99,7 +99,13 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
   // Polled often while the sweep is short of its end, at most every 100 ms:
   // the wait is a quarter of what the rate so far says is left.
   const auto started = std::chrono::steady_clock::now();
-  bool paged = true;  // false: a server older than include_jobs (then every row by GetJob, at the end)
+  // What the server's pages hold: the page's rows alone (page_rows_only),
+  // every row of the sweep (a server older than page_rows_only: its pages
+  // are read once the sweep is done, as each copies the whole sweep; until
+  // then progress-only polls), or nothing (older than include_jobs: every
+  // row by GetJob, at the end).
+  enum class Pages { rows_alone, every_row, none };
+  Pages pages = Pages::rows_alone;
   bool stalled = false;  // the last page took no row: wait before the next
   for (int from = 0; from < total;) {
     if (sweep.finished() < total || stalled) {
@@ -112,9 +118,10 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
       std::this_thread::sleep_for(
           poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(), total));
     }
+    const bool read_rows = pages == Pages::rows_alone || (pages == Pages::every_row && sweep.finished() >= total);
     v1::GetSweepRequest get;
     get.set_sweep_id(sweep.sweep_id());
-    if (paged) {
+    if (read_rows) {
       get.set_include_jobs(true);
       get.set_jobs_from(from);
       get.set_page_rows_only(true);
@@ -125,13 +132,9 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
     st = client.call(&v1::Simulation::Stub::GetSweep, get, &page);
     if (!st.ok()) return report(st, c, err, client.draining());
     sweep.set_finished(page.finished());
-    // The page's rows are rows(i − rows_from): a server older than
-    // page_rows_only sends every row (rows_from 0).
-    const int base = page.rows_from();
-    const int end = page.jobs_end();
-    paged = paged && end > from && end <= total && base <= from && end - base <= page.rows_size();
-    if (!paged) {
-      if (page.finished() < total) continue;  // progress alone, until the end
+    stalled = false;
+    if (!read_rows) {
+      if (pages != Pages::none || page.finished() < total) continue;
       for (; from < total; ++from) {
         v1::Job job;
         st = get_job(sweep.rows(from).job_id(), job);
@@ -140,6 +143,14 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
       }
       break;
     }
+    // The page's rows are rows(i − rows_from).
+    const int base = page.rows_from();
+    const int end = page.jobs_end();
+    if (!(end > from && end <= total && base <= from && end - base <= page.rows_size())) {
+      pages = Pages::none;
+      continue;
+    }
+    if (page.rows_size() > end - base) pages = Pages::every_row;
     const int first = from;
     for (; from < end; ++from) {
       const v1::SweepRow& r = page.rows(from - base);

@@ -32,7 +32,7 @@ const Logger& JobManager::log() const {
 
 
 JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* listener)
-    : store_(store), shared_(store.queue()), options_(options), listener_(listener), writer_(store, log()) {
+    : store_(store), shared_(store.queue()), options_(options), listener_(listener), writer_(store, log(), options.deferred_write_delay) {
   if (options_.workers <= 0)
     options_.workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (options_.max_paced_workers <= 0) options_.max_paced_workers = std::max(1, options_.workers / 2);
@@ -537,6 +537,8 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
       // A sweep's points are read in pages (GetSweep): their ends share
       // commits. A job of its own is committed, and reported, at once. A
       // shared store's writes stay as they are (its claims, its replicas).
+      // Until the commit the job counts as running (and a paced point keeps
+      // its paced slot): at most kLazyDelay more while the writer is free.
       shared_ || snapshot.sweep_id().empty() ? StoreWrite::Timing::now : StoreWrite::Timing::deferred);
 }
 

@@ -70,6 +70,10 @@ struct JobManagerOptions {
   // GetSweep with include_jobs: about this many bytes of jobs per response,
   // well under gRPC's 4 MiB message limit beside the rows themselves.
   std::size_t sweep_page_bytes = std::size_t{1} << 20;
+  // The longest a deferred store write (a RUNNING state, a sweep point's
+  // end) waits for another write's commit; StoreWriter::kLazyDelay but in
+  // tests.
+  std::chrono::milliseconds deferred_write_delay = StoreWriter::kLazyDelay;
   // What the manager cannot return to a caller (a failed store write, jobs
   // the drain cancelled) and, at debug, each job's states. nullptr: stderr,
   // at info.

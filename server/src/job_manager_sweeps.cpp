@@ -127,14 +127,20 @@ namespace {
 // The rows from `from` on get their finished job (`job_of(row)`, null if
 // it has none) until `budget` bytes of them are spent; at least one row is
 // looked at, so that every request moves on. `row_at(i)` is where row i is
-// (the sweep's own row, or one added to a page). Returns the page's end.
+// (the sweep's own row, or one added to a page). With `to_unfinished`, the
+// page also ends just after its first unfinished row: a reader of finished
+// rows in order (impactctl, while the sweep runs) would drop what follows.
+// Returns the page's end.
 template <typename RowAt, typename JobOf>
-int page_jobs(int from, int rows, std::size_t budget, RowAt&& row_at, JobOf&& job_of) {
+int page_jobs(int from, int rows, std::size_t budget, bool to_unfinished, RowAt&& row_at, JobOf&& job_of) {
   std::size_t bytes = 0;
   int end = from;
   while (end < rows && (end == from || bytes < budget)) {
     v1::SweepRow& row = row_at(end++);
-    if (!terminal(row.state())) continue;
+    if (!terminal(row.state())) {
+      if (to_unfinished) break;
+      continue;
+    }
     if (const v1::Job* job = job_of(row)) {
       *row.mutable_job() = *job;
       bytes += row.job().ByteSizeLong();
@@ -150,13 +156,14 @@ Status check_jobs_from(int from, int rows) {
                              std::to_string(from)}}};
 }
 
-// Attaches jobs to the sweep's rows in place; with `page_only`, the rows
-// outside the page are dropped after.
+// Attaches jobs to the sweep's rows in place; with `page_only`, the page
+// ends after its first unfinished row, and the rows outside it are dropped.
 template <typename JobOf>
 Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_only, JobOf&& job_of) {
   if (Status st = check_jobs_from(from, sweep.rows_size()); !st.ok()) return st;
   const int end = page_jobs(
-      from, sweep.rows_size(), budget, [&](int i) -> v1::SweepRow& { return *sweep.mutable_rows(i); }, job_of);
+      from, sweep.rows_size(), budget, page_only, [&](int i) -> v1::SweepRow& { return *sweep.mutable_rows(i); },
+      job_of);
   sweep.set_jobs_end(end);
   if (page_only) {
     auto* rows = sweep.mutable_rows();
@@ -229,7 +236,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
     if (progress_only) return {};
     sweep.set_rows_from(*jobs_from);
     sweep.set_jobs_end(page_jobs(
-        *jobs_from, all.rows_size(), options_.sweep_page_bytes,
+        *jobs_from, all.rows_size(), options_.sweep_page_bytes, true,
         [&](int i) -> v1::SweepRow& {
           v1::SweepRow& row = *sweep.add_rows();
           row = all.rows(i);

@@ -35,8 +35,8 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
 }
 
 // A sweep whose finished jobs come back a few per GetSweep (the server's
-// smallest page, 1 KiB, about two jobs): the client reads every page and
-// prints what --local prints, and a progress poll never carries rows.
+// smallest page, 1 KiB, about two jobs): the client reads every page, as
+// the sweep runs and after, and prints what --local prints.
 TEST(RemotePages, ASweepReadInSmallPagesPrintsWhatLocalPrints) {
   const std::string dir = impactsim::testing::make_temp_dir();
   {

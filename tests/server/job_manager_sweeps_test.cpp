@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "impactsim/schema/convert.hpp"
@@ -90,8 +91,11 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early_page, 0, false, /*page_only=*/true).ok());
   EXPECT_EQ(early_page.total(), 800);
   EXPECT_EQ(early_page.rows_size(), early_page.jobs_end());
-  for (int i = 0; i < early_page.rows_size(); ++i)
+  for (int i = 0; i < early_page.rows_size(); ++i) {
     EXPECT_EQ(early_page.rows(i).has_job(), terminal(early_page.rows(i).state())) << "row " << i;
+    if (i + 1 < early_page.rows_size())
+      EXPECT_TRUE(terminal(early_page.rows(i).state())) << "row " << i << ": the page ends after its first unfinished row";
+  }
   sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), 800);
   EXPECT_FALSE(sweep.rows(0).has_job()) << "without jobs_from, rows carry no jobs";
@@ -155,6 +159,37 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   EXPECT_EQ(past.issues[0].path, "jobs_from");
   EXPECT_EQ(past.issues[0].message, "must be between 0 and the sweep's 800 rows, got 801");
   EXPECT_EQ(m().get_sweep(sweep.sweep_id(), page, -1).code, Code::invalid_argument);
+}
+
+// A sweep point's end is deferred: with an hour's delay and one worker it
+// is not reported by itself, but with the next write committed at once, the
+// end of a job of its own queued behind it, which is not deferred.
+TEST_F(JobManagerTest, ASweepPointsEndRidesWithTheNextCommitAndAJobOfItsOwnDoesNot) {
+  JobManagerOptions o = options(1);
+  o.deferred_write_delay = std::chrono::hours(1);
+  ASSERT_NO_FATAL_FAILURE(start(o));
+  v1::Scenario shortened = paper_proto(core::Preset::baseline);
+  shortened.mutable_simulation()->set_duration(0.01);
+  v1::Sweep sweep;
+  ASSERT_TRUE(m().submit_sweep(range_sweep(shortened, "controller.kappa", 0, 1000, 2), sweep).ok());
+  ASSERT_EQ(sweep.rows_size(), 2);
+  // A wait that correct code always outlasts (an hour's delay), and that
+  // an end committed on its own would not.
+  std::this_thread::sleep_for(200ms);
+  for (const v1::SweepRow& row : sweep.rows()) {
+    v1::Job job;
+    ASSERT_TRUE(m().get(row.job_id(), job).ok());
+    EXPECT_FALSE(terminal(job.state())) << row.job_id() << ": its end was committed on its own";
+  }
+  v1::Job single;
+  ASSERT_TRUE(m().submit(shortened, "", single).ok());
+  single = wait_terminal(m(), single.job_id());
+  EXPECT_EQ(single.state(), v1::JOB_STATE_SUCCEEDED) << "a job of its own waited for the deferred delay";
+  for (const v1::SweepRow& row : sweep.rows()) {
+    v1::Job job;
+    ASSERT_TRUE(m().get(row.job_id(), job).ok());
+    EXPECT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id() << ": not in the commit of the job behind it";
+  }
 }
 
 TEST_F(JobManagerTest, SweepWithAnInvalidPointQueuesNothing) {

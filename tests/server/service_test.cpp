@@ -1501,7 +1501,8 @@ TEST_F(Replicas, AJobSubmittedAtAIsReadWatchedCancelledAndFetchedAtB) {
 // its claimed points go back to the queue when their leases (2 s) expire:
 // every point ends SUCCEEDED with the result of its in-process run.
 TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
-  const std::vector<std::string> args = {"--lease-seconds", "2", "--max-paced-workers", "1"};
+  const std::vector<std::string> args = {"--lease-seconds", "2", "--max-paced-workers", "1", "--sweep-page-bytes",
+                                         "1024"};
   for (std::size_t i = 0; i < 3; ++i) start(i, args);
   v1::SubmitSweepRequest req;
   *req.mutable_scenario() = paper(core::Preset::proposed);
@@ -1543,21 +1544,28 @@ TEST_F(Replicas, ASweepSubmittedAtOneIsRunByEveryReplicaAndSurvivesAKilledOne) {
     std::this_thread::sleep_for(10ms);
   }
   ASSERT_EQ(sweep.finished(), 60);
-  // A page with its rows alone, read from the database: rows 10 to 60.
-  v1::GetSweepRequest page_of = get_sweep;
-  page_of.set_include_jobs(true);
-  page_of.set_jobs_from(10);
-  page_of.set_page_rows_only(true);
-  v1::Sweep page;
-  ASSERT_TRUE(at(2).GetSweep(ctx().get(), page_of, &page).ok());
-  EXPECT_EQ(page.rows_from(), 10);
-  EXPECT_EQ(page.jobs_end(), 60);
-  EXPECT_EQ(page.finished(), 60);
-  ASSERT_EQ(page.rows_size(), 50);
-  for (int i = 0; i < 50; ++i) {
-    EXPECT_EQ(page.rows(i).job_id(), sweep.rows(10 + i).job_id());
-    EXPECT_TRUE(page.rows(i).has_job()) << "row " << 10 + i;
+  // Pages with their rows alone, read from the database (1 KiB of jobs,
+  // about two, per page here): rows 10 to 60, each once, with its job.
+  int pages = 0;
+  for (int from = 10; from < 60; ++pages) {
+    v1::GetSweepRequest page_of = get_sweep;
+    page_of.set_include_jobs(true);
+    page_of.set_jobs_from(from);
+    page_of.set_page_rows_only(true);
+    v1::Sweep page;
+    ASSERT_TRUE(at(2).GetSweep(ctx().get(), page_of, &page).ok());
+    EXPECT_EQ(page.rows_from(), from);
+    EXPECT_EQ(page.finished(), 60);
+    ASSERT_GT(page.jobs_end(), from);
+    ASSERT_LE(page.jobs_end(), 60);
+    ASSERT_EQ(page.rows_size(), page.jobs_end() - from);
+    for (int i = 0; i < page.rows_size(); ++i) {
+      EXPECT_EQ(page.rows(i).job_id(), sweep.rows(from + i).job_id());
+      EXPECT_TRUE(page.rows(i).has_job()) << "row " << from + i;
+    }
+    from = page.jobs_end();
   }
+  EXPECT_GT(pages, 2) << "50 jobs in pages of 1 KiB";
   for (const v1::SweepRow& row : sweep.rows()) {
     ASSERT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
     v1::Scenario ran;
