@@ -32,7 +32,11 @@ const Logger& JobManager::log() const {
 
 
 JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* listener)
-    : store_(store), shared_(store.queue()), options_(options), listener_(listener), writer_(store, log(), options.deferred_write_delay) {
+    : store_(store),
+      shared_(store.queue()),
+      options_(options),
+      listener_(listener),
+      writer_(store, log(), options.deferred_write_delay) {
   if (options_.workers <= 0)
     options_.workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (options_.max_paced_workers <= 0) options_.max_paced_workers = std::max(1, options_.workers / 2);

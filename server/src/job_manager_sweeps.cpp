@@ -206,10 +206,11 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
     sweep.set_total(sweep.rows_size());
     if (progress_only) sweep.clear_rows();
     if (!jobs_from) return {};
-    return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, page_only, [&](const v1::SweepRow& row) -> const v1::Job* {
-      auto it = jobs.find(row.job_id());
-      return it == jobs.end() ? nullptr : &it->second;
-    });
+    return attach_jobs(sweep, *jobs_from, options_.sweep_page_bytes, page_only,
+                       [&](const v1::SweepRow& row) -> const v1::Job* {
+                         auto it = jobs.find(row.job_id());
+                         return it == jobs.end() ? nullptr : &it->second;
+                       });
   }
   std::lock_guard<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);

@@ -94,7 +94,8 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   for (int i = 0; i < early_page.rows_size(); ++i) {
     EXPECT_EQ(early_page.rows(i).has_job(), terminal(early_page.rows(i).state())) << "row " << i;
     if (i + 1 < early_page.rows_size())
-      EXPECT_TRUE(terminal(early_page.rows(i).state())) << "row " << i << ": the page ends after its first unfinished row";
+      EXPECT_TRUE(terminal(early_page.rows(i).state()))
+          << "row " << i << ": the page ends after its first unfinished row";
   }
   sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), 800);
@@ -163,24 +164,29 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
 
 // A sweep point's end is deferred: with an hour's delay and one worker it
 // is not reported by itself, but with the next write committed at once, the
-// end of a job of its own queued behind it, which is not deferred.
+// end of a job of its own queued behind it, which is not deferred. (The
+// points are paced, 30 ms each, so that they end after the sweep's own
+// commit, which their ends could otherwise ride with.)
 TEST_F(JobManagerTest, ASweepPointsEndRidesWithTheNextCommitAndAJobOfItsOwnDoesNot) {
   JobManagerOptions o = options(1);
   o.deferred_write_delay = std::chrono::hours(1);
   ASSERT_NO_FATAL_FAILURE(start(o));
-  v1::Scenario shortened = paper_proto(core::Preset::baseline);
-  shortened.mutable_simulation()->set_duration(0.01);
+  v1::Scenario paced = paper_proto(core::Preset::baseline);
+  paced.mutable_simulation()->set_duration(0.03);
+  paced.mutable_stream()->set_realtime_factor(1);
   v1::Sweep sweep;
-  ASSERT_TRUE(m().submit_sweep(range_sweep(shortened, "controller.kappa", 0, 1000, 2), sweep).ok());
+  ASSERT_TRUE(m().submit_sweep(range_sweep(paced, "controller.kappa", 0, 1000, 2), sweep).ok());
   ASSERT_EQ(sweep.rows_size(), 2);
   // A wait that correct code always outlasts (an hour's delay), and that
-  // an end committed on its own would not.
-  std::this_thread::sleep_for(200ms);
+  // ends committed on their own would not: they are due after ~60 ms.
+  std::this_thread::sleep_for(300ms);
   for (const v1::SweepRow& row : sweep.rows()) {
     v1::Job job;
     ASSERT_TRUE(m().get(row.job_id(), job).ok());
     EXPECT_FALSE(terminal(job.state())) << row.job_id() << ": its end was committed on its own";
   }
+  v1::Scenario shortened = paper_proto(core::Preset::baseline);
+  shortened.mutable_simulation()->set_duration(0.01);
   v1::Job single;
   ASSERT_TRUE(m().submit(shortened, "", single).ok());
   single = wait_terminal(m(), single.job_id());
