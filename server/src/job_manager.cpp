@@ -599,10 +599,19 @@ void JobManager::release_scenario(Record& rec) {
 
 void JobManager::cache_result(const std::shared_ptr<Record>& rec) {
   // Persisted: the most recent results stay in memory, older ones are read
-  // back from the store when asked for.
+  // back from the store when asked for. A sweep point's result with its
+  // samples is not kept: the sweep's client reads summaries (GetSweep), and
+  // a sweep of full results would push every other result out of the cache
+  // and, on a VM where new memory is dear, fault in fresh pages for each
+  // point (docs/benchmarks.md) where its memory could be reused.
   std::lock_guard<std::mutex> lock(mu_);
   if (!rec->result) return;
-  rec->cached_bytes = rec->result->ByteSizeLong();
+  const std::size_t bytes = rec->result->ByteSizeLong();
+  if (!rec->job.sweep_id().empty() && bytes > kMaxCachedSweepResult) {
+    rec->result.reset();
+    return;
+  }
+  rec->cached_bytes = bytes;
   cached_bytes_ += rec->cached_bytes;
   cached_.push_back(rec);
   while (!cached_.empty() && cached_bytes_ > options_.result_cache_bytes) {

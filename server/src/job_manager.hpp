@@ -103,6 +103,10 @@ class JobManager {
   // workers. Returns a message for the log.
   std::string start();
 
+  // A sweep point's result is kept in the result cache only up to this size
+  // (a summary and a few samples); larger ones are read from the store.
+  static constexpr std::size_t kMaxCachedSweepResult = std::size_t{64} << 10;
+
   Status submit(const v1::Scenario& scenario, const std::string& idempotency_key, v1::Job& job);
   Status get(const std::string& job_id, v1::Job& job) const;
   Status cancel(const std::string& job_id, v1::Job& job);

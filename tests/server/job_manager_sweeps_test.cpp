@@ -198,6 +198,45 @@ TEST_F(JobManagerTest, ASweepPointsEndRidesWithTheNextCommitAndAJobOfItsOwnDoesN
   }
 }
 
+// A sweep point's result with every sample is not kept in memory once
+// persisted (GetResult reads it from the store, the same columns as a job
+// of its own's); a sweep point's small result and a job of its own's full
+// one stay in the cache.
+TEST_F(JobManagerTest, ASweepPointsFullResultIsReadFromTheStoreAndSmallOnesStayInMemory) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Scenario full = paper_proto(core::Preset::baseline);
+  v1::Scenario thin = full;
+  thin.mutable_simulation()->set_sample_every(1000);
+  v1::Sweep big, small;
+  ASSERT_TRUE(m().submit_sweep(range_sweep(full, "controller.kappa", 0, 1000, 2), big).ok());
+  ASSERT_TRUE(m().submit_sweep(range_sweep(thin, "controller.kappa", 0, 1000, 2), small).ok());
+  v1::Scenario alone = full;
+  ASSERT_TRUE(schema::apply_assignment(alone, "controller.kappa=1000").empty());
+  v1::Job single, last;
+  ASSERT_TRUE(m().submit(alone, "", single).ok());
+  ASSERT_TRUE(m().submit(thin, "", last).ok());
+  // One worker, one writer: once the last job has finished, every earlier
+  // job's end is persisted and its result kept or not.
+  ASSERT_EQ(wait_terminal(m(), last.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  auto held_by = [&](const std::string& id) {
+    std::shared_ptr<const v1::Result> r;
+    EXPECT_TRUE(m().result(id, r).ok()) << id;
+    return r ? r.use_count() : 0L;
+  };
+  for (const v1::Sweep& s : {big, small})
+    for (const v1::SweepRow& row : s.rows())
+      ASSERT_EQ(wait_terminal(m(), row.job_id()).state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+  for (const v1::SweepRow& row : big.rows()) EXPECT_EQ(held_by(row.job_id()), 1) << "read from the store";
+  for (const v1::SweepRow& row : small.rows()) EXPECT_GE(held_by(row.job_id()), 2) << "kept in memory";
+  EXPECT_GE(held_by(single.job_id()), 2) << "a job of its own's full result is kept";
+  std::shared_ptr<const v1::Result> point, own;
+  ASSERT_TRUE(m().result(big.rows(1).job_id(), point).ok());
+  ASSERT_TRUE(m().result(single.job_id(), own).ok());
+  EXPECT_GT(schema::rows(point->columns()), 1000);
+  EXPECT_EQ(point->columns().SerializeAsString(), own->columns().SerializeAsString());
+  EXPECT_GT(point->ByteSizeLong(), JobManager::kMaxCachedSweepResult);
+}
+
 TEST_F(JobManagerTest, SweepWithAnInvalidPointQueuesNothing) {
   ASSERT_NO_FATAL_FAILURE(start(options(1)));
   v1::SubmitSweepRequest req;
