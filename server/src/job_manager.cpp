@@ -572,18 +572,18 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
     const bool finished = terminal(job.state());
     if (rec)
       w->after_commit = [this, rec, has_result, finished, result_bytes] {
-        if (has_result && !shared_) cache_result(rec);
         if (finished) {
-          {
-            std::lock_guard<std::mutex> lock(mu_);
-            release_scenario(*rec);
-            if (has_result && !shared_ && by_id_.count(rec->job.job_id())) {
-              retained_bytes_ += result_bytes - rec->stored_bytes;
-              rec->stored_bytes = result_bytes;
-            }
+          std::lock_guard<std::mutex> lock(mu_);
+          release_scenario(*rec);
+          if (has_result && !shared_ && by_id_.count(rec->job.job_id())) {
+            retained_bytes_ += result_bytes - rec->stored_bytes;
+            rec->stored_bytes = result_bytes;
           }
-          if (!shared_) enforce_retention();  // a shared store's runs once a minute (janitor_loop)
         }
+        // After stored_bytes: a reader that finds no copy in memory then
+        // knows that the store has one (JobManager::result).
+        if (has_result && !shared_) cache_result(rec);
+        if (finished && !shared_) enforce_retention();  // a shared store's runs once a minute (janitor_loop)
       };
   }
   std::future<bool> done = writer_.queue(w);

@@ -152,9 +152,17 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
                                                " is in the store but does not parse (damaged): it is lost");
   if (!stored) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (rec->stored_bytes > 0) {
+      // It has one in the store, which did not give it: evicted by
+      // retention meanwhile, or a read error. Never an empty result.
+      if (!find(job_id))
+        return Status::error(Code::not_found, "no job " + quoted(job_id) + " (retention evicted it as it was read)");
+      return Status::error(Code::unavailable, "the result of job " + quoted(job_id) +
+                                                  " could not be read from the store: " + store_.last_error());
+    }
     // Cancelled before it ran: an empty result with the job's summary.
     auto empty = std::make_shared<v1::Result>();
-    std::lock_guard<std::mutex> lock(mu_);
     *empty->mutable_summary() = rec->job.summary();
     out = empty;
     return {};

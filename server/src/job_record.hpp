@@ -52,7 +52,8 @@ struct JobManager::Record {
   std::condition_variable changed;
   std::vector<v1::ImpactEvent> impacts;
   // Kept in memory until the store has it (and when the store failed), then
-  // among the most recent results while they fit in --result-cache-bytes.
+  // among the most recent results while they fit in --result-cache-bytes
+  // (a sweep point's only up to JobManager::kMaxCachedSweepResult).
   std::shared_ptr<const v1::Result> result;
   std::size_t cached_bytes = 0;
   // A copy read back from the store, shared by the readers that hold it.

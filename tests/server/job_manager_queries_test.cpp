@@ -3,12 +3,14 @@
 // change, results read back past the cache budget, scenarios read back
 // from the store.
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <google/protobuf/util/time_util.h>
 
 #include <algorithm>
 #include <chrono>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "impactsim/schema/convert.hpp"
@@ -246,6 +248,43 @@ TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {
   b.reset();
   ASSERT_TRUE(m().result(job.job_id(), a).ok());  // read again once nobody holds it
   EXPECT_EQ(a.use_count(), 1);
+}
+
+// A finished job whose result the store does not give back (its row gone
+// behind the store's back: as a read error would) is UNAVAILABLE, naming
+// the store, and never an empty result.
+TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult) {
+  impactsim::testing::TempDir dir;
+  const std::string path = dir.file("jobs.db");
+  std::unique_ptr<JobStore> store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.result_cache_bytes = 0;  // every result read from the store
+  JobManager m(*store, o);
+  m.start();
+  v1::Job job;
+  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  std::shared_ptr<const v1::Result> r;
+  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
+    ASSERT_TRUE(m.result(job.job_id(), r).ok());
+    if (r.use_count() == 1) break;
+    r.reset();
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_EQ(r.use_count(), 1) << "read from the store";
+  EXPECT_GT(schema::rows(r->columns()), 1000);
+  r.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  const std::string del = "DELETE FROM results WHERE job_id = '" + job.job_id() + "'";
+  EXPECT_EQ(sqlite3_exec(db, del.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+  EXPECT_EQ(sqlite3_changes(db), 1);
+  sqlite3_close(db);
+  const Status st = m.result(job.job_id(), r);
+  EXPECT_EQ(st.code, Code::unavailable) << dump(st);
+  EXPECT_NE(st.message.find("could not be read from the store"), std::string::npos) << st.message;
+  EXPECT_FALSE(r) << "no result, not an empty one";
 }
 
 TEST_F(JobManagerTest, FinishedJobsGiveTheirScenarioBackAndReadItFromTheStore) {

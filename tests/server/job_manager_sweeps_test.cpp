@@ -226,7 +226,12 @@ TEST_F(JobManagerTest, ASweepPointsFullResultIsReadFromTheStoreAndSmallOnesStayI
   for (const v1::Sweep& s : {big, small})
     for (const v1::SweepRow& row : s.rows())
       ASSERT_EQ(wait_terminal(m(), row.job_id()).state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
-  for (const v1::SweepRow& row : big.rows()) EXPECT_EQ(held_by(row.job_id()), 1) << "read from the store";
+  for (const v1::SweepRow& row : big.rows()) {
+    EXPECT_EQ(held_by(row.job_id()), 1) << "read from the store";
+    std::shared_ptr<const v1::Result> r;
+    ASSERT_TRUE(m().result(row.job_id(), r).ok());
+    EXPECT_GT(schema::rows(r->columns()), 1000) << row.job_id() << ": its samples, from the store";
+  }
   for (const v1::SweepRow& row : small.rows()) EXPECT_GE(held_by(row.job_id()), 2) << "kept in memory";
   EXPECT_GE(held_by(single.job_id()), 2) << "a job of its own's full result is kept";
   std::shared_ptr<const v1::Result> point, own;
