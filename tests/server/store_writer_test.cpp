@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <future>
 #include <mutex>
 #include <vector>
 
@@ -141,21 +142,28 @@ struct HeldWriter {
 };
 using Put = RecordingStore::Put;
 
+// Releases the held commit, checks that it and every write queued behind
+// it were committed, and stops the writer: what it wrote is then in
+// h.store.puts.
+void release_and_stop(HeldWriter& h, std::vector<std::future<bool>> queued) {
+  h.store.release();
+  EXPECT_TRUE(h.first.get());
+  for (std::size_t i = 0; i < queued.size(); ++i) EXPECT_TRUE(queued[i].get()) << "write " << i;
+  h.writer.stop();
+}
+
 // A job's RUNNING state (lazy) waits for the next commit of a write that is
 // waited for; its end, in the same commit, replaces it: one statement, not
 // two. A lazy write of another job in that commit is written.
 TEST(StoreWriter, ALazyUpdateRidesWithTheNextCommitAndALaterWriteOfTheSameJobReplacesIt) {
   HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
-  auto running1 = h.writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, Timing::lazy));
-  auto running2 = h.writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, Timing::lazy));
-  auto done1 = h.writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, Timing::now));
-  h.store.release();
-  EXPECT_TRUE(h.first.get());
-  EXPECT_TRUE(running1.get()) << "replaced, and committed with what replaced it";
-  EXPECT_TRUE(running2.get());
-  EXPECT_TRUE(done1.get());
-  h.writer.stop();
+  std::vector<std::future<bool>> queued;
+  // Replaced by the end of job 1, and done with it.
+  queued.push_back(h.writer.queue(job_write(1, v1::JOB_STATE_RUNNING, false, Timing::lazy)));
+  queued.push_back(h.writer.queue(job_write(2, v1::JOB_STATE_RUNNING, false, Timing::lazy)));
+  queued.push_back(h.writer.queue(job_write(1, v1::JOB_STATE_SUCCEEDED, false, Timing::now)));
+  release_and_stop(h, std::move(queued));
   EXPECT_EQ(h.store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
                                             {2, v1::JOB_STATE_RUNNING, false},
                                             {1, v1::JOB_STATE_SUCCEEDED, false}}));
@@ -181,17 +189,14 @@ TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
 TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
   HeldWriter h(job_write(9, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
-  auto a = h.writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, Timing::now));
-  auto b = h.writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, Timing::now));
-  h.store.release();
-  EXPECT_TRUE(h.first.get());
-  EXPECT_TRUE(a.get());
-  EXPECT_TRUE(b.get());
-  h.writer.stop();
+  std::vector<std::future<bool>> queued;
+  queued.push_back(h.writer.queue(job_write(8, v1::JOB_STATE_RUNNING, false, Timing::now)));
+  queued.push_back(h.writer.queue(job_write(8, v1::JOB_STATE_SUCCEEDED, false, Timing::now)));
+  release_and_stop(h, std::move(queued));
   EXPECT_EQ(h.store.puts, (std::vector<Put>{{9, v1::JOB_STATE_QUEUED, true},
                                             {8, v1::JOB_STATE_RUNNING, false},
                                             {8, v1::JOB_STATE_SUCCEEDED, false}}));
-  EXPECT_EQ(h.store.commits, 2) << "a and b in one commit";
+  EXPECT_EQ(h.store.commits, 2) << "both updates in one commit";
 }
 
 // A sweep point's end (deferred) waits for the next commit and is written
@@ -200,17 +205,13 @@ TEST(StoreWriter, AnUpdateThatIsNotLazyIsNeverReplaced) {
 TEST(StoreWriter, ADeferredWriteRidesWithTheNextCommitAndIsNeverReplaced) {
   HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
-  auto end2 = h.writer.queue(job_write(2, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
-  auto end3 = h.writer.queue(job_write(3, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred));
-  auto again3 = h.writer.queue(job_write(3, v1::JOB_STATE_FAILED, false, Timing::now));
-  EXPECT_EQ(end2.wait_for(std::chrono::seconds(0)), std::future_status::timeout)
+  std::vector<std::future<bool>> queued;
+  queued.push_back(h.writer.queue(job_write(2, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred)));
+  queued.push_back(h.writer.queue(job_write(3, v1::JOB_STATE_SUCCEEDED, false, Timing::deferred)));
+  queued.push_back(h.writer.queue(job_write(3, v1::JOB_STATE_FAILED, false, Timing::now)));
+  EXPECT_EQ(queued[0].wait_for(std::chrono::seconds(0)), std::future_status::timeout)
       << "done before any commit of it";
-  h.store.release();
-  EXPECT_TRUE(h.first.get());
-  EXPECT_TRUE(end2.get());
-  EXPECT_TRUE(end3.get());
-  EXPECT_TRUE(again3.get());
-  h.writer.stop();
+  release_and_stop(h, std::move(queued));
   EXPECT_EQ(h.store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
                                             {2, v1::JOB_STATE_SUCCEEDED, false},
                                             {3, v1::JOB_STATE_SUCCEEDED, false},
