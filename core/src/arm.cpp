@@ -30,26 +30,24 @@ ArmDataT<N>::ArmDataT(const ArmModel& model)
       mass(Mat::Identity(n, n)),
       bias(Vec::Zero(n)),
       mass_factor(n),
-      scratch_acc(Task::Zero(2, n)),
-      scratch_force(Task::Zero(2, n)) {}
+      scratch_acc(Task::Zero(2, n)) {}
 
 template <int N>
 template <int M>
 void ArmDataT<N>::assign(const ArmDataT<M>& o) {
   n = o.n;
-  abs_angle = o.abs_angle;
-  joints = o.joints;
-  coms = o.coms;
-  jacobian = o.jacobian;
-  abs_rate = o.abs_rate;
-  joint_vel = o.joint_vel;
-  com_vel = o.com_vel;
+  copy_sized(abs_angle, o.abs_angle);
+  copy_sized(joints, o.joints);
+  copy_sized(coms, o.coms);
+  copy_sized(jacobian, o.jacobian);
+  copy_sized(abs_rate, o.abs_rate);
+  copy_sized(joint_vel, o.joint_vel);
+  copy_sized(com_vel, o.com_vel);
   jdot_qdot = o.jdot_qdot;
-  mass = o.mass;
-  bias = o.bias;
+  copy_sized(mass, o.mass);
+  copy_sized(bias, o.bias);
   mass_factor.assign(o.mass_factor);
-  scratch_acc = o.scratch_acc;
-  scratch_force = o.scratch_force;
+  scratch_acc.resize(2, n);  // scratch: written before it is read
 }
 
 namespace {
@@ -163,13 +161,12 @@ void inverse_dynamics(const ArmModel& model, ArmDataT<N>& data,
   newton_euler_backward(model, data, alpha, tau);
 }
 
-namespace {
-
-// N(θ, θ̇): inverse_dynamics at θ̈ = 0 with gravity, without its terms in
-// θ̈ (zeros: the same values).
 template <int N>
-void bias_forces(const ArmModel& model, ArmDataT<N>& data) {
+void dynamics(const ArmModel& model, ArmDataT<N>& data) {
   const int n = size_of(data);
+  // N(θ, θ̇) = inverse dynamics at θ̈ = 0, with gravity (without its terms
+  // in θ̈: zeros, the same values). Forward: each centre of mass's
+  // acceleration, gravity entering as an upward acceleration of the base.
   Vec2 a_joint = -model.gravity;
   for (int i = 0; i < n; ++i) {
     const double omega = data.abs_rate[i];
@@ -179,8 +176,24 @@ void bias_forces(const ArmModel& model, ArmDataT<N>& data) {
     data.scratch_acc.col(i) = a_joint - omega * omega * r_com;
     a_joint -= omega * omega * r_link;
   }
+  // Backward, in one pass: the bias torques (Newton-Euler, the force and
+  // moment link i exerts on link i+1 through joint i+1 carried down), and
+  // M(θ) by the composite rigid body of links i..n-1 about joint i:
+  //   A_i = Σ_k≥i I_k + m_k |c_k − p_i|²   (= M_ii)
+  //   S_i = Σ_k≥i m_k (c_k − p_i)          (its first moment)
+  // moved from joint i+1 to joint i by ℓ_i = p_i+1 − p_i:
+  //   A_i = A_i+1 + 2 ℓ_i·S_i+1 + m_{>i} |ℓ_i|² + I_i + m_i |c_i − p_i|²
+  //   S_i = S_i+1 + m_{>i} ℓ_i + m_i (c_i − p_i)
+  // (m_{>i} the mass of links i+1..n-1), and for j < i
+  //   M_ij = Σ_k≥i I_k + m_k (c_k − p_i)·(c_k − p_j) = A_i + (p_i − p_j)·S_i.
+  // No division. (2 ℓ_i·S_i+1 is negative when the outer links fold back
+  // over joint i: the diagonal is no longer a sum of non-negative parts, and
+  // its absolute error is ~ε·m_{>i}|ℓ_i|², against at least I_i + m_i|c_i − p_i|²;
+  // the Lagrangian test holds M to 1e-10 on random arms of 2-7 links.)
   Vec2 f_next = Vec2::Zero();
   double n_next = 0.0;
+  Vec2 first_moment = Vec2::Zero();
+  double inertia = 0.0, outer_mass = 0.0;
   for (int i = n - 1; i >= 0; --i) {
     const Link& link = model.links[i];
     const Vec2 base = data.joints.col(i);
@@ -191,35 +204,14 @@ void bias_forces(const ArmModel& model, ArmDataT<N>& data) {
     data.bias[i] = moment;
     f_next = f_inertial + f_next;
     n_next = moment;
-  }
-}
 
-}  // namespace
-
-template <int N>
-void dynamics(const ArmModel& model, ArmDataT<N>& data) {
-  const int n = size_of(data);
-  // N(θ, θ̇) = inverse dynamics at θ̈ = 0, with gravity.
-  bias_forces(model, data);
-
-  // Composite rigid body: links i..n-1 lumped into one body of mass m_c,
-  // centre c_c and centroidal inertia i_c. For j ≤ i,
-  //   M_ij = i_c + m_c (c_c − p_i)·(c_c − p_j).
-  double m_c = 0.0;
-  double i_c = 0.0;
-  Vec2 c_c = Vec2::Zero();
-  for (int i = n - 1; i >= 0; --i) {
-    const Link& link = model.links[i];
-    const Vec2 c_link = data.coms.col(i);
-    const double m_new = m_c + link.mass;
-    const Vec2 c_new = (m_c * c_c + link.mass * c_link) / m_new;
-    i_c = i_c + m_c * (c_c - c_new).squaredNorm() + link.inertia +
-          link.mass * (c_link - c_new).squaredNorm();
-    m_c = m_new;
-    c_c = c_new;
-    const Vec2 d_i = c_c - data.joints.col(i);
-    for (int j = 0; j <= i; ++j) {
-      const double value = i_c + m_c * d_i.dot(c_c - data.joints.col(j));
+    inertia += 2.0 * r_link.dot(first_moment) + outer_mass * r_link.squaredNorm() + link.inertia +
+               link.mass * r_com.squaredNorm();
+    first_moment += outer_mass * r_link + link.mass * r_com;
+    outer_mass += link.mass;
+    data.mass(i, i) = inertia;
+    for (int j = 0; j < i; ++j) {
+      const double value = inertia + (base - data.joints.col(j)).dot(first_moment);
       data.mass(i, j) = value;
       data.mass(j, i) = value;
     }

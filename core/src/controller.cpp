@@ -62,7 +62,7 @@ class SizedController final : public Controller::Sized {
   }
 
  private:
-  void generalized_inverse(const Context& c, const ArmDataT<N>& data);
+  void generalized_inverse(const Context& c, const ArmDataT<N>& data, const Mat2& gram);
   void add_terms(const Context& c, const ArmDataT<N>& data, ControlOutputT<N>& out);
   void run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot, const Vec2& tip,
            const TaskTarget& target, ControlOutputT<N>& out);
@@ -74,15 +74,14 @@ class SizedController final : public Controller::Sized {
   Mat projector_;      // I − J⁺J
 };
 
-// J_W⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ and the null-space projector I − J_W⁺J.
+// J_W⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ and the null-space projector I − J_W⁺J; `gram`
+// is J Jᵀ.
 template <int N>
-void SizedController<N>::generalized_inverse(const Context& c, const ArmDataT<N>& data) {
+void SizedController<N>::generalized_inverse(const Context& c, const ArmDataT<N>& data, const Mat2& gram) {
   const int n = data.n;
   const auto& J = data.jacobian;
   if (c.config.inverse == GeneralizedInverse::pseudoinverse) {
-    Mat2 jjt;
-    ordered_matrix_product(J, J.transpose(), jjt);
-    inverse_.noalias() = J.transpose() * jjt.inverse();
+    inverse_.noalias() = J.transpose() * gram.inverse();
   } else {
     JointTask weighted = J.transpose();
     data.mass_factor.solve_in_place(weighted);  // M⁻¹Jᵀ
@@ -133,8 +132,10 @@ void SizedController<N>::run(const Context& c, const ArmDataT<N>& data, const Ve
                              const Vec2& tip, const TaskTarget& target, ControlOutputT<N>& out) {
   const int n = data.n;
   const auto& J = data.jacobian;
-  out.sigma_min = jacobian_sigma_min(J);
-  generalized_inverse(c, data);
+  Mat2 gram;  // J Jᵀ: σmin(J) and the pseudoinverse's
+  ordered_matrix_product(J, J.transpose(), gram);
+  out.sigma_min = sigma_min_of_gram(gram);
+  generalized_inverse(c, data, gram);
 
   // eq. 29: θ̈m = J⁺(ẍd + Kv ė + Kp e − J̇θ̇)
   out.tracking_error = target.x - tip;

@@ -427,10 +427,13 @@ std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2
   return result;
 }
 
-std::optional<ImpulseFloor> impulse_floor(const Scenario& s) {
+std::optional<ImpulseFloor> impulse_floor(const Scenario& s) { return impulse_floor(s, plan_path(s)); }
+
+std::optional<ImpulseFloor> impulse_floor(const Scenario& s, const PlannedPath& plan) {
+  if (plan.contacts.size() != s.walls.size()) return impulse_floor(s);  // not this scenario's plan
   std::optional<ImpulseFloor> first;
   for (std::size_t w = 0; w < s.walls.size(); ++w) {
-    const std::optional<PlannedContact> c = planned_contact_target(s, static_cast<int>(w));
+    const std::optional<PlannedContact>& c = plan.contacts[w];
     if (!c || (first && first->time <= c->time)) continue;
     ImpulseFloor f;
     f.wall = static_cast<int>(w);

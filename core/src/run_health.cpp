@@ -38,59 +38,61 @@ Warning warning(WarningCode code, std::string quantity, double value, double thr
 
 }  // namespace
 
-double planned_path_length(const Scenario& s) {
+PlannedPath plan_path(const Scenario& s) {
+  PlannedPath plan;
   const Vec2 start = start_point(s);
   const double T = s.simulation.duration;
-  double length = 0.0;
-  Vec2 prev = s.trajectory.at(0.0, start).x;
-  for (int i = 1; i <= kPathSamples; ++i) {
-    const Vec2 x = s.trajectory.at(T * i / kPathSamples, start).x;
-    length += (x - prev).norm();
-    prev = x;
-  }
-  return length;
-}
-
-std::optional<Vec2> planned_contact(const Scenario& s, int wall) {
-  const std::optional<PlannedContact> c = planned_contact_target(s, wall);
-  if (!c) return std::nullopt;
-  return c->target.x;
-}
-
-std::optional<PlannedContact> planned_contact_target(const Scenario& s, int wall) {
-  if (wall < 0 || static_cast<std::size_t>(wall) >= s.walls.size()) return std::nullopt;
-  const Wall& w = s.walls[static_cast<std::size_t>(wall)];
-  const Vec2 start = start_point(s);
-  const double T = s.simulation.duration;
-  auto distance = [&](double t) { return w.signed_distance(s.trajectory.at(t, start).x); };
-  double t0 = 0.0, d0 = distance(0.0);
-  for (int i = 1; i <= kPathSamples; ++i) {
-    const double t1 = T * i / kPathSamples, d1 = distance(t1);
-    if (d0 > 0.0 && d1 <= 0.0) {
-      const double t = locate_crossing(distance, t0, d0, t1, d1, 1e-12);
-      return PlannedContact{t, s.trajectory.at(t, start)};
-    }
-    t0 = t1;
-    d0 = d1;
-  }
-  return std::nullopt;
-}
-
-std::vector<Warning> predicted_warnings(const Scenario& s) {
-  std::vector<Warning> out;
-  const Vec2 start = start_point(s);
-  const double r = reach(s.arm);
-  double farthest = 0.0, at = 0.0;
-  Vec2 point = start;
+  // Per wall, the first sample interval over which the path goes from in
+  // front of the wall (d > 0) onto or behind it.
+  struct Crossing {
+    double t0 = 0.0, d0 = 0.0, t1 = 0.0, d1 = 0.0;
+    bool found = false;
+  };
+  std::vector<Crossing> crossings(s.walls.size());
+  Vec2 prev = Vec2::Zero();
   for (int i = 0; i <= kPathSamples; ++i) {
-    const double t = s.simulation.duration * i / kPathSamples;
+    const double t = T * i / kPathSamples;
     const Vec2 x = s.trajectory.at(t, start).x;
-    if (x.norm() > farthest) {
-      farthest = x.norm();
-      at = t;
-      point = x;
+    if (i > 0) plan.length += (x - prev).norm();
+    prev = x;
+    if (x.norm() > plan.farthest) {
+      plan.farthest = x.norm();
+      plan.farthest_time = t;
+      plan.farthest_point = x;
+    }
+    for (std::size_t w = 0; w < s.walls.size(); ++w) {
+      Crossing& c = crossings[w];
+      if (c.found) continue;
+      const double d = s.walls[w].signed_distance(x);
+      if (i > 0 && c.d0 > 0.0 && d <= 0.0) {
+        c.t1 = t;
+        c.d1 = d;
+        c.found = true;
+      } else {
+        c.t0 = t;
+        c.d0 = d;
+      }
     }
   }
+  plan.contacts.resize(s.walls.size());
+  for (std::size_t w = 0; w < s.walls.size(); ++w) {
+    const Crossing& c = crossings[w];
+    if (!c.found) continue;
+    const Wall& wall = s.walls[w];
+    auto distance = [&](double t) { return wall.signed_distance(s.trajectory.at(t, start).x); };
+    const double t = locate_crossing(distance, c.t0, c.d0, c.t1, c.d1, 1e-12);
+    plan.contacts[w] = PlannedContact{t, s.trajectory.at(t, start)};
+  }
+  return plan;
+}
+
+std::vector<Warning> predicted_warnings(const Scenario& s) { return predicted_warnings(s, plan_path(s)); }
+
+std::vector<Warning> predicted_warnings(const Scenario& s, const PlannedPath& plan) {
+  std::vector<Warning> out;
+  const double r = reach(s.arm);
+  const double farthest = plan.farthest, at = plan.farthest_time;
+  const Vec2& point = plan.farthest_point;
   if (farthest > r) {
     Warning w = warning(WarningCode::path_outside_workspace, "distance of x_d from the base", farthest, r,
                         "the planned path leaves the arm's reach: x_d(" + fmt(at) + " s) = [" + fmt(point.x()) +
@@ -103,8 +105,8 @@ std::vector<Warning> predicted_warnings(const Scenario& s) {
   return out;
 }
 
-RunMonitor::RunMonitor(const Scenario& scenario, const JointVec& torque_limit)
-    : scenario_(&scenario), torque_limit_(torque_limit) {
+RunMonitor::RunMonitor(const Scenario& scenario, const JointVec& torque_limit, PlannedPath plan)
+    : scenario_(&scenario), plan_(std::move(plan)), torque_limit_(torque_limit) {
   const int n = scenario.arm.dof();
   link_behind_wall_.assign(scenario.walls.size(), Tally{});
   joint_limit_.assign(static_cast<std::size_t>(n), Tally{});
@@ -185,7 +187,7 @@ void RunMonitor::observe(const ArmData& data, const JointVec& theta, const Contr
 void RunMonitor::assess(Summary& sum) const {
   if (scenario_ == nullptr) return;
   const Scenario& s = *scenario_;
-  const double path = planned_path_length(s);
+  const double path = plan_.length;
   // Tracking error before the first impact.
   const double tracking = s.health.tracking_error.value_or(std::max(kMinTrackingError, kTrackingErrorFraction * path));
   if (sum.max_tracking_error > tracking) {
@@ -231,7 +233,9 @@ void RunMonitor::assess(Summary& sum) const {
   if (sum.first_impact) {
     const ImpactEvent& ev = *sum.first_impact;
     const double bound = s.health.impact_offset.value_or(std::max(kMinImpactOffset, kImpactOffsetFraction * path));
-    const std::optional<Vec2> plan = planned_contact(s, ev.wall);
+    std::optional<Vec2> plan;
+    if (ev.wall >= 0 && static_cast<std::size_t>(ev.wall) < plan_.contacts.size())
+      if (const std::optional<PlannedContact>& c = plan_.contacts[static_cast<std::size_t>(ev.wall)]) plan = c->target.x;
     const double offset = plan ? (ev.x - *plan).norm() : std::numeric_limits<double>::infinity();
     if (offset > bound) {
       Warning w = warning(WarningCode::impact_off_plan, "|x_impact - x_planned_contact|", plan ? offset : 0.0, bound,

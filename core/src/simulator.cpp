@@ -43,6 +43,7 @@ struct Simulator::Impl {
   JointVec previous_acc;  // θ̈ at the previous period's start (hold prediction)
   bool predict_hold = false;
   JointVec acc0, acc, th_new, thd_new, th_probe, thd_probe;
+  Vec2 period_target = Vec2::Zero();  // x_d at the period's start (control())
   RunMonitor monitor;
 
   // Where the integration of one control period stands: it is split at
@@ -72,17 +73,19 @@ struct Simulator::Impl {
   // impact bounds' tally.
   void record_jump(const ImpactEvent& ev);
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
-  // False (and the run failed) if some v_i is NaN or infinite.
-  bool check_finite(const char* quantity, const JointVec& v) {
+  // False (and the run failed) if some v_i is NaN or infinite; `cause`, if
+  // given, is added to the failure's message.
+  bool check_finite(const char* quantity, const JointVec& v, const char* cause = nullptr) {
     // x·0 is 0 for finite x and NaN otherwise: one branch for the vector.
     double zero = 0.0;
     for (int i = 0; i < v.size(); ++i) zero += v[i] * 0.0;
-    return zero == 0.0 || report_non_finite(quantity, v);
+    return zero == 0.0 || report_non_finite(quantity, v, cause);
   }
-  bool report_non_finite(const char* quantity, const JointVec& v);
+  bool report_non_finite(const char* quantity, const JointVec& v, const char* cause);
   // `h` overrides the period's H (the impact sample is not at the period start).
+  // `x_desired`: x_d at `time`, where the caller has it.
   void record_sample(double time, const JointVec& th, const JointVec& thd, const JointVec& thdd,
-                     std::optional<double> h = std::nullopt);
+                     std::optional<double> h = std::nullopt, const Vec2* x_desired = nullptr);
   // θ̈ at an integrator stage under the per-stage hold: the controller
   // evaluated at the stage's state.
   void stage_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
@@ -104,7 +107,7 @@ struct Simulator::Impl {
     // The floor of the planned path (cached: a sweep over the controller's
     // settings computes it once). Not for a scenario that failed validation.
     const std::optional<Failure>& f = result.summary.failure;
-    if (!f || f->kind != Failure::Kind::invalid_scenario) result.summary.impulse_floor = impulse_floor(sc);
+    if (!f || f->kind != Failure::Kind::invalid_scenario) result.summary.impulse_floor = impulse_floor(sc, monitor.plan());
   }
   bool assessed = false;
 };
@@ -116,6 +119,12 @@ constexpr double kImpactTimeTolerance = 1.0e-12;
 // After a rebound the tip sits on the wall; round-off below this (m) is not
 // a new penetration.
 constexpr double kContactTolerance = 1.0e-12;
+// What a non-finite state or command from a finite one says to do.
+constexpr const char* kIntegrationBlewUp =
+    "the integration diverged within the period: lower controller.kappa (or kappa_mode: bounded), the gains "
+    "or simulation.dt";
+constexpr const char* kCommandBlewUp =
+    "the command overflowed: lower controller.kappa (or kappa_mode: bounded), the gains or simulation.dt";
 // How far from its wall a located impact may be, m: the root finder stops
 // within 1e-12 s, so a smooth path is within nm of the wall.
 constexpr double kOnWallTolerance = 1.0e-6;
@@ -175,8 +184,9 @@ Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
   sum.peak_abs_tau = JointVec::Zero(n);
   sum.peak_abs_tau_after_impact = JointVec::Zero(n);
   sum.warnings = s.input_warnings;
-  for (Warning& w : predicted_warnings(s)) sum.warnings.push_back(std::move(w));
-  monitor = RunMonitor(s, controller->config().torque_limit);
+  PlannedPath plan = plan_path(s);  // the run monitor keeps it (and the floor reads it)
+  for (Warning& w : predicted_warnings(s, plan)) sum.warnings.push_back(std::move(w));
+  monitor = RunMonitor(s, controller->config().torque_limit, std::move(plan));
   sum.torque_limit_norm = controller->config().torque_limit.norm();
   for (JointVec* v : {&acc0, &acc, &th_new, &thd_new, &th_probe, &thd_probe})
     v->setZero(n);
@@ -198,11 +208,12 @@ void Simulator::Impl::fail(Failure::Kind kind, std::string quantity, int joint,
   finish(EndReason::failed);
 }
 
-bool Simulator::Impl::report_non_finite(const char* quantity, const JointVec& v) {
+bool Simulator::Impl::report_non_finite(const char* quantity, const JointVec& v, const char* cause) {
   for (int i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) {
       fail(Failure::Kind::non_finite, quantity, i,
            std::string("non-finite ") + quantity + "[" + std::to_string(i) + "] = " + fmt(v[i]));
+      if (cause) result.summary.failure->message += std::string(": ") + cause;
       return false;
     }
   }
@@ -238,7 +249,7 @@ void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const Joi
 }
 
 void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd,
-                                    const JointVec& thdd, std::optional<double> h) {
+                                    const JointVec& thdd, std::optional<double> h, const Vec2* x_desired) {
   sample.t = time;
   sample.theta = th;
   sample.theta_dot = thd;
@@ -246,7 +257,7 @@ void Simulator::Impl::record_sample(double time, const JointVec& th, const Joint
   sample.tau = out.tau;
   sample.x = data.joints.col(n);
   sample.xdot = data.jacobian * thd;
-  sample.x_desired = sc.trajectory.at(time, start_point).x;
+  sample.x_desired = x_desired ? *x_desired : sc.trajectory.at(time, start_point).x;
   sample.h = h.value_or(out.h);
   sample.kappa = out.kappa;
   sample.kappa_max = out.kappa_bound.max();
@@ -269,7 +280,7 @@ bool Simulator::Impl::step(Observer* observer) {
   previous_acc = acc0;
   const bool last = k >= periods;
   if (k % sc.simulation.sample_every == 0 || last) {
-    record_sample(t, theta, theta_dot, acc0);
+    record_sample(t, theta, theta_dot, acc0, std::nullopt, &period_target);
     if (observer) observer->on_sample(sample);
   }
   if (last) {
@@ -296,6 +307,7 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
     return false;
   }
   const TaskTarget target = sc.trajectory.at(t, start_point);
+  period_target = target.x;
   // Measured at the period start, whatever state the controller works on.
   tracking_error = target.x - data.joints.col(n);
   if (predict_hold) {
@@ -321,7 +333,9 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
              " is below simulation.singular_threshold = " + fmt(cfg.singular_threshold));
     return false;
   }
-  if (!check_finite("thdd_command", out.thdd_command) || !check_finite("tau", out.tau)) return false;
+  // From a finite state: the command overflowed.
+  if (!check_finite("thdd_command", out.thdd_command, kCommandBlewUp) || !check_finite("tau", out.tau, kCommandBlewUp))
+    return false;
   if (!std::isfinite(out.h)) {
     fail(Failure::Kind::non_finite, "h", -1, "non-finite H = " + fmt(out.h));
     return false;
@@ -365,7 +379,9 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
       stage_acceleration(theta, theta_dot, p.time, acc0);
     at_period_start = false;
     advance(theta, theta_dot, acc0, p.time, p.remaining, th_new, thd_new);
-    if (!check_finite("theta", th_new) || !check_finite("theta_dot", thd_new)) return false;
+    // From a finite state and control: the integration itself blew up.
+    if (!check_finite("theta", th_new, kIntegrationBlewUp) || !check_finite("theta_dot", thd_new, kIntegrationBlewUp))
+      return false;
     double hit_h = p.remaining;
     // Under a zero-order hold, the tip at the period's end from the
     // workspace there, which the next period's control then reuses (the

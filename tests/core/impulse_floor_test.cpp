@@ -95,7 +95,7 @@ TEST(ImpulseFloor, PaperScenarioFloorIsTheMaximumOfHAtThePlannedContact) {
   const std::optional<ImpulseFloor> f = impulse_floor(s);
   ASSERT_TRUE(f);
   EXPECT_EQ(f->wall, 0);
-  const std::optional<PlannedContact> plan = planned_contact_target(s, 0);
+  const std::optional<PlannedContact> plan = plan_path(s).contacts[0];
   ASSERT_TRUE(plan);
   EXPECT_DOUBLE_EQ(f->time, plan->time);
   EXPECT_LT((f->contact - plan->target.x).norm(), 1e-15);

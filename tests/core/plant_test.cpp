@@ -66,6 +66,20 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
       ASSERT_TRUE(a.mass_factor.ok());
       // The factor handed over solves as the generic one does.
       EXPECT_TRUE(close("M^-1 tau", a.mass_factor.solve(tau), b.mass_factor.solve(tau)));
+      // The fixed-size path's copy into a workspace sized for another arm
+      // first (the generic path computes in place, on a workspace of its
+      // arm): every field takes this arm's size and the same values.
+      if (fast->fixed_size()) {
+        ArmData other(testing::random_arm(9, rng, true));
+        fast->compute_all(q, qd, other);
+        EXPECT_EQ(other.n, n);
+        EXPECT_EQ(other.joints, a.joints);
+        EXPECT_EQ(other.jacobian, a.jacobian);
+        EXPECT_EQ(other.joint_vel, a.joint_vel);
+        EXPECT_EQ(other.mass, a.mass);
+        EXPECT_EQ(other.bias, a.bias);
+        EXPECT_EQ(other.mass_factor.solve(tau), a.mass_factor.solve(tau));
+      }
       // θ̈ = M⁻¹(τ − N) and the tip, at the plant's size: arm.hpp's.
       JointVec a0(n), acc_fast(n), acc_generic(n);
       b.mass_factor.solve_in_place(a0 = tau - b.bias);

@@ -73,9 +73,9 @@ TEST(RunHealth, KappaAboveItsBoundAtTheStart) {
 
 TEST(RunHealth, ImpactAwayFromThePlannedContact) {
   Scenario s = paper_scenario(Preset::baseline);
-  const std::optional<Vec2> plan = planned_contact(s, 0);
+  const std::optional<PlannedContact> plan = plan_path(s).contacts[0];
   ASSERT_TRUE(plan);
-  EXPECT_NEAR(plan->x(), 1.0, 1e-9);  // the wall x = 1
+  EXPECT_NEAR(plan->target.x.x(), 1.0, 1e-9);  // the wall x = 1
   EXPECT_EQ(find(run(s), WarningCode::impact_off_plan), nullptr);
   s.health.impact_offset = 1e-9;  // the actual tip is within 0.1 mm of it, not 1 nm
   const Summary bad = run(s);
@@ -83,6 +83,47 @@ TEST(RunHealth, ImpactAwayFromThePlannedContact) {
   ASSERT_NE(w, nullptr);
   EXPECT_EQ(w->wall, 0);
   EXPECT_GT(w->value, 1e-9);
+}
+
+// One sampling of the planned path gives every figure: the paper's path is
+// a straight segment (length |end − start|, farthest point at an end), and
+// each wall's contact is found on its own: the same with the other walls
+// gone, none for a wall the path never reaches.
+TEST(RunHealth, ThePlannedPathIsSampledOnceForEveryWallAndFigure) {
+  Scenario s = paper_scenario(Preset::baseline);
+  const Vec2 start = tip_position(s.arm, s.theta0);
+  const Vec2 end = s.trajectory.final_point(start);
+  Wall nearer = s.walls[0], beyond = s.walls[0];
+  nearer.point.x() -= 0.1;   // met 0.1 m before the paper's wall
+  beyond.point.x() += 10.0;  // never met
+  s.walls = {s.walls[0], beyond, nearer};
+  const PlannedPath plan = plan_path(s);
+  EXPECT_NEAR(plan.length, (end - start).norm(), 1e-9);
+  EXPECT_EQ(plan.farthest, std::max(start.norm(), end.norm()));
+  EXPECT_EQ(plan.farthest_time, start.norm() > end.norm() ? 0.0 : s.simulation.duration);
+  ASSERT_EQ(plan.contacts.size(), 3u);
+  ASSERT_TRUE(plan.contacts[0] && plan.contacts[2]);
+  EXPECT_FALSE(plan.contacts[1]);
+  EXPECT_NEAR(s.walls[0].signed_distance(plan.contacts[0]->target.x), 0.0, 1e-9);
+  EXPECT_NEAR(nearer.signed_distance(plan.contacts[2]->target.x), 0.0, 1e-9);
+  EXPECT_LT(plan.contacts[2]->time, plan.contacts[0]->time);
+  for (std::size_t w : {0u, 2u}) {
+    Scenario alone = s;
+    alone.walls = {s.walls[w]};
+    const std::optional<PlannedContact> c = plan_path(alone).contacts[0];
+    ASSERT_TRUE(c);
+    EXPECT_EQ(c->time, plan.contacts[w]->time) << "wall " << w;
+    EXPECT_EQ(c->target.x, plan.contacts[w]->target.x) << "wall " << w;
+  }
+  // The run's impact-offset check measures from the same plan: the tip
+  // meets the nearer wall, and the warning's offset is from its contact.
+  s.health.impact_offset = 1e-9;
+  const Summary run_summary = run(s);
+  ASSERT_TRUE(run_summary.first_impact);
+  EXPECT_EQ(run_summary.first_impact->wall, 2);
+  const Warning* w = find(run_summary, WarningCode::impact_off_plan);
+  ASSERT_NE(w, nullptr);
+  EXPECT_EQ(w->value, (run_summary.first_impact->x - plan.contacts[2]->target.x).norm());
 }
 
 TEST(RunHealth, NullSpaceSpeed) {

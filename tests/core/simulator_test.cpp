@@ -425,6 +425,36 @@ TEST(Simulate, BlowUpEndsAsNonFiniteNamingStepAndJoint) {
   EXPECT_EQ(r.summary.failure->kind, Failure::Kind::non_finite);
   EXPECT_GE(r.summary.failure->joint, 0);
   EXPECT_NE(r.summary.failure->message.find("at step"), std::string::npos);
+  // A state or command that overflows from a finite one says what to lower.
+  EXPECT_NE(r.summary.failure->message.find("lower controller.kappa (or kappa_mode: bounded), the gains"),
+            std::string::npos)
+      << r.summary.failure->message;
+  // The command itself, at the first period: a velocity error times 1e308.
+  s.controller.kp = Vec2(0, 0);
+  s.controller.kv = Vec2(1e308, 1e308);
+  s.theta_dot0 = JointVec::Constant(3, 1.0);
+  const Result c = simulate(s);
+  ASSERT_EQ(c.summary.end_reason, EndReason::failed);
+  EXPECT_EQ(c.summary.failure->kind, Failure::Kind::non_finite);
+  EXPECT_EQ(c.summary.failure->step, 0);
+  EXPECT_NE(c.summary.failure->message.find("the command overflowed: lower controller.kappa"), std::string::npos)
+      << c.summary.failure->message;
+}
+
+// Every sample carries x_d at its own instant: the period's target, the
+// impact sample's its own.
+TEST(Simulate, EverySampleCarriesThePlannedTargetAtItsInstant) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.on_impact = OnImpact::rebound;
+  s.simulation.duration = 1.5;
+  const Result r = simulate(s);
+  ASSERT_GE(r.summary.impact_count, 1);
+  const Vec2 start = tip_position(s.arm, s.theta0);
+  ASSERT_GT(r.samples.size(), 100u);
+  for (std::size_t i = 0; i < r.samples.size(); ++i) {
+    const Sample x = r.samples.at(i);
+    EXPECT_EQ(x.x_desired, s.trajectory.at(x.t, start).x) << "sample " << i << " at t = " << x.t;
+  }
 }
 
 // Issue 7's numerical edge cases: each gives a result or a clear terminal status.
@@ -447,7 +477,7 @@ TEST(EdgeCases, AZeroDurationTrajectoryHoldsTheArmStill) {
   EXPECT_LT(r.summary.max_tracking_error, 1e-12);
 }
 
-TEST(EdgeCases, KappaZeroIsTheBaselineAndHugeKappaEndsAsDiverged) {
+TEST(EdgeCases, KappaZeroIsTheBaselineAndHugeKappaFailsSayingWhatToLower) {
   const Result baseline = simulate(paper_scenario(Preset::baseline));
   Scenario s = paper_scenario(Preset::proposed);
   s.controller.kappa = 0.0;  // the impact term adds nothing: the baseline run
@@ -455,11 +485,17 @@ TEST(EdgeCases, KappaZeroIsTheBaselineAndHugeKappaEndsAsDiverged) {
   ASSERT_TRUE(zero.summary.first_impact);
   EXPECT_NEAR(zero.summary.first_impact->impulse, baseline.summary.first_impact->impulse, 1e-9);
 
-  s.controller.kappa = 1e12;  // fixed: the state explodes within a few periods
+  // Fixed: the state explodes within a few periods. Whether the exploded
+  // state first "crosses" the wall (diverged) or first overflows (non-finite)
+  // is chance at 1e36 rad/s (the rounding of M decides it); either way the
+  // run fails and says what to lower.
+  s.controller.kappa = 1e12;
   const Result huge = simulate(s);
   ASSERT_EQ(huge.summary.end_reason, EndReason::failed);
   ASSERT_TRUE(huge.summary.failure);
-  EXPECT_EQ(huge.summary.failure->kind, Failure::Kind::diverged);
+  EXPECT_TRUE(huge.summary.failure->kind == Failure::Kind::diverged ||
+              huge.summary.failure->kind == Failure::Kind::non_finite)
+      << huge.summary.failure->message;
   EXPECT_NE(huge.summary.failure->message.find("lower controller.kappa"), std::string::npos)
       << huge.summary.failure->message;
   EXPECT_FALSE(huge.summary.first_impact) << "no impulse is reported from a diverged state";
@@ -485,6 +521,8 @@ TEST(EdgeCases, GainsOfZeroStillReachTheWallAndGainsOf1e9EndNonFinite) {
   ASSERT_EQ(stiff.summary.end_reason, EndReason::failed);
   EXPECT_TRUE(stiff.summary.failure->kind == Failure::Kind::non_finite ||
               stiff.summary.failure->kind == Failure::Kind::diverged)
+      << stiff.summary.failure->message;
+  EXPECT_NE(stiff.summary.failure->message.find("lower controller.kappa"), std::string::npos)
       << stiff.summary.failure->message;
 }
 

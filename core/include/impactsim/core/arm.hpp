@@ -89,12 +89,13 @@ struct ArmDataT {
   Vec bias;  // N(θ, θ̇): Coriolis, centripetal and gravity torques
   CholeskyFactorT<N> mass_factor;  // M = Uᵀ D U
 
-  // Scratch for the recursive algorithms.
-  Task scratch_acc;  // linear acceleration of each centre of mass
-  Task scratch_force;
+  // Scratch for the recursive algorithms (every one writes it before it
+  // reads it): the linear acceleration of each centre of mass.
+  Task scratch_acc;
 
-  // Every field of a workspace of another size for the same arm (the
-  // fixed-size plant hands its results to the controller's workspace).
+  // Every field but the scratch, from a workspace of another size for the
+  // same arm (the fixed-size plant hands its results to the controller's
+  // workspace).
   template <int M>
   void assign(const ArmDataT<M>& other);
 };

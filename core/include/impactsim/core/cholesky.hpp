@@ -97,8 +97,8 @@ class CholeskyFactorT {
   template <int M>
   void assign(const CholeskyFactorT<M>& other) {
     n_ = other.n_;
-    u_ = other.u_;
-    inv_diag_ = other.inv_diag_;
+    copy_sized(u_, other.u_);
+    copy_sized(inv_diag_, other.inv_diag_);
     ok_ = other.ok_;
   }
 

@@ -44,19 +44,19 @@ struct ControlOutputT {
   void assign(const ControlOutputT<M>& o) {
     sigma_min = o.sigma_min;
     tracking_error = o.tracking_error;
-    thdd_min_norm = o.thdd_min_norm;
-    thetadot_null = o.thetadot_null;
+    copy_sized(thdd_min_norm, o.thdd_min_norm);
+    copy_sized(thetadot_null, o.thetadot_null);
     h = o.h;
-    grad_h = o.grad_h;
+    copy_sized(grad_h, o.grad_h);
     for (std::size_t t = 0; t < term_acceleration.values.size(); ++t)
-      term_acceleration.values[t] = o.term_acceleration.values[t];
+      copy_sized(term_acceleration.values[t], o.term_acceleration.values[t]);
     switch_product = o.switch_product;
     added = o.added;
-    impact_direction = o.impact_direction;
+    copy_sized(impact_direction, o.impact_direction);
     kappa_bound = o.kappa_bound;
     kappa = o.kappa;
-    thdd_command = o.thdd_command;
-    tau = o.tau;
+    copy_sized(thdd_command, o.thdd_command);
+    copy_sized(tau, o.tau);
     tau_norm = o.tau_norm;
     exceeds_norm_limit = o.exceeds_norm_limit;
     joints_over_limit = o.joints_over_limit;

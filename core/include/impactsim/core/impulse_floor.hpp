@@ -27,6 +27,8 @@
 
 namespace impactsim::core {
 
+struct PlannedPath;  // run_health.hpp
+
 struct Scenario;
 
 // The scan: per elbow branch, kFloorScan3 points for n = 3 and
@@ -77,6 +79,10 @@ struct ImpulseFloor {
 // arm, contact point and normal (a sweep over controller settings computes
 // it once); thread-safe.
 std::optional<ImpulseFloor> impulse_floor(const Scenario& scenario);
+// The same from the scenario's planned path (plan_path), computed already
+// (a plan with another number of walls is not used: the path is sampled
+// again).
+std::optional<ImpulseFloor> impulse_floor(const Scenario& scenario, const PlannedPath& plan);
 
 // (F_baseline − F)/(F_baseline − F_floor): 0 at the baseline, 1 at the floor;
 // nullopt when the baseline is at the floor already (nothing to reduce).

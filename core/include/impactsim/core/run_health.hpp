@@ -23,25 +23,38 @@ inline constexpr double kImpactOffsetFraction = 0.05;   // of L, at least kMinIm
 inline constexpr double kMinImpactOffset = 1.0e-2;      // m
 inline constexpr double kDefaultNullSpeed = 20.0;       // rad/s
 
-// Length of the planned path x_d(t) over [0, duration], m.
-double planned_path_length(const Scenario& scenario);
-// Where the planned path first meets `wall` (it starts in front of it), if it does.
-std::optional<Vec2> planned_contact(const Scenario& scenario, int wall);
-// The same with when, and the planned target (x_d, ẋ_d, ẍ_d) there.
+// Where the planned path first meets a wall, when, and the planned target
+// (x_d, ẋ_d, ẍ_d) there.
 struct PlannedContact {
   double time = 0.0;
   TaskTarget target;
 };
-std::optional<PlannedContact> planned_contact_target(const Scenario& scenario, int wall);
+// The planned path x_d(t) sampled once, at kPathSamples + 1 instants of
+// [0, duration]: every planned-path figure of a run's health and of its
+// impulse floor comes from one of these (a run computes it once).
+struct PlannedPath {
+  double length = 0.0;        // m, the sampled polyline's
+  double farthest = 0.0;      // m from the base, at the farthest sample
+  double farthest_time = 0.0;
+  Vec2 farthest_point = Vec2::Zero();
+  // Per wall: where the path first meets it (it starts in front of it), if it does.
+  std::vector<std::optional<PlannedContact>> contacts;
+};
+PlannedPath plan_path(const Scenario& scenario);
+
 // Warnings the scenario predicts before any step: the planned path beyond
 // the arm's reach (the farthest point and the reach named).
 std::vector<Warning> predicted_warnings(const Scenario& scenario);
+std::vector<Warning> predicted_warnings(const Scenario& scenario, const PlannedPath& plan);
 
 class RunMonitor {
  public:
   RunMonitor() = default;
-  // `torque_limit`: τL per joint as the controller uses it (defaults applied).
-  RunMonitor(const Scenario& scenario, const JointVec& torque_limit);
+  // `torque_limit`: τL per joint as the controller uses it (defaults
+  // applied); `plan`: the scenario's (plan_path), kept. `scenario` must
+  // outlive the monitor.
+  RunMonitor(const Scenario& scenario, const JointVec& torque_limit, PlannedPath plan);
+  const PlannedPath& plan() const { return plan_; }
   // One control period at its start: the actual state (data after
   // compute_all), its command, and whether the tip has hit a wall already.
   void observe(const ArmData& data, const JointVec& theta, const ControlOutput& out, double t,
@@ -62,6 +75,7 @@ class RunMonitor {
     bool base = false;  // the point behind the wall is the base
   };
   const Scenario* scenario_ = nullptr;
+  PlannedPath plan_;
   JointVec torque_limit_;
   std::vector<Tally> link_behind_wall_;  // per wall
   std::vector<Tally> joint_limit_;       // per joint

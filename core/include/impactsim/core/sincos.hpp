@@ -33,16 +33,20 @@ inline void sin_cos(double x, double& s, double& c) {
   const double k = (x * kTwoOverPi + kShift) - kShift;
   const double y = ((x - k * kPio2_1) - k * kPio2_2) - k * kPio2_2t;
   const double z = y * y;
-  // __kernel_sin(y, 0, 0): y + y³·P(z).
-  constexpr double S1 = -1.66666666666666324348e-01, S2 = 8.33333333332248946124e-03,
-                   S3 = -1.98412698298579493134e-04, S4 = 2.75573137070700676789e-06,
-                   S5 = -2.50507602534068634195e-08, S6 = 1.58969099521155010221e-10;
-  const double sin_y = y + y * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-  // __kernel_cos(y, 0): 1 − z/2 + z²·Q(z), the 1 − z/2 split as fdlibm does.
-  constexpr double C1 = 4.16666666666666019037e-02, C2 = -1.38888888888741095749e-03,
-                   C3 = 2.48015872894767294178e-05, C4 = -2.75573143513906633035e-07,
-                   C5 = 2.08757232129817482790e-09, C6 = -1.13596475577881948265e-11;
-  const double r = z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))));
+  // __kernel_sin(y, 0, 0): y + y³·P(z), and __kernel_cos(y, 0): 1 − z/2 +
+  // z²·Q(z), the 1 − z/2 split as fdlibm does. P and Q have the same
+  // degree: Horner's steps on the pair (P, Q) at once, in one SSE2 register
+  // (lane by lane the same operations as two scalar loops: the same bits).
+  typedef double Pair __attribute__((vector_size(16)));
+  const Pair zz = {z, z};
+  Pair pq = {1.58969099521155010221e-10, -1.13596475577881948265e-11};      // S6, C6
+  pq = Pair{-2.50507602534068634195e-08, 2.08757232129817482790e-09} + zz * pq;  // S5, C5
+  pq = Pair{2.75573137070700676789e-06, -2.75573143513906633035e-07} + zz * pq;  // S4, C4
+  pq = Pair{-1.98412698298579493134e-04, 2.48015872894767294178e-05} + zz * pq;  // S3, C3
+  pq = Pair{8.33333333332248946124e-03, -1.38888888888741095749e-03} + zz * pq;  // S2, C2
+  pq = Pair{-1.66666666666666324348e-01, 4.16666666666666019037e-02} + zz * pq;  // S1, C1
+  const double sin_y = y + y * z * pq[0];
+  const double r = z * pq[1];
   const double hz = 0.5 * z, w = 1.0 - hz;
   const double cos_y = w + (((1.0 - w) - hz) + z * r);
   switch (static_cast<long>(k) & 3) {

@@ -5,6 +5,9 @@
 // the stack or inside a reusable workspace: no heap allocation per step.
 #pragma once
 
+#include <cstring>
+#include <type_traits>
+
 #include <Eigen/Core>
 
 namespace impactsim::core {
@@ -26,6 +29,24 @@ using PointList = Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::ColMajor, 2, k
 
 using Vec2 = Eigen::Vector2d;
 using Mat2 = Eigen::Matrix2d;
+
+// dst = src from a compile-time-sized matrix into a fixed-capacity one of
+// the same shape: the size set, and the coefficients copied as one block of
+// the source's size (a few moves, where Eigen's assignment to a runtime size
+// loops). Any other pair: Eigen's assignment.
+template <typename Dst, typename Src>
+void copy_sized(Dst& dst, const Src& src) {
+  if constexpr (Src::SizeAtCompileTime == Eigen::Dynamic || Dst::SizeAtCompileTime != Eigen::Dynamic) {
+    dst = src;
+  } else {
+    static_assert(std::is_same_v<typename Dst::Scalar, double> && std::is_same_v<typename Src::Scalar, double>);
+    static_assert(static_cast<int>(Dst::IsRowMajor) == static_cast<int>(Src::IsRowMajor), "one storage order");
+    static_assert(static_cast<int>(Dst::MaxSizeAtCompileTime) >= static_cast<int>(Src::SizeAtCompileTime),
+                  "room for the source");
+    dst.resize(src.rows(), src.cols());
+    std::memcpy(dst.data(), src.data(), sizeof(double) * Src::SizeAtCompileTime);
+  }
+}
 
 // 90° counter-clockwise rotation: ẑ × v for a planar vector v.
 inline Vec2 perp(const Vec2& v) { return Vec2(-v.y(), v.x()); }
