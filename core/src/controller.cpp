@@ -418,11 +418,14 @@ void Controller::finish_torque(const ArmData& data, const JointVec& theta_dot, C
   for (int i = 0; i < data.n; ++i) {
     if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;
   }
-  out.exceeds_norm_limit = out.tau.squaredNorm() > torque_limit_sq_;
+  // ‖τ‖² once (Eigen's norm() is the root of its squaredNorm(): the same bits).
+  double tau_sq = out.tau.squaredNorm();
+  out.exceeds_norm_limit = tau_sq > torque_limit_sq_;
   if (config_.saturate) {
     out.tau = out.tau.cwiseMax(-config_.torque_limit).cwiseMin(config_.torque_limit);
+    tau_sq = out.tau.squaredNorm();
   }
-  out.tau_norm = out.tau.norm();
+  out.tau_norm = std::sqrt(tau_sq);
 }
 
 void Controller::compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,

@@ -73,13 +73,15 @@ struct Simulator::Impl {
   // impact bounds' tally.
   void record_jump(const ImpactEvent& ev);
   void fail(Failure::Kind kind, std::string quantity, int joint, std::string detail);
-  // False (and the run failed) if some v_i is NaN or infinite; `cause`, if
-  // given, is added to the failure's message.
-  bool check_finite(const char* quantity, const JointVec& v, const char* cause = nullptr) {
-    // x·0 is 0 for finite x and NaN otherwise: one branch for the vector.
+  // False (and the run failed) if some a_i or b_i (of the same size) is
+  // NaN or infinite, naming the first such one; `cause`, if given, is added
+  // to the failure's message.
+  bool check_finite(const char* quantity_a, const JointVec& a, const char* quantity_b, const JointVec& b,
+                    const char* cause = nullptr) {
+    // x·0 is 0 for finite x and NaN otherwise: one branch for both vectors.
     double zero = 0.0;
-    for (int i = 0; i < v.size(); ++i) zero += v[i] * 0.0;
-    return zero == 0.0 || report_non_finite(quantity, v, cause);
+    for (int i = 0; i < a.size(); ++i) zero += a[i] * 0.0 + b[i] * 0.0;
+    return zero == 0.0 || (report_non_finite(quantity_a, a, cause) && report_non_finite(quantity_b, b, cause));
   }
   bool report_non_finite(const char* quantity, const JointVec& v, const char* cause);
   // `h` overrides the period's H (the impact sample is not at the period start).
@@ -299,7 +301,7 @@ bool Simulator::Impl::step(Observer* observer) {
 // checked: σmin(J), finite command and torque, finite H.
 bool Simulator::Impl::control(Vec2& tracking_error) {
   const SimulationConfig& cfg = sc.simulation;
-  if (!check_finite("theta", theta) || !check_finite("theta_dot", theta_dot)) return false;
+  if (!check_finite("theta", theta, "theta_dot", theta_dot)) return false;
   if (!data_at_state) plant->compute_all(theta, theta_dot, data);
   data_at_state = false;
   if (!data.mass_factor.ok()) {
@@ -334,8 +336,7 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
     return false;
   }
   // From a finite state: the command overflowed.
-  if (!check_finite("thdd_command", out.thdd_command, kCommandBlewUp) || !check_finite("tau", out.tau, kCommandBlewUp))
-    return false;
+  if (!check_finite("thdd_command", out.thdd_command, "tau", out.tau, kCommandBlewUp)) return false;
   if (!std::isfinite(out.h)) {
     fail(Failure::Kind::non_finite, "h", -1, "non-finite H = " + fmt(out.h));
     return false;
@@ -380,8 +381,7 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
     at_period_start = false;
     advance(theta, theta_dot, acc0, p.time, p.remaining, th_new, thd_new);
     // From a finite state and control: the integration itself blew up.
-    if (!check_finite("theta", th_new, kIntegrationBlewUp) || !check_finite("theta_dot", thd_new, kIntegrationBlewUp))
-      return false;
+    if (!check_finite("theta", th_new, "theta_dot", thd_new, kIntegrationBlewUp)) return false;
     double hit_h = p.remaining;
     // Under a zero-order hold, the tip at the period's end from the
     // workspace there, which the next period's control then reuses (the

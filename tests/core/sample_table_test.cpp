@@ -61,5 +61,85 @@ TEST(SampleTable, RowsComeBackAsTheyWentIn) {
   EXPECT_TRUE(std::isnan(table.row(1).kappa_max)) << "none: NaN";
 }
 
+
+// A row of dof 2 whose every value is `base` plus its place in the row.
+Sample numbered(double base) {
+  Sample s;
+  s.t = base;
+  s.theta = JointVec::Constant(2, base + 1);
+  s.theta_dot = JointVec::Constant(2, base + 2);
+  s.theta_ddot = JointVec::Constant(2, base + 3);
+  s.tau = JointVec::Constant(2, base + 4);
+  s.x = Vec2(base + 5, base + 6);
+  s.xdot = Vec2(base + 7, base + 8);
+  s.x_desired = Vec2(base + 9, base + 10);
+  s.h = base + 11;
+  s.kappa = base + 12;
+  s.kappa_max = base + 13;
+  s.terms = static_cast<TermSet>(static_cast<std::size_t>(base) % kTermSetCount);
+  s.tau_norm = base + 14;
+  return s;
+}
+
+void expect_numbered(const SampleTable& table, std::size_t rows) {
+  ASSERT_EQ(table.size(), rows);
+  for (std::size_t i = 0; i < rows; ++i) {
+    const double base = 100.0 * static_cast<double>(i);
+    const Sample want = numbered(base), got = table.at(i);
+    EXPECT_EQ(got.t, want.t) << i;
+    EXPECT_EQ(got.theta, want.theta) << i;
+    EXPECT_EQ(got.theta_dot, want.theta_dot) << i;
+    EXPECT_EQ(got.theta_ddot, want.theta_ddot) << i;
+    EXPECT_EQ(got.tau, want.tau) << i;
+    EXPECT_EQ(got.x, want.x) << i;
+    EXPECT_EQ(got.xdot, want.xdot) << i;
+    EXPECT_EQ(got.x_desired, want.x_desired) << i;
+    EXPECT_EQ(got.h, want.h) << i;
+    EXPECT_EQ(got.kappa, want.kappa) << i;
+    EXPECT_EQ(got.kappa_max, want.kappa_max) << i;
+    EXPECT_EQ(got.terms, want.terms) << i;
+    EXPECT_EQ(got.tau_norm, want.tau_norm) << i;
+  }
+}
+
+// Rows beyond the reservation grow the table, keeping every row; a copy
+// holds the same rows and grows on its own; a move leaves an empty table
+// that takes rows again.
+TEST(SampleTable, GrowsCopiesAndMovesEveryRow) {
+  SampleTable table;
+  table.reset(2, 3);
+  for (int i = 0; i < 40; ++i) table.append(numbered(100.0 * i));
+  expect_numbered(table, 40);
+
+  SampleTable copy(table);
+  expect_numbered(copy, 40);
+  copy.append(numbered(4000.0));
+  expect_numbered(copy, 41);
+  expect_numbered(table, 40);  // the original is its own
+  SampleTable assigned;
+  assigned = table;
+  expect_numbered(assigned, 40);
+  assigned = SampleTable();
+  EXPECT_EQ(assigned.size(), 0u);
+
+  SampleTable moved(std::move(table));
+  expect_numbered(moved, 40);
+  EXPECT_EQ(table.size(), 0u);  // NOLINT(bugprone-use-after-move): the moved-from state is specified
+  table.reset(2, 0);
+  table.append(numbered(0.0));
+  expect_numbered(table, 1);
+  SampleTable target;
+  target = std::move(moved);
+  expect_numbered(target, 40);
+  EXPECT_EQ(moved.size(), 0u);  // NOLINT(bugprone-use-after-move)
+
+  // An empty copy, and reset to another dof, start over.
+  const SampleTable empty_copy(SampleTable{});
+  EXPECT_EQ(empty_copy.size(), 0u);
+  target.reset(3, 1);
+  EXPECT_EQ(target.size(), 0u);
+  EXPECT_EQ(target.dof(), 3);
+}
+
 }  // namespace
 }  // namespace impactsim::core

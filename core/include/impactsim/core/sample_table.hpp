@@ -2,8 +2,9 @@
 #pragma once
 
 #include <cstdint>
+#include <cstring>
+#include <memory>
 #include <optional>
-#include <vector>
 
 #include "impactsim/core/null_space_terms.hpp"
 #include "impactsim/core/types.hpp"
@@ -22,9 +23,19 @@ struct Sample {
 };
 
 // Samples stored column by column, reserved up front, so recording them
-// never allocates inside the step loop.
+// never allocates inside the step loop: a row within the reservation is one
+// capacity check and its values' stores.
 class SampleTable {
  public:
+  SampleTable() = default;
+  SampleTable(const SampleTable& o) { copy_from(o); }
+  SampleTable& operator=(const SampleTable& o) {
+    if (this != &o) copy_from(o);
+    return *this;
+  }
+  SampleTable(SampleTable&& o) noexcept { *this = std::move(o); }
+  SampleTable& operator=(SampleTable&& o) noexcept;
+
   void reset(int dof, std::size_t capacity);
   void append(const Sample& s);
   Sample at(std::size_t i) const;
@@ -38,18 +49,38 @@ class SampleTable {
     const double* task;    // 6
   };
   Row row(std::size_t i) const {
-    return Row{t_[i],      h_[i],      kappa_[i], kappa_max_[i], tau_norm_[i], terms_[i],
-               joint_.data() + i * 4 * static_cast<std::size_t>(dof_), task_.data() + i * 6};
+    return Row{t_.data[i], h_.data[i], kappa_.data[i], kappa_max_.data[i], tau_norm_.data[i], terms_.data[i],
+               joint_.data.get() + i * joint_width(), task_.data.get() + i * kTaskWidth};
   }
-  std::size_t size() const { return t_.size(); }
+  std::size_t size() const { return size_; }
   int dof() const { return dof_; }
 
  private:
+  // One column's storage: its capacity allocated but not touched (new T[]
+  // of a trivial T leaves it uninitialised), so that reserving a run's rows
+  // costs no page until a row is written; rows are counted by the table.
+  template <typename T>
+  struct Column {
+    std::unique_ptr<T[]> data;
+    // The first `keep` values into new storage of `capacity` values.
+    void reallocate(std::size_t keep, std::size_t capacity) {
+      std::unique_ptr<T[]> fresh(new T[capacity]);
+      if (keep > 0) std::memcpy(fresh.get(), data.get(), keep * sizeof(T));
+      data = std::move(fresh);
+    }
+  };
+  // Values per row of the joint block (θ, θ̇, θ̈, τ) and of the task block.
+  std::size_t joint_width() const { return 4 * static_cast<std::size_t>(dof_); }
+  static constexpr std::size_t kTaskWidth = 6;
+  void reallocate(std::size_t capacity);
+  void copy_from(const SampleTable& o);
+
   int dof_ = 0;
-  std::vector<double> t_, h_, kappa_, kappa_max_, tau_norm_;  // kappa_max_: NaN = none
-  std::vector<TermSet> terms_;
-  std::vector<double> joint_;        // 4·dof per row: θ, θ̇, θ̈, τ
-  std::vector<double> task_;         // 6 per row: x, ẋ, x_d
+  std::size_t size_ = 0, capacity_ = 0;
+  Column<double> t_, h_, kappa_, kappa_max_, tau_norm_;  // kappa_max_: NaN = none
+  Column<TermSet> terms_;
+  Column<double> joint_;  // joint_width() per row: θ, θ̇, θ̈, τ
+  Column<double> task_;   // 6 per row: x, ẋ, x_d
 };
 
 }  // namespace impactsim::core
