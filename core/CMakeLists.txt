@@ -4,7 +4,6 @@
 # the sample table, the simulator, the paper's scenario and state evaluation.
 add_library(impactsim_core
   src/arm.cpp
-  src/plant.cpp
   src/impact.cpp
   src/impulse_floor.cpp
   src/trajectory.cpp

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/LU>
 
@@ -61,11 +63,14 @@ class SizedController final : public Controller::Sized {
     }
   }
 
+  // The algorithm on a workspace and output of its own size
+  // (Controller::compute_sized: the simulator's loop at this size).
+  void run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot, const Vec2& tip,
+           const TaskTarget& target, ControlOutputT<N>& out);
+
  private:
   void generalized_inverse(const Context& c, const ArmDataT<N>& data, const Mat2& gram);
   void add_terms(const Context& c, const ArmDataT<N>& data, ControlOutputT<N>& out);
-  void run(const Context& c, const ArmDataT<N>& data, const Vec& theta_dot, const Vec2& tip,
-           const TaskTarget& target, ControlOutputT<N>& out);
 
   std::optional<ArmDataT<N>> data_;  // the fixed size's copy (none when N = Dynamic)
   ControlOutputT<N> out_;            // its output (unused when N = Dynamic)
@@ -187,6 +192,12 @@ Controller::Controller(const ArmModel& model, const ControllerConfig& config,
     if (any && 2 * n + 2 <= 2 * kMaxJoints) readiness_ = readiness;
   }
   const bool fixed = path == DynamicsPath::fastest;
+  size_ = fixed && n >= kMinFixedJoints && n <= kMaxFixedJoints ? n : Eigen::Dynamic;
+  // The QPs run on the generic workspace: a fixed-size loop copies there.
+  if (size_ != Eigen::Dynamic && (config_.torque_qp || readiness_)) {
+    qp_data_ = std::make_unique<ArmData>(model);
+    qp_out_ = std::make_unique<ControlOutput>();
+  }
   switch (fixed ? n : 0) {
 #define IMPACTSIM_CONTROLLER_SIZE(N)                               \
   case N:                                                          \
@@ -434,6 +445,52 @@ void Controller::compute(const ArmData& data, const JointVec& theta_dot, const V
   sized_->compute(c, data, theta_dot, tip, target, out);
   finish_torque(data, theta_dot, out);
 }
+
+template <int N>
+void Controller::compute_sized(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta_dot,
+                               const Vec2& tip, const TaskTarget& target, ControlOutputT<N>& out) {
+  if constexpr (N == Eigen::Dynamic) {
+    compute(data, theta_dot, tip, target, out);
+  } else {
+    if (size_ != N)
+      throw std::logic_error("Controller::compute_sized<" + std::to_string(N) + "> on a controller of size " +
+                             std::to_string(size_));
+    const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr};
+    static_cast<SizedController<N>&>(*sized_).run(c, data, theta_dot, tip, target, out);
+    if (qp_data_) {
+      // The torque QP and the impact-ready constraints on the generic
+      // workspace, and the output back.
+      qp_data_->assign(data);
+      qp_out_->assign(out);
+      const JointVec qd = theta_dot;
+      finish_torque(*qp_data_, qd, *qp_out_);
+      out.assign(*qp_out_);
+      return;
+    }
+    out.task_over_limit = false;
+    out.joints_over_limit = 0;
+    for (int i = 0; i < N; ++i) {
+      if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;
+    }
+    // ‖τ‖² and the saturation on a JointVec, as finish_torque's: the same
+    // bits on both paths (Eigen's reductions sum in an order of their size).
+    JointVec tau = out.tau;
+    double tau_sq = tau.squaredNorm();
+    out.exceeds_norm_limit = tau_sq > torque_limit_sq_;
+    if (config_.saturate) {
+      tau = tau.cwiseMax(-config_.torque_limit).cwiseMin(config_.torque_limit);
+      tau_sq = tau.squaredNorm();
+      out.tau = tau;
+    }
+    out.tau_norm = std::sqrt(tau_sq);
+  }
+}
+
+#define IMPACTSIM_CONTROLLER_COMPUTE_SIZED(N)                                                              \
+  template void Controller::compute_sized<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, const Vec2&, \
+                                             const TaskTarget&, ControlOutputT<N>&);
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_CONTROLLER_COMPUTE_SIZED)
+#undef IMPACTSIM_CONTROLLER_COMPUTE_SIZED
 
 Controller scenario_controller(const Scenario& s, DynamicsPath path) {
   std::optional<Vec2> normal;

@@ -136,10 +136,11 @@ bool RunMonitor::observe_impact(const ImpactEvent& ev) {
   return over;
 }
 
-void RunMonitor::observe(const ArmData& data, const JointVec& theta, const ControlOutput& out, double t,
-                         bool after_impact) {
+template <int N>
+void RunMonitor::observe(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                         const ControlOutputT<N>& out, double t, bool after_impact) {
   if (scenario_ == nullptr) return;
-  const int n = data.n;
+  const int n = N == Eigen::Dynamic ? data.n : N;
   // Every point of the arm but the tip (whose impacts the model handles):
   // a link crosses a wall iff one of its end points is behind it.
   for (std::size_t w = 0; w < scenario_->walls.size(); ++w) {
@@ -183,6 +184,12 @@ void RunMonitor::observe(const ArmData& data, const JointVec& theta, const Contr
     torque_worst_[static_cast<std::size_t>(i)] = std::max(torque_worst_[static_cast<std::size_t>(i)], ratio);
   }
 }
+
+#define IMPACTSIM_RUN_MONITOR_SIZE(N)                                                                          \
+  template void RunMonitor::observe<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, const ControlOutputT<N>&, \
+                                       double, bool);
+IMPACTSIM_FOR_EACH_ARM_SIZE(IMPACTSIM_RUN_MONITOR_SIZE)
+#undef IMPACTSIM_RUN_MONITOR_SIZE
 
 void RunMonitor::assess(Summary& sum) const {
   if (scenario_ == nullptr) return;

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <optional>
 #include <sstream>
+#include <type_traits>
 
 #include "impactsim/core/controller.hpp"
 #include "impactsim/core/impulse_floor.hpp"
@@ -15,36 +16,75 @@
 
 namespace impactsim::core {
 
+// What Simulator reads, whatever size the run is compiled at.
 struct Simulator::Impl {
-  Impl(const Scenario& s, DynamicsPath path);
+  explicit Impl(const Scenario& s) : sc(s) {}
+  virtual ~Impl() = default;
+  // The run at its size: plant_size() of the arm on `path`.
+  static std::unique_ptr<Impl> make(const Scenario& s, DynamicsPath path);
+
+  virtual bool step(Observer* observer) = 0;
+  virtual bool fixed_size() const = 0;
 
   const Scenario& sc;
+  double t = 0.0;
+  Result result;
+  bool finished = false;
+  RunMonitor monitor;
+
+  // The run-health assessment, once, after the run (it allocates: not in
+  // the step loop).
+  void assess_once() {
+    if (assessed || !finished) return;
+    assessed = true;
+    monitor.assess(result.summary);
+    // The floor of the planned path (cached: a sweep over the controller's
+    // settings computes it once). Not for a scenario that failed validation.
+    const std::optional<Failure>& f = result.summary.failure;
+    if (!f || f->kind != Failure::Kind::invalid_scenario) result.summary.impulse_floor = impulse_floor(sc, monitor.plan());
+  }
+  bool assessed = false;
+};
+
+namespace {
+
+// One run at size N (a compile-time joint count, or Eigen::Dynamic): its
+// state, workspaces and control output all of that size.
+template <int N>
+struct Loop final : Simulator::Impl {
+  using Vec = typename ArmSizes<N>::Vec;
+  using Data = ArmDataT<N>;
+  using Output = ControlOutputT<N>;
+
+  Loop(const Scenario& s, DynamicsPath path);
+  bool step(Observer* observer) override;
+  bool fixed_size() const override { return N != Eigen::Dynamic; }
+
   const ArmModel& model;
   const int n;
-  ArmData data;
+  Data data;
   // `data` is already at (θ, θ̇) (compute_all at the period's end, for the
   // tip): the next period's control need not compute it again.
   bool data_at_state = false;
-  ArmData probe_data;  // the hold prediction's mid-period state
-  std::unique_ptr<Plant> plant;
+  Data probe_data;  // the hold prediction's mid-period state
+  PlantT<N> plant;
   std::optional<Controller> controller;
-  ControlOutput out;        // the period's control, held under zoh
-  ControlOutput stage_out;  // per_stage evaluations
+  Output out;        // the period's control, held under zoh
+  Output stage_out;  // per_stage evaluations
   Vec2 start_point = Vec2::Zero();
   std::int64_t k = 0;          // control period index
   std::int64_t periods = 0;    // K: periods to reach the duration
-  double t = 0.0;
-  JointVec theta, theta_dot;
+  Vec theta, theta_dot;
   std::vector<bool> resting;   // per wall: tip left on it by a rebound
-  Result result;
-  bool finished = false;
   Sample sample;
   // Integrator scratch.
-  JointVec previous_acc;  // θ̈ at the previous period's start (hold prediction)
+  Vec previous_acc;  // θ̈ at the previous period's start (hold prediction)
   bool predict_hold = false;
-  JointVec acc0, acc, th_new, thd_new, th_probe, thd_probe;
+  Vec acc0, acc, th_new, thd_new, th_probe, thd_probe;
+  // The impact model on the generic workspace (an impact is rare): the
+  // same bits on every path.
+  ArmData impact_data;
   Vec2 period_target = Vec2::Zero();  // x_d at the period's start (control())
-  RunMonitor monitor;
 
   // Where the integration of one control period stands: it is split at
   // every impact.
@@ -55,7 +95,6 @@ struct Simulator::Impl {
   };
   enum class ImpactOutcome { ended, period_done, go_on };
 
-  bool step(Observer* observer);
   // The phases of a step, in order.
   bool control(Vec2& tracking_error);
   void record_statistics(const Vec2& tracking_error);
@@ -76,43 +115,33 @@ struct Simulator::Impl {
   // False (and the run failed) if some a_i or b_i (of the same size) is
   // NaN or infinite, naming the first such one; `cause`, if given, is added
   // to the failure's message.
-  bool check_finite(const char* quantity_a, const JointVec& a, const char* quantity_b, const JointVec& b,
+  bool check_finite(const char* quantity_a, const Vec& a, const char* quantity_b, const Vec& b,
                     const char* cause = nullptr) {
     // x·0 is 0 for finite x and NaN otherwise: one branch for both vectors.
     double zero = 0.0;
     for (int i = 0; i < a.size(); ++i) zero += a[i] * 0.0 + b[i] * 0.0;
     return zero == 0.0 || (report_non_finite(quantity_a, a, cause) && report_non_finite(quantity_b, b, cause));
   }
-  bool report_non_finite(const char* quantity, const JointVec& v, const char* cause);
+  bool report_non_finite(const char* quantity, const Vec& v, const char* cause);
   // `h` overrides the period's H (the impact sample is not at the period start).
   // `x_desired`: x_d at `time`, where the caller has it.
-  void record_sample(double time, const JointVec& th, const JointVec& thd, const JointVec& thdd,
+  void record_sample(double time, const Vec& th, const Vec& thd, const Vec& thdd,
                      std::optional<double> h = std::nullopt, const Vec2* x_desired = nullptr);
   // θ̈ at an integrator stage under the per-stage hold: the controller
   // evaluated at the stage's state.
-  void stage_acceleration(const JointVec& th, const JointVec& thd, double time, JointVec& a);
+  void stage_acceleration(const Vec& th, const Vec& thd, double time, Vec& a);
   // Integrates (θ, θ̇) from `time` over h; the acceleration at the start (a0)
   // is passed in so that root finding reuses it.
-  void advance(const JointVec& th, const JointVec& thd, const JointVec& a0, double time, double h,
-               JointVec& th_out, JointVec& thd_out);
+  void advance(const Vec& th, const Vec& thd, const Vec& a0, double time, double h,
+               Vec& th_out, Vec& thd_out);
   void finish(EndReason reason) {
     finished = true;
     result.summary.end_reason = reason;
     result.summary.end_time = t;
   }
-  // The run-health assessment, once, after the run (it allocates: not in
-  // the step loop).
-  void assess_once() {
-    if (assessed || !finished) return;
-    assessed = true;
-    monitor.assess(result.summary);
-    // The floor of the planned path (cached: a sweep over the controller's
-    // settings computes it once). Not for a scenario that failed validation.
-    const std::optional<Failure>& f = result.summary.failure;
-    if (!f || f->kind != Failure::Kind::invalid_scenario) result.summary.impulse_floor = impulse_floor(sc, monitor.plan());
-  }
-  bool assessed = false;
 };
+
+}  // namespace
 
 namespace {
 
@@ -131,6 +160,17 @@ constexpr const char* kCommandBlewUp =
 // within 1e-12 s, so a smooth path is within nm of the wall.
 constexpr double kOnWallTolerance = 1.0e-6;
 
+// ‖v‖ summed as a JointVec's (Eigen's reductions sum in an order that
+// depends on the size type): the same bits on every path.
+template <typename V>
+double joint_norm(const V& v) {
+  if constexpr (std::is_same_v<V, JointVec>) {
+    return v.norm();
+  } else {
+    return JointVec(v).norm();
+  }
+}
+
 // The workspace is sized before validation; an arm too large for the
 // fixed-capacity types gets a stand-in and the run ends invalid before any step.
 const ArmModel& sizable(const ArmModel& arm) {
@@ -144,13 +184,15 @@ constexpr std::size_t kMaxReservedImpacts = 1024;
 
 }  // namespace
 
-Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
-    : sc(s),
+template <int N>
+Loop<N>::Loop(const Scenario& s, DynamicsPath path)
+    : Impl(s),
       model(s.arm),
       n(s.arm.dof()),
       data(sizable(s.arm)),
       probe_data(sizable(s.arm)),
-      plant(Plant::make(sizable(s.arm), path)) {
+      plant(sizable(s.arm)),
+      impact_data(sizable(s.arm)) {
   Summary& sum = result.summary;
   sum.redundant = model.redundant();
   if (!sum.redundant)
@@ -173,7 +215,7 @@ Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
   controller.emplace(scenario_controller(s, path));
   theta = s.theta0;
   theta_dot = s.theta_dot0.size() == n ? s.theta_dot0 : JointVec::Zero(n);
-  previous_acc = JointVec::Zero(n);
+  previous_acc = Vec::Zero(n);
   predict_hold = controller->config().hold_prediction && s.simulation.control_hold == ControlHold::zoh;
   start_point = tip_position(model, theta);
   periods = static_cast<std::int64_t>(std::ceil(s.simulation.duration / s.simulation.dt - 1e-9));
@@ -190,11 +232,12 @@ Simulator::Impl::Impl(const Scenario& s, DynamicsPath path)
   for (Warning& w : predicted_warnings(s, plan)) sum.warnings.push_back(std::move(w));
   monitor = RunMonitor(s, controller->config().torque_limit, std::move(plan));
   sum.torque_limit_norm = controller->config().torque_limit.norm();
-  for (JointVec* v : {&acc0, &acc, &th_new, &thd_new, &th_probe, &thd_probe})
+  for (Vec* v : {&acc0, &acc, &th_new, &thd_new, &th_probe, &thd_probe})
     v->setZero(n);
 }
 
-void Simulator::Impl::fail(Failure::Kind kind, std::string quantity, int joint,
+template <int N>
+void Loop<N>::fail(Failure::Kind kind, std::string quantity, int joint,
                            std::string detail) {
   Failure f;
   f.kind = kind;
@@ -210,7 +253,8 @@ void Simulator::Impl::fail(Failure::Kind kind, std::string quantity, int joint,
   finish(EndReason::failed);
 }
 
-bool Simulator::Impl::report_non_finite(const char* quantity, const JointVec& v, const char* cause) {
+template <int N>
+bool Loop<N>::report_non_finite(const char* quantity, const Vec& v, const char* cause) {
   for (int i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) {
       fail(Failure::Kind::non_finite, quantity, i,
@@ -222,15 +266,16 @@ bool Simulator::Impl::report_non_finite(const char* quantity, const JointVec& v,
   return true;
 }
 
-void Simulator::Impl::stage_acceleration(const JointVec& th, const JointVec& thd, double time,
-                                         JointVec& a) {
-  plant->compute_all(th, thd, data);
-  controller->compute(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
-  plant->forward_dynamics(data, stage_out.tau, a);
+template <int N>
+void Loop<N>::stage_acceleration(const Vec& th, const Vec& thd, double time, Vec& a) {
+  plant.compute_all(th, thd, data);
+  controller->compute_sized<N>(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
+  plant.forward_dynamics(data, stage_out.tau, a);
 }
 
-void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const JointVec& a0,
-                              double time, double h, JointVec& th_out, JointVec& thd_out) {
+template <int N>
+void Loop<N>::advance(const Vec& th, const Vec& thd, const Vec& a0, double time, double h, Vec& th_out,
+                      Vec& thd_out) {
   if (sc.simulation.integrator == Integrator::semi_implicit_euler) {
     thd_out = thd + h * a0;
     th_out = th + h * thd_out;
@@ -239,26 +284,29 @@ void Simulator::Impl::advance(const JointVec& th, const JointVec& thd, const Joi
   // Classical RK4 on (θ, θ̇): under a zero-order hold, all of it in the
   // plant; per stage, with the controller in every stage.
   if (sc.simulation.control_hold == ControlHold::zoh) {
-    plant->rk4(th, thd, a0, out.tau, h, th_out, thd_out);
+    plant.rk4(th, thd, a0, out.tau, h, th_out, thd_out);
     return;
   }
   rk4_step(
       th, thd, a0, h,
-      [&](const JointVec& th_s, const JointVec& thd_s, double s, JointVec& a) {
+      [&](const Vec& th_s, const Vec& thd_s, double s, Vec& a) {
         stage_acceleration(th_s, thd_s, time + s * h, a);
       },
       th_out, thd_out);
 }
 
-void Simulator::Impl::record_sample(double time, const JointVec& th, const JointVec& thd,
-                                    const JointVec& thdd, std::optional<double> h, const Vec2* x_desired) {
+template <int N>
+void Loop<N>::record_sample(double time, const Vec& th, const Vec& thd, const Vec& thdd, std::optional<double> h,
+                            const Vec2* x_desired) {
   sample.t = time;
   sample.theta = th;
   sample.theta_dot = thd;
   sample.theta_ddot = thdd;
   sample.tau = out.tau;
   sample.x = data.joints.col(n);
-  sample.xdot = data.jacobian * thd;
+  // As the generic path multiplies (Eigen sums a product in an order of
+  // its size types): the same bits on every path.
+  sample.xdot = TaskJointMat(data.jacobian) * JointVec(thd);
   sample.x_desired = x_desired ? *x_desired : sc.trajectory.at(time, start_point).x;
   sample.h = h.value_or(out.h);
   sample.kappa = out.kappa;
@@ -268,7 +316,8 @@ void Simulator::Impl::record_sample(double time, const JointVec& th, const Joint
   result.samples.append(sample);
 }
 
-bool Simulator::Impl::step(Observer* observer) {
+template <int N>
+bool Loop<N>::step(Observer* observer) {
   if (finished) return false;
   if (observer && observer->stop_requested()) {
     finish(EndReason::cancelled);
@@ -278,7 +327,7 @@ bool Simulator::Impl::step(Observer* observer) {
   if (!control(tracking_error)) return false;
 
   // θ̈ at the period start: the sample's and the integrator's first stage.
-  plant->forward_dynamics(data, out.tau, acc0);
+  plant.forward_dynamics(data, out.tau, acc0);
   previous_acc = acc0;
   const bool last = k >= periods;
   if (k % sc.simulation.sample_every == 0 || last) {
@@ -299,10 +348,11 @@ bool Simulator::Impl::step(Observer* observer) {
 
 // The period's control at its start (or, with hold prediction, at mid-period),
 // checked: σmin(J), finite command and torque, finite H.
-bool Simulator::Impl::control(Vec2& tracking_error) {
+template <int N>
+bool Loop<N>::control(Vec2& tracking_error) {
   const SimulationConfig& cfg = sc.simulation;
   if (!check_finite("theta", theta, "theta_dot", theta_dot)) return false;
-  if (!data_at_state) plant->compute_all(theta, theta_dot, data);
+  if (!data_at_state) plant.compute_all(theta, theta_dot, data);
   data_at_state = false;
   if (!data.mass_factor.ok()) {
     fail(Failure::Kind::non_finite, "mass_matrix", -1, "mass matrix not positive definite");
@@ -322,12 +372,12 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
     for (int pass = 0; pass < 2; ++pass) {
       th_probe = theta + half * theta_dot + (0.5 * half * half) * acc;
       thd_probe = theta_dot + half * acc;
-      plant->compute_all(th_probe, thd_probe, probe_data);
-      controller->compute(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
-      if (pass == 0) plant->forward_dynamics(data, out.tau, acc);
+      plant.compute_all(th_probe, thd_probe, probe_data);
+      controller->compute_sized<N>(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
+      if (pass == 0) plant.forward_dynamics(data, out.tau, acc);
     }
   } else {
-    controller->compute(data, theta_dot, data.joints.col(n), target, out);
+    controller->compute_sized<N>(data, theta_dot, data.joints.col(n), target, out);
   }
   if (out.sigma_min < cfg.singular_threshold) {
     fail(Failure::Kind::singular, "sigma_min(J)", -1,
@@ -347,7 +397,8 @@ bool Simulator::Impl::control(Vec2& tracking_error) {
 
 // Statistics of the torque applied over this period: before the first
 // impact, and after it, each its own window.
-void Simulator::Impl::record_statistics(const Vec2& tracking_error) {
+template <int N>
+void Loop<N>::record_statistics(const Vec2& tracking_error) {
   Summary& sum = result.summary;
   ++sum.steps;
   const bool after_impact = sum.impact_count > 0;
@@ -355,7 +406,7 @@ void Simulator::Impl::record_statistics(const Vec2& tracking_error) {
     sum.peak_abs_tau = sum.peak_abs_tau.cwiseMax(out.tau.cwiseAbs());
     sum.peak_tau_norm = std::max(sum.peak_tau_norm, out.tau_norm);
     sum.max_tracking_error = std::max(sum.max_tracking_error, tracking_error.norm());
-    sum.max_null_speed = std::max(sum.max_null_speed, out.thetadot_null.norm());
+    sum.max_null_speed = std::max(sum.max_null_speed, joint_norm(out.thetadot_null));
     if (out.exceeds_norm_limit) ++sum.norm_limit_exceedances;
     if (out.joints_over_limit > 0) ++sum.joint_limit_exceedances;
   } else {
@@ -368,14 +419,15 @@ void Simulator::Impl::record_statistics(const Vec2& tracking_error) {
 }
 
 // Integrates the period, splitting it at every impact. False if the run ended.
-bool Simulator::Impl::integrate_period(Observer* observer) {
+template <int N>
+bool Loop<N>::integrate_period(Observer* observer) {
   Period p;
   p.time = t;
   p.remaining = sc.simulation.dt;
   p.tip = data.joints.col(n);
   bool at_period_start = true;
   while (true) {
-    if (!at_period_start) plant->forward_dynamics(data, out.tau, acc0);
+    if (!at_period_start) plant.forward_dynamics(data, out.tau, acc0);
     if (sc.simulation.control_hold == ControlHold::per_stage && !at_period_start)
       stage_acceleration(theta, theta_dot, p.time, acc0);
     at_period_start = false;
@@ -391,10 +443,10 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
     const bool zoh = sc.simulation.control_hold == ControlHold::zoh;
     Vec2 tip_end;
     if (zoh) {
-      plant->compute_all(th_new, thd_new, data);
+      plant.compute_all(th_new, thd_new, data);
       tip_end = data.joints.col(n);
     } else {
-      tip_end = plant->tip(th_new);
+      tip_end = plant.tip(th_new);
     }
     const int hit = first_crossing(p, tip_end, hit_h);
     if (hit < 0) {
@@ -412,7 +464,8 @@ bool Simulator::Impl::integrate_period(Observer* observer) {
   }
 }
 
-int Simulator::Impl::first_crossing(const Period& p, const Vec2& tip_end, double& hit_h) {
+template <int N>
+int Loop<N>::first_crossing(const Period& p, const Vec2& tip_end, double& hit_h) {
   // A wall the tip was left on by a rebound is "resting": it must get out
   // before it can hit again, and is judged only if no other wall cuts this
   // interval short.
@@ -423,7 +476,7 @@ int Simulator::Impl::first_crossing(const Period& p, const Vec2& tip_end, double
     if (resting[w] || d_end >= 0.0) continue;
     auto distance_at = [&](double h) {
       advance(theta, theta_dot, acc0, p.time, h, th_probe, thd_probe);
-      return wall.signed_distance(plant->tip(th_probe));
+      return wall.signed_distance(plant.tip(th_probe));
     };
     const double h = locate_crossing(distance_at, 0.0, wall.signed_distance(p.tip), p.remaining,
                                      d_end, kImpactTimeTolerance);
@@ -435,7 +488,8 @@ int Simulator::Impl::first_crossing(const Period& p, const Vec2& tip_end, double
   return hit;
 }
 
-bool Simulator::Impl::settle_resting_walls(const Period& p, const Vec2& tip_end) {
+template <int N>
+bool Loop<N>::settle_resting_walls(const Period& p, const Vec2& tip_end) {
   for (std::size_t w = 0; w < sc.walls.size(); ++w) {
     if (!resting[w]) continue;
     const double d_end = sc.walls[w].signed_distance(tip_end);
@@ -452,7 +506,8 @@ bool Simulator::Impl::settle_resting_walls(const Period& p, const Vec2& tip_end)
 
 // The impact state, eq. 27 and eq. 20; then stop, sustained contact, or
 // rebound and go on with the rest of the period.
-Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hit_h, Period& p,
+template <int N>
+typename Loop<N>::ImpactOutcome Loop<N>::impact(int wall_index, double hit_h, Period& p,
                                                        Observer* observer) {
   const SimulationConfig& cfg = sc.simulation;
   Summary& sum = result.summary;
@@ -463,9 +518,10 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   p.remaining -= hit_h;
   t = p.time;
   const Wall& wall = sc.walls[static_cast<std::size_t>(wall_index)];
-  plant->compute_all(theta, theta_dot, data);
+  plant.compute_all(theta, theta_dot, data);
+  impact_data.assign(data);
   ImpactModel im;
-  impact_model(model, data, wall.normal, im);
+  impact_model(model, impact_data, wall.normal, im);
   ImpactEvent ev;
   ev.wall = wall_index;
   ev.step = k;
@@ -473,7 +529,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   ev.theta = theta;
   ev.theta_dot = theta_dot;
   ev.x = data.joints.col(n);
-  ev.xdot = data.jacobian * theta_dot;
+  ev.xdot = impact_data.jacobian * ev.theta_dot;
   p.tip = ev.x;
   // A located crossing must be on the wall with the tip moving into it.
   // When the step has diverged (huge gains or kappa), the integrated path
@@ -486,7 +542,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
       fail(Failure::Kind::diverged, "impact", -1,
            "the integration diverged: wall " + std::to_string(wall_index) + " was crossed during the period, "
            "but at the located instant the tip is " + fmt(gap) + " m from it, moving at " + fmt(approach) +
-           " m/s into it (|theta_dot| = " + fmt(theta_dot.norm()) +
+           " m/s into it (|theta_dot| = " + fmt(ev.theta_dot.norm()) +
            " rad/s); lower controller.kappa (or kappa_mode: bounded), the gains or simulation.dt");
       return ImpactOutcome::ended;
     }
@@ -496,7 +552,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   ev.effective_mass = 1.0 / im.h;
   ev.delta_theta_dot = velocity_jump(im, ev.impulse);
   ev.theta_dot_after = theta_dot + ev.delta_theta_dot;
-  ev.joint_impulse = data.jacobian.transpose() * wall.normal * ev.impulse;
+  ev.joint_impulse = impact_data.jacobian.transpose() * wall.normal * ev.impulse;
   record_jump(ev);
   ++sum.impact_count;
   if (!sum.first_impact) sum.first_impact = ev;
@@ -504,7 +560,7 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   if (observer) observer->on_impact(ev);
 
   if (cfg.on_impact == OnImpact::stop) {
-    plant->forward_dynamics(data, out.tau, acc);
+    plant.forward_dynamics(data, out.tau, acc);
     record_sample(p.time, theta, theta_dot, acc, ev.h);
     if (observer) observer->on_sample(sample);
     finish(EndReason::impact);
@@ -518,11 +574,12 @@ Simulator::Impl::ImpactOutcome Simulator::Impl::impact(int wall_index, double hi
   theta_dot += ev.delta_theta_dot;  // eq. 20
   resting[static_cast<std::size_t>(wall_index)] = true;
   if (p.remaining <= 0.0) return ImpactOutcome::period_done;
-  plant->compute_all(theta, theta_dot, data);
+  plant.compute_all(theta, theta_dot, data);
   return ImpactOutcome::go_on;
 }
 
-void Simulator::Impl::record_jump(const ImpactEvent& ev) {
+template <int N>
+void Loop<N>::record_jump(const ImpactEvent& ev) {
   Summary& sum = result.summary;
   if (sum.peak_abs_delta_theta_dot.size() != n) {
     sum.peak_abs_delta_theta_dot = JointVec::Zero(n);
@@ -535,8 +592,28 @@ void Simulator::Impl::record_jump(const ImpactEvent& ev) {
   if (monitor.observe_impact(ev)) ++sum.impact_limit_exceedances;
 }
 
-Simulator::Simulator(const Scenario& scenario, DynamicsPath path)
-    : impl_(std::make_unique<Impl>(scenario, path)) {}
+std::unique_ptr<Simulator::Impl> Simulator::Impl::make(const Scenario& s, DynamicsPath path) {
+  // An arm beyond the fixed capacity runs (to its validation failure) on
+  // the generic path's stand-in workspace.
+  const int size = s.arm.dof() <= kMaxJoints ? plant_size(s.arm, path) : Eigen::Dynamic;
+  switch (size) {
+#define IMPACTSIM_LOOP_SIZE(N) \
+  case N:                      \
+    return std::make_unique<Loop<N>>(s, path);
+    IMPACTSIM_LOOP_SIZE(2)
+    IMPACTSIM_LOOP_SIZE(3)
+    IMPACTSIM_LOOP_SIZE(4)
+    IMPACTSIM_LOOP_SIZE(5)
+    IMPACTSIM_LOOP_SIZE(6)
+    IMPACTSIM_LOOP_SIZE(7)
+#undef IMPACTSIM_LOOP_SIZE
+    default:
+      return std::make_unique<Loop<Eigen::Dynamic>>(s, path);
+  }
+  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
+}
+
+Simulator::Simulator(const Scenario& scenario, DynamicsPath path) : impl_(Impl::make(scenario, path)) {}
 Simulator::~Simulator() = default;
 Simulator::Simulator(Simulator&&) noexcept = default;
 Simulator& Simulator::operator=(Simulator&&) noexcept = default;
@@ -558,9 +635,7 @@ Result Simulator::take_result() {
   return std::move(impl_->result);
 }
 
-bool Simulator::fixed_size_dynamics() const {
-  return impl_->plant->fixed_size() && (!impl_->controller || impl_->controller->fixed_size());
-}
+bool Simulator::fixed_size_dynamics() const { return impl_->fixed_size(); }
 
 Result simulate(const Scenario& scenario, Observer* observer, DynamicsPath path) {
   Simulator sim(scenario, path);

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <set>
+#include <stdexcept>
+#include <type_traits>
 
 #include <Eigen/LU>
 
@@ -390,6 +392,86 @@ TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
                             {a.kappa_bound.c, b.kappa_bound.c}, {a.tracking_error.x(), b.tracking_error.x()},
                             {a.tracking_error.y(), b.tracking_error.y()}})
           EXPECT_TRUE(same(x, y)) << x << " against " << y;
+      }
+    }
+  }
+}
+
+// f(std::integral_constant<int, N>) for a controller of n = 2…7 joints.
+template <typename F>
+void at_fixed_size(int n, F&& f) {
+  switch (n) {
+    case 2: f(std::integral_constant<int, 2>{}); break;
+    case 3: f(std::integral_constant<int, 3>{}); break;
+    case 4: f(std::integral_constant<int, 4>{}); break;
+    case 5: f(std::integral_constant<int, 5>{}); break;
+    case 6: f(std::integral_constant<int, 6>{}); break;
+    case 7: f(std::integral_constant<int, 7>{}); break;
+    default: FAIL() << n << " joints have no fixed size";
+  }
+  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
+}
+
+// compute_sized<N> on a workspace and output of the controller's own size
+// (the simulator's loop) gives compute()'s output to the bit, with and
+// without the torque QP (whose part runs on generic copies), saturation
+// and the impact-ready constraints; at another size it refuses.
+TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
+  std::mt19937 rng(11);
+  for (int n = kMinFixedJoints; n <= kMaxFixedJoints; ++n) {
+    for (Preset p : {Preset::baseline, Preset::proposed, Preset::robust, Preset::qp}) {
+      for (bool tight : {false, true}) {
+        SCOPED_TRACE(std::to_string(n) + " joints, preset " + std::string(to_string(p)) + (tight ? ", tight limits" : ""));
+        ArmModel arm = random_arm(n, rng, true);
+        for (Link& l : arm.links) l.impulse_limit = 5.0;  // impact readiness, with the torque QP on
+        ControllerConfig cfg;
+        apply_preset(p, cfg);
+        cfg.torque_limit = JointVec::Constant(n, tight ? 20.0 : 2000.0);
+        cfg.saturate = tight;
+        const JointVec q = random_vec(n, rng, 2.0), qd = random_vec(n, rng, 1.0);
+        const TaskTarget target = random_target(rng);
+        ArmData data(arm);
+        compute_all(arm, data, q, qd);
+        Wall wall;
+        wall.point = data.joints.col(n) + Vec2(0.05, 0.0);
+        Controller c(arm, cfg, wall.normal, DynamicsPath::fastest, Controller::Readiness{wall, 1e-3});
+        ASSERT_EQ(c.size(), n);
+        ControlOutput generic;
+        c.compute(data, qd, data.joints.col(n), target, generic);
+        at_fixed_size(n, [&](auto size) {
+          constexpr int N = decltype(size)::value;
+          ArmDataT<N> fixed(arm);
+          fixed.assign(data);
+          const typename ArmSizes<N>::Vec qdv = qd;
+          ControlOutputT<N> out;
+          c.compute_sized<N>(fixed, qdv, fixed.joints.col(n), target, out);
+          ControlOutput sized;
+          sized.assign(out);
+          EXPECT_EQ(sized.thdd_min_norm, generic.thdd_min_norm);
+          EXPECT_EQ(sized.thetadot_null, generic.thetadot_null);
+          EXPECT_EQ(sized.grad_h, generic.grad_h);
+          for (const TermInfo& t : kTerms) {
+            EXPECT_EQ(sized.term_acceleration[t.term], generic.term_acceleration[t.term]) << t.name;
+            EXPECT_EQ(sized.switch_product[t.term], generic.switch_product[t.term]) << t.name;
+          }
+          EXPECT_EQ(sized.impact_direction, generic.impact_direction);
+          EXPECT_EQ(sized.thdd_command, generic.thdd_command);
+          EXPECT_EQ(sized.tau, generic.tau);
+          EXPECT_EQ(sized.tau_norm, generic.tau_norm);
+          EXPECT_EQ(sized.added, generic.added);
+          EXPECT_EQ(sized.joints_over_limit, generic.joints_over_limit);
+          EXPECT_EQ(sized.task_over_limit, generic.task_over_limit);
+          EXPECT_EQ(sized.exceeds_norm_limit, generic.exceeds_norm_limit);
+          EXPECT_EQ(sized.kappa, generic.kappa);
+          EXPECT_EQ(sized.kappa_bound.value, generic.kappa_bound.value);
+          EXPECT_EQ(sized.h, generic.h);
+          EXPECT_EQ(sized.sigma_min, generic.sigma_min);
+          EXPECT_EQ(sized.tracking_error, generic.tracking_error);
+          if (tight) EXPECT_LE(sized.tau.cwiseAbs().maxCoeff(), 20.0) << "saturated or kept by the QP";
+          // A generic controller, or one of another size, has no loop of this size.
+          Controller other(arm, cfg, wall.normal, DynamicsPath::generic);
+          EXPECT_THROW(other.compute_sized<N>(fixed, qdv, fixed.joints.col(n), target, out), std::logic_error);
+        });
       }
     }
   }

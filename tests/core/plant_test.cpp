@@ -4,6 +4,7 @@
 
 #include <random>
 #include <string>
+#include <type_traits>
 
 #include "test_arms.hpp"
 
@@ -26,14 +27,29 @@ template <typename A, typename B>
   return ::testing::AssertionSuccess();
 }
 
+// f(std::integral_constant<int, N>) at the size a run of n joints is
+// compiled at on the fixed-size path (Eigen::Dynamic beyond it).
+template <typename F>
+void at_size(int n, F&& f) {
+  switch (n) {
+    case 2: f(std::integral_constant<int, 2>{}); break;
+    case 3: f(std::integral_constant<int, 3>{}); break;
+    case 4: f(std::integral_constant<int, 4>{}); break;
+    case 5: f(std::integral_constant<int, 5>{}); break;
+    case 6: f(std::integral_constant<int, 6>{}); break;
+    case 7: f(std::integral_constant<int, 7>{}); break;
+    default: f(std::integral_constant<int, Eigen::Dynamic>{});
+  }
+  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
+}
+
 TEST(Plant, TheFixedSizePathIsTakenForTwoToSevenJointsAndTheGenericOneOtherwise) {
   std::mt19937 rng(1);
   for (int n = 1; n <= 9; ++n) {
     const ArmModel arm = testing::random_arm(n, rng, true);
-    EXPECT_EQ(Plant::make(arm, DynamicsPath::fastest)->fixed_size(),
-              n >= kMinFixedJoints && n <= kMaxFixedJoints)
+    EXPECT_EQ(plant_size(arm, DynamicsPath::fastest), n >= kMinFixedJoints && n <= kMaxFixedJoints ? n : Eigen::Dynamic)
         << n << " joints";
-    EXPECT_FALSE(Plant::make(arm, DynamicsPath::generic)->fixed_size()) << n << " joints";
+    EXPECT_EQ(plant_size(arm, DynamicsPath::generic), Eigen::Dynamic) << n << " joints";
   }
 }
 
@@ -45,71 +61,79 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
       const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
       const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
                      tau = testing::random_vec(n, rng, 200.0);
-      auto fast = Plant::make(arm, DynamicsPath::fastest);
-      auto generic = Plant::make(arm, DynamicsPath::generic);
-      ArmData a(arm), b(arm);
-      // A workspace left at another state first: every field is rewritten.
-      fast->compute_all(JointVec::Constant(n, 0.4), JointVec::Constant(n, -1.0), a);
-      fast->compute_all(q, qd, a);
-      generic->compute_all(q, qd, b);
-      EXPECT_EQ(a.n, n);
-      EXPECT_TRUE(close("abs_angle", a.abs_angle, b.abs_angle));
-      EXPECT_TRUE(close("joints", a.joints, b.joints));
-      EXPECT_TRUE(close("coms", a.coms, b.coms));
-      EXPECT_TRUE(close("jacobian", a.jacobian, b.jacobian));
-      EXPECT_TRUE(close("abs_rate", a.abs_rate, b.abs_rate));
-      EXPECT_TRUE(close("joint_vel", a.joint_vel, b.joint_vel));
-      EXPECT_TRUE(close("com_vel", a.com_vel, b.com_vel));
-      EXPECT_TRUE(close("jdot_qdot", a.jdot_qdot, b.jdot_qdot));
-      EXPECT_TRUE(close("mass", a.mass, b.mass));
-      EXPECT_TRUE(close("bias", a.bias, b.bias));
-      ASSERT_TRUE(a.mass_factor.ok());
-      // The factor handed over solves as the generic one does.
-      EXPECT_TRUE(close("M^-1 tau", a.mass_factor.solve(tau), b.mass_factor.solve(tau)));
-      // The fixed-size path's copy into a workspace sized for another arm
-      // first (the generic path computes in place, on a workspace of its
-      // arm): every field takes this arm's size and the same values.
-      if (fast->fixed_size()) {
-        ArmData other(testing::random_arm(9, rng, true));
-        fast->compute_all(q, qd, other);
-        EXPECT_EQ(other.n, n);
-        EXPECT_EQ(other.joints, a.joints);
-        EXPECT_EQ(other.jacobian, a.jacobian);
-        EXPECT_EQ(other.joint_vel, a.joint_vel);
-        EXPECT_EQ(other.mass, a.mass);
-        EXPECT_EQ(other.bias, a.bias);
-        EXPECT_EQ(other.mass_factor.solve(tau), a.mass_factor.solve(tau));
-      }
-      // θ̈ = M⁻¹(τ − N) and the tip, at the plant's size: arm.hpp's.
-      JointVec a0(n), acc_fast(n), acc_generic(n);
-      b.mass_factor.solve_in_place(a0 = tau - b.bias);
-      fast->forward_dynamics(a, tau, acc_fast);
-      generic->forward_dynamics(b, tau, acc_generic);
-      EXPECT_TRUE(close("forward_dynamics, fixed size", acc_fast, a0));
-      EXPECT_TRUE(close("forward_dynamics, generic", acc_generic, a0));
-      EXPECT_TRUE(close("tip, fixed size", fast->tip(q), tip_position(arm, q)));
-      EXPECT_TRUE(close("tip, generic", generic->tip(q), b.joints.col(n)));
-      // The same bits as the workspace's tip, on either path: the simulator
-      // takes the wall check's tip from the period-end workspace and the
-      // root finder's from tip(), and they must agree exactly.
-      EXPECT_EQ(fast->tip(q), a.joints.col(n));
-      EXPECT_EQ(generic->tip(q), b.joints.col(n));
-      EXPECT_EQ(tip_position(arm, q), b.joints.col(n));
-      // One RK4 step under a held τ, on both paths.
-      JointVec th_fast, thd_fast, th_generic, thd_generic;
-      fast->rk4(q, qd, a0, tau, 1e-3, th_fast, thd_fast);
-      generic->rk4(q, qd, a0, tau, 1e-3, th_generic, thd_generic);
-      EXPECT_TRUE(close("rk4 theta", th_fast, th_generic));
-      EXPECT_TRUE(close("rk4 theta_dot", thd_fast, thd_generic));
-      // And it is a high-order step: two half steps land where the whole
-      // step does, to a millionth of the step's own change of θ̇.
-      JointVec th_mid, thd_mid, th_half, thd_half, a_mid(n);
-      generic->rk4(q, qd, a0, tau, 5e-4, th_mid, thd_mid);
-      ArmData mid(arm);
-      generic->compute_all(th_mid, thd_mid, mid);
-      mid.mass_factor.solve_in_place(a_mid = tau - mid.bias);
-      generic->rk4(th_mid, thd_mid, a_mid, tau, 5e-4, th_half, thd_half);
-      EXPECT_LT((thd_half - thd_generic).norm(), 1e-6 * (thd_generic - qd).norm());
+      PlantT<Eigen::Dynamic> generic(arm);
+      ArmData b(arm);
+      generic.compute_all(q, qd, b);
+      at_size(n, [&](auto size) {
+        constexpr int N = decltype(size)::value;
+        using Vec = typename ArmSizes<N>::Vec;
+        PlantT<N> fast(arm);
+        ArmDataT<N> a(arm);
+        const Vec qv = q, qdv = qd, tauv = tau;
+        // A workspace left at another state first: every field is rewritten.
+        fast.compute_all(Vec::Constant(n, 0.4), Vec::Constant(n, -1.0), a);
+        fast.compute_all(qv, qdv, a);
+        EXPECT_EQ(a.n, n);
+        EXPECT_TRUE(close("abs_angle", a.abs_angle, b.abs_angle));
+        EXPECT_TRUE(close("joints", a.joints, b.joints));
+        EXPECT_TRUE(close("coms", a.coms, b.coms));
+        EXPECT_TRUE(close("jacobian", a.jacobian, b.jacobian));
+        EXPECT_TRUE(close("abs_rate", a.abs_rate, b.abs_rate));
+        EXPECT_TRUE(close("joint_vel", a.joint_vel, b.joint_vel));
+        EXPECT_TRUE(close("com_vel", a.com_vel, b.com_vel));
+        EXPECT_TRUE(close("jdot_qdot", a.jdot_qdot, b.jdot_qdot));
+        EXPECT_TRUE(close("mass", a.mass, b.mass));
+        EXPECT_TRUE(close("bias", a.bias, b.bias));
+        ASSERT_TRUE(a.mass_factor.ok());
+        EXPECT_TRUE(close("M^-1 tau", a.mass_factor.solve(tauv), b.mass_factor.solve(tau)));
+        // The fixed-size workspace copied into one sized for another arm
+        // (the controller's QPs and the impact model read such a copy):
+        // every field takes this arm's size and the same values.
+        if constexpr (N != Eigen::Dynamic) {
+          ArmData other(testing::random_arm(9, rng, true));
+          other.assign(a);
+          EXPECT_EQ(other.n, n);
+          EXPECT_EQ(other.joints, a.joints);
+          EXPECT_EQ(other.jacobian, a.jacobian);
+          EXPECT_EQ(other.joint_vel, a.joint_vel);
+          EXPECT_EQ(other.mass, a.mass);
+          EXPECT_EQ(other.bias, a.bias);
+          EXPECT_EQ(other.mass_factor.solve(tau), JointVec(a.mass_factor.solve(tauv)));
+        }
+        // θ̈ = M⁻¹(τ − N) and the tip, at the plant's size: arm.hpp's.
+        JointVec a0(n);
+        b.mass_factor.solve_in_place(a0 = tau - b.bias);
+        Vec acc_fast(n);
+        JointVec acc_generic(n);
+        fast.forward_dynamics(a, tauv, acc_fast);
+        generic.forward_dynamics(b, tau, acc_generic);
+        EXPECT_TRUE(close("forward_dynamics, fixed size", acc_fast, a0));
+        EXPECT_TRUE(close("forward_dynamics, generic", acc_generic, a0));
+        EXPECT_TRUE(close("tip, fixed size", fast.tip(q), tip_position(arm, q)));
+        EXPECT_TRUE(close("tip, generic", generic.tip(q), b.joints.col(n)));
+        // The same bits as the workspace's tip, on either path: the simulator
+        // takes the wall check's tip from the period-end workspace and the
+        // root finder's from tip(), and they must agree exactly.
+        EXPECT_EQ(fast.tip(q), a.joints.col(n));
+        EXPECT_EQ(generic.tip(q), b.joints.col(n));
+        EXPECT_EQ(tip_position(arm, q), b.joints.col(n));
+        // One RK4 step under a held τ, on both paths.
+        Vec th_fast, thd_fast;
+        JointVec th_generic, thd_generic;
+        fast.rk4(qv, qdv, Vec(a0), tauv, 1e-3, th_fast, thd_fast);
+        generic.rk4(q, qd, a0, tau, 1e-3, th_generic, thd_generic);
+        EXPECT_TRUE(close("rk4 theta", th_fast, th_generic));
+        EXPECT_TRUE(close("rk4 theta_dot", thd_fast, thd_generic));
+        // And it is a high-order step: two half steps land where the whole
+        // step does, to a millionth of the step's own change of θ̇.
+        JointVec th_mid, thd_mid, th_half, thd_half, a_mid(n);
+        generic.rk4(q, qd, a0, tau, 5e-4, th_mid, thd_mid);
+        ArmData mid(arm);
+        generic.compute_all(th_mid, thd_mid, mid);
+        mid.mass_factor.solve_in_place(a_mid = tau - mid.bias);
+        generic.rk4(th_mid, thd_mid, a_mid, tau, 5e-4, th_half, thd_half);
+        EXPECT_LT((thd_half - thd_generic).norm(), 1e-6 * (thd_generic - qd).norm());
+      });
     }
   }
 }

@@ -48,12 +48,22 @@ class Controller {
   // Needs compute_all(model, data, θ, θ̇) first.
   void compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
                const TaskTarget& target, ControlOutput& out);
+  // The same on a workspace and output of the controller's own size N
+  // (size(); the simulator's loop at that size): nothing copied on the way
+  // but, with the torque QP on, to and from the generic workspace the QPs
+  // run on. The same output as compute() to the bit. Throws
+  // std::logic_error for another N.
+  template <int N>
+  void compute_sized(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta_dot, const Vec2& tip,
+                     const TaskTarget& target, ControlOutputT<N>& out);
 
   const ControllerConfig& config() const { return config_; }
   // The impulse floor's pose, for the floor term (none: the term is zero).
   void set_floor_pose(const JointVec& theta) { floor_pose_ = theta; }
   // True when it runs at a compile-time size.
   bool fixed_size() const;
+  // That size (the arm's joint count), or Eigen::Dynamic on the generic path.
+  int size() const { return size_; }
 
   // What one period's algorithm needs besides the workspace.
   struct Context {
@@ -106,6 +116,10 @@ class Controller {
   JointVec speed_bound_, impulse_bound_;
   bool speed_rows_ = false;
   std::unique_ptr<Sized> sized_;
+  int size_ = Eigen::Dynamic;
+  // compute_sized's generic copies for the QPs (a fixed size with the torque QP on).
+  std::unique_ptr<ArmData> qp_data_;
+  std::unique_ptr<ControlOutput> qp_out_;
   // Scratch of the torque QP.
   JointMat qp_inverse_mass_, qp_metric_, qp_basis_;
   JointVec qp_tau_, qp_target_, qp_z_, qp_start_;

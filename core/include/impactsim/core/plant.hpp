@@ -2,16 +2,16 @@
 // controller reads at a control instant, and the integrator's step under a
 // zero-order hold, whose stages need only θ̈ = M⁻¹(τ − N).
 //
-// Two paths, chosen once per run: a compile-time-sized one for arms of
-// kMinFixedJoints…kMaxFixedJoints joints (fixed-size Eigen types, loops the
-// compiler unrolls) and the generic fixed-capacity one for every other arm.
-// Both run the same algorithms of arm.hpp; they differ only in how the
-// compiler orders the floating-point operations (tests hold them to 1e-12).
+// Two paths, chosen once per run (the simulator is compiled at each size):
+// a compile-time-sized one for arms of kMinFixedJoints…kMaxFixedJoints
+// joints (fixed-size Eigen types, loops the compiler unrolls) and the
+// generic fixed-capacity one (N = Eigen::Dynamic) for every other arm. Both
+// run the same algorithms of arm.hpp; they differ only in how the compiler
+// orders the floating-point operations (tests hold them to 1e-12).
 #pragma once
 
-#include <memory>
-
 #include "impactsim/core/arm.hpp"
+#include "impactsim/core/rk4.hpp"
 
 namespace impactsim::core {
 
@@ -20,25 +20,51 @@ enum class DynamicsPath {
   generic,  // always the fixed-capacity path (the reference)
 };
 
-class Plant {
- public:
-  virtual ~Plant() = default;
-  // kinematics + velocities + dynamics at (θ, θ̇), into `data`.
-  virtual void compute_all(const JointVec& theta, const JointVec& theta_dot, ArmData& data) = 0;
-  // One classical RK4 step of length h from (θ, θ̇), whose θ̈ is a0, with τ
-  // held over the step: the simulator's integrator under a zero-order hold.
-  virtual void rk4(const JointVec& theta, const JointVec& theta_dot, const JointVec& a0,
-                   const JointVec& tau, double h, JointVec& theta_out, JointVec& theta_dot_out) = 0;
-  // θ̈ = M⁻¹(τ − N) from `data` (as compute_all left it), and the tip's
-  // position at θ (eq. 1): arm.hpp's forward_dynamics and tip_position, at
-  // the plant's size.
-  virtual void forward_dynamics(const ArmData& data, const JointVec& tau, JointVec& theta_ddot) = 0;
-  virtual Vec2 tip(const JointVec& theta) const = 0;
-  // True on the compile-time-sized path.
-  virtual bool fixed_size() const = 0;
+// The size a run of `model` on `path` is compiled at: its joint count on the
+// fixed-size path, Eigen::Dynamic otherwise.
+inline int plant_size(const ArmModel& model, DynamicsPath path) {
+  const int n = model.dof();
+  return path == DynamicsPath::fastest && n >= kMinFixedJoints && n <= kMaxFixedJoints ? n : Eigen::Dynamic;
+}
 
-  // The plant of `model` on `path`. `model` must outlive it.
-  static std::unique_ptr<Plant> make(const ArmModel& model, DynamicsPath path);
+// The plant at size N. `model` must outlive it.
+template <int N>
+class PlantT {
+ public:
+  using Vec = typename ArmSizes<N>::Vec;
+  using Data = ArmDataT<N>;
+
+  explicit PlantT(const ArmModel& model) : model_(model), stage_(model) {}
+
+  // kinematics + velocities + dynamics at (θ, θ̇), into `data`.
+  void compute_all(const Vec& theta, const Vec& theta_dot, Data& data) const {
+    core::compute_all(model_, data, theta, theta_dot);
+  }
+  // One classical RK4 step of length h from (θ, θ̇), whose θ̈ is a0, with τ
+  // held over the step: the simulator's integrator under a zero-order hold
+  // (its stages on the plant's own workspace).
+  void rk4(const Vec& theta, const Vec& theta_dot, const Vec& a0, const Vec& tau, double h, Vec& theta_out,
+           Vec& theta_dot_out) {
+    rk4_step(
+        theta, theta_dot, a0, h,
+        [this, &tau](const Vec& th, const Vec& thd, double, Vec& acc) {
+          core::stage_dynamics(model_, stage_, th, thd);
+          core::forward_dynamics(stage_, tau, acc);
+        },
+        theta_out, theta_dot_out);
+  }
+  // θ̈ = M⁻¹(τ − N) from `data` (as compute_all left it).
+  void forward_dynamics(const Data& data, const Vec& tau, Vec& theta_ddot) const {
+    core::forward_dynamics(data, tau, theta_ddot);
+  }
+  // The tip at θ (eq. 1): the same bits as compute_all's joints.col(n).
+  Vec2 tip(const JointVec& theta) const { return sized_tip_position<N>(model_, theta); }
+
+  const ArmModel& model() const { return model_; }
+
+ private:
+  const ArmModel& model_;
+  Data stage_;  // the RK4 stages' workspace
 };
 
 }  // namespace impactsim::core

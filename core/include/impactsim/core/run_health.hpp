@@ -57,8 +57,10 @@ class RunMonitor {
   const PlannedPath& plan() const { return plan_; }
   // One control period at its start: the actual state (data after
   // compute_all), its command, and whether the tip has hit a wall already.
-  void observe(const ArmData& data, const JointVec& theta, const ControlOutput& out, double t,
-               bool after_impact);
+  // At the simulator's size N (run_health.cpp compiles every size).
+  template <int N>
+  void observe(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta, const ControlOutputT<N>& out,
+               double t, bool after_impact);
   // One impact's jump metrics against the arm's impact bounds
   // (Link::impact_speed_limit, Link::impulse_limit). True if some joint is
   // over one.

@@ -44,8 +44,11 @@ class Simulator {
   // True when the run's dynamics and controller are on the compile-time-sized path.
   bool fixed_size_dynamics() const;
 
- private:
+  // The run behind it, compiled at each size (simulator.cpp): nameable so
+  // that every size's loop can derive from it, opaque to everyone else.
   struct Impl;
+
+ private:
   std::unique_ptr<Impl> impl_;
 };
 
