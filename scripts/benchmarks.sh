@@ -2,10 +2,14 @@
 # Regenerates BENCHMARKS.md: core (Google Benchmark, DART as its peer when
 # built with it), the service against in-process sweeps, server load (1, 8
 # and 16 clients), live state beside ddsperf, sweep throughput over 1-3 servers,
-# the 10,000-job load test, with the machine's facts. Needs a build (scripts/build.sh). Bounded: a few
-# minutes on 2 cores. All traffic on loopback.
+# the 10,000-job load test, with the machine's facts. Installs the packages
+# with core_bench's peers (DART, NLopt) and builds first (scripts/build.sh
+# reconfigures, so a build made before the peers were installed gets them).
+# Bounded: a few minutes on 2 cores. All traffic on loopback.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh --with-benchmark-peers
+bash scripts/build.sh
 build=${BUILD_DIR:-build}
 out=BENCHMARKS.md
 tmp=$(mktemp -d)

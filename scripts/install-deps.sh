@@ -12,7 +12,9 @@
 # the PostgreSQL store's client library; postgresql-15 is the server the
 # store and replica tests start themselves (initdb + pg_ctl in a temporary
 # folder, on 127.0.0.1): the package's own "main" cluster is not used, and
-# is stopped if the installation started it.
+# is stopped if the installation started it. --with-benchmark-peers adds
+# DART (libdart-dev) and NLopt (libnlopt-cxx-dev), core_bench's optional
+# peers, for scripts/benchmarks.sh; nothing else needs them.
 set -euo pipefail
 
 PACKAGES=(
@@ -30,6 +32,13 @@ PACKAGES=(
   clang-14 libclang-rt-14-dev
   chromium
 )
+for arg in "$@"; do
+  case "$arg" in
+    --with-benchmark-peers) PACKAGES+=(libdart-dev libnlopt-cxx-dev) ;;
+    --with-plots) ;;
+    *) echo "install-deps: unknown option $arg (--with-benchmark-peers)" >&2; exit 2 ;;
+  esac
+done
 
 missing=()
 for p in "${PACKAGES[@]}"; do
