@@ -15,15 +15,20 @@ void SampleTable::reallocate(std::size_t capacity) {
   capacity_ = capacity;
 }
 
+// reset and copy_from empty the table before they reallocate: if an
+// allocation throws half way, the table is empty and its next append
+// reallocates every column.
 void SampleTable::reset(int dof, std::size_t capacity) {
   dof_ = dof;
   size_ = 0;
+  capacity_ = 0;
   reallocate(capacity);
 }
 
 void SampleTable::copy_from(const SampleTable& o) {
   dof_ = o.dof_;
   size_ = 0;
+  capacity_ = 0;
   reallocate(o.size_);  // a copy is not grown: room for its rows only
   size_ = o.size_;
   auto copy = [](auto& dst, const auto& src, std::size_t count) {

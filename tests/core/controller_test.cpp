@@ -418,6 +418,7 @@ void at_fixed_size(int n, F&& f) {
 // and the impact-ready constraints; at another size it refuses.
 TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
   std::mt19937 rng(11);
+  int readiness_binds = 0;  // cases whose impact-ready constraints changed τ
   for (int n = kMinFixedJoints; n <= kMaxFixedJoints; ++n) {
     for (Preset p : {Preset::baseline, Preset::proposed, Preset::robust, Preset::qp}) {
       for (bool tight : {false, true}) {
@@ -438,6 +439,9 @@ TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
         ASSERT_EQ(c.size(), n);
         ControlOutput generic;
         c.compute(data, qd, data.joints.col(n), target, generic);
+        ControlOutput unready;
+        Controller(arm, cfg, wall.normal).compute(data, qd, data.joints.col(n), target, unready);
+        if (unready.tau != generic.tau) ++readiness_binds;
         at_fixed_size(n, [&](auto size) {
           constexpr int N = decltype(size)::value;
           ArmDataT<N> fixed(arm);
@@ -475,6 +479,7 @@ TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
       }
     }
   }
+  EXPECT_GT(readiness_binds, 0) << "no case had its impact-ready constraints bind";
 }
 
 }  // namespace

@@ -133,12 +133,40 @@ TEST(SampleTable, GrowsCopiesAndMovesEveryRow) {
   expect_numbered(target, 40);
   EXPECT_EQ(moved.size(), 0u);  // NOLINT(bugprone-use-after-move)
 
-  // An empty copy, and reset to another dof, start over.
-  const SampleTable empty_copy(SampleTable{});
+  // Assigned to itself, by copy or by move, it keeps its rows.
+  SampleTable& same = target;
+  target = same;
+  expect_numbered(target, 40);
+  target = std::move(same);
+  expect_numbered(target, 40);
+
+  // A copy of an empty table is empty and takes rows.
+  const SampleTable empty;
+  SampleTable empty_copy(empty);
   EXPECT_EQ(empty_copy.size(), 0u);
+  empty_copy.reset(2, 0);
+  empty_copy.append(numbered(0.0));
+  expect_numbered(empty_copy, 1);
+
+  // Reset to another dof, it starts over with rows of that width.
   target.reset(3, 1);
   EXPECT_EQ(target.size(), 0u);
   EXPECT_EQ(target.dof(), 3);
+  Sample three = numbered(0.0);
+  for (JointVec* v : {&three.theta, &three.theta_dot, &three.theta_ddot, &three.tau}) {
+    const double first = (*v)[0];
+    *v = JointVec::LinSpaced(3, first, first + 0.5);
+  }
+  for (int i = 0; i < 3; ++i) target.append(three);
+  ASSERT_EQ(target.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const Sample got = target.at(i);
+    EXPECT_EQ(got.theta, three.theta) << i;
+    EXPECT_EQ(got.theta_dot, three.theta_dot) << i;
+    EXPECT_EQ(got.theta_ddot, three.theta_ddot) << i;
+    EXPECT_EQ(got.tau, three.tau) << i;
+    EXPECT_EQ(got.x_desired, three.x_desired) << i;
+  }
 }
 
 }  // namespace

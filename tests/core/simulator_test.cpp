@@ -673,6 +673,13 @@ TEST(Simulate, ArmsUpToTheLimitRunAndLargerOnesAreRejectedSafely) {
   const Result too_big = simulate(s);
   EXPECT_EQ(too_big.summary.end_reason, EndReason::failed);
   EXPECT_NE(too_big.summary.failure->message.find("arm.links"), std::string::npos);
+  // On the generic path's stand-in workspace (not a fixed size's), ended
+  // before any step.
+  Simulator sim(s);
+  EXPECT_TRUE(sim.finished());
+  EXPECT_FALSE(sim.fixed_size_dynamics());
+  EXPECT_FALSE(sim.step());
+  EXPECT_EQ(sim.result().summary.steps, 0);
   StateQuery q;
   q.theta = JointVec::Zero(3);
   EXPECT_FALSE(evaluate_state(s, q).has_value());
