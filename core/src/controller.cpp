@@ -18,7 +18,6 @@ namespace impactsim::core {
 class Controller::Sized {
  public:
   virtual ~Sized() = default;
-  virtual bool fixed_size() const = 0;
   // eqs. 29-37 and τ = M θ̈d + N into `out`.
   virtual void compute(const Context& c, const ArmData& data, const JointVec& theta_dot,
                        const Vec2& tip, const TaskTarget& target, ControlOutput& out) = 0;
@@ -45,8 +44,6 @@ class SizedController final : public Controller::Sized {
     inverse_ = JointTask::Zero(n, 2);
     projector_ = Mat::Zero(n, n);
   }
-
-  bool fixed_size() const override { return N != Eigen::Dynamic; }
 
   void compute(const Context& c, const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
                const TaskTarget& target, ControlOutput& out) override {
@@ -220,7 +217,6 @@ Controller::~Controller() = default;
 Controller::Controller(Controller&&) noexcept = default;
 Controller& Controller::operator=(Controller&&) noexcept = default;
 
-bool Controller::fixed_size() const { return sized_->fixed_size(); }
 
 // The torque QP, with the task first:
 // - the command a_d within ±τL: a_d itself;

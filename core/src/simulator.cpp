@@ -237,8 +237,7 @@ Loop<N>::Loop(const Scenario& s, DynamicsPath path)
 }
 
 template <int N>
-void Loop<N>::fail(Failure::Kind kind, std::string quantity, int joint,
-                           std::string detail) {
+void Loop<N>::fail(Failure::Kind kind, std::string quantity, int joint, std::string detail) {
   Failure f;
   f.kind = kind;
   f.quantity = std::move(quantity);

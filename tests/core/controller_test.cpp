@@ -4,7 +4,6 @@
 
 #include <set>
 #include <stdexcept>
-#include <type_traits>
 
 #include <Eigen/LU>
 
@@ -397,21 +396,6 @@ TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
   }
 }
 
-// f(std::integral_constant<int, N>) for a controller of n = 2…7 joints.
-template <typename F>
-void at_fixed_size(int n, F&& f) {
-  switch (n) {
-    case 2: f(std::integral_constant<int, 2>{}); break;
-    case 3: f(std::integral_constant<int, 3>{}); break;
-    case 4: f(std::integral_constant<int, 4>{}); break;
-    case 5: f(std::integral_constant<int, 5>{}); break;
-    case 6: f(std::integral_constant<int, 6>{}); break;
-    case 7: f(std::integral_constant<int, 7>{}); break;
-    default: FAIL() << n << " joints have no fixed size";
-  }
-  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
-}
-
 // compute_sized<N> on a workspace and output of the controller's own size
 // (the simulator's loop) gives compute()'s output to the bit, with and
 // without the torque QP (whose part runs on generic copies), saturation
@@ -442,8 +426,9 @@ TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
         ControlOutput unready;
         Controller(arm, cfg, wall.normal).compute(data, qd, data.joints.col(n), target, unready);
         if (unready.tau != generic.tau) ++readiness_binds;
-        at_fixed_size(n, [&](auto size) {
+        testing::at_size(n, [&](auto size) {
           constexpr int N = decltype(size)::value;
+          ASSERT_NE(N, Eigen::Dynamic) << n << " joints have a fixed size";
           ArmDataT<N> fixed(arm);
           fixed.assign(data);
           const typename ArmSizes<N>::Vec qdv = qd;
@@ -471,7 +456,9 @@ TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
           EXPECT_EQ(sized.h, generic.h);
           EXPECT_EQ(sized.sigma_min, generic.sigma_min);
           EXPECT_EQ(sized.tracking_error, generic.tracking_error);
-          if (tight) EXPECT_LE(sized.tau.cwiseAbs().maxCoeff(), 20.0) << "saturated or kept by the QP";
+          if (tight) {
+            EXPECT_LE(sized.tau.cwiseAbs().maxCoeff(), 20.0) << "saturated or kept by the QP";
+          }
           // A generic controller, or one of another size, has no loop of this size.
           Controller other(arm, cfg, wall.normal, DynamicsPath::generic);
           EXPECT_THROW(other.compute_sized<N>(fixed, qdv, fixed.joints.col(n), target, out), std::logic_error);

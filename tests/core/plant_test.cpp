@@ -4,7 +4,6 @@
 
 #include <random>
 #include <string>
-#include <type_traits>
 
 #include "test_arms.hpp"
 
@@ -25,22 +24,6 @@ template <typename A, typename B>
                                              << " on the fixed-size path, " << y << " on the generic";
     }
   return ::testing::AssertionSuccess();
-}
-
-// f(std::integral_constant<int, N>) at the size a run of n joints is
-// compiled at on the fixed-size path (Eigen::Dynamic beyond it).
-template <typename F>
-void at_size(int n, F&& f) {
-  switch (n) {
-    case 2: f(std::integral_constant<int, 2>{}); break;
-    case 3: f(std::integral_constant<int, 3>{}); break;
-    case 4: f(std::integral_constant<int, 4>{}); break;
-    case 5: f(std::integral_constant<int, 5>{}); break;
-    case 6: f(std::integral_constant<int, 6>{}); break;
-    case 7: f(std::integral_constant<int, 7>{}); break;
-    default: f(std::integral_constant<int, Eigen::Dynamic>{});
-  }
-  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
 }
 
 TEST(Plant, TheFixedSizePathIsTakenForTwoToSevenJointsAndTheGenericOneOtherwise) {
@@ -64,7 +47,7 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
       PlantT<Eigen::Dynamic> generic(arm);
       ArmData b(arm);
       generic.compute_all(q, qd, b);
-      at_size(n, [&](auto size) {
+      testing::at_size(n, [&](auto size) {
         constexpr int N = decltype(size)::value;
         using Vec = typename ArmSizes<N>::Vec;
         PlantT<N> fast(arm);

@@ -1,7 +1,9 @@
-// Shared fixtures for the core tests: random arms and states.
+// Shared fixtures for the core tests: random arms and states, and the
+// compile-time size a run of n joints takes.
 #pragma once
 
 #include <random>
+#include <type_traits>
 
 #include "impactsim/core/arm.hpp"
 
@@ -35,6 +37,22 @@ inline JointVec degrees(std::initializer_list<double> values) {
   int i = 0;
   for (double d : values) v[i++] = d * 3.14159265358979323846 / 180.0;
   return v;
+}
+
+// f(std::integral_constant<int, N>) at the size a run of n joints is
+// compiled at on the fixed-size path (Eigen::Dynamic beyond it).
+template <typename F>
+void at_size(int n, F&& f) {
+  switch (n) {
+    case 2: f(std::integral_constant<int, 2>{}); break;
+    case 3: f(std::integral_constant<int, 3>{}); break;
+    case 4: f(std::integral_constant<int, 4>{}); break;
+    case 5: f(std::integral_constant<int, 5>{}); break;
+    case 6: f(std::integral_constant<int, 6>{}); break;
+    case 7: f(std::integral_constant<int, 7>{}); break;
+    default: f(std::integral_constant<int, Eigen::Dynamic>{});
+  }
+  static_assert(kMinFixedJoints == 2 && kMaxFixedJoints == 7, "a case for every fixed size above");
 }
 
 }  // namespace impactsim::core::testing

@@ -61,7 +61,7 @@ class Controller {
   // The impulse floor's pose, for the floor term (none: the term is zero).
   void set_floor_pose(const JointVec& theta) { floor_pose_ = theta; }
   // True when it runs at a compile-time size.
-  bool fixed_size() const;
+  bool fixed_size() const { return size_ != Eigen::Dynamic; }
   // That size (the arm's joint count), or Eigen::Dynamic on the generic path.
   int size() const { return size_; }
 
