@@ -175,13 +175,19 @@ Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, 
 }
 
 Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
-                           const std::string& sweep_id, v1::Job& job) {
+                           const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked) {
   if (draining_) return Status::draining();
-  core::Scenario converted;
-  Status st = check_submit(scenario, key, &converted);
-  if (!st.ok()) return st;
-  const std::string hash = scenario_hash(converted);
-  if (shared_) return enqueue_shared(scenario, converted, hash, key, wait, sweep_id, job);
+  CheckedPoint point;
+  if (checked) {
+    if (Status st = check_idempotency_key(key); !st.ok()) return st;
+    point = *checked;
+  } else {
+    core::Scenario converted;
+    if (Status st = check_submit(scenario, key, &converted); !st.ok()) return st;
+    point = {scenario_hash(converted), converted.name};
+  }
+  const std::string& hash = point.hash;
+  if (shared_) return enqueue_shared(scenario, point.name, hash, key, wait, sweep_id, job);
 
   std::shared_ptr<Record> rec;
   v1::Job snapshot;
@@ -211,7 +217,7 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     rec->job.set_state(v1::JOB_STATE_QUEUED);
     *rec->job.mutable_submitted_at() = now_timestamp();
     rec->job.set_scenario_hash(hash);
-    rec->job.set_scenario_name(converted.name);
+    rec->job.set_scenario_name(point.name);
     rec->job.set_idempotency_key(key);
     rec->job.set_sweep_id(sweep_id);
     by_id_[rec->job.job_id()] = rec;
@@ -543,7 +549,11 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
       // shared store's writes stay as they are (its claims, its replicas).
       // Until the commit the job counts as running (and a paced point keeps
       // its paced slot): at most kLazyDelay more while the writer is free.
-      shared_ || snapshot.sweep_id().empty() ? StoreWrite::Timing::now : StoreWrite::Timing::deferred);
+      // A point that ends with the queue empty is committed at once: no
+      // other end but the few still running would share its commit, and
+      // the sweep's reader is waiting for it (the sweep's last rows).
+      shared_ || snapshot.sweep_id().empty() || queued() == 0 ? StoreWrite::Timing::now
+                                                              : StoreWrite::Timing::deferred);
 }
 
 // ---------------------------------------------------------------- the store

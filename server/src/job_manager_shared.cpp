@@ -20,7 +20,7 @@ using namespace job_detail;
 
 // A replica queues in the database: the row is the job, and any replica's
 // worker claims it. Nothing is kept in memory until a worker here claims it.
-Status JobManager::enqueue_shared(const v1::Scenario& scenario, const core::Scenario& converted,
+Status JobManager::enqueue_shared(const v1::Scenario& scenario, const std::string& name,
                                   const std::string& hash, const std::string& key, bool wait,
                                   const std::string& sweep_id, v1::Job& job) {
   // The same key at any replica is the same job.
@@ -53,7 +53,7 @@ Status JobManager::enqueue_shared(const v1::Scenario& scenario, const core::Scen
   fresh.set_state(v1::JOB_STATE_QUEUED);
   *fresh.mutable_submitted_at() = now_timestamp();
   fresh.set_scenario_hash(hash);
-  fresh.set_scenario_name(converted.name);
+  fresh.set_scenario_name(name);
   fresh.set_idempotency_key(key);
   fresh.set_sweep_id(sweep_id);
   auto w = std::make_shared<StoreWrite>();

@@ -103,12 +103,15 @@ std::unique_ptr<LiveHub::Subscription> LiveHub::subscribe(const std::string& job
   auto q = std::make_shared<Queue>();
   q->job_id = job_id;
   queues_.push_back(q);
+  if (!job_id.empty()) state_subscribers_.fetch_add(1, std::memory_order_relaxed);
   return std::unique_ptr<Subscription>(new Subscription(*this, q));
 }
 
 void LiveHub::unsubscribe(const std::shared_ptr<Queue>& queue) {
   std::lock_guard<std::mutex> lock(mu_);
-  queues_.erase(std::remove(queues_.begin(), queues_.end(), queue), queues_.end());
+  const auto end = std::remove(queues_.begin(), queues_.end(), queue);
+  if (end != queues_.end() && !queue->job_id.empty()) state_subscribers_.fetch_sub(1, std::memory_order_relaxed);
+  queues_.erase(end, queues_.end());
 }
 
 void LiveHub::close() {

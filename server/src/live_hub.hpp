@@ -9,6 +9,7 @@
 // that counts them, and the page re-reads what it shows.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -72,6 +73,7 @@ class LiveHub final : public LiveSink {
                      double progress) override;
   void publish_status(const dds::StatusRecord& status) override;
   void end_states(const std::string& /*job_id*/) override {}
+  bool wants_states() const override { return state_subscribers_.load(std::memory_order_relaxed) > 0; }
 
  private:
   void push(Queue& q, std::shared_ptr<const std::string> event, bool is_state);  // mu_ held
@@ -80,6 +82,7 @@ class LiveHub final : public LiveSink {
   const LiveHubOptions options_;
   mutable std::mutex mu_;
   std::vector<std::shared_ptr<Queue>> queues_;
+  std::atomic<int> state_subscribers_{0};  // queues_ that follow a job's states
   bool closed_ = false;
 };
 

@@ -1,5 +1,7 @@
 #include "live_publisher.hpp"
 
+#include <optional>
+
 #include "impactsim/schema/document.hpp"
 
 namespace impactsim::server {
@@ -29,6 +31,18 @@ dds::StatusRecord status_record(const v1::Job& job, const std::vector<dds::Impac
 }
 
 
+LivePublisher::LivePublisher(std::vector<std::shared_ptr<LiveSink>> sinks)
+    : sinks_(std::move(sinks)), thread_([this] { loop(); }) {}
+
+LivePublisher::~LivePublisher() {
+  {
+    std::lock_guard<std::mutex> lock(box_mu_);
+    stop_ = true;
+  }
+  box_cv_.notify_all();
+  thread_.join();
+}
+
 void LivePublisher::on_job(const v1::Job& job) {
   dds::StatusRecord status;
   {
@@ -45,13 +59,7 @@ void LivePublisher::on_job(const v1::Job& job) {
       live_[job.job_id()] = status;
     }
   }
-  publish_status(status);
-  if (status.finished)
-    for (const auto& sink : sinks_) sink->end_states(job.job_id());
-}
-
-void LivePublisher::publish_status(const dds::StatusRecord& status) {
-  for (const auto& sink : sinks_) sink->publish_status(status);
+  post(std::move(status));
 }
 
 void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& scenario,
@@ -60,9 +68,30 @@ void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& sce
   if (stream.has_enabled() && !stream.enabled()) return;
   const std::int64_t every = stream.has_publish_every() ? stream.publish_every() : 10;
   if (sequence % every != 0) return;
-  for (const auto& sink : sinks_) sink->publish_state(job_id, sequence, sample, progress);
+  bool wanted = false;
+  for (const auto& sink : sinks_) wanted = wanted || sink->wants_states();
+  if (wanted) publish_state(job_id, sequence, sample, progress);
   std::lock_guard<std::mutex> lock(mutex_);
   ++published_[job_id];
+}
+
+void LivePublisher::publish_state(const std::string& job_id, std::int64_t sequence, const core::Sample& sample,
+                                  double progress) {
+  bool status_first = false;  // the job has a status waiting, or out with the thread
+  {
+    std::lock_guard<std::mutex> lock(box_mu_);
+    status_first = waiting_.count(job_id) > 0 || publishing_ == job_id;
+  }
+  if (status_first) {
+    // That status first (publish_mu_ waits for the thread's), then the state.
+    std::lock_guard<std::mutex> publishing(publish_mu_);
+    std::optional<dds::StatusRecord> before = take(&job_id);
+    if (before) publish(*before);
+    for (const auto& sink : sinks_) sink->publish_state(job_id, sequence, sample, progress);
+  } else {
+    // Every status of the job posted so far is out: no wait for the thread.
+    for (const auto& sink : sinks_) sink->publish_state(job_id, sequence, sample, progress);
+  }
 }
 
 void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent& event) {
@@ -76,7 +105,97 @@ void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent
     s.states_published = published_[job_id];
     status = s;
   }
-  publish_status(status);
+  post(std::move(status));
+}
+
+void LivePublisher::post(dds::StatusRecord status) {
+  bool wake = false;
+  {
+    std::lock_guard<std::mutex> lock(box_mu_);
+    auto [it, fresh] = waiting_.try_emplace(status.job_id);
+    if (fresh) {
+      order_.push_back(status.job_id);
+      wake = waiting_.size() == 1;  // else the thread is at work or woken already
+    } else {
+      ++replaced_count_;
+    }
+    it->second = std::move(status);
+  }
+  if (wake) box_cv_.notify_one();
+}
+
+std::optional<dds::StatusRecord> LivePublisher::take(const std::string* job_id) {
+  std::lock_guard<std::mutex> lock(box_mu_);
+  std::optional<dds::StatusRecord> out;
+  if (job_id) {
+    if (auto it = waiting_.find(*job_id); it != waiting_.end()) {
+      out = std::move(it->second);
+      waiting_.erase(it);
+    }
+  } else {
+    while (!out && !order_.empty()) {
+      if (auto it = waiting_.find(order_.front()); it != waiting_.end()) {
+        out = std::move(it->second);
+        waiting_.erase(it);
+      }
+      order_.pop_front();
+    }
+  }
+  if (out) {
+    ++out_;
+    if (!job_id) publishing_ = out->job_id;
+  }
+  return out;
+}
+
+void LivePublisher::publish(const dds::StatusRecord& status) {
+  for (const auto& sink : sinks_) sink->publish_status(status);
+  if (status.finished)
+    for (const auto& sink : sinks_) sink->end_states(status.job_id);
+  {
+    std::lock_guard<std::mutex> lock(box_mu_);
+    ++published_count_;
+    --out_;
+    if (publishing_ == status.job_id) publishing_.clear();
+    if (waiting_.empty()) {
+      order_.clear();  // what is left are the ids of statuses taken out of turn
+      if (out_ == 0) idle_cv_.notify_all();
+    }
+  }
+}
+
+void LivePublisher::loop() {
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(box_mu_);
+      if (waiting_.empty()) {
+        box_cv_.wait(lock, [&] { return stop_ || !waiting_.empty(); });
+        if (waiting_.empty()) return;  // stopped, with nothing left to publish
+        // Woken: what comes in the next kGather shares the wake-up, and a
+        // job's states in it are one status (a sweep's point goes from
+        // QUEUED to its end in less).
+        box_cv_.wait_for(lock, kGather, [&] { return stop_; });
+      }
+    }
+    // One status at a time, so that on_sample never waits long for publish_mu_.
+    std::lock_guard<std::mutex> publishing(publish_mu_);
+    if (std::optional<dds::StatusRecord> next = take(nullptr)) publish(*next);
+  }
+}
+
+void LivePublisher::flush() {
+  std::unique_lock<std::mutex> lock(box_mu_);
+  idle_cv_.wait(lock, [&] { return waiting_.empty() && out_ == 0; });
+}
+
+std::int64_t LivePublisher::statuses_published() const {
+  std::lock_guard<std::mutex> lock(box_mu_);
+  return published_count_;
+}
+
+std::int64_t LivePublisher::statuses_replaced() const {
+  std::lock_guard<std::mutex> lock(box_mu_);
+  return replaced_count_;
 }
 
 }  // namespace impactsim::server

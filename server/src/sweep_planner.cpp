@@ -33,6 +33,7 @@ Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& p
       for (auto& i : schema::apply_assignment(s, a)) point_issues.push_back(i);
     core::Scenario converted;
     if (point_issues.empty()) point_issues = check_scenario(s, limits, converted).issues;
+    if (point_issues.empty() && issues.empty()) plan.checked.push_back({scenario_hash(converted), converted.name});
     if (!point_issues.empty()) {
       std::string where = "point " + std::to_string(p) + " (";
       for (std::size_t l = 0; l < grid[p].labels.size(); ++l)

@@ -22,10 +22,17 @@ inline constexpr std::size_t kMaxSweepIssues = 100;
 inline constexpr std::size_t kMaxDrawnNumbers = 1000000;
 
 // A sweep checked and expanded: every point's scenario, in grid order.
+// What a checked point's job records: its scenario's hash and name.
+struct CheckedPoint {
+  std::string hash;
+  std::string name;
+};
+
 struct SweepPlan {
   std::vector<schema::Axis> axes;
   std::vector<schema::GridPoint> grid;
   std::vector<v1::Scenario> scenarios;
+  std::vector<CheckedPoint> checked;  // one per scenario, once the plan is valid
 };
 
 // `capacity` is how many jobs the queue can still take: a sweep of more

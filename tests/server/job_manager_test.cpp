@@ -775,7 +775,7 @@ TEST(JobManagerFixedBugs, ListenerSeesStatesInOrder) {
 
 TEST_F(JobManagerTest, AJobOverItsWallTimeLimitFailsWithItsPartialResult) {
   JobManagerOptions o = options(1);
-  o.max_job_seconds = 0.2;  // long_proto needs minutes
+  o.max_job_seconds = 0.2;  // long_proto needs seconds
   start(o);
   v1::Job job;
   ASSERT_TRUE(m().submit(long_proto(), "", job).ok());

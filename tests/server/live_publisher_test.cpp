@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 #include <vector>
 
 namespace impactsim::server {
@@ -24,39 +28,144 @@ TEST(LivePublisher, StatusRecordOfAJob) {
   EXPECT_FALSE(status_record(job, {}).finished);
 }
 
-// Keeps what it is given, as text.
+// Keeps what it is given, as text. With a gate closed, a status waits in
+// publish_status (the publisher's thread stuck in a slow sink) until it
+// opens.
 class RecordingSink final : public LiveSink {
  public:
   void publish_state(const std::string& job_id, std::int64_t index, const core::Sample&, double) override {
-    records.push_back("state " + job_id + " " + std::to_string(index));
+    std::lock_guard<std::mutex> lock(mu_);
+    records_.push_back("state " + job_id + " " + std::to_string(index));
   }
   void publish_status(const dds::StatusRecord& s) override {
-    records.push_back("status " + s.job_id + " " + s.state_name + " " + std::to_string(s.states_published) +
-                      " " + std::to_string(s.impacts.size()));
+    std::unique_lock<std::mutex> lock(mu_);
+    ++entered_;
+    cv_.notify_all();
+    cv_.wait(lock, [&] { return open_; });
+    records_.push_back("status " + s.job_id + " " + s.state_name + " " + std::to_string(s.states_published) +
+                       " " + std::to_string(s.impacts.size()));
   }
-  void end_states(const std::string& job_id) override { records.push_back("end " + job_id); }
-  std::vector<std::string> records;
+  void end_states(const std::string& job_id) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    records_.push_back("end " + job_id);
+  }
+  bool wants_states() const override { return wants_.load(); }
+  void set_wants_states(bool wants) { wants_ = wants; }
+  void set_open(bool open) {
+    std::lock_guard<std::mutex> lock(mu_);
+    open_ = open;
+    cv_.notify_all();
+  }
+  // Waits until `n` statuses in all came in (published or held at the gate).
+  void wait_entered(int n) {
+    std::unique_lock<std::mutex> lock(mu_);
+    cv_.wait(lock, [&] { return entered_ >= n; });
+  }
+  std::vector<std::string> records() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return records_;
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool open_ = true;
+  int entered_ = 0;
+  std::atomic<bool> wants_{true};
+  std::vector<std::string> records_;
 };
 
-TEST(LivePublisher, EverySinkGetsTheSameRecords) {
+v1::Job job_in(const std::string& id, v1::JobState state) {
+  v1::Job job;
+  job.set_job_id(id);
+  job.set_state(state);
+  return job;
+}
+
+// A job's states go out after its status posted before them, whether the
+// publisher's thread or the worker (on_sample) is first to the status: 100
+// jobs, so that both happen.
+TEST(LivePublisher, EverySinkGetsTheSameRecordsInOrder) {
   auto dds_like = std::make_shared<RecordingSink>();
   auto web_like = std::make_shared<RecordingSink>();
   LivePublisher publisher({dds_like, web_like});
   v1::Scenario scenario;
   scenario.mutable_stream()->set_publish_every(5);
-  v1::Job job;
-  job.set_job_id("j-1");
-  job.set_state(v1::JOB_STATE_RUNNING);
-  publisher.on_job(job);
-  for (int i = 0; i < 12; ++i) publisher.on_sample("j-1", scenario, i, core::Sample{}, i / 12.0);
-  publisher.on_impact("j-1", core::ImpactEvent{});
-  job.set_state(v1::JOB_STATE_SUCCEEDED);
-  publisher.on_job(job);
-  const std::vector<std::string> expected = {
-      "status j-1 running 0 0", "state j-1 0", "state j-1 5", "state j-1 10", "status j-1 running 3 1",
-      "status j-1 succeeded 3 1", "end j-1"};
-  EXPECT_EQ(dds_like->records, expected);
-  EXPECT_EQ(web_like->records, expected);
+  std::vector<std::string> expected;
+  for (int j = 0; j < 100; ++j) {
+    const std::string id = "j-" + std::to_string(j);
+    publisher.on_job(job_in(id, v1::JOB_STATE_RUNNING));
+    for (int i = 0; i < 12; ++i) publisher.on_sample(id, scenario, i, core::Sample{}, i / 12.0);
+    publisher.on_impact(id, core::ImpactEvent{});
+    publisher.flush();
+    publisher.on_job(job_in(id, v1::JOB_STATE_SUCCEEDED));
+    publisher.flush();
+    for (const char* r : {"status # running 0 0", "state # 0", "state # 5", "state # 10", "status # running 3 1",
+                          "status # succeeded 3 1", "end #"}) {
+      std::string line = r;
+      line.replace(line.find('#'), 1, id);
+      expected.push_back(line);
+    }
+  }
+  EXPECT_EQ(dds_like->records(), expected);
+  EXPECT_EQ(web_like->records(), expected);
+  EXPECT_EQ(publisher.statuses_published(), 300);
+  EXPECT_EQ(publisher.statuses_replaced(), 0);
+}
+
+// While the sink is slow, a job's statuses that come meanwhile replace one
+// another: the latest goes out (with every impact so far), in the order the
+// jobs came, and the job threads never wait for the sink.
+TEST(LivePublisher, AJobsWaitingStatusIsReplacedByItsLatest) {
+  auto sink = std::make_shared<RecordingSink>();
+  LivePublisher publisher({sink});
+  sink->set_open(false);
+  publisher.on_job(job_in("a", v1::JOB_STATE_QUEUED));
+  sink->wait_entered(1);  // the thread holds a's QUEUED at the gate
+  publisher.on_job(job_in("b", v1::JOB_STATE_QUEUED));
+  publisher.on_job(job_in("a", v1::JOB_STATE_RUNNING));
+  publisher.on_impact("a", core::ImpactEvent{});
+  publisher.on_job(job_in("b", v1::JOB_STATE_RUNNING));
+  publisher.on_job(job_in("a", v1::JOB_STATE_SUCCEEDED));
+  EXPECT_EQ(publisher.statuses_replaced(), 3);
+  sink->set_open(true);
+  publisher.flush();
+  const std::vector<std::string> expected = {"status a queued 0 0", "status b running 0 0",
+                                             "status a succeeded 0 1", "end a"};
+  EXPECT_EQ(sink->records(), expected);
+  EXPECT_EQ(publisher.statuses_published(), 3);
+}
+
+// With no sink that wants states (nobody subscribed) none is handed on,
+// and the count of states published, which a watcher waits for, is the same.
+TEST(LivePublisher, StatesThatNobodyWantsAreCountedNotSent) {
+  auto sink = std::make_shared<RecordingSink>();
+  sink->set_wants_states(false);
+  LivePublisher publisher({sink});
+  v1::Scenario scenario;
+  scenario.mutable_stream()->set_publish_every(5);
+  publisher.on_job(job_in("j", v1::JOB_STATE_RUNNING));
+  for (int i = 0; i < 12; ++i) publisher.on_sample("j", scenario, i, core::Sample{}, i / 12.0);
+  publisher.on_job(job_in("j", v1::JOB_STATE_SUCCEEDED));
+  publisher.flush();
+  const std::vector<std::string> records = sink->records();
+  ASSERT_GE(records.size(), 2u);  // the RUNNING status may have been replaced
+  EXPECT_EQ(records[records.size() - 2], "status j succeeded 3 0");
+  EXPECT_EQ(records.back(), "end j");
+  for (const std::string& r : records) EXPECT_NE(r.rfind("state", 0), 0u) << r;
+}
+
+// What is still waiting when the publisher goes is published first.
+TEST(LivePublisher, PublishesWhatWaitsBeforeItEnds) {
+  auto sink = std::make_shared<RecordingSink>();
+  {
+    LivePublisher publisher({sink});
+    for (int i = 0; i < 50; ++i) publisher.on_job(job_in("j-" + std::to_string(i), v1::JOB_STATE_SUCCEEDED));
+  }
+  const std::vector<std::string> records = sink->records();
+  ASSERT_EQ(records.size(), 100u);
+  EXPECT_EQ(records.front(), "status j-0 succeeded 0 0");
+  EXPECT_EQ(records.back(), "end j-49");
 }
 
 }  // namespace

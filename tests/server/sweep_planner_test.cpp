@@ -30,6 +30,16 @@ TEST(SweepPlanner, EveryPointsScenarioInGridOrder) {
   EXPECT_EQ(plan.scenarios[3].controller().kappa(), 5000.0);
   EXPECT_EQ(plan.scenarios[1].controller().preset(), v1::PRESET_ROBUST);
   EXPECT_EQ(plan.grid[2].labels, (std::vector<std::string>{"5000", "baseline"}));
+  // Each point's check, which its job records instead of checking it again:
+  // what a submission of that scenario alone gets.
+  ASSERT_EQ(plan.checked.size(), 4u);
+  for (std::size_t p = 0; p < 4; ++p) {
+    core::Scenario converted;
+    ASSERT_TRUE(check_scenario(plan.scenarios[p], Limits{}, converted).ok());
+    EXPECT_EQ(plan.checked[p].hash, scenario_hash(converted)) << "point " << p;
+    EXPECT_EQ(plan.checked[p].name, converted.name);
+  }
+  EXPECT_NE(plan.checked[0].hash, plan.checked[1].hash);
 }
 
 TEST(SweepPlanner, AnInvalidPointIsNamedAndTheLimitsHold) {

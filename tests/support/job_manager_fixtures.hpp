@@ -37,14 +37,17 @@ inline v1::Scenario paper_proto(core::Preset preset) {
 }
 
 // Runs until cancelled: no wall (so no impact and baseline, whose impact term
-// is off) and 500 s of simulated time at 1 kHz. Thinned samples keep a
-// partial result small.
+// is off) and 500 s of simulated time at 10 kHz, 5 million control periods:
+// seconds of CPU even on a fast build (at 1 kHz the step loop of
+// 2026-12-22 ran it in 0.2 s, which a test's 0.2 s wall-time limit could
+// miss). Thinned samples keep a partial result small.
 inline v1::Scenario long_proto() {
   v1::Scenario s = paper_proto(core::Preset::baseline);
   s.set_name("long");
   s.clear_walls();
   s.mutable_simulation()->set_duration(500.0);
-  s.mutable_simulation()->set_sample_every(100);
+  s.mutable_simulation()->set_dt(1e-4);
+  s.mutable_simulation()->set_sample_every(1000);
   return s;
 }
 
