@@ -32,6 +32,23 @@ if(IMPACTSIM_FUZZ)
   set(IMPACTSIM_SUBDIR_SCOPE EXCLUDE_FROM_ALL)  # built only as the fuzzers' dependencies
 endif()
 
+# impactsim-server and impactctl allocate with jemalloc (Debian's
+# libjemalloc-dev): the server's protobuf messages are made on one thread
+# and freed on another, and under glibc's malloc a 1000-point sweep through
+# the server ran ~6 % slower (docs/benchmarks.md). In-process runs do not
+# change (the step loop does not allocate). Off under the sanitizers, which
+# bring their own allocator; -DIMPACTSIM_JEMALLOC=OFF for glibc's.
+option(IMPACTSIM_JEMALLOC "Link impactsim-server and impactctl with jemalloc" ON)
+set(IMPACTSIM_ALLOCATOR "")
+if(IMPACTSIM_JEMALLOC AND NOT IMPACTSIM_FUZZ AND NOT CMAKE_CXX_FLAGS MATCHES "-fsanitize")
+  find_library(IMPACTSIM_JEMALLOC_LIBRARY jemalloc)
+  if(NOT IMPACTSIM_JEMALLOC_LIBRARY)
+    message(FATAL_ERROR "jemalloc not found: apt-get install libjemalloc-dev (scripts/install-deps.sh does), "
+                        "or configure with -DIMPACTSIM_JEMALLOC=OFF for glibc's malloc")
+  endif()
+  set(IMPACTSIM_ALLOCATOR ${IMPACTSIM_JEMALLOC_LIBRARY})
+endif()
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf REQUIRED)
 find_package(yaml-cpp REQUIRED)

@@ -23,6 +23,6 @@ target_include_directories(impactctl_watch PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/sr
 target_link_libraries(impactctl_watch PUBLIC impactsim_dds impactctl_lib)
 
 add_executable(impactctl src/main.cpp)
-target_link_libraries(impactctl PRIVATE impactctl_remote impactctl_watch CLI11::CLI11)
+target_link_libraries(impactctl PRIVATE impactctl_remote impactctl_watch CLI11::CLI11 ${IMPACTSIM_ALLOCATOR})
 # impactctl --version: the project's version.
 target_compile_definitions(impactctl PRIVATE IMPACTSIM_VERSION="${PROJECT_VERSION}")

@@ -24,7 +24,7 @@ PACKAGES=(
   libgrpc++-dev protobuf-compiler-grpc
   cyclonedds-dev cyclonedds-tools
   libgtest-dev libgmock-dev googletest libbenchmark-dev
-  libcli11-dev libyaml-cpp-dev libsqlite3-dev
+  libcli11-dev libyaml-cpp-dev libsqlite3-dev libjemalloc-dev
   libpq-dev postgresql-15
   libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
   openssl locales

@@ -46,4 +46,4 @@ add_library(impactsim_service src/service.cpp)
 target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)
 
 add_executable(impactsim-server src/main.cpp)
-target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_web gRPC::grpc++_reflection CLI11::CLI11)
+target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_web gRPC::grpc++_reflection CLI11::CLI11 ${IMPACTSIM_ALLOCATOR})
