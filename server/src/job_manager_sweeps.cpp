@@ -107,9 +107,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       if (!same)
         return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
                                                  "): " + store_.last_error());
-      core::Scenario converted;
-      check(scenarios[static_cast<std::size_t>(p)], &converted);
-      if (same->job.scenario_hash() != scenario_hash(converted))
+      if (same->job.scenario_hash() != plan.checked[static_cast<std::size_t>(p)].hash)
         return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
                                                             same->job.job_id() + " with a different scenario");
       row.set_job_id(same->job.job_id());

@@ -44,20 +44,26 @@ LivePublisher::~LivePublisher() {
 }
 
 void LivePublisher::on_job(const v1::Job& job) {
-  dds::StatusRecord status;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    auto it = live_.find(job.job_id());
-    const std::vector<dds::ImpactRecord> impacts =
-        it == live_.end() ? std::vector<dds::ImpactRecord>{} : it->second.impacts;
-    status = status_record(job, impacts);
-    status.states_published = published_[job.job_id()];
-    if (status.finished) {
-      if (it != live_.end()) live_.erase(it);
-      published_.erase(job.job_id());
-    } else {
-      live_[job.job_id()] = status;
+  // Posted under mutex_: a job's statuses reach the box in the order they
+  // were made here, whichever threads made them.
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (ended_.count(job.job_id())) return;  // a stale status of a job that ended (see the header)
+  auto it = live_.find(job.job_id());
+  const std::vector<dds::ImpactRecord> impacts =
+      it == live_.end() ? std::vector<dds::ImpactRecord>{} : it->second.impacts;
+  dds::StatusRecord status = status_record(job, impacts);
+  status.states_published = published_[job.job_id()];
+  if (status.finished) {
+    if (it != live_.end()) live_.erase(it);
+    published_.erase(job.job_id());
+    ended_.insert(job.job_id());
+    ended_order_.push_back(job.job_id());
+    if (ended_order_.size() > kEndedKept) {
+      ended_.erase(ended_order_.front());
+      ended_order_.pop_front();
     }
+  } else {
+    live_[job.job_id()] = status;
   }
   post(std::move(status));
 }
@@ -95,17 +101,14 @@ void LivePublisher::publish_state(const std::string& job_id, std::int64_t sequen
 }
 
 void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent& event) {
-  dds::StatusRecord status;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    dds::StatusRecord& s = live_[job_id];
-    s.job_id = job_id;
-    s.impacts.push_back({event.time, event.impulse, event.h, event.wall});
-    s.wall_time_ns = dds::now_ns();
-    s.states_published = published_[job_id];
-    status = s;
-  }
-  post(std::move(status));
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (ended_.count(job_id)) return;
+  dds::StatusRecord& s = live_[job_id];
+  s.job_id = job_id;
+  s.impacts.push_back({event.time, event.impulse, event.h, event.wall});
+  s.wall_time_ns = dds::now_ns();
+  s.states_published = published_[job_id];
+  post(s);
 }
 
 void LivePublisher::post(dds::StatusRecord status) {
@@ -118,6 +121,7 @@ void LivePublisher::post(dds::StatusRecord status) {
       wake = waiting_.size() == 1;  // else the thread is at work or woken already
     } else {
       ++replaced_count_;
+      if (it->second.finished && !status.finished) return;  // never: on_job drops those first
     }
     it->second = std::move(status);
   }

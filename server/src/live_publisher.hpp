@@ -11,8 +11,16 @@
 // which they took turns at before (a 1000-point sweep's workers blocked in
 // it about 250 times), and a busy server writes fewer statuses than a job
 // goes through states, as a KEEP_LAST 1 reader would see them anyway. A
-// job's statuses stay in order, and in order with its joint states: a
-// state is published only after the job's status posted before it.
+// job's statuses stay in order (the order on_job and on_impact made them,
+// under one lock), and in order with its joint states: a state is
+// published only after the job's status posted before it. Once a job's
+// finished status is posted, a later status of the job (one that raced it:
+// the QUEUED of a submission whose job a cancel ended first) is dropped,
+// for the last kEndedKept jobs that ended.
+//
+// Only while nobody follows states (no DDS state reader, no browser
+// following a job) do the job threads never wait: with a state reader, a
+// worker publishes its job's waiting status itself, before the state.
 #pragma once
 
 #include <chrono>
@@ -25,6 +33,7 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "impactsim/dds/live_state.hpp"
@@ -35,7 +44,8 @@ namespace impactsim::server {
 // The DDS status of a job and the impacts seen so far.
 dds::StatusRecord status_record(const v1::Job& job, const std::vector<dds::ImpactRecord>& impacts);
 
-// Where live records go. Called on worker threads; must not block.
+// Where live records go. Called on the publisher's thread (statuses) and on
+// worker threads (states, and the status a state waits for); must not block.
 class LiveSink {
  public:
   virtual ~LiveSink() = default;
@@ -69,6 +79,8 @@ class LivePublisher final : public JobListener {
   // How long the thread, woken by a status, gathers more before it
   // publishes: the most a status waits on an idle server.
   static constexpr std::chrono::milliseconds kGather{2};
+  // Jobs that ended whose later statuses are dropped (the last ones).
+  static constexpr std::size_t kEndedKept = 4096;
 
   explicit LivePublisher(std::vector<std::shared_ptr<LiveSink>> sinks);
   // Publishes the statuses still waiting, then ends its thread.
@@ -89,7 +101,8 @@ class LivePublisher final : public JobListener {
   std::int64_t statuses_replaced() const;
 
  private:
-  // Queues the status for the thread (replacing the job's waiting one).
+  // Queues the status for the thread (replacing the job's waiting one;
+  // mutex_ held).
   void post(dds::StatusRecord status);
   // Out of the box: the job's waiting status, or with null the next one
   // in turn (none: nothing waits). publish_mu_ held; publish() what it gives.
@@ -106,6 +119,8 @@ class LivePublisher final : public JobListener {
   // Impacts and the last status of jobs still running.
   std::map<std::string, dds::StatusRecord> live_;
   std::map<std::string, std::int64_t> published_;  // joint states per running job
+  std::unordered_set<std::string> ended_;  // the last kEndedKept jobs that ended, and in order:
+  std::deque<std::string> ended_order_;
 
   // Held while a record goes to the sinks, taken before box_mu_: a job's
   // status taken from the box is out before any later state of the job.

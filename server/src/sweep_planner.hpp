@@ -21,12 +21,13 @@ inline constexpr std::size_t kMaxSweepIssues = 100;
 // points: at most this many in all (trials × numbers per trial).
 inline constexpr std::size_t kMaxDrawnNumbers = 1000000;
 
-// A sweep checked and expanded: every point's scenario, in grid order.
 // What a checked point's job records: its scenario's hash and name.
 struct CheckedPoint {
   std::string hash;
   std::string name;
 };
+
+// A sweep checked and expanded: every point's scenario, in grid order.
 
 struct SweepPlan {
   std::vector<schema::Axis> axes;

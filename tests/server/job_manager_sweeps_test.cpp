@@ -162,6 +162,26 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   EXPECT_EQ(m().get_sweep(sweep.sweep_id(), page, -1).code, Code::invalid_argument);
 }
 
+// A point that ends with nothing left in the queue is committed at once:
+// with an hour's delay, two workers and two paced points (30 ms each, so
+// that they end after the sweep's own commit, which they could otherwise
+// ride with), both end without waiting for the delay.
+TEST_F(JobManagerTest, ASweepPointEndingWithTheQueueEmptyIsCommittedAtOnce) {
+  JobManagerOptions o = options(2);
+  o.max_paced_workers = 2;
+  o.deferred_write_delay = std::chrono::hours(1);
+  ASSERT_NO_FATAL_FAILURE(start(o));
+  v1::Scenario paced = paper_proto(core::Preset::baseline);
+  paced.mutable_simulation()->set_duration(0.03);
+  paced.mutable_stream()->set_realtime_factor(1);
+  v1::Sweep sweep;
+  ASSERT_TRUE(m().submit_sweep(range_sweep(paced, "controller.kappa", 0, 1000, 2), sweep).ok());
+  ASSERT_EQ(sweep.rows_size(), 2);
+  for (const v1::SweepRow& row : sweep.rows())
+    EXPECT_EQ(wait_terminal(m(), row.job_id()).state(), v1::JOB_STATE_SUCCEEDED)
+        << row.job_id() << ": still waiting for the deferred delay";
+}
+
 // A sweep point's end is deferred: with an hour's delay and one worker it
 // is not reported by itself, but with the next write committed at once, the
 // end of a job of its own queued behind it, which is not deferred. (The

@@ -81,6 +81,29 @@ TEST(LiveHub, StatusesGoToEveryoneStatesOnlyToThoseWhoFollowTheJob) {
   EXPECT_EQ(drain(*follows_a), "");  // taken
 }
 
+// States are wanted while some subscription follows a job: not for one
+// that follows statuses only, and no more once the last follower is gone,
+// also after the hub closed.
+TEST(LiveHub, StatesAreWantedWhileSomebodyFollowsAJob) {
+  LiveHub hub;
+  std::string error;
+  EXPECT_FALSE(hub.wants_states());
+  auto all = hub.subscribe("", error);
+  ASSERT_TRUE(all) << error;
+  EXPECT_FALSE(hub.wants_states());
+  auto follows_a = hub.subscribe("a", error);
+  auto follows_b = hub.subscribe("b", error);
+  ASSERT_TRUE(follows_a && follows_b) << error;
+  EXPECT_TRUE(hub.wants_states());
+  follows_a.reset();
+  EXPECT_TRUE(hub.wants_states());
+  hub.close();
+  follows_b.reset();
+  EXPECT_FALSE(hub.wants_states());
+  all.reset();
+  EXPECT_FALSE(hub.wants_states());
+}
+
 TEST(LiveHub, AReaderThatStopsCostsAtMostItsQueueAndIsToldWhatItMissed) {
   LiveHub hub({4, 16});
   std::string error;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -82,9 +83,9 @@ v1::Job job_in(const std::string& id, v1::JobState state) {
   return job;
 }
 
-// A job's states go out after its status posted before them, whether the
-// publisher's thread or the worker (on_sample) is first to the status: 100
-// jobs, so that both happen.
+// A job's states go out after its status posted before them (here the
+// worker, in on_sample, takes the status out of the box itself: the thread
+// gathers for kGather first), 100 jobs in a row.
 TEST(LivePublisher, EverySinkGetsTheSameRecordsInOrder) {
   auto dds_like = std::make_shared<RecordingSink>();
   auto web_like = std::make_shared<RecordingSink>();
@@ -153,6 +154,48 @@ TEST(LivePublisher, StatesThatNobodyWantsAreCountedNotSent) {
   EXPECT_EQ(records[records.size() - 2], "status j succeeded 3 0");
   EXPECT_EQ(records.back(), "end j");
   for (const std::string& r : records) EXPECT_NE(r.rfind("state", 0), 0u) << r;
+}
+
+// A status that raced a job's end and lost (the QUEUED of a submission
+// whose job a cancel ended first) neither replaces the finished status
+// waiting for the sink nor follows it once it is out.
+TEST(LivePublisher, AFinishedStatusIsTheJobsLast) {
+  auto sink = std::make_shared<RecordingSink>();
+  LivePublisher publisher({sink});
+  sink->set_open(false);
+  publisher.on_job(job_in("x", v1::JOB_STATE_RUNNING));
+  sink->wait_entered(1);  // the thread holds x's status at the gate
+  publisher.on_job(job_in("a", v1::JOB_STATE_CANCELLED));
+  publisher.on_job(job_in("a", v1::JOB_STATE_QUEUED));  // waits beside the CANCELLED: dropped
+  sink->set_open(true);
+  publisher.flush();
+  publisher.on_job(job_in("a", v1::JOB_STATE_RUNNING));  // after it went out: dropped
+  publisher.on_impact("a", core::ImpactEvent{});
+  publisher.flush();
+  const std::vector<std::string> expected = {"status x running 0 0", "status a cancelled 0 0", "end a"};
+  EXPECT_EQ(sink->records(), expected);
+}
+
+// A job's state waits for the job's status that the thread has out (at a
+// slow sink), not only for one still in the box.
+TEST(LivePublisher, AStateWaitsForItsJobsStatusAtTheSink) {
+  auto sink = std::make_shared<RecordingSink>();
+  LivePublisher publisher({sink});
+  v1::Scenario scenario;
+  scenario.mutable_stream()->set_publish_every(1);
+  sink->set_open(false);
+  publisher.on_job(job_in("a", v1::JOB_STATE_RUNNING));
+  sink->wait_entered(1);  // out of the box, held at the gate
+  std::thread worker([&] { publisher.on_sample("a", scenario, 0, core::Sample{}, 0.0); });
+  // Time for the worker to reach the sink if it did not wait (then the
+  // state is recorded first); if it is late, the test only loses its edge.
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_TRUE(sink->records().empty()) << sink->records().front();
+  sink->set_open(true);
+  worker.join();
+  publisher.flush();
+  const std::vector<std::string> expected = {"status a running 0 0", "state a 0"};
+  EXPECT_EQ(sink->records(), expected);
 }
 
 // What is still waiting when the publisher goes is published first.
