@@ -140,6 +140,19 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
       return nullptr;
     }
   }
+  // A new store's pages are 64 KiB (SQLite's largest; a store made before
+  // keeps its own, a page size is fixed once a file has tables): a full
+  // paper result (230 KB of samples) is 4 overflow pages and WAL frames, not
+  // 57, and a 300-point full-result sweep through the server ran at 860-990
+  // jobs/s instead of 510-590 (summaries-only sweeps unchanged, the file as
+  // big; 2026-12-22). Before the journal mode: a WAL file keeps the size.
+  // The WAL is checkpointed at 4 MiB, as with SQLite's default of 1000
+  // pages of 4 KiB (the default's 1000 pages of 64 KiB would let it grow to
+  // 64 MiB; a checkpoint every 64 large pages ran as fast).
+  if (!store->exec("PRAGMA page_size=65536") || !store->exec("PRAGMA wal_autocheckpoint=64")) {
+    error = "cannot initialise the store " + path + ": " + store->last_error();
+    return nullptr;
+  }
   // WAL: readers never wait for the writer; NORMAL: a committed transaction
   // survives a crash of this process (not necessarily a power cut).
   if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {

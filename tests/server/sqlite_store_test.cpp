@@ -5,6 +5,7 @@
 #include "sqlite_store.hpp"
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include "support/store_fixtures.hpp"
 #include "support/temp_dir.hpp"
@@ -44,6 +45,79 @@ TEST(JobStoreOpen, MemoryStoreStartsEmpty) {
   EXPECT_TRUE(store->load_jobs().empty());
   EXPECT_TRUE(store->load_sweeps().empty());
   EXPECT_FALSE(store->get_result("nope-00000001").has_value());
+}
+
+// The page size the file's header records (bytes 16-17, big-endian; 1 means 65536).
+int page_size_of(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return -1;
+  unsigned char header[18] = {};
+  const std::size_t got = std::fread(header, 1, sizeof header, f);
+  std::fclose(f);
+  if (got != sizeof header) return -1;
+  const int size = header[16] << 8 | header[17];
+  return size == 1 ? 65536 : size;
+}
+
+// A new store's pages are 64 KiB (a full result is a few overflow pages);
+// a store made with SQLite's default 4 KiB pages keeps them and works.
+TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
+  TempDir tmp;
+  const std::string fresh = tmp.file("fresh.db");
+  ASSERT_NE(open_ok(fresh), nullptr);
+  EXPECT_EQ(page_size_of(fresh), 65536);
+
+  const std::string older = tmp.file("older.db");
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(older.c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "PRAGMA page_size=4096; CREATE TABLE before(x); PRAGMA journal_mode=WAL", nullptr,
+                           nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  ASSERT_EQ(page_size_of(older), 4096);
+  auto store = open_ok(older);
+  ASSERT_NE(store, nullptr);
+  {
+    JobStore::Transaction tx(*store);
+    const v1::Scenario scenario = paper_proto(core::Preset::baseline);
+    ASSERT_TRUE(tx.put_job(1, make_job("x-00000001", v1::JOB_STATE_SUCCEEDED), &scenario));
+    ASSERT_TRUE(tx.put_result("x-00000001", paper_result()));
+    ASSERT_TRUE(tx.commit());
+  }
+  const std::optional<v1::Result> back = store->get_result("x-00000001");
+  ASSERT_TRUE(back.has_value());
+  EXPECT_EQ(back->SerializeAsString(), paper_result().SerializeAsString());
+  EXPECT_EQ(page_size_of(older), 4096);
+}
+
+// The write-ahead log is checkpointed at about 4 MiB whatever the page
+// size: 40 full results (9 MB in all) written one transaction each leave it
+// at that, not at SQLite's 1000 pages (64 MiB of large pages).
+TEST(JobStoreOpen, TheWriteAheadLogStaysNearFourMebibytes) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  core::Scenario scenario = core::paper_scenario(core::Preset::baseline);
+  scenario.simulation.sample_every = 1;
+  const core::Result run = core::simulate(scenario);
+  v1::Result full;
+  schema::to_proto(run, scenario.name, full, false);
+  schema::to_columns(run.samples, 1, *full.mutable_columns());
+  ASSERT_GT(full.ByteSizeLong(), 200000u);
+  const v1::Scenario proto = schema::to_proto(scenario);
+  for (int i = 1; i <= 40; ++i) {
+    JobStore::Transaction tx(*store);
+    const std::string id = "x-" + std::to_string(i);
+    ASSERT_TRUE(tx.put_job(i, make_job(id, v1::JOB_STATE_SUCCEEDED), &proto));
+    ASSERT_TRUE(tx.put_result(id, full));
+    ASSERT_TRUE(tx.commit());
+  }
+  const auto wal = fs::file_size(path + "-wal");
+  EXPECT_LT(wal, 6u << 20) << "the WAL grew to " << wal << " bytes";
+  EXPECT_GT(fs::file_size(path), 8u << 20) << "the results were checkpointed into the file";
 }
 
 TEST(JobStoreOpen, CreatesTheMissingDirectory) {
@@ -141,11 +215,13 @@ TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
     ASSERT_TRUE(tx.commit());
   }
   // Garbage over the second page (a b-tree page of the jobs table).
+  const int page = page_size_of(path);
+  ASSERT_GT(page, 0);
   {
     std::FILE* f = std::fopen(path.c_str(), "r+b");
     ASSERT_NE(f, nullptr);
-    std::fseek(f, 4096, SEEK_SET);
-    const std::string garbage(4096, '\xa5');
+    std::fseek(f, page, SEEK_SET);
+    const std::string garbage(static_cast<std::size_t>(page), '\xa5');
     std::fwrite(garbage.data(), 1, garbage.size(), f);
     std::fclose(f);
   }
