@@ -109,7 +109,7 @@ foreach(t remote_batch grpc_client connection)
   impactsim_process_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactsim_schema impactsim_grpc)
 endforeach()
 # remote_batch_test also starts a PostgreSQL for a replica set.
-target_link_libraries(remote_batch_test PRIVATE PkgConfig::LIBPQ)
+target_link_libraries(remote_batch_test PRIVATE PkgConfig::LIBPQ impactctl_remote)
 # Every preset through every path (simulate, run, compare, sweep, ci, plot).
 impactsim_process_test(preset_paths_test SOURCES client/preset_paths_test.cpp LIBS impactsim_schema yaml-cpp)
 # The live view in headless Chromium; its screenshot lands in artifacts/.

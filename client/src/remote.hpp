@@ -1,6 +1,7 @@
 // Commands that talk to an impactsim-server over gRPC.
 #pragma once
 
+#include <chrono>
 #include <functional>
 #include <iosfwd>
 #include <string>
@@ -63,6 +64,14 @@ int remote_run_result(const Connection& c, const v1::Scenario& scenario, v1::Res
 // mistyped id ends at once instead of waiting on DDS).
 enum class JobLookup { found, not_found, unreachable };
 JobLookup look_up_job(const Connection& c, const std::string& job_id);
+
+// How long impactctl waits before it asks again how a sweep stands: a
+// quarter of the time the rate so far says is left, between 5 and 100 ms;
+// while no point has finished, a quarter of the time waited so far, between
+// 2 and 50 ms (a one-point sweep is read back at once, a sweep queued
+// behind others is not polled hard).
+std::chrono::milliseconds sweep_poll_interval(std::chrono::steady_clock::duration elapsed, int finished,
+                                              int total);
 
 // compare and sweep through the server (SubmitSweep / one job per variant).
 int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream& out, std::ostream& err);

@@ -35,18 +35,16 @@
 
 namespace impactsim::client {
 
-namespace {
-
-// How long to wait before asking again how a sweep stands: a quarter of the
-// time the rate so far says is left, between 5 ms and 100 ms; 50 ms while
-// no point has finished (a sweep queued behind others is not polled hard).
-std::chrono::milliseconds poll_interval(std::chrono::steady_clock::duration elapsed, int finished, int total) {
+std::chrono::milliseconds sweep_poll_interval(std::chrono::steady_clock::duration elapsed, int finished,
+                                              int total) {
   using std::chrono::milliseconds;
-  if (finished <= 0) return milliseconds(50);
-  const double left = std::chrono::duration<double, std::milli>(elapsed).count() *
-                      static_cast<double>(total - finished) / finished;
+  const double waited = std::chrono::duration<double, std::milli>(elapsed).count();
+  if (finished <= 0) return milliseconds(static_cast<long>(std::clamp(waited / 4.0, 2.0, 50.0)));
+  const double left = waited * static_cast<double>(total - finished) / finished;
   return milliseconds(static_cast<long>(std::clamp(left / 4.0, 5.0, 100.0)));
 }
+
+namespace {
 
 // Submits the points as a sweep, follows it, and prints the table.
 int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::string> names,
@@ -116,7 +114,7 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
         err << buf << std::flush;
       }
       std::this_thread::sleep_for(
-          poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(), total));
+          sweep_poll_interval(std::chrono::steady_clock::now() - started, sweep.finished(), total));
     }
     const bool read_rows = pages == Pages::rows_alone || (pages == Pages::every_row && sweep.finished() >= total);
     v1::GetSweepRequest get;

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "impactsim/v1/service.grpc.pb.h"
+#include "remote.hpp"
 #include "support/certificates.hpp"
 #include "support/postgres.hpp"
 #include "support/process.hpp"
@@ -21,6 +22,20 @@ using namespace impactsim::testing::process_tests;
 
 
 class Remote : public impactsim::testing::ServerFixture {};
+
+// Polled soon while nothing has finished (2 ms, growing to 50 with the
+// wait), then at a quarter of what the rate says is left, within 5-100 ms.
+TEST(SweepPolls, SoonAtFirstThenByTheRate) {
+  using std::chrono::milliseconds;
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(0), 0, 1), milliseconds(2));
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(40), 0, 1), milliseconds(10));
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(5000), 0, 1000), milliseconds(50));
+  // 100 of 1000 in 400 ms: 3.6 s left, polled every 100 ms; 999 of 1000: 5 ms.
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(400), 100, 1000), milliseconds(100));
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(400), 500, 1000), milliseconds(100));
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(400), 900, 1000), milliseconds(11));
+  EXPECT_EQ(impactsim::client::sweep_poll_interval(milliseconds(400), 999, 1000), milliseconds(5));
+}
 
 TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   const auto local = run_command(kCtl + " compare --local " + kExamples + "/paper-proposed.yaml");
