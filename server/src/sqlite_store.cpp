@@ -145,7 +145,11 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   // paper result (230 KB of samples) is 4 overflow pages and WAL frames, not
   // 57, and a 300-point full-result sweep through the server ran at 860-990
   // jobs/s instead of 510-590 (summaries-only sweeps unchanged, the file as
-  // big; 2026-12-22). Before the journal mode: a WAL file keeps the size.
+  // big; 2026-12-22). The price: a small commit writes 64 KiB frames, and
+  // single summaries-only jobs from 8 clients ran at 730-760 jobs/s instead
+  // of 805-830 (16 KiB pages: 775-800 and 735-900 with full results; 32
+  // KiB: 760-780 and 800-970). Before the journal mode: a WAL file keeps
+  // the size.
   // The WAL is checkpointed at 4 MiB, as with SQLite's default of 1000
   // pages of 4 KiB (the default's 1000 pages of 64 KiB would let it grow to
   // 64 MiB; a checkpoint every 64 large pages ran as fast).
