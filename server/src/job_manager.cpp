@@ -171,10 +171,10 @@ Status JobManager::plan_sweep(const v1::SubmitSweepRequest& request, SweepPlan& 
 // ---------------------------------------------------------------- submit
 
 Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, v1::Job& job) {
-  return enqueue(scenario, key, /*wait=*/true, "", job);
+  return enqueue(scenario, key, /*wait=*/true, "", job);  // a copy: the request's stays
 }
 
-Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
+Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool wait,
                            const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked) {
   if (draining_) return Status::draining();
   CheckedPoint point;
@@ -187,7 +187,14 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     point = {scenario_hash(converted), converted.name};
   }
   const std::string& hash = point.hash;
-  if (shared_) return enqueue_shared(scenario, point.name, hash, key, wait, sweep_id, job);
+  if (shared_) return enqueue_shared(std::move(scenario), point.name, hash, key, wait, sweep_id, job);
+
+  // Made before the lock: the store's copy of the scenario, and the record,
+  // which nobody sees until it is in the maps.
+  auto w = std::make_shared<StoreWrite>();
+  w->scenario = scenario;
+  auto fresh = std::make_shared<Record>();
+  fresh->scenario = std::move(scenario);
 
   std::shared_ptr<Record> rec;
   v1::Job snapshot;
@@ -206,9 +213,8 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
       }
     }
     if (queue_.size() >= options_.queue_capacity) return queue_full(queue_.size());
-    rec = std::make_shared<Record>();
+    rec = std::move(fresh);
     rec->seq = next_seq_++;
-    rec->scenario = scenario;
     ++scenarios_in_memory_;
     char id[64];
     std::snprintf(id, sizeof id, "%s-%08lld", store_.server_id().c_str(),
@@ -226,10 +232,8 @@ Status JobManager::enqueue(const v1::Scenario& scenario, const std::string& key,
     snapshot = rec->job;
     // Queued for the store under the lock: any later update of this job
     // (a cancel, say) is written after its insert.
-    auto w = std::make_shared<StoreWrite>();
     w->seq = rec->seq;
     w->job = snapshot;
-    w->scenario = scenario;
     inserted = writer_.queue(w);
   }
   // Acknowledged only once the store has it.

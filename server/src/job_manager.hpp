@@ -178,9 +178,9 @@ class JobManager {
   // submit() without waiting for the store when `wait` is false (sweeps
   // wait once for all their jobs). `checked`: the scenario passed check()
   // already (a sweep's point, in its plan), with this hash and name.
-  Status enqueue(const v1::Scenario& scenario, const std::string& key, bool wait,
+  Status enqueue(v1::Scenario scenario, const std::string& key, bool wait,
                  const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked = nullptr);
-  Status enqueue_shared(const v1::Scenario& scenario, const std::string& name,
+  Status enqueue_shared(v1::Scenario scenario, const std::string& name,
                         const std::string& hash, const std::string& key, bool wait,
                         const std::string& sweep_id, v1::Job& job);
   void worker_loop();

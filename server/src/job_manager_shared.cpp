@@ -20,7 +20,7 @@ using namespace job_detail;
 
 // A replica queues in the database: the row is the job, and any replica's
 // worker claims it. Nothing is kept in memory until a worker here claims it.
-Status JobManager::enqueue_shared(const v1::Scenario& scenario, const std::string& name,
+Status JobManager::enqueue_shared(v1::Scenario scenario, const std::string& name,
                                   const std::string& hash, const std::string& key, bool wait,
                                   const std::string& sweep_id, v1::Job& job) {
   // The same key at any replica is the same job.
@@ -59,7 +59,7 @@ Status JobManager::enqueue_shared(const v1::Scenario& scenario, const std::strin
   auto w = std::make_shared<StoreWrite>();
   w->seq = seq;
   w->job = fresh;
-  w->scenario = scenario;
+  w->scenario = std::move(scenario);
   std::future<bool> inserted = writer_.queue(w);
   if (wait && !inserted.get()) {
     // Another replica took the key meanwhile: that job is this one.

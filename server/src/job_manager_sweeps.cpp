@@ -33,7 +33,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   if (Status st = server::plan_sweep(request, options_.limits, plan, room); !st.ok()) return st;
   const std::vector<schema::Axis>& axes = plan.axes;
   const std::vector<schema::GridPoint>& grid = plan.grid;
-  const std::vector<v1::Scenario>& scenarios = plan.scenarios;
+  std::vector<v1::Scenario>& scenarios = plan.scenarios;  // each moved into its job
   if (plan.checked.size() != scenarios.size())
     return Status::error(Code::internal, "the sweep's plan has " + std::to_string(plan.checked.size()) +
                                              " checked points for " + std::to_string(scenarios.size()) + " scenarios");
@@ -82,7 +82,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     const std::string key = request.idempotency_key().empty()
                                 ? std::string()
                                 : request.idempotency_key() + "/" + std::to_string(p);
-    Status st = enqueue(scenarios[p], key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p]);
+    Status st = enqueue(std::move(scenarios[p]), key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p]);
     if (!st.ok()) return st;  // jobs already queued stay; the sweep is not recorded
     v1::SweepRow* row = s.add_rows();
     for (const std::string& l : grid[p].labels) row->add_values(l);
