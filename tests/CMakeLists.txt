@@ -140,7 +140,10 @@ if(IMPACTSIM_BUILD_BENCHMARKS)
 endif()
 
 impactsim_test(manifests_test SOURCES deploy/manifests_test.cpp LIBS yaml-cpp)
-target_compile_definitions(manifests_test PRIVATE IMPACTSIM_DEPLOY_DIR="${PROJECT_SOURCE_DIR}/deploy")
+target_compile_definitions(manifests_test PRIVATE IMPACTSIM_DEPLOY_DIR="${PROJECT_SOURCE_DIR}/deploy"
+  IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>" IMPACTCTL_PATH="$<TARGET_FILE:impactctl>")
+# It reads the libraries the two executables link (the container's runtime stage must have them).
+add_dependencies(manifests_test impactsim-server impactctl)
 
 # What scripts/tsan.sh builds: every test labelled tsan.
 get_property(tsan_tests GLOBAL PROPERTY IMPACTSIM_TSAN_TESTS)

@@ -10,7 +10,7 @@ RUN bash scripts/install-deps.sh && BUILD_DIR=/build bash scripts/build.sh -DIMP
 FROM debian:12-slim
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libgrpc++1.51 libprotobuf32 libyaml-cpp0.7 libsqlite3-0 libpq5 libddsc0debian libcpp-httplib0.11 ca-certificates \
+      libgrpc++1.51 libprotobuf32 libyaml-cpp0.7 libsqlite3-0 libpq5 libddsc0debian libcpp-httplib0.11 libjemalloc2 ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --home-dir /var/lib/impactsim --create-home impactsim
 COPY --from=build /build/server/impactsim-server /build/client/impactctl /usr/local/bin/

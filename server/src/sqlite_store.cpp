@@ -12,6 +12,12 @@
 namespace impactsim::server {
 
 namespace {
+// The WAL's size at which it is checkpointed into the file (SQLite's
+// default, 1000 pages of 4 KiB, whatever the page size).
+constexpr std::int64_t kCheckpointBytes = std::int64_t{4} << 20;
+}  // namespace
+
+namespace {
 
 // RAII prepared statement: prepared here and finalized at the end of its
 // scope, or (`cached`) one the store prepared once, only reset here.
@@ -142,18 +148,15 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   }
   // A new store's pages are 64 KiB (SQLite's largest; a store made before
   // keeps its own, a page size is fixed once a file has tables): a full
-  // paper result (230 KB of samples) is 4 overflow pages and WAL frames, not
-  // 57, and a 300-point full-result sweep through the server ran at 860-990
-  // jobs/s instead of 510-590 (summaries-only sweeps unchanged, the file as
+  // paper result (230 KB of samples) is 4 pages and WAL frames, not 57, and
+  // a 300-point full-result sweep through the server ran at 860-1090 jobs/s
+  // instead of 510-590 (summaries-only sweeps unchanged, the file about as
   // big; 2026-12-22). The price: a small commit writes 64 KiB frames, and
   // single summaries-only jobs from 8 clients ran at 730-760 jobs/s instead
   // of 805-830 (16 KiB pages: 775-800 and 735-900 with full results; 32
   // KiB: 760-780 and 800-970). Before the journal mode: a WAL file keeps
   // the size.
-  // The WAL is checkpointed at 4 MiB, as with SQLite's default of 1000
-  // pages of 4 KiB (the default's 1000 pages of 64 KiB would let it grow to
-  // 64 MiB; a checkpoint every 64 large pages ran as fast).
-  if (!store->exec("PRAGMA page_size=65536") || !store->exec("PRAGMA wal_autocheckpoint=64")) {
+  if (!store->exec("PRAGMA page_size=65536")) {
     error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
@@ -161,6 +164,20 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   // survives a crash of this process (not necessarily a power cut).
   if (path != ":memory:" && !store->exec("PRAGMA journal_mode=WAL")) {
     error = "cannot use the store " + path + ": " + store->last_error();
+    return nullptr;
+  }
+  // The WAL is checkpointed at about 4 MiB whatever the file's page size,
+  // as with SQLite's default of 1000 pages of 4 KiB (1000 pages of 64 KiB
+  // would let it grow to 64 MiB; a checkpoint every 64 large pages ran as
+  // fast; 64 pages of an older store's 4 KiB would checkpoint every 256 KiB).
+  std::int64_t page_size = 0;
+  {
+    Statement ps(store->db_, "PRAGMA page_size");
+    if (ps.ok() && ps.step() == SQLITE_ROW) page_size = ps.integer(0);
+  }
+  if (page_size <= 0 ||
+      !store->exec(("PRAGMA wal_autocheckpoint=" + std::to_string(std::max<std::int64_t>(1, kCheckpointBytes / page_size))).c_str())) {
+    error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
   if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {

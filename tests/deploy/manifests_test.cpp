@@ -4,6 +4,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -145,6 +146,97 @@ TEST(Deploy, DockerfileUsesTheProjectScriptsRunsAsNonRootAndChecksHealth) {
   for (const char* text : {"IMPACTSIM_TOKEN_FILE=", "IMPACTSIM_TLS_CERT=", "IMPACTSIM_TLS_KEY=", "--tls-ca"})
     EXPECT_NE(df.find(text), std::string::npos) << "off loopback only with a token and TLS: " << text;
   EXPECT_GE(std::count(df.begin(), df.end(), '\n'), 10);
+}
+
+// What a command prints (empty if it cannot run).
+std::string output_of(const std::string& command) {
+  std::string out;
+  if (std::FILE* p = popen(command.c_str(), "r")) {
+    char buf[4096];
+    std::size_t got;
+    while ((got = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, got);
+    pclose(p);
+  }
+  return out;
+}
+
+// The names of a dpkg Depends field ("a (>= 1), b | c" gives a, b, c).
+std::set<std::string> depends_of(const std::string& package) {
+  std::set<std::string> names;
+  std::string field = output_of("dpkg-query -W -f='${Depends}' " + package + " 2>/dev/null");
+  for (char& c : field)
+    if (c == ',' || c == '|') c = ' ';
+  std::istringstream words(field);
+  std::string w;
+  bool in_version = false;
+  while (words >> w) {
+    if (w.front() == '(') in_version = true;
+    if (!in_version) names.insert(w.substr(0, w.find(':')));
+    if (w.back() == ')') in_version = false;
+  }
+  return names;
+}
+
+// The container's runtime stage installs every library the two executables
+// link directly (readelf's NEEDED, found by ldd, owned per dpkg): listed on
+// its apt-get line, a dependency of a listed package, or in debian:12-slim.
+// (jemalloc, linked without its runtime package there, made the image fail
+// to start.)
+TEST(Deploy, TheRuntimeStageHasEveryLibraryTheExecutablesLink) {
+  if (output_of("command -v dpkg-query && command -v readelf && command -v ldd").empty())
+    GTEST_SKIP() << "no dpkg-query, readelf or ldd";
+  const std::string df = slurp(kDeploy + "/container/Dockerfile");
+  const std::size_t runtime = df.find("FROM debian:12-slim");
+  ASSERT_NE(runtime, std::string::npos);
+  const std::size_t install = df.find("apt-get install", runtime);
+  ASSERT_NE(install, std::string::npos);
+  std::set<std::string> present = {"libc6", "libgcc-s1", "libstdc++6"};  // in debian:12-slim
+  {
+    std::string line = df.substr(install, df.find("&&", install) - install);
+    for (char& c : line)
+      if (c == '\\' || c == '\n') c = ' ';
+    std::istringstream words(line);
+    std::string w;
+    std::set<std::string> listed;
+    while (words >> w)
+      if (w != "apt-get" && w != "install" && w.front() != '-') listed.insert(w);
+    ASSERT_FALSE(listed.empty());
+    for (const std::string& p : listed) {
+      present.insert(p);
+      for (const std::string& d : depends_of(p)) present.insert(d);
+    }
+  }
+  for (const std::string binary : {IMPACTSIM_SERVER_PATH, IMPACTCTL_PATH}) {
+    SCOPED_TRACE(binary);
+    const std::string needed = output_of("readelf -d '" + binary + "'");
+    const std::string resolved = output_of("ldd '" + binary + "'");
+    if (needed.find("libasan") != std::string::npos || needed.find("libtsan") != std::string::npos ||
+        needed.find("libubsan") != std::string::npos)
+      GTEST_SKIP() << "a sanitizer build: the image's executables are built without one";
+    std::istringstream lines(needed);
+    std::string line;
+    int libraries = 0;
+    while (std::getline(lines, line)) {
+      const std::size_t open = line.find("Shared library: [");
+      if (open == std::string::npos) continue;
+      const std::size_t name = open + 17;
+      const std::string soname = line.substr(name, line.find(']', name) - name);
+      // ldd: "<tab>libfoo.so.1 => /lib/x86_64-linux-gnu/libfoo.so.1 (0x...)"
+      const std::size_t at = resolved.find(soname + " => ");
+      ASSERT_NE(at, std::string::npos) << soname << " is not found by ldd";
+      const std::size_t from = at + soname.size() + 4;
+      const std::string path = resolved.substr(from, resolved.find(' ', from) - from);
+      // dpkg has a library under /lib or under /usr/lib (Debian 12 merges them).
+      const std::string other = path.rfind("/usr/", 0) == 0 ? path.substr(4) : "/usr" + path;
+      std::string owner = output_of("dpkg-query -S '" + path + "' '" + other + "' 2>/dev/null");
+      owner = owner.substr(0, owner.find_first_of(":\n"));
+      ASSERT_FALSE(owner.empty()) << soname << " at " << path << " belongs to no package";
+      EXPECT_TRUE(present.count(owner)) << soname << " (package " << owner
+                                        << ") is not installed in the container's runtime stage";
+      ++libraries;
+    }
+    EXPECT_GE(libraries, 5) << needed.substr(0, 300);
+  }
 }
 
 TEST(Deploy, DdsDefaultsArePinnedToLoopbackAndTheLanFileIsAnExample) {

@@ -92,14 +92,8 @@ TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
   EXPECT_EQ(page_size_of(older), 4096);
 }
 
-// The write-ahead log is checkpointed at about 4 MiB whatever the page
-// size: 40 full results (9 MB in all) written one transaction each leave it
-// at that, not at SQLite's 1000 pages (64 MiB of large pages).
-TEST(JobStoreOpen, TheWriteAheadLogStaysNearFourMebibytes) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  auto store = open_ok(path);
-  ASSERT_NE(store, nullptr);
+// Writes `count` full paper results, one transaction each, from job `first` on.
+void write_full_results(JobStore& store, int first, int count) {
   core::Scenario scenario = core::paper_scenario(core::Preset::baseline);
   scenario.simulation.sample_every = 1;
   const core::Result run = core::simulate(scenario);
@@ -108,16 +102,42 @@ TEST(JobStoreOpen, TheWriteAheadLogStaysNearFourMebibytes) {
   schema::to_columns(run.samples, 1, *full.mutable_columns());
   ASSERT_GT(full.ByteSizeLong(), 200000u);
   const v1::Scenario proto = schema::to_proto(scenario);
-  for (int i = 1; i <= 40; ++i) {
-    JobStore::Transaction tx(*store);
+  for (int i = first; i < first + count; ++i) {
+    JobStore::Transaction tx(store);
     const std::string id = "x-" + std::to_string(i);
     ASSERT_TRUE(tx.put_job(i, make_job(id, v1::JOB_STATE_SUCCEEDED), &proto));
     ASSERT_TRUE(tx.put_result(id, full));
     ASSERT_TRUE(tx.commit());
   }
-  const auto wal = fs::file_size(path + "-wal");
-  EXPECT_LT(wal, 6u << 20) << "the WAL grew to " << wal << " bytes";
-  EXPECT_GT(fs::file_size(path), 8u << 20) << "the results were checkpointed into the file";
+}
+
+// The write-ahead log is checkpointed at about 4 MiB whatever the page
+// size: not at SQLite's 1000 pages (64 MiB of a new store's large pages),
+// nor at 64 pages of an older store's 4 KiB (256 KiB). 10 full results
+// (2.3 MB) stay in the WAL; 40 (9 MB) leave it under 6 MB and the rest in
+// the file.
+TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedAtAboutFourMebibytes) {
+  TempDir tmp;
+  for (const int page : {65536, 4096}) {
+    SCOPED_TRACE("page size " + std::to_string(page));
+    const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
+    if (page != 65536) {
+      sqlite3* db = nullptr;
+      ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+      const std::string sql = "PRAGMA page_size=" + std::to_string(page) + "; CREATE TABLE before(x)";
+      ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+      sqlite3_close(db);
+    }
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    ASSERT_EQ(page_size_of(path), page);
+    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 10));
+    EXPECT_GT(fs::file_size(path + "-wal"), 2u << 20) << "checkpointed before 4 MiB";
+    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 11, 30));
+    const auto wal = fs::file_size(path + "-wal");
+    EXPECT_LT(wal, 6u << 20) << "the WAL grew to " << wal << " bytes";
+    EXPECT_GT(fs::file_size(path), 3u << 20) << "nothing was checkpointed into the file";
+  }
 }
 
 TEST(JobStoreOpen, CreatesTheMissingDirectory) {
@@ -214,7 +234,7 @@ TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
     for (int i = 1; i <= 50; ++i) ASSERT_TRUE(tx.put_job(i, make_job("x-" + std::to_string(i), v1::JOB_STATE_QUEUED), &sc));
     ASSERT_TRUE(tx.commit());
   }
-  // Garbage over the second page (a b-tree page of the jobs table).
+  // Garbage over the second page (a b-tree page: the meta table's root).
   const int page = page_size_of(path);
   ASSERT_GT(page, 0);
   {
