@@ -12,12 +12,10 @@
 namespace impactsim::server {
 
 namespace {
+
 // The WAL's size at which it is checkpointed into the file (SQLite's
 // default, 1000 pages of 4 KiB, whatever the page size).
 constexpr std::int64_t kCheckpointBytes = std::int64_t{4} << 20;
-}  // namespace
-
-namespace {
 
 // RAII prepared statement: prepared here and finalized at the end of its
 // scope, or (`cached`) one the store prepared once, only reset here.
@@ -175,8 +173,9 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     Statement ps(store->db_, "PRAGMA page_size");
     if (ps.ok() && ps.step() == SQLITE_ROW) page_size = ps.integer(0);
   }
-  if (page_size <= 0 ||
-      !store->exec(("PRAGMA wal_autocheckpoint=" + std::to_string(std::max<std::int64_t>(1, kCheckpointBytes / page_size))).c_str())) {
+  const std::int64_t checkpoint_pages = page_size > 0 ? std::max<std::int64_t>(1, kCheckpointBytes / page_size) : 0;
+  if (checkpoint_pages == 0 ||
+      !store->exec(("PRAGMA wal_autocheckpoint=" + std::to_string(checkpoint_pages)).c_str())) {
     error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
