@@ -162,20 +162,25 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   EXPECT_EQ(m().get_sweep(sweep.sweep_id(), page, -1).code, Code::invalid_argument);
 }
 
+// Two points paced at 30 ms each (so that they end after the sweep's own
+// commit, which their ends could otherwise ride with).
+v1::SubmitSweepRequest two_paced_points() {
+  v1::Scenario paced = paper_proto(core::Preset::baseline);
+  paced.mutable_simulation()->set_duration(0.03);
+  paced.mutable_stream()->set_realtime_factor(1);
+  return range_sweep(paced, "controller.kappa", 0, 1000, 2);
+}
+
 // A point that ends with nothing left in the queue is committed at once:
-// with an hour's delay, two workers and two paced points (30 ms each, so
-// that they end after the sweep's own commit, which they could otherwise
-// ride with), both end without waiting for the delay.
+// with an hour's delay, two workers and two paced points, both end without
+// waiting for the delay.
 TEST_F(JobManagerTest, ASweepPointEndingWithTheQueueEmptyIsCommittedAtOnce) {
   JobManagerOptions o = options(2);
   o.max_paced_workers = 2;
   o.deferred_write_delay = std::chrono::hours(1);
   ASSERT_NO_FATAL_FAILURE(start(o));
-  v1::Scenario paced = paper_proto(core::Preset::baseline);
-  paced.mutable_simulation()->set_duration(0.03);
-  paced.mutable_stream()->set_realtime_factor(1);
   v1::Sweep sweep;
-  ASSERT_TRUE(m().submit_sweep(range_sweep(paced, "controller.kappa", 0, 1000, 2), sweep).ok());
+  ASSERT_TRUE(m().submit_sweep(two_paced_points(), sweep).ok());
   ASSERT_EQ(sweep.rows_size(), 2);
   for (const v1::SweepRow& row : sweep.rows())
     EXPECT_EQ(wait_terminal(m(), row.job_id()).state(), v1::JOB_STATE_SUCCEEDED)
@@ -184,18 +189,13 @@ TEST_F(JobManagerTest, ASweepPointEndingWithTheQueueEmptyIsCommittedAtOnce) {
 
 // A sweep point's end is deferred: with an hour's delay and one worker it
 // is not reported by itself, but with the next write committed at once, the
-// end of a job of its own queued behind it, which is not deferred. (The
-// points are paced, 30 ms each, so that they end after the sweep's own
-// commit, which their ends could otherwise ride with.)
+// end of a job of its own queued behind it, which is not deferred.
 TEST_F(JobManagerTest, ASweepPointsEndRidesWithTheNextCommitAndAJobOfItsOwnDoesNot) {
   JobManagerOptions o = options(1);
   o.deferred_write_delay = std::chrono::hours(1);
   ASSERT_NO_FATAL_FAILURE(start(o));
-  v1::Scenario paced = paper_proto(core::Preset::baseline);
-  paced.mutable_simulation()->set_duration(0.03);
-  paced.mutable_stream()->set_realtime_factor(1);
   v1::Sweep sweep;
-  ASSERT_TRUE(m().submit_sweep(range_sweep(paced, "controller.kappa", 0, 1000, 2), sweep).ok());
+  ASSERT_TRUE(m().submit_sweep(two_paced_points(), sweep).ok());
   ASSERT_EQ(sweep.rows_size(), 2);
   // A wait that correct code always outlasts (an hour's delay), and that
   // ends committed on their own would not: they are due after ~60 ms.

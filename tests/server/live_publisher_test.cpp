@@ -86,6 +86,14 @@ v1::Job job_in(const std::string& id, v1::JobState state) {
 // A job's states go out after its status posted before them (here the
 // worker, in on_sample, takes the status out of the box itself: the thread
 // gathers for kGather first), 100 jobs in a row.
+// Closes the sink's gate and posts the job's status: returns once the
+// publisher's thread holds it at the gate (out of the box, not published).
+void hold_the_thread(LivePublisher& publisher, RecordingSink& sink, const std::string& job_id, v1::JobState state) {
+  sink.set_open(false);
+  publisher.on_job(job_in(job_id, state));
+  sink.wait_entered(1);
+}
+
 TEST(LivePublisher, EverySinkGetsTheSameRecordsInOrder) {
   auto dds_like = std::make_shared<RecordingSink>();
   auto web_like = std::make_shared<RecordingSink>();
@@ -120,9 +128,7 @@ TEST(LivePublisher, EverySinkGetsTheSameRecordsInOrder) {
 TEST(LivePublisher, AJobsWaitingStatusIsReplacedByItsLatest) {
   auto sink = std::make_shared<RecordingSink>();
   LivePublisher publisher({sink});
-  sink->set_open(false);
-  publisher.on_job(job_in("a", v1::JOB_STATE_QUEUED));
-  sink->wait_entered(1);  // the thread holds a's QUEUED at the gate
+  hold_the_thread(publisher, *sink, "a", v1::JOB_STATE_QUEUED);
   publisher.on_job(job_in("b", v1::JOB_STATE_QUEUED));
   publisher.on_job(job_in("a", v1::JOB_STATE_RUNNING));
   publisher.on_impact("a", core::ImpactEvent{});
@@ -162,9 +168,7 @@ TEST(LivePublisher, StatesThatNobodyWantsAreCountedNotSent) {
 TEST(LivePublisher, AFinishedStatusIsTheJobsLast) {
   auto sink = std::make_shared<RecordingSink>();
   LivePublisher publisher({sink});
-  sink->set_open(false);
-  publisher.on_job(job_in("x", v1::JOB_STATE_RUNNING));
-  sink->wait_entered(1);  // the thread holds x's status at the gate
+  hold_the_thread(publisher, *sink, "x", v1::JOB_STATE_RUNNING);
   publisher.on_job(job_in("a", v1::JOB_STATE_CANCELLED));
   publisher.on_job(job_in("a", v1::JOB_STATE_QUEUED));  // waits beside the CANCELLED: dropped
   sink->set_open(true);
@@ -183,9 +187,7 @@ TEST(LivePublisher, AStateWaitsForItsJobsStatusAtTheSink) {
   LivePublisher publisher({sink});
   v1::Scenario scenario;
   scenario.mutable_stream()->set_publish_every(1);
-  sink->set_open(false);
-  publisher.on_job(job_in("a", v1::JOB_STATE_RUNNING));
-  sink->wait_entered(1);  // out of the box, held at the gate
+  hold_the_thread(publisher, *sink, "a", v1::JOB_STATE_RUNNING);
   std::thread worker([&] { publisher.on_sample("a", scenario, 0, core::Sample{}, 0.0); });
   // Time for the worker to reach the sink if it did not wait (then the
   // state is recorded first); if it is late, the test only loses its edge.
