@@ -3,19 +3,17 @@
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/file.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
 
 namespace impactsim::server {
 
 namespace {
-
-// The WAL's size at which it is checkpointed into the file (SQLite's
-// default, 1000 pages of 4 KiB, whatever the page size).
-constexpr std::int64_t kCheckpointBytes = std::int64_t{4} << 20;
 
 // RAII prepared statement: prepared here and finalized at the end of its
 // scope, or (`cached`) one the store prepared once, only reset here.
@@ -107,9 +105,11 @@ int lock_store(const std::string& path, std::string& error) {
 
 }  // namespace
 
-std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::string& error) {
+std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::string& error,
+                                               const WalOptions& wal) {
   std::unique_ptr<SqliteStore> store(new SqliteStore());
   store->path_ = path;
+  store->wal_ = wal;
   if (path != ":memory:") {
     const std::filesystem::path parent = std::filesystem::path(path).parent_path();
     std::error_code ec;
@@ -164,21 +164,6 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     error = "cannot use the store " + path + ": " + store->last_error();
     return nullptr;
   }
-  // The WAL is checkpointed at about 4 MiB whatever the file's page size,
-  // as with SQLite's default of 1000 pages of 4 KiB (1000 pages of 64 KiB
-  // would let it grow to 64 MiB; a checkpoint every 64 large pages ran as
-  // fast; 64 pages of an older store's 4 KiB would checkpoint every 256 KiB).
-  std::int64_t page_size = 0;
-  {
-    Statement ps(store->db_, "PRAGMA page_size");
-    if (ps.ok() && ps.step() == SQLITE_ROW) page_size = ps.integer(0);
-  }
-  const std::int64_t checkpoint_pages = page_size > 0 ? std::max<std::int64_t>(1, kCheckpointBytes / page_size) : 0;
-  if (checkpoint_pages == 0 ||
-      !store->exec(("PRAGMA wal_autocheckpoint=" + std::to_string(checkpoint_pages)).c_str())) {
-    error = "cannot initialise the store " + path + ": " + store->last_error();
-    return nullptr;
-  }
   if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {
     error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
@@ -205,10 +190,106 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   }
   Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
   if (max.ok() && max.step() == SQLITE_ROW) store->note_seq(max.integer(0));
+  if (path != ":memory:" && !store->start_checkpointer(error)) return nullptr;
   return store;
 }
 
+// The WAL's checkpoints. SQLite's own (wal_autocheckpoint) run in the commit
+// that crosses the size, on the writer's thread: a copy of the WAL into the
+// file and two fsyncs, ~3.4 ms every 4 MiB here, in which no job's end is
+// written nor reported. 300 full results through the server ran at 730-980
+// jobs/s with them and at 1370-1380 with none at all (2026-12-22). Here a
+// thread of its own checkpoints on a second connection, concurrently with
+// the commits (PASSIVE: what was committed when it began), and a commit
+// that finds the WAL at the bound checkpoints it first itself.
+bool SqliteStore::start_checkpointer(std::string& error) {
+  std::int64_t page_size = 0;
+  {
+    Statement ps(db_, "PRAGMA page_size");
+    if (ps.ok() && ps.step() == SQLITE_ROW) page_size = ps.integer(0);
+  }
+  if (page_size <= 0) {
+    error = "cannot initialise the store " + path_ + ": no page size (" + sqlite_error() + ")";
+    return false;
+  }
+  // In pages, whatever the file's page size (an older store's are 4 KiB).
+  checkpoint_pages_ = std::max<std::int64_t>(1, wal_.checkpoint_bytes / page_size);
+  wal_limit_pages_ = std::max<std::int64_t>(checkpoint_pages_, wal_.wal_limit_bytes / page_size);
+  // Replaces SQLite's automatic checkpoints (wal_autocheckpoint) on this connection.
+  sqlite3_wal_hook(db_, &SqliteStore::on_commit, this);
+  // After a restart the WAL file is cut back to the bound (it keeps its
+  // size otherwise, and is written over from its beginning).
+  if (!exec(("PRAGMA journal_size_limit=" + std::to_string(wal_limit_pages_ * page_size)).c_str())) {
+    error = "cannot initialise the store " + path_ + ": " + last_error();
+    return false;
+  }
+  if (!wal_.background) return true;
+  if (sqlite3_open_v2(path_.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr) !=
+          SQLITE_OK ||
+      sqlite3_exec(checkpoint_db_, "PRAGMA synchronous=NORMAL", nullptr, nullptr, nullptr) != SQLITE_OK) {
+    error = "cannot open the store " + path_ + " a second time, for its checkpoints: " +
+            (checkpoint_db_ ? sqlite3_errmsg(checkpoint_db_) : "out of memory");
+    return false;
+  }
+  checkpointer_ = std::thread([this] { checkpoint_loop(); });
+  return true;
+}
+
+int SqliteStore::on_commit(void* self, sqlite3* /*db*/, const char* /*name*/, int frames) {
+  auto* store = static_cast<SqliteStore*>(self);
+  store->wal_frames_ = frames;
+  if (frames >= store->checkpoint_pages_ && store->checkpoint_db_ != nullptr) {
+    {
+      std::lock_guard<std::mutex> lock(store->checkpoint_mu_);
+      store->checkpoint_due_ = true;
+    }
+    store->checkpoint_cv_.notify_one();
+  }
+  return SQLITE_OK;
+}
+
+void SqliteStore::checkpoint_loop() {
+  std::unique_lock<std::mutex> lock(checkpoint_mu_);
+  while (true) {
+    checkpoint_cv_.wait(lock, [&] { return stopping_ || checkpoint_due_; });
+    if (stopping_) return;
+    checkpoint_due_ = false;
+    lock.unlock();
+    // Busy (the bound's checkpoint is at work) or failed: the next commit
+    // over the size asks again, and the bound holds either way.
+    {
+      std::lock_guard<std::mutex> running(checkpointing_);
+      int log = 0, done = 0;
+      if (sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK)
+        ++background_checkpoints_;
+    }
+    lock.lock();
+  }
+}
+
+void SqliteStore::bound_wal() {
+  if (wal_limit_pages_ == 0 || wal_frames_ < wal_limit_pages_) return;
+  // After a background pass at work: RESTART copies the rest, and the next
+  // transaction writes the WAL from its start (no reader holds it: readers
+  // share this connection and its mutex).
+  std::lock_guard<std::mutex> running(checkpointing_);
+  int log = 0, done = 0;
+  if (sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_RESTART, &log, &done) == SQLITE_OK) {
+    wal_frames_ = 0;
+    ++bound_checkpoints_;
+  }
+}
+
 SqliteStore::~SqliteStore() {
+  if (checkpointer_.joinable()) {
+    {
+      std::lock_guard<std::mutex> lock(checkpoint_mu_);
+      stopping_ = true;
+    }
+    checkpoint_cv_.notify_one();
+    checkpointer_.join();
+  }
+  sqlite3_close_v2(checkpoint_db_);  // before the last connection, which checkpoints the rest
   for (const auto& [sql, stmt] : prepared_) sqlite3_finalize(stmt);
   sqlite3_close_v2(db_);
   if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
@@ -236,10 +317,37 @@ std::string SqliteStore::sqlite_error() const {
   std::string e = sqlite3_errmsg(db_);
   // The operating system's reason, when there is one: "disk I/O error (File too large)".
   const int code = sqlite3_extended_errcode(db_) & 0xff;
-  if (const int os = sqlite3_system_errno(db_); os != 0 && (code == SQLITE_IOERR || code == SQLITE_FULL ||
-                                                             code == SQLITE_CANTOPEN))
+  const int os = sqlite3_system_errno(db_);
+  if (os != 0 && (code == SQLITE_IOERR || code == SQLITE_FULL || code == SQLITE_CANTOPEN))
     e += std::string(" (") + std::strerror(os) + ")";
+  else if (code == SQLITE_IOERR || code == SQLITE_FULL)
+    e += full_disk_reason();
   return e;
+}
+
+// A write into the WAL that fails leaves SQLite without its errno (the
+// rollback's calls come first): the reason is looked for here, a file at
+// the process's size limit or a file system with no room.
+std::string SqliteStore::full_disk_reason() const {
+  if (path_ == ":memory:") return "";
+  constexpr std::uintmax_t kLargestWrite = std::uintmax_t{2} << 16;  // a 64 KiB page and its frame, twice
+  rlimit limit{};
+  if (getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY) {
+    for (const std::string& file : {path_, path_ + "-wal"}) {
+      std::error_code ec;
+      const std::uintmax_t size = std::filesystem::file_size(file, ec);
+      if (!ec && size + kLargestWrite >= limit.rlim_cur)
+        return std::string(" (") + std::strerror(EFBIG) + ": " + file + " is at the file size limit, " +
+               std::to_string(static_cast<unsigned long long>(limit.rlim_cur)) + " bytes)";
+    }
+  }
+  std::error_code ec;
+  const std::filesystem::path dir = std::filesystem::absolute(path_, ec).parent_path();
+  const std::filesystem::space_info room = std::filesystem::space(dir, ec);
+  if (!ec && room.available < kLargestWrite)
+    return std::string(" (") + std::strerror(ENOSPC) + ": " + std::to_string(room.available) + " bytes free in " +
+           dir.string() + ")";
+  return "";
 }
 
 std::vector<StoredJob> SqliteStore::load_jobs() {
@@ -331,6 +439,7 @@ class SqliteStore::SqliteBatch final : public JobStore::Batch {
 std::unique_ptr<JobStore::Batch> SqliteStore::begin() { return std::make_unique<SqliteBatch>(*this); }
 
 SqliteStore::SqliteBatch::SqliteBatch(SqliteStore& store) : store_(store), lock_(store.mutex_) {
+  store_.bound_wal();
   open_ = store_.exec("BEGIN IMMEDIATE");
 }
 

@@ -1,11 +1,18 @@
 // The SQLite job store (WAL mode): the embedded default for one server. One
-// connection, serialized by a mutex. A file serves one server only: an
-// exclusive lock on PATH.lock, which names the holder's pid.
+// connection, serialized by a mutex, reads and writes; a file store's WAL is
+// checkpointed into the file by a thread of its own, on a second connection,
+// so that no commit waits for a checkpoint's copy and fsyncs. A file serves
+// one server only: an exclusive lock on PATH.lock, which names the holder's
+// pid.
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <unordered_map>
 
 #include "job_store.hpp"
@@ -17,13 +24,35 @@ namespace impactsim::server {
 
 class SqliteStore final : public JobStore {
  public:
+  // How a file store's write-ahead log is moved into the file.
+  struct WalOptions {
+    // The background checkpointer starts once the WAL holds this much
+    // (SQLite's own default, 1000 pages of 4 KiB, whatever the page size).
+    std::int64_t checkpoint_bytes = std::int64_t{4} << 20;
+    // The bound: a commit that finds the WAL this big checkpoints it first
+    // itself, waiting for the checkpointer if it is at work, and the WAL
+    // starts again from its beginning (under a steady stream of commits
+    // the background checkpoints, each of what was committed when it
+    // began, never catch up with the last commit, which a restart needs).
+    std::int64_t wal_limit_bytes = std::int64_t{16} << 20;
+    bool background = true;  // false: only the bound's checkpoints (tests)
+  };
+
   // `path` is a file (its directory is created) or ":memory:". Returns
   // nullptr and sets `error`, naming the file and the reason, if the store
   // cannot be opened, is held by another server, fails PRAGMA quick_check,
   // or cannot be written (a write probe at open: a read-only file is
   // refused, not served until the first submit fails).
-  static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error);
+  static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error) {
+    return open(path, error, WalOptions());
+  }
+  static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error, const WalOptions& wal);
   ~SqliteStore() override;
+
+  // Checkpoints so far: the background thread's (each a pass over what the
+  // WAL held when it began) and the commits' at the bound.
+  std::uint64_t background_checkpoints() const { return background_checkpoints_.load(); }
+  std::uint64_t bound_checkpoints() const { return bound_checkpoints_.load(); }
 
   std::string describe() const override { return "SQLite " + path_; }
   std::vector<StoredJob> load_jobs() override;
@@ -43,12 +72,33 @@ class SqliteStore final : public JobStore {
   // until the store closes; nullptr if it cannot be prepared. mutex_ held.
   sqlite3_stmt* prepared(const char* sql);
   std::string sqlite_error() const;
+  std::string full_disk_reason() const;
+  // The WAL's checkpoints: starts the thread, on a connection of its own.
+  bool start_checkpointer(std::string& error);
+  void checkpoint_loop();
+  // After every commit (sqlite3_wal_hook, mutex_ held): `frames` in the WAL.
+  static int on_commit(void* self, sqlite3* db, const char* name, int frames);
+  // Before a transaction (mutex_ held): the bound's checkpoint, if due.
+  void bound_wal();
 
   std::string path_;
   sqlite3* db_ = nullptr;
   int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:
   std::mutex mutex_;
   std::unordered_map<const char*, sqlite3_stmt*> prepared_;
+
+  WalOptions wal_;
+  std::int64_t checkpoint_pages_ = 0, wal_limit_pages_ = 0;  // 0: no checkpointer (:memory:)
+  std::int64_t wal_frames_ = 0;  // in the WAL after the last commit (mutex_)
+  sqlite3* checkpoint_db_ = nullptr;
+  std::thread checkpointer_;
+  std::mutex checkpoint_mu_;
+  std::condition_variable checkpoint_cv_;
+  // Held by whoever checkpoints (SQLite refuses a second at once, SQLITE_BUSY,
+  // without a wait): the bound's waits for the background pass here.
+  std::mutex checkpointing_;
+  bool checkpoint_due_ = false, stopping_ = false;  // checkpoint_mu_
+  std::atomic<std::uint64_t> background_checkpoints_{0}, bound_checkpoints_{0};
 };
 
 }  // namespace impactsim::server

@@ -876,11 +876,13 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
   }
 }
 
-// A full disk (the server's files capped at 6 MB): submissions the store
-// cannot take are refused with the store's reason, nothing acknowledged is
-// lost, and after a restart with room every acknowledged job completes.
+// A full disk (the server's files capped at 24 MiB: the WAL alone may hold
+// 16 before it starts again, and a job with a long name writes ~1 MiB of
+// 64 KiB frames): submissions the store cannot take are refused with the
+// store's reason, nothing acknowledged is lost, and after a restart with
+// room every acknowledged job completes.
 TEST_F(Fixture, AFullStoreRefusesNewWorkAndLosesNothingAcknowledged) {
-  start({"--log-level", "warn", "--max-name-bytes", "30000"}, 6 << 20);
+  start({"--log-level", "warn", "--max-name-bytes", "30000"}, 24 << 20);
   std::vector<std::pair<std::string, v1::Scenario>> acknowledged;
   std::string refusal;
   // Each submission brings ~20 kB (a long name), so the cap is reached by the
@@ -1241,6 +1243,54 @@ TEST(ServerLog, EachLogLevelShowsItsMessagesAndTheMoreSevereOnes) {
     if (!warn) {
       EXPECT_EQ(log, "") << "nothing at error level but errors";
     }
+  }
+}
+
+// ---------------------------------------------------------------- memory
+
+// The kernel's transparent huge page mode: "always", "madvise" or "never"
+// (the bracketed word of /sys/kernel/mm/transparent_hugepage/enabled).
+std::string thp_mode() {
+  std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto open = all.find('['), close = all.find(']');
+  return open == std::string::npos || close == std::string::npos ? "" : all.substr(open + 1, close - open - 1);
+}
+
+// kB of a process's anonymous memory on transparent huge pages; -1 if unread.
+long anon_huge_kb(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/smaps_rollup");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("AnonHugePages:", 0) == 0) return std::stol(line.substr(14));
+  return -1;
+}
+
+// With jemalloc the server's heap asks for transparent huge pages (main.cpp:
+// a result new in the cache faults in 2 MiB at a time, not 4 KiB), and
+// MALLOC_CONF in the environment still has the last word.
+TEST(ServerMemory, TheHeapIsOnTransparentHugePagesUnlessMallocConfSaysOtherwise) {
+#ifndef IMPACTSIM_WITH_JEMALLOC
+  GTEST_SKIP() << "built without jemalloc (-DIMPACTSIM_JEMALLOC=OFF or a sanitizer build)";
+#endif
+  const std::string mode = thp_mode();
+  if (mode != "always" && mode != "madvise") GTEST_SKIP() << "the kernel gives no transparent huge pages: " << mode;
+  for (const bool system_default : {false, true}) {
+    SCOPED_TRACE(system_default ? "MALLOC_CONF=thp:default" : "as built");
+    if (system_default) setenv("MALLOC_CONF", "thp:default", 1);
+    testing::TempDir tmp;
+    ASSERT_TRUE(tmp.ok());
+    ServerProcess server(kServer, tmp.path(), {"--no-dds"});
+    unsetenv("MALLOC_CONF");
+    ASSERT_TRUE(server.started()) << server.log();
+    const long huge = anon_huge_kb(server.pid());
+    ASSERT_GE(huge, 0) << "no AnonHugePages in /proc/" << server.pid() << "/smaps_rollup";
+    if (!system_default) {
+      EXPECT_GT(huge, 0) << "the heap has no huge page";
+    } else if (mode == "madvise") {
+      EXPECT_EQ(huge, 0) << "huge pages that nothing asked for";
+    }
+    EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
   }
 }
 

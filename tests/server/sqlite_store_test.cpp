@@ -17,11 +17,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <set>
 #include <string>
+#include <thread>
 
 #include "impactsim/core/simulate.hpp"
 #include "impactsim/schema/convert.hpp"
@@ -92,51 +94,122 @@ TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
   EXPECT_EQ(page_size_of(older), 4096);
 }
 
+// The paper's baseline with every sample, as the server stores it (columns).
+const v1::Result& full_result() {
+  static const v1::Result full = [] {
+    core::Scenario scenario = core::paper_scenario(core::Preset::baseline);
+    scenario.simulation.sample_every = 1;
+    const core::Result run = core::simulate(scenario);
+    v1::Result r;
+    schema::to_proto(run, scenario.name, r, false);
+    schema::to_columns(run.samples, 1, *r.mutable_columns());
+    return r;
+  }();
+  return full;
+}
+
 // Writes `count` full paper results, one transaction each, from job `first` on.
 void write_full_results(JobStore& store, int first, int count) {
-  core::Scenario scenario = core::paper_scenario(core::Preset::baseline);
-  scenario.simulation.sample_every = 1;
-  const core::Result run = core::simulate(scenario);
-  v1::Result full;
-  schema::to_proto(run, scenario.name, full, false);
-  schema::to_columns(run.samples, 1, *full.mutable_columns());
-  ASSERT_GT(full.ByteSizeLong(), 200000u);
-  const v1::Scenario proto = schema::to_proto(scenario);
+  ASSERT_GT(full_result().ByteSizeLong(), 200000u);
+  const v1::Scenario proto = paper_proto(core::Preset::baseline);
   for (int i = first; i < first + count; ++i) {
     JobStore::Transaction tx(store);
     const std::string id = "x-" + std::to_string(i);
     ASSERT_TRUE(tx.put_job(i, make_job(id, v1::JOB_STATE_SUCCEEDED), &proto));
-    ASSERT_TRUE(tx.put_result(id, full));
+    ASSERT_TRUE(tx.put_result(id, full_result()));
     ASSERT_TRUE(tx.commit());
   }
 }
 
-// The write-ahead log is checkpointed at about 4 MiB whatever the page
-// size: not at SQLite's 1000 pages (64 MiB of a new store's large pages),
-// nor at 64 pages of an older store's 4 KiB (256 KiB). 10 full results
-// (2.3 MB) stay in the WAL; 40 (9 MB) leave it under 6 MB and the rest in
-// the file.
-TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedAtAboutFourMebibytes) {
+// A store file of `page` bytes pages at `path`: a new one (64 KiB), or one
+// made before with SQLite's default 4 KiB.
+void make_store_file(const std::string& path, int page) {
+  if (page == 65536) return;
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  const std::string sql = "PRAGMA page_size=" + std::to_string(page) + "; CREATE TABLE before(x)";
+  ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+}
+
+std::uintmax_t size_or_zero(const std::string& path) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  return ec ? 0 : size;
+}
+
+// The write-ahead log is checkpointed into the file by the store's own
+// thread once it holds about 4 MiB, whatever the page size: not at
+// SQLite's 1000 pages (64 MiB of a new store's pages), nor at 64 of an
+// older store's 4 KiB (256 KiB). 5 full results (a WAL of 2.9 MB at 64 KiB
+// pages, where a result's commit writes ~9 pages) stay in the WAL; after 40
+// (9 MB of results) the file has them, the WAL stayed within its bound and
+// one commit, and every one reads back the same after the store is closed
+// and opened again.
+TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibytes) {
   TempDir tmp;
   for (const int page : {65536, 4096}) {
     SCOPED_TRACE("page size " + std::to_string(page));
     const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
-    if (page != 65536) {
-      sqlite3* db = nullptr;
-      ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-      const std::string sql = "PRAGMA page_size=" + std::to_string(page) + "; CREATE TABLE before(x)";
-      ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
-      sqlite3_close(db);
-    }
-    auto store = open_ok(path);
-    ASSERT_NE(store, nullptr);
+    ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
+    std::string error;
+    auto store = SqliteStore::open(path, error);
+    ASSERT_NE(store, nullptr) << error;
     ASSERT_EQ(page_size_of(path), page);
-    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 10));
-    EXPECT_GT(fs::file_size(path + "-wal"), 2u << 20) << "checkpointed before 4 MiB";
-    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 11, 30));
-    const auto wal = fs::file_size(path + "-wal");
-    EXPECT_LT(wal, 6u << 20) << "the WAL grew to " << wal << " bytes";
-    EXPECT_GT(fs::file_size(path), 3u << 20) << "nothing was checkpointed into the file";
+    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 5));
+    EXPECT_GT(size_or_zero(path + "-wal"), 1u << 20);
+    EXPECT_EQ(store->background_checkpoints(), 0u) << "checkpointed before 4 MiB";
+    std::uintmax_t largest = 0;
+    for (int i = 6; i <= 40; ++i) {
+      ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
+      largest = std::max(largest, size_or_zero(path + "-wal"));
+    }
+    // Behaviour, not speed: waited for as long as a loaded machine may need.
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+    while (size_or_zero(path) < (8u << 20) && std::chrono::steady_clock::now() < give_up)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_GE(store->background_checkpoints(), 1u);
+    EXPECT_GE(size_or_zero(path), 8u << 20) << "the file never got the WAL's results";
+    EXPECT_LE(largest, (16u << 20) + (1u << 20)) << "the WAL outgrew its bound (16 MiB) and a commit";
+    store.reset();
+    std::unique_ptr<JobStore> again = open_ok(path);  // its quick_check passes
+    ASSERT_NE(again, nullptr);
+    const std::string expected = full_result().SerializeAsString();
+    for (int i = 1; i <= 40; ++i) {
+      const std::optional<v1::Result> back = again->get_result("x-" + std::to_string(i));
+      ASSERT_TRUE(back.has_value()) << i;
+      EXPECT_EQ(back->SerializeAsString(), expected) << i;
+    }
+  }
+}
+
+// The bound: with no background checkpoints (the thread kept off), a commit
+// that finds the WAL at its bound checkpoints it first, and the WAL is
+// written again from its start. 40 full results (9 MB) through a WAL
+// bounded at 2 MiB: it never holds more than the bound and one result.
+TEST(JobStoreOpen, TheWriteAheadLogStaysWithinItsBound) {
+  TempDir tmp;
+  for (const int page : {65536, 4096}) {
+    SCOPED_TRACE("page size " + std::to_string(page));
+    const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
+    ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
+    SqliteStore::WalOptions wal;
+    wal.checkpoint_bytes = 1 << 20;
+    wal.wal_limit_bytes = 2 << 20;
+    wal.background = false;
+    std::string error;
+    auto store = SqliteStore::open(path, error, wal);
+    ASSERT_NE(store, nullptr) << error;
+    std::uintmax_t largest = 0;
+    for (int i = 1; i <= 40; ++i) {
+      ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
+      largest = std::max(largest, size_or_zero(path + "-wal"));
+    }
+    const std::uintmax_t one_result = full_result().ByteSizeLong();
+    EXPECT_LE(largest, (2u << 20) + 2 * one_result) << "the WAL outgrew its bound";
+    EXPECT_GE(store->bound_checkpoints(), 3u);
+    EXPECT_EQ(store->background_checkpoints(), 0u);
+    EXPECT_GT(size_or_zero(path), 6u << 20) << "the file did not get the checkpointed results";
   }
 }
 
@@ -290,9 +363,11 @@ TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
   std::signal(SIGXFSZ, previous);
   ASSERT_FALSE(refused.empty()) << "the cap was never reached";
   ASSERT_FALSE(committed.empty());
-  // SQLite's words for it: "disk I/O error" (EFBIG, with the OS reason where
-  // SQLite records it) or "database or disk is full" (ENOSPC).
-  EXPECT_TRUE(reason.find("disk I/O error") != std::string::npos || reason.find("full") != std::string::npos)
+  // SQLite's words for it, "disk I/O error" (EFBIG) or "database or disk is
+  // full" (ENOSPC), and the reason: the OS's where SQLite records it, the
+  // store's own where a failed write into the WAL left SQLite without one.
+  EXPECT_TRUE(reason.find("disk I/O error (File too large") != std::string::npos ||
+              reason.find("full") != std::string::npos)
       << reason;
 
   store.reset();
