@@ -47,3 +47,6 @@ target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)
 
 add_executable(impactsim-server src/main.cpp)
 target_link_libraries(impactsim-server PRIVATE impactsim_service impactsim_web gRPC::grpc++_reflection CLI11::CLI11 ${IMPACTSIM_ALLOCATOR})
+if(IMPACTSIM_ALLOCATOR)
+  target_compile_definitions(impactsim-server PRIVATE IMPACTSIM_WITH_JEMALLOC)  # its malloc_conf (main.cpp)
+endif()

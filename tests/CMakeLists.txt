@@ -91,6 +91,9 @@ target_compile_definitions(service_test PRIVATE
   IMPACTSIM_SERVER_PATH="$<TARGET_FILE:impactsim-server>"
   IMPACTSIM_EXAMPLES_DIR="${PROJECT_SOURCE_DIR}/examples")
 add_dependencies(service_test impactsim-server)
+if(IMPACTSIM_ALLOCATOR)
+  target_compile_definitions(service_test PRIVATE IMPACTSIM_WITH_JEMALLOC)  # the server's malloc_conf is tested
+endif()
 # Tests that start a real impactsim-server and run impactctl against it.
 function(impactsim_process_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})

@@ -28,6 +28,21 @@
 #include "web_server.hpp"
 #include "impactsim/schema/pem.hpp"
 
+#ifdef IMPACTSIM_WITH_JEMALLOC
+// jemalloc's options for this executable (read before main; MALLOC_CONF in
+// the environment overrides them, MALLOC_CONF=thp:default for the system's
+// setting). thp:always: the heap asks for transparent huge pages. A
+// finished result stays in the result cache, ~230 KB of memory new to the
+// process for each job until the cache is full, and on this VM faulting in
+// its 4 KiB pages took ~0.6 ms of a one-client job's 3.3 ms (one fault per
+// 2 MiB: the job's run phase 1.40 → 0.74 ms at the median). The price is
+// RSS: hostile_bench's server peaked at 210 MiB instead of 162 alone, 320
+// instead of 253 in all (2026-12-22; docs/benchmarks.md).
+extern "C" {
+const char* malloc_conf = "thp:always";
+}
+#endif
+
 namespace {
 
 // Sync threads for unary calls in progress at once (the streams take none).
