@@ -10,10 +10,14 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <system_error>
 
 namespace impactsim::server {
 
 namespace {
+
+// How long a statement waits for another connection's lock, ms.
+constexpr int kBusyTimeoutMs = 5000;
 
 // RAII prepared statement: prepared here and finalized at the end of its
 // scope, or (`cached`) one the store prepared once, only reset here.
@@ -126,7 +130,7 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     error = "cannot open the store " + path + ": " + store->sqlite_error();
     return nullptr;
   }
-  sqlite3_busy_timeout(store->db_, 5000);
+  sqlite3_busy_timeout(store->db_, kBusyTimeoutMs);
   // SQLite opens a file it may not write read-only without a word, and the
   // server would answer every submit INTERNAL: refuse it now.
   if (sqlite3_db_readonly(store->db_, "main") == 1) {
@@ -217,6 +221,11 @@ bool SqliteStore::start_checkpointer(std::string& error) {
   wal_limit_pages_ = std::max<std::int64_t>(checkpoint_pages_, wal_.wal_limit_bytes / page_size);
   // Replaces SQLite's automatic checkpoints (wal_autocheckpoint) on this connection.
   sqlite3_wal_hook(db_, &SqliteStore::on_commit, this);
+  bound_at_ = wal_limit_pages_;
+  // A WAL left behind (a crash) is checkpointed now, and counted.
+  int log = 0, done = 0;
+  if (sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK && log > 0)
+    wal_frames_ = log;
   // After a restart the WAL file is cut back to the bound (it keeps its
   // size otherwise, and is written over from its beginning).
   if (!exec(("PRAGMA journal_size_limit=" + std::to_string(wal_limit_pages_ * page_size)).c_str())) {
@@ -231,12 +240,18 @@ bool SqliteStore::start_checkpointer(std::string& error) {
             (checkpoint_db_ ? sqlite3_errmsg(checkpoint_db_) : "out of memory");
     return false;
   }
-  checkpointer_ = std::thread([this] { checkpoint_loop(); });
+  try {
+    checkpointer_ = std::thread([this] { checkpoint_loop(); });
+  } catch (const std::system_error& e) {
+    error = "cannot start the thread that checkpoints the store " + path_ + ": " + e.what();
+    return false;
+  }
   return true;
 }
 
 int SqliteStore::on_commit(void* self, sqlite3* /*db*/, const char* /*name*/, int frames) {
   auto* store = static_cast<SqliteStore*>(self);
+  if (frames < store->wal_frames_) store->bound_at_ = store->wal_limit_pages_;  // the WAL started again
   store->wal_frames_ = frames;
   if (frames >= store->checkpoint_pages_ && store->checkpoint_db_ != nullptr) {
     {
@@ -260,7 +275,8 @@ void SqliteStore::checkpoint_loop() {
     {
       std::lock_guard<std::mutex> running(checkpointing_);
       int log = 0, done = 0;
-      if (sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK)
+      if (sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK &&
+          done > 0)
         ++background_checkpoints_;
     }
     lock.lock();
@@ -268,15 +284,25 @@ void SqliteStore::checkpoint_loop() {
 }
 
 void SqliteStore::bound_wal() {
-  if (wal_limit_pages_ == 0 || wal_frames_ < wal_limit_pages_) return;
+  if (wal_limit_pages_ == 0 || wal_frames_ < bound_at_) return;
   // After a background pass at work: RESTART copies the rest, and the next
   // transaction writes the WAL from its start (no reader holds it: readers
-  // share this connection and its mutex).
+  // share this connection and its mutex). Another process's reader (the
+  // sqlite3 shell, a backup) is not waited for: the RESTART then copies
+  // what it can, and is tried again only once the WAL has grown by another
+  // checkpoint's worth, not at every commit.
   std::lock_guard<std::mutex> running(checkpointing_);
+  sqlite3_busy_timeout(db_, 0);
   int log = 0, done = 0;
-  if (sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_RESTART, &log, &done) == SQLITE_OK) {
+  const int rc = sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_RESTART, &log, &done);
+  sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+  if (rc == SQLITE_OK) {
     wal_frames_ = 0;
+    bound_at_ = wal_limit_pages_;
     ++bound_checkpoints_;
+  } else {
+    bound_at_ = wal_frames_ + checkpoint_pages_;
+    ++failed_checkpoints_;
   }
 }
 

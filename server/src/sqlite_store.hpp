@@ -49,10 +49,13 @@ class SqliteStore final : public JobStore {
   static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error, const WalOptions& wal);
   ~SqliteStore() override;
 
-  // Checkpoints so far: the background thread's (each a pass over what the
-  // WAL held when it began) and the commits' at the bound.
+  // Checkpoints so far: the background thread's that copied something
+  // (each a pass over what the WAL held when it began), the commits' at the
+  // bound, and those of the bound that could not finish (another process
+  // reading the file, a full disk).
   std::uint64_t background_checkpoints() const { return background_checkpoints_.load(); }
   std::uint64_t bound_checkpoints() const { return bound_checkpoints_.load(); }
+  std::uint64_t failed_checkpoints() const { return failed_checkpoints_.load(); }
 
   std::string describe() const override { return "SQLite " + path_; }
   std::vector<StoredJob> load_jobs() override;
@@ -90,6 +93,7 @@ class SqliteStore final : public JobStore {
   WalOptions wal_;
   std::int64_t checkpoint_pages_ = 0, wal_limit_pages_ = 0;  // 0: no checkpointer (:memory:)
   std::int64_t wal_frames_ = 0;  // in the WAL after the last commit (mutex_)
+  std::int64_t bound_at_ = 0;    // the bound's next checkpoint at this many (mutex_)
   sqlite3* checkpoint_db_ = nullptr;
   std::thread checkpointer_;
   std::mutex checkpoint_mu_;
@@ -98,7 +102,7 @@ class SqliteStore final : public JobStore {
   // without a wait): the bound's waits for the background pass here.
   std::mutex checkpointing_;
   bool checkpoint_due_ = false, stopping_ = false;  // checkpoint_mu_
-  std::atomic<std::uint64_t> background_checkpoints_{0}, bound_checkpoints_{0};
+  std::atomic<std::uint64_t> background_checkpoints_{0}, bound_checkpoints_{0}, failed_checkpoints_{0};
 };
 
 }  // namespace impactsim::server

@@ -164,12 +164,16 @@ TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibyte
       ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
       largest = std::max(largest, size_or_zero(path + "-wal"));
     }
-    // Behaviour, not speed: waited for as long as a loaded machine may need.
+    // What the file must get: all but what a WAL that started again near
+    // the end may hold unasked for (under 4 MiB and a commit). Behaviour,
+    // not speed: waited for as long as a loaded machine may need.
+    const std::uintmax_t at_least = 40 * full_result().ByteSizeLong() - (5u << 20);
     const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-    while (size_or_zero(path) < (8u << 20) && std::chrono::steady_clock::now() < give_up)
+    while ((store->background_checkpoints() == 0 || size_or_zero(path) < at_least) &&
+           std::chrono::steady_clock::now() < give_up)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     EXPECT_GE(store->background_checkpoints(), 1u);
-    EXPECT_GE(size_or_zero(path), 8u << 20) << "the file never got the WAL's results";
+    EXPECT_GE(size_or_zero(path), at_least) << "the file never got the WAL's results";
     EXPECT_LE(largest, (16u << 20) + (1u << 20)) << "the WAL outgrew its bound (16 MiB) and a commit";
     store.reset();
     std::unique_ptr<JobStore> again = open_ok(path);  // its quick_check passes
@@ -205,12 +209,48 @@ TEST(JobStoreOpen, TheWriteAheadLogStaysWithinItsBound) {
       ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
       largest = std::max(largest, size_or_zero(path + "-wal"));
     }
-    const std::uintmax_t one_result = full_result().ByteSizeLong();
-    EXPECT_LE(largest, (2u << 20) + 2 * one_result) << "the WAL outgrew its bound";
+    // The bound, less a frame, and one commit: the result and ~9 pages.
+    const std::uintmax_t one_commit = full_result().ByteSizeLong() + 9 * (static_cast<std::uintmax_t>(page) + 24);
+    EXPECT_LE(largest, (2u << 20) + one_commit) << "the WAL outgrew its bound";
     EXPECT_GE(store->bound_checkpoints(), 3u);
     EXPECT_EQ(store->background_checkpoints(), 0u);
     EXPECT_GT(size_or_zero(path), 6u << 20) << "the file did not get the checkpointed results";
   }
+}
+
+// Another process reading the file (the sqlite3 shell, a backup) keeps the
+// bound's checkpoint from finishing: the commits go on, each without
+// waiting for that reader, and the checkpoint is tried again only as the
+// WAL grows by another checkpoint's worth, not at every commit. Once the
+// reader is gone the next one finishes and the WAL starts again.
+TEST(JobStoreOpen, AReaderThatHoldsTheWriteAheadLogDelaysTheBoundNotTheCommits) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  SqliteStore::WalOptions wal;
+  wal.checkpoint_bytes = 1 << 20;
+  wal.wal_limit_bytes = 2 << 20;
+  wal.background = false;
+  std::string error;
+  auto store = SqliteStore::open(path, error, wal);
+  ASSERT_NE(store, nullptr) << error;
+  ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 1));
+  sqlite3* reader = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(path.c_str(), &reader, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(reader, "BEGIN; SELECT count(*) FROM jobs;", nullptr, nullptr, nullptr), SQLITE_OK);
+  std::uintmax_t largest = 0;
+  for (int i = 2; i <= 40; ++i) {
+    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
+    largest = std::max(largest, size_or_zero(path + "-wal"));
+  }
+  EXPECT_GT(largest, 4u << 20) << "the reader did not hold the WAL";
+  EXPECT_GE(store->failed_checkpoints(), 1u);
+  EXPECT_LE(store->failed_checkpoints(), 1 + largest / (1u << 20)) << "tried at every commit";
+  EXPECT_EQ(store->bound_checkpoints(), 0u);
+  ASSERT_EQ(sqlite3_exec(reader, "COMMIT", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(reader);
+  for (int i = 41; i <= 60 && store->bound_checkpoints() == 0; ++i)
+    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
+  EXPECT_GE(store->bound_checkpoints(), 1u) << "never checkpointed once the reader was gone";
 }
 
 TEST(JobStoreOpen, CreatesTheMissingDirectory) {
