@@ -602,10 +602,12 @@ void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns
   const int rows = static_cast<int>(count == 0 ? 0 : (count - 1) / every + 1 + ((count - 1) % every != 0));
   // Every column sized once and written in place, row by row from the
   // table's own storage (a Sample per row and an Add per value cost as
-  // much as a fifth of a full-sample job).
+  // much as a fifth of a full-sample job); not zeroed first (Resize's
+  // memset was 5 % of a full-result sweep's server time), every value is
+  // written below.
   auto sized = [](auto* field, int size) {
-    field->Resize(size, 0);
-    return field->mutable_data();
+    field->Reserve(size);
+    return field->AddNAlreadyReserved(size);
   };
   double* t = sized(out.mutable_t(), rows);
   double* h = sized(out.mutable_h(), rows);
