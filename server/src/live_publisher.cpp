@@ -52,10 +52,9 @@ void LivePublisher::on_job(const v1::Job& job) {
   const std::vector<dds::ImpactRecord> impacts =
       it == live_.end() ? std::vector<dds::ImpactRecord>{} : it->second.impacts;
   dds::StatusRecord status = status_record(job, impacts);
-  status.states_published = published_[job.job_id()];
+  status.states_published = states_published(job.job_id(), status.finished);
   if (status.finished) {
     if (it != live_.end()) live_.erase(it);
-    published_.erase(job.job_id());
     ended_.insert(job.job_id());
     ended_order_.push_back(job.job_id());
     if (ended_order_.size() > kEndedKept) {
@@ -77,8 +76,19 @@ void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& sce
   bool wanted = false;
   for (const auto& sink : sinks_) wanted = wanted || sink->wants_states();
   if (wanted) publish_state(job_id, sequence, sample, progress);
-  std::lock_guard<std::mutex> lock(mutex_);
+  // Not under mutex_, which a status holds while it is made: the workers
+  // blocked there ~450 times in a 1000-point full-result sweep.
+  std::lock_guard<std::mutex> lock(count_mu_);
   ++published_[job_id];
+}
+
+std::int64_t LivePublisher::states_published(const std::string& job_id, bool forget) {
+  std::lock_guard<std::mutex> lock(count_mu_);
+  const auto it = published_.find(job_id);
+  if (it == published_.end()) return 0;
+  const std::int64_t count = it->second;
+  if (forget) published_.erase(it);
+  return count;
 }
 
 void LivePublisher::publish_state(const std::string& job_id, std::int64_t sequence, const core::Sample& sample,
@@ -107,7 +117,7 @@ void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent
   s.job_id = job_id;
   s.impacts.push_back({event.time, event.impulse, event.h, event.wall});
   s.wall_time_ns = dds::now_ns();
-  s.states_published = published_[job_id];
+  s.states_published = states_published(job_id, false);
   post(s);
 }
 

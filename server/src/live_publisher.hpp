@@ -112,13 +112,17 @@ class LivePublisher final : public JobListener {
                      double progress);
   // To every sink; a finished status ends the job's states (publish_mu_ held).
   void publish(const dds::StatusRecord& status);
+  // The joint states published so far for the job; `forget`: it ended.
+  std::int64_t states_published(const std::string& job_id, bool forget);
   void loop();
 
   std::vector<std::shared_ptr<LiveSink>> sinks_;
   std::mutex mutex_;
   // Impacts and the last status of jobs still running.
   std::map<std::string, dds::StatusRecord> live_;
-  std::map<std::string, std::int64_t> published_;  // joint states per running job
+  // Joint states per running job (count_mu_, taken after mutex_ if both are).
+  std::mutex count_mu_;
+  std::unordered_map<std::string, std::int64_t> published_;
   std::unordered_set<std::string> ended_;  // the last kEndedKept jobs that ended, and in order:
   std::deque<std::string> ended_order_;
 
