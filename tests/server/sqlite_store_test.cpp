@@ -138,6 +138,26 @@ std::uintmax_t size_or_zero(const std::string& path) {
   return ec ? 0 : size;
 }
 
+// Writes full results `first`..`last`, one commit each, into the store at
+// `path`; `largest`: the WAL file's largest size meanwhile.
+void write_watching_the_wal(JobStore& store, const std::string& path, int first, int last, std::uintmax_t& largest) {
+  largest = 0;
+  for (int i = first; i <= last; ++i) {
+    ASSERT_NO_FATAL_FAILURE(write_full_results(store, i, 1));
+    largest = std::max(largest, size_or_zero(path + "-wal"));
+  }
+}
+
+// Checkpoints at the bound alone (the background thread kept off): from 1
+// MiB, bounded at 2 MiB.
+SqliteStore::WalOptions bound_only() {
+  SqliteStore::WalOptions wal;
+  wal.checkpoint_bytes = 1 << 20;
+  wal.wal_limit_bytes = 2 << 20;
+  wal.background = false;
+  return wal;
+}
+
 // The write-ahead log is checkpointed into the file by the store's own
 // thread once it holds about 4 MiB, whatever the page size: not at
 // SQLite's 1000 pages (64 MiB of a new store's pages), nor at 64 of an
@@ -160,10 +180,7 @@ TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibyte
     EXPECT_GT(size_or_zero(path + "-wal"), 1u << 20);
     EXPECT_EQ(store->background_checkpoints(), 0u) << "checkpointed before 4 MiB";
     std::uintmax_t largest = 0;
-    for (int i = 6; i <= 40; ++i) {
-      ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
-      largest = std::max(largest, size_or_zero(path + "-wal"));
-    }
+    ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 6, 40, largest));
     // What the file must get: all but what a WAL that started again near
     // the end may hold unasked for (under 4 MiB and a commit). Behaviour,
     // not speed: waited for as long as a loaded machine may need.
@@ -197,18 +214,11 @@ TEST(JobStoreOpen, TheWriteAheadLogStaysWithinItsBound) {
     SCOPED_TRACE("page size " + std::to_string(page));
     const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
     ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
-    SqliteStore::WalOptions wal;
-    wal.checkpoint_bytes = 1 << 20;
-    wal.wal_limit_bytes = 2 << 20;
-    wal.background = false;
     std::string error;
-    auto store = SqliteStore::open(path, error, wal);
+    auto store = SqliteStore::open(path, error, bound_only());
     ASSERT_NE(store, nullptr) << error;
     std::uintmax_t largest = 0;
-    for (int i = 1; i <= 40; ++i) {
-      ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
-      largest = std::max(largest, size_or_zero(path + "-wal"));
-    }
+    ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 1, 40, largest));
     // The bound, less a frame, and one commit: the result and ~9 pages.
     const std::uintmax_t one_commit = full_result().ByteSizeLong() + 9 * (static_cast<std::uintmax_t>(page) + 24);
     EXPECT_LE(largest, (2u << 20) + one_commit) << "the WAL outgrew its bound";
@@ -226,22 +236,15 @@ TEST(JobStoreOpen, TheWriteAheadLogStaysWithinItsBound) {
 TEST(JobStoreOpen, AReaderThatHoldsTheWriteAheadLogDelaysTheBoundNotTheCommits) {
   TempDir tmp;
   const std::string path = tmp.file("jobs.db");
-  SqliteStore::WalOptions wal;
-  wal.checkpoint_bytes = 1 << 20;
-  wal.wal_limit_bytes = 2 << 20;
-  wal.background = false;
   std::string error;
-  auto store = SqliteStore::open(path, error, wal);
+  auto store = SqliteStore::open(path, error, bound_only());
   ASSERT_NE(store, nullptr) << error;
   ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 1));
   sqlite3* reader = nullptr;
   ASSERT_EQ(sqlite3_open_v2(path.c_str(), &reader, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(reader, "BEGIN; SELECT count(*) FROM jobs;", nullptr, nullptr, nullptr), SQLITE_OK);
   std::uintmax_t largest = 0;
-  for (int i = 2; i <= 40; ++i) {
-    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
-    largest = std::max(largest, size_or_zero(path + "-wal"));
-  }
+  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 2, 40, largest));
   EXPECT_GT(largest, 4u << 20) << "the reader did not hold the WAL";
   EXPECT_GE(store->failed_checkpoints(), 1u);
   EXPECT_LE(store->failed_checkpoints(), 1 + largest / (1u << 20)) << "tried at every commit";
