@@ -286,6 +286,10 @@ int main(int argc, char** argv) {
     creds = grpc::SslServerCredentials(ssl);
   }
 
+  // A write past the process's file size limit (RLIMIT_FSIZE) fails with
+  // EFBIG, which the store reports and the job's submitter gets (a full
+  // store: INTERNAL, naming the file), instead of SIGXFSZ ending the server.
+  signal(SIGXFSZ, SIG_IGN);
   std::unique_ptr<JobStore> store = JobStore::open(store_path, error);
   if (!store) {
     log.error(error);

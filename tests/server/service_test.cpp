@@ -878,9 +878,10 @@ TEST_F(Fixture, SigkillMidStoreWritesLosesNothingAcknowledged) {
 
 // A full disk (the server's files capped at 24 MiB: the WAL alone may hold
 // 16 before it starts again, and a job with a long name writes ~1 MiB of
-// 64 KiB frames): submissions the store cannot take are refused with the
-// store's reason, nothing acknowledged is lost, and after a restart with
-// room every acknowledged job completes.
+// 64 KiB frames; SIGXFSZ as a server finds it by default, which it ignores
+// itself): submissions the store cannot take are refused with the store's
+// reason, nothing acknowledged is lost, and after a restart with room every
+// acknowledged job completes.
 TEST_F(Fixture, AFullStoreRefusesNewWorkAndLosesNothingAcknowledged) {
   start({"--log-level", "warn", "--max-name-bytes", "30000"}, 24 << 20);
   std::vector<std::pair<std::string, v1::Scenario>> acknowledged;

@@ -33,7 +33,8 @@ class ServerProcess {
  public:
   // `dir` holds the port file, the log and (unless args name --store) the store.
   // `max_file_bytes` > 0 caps the size of any file the server writes
-  // (RLIMIT_FSIZE, SIGXFSZ ignored): a full disk, without needing one.
+  // (RLIMIT_FSIZE, SIGXFSZ left as the server finds it by default, which it
+  // ignores): a full disk, without needing one.
   ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> args,
                 long max_file_bytes = 0)
       : dir_(dir) {
@@ -56,9 +57,11 @@ class ServerProcess {
       prctl(PR_SET_PDEATHSIG, SIGKILL);
       if (getppid() != test_pid) _exit(126);  // the test ended before the line above
       if (max_file_bytes > 0) {
+        // SIGXFSZ as the server finds it by default: it ignores the signal
+        // itself (writes past the limit then fail with EFBIG).
         const rlimit limit{static_cast<rlim_t>(max_file_bytes), static_cast<rlim_t>(max_file_bytes)};
         setrlimit(RLIMIT_FSIZE, &limit);
-        signal(SIGXFSZ, SIG_IGN);  // writes past the limit fail with EFBIG instead
+        signal(SIGXFSZ, SIG_DFL);
       }
       const int fd = open(log_file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
       dup2(fd, STDERR_FILENO);
