@@ -251,9 +251,12 @@ bool SqliteStore::start_checkpointer(std::string& error) {
 
 int SqliteStore::on_commit(void* self, sqlite3* /*db*/, const char* /*name*/, int frames) {
   auto* store = static_cast<SqliteStore*>(self);
-  if (frames < store->wal_frames_) store->bound_at_ = store->wal_limit_pages_;  // the WAL started again
+  if (frames < store->wal_frames_) {  // the WAL started again
+    store->bound_at_ = store->wal_limit_pages_;
+    store->background_at_ = 0;
+  }
   store->wal_frames_ = frames;
-  if (frames >= store->checkpoint_pages_ && store->checkpoint_db_ != nullptr) {
+  if (frames >= std::max(store->checkpoint_pages_, store->background_at_.load()) && store->checkpoint_db_ != nullptr) {
     {
       std::lock_guard<std::mutex> lock(store->checkpoint_mu_);
       store->checkpoint_due_ = true;
@@ -275,9 +278,19 @@ void SqliteStore::checkpoint_loop() {
     {
       std::lock_guard<std::mutex> running(checkpointing_);
       int log = 0, done = 0;
-      if (sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK &&
-          done > 0)
-        ++background_checkpoints_;
+      const int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+      if (rc == SQLITE_OK) {
+        // `done` counts every frame checkpointed since the WAL started, this
+        // pass's and the earlier ones'.
+        if (log < last_log_ ? done > 0 : done > last_done_) ++background_checkpoints_;
+        last_log_ = log;
+        last_done_ = done;
+      } else if (rc != SQLITE_BUSY) {
+        // Failed (a full disk): not again at every commit, only once the
+        // WAL has grown by another checkpoint's worth.
+        background_at_ = std::max(log, 0) + checkpoint_pages_;
+        ++failed_checkpoints_;
+      }
     }
     lock.lock();
   }
@@ -359,7 +372,7 @@ std::string SqliteStore::full_disk_reason() const {
   constexpr std::uintmax_t kLargestWrite = std::uintmax_t{2} << 16;  // a 64 KiB page and its frame, twice
   rlimit limit{};
   if (getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY) {
-    for (const std::string& file : {path_, path_ + "-wal"}) {
+    for (const std::string& file : {path_ + "-wal", path_}) {  // commits write the WAL
       std::error_code ec;
       const std::uintmax_t size = std::filesystem::file_size(file, ec);
       if (!ec && size + kLargestWrite >= limit.rlim_cur)

@@ -51,8 +51,8 @@ class SqliteStore final : public JobStore {
 
   // Checkpoints so far: the background thread's that copied something
   // (each a pass over what the WAL held when it began), the commits' at the
-  // bound, and those of the bound that could not finish (another process
-  // reading the file, a full disk).
+  // bound, and those that could not finish (the bound's: another process
+  // reading the file, a full disk; a background pass's: a full disk).
   std::uint64_t background_checkpoints() const { return background_checkpoints_.load(); }
   std::uint64_t bound_checkpoints() const { return bound_checkpoints_.load(); }
   std::uint64_t failed_checkpoints() const { return failed_checkpoints_.load(); }
@@ -94,6 +94,10 @@ class SqliteStore final : public JobStore {
   std::int64_t checkpoint_pages_ = 0, wal_limit_pages_ = 0;  // 0: no checkpointer (:memory:)
   std::int64_t wal_frames_ = 0;  // in the WAL after the last commit (mutex_)
   std::int64_t bound_at_ = 0;    // the bound's next checkpoint at this many (mutex_)
+  // A background pass is asked for from this many frames on (raised after
+  // a failed pass; set from the checkpointer's thread, read in on_commit).
+  std::atomic<std::int64_t> background_at_{0};
+  int last_log_ = 0, last_done_ = 0;  // the checkpointer's last pass (its thread)
   sqlite3* checkpoint_db_ = nullptr;
   std::thread checkpointer_;
   std::mutex checkpoint_mu_;

@@ -1258,38 +1258,43 @@ std::string thp_mode() {
   return open == std::string::npos || close == std::string::npos ? "" : all.substr(open + 1, close - open - 1);
 }
 
-// kB of a process's anonymous memory on transparent huge pages; -1 if unread.
-long anon_huge_kb(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/smaps_rollup");
+// Mappings of a process that asked for transparent huge pages
+// (MADV_HUGEPAGE: "hg" among their VmFlags in /proc/PID/smaps); -1 if unread.
+int huge_page_mappings(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/smaps");
+  if (!in) return -1;
+  int count = 0;
   std::string line;
   while (std::getline(in, line))
-    if (line.rfind("AnonHugePages:", 0) == 0) return std::stol(line.substr(14));
-  return -1;
+    if (line.rfind("VmFlags:", 0) == 0 && (line + " ").find(" hg ") != std::string::npos) ++count;
+  return count;
 }
 
 // With jemalloc the server's heap asks for transparent huge pages (main.cpp:
 // a result new in the cache faults in 2 MiB at a time, not 4 KiB), and
-// MALLOC_CONF in the environment still has the last word.
-TEST(ServerMemory, TheHeapIsOnTransparentHugePagesUnlessMallocConfSaysOtherwise) {
+// MALLOC_CONF in the environment still has the last word. What is checked
+// is the asking (madvise), which the kernel may or may not grant at once.
+TEST(ServerMemory, TheHeapAsksForTransparentHugePagesUnlessMallocConfSaysOtherwise) {
 #ifndef IMPACTSIM_WITH_JEMALLOC
   GTEST_SKIP() << "built without jemalloc (-DIMPACTSIM_JEMALLOC=OFF or a sanitizer build)";
 #endif
   const std::string mode = thp_mode();
   if (mode != "always" && mode != "madvise") GTEST_SKIP() << "the kernel gives no transparent huge pages: " << mode;
-  for (const bool system_default : {false, true}) {
-    SCOPED_TRACE(system_default ? "MALLOC_CONF=thp:default" : "as built");
-    if (system_default) setenv("MALLOC_CONF", "thp:default", 1);
+  // Under "always" jemalloc has nothing to ask for (thp:always leaves the
+  // system's setting alone there).
+  if (mode == "always") GTEST_SKIP() << "the kernel gives huge pages to every mapping, asked for or not";
+  for (const std::string conf : {"", "thp:default"}) {
+    SCOPED_TRACE("MALLOC_CONF=" + conf);
     testing::TempDir tmp;
     ASSERT_TRUE(tmp.ok());
-    ServerProcess server(kServer, tmp.path(), {"--no-dds"});
-    unsetenv("MALLOC_CONF");
+    ServerProcess server(kServer, tmp.path(), {"--no-dds"}, 0, {{"MALLOC_CONF", conf}});
     ASSERT_TRUE(server.started()) << server.log();
-    const long huge = anon_huge_kb(server.pid());
-    ASSERT_GE(huge, 0) << "no AnonHugePages in /proc/" << server.pid() << "/smaps_rollup";
-    if (!system_default) {
-      EXPECT_GT(huge, 0) << "the heap has no huge page";
-    } else if (mode == "madvise") {
-      EXPECT_EQ(huge, 0) << "huge pages that nothing asked for";
+    const int asked = huge_page_mappings(server.pid());
+    ASSERT_GE(asked, 0) << "no /proc/" << server.pid() << "/smaps";
+    if (conf.empty()) {
+      EXPECT_GT(asked, 0) << "no mapping of the heap asks for huge pages";
+    } else {
+      EXPECT_EQ(asked, 0) << "mappings that ask for huge pages with MALLOC_CONF=" << conf;
     }
     EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
   }

@@ -18,6 +18,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace impactsim::testing {
@@ -35,8 +36,9 @@ class ServerProcess {
   // `max_file_bytes` > 0 caps the size of any file the server writes
   // (RLIMIT_FSIZE, SIGXFSZ left as the server finds it by default, which it
   // ignores): a full disk, without needing one.
+  // `env`: variables set for the server alone (NAME, value).
   ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> args,
-                long max_file_bytes = 0)
+                long max_file_bytes = 0, std::vector<std::pair<std::string, std::string>> env = {})
       : dir_(dir) {
     port_file_ = dir + "/port";
     log_file_ = dir + "/server.log";
@@ -63,6 +65,7 @@ class ServerProcess {
         setrlimit(RLIMIT_FSIZE, &limit);
         signal(SIGXFSZ, SIG_DFL);
       }
+      for (const auto& [name, value] : env) setenv(name.c_str(), value.c_str(), 1);
       const int fd = open(log_file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
       dup2(fd, STDERR_FILENO);
       dup2(fd, STDOUT_FILENO);
