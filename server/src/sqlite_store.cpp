@@ -256,6 +256,7 @@ int SqliteStore::on_commit(void* self, sqlite3* /*db*/, const char* /*name*/, in
     store->background_at_ = 0;
   }
   store->wal_frames_ = frames;
+  store->frames_seen_ = frames;
   if (frames >= std::max(store->checkpoint_pages_, store->background_at_.load()) && store->checkpoint_db_ != nullptr) {
     {
       std::lock_guard<std::mutex> lock(store->checkpoint_mu_);
@@ -288,7 +289,7 @@ void SqliteStore::checkpoint_loop() {
       } else if (rc != SQLITE_BUSY) {
         // Failed (a full disk): not again at every commit, only once the
         // WAL has grown by another checkpoint's worth.
-        background_at_ = std::max(log, 0) + checkpoint_pages_;
+        background_at_ = frames_seen_.load() + checkpoint_pages_;  // SQLite's log count is -1 on an error
         ++failed_checkpoints_;
       }
     }

@@ -97,6 +97,7 @@ class SqliteStore final : public JobStore {
   // A background pass is asked for from this many frames on (raised after
   // a failed pass; set from the checkpointer's thread, read in on_commit).
   std::atomic<std::int64_t> background_at_{0};
+  std::atomic<std::int64_t> frames_seen_{0};  // wal_frames_, for the checkpointer's thread
   int last_log_ = 0, last_done_ = 0;  // the checkpointer's last pass (its thread)
   sqlite3* checkpoint_db_ = nullptr;
   std::thread checkpointer_;
