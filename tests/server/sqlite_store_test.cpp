@@ -158,6 +158,19 @@ SqliteStore::WalOptions bound_only() {
   return wal;
 }
 
+// A store file at each page size: a new one's 64 KiB, and SQLite's default
+// 4 KiB of a store made before.
+class WalAtPageSize : public ::testing::TestWithParam<int> {
+ protected:
+  void SetUp() override {
+    path_ = tmp_.file("jobs.db");
+    ASSERT_NO_FATAL_FAILURE(make_store_file(path_, page()));
+  }
+  int page() const { return GetParam(); }
+  TempDir tmp_;
+  std::string path_;
+};
+
 // The write-ahead log is checkpointed into the file by the store's own
 // thread once it holds about 4 MiB, whatever the page size: not at
 // SQLite's 1000 pages (64 MiB of a new store's pages), nor at 64 of an
@@ -166,41 +179,36 @@ SqliteStore::WalOptions bound_only() {
 // (9 MB of results) the file has them, the WAL stayed within its bound and
 // one commit, and every one reads back the same after the store is closed
 // and opened again.
-TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibytes) {
-  TempDir tmp;
-  for (const int page : {65536, 4096}) {
-    SCOPED_TRACE("page size " + std::to_string(page));
-    const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
-    ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
-    std::string error;
-    auto store = SqliteStore::open(path, error);
-    ASSERT_NE(store, nullptr) << error;
-    ASSERT_EQ(page_size_of(path), page);
-    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 5));
-    EXPECT_GT(size_or_zero(path + "-wal"), 1u << 20);
-    EXPECT_EQ(store->background_checkpoints(), 0u) << "checkpointed before 4 MiB";
-    std::uintmax_t largest = 0;
-    ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 6, 40, largest));
-    // What the file must get: all but what a WAL that started again near
-    // the end may hold unasked for (under 4 MiB and a commit). Behaviour,
-    // not speed: waited for as long as a loaded machine may need.
-    const std::uintmax_t at_least = 40 * full_result().ByteSizeLong() - (5u << 20);
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-    while ((store->background_checkpoints() == 0 || size_or_zero(path) < at_least) &&
-           std::chrono::steady_clock::now() < give_up)
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    EXPECT_GE(store->background_checkpoints(), 1u);
-    EXPECT_GE(size_or_zero(path), at_least) << "the file never got the WAL's results";
-    EXPECT_LE(largest, (16u << 20) + (1u << 20)) << "the WAL outgrew its bound (16 MiB) and a commit";
-    store.reset();
-    std::unique_ptr<JobStore> again = open_ok(path);  // its quick_check passes
-    ASSERT_NE(again, nullptr);
-    const std::string expected = full_result().SerializeAsString();
-    for (int i = 1; i <= 40; ++i) {
-      const std::optional<v1::Result> back = again->get_result("x-" + std::to_string(i));
-      ASSERT_TRUE(back.has_value()) << i;
-      EXPECT_EQ(back->SerializeAsString(), expected) << i;
-    }
+TEST_P(WalAtPageSize, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibytes) {
+  const std::string& path = path_;
+  std::string error;
+  auto store = SqliteStore::open(path, error);
+  ASSERT_NE(store, nullptr) << error;
+  ASSERT_EQ(page_size_of(path), page());
+  ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 5));
+  EXPECT_GT(size_or_zero(path + "-wal"), 1u << 20);
+  EXPECT_EQ(store->background_checkpoints(), 0u) << "checkpointed before 4 MiB";
+  std::uintmax_t largest = 0;
+  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 6, 40, largest));
+  // What the file must get: all but what a WAL that started again near
+  // the end may hold unasked for (under 4 MiB and a commit). Behaviour,
+  // not speed: waited for as long as a loaded machine may need.
+  const std::uintmax_t at_least = 40 * full_result().ByteSizeLong() - (5u << 20);
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while ((store->background_checkpoints() == 0 || size_or_zero(path) < at_least) &&
+         std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_GE(store->background_checkpoints(), 1u);
+  EXPECT_GE(size_or_zero(path), at_least) << "the file never got the WAL's results";
+  EXPECT_LE(largest, (16u << 20) + (1u << 20)) << "the WAL outgrew its bound (16 MiB) and a commit";
+  store.reset();
+  std::unique_ptr<JobStore> again = open_ok(path);  // its quick_check passes
+  ASSERT_NE(again, nullptr);
+  const std::string expected = full_result().SerializeAsString();
+  for (int i = 1; i <= 40; ++i) {
+    const std::optional<v1::Result> back = again->get_result("x-" + std::to_string(i));
+    ASSERT_TRUE(back.has_value()) << i;
+    EXPECT_EQ(back->SerializeAsString(), expected) << i;
   }
 }
 
@@ -208,25 +216,25 @@ TEST(JobStoreOpen, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibyte
 // that finds the WAL at its bound checkpoints it first, and the WAL is
 // written again from its start. 40 full results (9 MB) through a WAL
 // bounded at 2 MiB: it never holds more than the bound and one result.
-TEST(JobStoreOpen, TheWriteAheadLogStaysWithinItsBound) {
-  TempDir tmp;
-  for (const int page : {65536, 4096}) {
-    SCOPED_TRACE("page size " + std::to_string(page));
-    const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
-    ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
-    std::string error;
-    auto store = SqliteStore::open(path, error, bound_only());
-    ASSERT_NE(store, nullptr) << error;
-    std::uintmax_t largest = 0;
-    ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 1, 40, largest));
-    // The bound, less a frame, and one commit: the result and ~9 pages.
-    const std::uintmax_t one_commit = full_result().ByteSizeLong() + 9 * (static_cast<std::uintmax_t>(page) + 24);
-    EXPECT_LE(largest, (2u << 20) + one_commit) << "the WAL outgrew its bound";
-    EXPECT_GE(store->bound_checkpoints(), 3u);
-    EXPECT_EQ(store->background_checkpoints(), 0u);
-    EXPECT_GT(size_or_zero(path), 6u << 20) << "the file did not get the checkpointed results";
-  }
+TEST_P(WalAtPageSize, TheWriteAheadLogStaysWithinItsBound) {
+  const std::string& path = path_;
+  std::string error;
+  auto store = SqliteStore::open(path, error, bound_only());
+  ASSERT_NE(store, nullptr) << error;
+  std::uintmax_t largest = 0;
+  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 1, 40, largest));
+  // The bound, less a frame, and one commit: the result and ~9 pages.
+  const std::uintmax_t one_commit = full_result().ByteSizeLong() + 9 * (static_cast<std::uintmax_t>(page()) + 24);
+  EXPECT_LE(largest, (2u << 20) + one_commit) << "the WAL outgrew its bound";
+  EXPECT_GE(store->bound_checkpoints(), 3u);
+  EXPECT_EQ(store->background_checkpoints(), 0u);
+  EXPECT_GT(size_or_zero(path), 6u << 20) << "the file did not get the checkpointed results";
 }
+
+INSTANTIATE_TEST_SUITE_P(JobStoreOpen, WalAtPageSize, ::testing::Values(65536, 4096),
+                         [](const ::testing::TestParamInfo<int>& info) {
+                           return "pages_of_" + std::to_string(info.param);
+                         });
 
 // Another process reading the file (the sqlite3 shell, a backup) keeps the
 // bound's checkpoint from finishing: the commits go on, each without
