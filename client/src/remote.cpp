@@ -170,10 +170,21 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
     code = follow(job.job_id());
     if (code == kExitUnreachable || code == kExitInvalidInput) return code;
   }
-  if (!watch(client, job.job_id(), o.wait_timeout, follow ? true : o.quiet, job, err, code)) return code;
   v1::Result result;
-  if (!fetch_result(client, job.job_id(), o.include_samples || !o.csv_path.empty(), 1, result, err, code))
-    return code;
+  const bool samples = o.include_samples || !o.csv_path.empty();
+  // With no progress bar to draw, GetResult itself waits for the end: one
+  // call fewer, and the result follows the end at once.
+  WaitedResult waited = WaitedResult::unsupported;
+  if (!follow && (o.quiet || !isatty(STDERR_FILENO))) {
+    waited = wait_for_result(client, job.job_id(), samples, o.wait_timeout, result, err, code);
+    if (waited == WaitedResult::failed) return code;
+    if (waited == WaitedResult::done) job.set_state(state_of(result.summary()));
+  }
+  if (waited == WaitedResult::unsupported) {
+    result.Clear();
+    if (!watch(client, job.job_id(), o.wait_timeout, follow ? true : o.quiet, job, err, code)) return code;
+    if (!fetch_result(client, job.job_id(), samples, 1, result, err, code)) return code;
+  }
   if (!o.json) out << "job             " << job.job_id() << " (" << state_name(job.state()) << ")\n";
   int rc = print_result(result, &scenario, o, out, err);
   if (job.state() == v1::JOB_STATE_CANCELLED) rc = kExitJobFailed;
@@ -261,8 +272,14 @@ int remote_run_result(const Connection& c, const v1::Scenario& scenario, v1::Res
   Client client(c);
   v1::Job job;
   int code = 0;
-  if (!submit(client, scenario, "", job, err, code) ||
-      !watch(client, job.job_id(), 0, true, job, err, code) ||
+  if (!submit(client, scenario, "", job, err, code)) return code;
+  switch (wait_for_result(client, job.job_id(), true, 0, result, err, code)) {
+    case WaitedResult::done: return kExitOk;
+    case WaitedResult::failed: return code;
+    case WaitedResult::unsupported: break;
+  }
+  result.Clear();
+  if (!watch(client, job.job_id(), 0, true, job, err, code) ||
       !fetch_result(client, job.job_id(), true, 1, result, err, code))
     return code;
   return kExitOk;

@@ -156,18 +156,17 @@ bool watch(Client& client, const std::string& job_id, double timeout, bool quiet
   return true;
 }
 
-bool fetch_result(Client& client, const std::string& job_id, bool samples, int every,
-                  v1::Result& result, std::ostream& err, int& code) {
+namespace {
+
+// Reads a GetResult stream into `result`; `started`: its first chunk came.
+grpc::Status read_result(Client& client, const v1::GetResultRequest& req, double timeout, v1::Result& result,
+                         bool* started = nullptr) {
   grpc::ClientContext ctx;
-  client.prepare(ctx, client.connection().timeout * 10);
-  v1::GetResultRequest req;
-  req.set_job_id(job_id);
-  req.set_include_samples(samples);
-  req.set_sample_every(every);
-  req.set_include_scenario(true);
+  client.prepare(ctx, timeout);
   auto reader = client.stub().GetResult(&ctx, req);
   v1::ResultChunk chunk;
   while (reader->Read(&chunk)) {
+    if (started) *started = true;
     switch (chunk.chunk_case()) {
       case v1::ResultChunk::kSummary: *result.mutable_summary() = chunk.summary(); break;
       case v1::ResultChunk::kScenario: *result.mutable_scenario() = chunk.scenario(); break;
@@ -176,12 +175,62 @@ bool fetch_result(Client& client, const std::string& job_id, bool samples, int e
       default: break;
     }
   }
-  const grpc::Status st = reader->Finish();
+  return reader->Finish();
+}
+
+v1::GetResultRequest result_request(const std::string& job_id, bool samples, int every) {
+  v1::GetResultRequest req;
+  req.set_job_id(job_id);
+  req.set_include_samples(samples);
+  req.set_sample_every(every);
+  req.set_include_scenario(true);
+  return req;
+}
+
+}  // namespace
+
+bool fetch_result(Client& client, const std::string& job_id, bool samples, int every,
+                  v1::Result& result, std::ostream& err, int& code) {
+  const grpc::Status st =
+      read_result(client, result_request(job_id, samples, every), client.connection().timeout * 10, result);
   if (!st.ok()) {
     code = report(st, client.connection(), err);
     return false;
   }
   return true;
+}
+
+WaitedResult wait_for_result(Client& client, const std::string& job_id, bool samples, double timeout,
+                             v1::Result& result, std::ostream& err, int& code) {
+  v1::GetResultRequest req = result_request(job_id, samples, 1);
+  req.set_wait(true);
+  bool started = false;
+  const grpc::Status st = read_result(client, req, timeout, result, &started);
+  if (st.ok()) return WaitedResult::done;
+  if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED && started) {
+    // The job ended in time and its transfer did not: fetched again, with
+    // a fetch's own allowance.
+    result.Clear();
+    return fetch_result(client, job_id, samples, 1, result, err, code) ? WaitedResult::done : WaitedResult::failed;
+  }
+  // A server older than GetResultRequest.wait answers at once that the job
+  // has not finished: the caller watches it instead.
+  if (st.error_code() == grpc::StatusCode::FAILED_PRECONDITION) return WaitedResult::unsupported;
+  if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+    err << "error: job " << job_id << " did not finish within " << timeout << " s (--timeout)\n";
+    code = kExitUnreachable;
+  } else {
+    code = report(st, client.connection(), err);
+  }
+  return WaitedResult::failed;
+}
+
+v1::JobState state_of(const v1::Summary& summary) {
+  switch (summary.end_reason()) {
+    case v1::END_REASON_CANCELLED: return v1::JOB_STATE_CANCELLED;
+    case v1::END_REASON_FAILED: return v1::JOB_STATE_FAILED;
+    default: return v1::JOB_STATE_SUCCEEDED;
+  }
 }
 
 int print_result(const v1::Result& result, const v1::Scenario* scenario, const RemoteOptions& o,

@@ -53,6 +53,18 @@ bool watch(Client& client, const std::string& job_id, double timeout, bool quiet
 bool fetch_result(Client& client, const std::string& job_id, bool samples, int every,
                   v1::Result& result, std::ostream& err, int& code);
 
+// Submit, wait and fetch in two calls: GetResult waits for the job's end
+// (GetResultRequest.wait), at most `timeout` s (0: no limit), then streams
+// the result (every sample with `samples`; a transfer that the timeout cuts
+// short is fetched again). unsupported: a server older than the wait said
+// the job has not finished (watch it, then fetch).
+enum class WaitedResult { done, unsupported, failed };
+WaitedResult wait_for_result(Client& client, const std::string& job_id, bool samples, double timeout,
+                             v1::Result& result, std::ostream& err, int& code);
+
+// The finished job's state its summary implies (as the server sets it).
+v1::JobState state_of(const v1::Summary& summary);
+
 int print_result(const v1::Result& result, const v1::Scenario* scenario, const RemoteOptions& o,
                  std::ostream& out, std::ostream& err);
 

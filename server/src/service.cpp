@@ -297,7 +297,8 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
       : PumpedStream(service, ctx), req_(req) {
     grpc::Status refusal = service.authorize(ctx);
     if (refusal.ok()) refusal = to_grpc(check_request(req));
-    begin("GetResult", refusal, "");
+    // A waiting stream is polled when its job changes.
+    begin("GetResult", refusal, req_.wait() ? req_.job_id() : std::string());
   }
 
   // One message per poll: the summary, the scenario, the impacts, then the
@@ -312,6 +313,11 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
     switch (step_) {
       case Step::summary:
         if (Status s = service_.jobs_.result(req_.job_id(), result_); !s.ok()) {
+          // Not finished: a waiting stream is polled again when the job
+          // changes, or within a second (another replica's job, in a shared
+          // store, changes nowhere here). A client gone is seen by send().
+          if (req_.wait() && s.code == Code::failed_precondition)
+            return send({}, false) ? Clock::now() + std::chrono::seconds(1) : kNever;
           fail("GetResult", s);
           return kNever;
         }

@@ -1,6 +1,8 @@
 // Load generator for impactsim-server (a benchmark, not a test): N
-// concurrent clients each submit a scenario, wait for it (WatchJob) and fetch
-// its result; reports jobs/s and submit→result latency p50/p99.
+// concurrent clients each submit a scenario, wait for it and fetch its
+// result (GetResult waiting for the end, as impactctl run does; --flow
+// watch: WatchJob to the end, then GetResult); reports jobs/s and
+// submit→result latency p50/p99.
 //   build/tests/load_bench --clients 8 --jobs 400            (spawns a server)
 //   build/tests/load_bench --server 127.0.0.1:50051 --clients 8 --jobs 400
 // --samples none stores only every 1000th sample (the summary-only case).
@@ -73,6 +75,11 @@ int main(int argc, char** argv) {
   app.add_option("--samples", samples, "full: every sample stored and fetched; none: every 1000th")
       ->check(CLI::IsMember({"full", "none"}))->capture_default_str();
   app.add_option("--workers", workers, "Spawned server's --workers (0: its default)")->capture_default_str();
+  std::string flow = "wait";
+  app.add_option("--flow", flow,
+                 "wait: SubmitScenario, then GetResult waiting for the end (what impactctl run does); "
+                 "watch: SubmitScenario, WatchJob to the end, then GetResult")
+      ->check(CLI::IsMember({"wait", "watch"}))->capture_default_str();
   bool verify = false, watch = false;
   int sample_every = 1, domain = 77;
   app.add_flag("--verify", verify, "Vary the scenario per job and compare every result with an in-process run");
@@ -182,10 +189,16 @@ int main(int argc, char** argv) {
   std::vector<std::string> failed_ids;  // report_mu
   std::vector<std::vector<double>> latencies(static_cast<std::size_t>(clients));
   // Where a job's time goes, ms: the submit call; queued and running (the
-  // server's own timestamps); from its end to the watcher's last update
-  // (made durable, then reported); the result's fetch. Wall clocks of one
-  // machine.
+  // server's own timestamps); from its end to its report (made durable,
+  // then reported: the watcher's last update, or the waiting GetResult's
+  // summary); the rest of the result's fetch. Wall clocks of one machine.
   enum Phase { kSubmit, kQueued, kRun, kReported, kFetch, kPhases };
+  struct Ended {
+    std::string id;
+    v1::Job job;  // the watch's last update; read after the run when waiting
+    double w0, submitted, reported, fetched;
+  };
+  std::vector<std::vector<Ended>> ended(static_cast<std::size_t>(clients));
   std::vector<std::vector<std::vector<double>>> phases(kPhases, std::vector<std::vector<double>>(static_cast<std::size_t>(clients)));
   auto wall_ms = [] {
     return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -219,42 +232,52 @@ int main(int argc, char** argv) {
           continue;
         }
         const double w_submitted = wall_ms();
-        grpc::ClientContext wc;
-        wc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
-        v1::WatchJobRequest wr;
-        wr.set_job_id(job.job_id());
-        auto watch = stub->WatchJob(&wc, wr);
-        v1::JobUpdate u, read;
-        while (watch->Read(&read)) u = read;  // the last update (a failed Read may clear its message)
-        if (const grpc::Status st = watch->Finish(); !st.ok() || u.job().state() != v1::JOB_STATE_SUCCEEDED) {
-          ++failures;
-          std::lock_guard<std::mutex> lock(report_mu);
-          failed_ids.push_back(job.job_id());
-          std::fprintf(stderr, "load_bench: job %s: watch ended %s, state %d: %s\n", job.job_id().c_str(),
-                       st.ok() ? "ok" : st.error_message().c_str(), u.job().state(), u.job().error().c_str());
-          continue;
+        v1::JobUpdate u;
+        if (flow == "watch") {
+          grpc::ClientContext wc;
+          wc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+          v1::WatchJobRequest wr;
+          wr.set_job_id(job.job_id());
+          auto watch = stub->WatchJob(&wc, wr);
+          v1::JobUpdate read;
+          while (watch->Read(&read)) u = read;  // the last update (a failed Read may clear its message)
+          if (const grpc::Status st = watch->Finish(); !st.ok() || u.job().state() != v1::JOB_STATE_SUCCEEDED) {
+            ++failures;
+            std::lock_guard<std::mutex> lock(report_mu);
+            failed_ids.push_back(job.job_id());
+            std::fprintf(stderr, "load_bench: job %s: watch ended %s, state %d: %s\n", job.job_id().c_str(),
+                         st.ok() ? "ok" : st.error_message().c_str(), u.job().state(), u.job().error().c_str());
+            continue;
+          }
         }
-        const double w_reported = wall_ms();
+        double w_reported = wall_ms();  // the watch's end, or (waiting) the summary's arrival
         grpc::ClientContext rc;
         rc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
         v1::GetResultRequest rr;
         rr.set_job_id(job.job_id());
         rr.set_include_samples(true);
+        rr.set_wait(flow == "wait");
         auto reader = stub->GetResult(&rc, rr);
         v1::ResultChunk chunk;
         int got = 0;
         v1::Result remote;
+        v1::EndReason end_reason = v1::END_REASON_UNSPECIFIED;
         while (reader->Read(&chunk)) {
+          if (chunk.has_summary()) {
+            if (flow == "wait") w_reported = wall_ms();
+            end_reason = chunk.summary().end_reason();
+          }
           if (chunk.has_samples()) got += schema::rows(chunk.samples());
           if (verify && chunk.has_summary()) *remote.mutable_summary() = chunk.summary();
           if (verify && chunk.has_samples()) schema::append_samples(chunk.samples(), remote);
         }
-        if (const grpc::Status st = reader->Finish(); !st.ok() || got == 0) {
+        if (const grpc::Status st = reader->Finish();
+            !st.ok() || got == 0 || end_reason == v1::END_REASON_FAILED || end_reason == v1::END_REASON_CANCELLED) {
           ++failures;
           std::lock_guard<std::mutex> lock(report_mu);
           failed_ids.push_back(job.job_id());
-          std::fprintf(stderr, "load_bench: job %s: result %s, %d rows\n", job.job_id().c_str(),
-                       st.ok() ? "ok" : st.error_message().c_str(), got);
+          std::fprintf(stderr, "load_bench: job %s: result %s, %d rows, end reason %d\n", job.job_id().c_str(),
+                       st.ok() ? "ok" : st.error_message().c_str(), got, end_reason);
           continue;
         }
         if (verify) {
@@ -280,28 +303,50 @@ int main(int argc, char** argv) {
         if (++done == warmup && server_pid > 0) rss_warm = rss_kib(server_pid);
         latencies[static_cast<std::size_t>(c)].push_back(
             std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-        const v1::Job& end = u.job();
-        const std::size_t ci = static_cast<std::size_t>(c);
-        phases[kSubmit][ci].push_back(w_submitted - w0);
-        phases[kQueued][ci].push_back(stamp_ms(end.started_at()) - stamp_ms(end.submitted_at()));
-        phases[kRun][ci].push_back(stamp_ms(end.finished_at()) - stamp_ms(end.started_at()));
-        phases[kReported][ci].push_back(w_reported - stamp_ms(end.finished_at()));
-        phases[kFetch][ci].push_back(wall_ms() - w_reported);
+        ended[static_cast<std::size_t>(c)].push_back({job.job_id(), u.job(), w0, w_submitted, w_reported, wall_ms()});
       }
     });
   }
   for (auto& t : threads) t.join();
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  // The phases from the server's timestamps: a waiting flow's jobs are
+  // read (GetJob) after the timed run, so that the reads cost it nothing.
+  {
+    auto stub = v1::Simulation::NewStub(channels.front());
+    for (std::size_t ci = 0; ci < ended.size(); ++ci) {
+      for (Ended& e : ended[ci]) {
+        if (e.job.job_id().empty()) {
+          grpc::ClientContext gc;
+          gc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+          v1::GetJobRequest gr;
+          gr.set_job_id(e.id);
+          if (const grpc::Status st = stub->GetJob(&gc, gr, &e.job); !st.ok() || e.job.state() != v1::JOB_STATE_SUCCEEDED) {
+            ++failures;
+            failed_ids.push_back(e.id);
+            std::fprintf(stderr, "load_bench: job %s: GetJob %s, state %d\n", e.id.c_str(),
+                         st.ok() ? "ok" : st.error_message().c_str(), e.job.state());
+            continue;
+          }
+        }
+        const v1::Job& end = e.job;
+        phases[kSubmit][ci].push_back(e.submitted - e.w0);
+        phases[kQueued][ci].push_back(stamp_ms(end.started_at()) - stamp_ms(end.submitted_at()));
+        phases[kRun][ci].push_back(stamp_ms(end.finished_at()) - stamp_ms(end.started_at()));
+        phases[kReported][ci].push_back(e.reported - stamp_ms(end.finished_at()));
+        phases[kFetch][ci].push_back(e.fetched - e.reported);
+      }
+    }
+  }
   const bench::Latencies sorted(latencies);
   const std::vector<double>& all = sorted.all;
   auto pct = [&](double p) { return sorted.percentile(p); };
   const std::string store_label =
       !spawned ? "(not spawned)" : store_backend + (replicas > 1 ? " x" + std::to_string(replicas) + " replicas" : "");
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, store %s, %.2f s: "
-              "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms\n",
+              "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms, flow %s\n",
               clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
               store_label.c_str(), seconds,
-              static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99));
+              static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99), flow.c_str());
   {
     const char* names[kPhases] = {"submit", "queued", "run", "end->reported", "fetch"};
     std::printf("load_bench: p50 per phase, ms:");

@@ -67,6 +67,19 @@ TEST_F(Remote, WaitTimesOutWithExitThree) {
   ctl("cancel " + id);
 }
 
+TEST_F(Remote, RunGivesUpWaitingAtItsTimeoutAndLeavesTheJobRunning) {
+  // Without a progress bar, run waits in GetResult itself (GetResultRequest.wait):
+  // --timeout bounds that wait as it bounds a watch.
+  const auto r = ctl("run - --quiet --timeout 0.3 --set simulation.duration=20000 --set simulation.sample_every=10000",
+                     "trajectory: {bang_bang: {acceleration: [3, -2]}}\ncontroller: {preset: baseline}\n");
+  EXPECT_EQ(r.exit_code, 3);
+  EXPECT_NE(r.err.find("did not finish within 0.3 s"), std::string::npos) << r.err;
+  const auto running = ctl("list --state running");
+  const std::string id = running.out.substr(0, running.out.find(' '));
+  ASSERT_FALSE(id.empty()) << running.out;
+  EXPECT_EQ(ctl("cancel " + id).exit_code, 0);
+}
+
 TEST_F(Remote, InvalidScenarioIsRejectedLocallyAndByTheServer) {
   auto r = ctl("submit -", "controller: {kappa: -1}\n");
   EXPECT_EQ(r.exit_code, 2);

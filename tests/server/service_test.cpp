@@ -128,12 +128,13 @@ class Fixture : public ::testing::Test {
   }
 
   v1::Result result(const std::string& id, bool samples, int every = 1,
-                    std::vector<std::size_t>* chunk_bytes = nullptr) {
+                    std::vector<std::size_t>* chunk_bytes = nullptr, bool wait = false) {
     auto c = ctx(120s);
     v1::GetResultRequest req;
     req.set_job_id(id);
     req.set_include_samples(samples);
     req.set_sample_every(every);
+    req.set_wait(wait);
     auto reader = stub_->GetResult(c.get(), req);
     v1::ResultChunk chunk;
     v1::Result r;
@@ -716,6 +717,92 @@ TEST_F(Fixture, CancelMidRunAndResultOfARunningJob) {
   EXPECT_EQ(end.summary().end_reason(), v1::END_REASON_CANCELLED);
   EXPECT_LT(end.sim_time(), 20000);
   EXPECT_GT(result(job.job_id(), true).samples_size(), 0) << "the partial result is kept";
+}
+
+TEST_F(Fixture, AWaitingGetResultFollowsItsJobToTheEndWithinItsDeadline) {
+  // One worker: a paced job runs (~0.5 s of wall time), a second one waits
+  // behind it; one stream place (--max-streams 1).
+  start({"--no-dds", "--workers", "1", "--max-streams", "1"});
+  v1::Scenario paced = paper(core::Preset::proposed);
+  paced.mutable_stream()->set_realtime_factor(3);
+  const v1::Job running = submit(paced);
+  wait_for(running.job_id(), v1::JOB_STATE_RUNNING);
+  const v1::Job queued = submit(paper(core::Preset::baseline));
+  // Asked while running (and while queued): the result once it has ended,
+  // the same as a fetch afterwards, where without wait it is
+  // FAILED_PRECONDITION (CancelMidRunAndResultOfARunningJob).
+  const v1::Result waited = result(running.job_id(), true, 1, nullptr, /*wait=*/true);
+  EXPECT_EQ(get(running.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  const v1::Result after = result(running.job_id(), true);
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(waited, after));
+  EXPECT_GT(waited.samples_size(), 0);
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(
+      result(queued.job_id(), false, 1, nullptr, true).summary(), in_process(paper(core::Preset::baseline)).summary()));
+  // A finished job's waiting fetch answers at once; an unknown job is NOT_FOUND.
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(
+      result(queued.job_id(), false, 1, nullptr, true).summary(), result(queued.job_id(), false).summary()));
+  {
+    auto c = ctx();
+    v1::GetResultRequest req;
+    req.set_job_id("no-such-job");
+    req.set_wait(true);
+    auto reader = stub_->GetResult(c.get(), req);
+    v1::ResultChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  // The call's deadline bounds the wait, and the ended stream gives its
+  // place back: the next waiting call (the only place) follows a cancelled
+  // job to its end, partial result and all.
+  v1::Scenario endless = paper(core::Preset::baseline);
+  endless.clear_walls();
+  endless.mutable_simulation()->set_duration(50.0);
+  endless.mutable_stream()->set_realtime_factor(0.1);  // 500 s of wall time
+  const v1::Job slow = submit(endless);
+  wait_for(slow.job_id(), v1::JOB_STATE_RUNNING);
+  {
+    auto c = ctx(300ms);
+    v1::GetResultRequest req;
+    req.set_job_id(slow.job_id());
+    req.set_wait(true);
+    auto reader = stub_->GetResult(c.get(), req);
+    v1::ResultChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  }
+  EXPECT_EQ(get(slow.job_id()).state(), v1::JOB_STATE_RUNNING) << "a waiting reader going away leaves the job alone";
+  std::unique_ptr<grpc::ClientContext> c;
+  std::unique_ptr<grpc::ClientReader<v1::ResultChunk>> reader;
+  v1::ResultChunk chunk;
+  v1::GetResultRequest req;
+  req.set_job_id(slow.job_id());
+  req.set_include_samples(true);
+  req.set_wait(true);
+  bool refused = true;
+  // Bounded: the place is free once the server has seen the deadline (a
+  // stream refused before that is opened again, its job ended by then).
+  for (int attempt = 0; attempt < 500 && refused; ++attempt) {
+    c = ctx();
+    reader = stub_->GetResult(c.get(), req);
+    if (attempt == 0) {
+      v1::CancelJobRequest cancel;
+      cancel.set_job_id(slow.job_id());
+      v1::Job ignored;
+      ASSERT_TRUE(stub_->CancelJob(ctx().get(), cancel, &ignored).ok());
+    }
+    refused = !reader->Read(&chunk);
+    if (refused) {
+      EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+      std::this_thread::sleep_for(10ms);
+    }
+  }
+  ASSERT_FALSE(refused);
+  ASSERT_TRUE(chunk.has_summary());
+  EXPECT_EQ(chunk.summary().end_reason(), v1::END_REASON_CANCELLED);
+  int rows = 0;
+  while (reader->Read(&chunk)) rows += schema::rows(chunk.samples());
+  EXPECT_TRUE(reader->Finish().ok());
+  EXPECT_GT(rows, 0) << "the partial result is kept";
 }
 
 TEST_F(Fixture, QueueFullIsResourceExhausted) {
@@ -1536,12 +1623,26 @@ TEST_F(Replicas, AJobSubmittedAtAIsReadWatchedCancelledAndFetchedAtB) {
   v1::Job long_one;
   ASSERT_TRUE(at(0).SubmitScenario(ctx().get(), req, &long_one).ok());
   wait_for(1, long_one.job_id(), v1::JOB_STATE_RUNNING);
+  // A waiting fetch at A follows it, wherever it runs, to its end.
+  auto waiting_ctx = ctx();
+  v1::GetResultRequest waiting_req;
+  waiting_req.set_job_id(long_one.job_id());
+  waiting_req.set_wait(true);
+  auto waiting = at(0).GetResult(waiting_ctx.get(), waiting_req);
   v1::CancelJobRequest cancel;
   cancel.set_job_id(long_one.job_id());
   v1::Job resp;
   ASSERT_TRUE(at(1).CancelJob(ctx().get(), cancel, &resp).ok());
   const v1::Job cancelled = wait_for(0, long_one.job_id(), v1::JOB_STATE_CANCELLED);
   EXPECT_EQ(cancelled.error(), "cancelled by request");
+  {
+    v1::ResultChunk chunk;
+    ASSERT_TRUE(waiting->Read(&chunk));
+    EXPECT_EQ(chunk.summary().end_reason(), v1::END_REASON_CANCELLED);
+    while (waiting->Read(&chunk)) {
+    }
+    EXPECT_TRUE(waiting->Finish().ok());
+  }
   // Both replicas list both jobs.
   for (std::size_t i : {0u, 1u}) {
     v1::ListJobsResponse list;
