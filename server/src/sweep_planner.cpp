@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <string>
+#include <system_error>
+#include <thread>
 
 #include "impactsim/schema/document.hpp"
 #include "impactsim/schema/random_trials.hpp"
@@ -16,32 +18,76 @@ namespace {
 constexpr std::size_t kLinspaceValueBytes = 24;
 
 
-// The scenarios of a set of points, each checked as a submission; at most
-// kMaxSweepIssues problems, each naming its point and labels.
-Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& plan) {
+// One point checked: its scenario, its problems, and what its job records.
+struct PointCheck {
+  v1::Scenario scenario;
   std::vector<schema::Issue> issues;
+  CheckedPoint checked;
+};
+
+// Checks points [begin, end) into `out` (sized for every point), in order,
+// and stops once its points have kMaxSweepIssues problems: the points after
+// that are never read (check_points stops listing there at the latest).
+void check_range(const v1::Scenario& base, const Limits& limits, const std::vector<schema::GridPoint>& grid,
+                 std::size_t begin, std::size_t end, std::vector<PointCheck>& out) {
+  std::size_t found = 0;
+  for (std::size_t p = begin; p < end && found < kMaxSweepIssues; ++p) {
+    PointCheck& c = out[p];
+    c.scenario = base;
+    for (const std::string& a : grid[p].assignments)
+      for (auto& i : schema::apply_assignment(c.scenario, a)) c.issues.push_back(i);
+    core::Scenario converted;
+    if (c.issues.empty()) c.issues = check_scenario(c.scenario, limits, converted).issues;
+    if (c.issues.empty()) c.checked = {scenario_hash(converted), converted.name};
+    found += c.issues.size();
+  }
+}
+
+// Points per thread below which a sweep is checked on the caller's alone.
+constexpr std::size_t kPointsPerThread = 128;
+
+// The scenarios of a set of points, each checked as a submission; at most
+// kMaxSweepIssues problems, each naming its point and labels. A big grid is
+// checked on several threads (its workers are idle until it is queued):
+// the same scenarios and the same problems, listed in point order.
+Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& plan) {
   const std::vector<schema::GridPoint>& grid = plan.grid;
-  for (std::size_t p = 0; p < grid.size(); ++p) {
+  const std::size_t n = grid.size();
+  std::vector<PointCheck> checks(n);
+  const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
+  const std::size_t parts = std::min<std::size_t>({cores, 4, std::max<std::size_t>(1, n / kPointsPerThread)});
+  {
+    std::vector<std::thread> helpers;
+    std::size_t begin = 0;
+    for (std::size_t part = 0; part + 1 < parts; ++part) {
+      const std::size_t end = n * (part + 1) / parts;
+      try {
+        helpers.emplace_back([&, begin, end] { check_range(base, limits, grid, begin, end, checks); });
+      } catch (const std::system_error&) {
+        break;  // no thread to be had: the rest on this one
+      }
+      begin = end;
+    }
+    check_range(base, limits, grid, begin, n, checks);
+    for (std::thread& t : helpers) t.join();
+  }
+  std::vector<schema::Issue> issues;
+  for (std::size_t p = 0; p < n; ++p) {
     if (issues.size() >= kMaxSweepIssues) {
       issues.push_back({"axes", "more problems at later points are not listed (the first " +
                                     std::to_string(kMaxSweepIssues) + " are)"});
       break;
     }
-    v1::Scenario s = base;
-    std::vector<schema::Issue> point_issues;
-    for (const std::string& a : grid[p].assignments)
-      for (auto& i : schema::apply_assignment(s, a)) point_issues.push_back(i);
-    core::Scenario converted;
-    if (point_issues.empty()) point_issues = check_scenario(s, limits, converted).issues;
-    if (point_issues.empty() && issues.empty()) plan.checked.push_back({scenario_hash(converted), converted.name});
-    if (!point_issues.empty()) {
+    PointCheck& c = checks[p];
+    if (c.issues.empty() && issues.empty()) plan.checked.push_back(std::move(c.checked));
+    if (!c.issues.empty()) {
       std::string where = "point " + std::to_string(p) + " (";
       for (std::size_t l = 0; l < grid[p].labels.size(); ++l)
         where += (l ? ", " : "") + plan.axes[l].path + "=" + grid[p].labels[l];
       where += "): ";
-      for (auto& i : point_issues) issues.push_back({where + i.path, i.message});
+      for (auto& i : c.issues) issues.push_back({where + i.path, i.message});
     }
-    plan.scenarios.push_back(std::move(s));
+    plan.scenarios.push_back(std::move(c.scenario));
   }
   if (!issues.empty()) return {Code::invalid_argument, "invalid sweep", std::move(issues)};
   return {};

@@ -56,6 +56,46 @@ TEST(SweepPlanner, AnInvalidPointIsNamedAndTheLimitsHold) {
   EXPECT_TRUE(none.scenarios.empty()) << "refused before any point was built";
 }
 
+// A grid big enough to be checked on several threads (kPointsPerThread
+// each): every point in grid order, each with its own check, and the
+// problems of invalid points listed in point order, wherever they are.
+TEST(SweepPlanner, ABigGridIsCheckedInGridOrderAndItsProblemsListedInPointOrder) {
+  std::vector<std::string> kappas;
+  for (int i = 0; i < 1000; ++i) kappas.push_back(std::to_string(i));
+  SweepPlan plan;
+  ASSERT_TRUE(plan_sweep(sweep_of({{"controller.kappa", kappas}}), Limits{}, plan).ok());
+  ASSERT_EQ(plan.scenarios.size(), 1000u);
+  ASSERT_EQ(plan.checked.size(), 1000u);
+  for (std::size_t p = 0; p < 1000; ++p) {
+    ASSERT_EQ(plan.scenarios[p].controller().kappa(), static_cast<double>(p));
+    core::Scenario converted;
+    ASSERT_TRUE(check_scenario(plan.scenarios[p], Limits{}, converted).ok());
+    ASSERT_EQ(plan.checked[p].hash, scenario_hash(converted)) << "point " << p;
+  }
+  // Two bad points, one in each half: both named, the first first.
+  std::vector<std::string> two_bad = kappas;
+  two_bad[10] = "-1";
+  two_bad[900] = "-2";
+  SweepPlan bad;
+  Status st = plan_sweep(sweep_of({{"controller.kappa", two_bad}}), Limits{}, bad);
+  ASSERT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 2u);
+  EXPECT_EQ(st.issues[0].path.rfind("point 10 (controller.kappa=-1): ", 0), 0u) << st.issues[0].path;
+  EXPECT_EQ(st.issues[1].path.rfind("point 900 (controller.kappa=-2): ", 0), 0u) << st.issues[1].path;
+  // Every point bad but the first half's: the first kMaxSweepIssues of the
+  // second half, in order, and then the note.
+  std::vector<std::string> half_bad = kappas;
+  for (std::size_t p = 500; p < 1000; ++p) half_bad[p] = "-" + kappas[p];
+  SweepPlan many;
+  st = plan_sweep(sweep_of({{"controller.kappa", half_bad}}), Limits{}, many);
+  ASSERT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), kMaxSweepIssues + 1);
+  for (std::size_t i = 0; i < kMaxSweepIssues; ++i)
+    ASSERT_EQ(st.issues[i].path.rfind("point " + std::to_string(500 + i) + " (", 0), 0u) << st.issues[i].path;
+  EXPECT_EQ(st.issues.back().message.rfind("more problems at later points are not listed", 0), 0u)
+      << st.issues.back().message;
+}
+
 TEST(SweepPlanner, ASweepThatCannotFitTheQueueIsRefusedBeforeItsScenariosAreBuilt) {
   SweepPlan plan;
   const Status st = plan_sweep(sweep_of({{"controller.kappa", {"1", "2", "3", "4"}}}), Limits{}, plan, 3);
