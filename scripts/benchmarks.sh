@@ -46,7 +46,7 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
       }
     }' "$tmp/core.txt"
   echo
-  echo "## Service against in-process (\`impactctl sweep\` of the paper baseline through one server, SQLite file store, DDS on with no subscriber, against \`sweep --local\`; three rounds each)"
+  echo "## Service against in-process (\`impactctl sweep\` of the paper baseline through one server, SQLite file store, DDS on with no subscriber, against \`sweep --local\`; five rounds each, interleaved, after one unmeasured sweep of each kind)"
   echo
   mkdir -p "$tmp/svc"
   "$build/server/impactsim-server" --listen 127.0.0.1:0 --port-file "$tmp/svc/port" --store "$tmp/svc/jobs.db" \
@@ -65,21 +65,29 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
     end=$(date +%s.%N)
     awk -v n="$jobs" -v s="$start" -v e="$end" 'BEGIN { printf "%.0f", n / (e - s) }'
   }
-  median3() { printf '%s\n' "$@" | sort -n | sed -n 2p; }
+  median() { printf '%s\n' "$@" | sort -n | awk '{ v[NR] = $1 } END { print v[int((NR + 1) / 2)] }'; }
+  # The server's first sweep of each kind after its start, apart: its memory
+  # and its store's files grow to their steady size in it.
+  first_summaries=$(rate 1000 --server "$svc" sweep examples/paper-baseline.yaml --set simulation.sample_every=1000 \
+    --axis "controller.kappa=0:10000:1000")
+  first_full=$(rate 300 --server "$svc" sweep examples/paper-baseline.yaml --set simulation.sample_every=1 \
+    --axis "controller.kappa=0:10000:300")
   echo "| samples stored | jobs | server jobs/s | --local jobs/s | ratio of medians |"
   echo "|---|---|---|---|---|"
   for mode in "summaries 1000 simulation.sample_every=1000" "every 300 simulation.sample_every=1"; do
     set -- $mode
     srv=() loc=()
-    for _ in 1 2 3; do
+    for _ in 1 2 3 4 5; do
       srv+=("$(rate "$2" --server "$svc" sweep examples/paper-baseline.yaml --set "$3" --axis "controller.kappa=0:10000:$2")")
       loc+=("$(rate "$2" sweep examples/paper-baseline.yaml --local --set "$3" --axis "controller.kappa=0:10000:$2")")
     done
-    s_med=$(median3 "${srv[@]}")
-    l_med=$(median3 "${loc[@]}")
+    s_med=$(median "${srv[@]}")
+    l_med=$(median "${loc[@]}")
     awk -v m="$1" -v n="$2" -v s="${srv[*]}" -v l="${loc[*]}" -v sm="$s_med" -v lm="$l_med" \
       'BEGIN { printf "| %s | %d | %s | %s | %.0f %% |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, 100 * sm / lm }'
   done
+  echo
+  echo "The server's first sweep of each kind after its start (not in the rounds above): summaries $first_summaries jobs/s, every sample $first_full jobs/s."
   kill "$svc_pid" 2>/dev/null || true
   wait "$svc_pid" 2>/dev/null || true
   echo
@@ -87,6 +95,8 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   echo
   echo '```'
   for c in 1 8 16; do "$build/tests/load_bench" --clients "$c" --jobs 400; done
+  # One client against a server in its steady state: 400 jobs before the timed ones.
+  for _ in 1 2 3; do "$build/tests/load_bench" --clients 1 --jobs 400 --warm-jobs 400 | grep 'jobs ok\|per phase'; done
   "$build/tests/load_bench" --clients 8 --jobs 400 --samples none
   echo '```'
   echo

@@ -80,6 +80,11 @@ int main(int argc, char** argv) {
                  "wait: SubmitScenario, then GetResult waiting for the end (what impactctl run does); "
                  "watch: SubmitScenario, WatchJob to the end, then GetResult")
       ->check(CLI::IsMember({"wait", "watch"}))->capture_default_str();
+  int warm_jobs = 0;
+  app.add_option("--warm-jobs", warm_jobs,
+                 "Jobs run one at a time before the timed run, neither timed nor counted (a server in its steady "
+                 "state: its memory and store grown)")
+      ->check(CLI::Range(0, 100000))->capture_default_str();
   bool verify = false, watch = false;
   int sample_every = 1, domain = 77;
   app.add_flag("--verify", verify, "Vary the scenario per job and compare every result with an in-process run");
@@ -101,6 +106,10 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (replicas > 1 && (store_backend != "postgresql" || !server.empty())) {
     std::fprintf(stderr, "load_bench: --replicas needs --store postgresql and the spawned servers (no --server)\n");
+    return 2;
+  }
+  if (watch && warm_jobs > 0) {
+    std::fprintf(stderr, "load_bench: --watch counts every job's end: no --warm-jobs with it\n");
     return 2;
   }
   if (watch && !server.empty()) {
@@ -206,6 +215,35 @@ int main(int argc, char** argv) {
   auto stamp_ms = [](const google::protobuf::Timestamp& t) {
     return static_cast<double>(t.seconds()) * 1e3 + static_cast<double>(t.nanos()) * 1e-6;
   };
+  // The warm-up: the same calls, one job at a time, results read and dropped.
+  if (warm_jobs > 0) {
+    auto stub = v1::Simulation::NewStub(channels.front());
+    for (int i = 0; i < warm_jobs; ++i) {
+      grpc::ClientContext sc;
+      sc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+      v1::SubmitScenarioRequest req;
+      *req.mutable_scenario() = proto;
+      v1::Job job;
+      grpc::Status st = stub->SubmitScenario(&sc, req, &job);
+      if (st.ok()) {
+        grpc::ClientContext rc;
+        rc.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+        v1::GetResultRequest rr;
+        rr.set_job_id(job.job_id());
+        rr.set_include_samples(true);
+        rr.set_wait(true);
+        auto reader = stub->GetResult(&rc, rr);
+        v1::ResultChunk chunk;
+        while (reader->Read(&chunk)) {
+        }
+        st = reader->Finish();
+      }
+      if (!st.ok()) {
+        std::fprintf(stderr, "load_bench: warm-up job %d failed: %s\n", i, st.error_message().c_str());
+        return 1;
+      }
+    }
+  }
   const auto start = Clock::now();
   std::vector<std::thread> threads;
   for (int c = 0; c < clients; ++c) {
@@ -343,10 +381,11 @@ int main(int argc, char** argv) {
   const std::string store_label =
       !spawned ? "(not spawned)" : store_backend + (replicas > 1 ? " x" + std::to_string(replicas) + " replicas" : "");
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, store %s, %.2f s: "
-              "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms, flow %s\n",
+              "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms, flow %s%s\n",
               clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
               store_label.c_str(), seconds,
-              static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99), flow.c_str());
+              static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99), flow.c_str(),
+              warm_jobs > 0 ? (", after " + std::to_string(warm_jobs) + " warm-up jobs").c_str() : "");
   {
     const char* names[kPhases] = {"submit", "queued", "run", "end->reported", "fetch"};
     std::printf("load_bench: p50 per phase, ms:");
