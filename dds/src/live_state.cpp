@@ -10,6 +10,7 @@
 #include <deque>
 #include <set>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "impactsim_live.h"
 #include "loopback_config.h"  // kLoopbackConfigXml, from deploy/dds/cyclonedds-loopback.xml
@@ -156,6 +157,11 @@ struct Publisher::Impl {
   std::deque<std::string> finished;
   std::size_t finished_limit = 1024;
   std::unordered_map<std::string, bool> kept;  // job -> its finished status was written
+  // Jobs with a state instance (a state written): end_states() unregisters
+  // those alone, not a lookup per job that never had one (a sweep's points
+  // while nobody reads states).
+  std::mutex states_mu;
+  std::unordered_set<std::string> with_states;
   // "joint1" … "joint32", built once: ROS 2 JointState names.
   std::vector<std::string> names;
   std::vector<char*> name_ptrs;
@@ -221,6 +227,12 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   msg.terms_added = s.terms;
   msg.progress = progress;
   if (to_state) {
+    {
+      // Before the write: end_states() then finds an instance it may race
+      // with (and unregisters it, or an absent one, harmlessly).
+      std::lock_guard<std::mutex> lock(impl_->states_mu);
+      impl_->with_states.insert(job_id);
+    }
     dds_write(impl_->state, &msg);
     impl_->state_writes.fetch_add(1, std::memory_order_relaxed);
   }
@@ -246,7 +258,16 @@ int Publisher::ros_readers() const { return impl_->ros_readers.load(std::memory_
 std::int64_t Publisher::state_writes() const { return impl_->state_writes.load(std::memory_order_relaxed); }
 std::int64_t Publisher::ros_writes() const { return impl_->ros_writes.load(std::memory_order_relaxed); }
 
+std::size_t Publisher::state_instances() const {
+  std::lock_guard<std::mutex> lock(impl_->states_mu);
+  return impl_->with_states.size();
+}
+
 void Publisher::end_states(const std::string& job_id) {
+  {
+    std::lock_guard<std::mutex> lock(impl_->states_mu);
+    if (impl_->with_states.erase(job_id) == 0) return;  // no state of it was written
+  }
   impactsim_dds_JointState key{};
   key.job_id = const_cast<char*>(job_id.c_str());
   dds_unregister_instance(impl_->state, &key);

@@ -193,6 +193,33 @@ TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
 // The status writer keeps every unfinished job's status and the last
 // Options::finished_statuses finished ones: a late joiner sees exactly
 // those, so the writer's history is bounded however many jobs have run.
+TEST(LiveState, EndStatesUnregistersTheInstancesOfJobsThatWroteStatesAndNoOthers) {
+  Options o;
+  o.domain = test_domain(4);
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  pub->publish_state("unread", 0, sample(0, 3), 0.1);  // no reader: not written, no instance
+  EXPECT_EQ(pub->state_instances(), 0u);
+  auto sub = Subscriber::create(o, error);
+  ASSERT_TRUE(sub) << error;
+  ASSERT_TRUE(eventually([&] { return pub->state_readers() == 1; }));
+  for (int i = 0; i < 3; ++i) pub->publish_state("a", i, sample(i * 1e-3, 3), 0.5);
+  pub->publish_state("b", 0, sample(0, 3), 0.5);
+  EXPECT_EQ(pub->state_instances(), 2u);
+  pub->end_states("never-wrote");  // nothing to unregister
+  pub->end_states("unread");
+  EXPECT_EQ(pub->state_instances(), 2u);
+  pub->end_states("a");
+  EXPECT_EQ(pub->state_instances(), 1u);
+  pub->end_states("a");  // twice: once
+  EXPECT_EQ(pub->state_instances(), 1u);
+  pub->end_states("b");
+  EXPECT_EQ(pub->state_instances(), 0u);
+  // The states written before their instance's end are still delivered.
+  EXPECT_EQ(take_at_least(4, *sub, &Subscriber::take_states).size(), 4u);
+}
+
 TEST(LiveState, TheStatusWriterKeepsTheLastFinishedStatusesAndEveryUnfinishedOne) {
   Options o;
   o.domain = test_domain(3);

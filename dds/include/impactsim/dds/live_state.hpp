@@ -105,6 +105,10 @@ class Publisher {
   // the writer's per-instance history (KEEP_LAST depth slots) is released.
   // Samples already written are still delivered.
   void end_states(const std::string& job_id);
+  // Jobs whose JointState instance is registered (a state of theirs was
+  // written and end_states() has not come): the instances end_states()
+  // unregisters. A job that wrote no state costs end_states() no lookup.
+  std::size_t state_instances() const;
   // Readers matched with the state and the ROS 2 writers. Both topics are
   // VOLATILE, so a state is written to each only while it has a reader:
   // with nobody listening, publish_state costs nothing.
