@@ -65,7 +65,11 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
     end=$(date +%s.%N)
     awk -v n="$jobs" -v s="$start" -v e="$end" 'BEGIN { printf "%.0f", n / (e - s) }'
   }
-  median() { printf '%s\n' "$@" | sort -n | awk '{ v[NR] = $1 } END { print v[int((NR + 1) / 2)] }'; }
+  # The median of the rounds that did not fail ("n/a" if all did).
+  median() {
+    printf '%s\n' "$@" | { grep -E '^[0-9]+$' || true; } | sort -n |
+      awk '{ v[NR] = $1 } END { print NR ? v[int((NR + 1) / 2)] : "n/a" }'
+  }
   # The server's first sweep of each kind after its start, apart: its memory
   # and its store's files grow to their steady size in it.
   first_summaries=$(rate 1000 --server "$svc" sweep examples/paper-baseline.yaml --set simulation.sample_every=1000 \
@@ -84,7 +88,7 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
     s_med=$(median "${srv[@]}")
     l_med=$(median "${loc[@]}")
     awk -v m="$1" -v n="$2" -v s="${srv[*]}" -v l="${loc[*]}" -v sm="$s_med" -v lm="$l_med" \
-      'BEGIN { printf "| %s | %d | %s | %s | %.0f %% |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, 100 * sm / lm }'
+      'BEGIN { printf "| %s | %d | %s | %s | %s |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, (sm + 0 > 0 && lm + 0 > 0) ? sprintf("%.0f %%", 100 * sm / lm) : "n/a" }'
   done
   echo
   echo "The server's first sweep of each kind after its start (not in the rounds above): summaries $first_summaries jobs/s, every sample $first_full jobs/s."
@@ -96,7 +100,7 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
   echo '```'
   for c in 1 8 16; do "$build/tests/load_bench" --clients "$c" --jobs 400; done
   # One client against a server in its steady state: 400 jobs before the timed ones.
-  for _ in 1 2 3; do "$build/tests/load_bench" --clients 1 --jobs 400 --warm-jobs 400 | grep 'jobs ok\|per phase'; done
+  for _ in 1 2 3; do "$build/tests/load_bench" --clients 1 --jobs 400 --warm-jobs 400 | grep 'jobs ok\|per phase' || true; done
   "$build/tests/load_bench" --clients 8 --jobs 400 --samples none
   echo '```'
   echo

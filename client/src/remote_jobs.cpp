@@ -202,11 +202,19 @@ bool fetch_result(Client& client, const std::string& job_id, bool samples, int e
 
 WaitedResult wait_for_result(Client& client, const std::string& job_id, bool samples, double timeout,
                              v1::Result& result, std::ostream& err, int& code) {
-  v1::GetResultRequest req = result_request(job_id, samples, 1);
+  // Without a timeout the call has no deadline: it carries the summary
+  // alone, and the samples come by a fetch with a fetch's own bound (a
+  // stalled transfer never hangs the client).
+  const bool samples_here = samples && timeout > 0;
+  v1::GetResultRequest req = result_request(job_id, samples_here, 1);
   req.set_wait(true);
   bool started = false;
   const grpc::Status st = read_result(client, req, timeout, result, &started);
-  if (st.ok()) return WaitedResult::done;
+  if (st.ok()) {
+    if (samples_here || !samples) return WaitedResult::done;
+    result.Clear();
+    return fetch_result(client, job_id, samples, 1, result, err, code) ? WaitedResult::done : WaitedResult::failed;
+  }
   if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED && started) {
     // The job ended in time and its transfer did not: fetched again, with
     // a fetch's own allowance.

@@ -56,8 +56,9 @@ bool fetch_result(Client& client, const std::string& job_id, bool samples, int e
 // Submit, wait and fetch in two calls: GetResult waits for the job's end
 // (GetResultRequest.wait), at most `timeout` s (0: no limit), then streams
 // the result (every sample with `samples`; a transfer that the timeout cuts
-// short is fetched again). unsupported: a server older than the wait said
-// the job has not finished (watch it, then fetch).
+// short is fetched again, and with no timeout the samples come by a second,
+// bounded call). unsupported: a server older than the wait said the job has
+// not finished (watch it, then fetch).
 enum class WaitedResult { done, unsupported, failed };
 WaitedResult wait_for_result(Client& client, const std::string& job_id, bool samples, double timeout,
                              v1::Result& result, std::ostream& err, int& code);

@@ -228,8 +228,10 @@ void Publisher::publish_state(const std::string& job_id, std::int64_t index, con
   msg.progress = progress;
   if (to_state) {
     {
-      // Before the write: end_states() then finds an instance it may race
-      // with (and unregisters it, or an absent one, harmlessly).
+      // Recorded before the write. A job's end_states() comes after its last
+      // state (the server publishes a job's finished status, which ends its
+      // states, only once its run has returned): a state written after it
+      // would make an instance that nothing unregisters.
       std::lock_guard<std::mutex> lock(impl_->states_mu);
       impl_->with_states.insert(job_id);
     }

@@ -312,12 +312,26 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
     v1::ResultChunk& chunk = out.front();
     switch (step_) {
       case Step::summary:
+        // Waiting: the job's state as a watcher reads it (a shared store's
+        // job from its shared copy, which the replicas' notices refresh, not
+        // a database read per poll) until it has ended; polled again when
+        // the job changes, or within a second. A client gone is seen by send().
+        if (req_.wait() && !seen_end_) {
+          v1::Job job;
+          std::vector<v1::ImpactEvent> impacts;
+          if (!service_.jobs_.wait_for_change(req_.job_id(), version_, impacts_, std::chrono::milliseconds(0), job,
+                                              impacts)) {
+            fail("GetResult", Status::error(Code::not_found, "no job " + quoted(req_.job_id())));
+            return kNever;
+          }
+          if (!terminal(job.state())) return send({}, false) ? Clock::now() + std::chrono::seconds(1) : kNever;
+          seen_end_ = true;
+        }
         if (Status s = service_.jobs_.result(req_.job_id(), result_); !s.ok()) {
-          // Not finished: a waiting stream is polled again when the job
-          // changes, or within a second (another replica's job, in a shared
-          // store, changes nowhere here). A client gone is seen by send().
-          if (req_.wait() && s.code == Code::failed_precondition)
+          if (req_.wait() && s.code == Code::failed_precondition) {
+            seen_end_ = false;  // the result's reader has not seen the end yet: asked again
             return send({}, false) ? Clock::now() + std::chrono::seconds(1) : kNever;
+          }
           fail("GetResult", s);
           return kNever;
         }
@@ -387,6 +401,9 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
   }
 
   const v1::GetResultRequest req_;
+  std::uint64_t version_ = 0;  // waiting: the job's version and impacts read so far
+  std::size_t impacts_ = 0;
+  bool seen_end_ = false;
   Step step_ = Step::summary;
   std::shared_ptr<const v1::Result> result_;
   v1::SampleColumns thinned_;

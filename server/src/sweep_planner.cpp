@@ -1,8 +1,9 @@
 #include "sweep_planner.hpp"
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
 #include <string>
-#include <system_error>
 #include <thread>
 
 #include "impactsim/schema/document.hpp"
@@ -45,31 +46,66 @@ void check_range(const v1::Scenario& base, const Limits& limits, const std::vect
 
 // Points per thread below which a sweep is checked on the caller's alone.
 constexpr std::size_t kPointsPerThread = 128;
+// Helper threads of all the sweeps being checked at once: at most one per
+// core, whatever the number of SubmitSweep calls (a call that finds none
+// free checks its points alone).
+std::atomic<int> helpers_running{0};
 
 // The scenarios of a set of points, each checked as a submission; at most
 // kMaxSweepIssues problems, each naming its point and labels. A big grid is
-// checked on several threads (its workers are idle until it is queued):
-// the same scenarios and the same problems, listed in point order.
+// checked on helper threads beside the caller's (a grid that comes alone
+// finds the workers idle until its points are queued): the same scenarios
+// and the same problems, listed in point order.
 Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& plan) {
   const std::vector<schema::GridPoint>& grid = plan.grid;
   const std::size_t n = grid.size();
   std::vector<PointCheck> checks(n);
-  const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
-  const std::size_t parts = std::min<std::size_t>({cores, 4, std::max<std::size_t>(1, n / kPointsPerThread)});
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const std::size_t parts = std::min<std::size_t>({static_cast<std::size_t>(cores), 4,
+                                                   std::max<std::size_t>(1, n / kPointsPerThread)});
   {
+    // Every helper is joined on every path, and what one throws (no memory
+    // for a point) is rethrown here, as the caller's own would be.
     std::vector<std::thread> helpers;
+    std::vector<std::exception_ptr> thrown(parts);
+    struct Join {
+      std::vector<std::thread>& threads;
+      ~Join() {
+        for (std::thread& t : threads) t.join();
+      }
+    } join{helpers};
+    helpers.reserve(parts);
     std::size_t begin = 0;
     for (std::size_t part = 0; part + 1 < parts; ++part) {
+      if (helpers_running.fetch_add(1) >= cores) {
+        helpers_running.fetch_sub(1);
+        break;  // the server's helpers are all at work: the rest on this thread
+      }
       const std::size_t end = n * (part + 1) / parts;
       try {
-        helpers.emplace_back([&, begin, end] { check_range(base, limits, grid, begin, end, checks); });
-      } catch (const std::system_error&) {
+        helpers.emplace_back([&, begin, end, part] {
+          try {
+            check_range(base, limits, grid, begin, end, checks);
+          } catch (...) {
+            thrown[part] = std::current_exception();
+          }
+          helpers_running.fetch_sub(1);
+        });
+      } catch (...) {
+        helpers_running.fetch_sub(1);
         break;  // no thread to be had: the rest on this one
       }
       begin = end;
     }
-    check_range(base, limits, grid, begin, n, checks);
+    try {
+      check_range(base, limits, grid, begin, n, checks);
+    } catch (...) {
+      thrown.back() = std::current_exception();
+    }
     for (std::thread& t : helpers) t.join();
+    helpers.clear();
+    for (const std::exception_ptr& e : thrown)
+      if (e) std::rethrow_exception(e);
   }
   std::vector<schema::Issue> issues;
   for (std::size_t p = 0; p < n; ++p) {

@@ -349,6 +349,7 @@ int main(int argc, char** argv) {
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   // The phases from the server's timestamps: a waiting flow's jobs are
   // read (GetJob) after the timed run, so that the reads cost it nothing.
+  std::size_t late_failures = 0;  // timed as done, then not SUCCEEDED by GetJob
   {
     auto stub = v1::Simulation::NewStub(channels.front());
     for (std::size_t ci = 0; ci < ended.size(); ++ci) {
@@ -360,6 +361,7 @@ int main(int argc, char** argv) {
           gr.set_job_id(e.id);
           if (const grpc::Status st = stub->GetJob(&gc, gr, &e.job); !st.ok() || e.job.state() != v1::JOB_STATE_SUCCEEDED) {
             ++failures;
+            ++late_failures;
             failed_ids.push_back(e.id);
             std::fprintf(stderr, "load_bench: job %s: GetJob %s, state %d\n", e.id.c_str(),
                          st.ok() ? "ok" : st.error_message().c_str(), e.job.state());
@@ -382,9 +384,9 @@ int main(int argc, char** argv) {
       !spawned ? "(not spawned)" : store_backend + (replicas > 1 ? " x" + std::to_string(replicas) + " replicas" : "");
   std::printf("load_bench: %d clients, %zu/%d jobs ok, %d failed, samples %s, store %s, %.2f s: "
               "%.1f jobs/s, submit->result p50 %.2f ms, p99 %.2f ms, flow %s%s\n",
-              clients, all.size(), jobs, failures.load(), verify ? "varied" : samples.c_str(),
+              clients, all.size() - late_failures, jobs, failures.load(), verify ? "varied" : samples.c_str(),
               store_label.c_str(), seconds,
-              static_cast<double>(all.size()) / seconds, pct(0.50), pct(0.99), flow.c_str(),
+              static_cast<double>(all.size() - late_failures) / seconds, pct(0.50), pct(0.99), flow.c_str(),
               warm_jobs > 0 ? (", after " + std::to_string(warm_jobs) + " warm-up jobs").c_str() : "");
   {
     const char* names[kPhases] = {"submit", "queued", "run", "end->reported", "fetch"};

@@ -103,7 +103,8 @@ class Publisher {
   void publish_status(const StatusRecord& status);
   // A job's states are over: unregisters its JointState instance, so that
   // the writer's per-instance history (KEEP_LAST depth slots) is released.
-  // Samples already written are still delivered.
+  // Samples already written are still delivered. Called after the job's
+  // last publish_state().
   void end_states(const std::string& job_id);
   // Jobs whose JointState instance is registered (a state of theirs was
   // written and end_states() has not come): the instances end_states()
