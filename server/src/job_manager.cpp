@@ -582,7 +582,9 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
       rec = find(job.job_id());
     }
     const bool has_result = w->result != nullptr;
-    const std::size_t result_bytes = has_result ? w->result->ByteSizeLong() : 0;
+    // Serialized here, on the caller's thread: the store has one writer.
+    if (has_result) w->result_bytes = w->result->SerializeAsString();
+    const std::size_t result_bytes = w->result_bytes.size();
     const bool finished = terminal(job.state());
     if (rec)
       w->after_commit = [this, rec, has_result, finished, result_bytes] {

@@ -85,7 +85,8 @@ class JobStore {
     virtual ~Batch() = default;
     virtual bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
                          const Guard& guard) = 0;
-    virtual bool put_result(const std::string& job_id, const v1::Result& result) = 0;
+    // `result`: a v1::Result, serialized.
+    virtual bool put_result(const std::string& job_id, const std::string& result) = 0;
     virtual bool put_sweep(const v1::Sweep& sweep) = 0;
     virtual bool delete_job(const std::string& job_id) = 0;
     virtual bool commit() = 0;
@@ -105,9 +106,13 @@ class JobStore {
     bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario) {
       return batch_->put_job(seq, job, scenario, Guard());
     }
-    // Inserts or replaces the job's result.
+    // Inserts or replaces the job's result (or its serialized bytes, made
+    // where the caller's thread is not the store's).
     bool put_result(const std::string& job_id, const v1::Result& result) {
-      return batch_->put_result(job_id, result);
+      return batch_->put_result(job_id, result.SerializeAsString());
+    }
+    bool put_result(const std::string& job_id, const std::string& serialized) {
+      return batch_->put_result(job_id, serialized);
     }
     bool put_sweep(const v1::Sweep& sweep) { return batch_->put_sweep(sweep); }
     // Retention: the job's row and its result's go.

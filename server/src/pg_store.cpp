@@ -343,11 +343,11 @@ class PgStore::PgBatch final : public JobStore::Batch {
     return true;
   }
 
-  bool put_result(const std::string& job_id, const v1::Result& result) override {
+  bool put_result(const std::string& job_id, const std::string& result) override {
     if (!open_ || failed_) return false;
     return run("INSERT INTO results(job_id, result) VALUES($1, $2) "
                "ON CONFLICT (job_id) DO UPDATE SET result = EXCLUDED.result",
-               {text(job_id), bytes(result.SerializeAsString())});
+               {text(job_id), bytes(result)});
   }
 
   bool put_sweep(const v1::Sweep& sweep) override {

@@ -459,7 +459,7 @@ class SqliteStore::SqliteBatch final : public JobStore::Batch {
   explicit SqliteBatch(SqliteStore& store);
   ~SqliteBatch() override;  // rolls back unless committed
   bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard& guard) override;
-  bool put_result(const std::string& job_id, const v1::Result& result) override;
+  bool put_result(const std::string& job_id, const std::string& result) override;
   bool put_sweep(const v1::Sweep& sweep) override;
   bool delete_job(const std::string& job_id) override;
   bool commit() override;
@@ -529,13 +529,11 @@ bool SqliteStore::SqliteBatch::put_job(std::int64_t seq, const v1::Job& job, con
   return true;
 }
 
-bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const v1::Result& result) {
+bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const std::string& result) {
   if (!open_ || failed_) return false;
-  std::string blob;
-  result.SerializeToString(&blob);
   Statement s(store_.prepared("INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)"));
   s.bind(1, job_id);
-  s.bind_blob_static(2, blob);
+  s.bind_blob_static(2, result);
   if (s.ok() && s.step() == SQLITE_DONE) return true;
   store_.set_error(store_.sqlite_error());
   return fail();

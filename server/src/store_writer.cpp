@@ -48,7 +48,10 @@ bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
     if (w->sweep) ok = tx.put_sweep(*w->sweep) && ok;
     if (w->seq > 0 && !replaced(*w))
       ok = tx.put_job(w->seq, w->job, w->scenario ? &*w->scenario : nullptr, w->guard) && ok;
-    if (w->result) ok = tx.put_result(w->job.job_id(), *w->result) && ok;
+    if (w->result)
+      ok = (w->result_bytes.empty() ? tx.put_result(w->job.job_id(), *w->result)
+                                    : tx.put_result(w->job.job_id(), w->result_bytes)) &&
+           ok;
     for (const auto& id : w->evict) ok = tx.delete_job(id) && ok;
   }
   return ok && tx.commit();

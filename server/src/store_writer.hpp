@@ -45,6 +45,9 @@ struct StoreWrite {
   v1::Job job;
   std::optional<v1::Scenario> scenario;  // set: insert
   std::shared_ptr<const v1::Result> result;
+  // `result` serialized by whoever queues it (a worker), not by the store's
+  // one writer thread; empty: the writer serializes it.
+  std::string result_bytes;
   std::optional<v1::Sweep> sweep;
   std::vector<std::string> evict;  // jobs (and results) to delete: retention
   // The claim it is written under (a shared queue's job), and whether a

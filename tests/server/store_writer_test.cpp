@@ -64,6 +64,7 @@ class RecordingStore final : public JobStore {
   std::mutex mu;
   std::condition_variable cv;
   std::vector<Put> puts;
+  std::vector<std::pair<std::string, std::string>> results;  // job id, the bytes stored
   int commits = 0;
   bool hold_first_commit = false;
   bool first_commit_started = false;
@@ -94,7 +95,11 @@ class RecordingStore final : public JobStore {
       s_.puts.push_back({seq, job.state(), scenario != nullptr});
       return true;
     }
-    bool put_result(const std::string&, const v1::Result&) override { return true; }
+    bool put_result(const std::string& job_id, const std::string& result) override {
+      std::lock_guard<std::mutex> lock(s_.mu);
+      s_.results.emplace_back(job_id, result);
+      return true;
+    }
     bool put_sweep(const v1::Sweep&) override { return true; }
     bool delete_job(const std::string&) override { return true; }
     bool commit() override {
@@ -250,6 +255,33 @@ TEST(StoreWriter, ADeferredWriteWaitsForTheNextCommitOrTheStop) {
                                           {2, v1::JOB_STATE_SUCCEEDED, false},
                                           {3, v1::JOB_STATE_CANCELLED, false},
                                           {4, v1::JOB_STATE_SUCCEEDED, false}}));
+}
+
+// A result queued with its bytes (a worker serialized it) is stored as
+// those bytes, not serialized again on the writer's thread; one without is
+// serialized there.
+TEST(StoreWriter, AResultIsStoredAsTheBytesItWasQueuedWithOrSerializedHere) {
+  RecordingStore store;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log);
+  writer.start();
+  auto result = std::make_shared<v1::Result>();
+  result->mutable_summary()->set_steps(42);
+  auto with_bytes = job_write(1, v1::JOB_STATE_SUCCEEDED, false, Timing::now);
+  with_bytes->result = result;
+  with_bytes->result_bytes = "bytes made by the worker";  // not what the writer would make: told apart
+  auto without = job_write(2, v1::JOB_STATE_SUCCEEDED, false, Timing::now);
+  without->result = result;
+  auto first = writer.queue(with_bytes);
+  auto second = writer.queue(without);
+  ASSERT_EQ(second.wait_for(std::chrono::seconds(30)), std::future_status::ready);
+  EXPECT_TRUE(first.get());
+  EXPECT_TRUE(second.get());
+  writer.stop();
+  std::lock_guard<std::mutex> lock(store.mu);
+  ASSERT_EQ(store.results.size(), 2u);
+  EXPECT_EQ(store.results[0], (std::pair<std::string, std::string>{"j-1", "bytes made by the worker"}));
+  EXPECT_EQ(store.results[1], (std::pair<std::string, std::string>{"j-2", result->SerializeAsString()}));
 }
 
 }  // namespace
