@@ -63,12 +63,12 @@ Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& p
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const std::size_t parts = std::min<std::size_t>({static_cast<std::size_t>(cores), 4,
                                                    std::max<std::size_t>(1, n / kPointsPerThread)});
+  // What a helper or this thread throws (no memory for a point), rethrown
+  // once every helper is joined: as the caller's own would be.
+  std::vector<std::exception_ptr> thrown(parts);
   {
-    // Every helper is joined on every path, and what one throws (no memory
-    // for a point) is rethrown here, as the caller's own would be.
     std::vector<std::thread> helpers;
-    std::vector<std::exception_ptr> thrown(parts);
-    struct Join {
+    struct Join {  // every helper, on every path out of this block
       std::vector<std::thread>& threads;
       ~Join() {
         for (std::thread& t : threads) t.join();
@@ -102,11 +102,9 @@ Status check_points(const v1::Scenario& base, const Limits& limits, SweepPlan& p
     } catch (...) {
       thrown.back() = std::current_exception();
     }
-    for (std::thread& t : helpers) t.join();
-    helpers.clear();
-    for (const std::exception_ptr& e : thrown)
-      if (e) std::rethrow_exception(e);
   }
+  for (const std::exception_ptr& e : thrown)
+    if (e) std::rethrow_exception(e);
   std::vector<schema::Issue> issues;
   for (std::size_t p = 0; p < n; ++p) {
     if (issues.size() >= kMaxSweepIssues) {
