@@ -111,6 +111,8 @@ impactsim_test(remote_jobs_test SOURCES client/remote_jobs_test.cpp LIBS impactc
 foreach(t remote_batch grpc_client connection)
   impactsim_process_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactsim_schema impactsim_grpc)
 endforeach()
+# grpc_client_test also builds Clients in-process (the shared channels).
+target_link_libraries(grpc_client_test PRIVATE impactctl_remote)
 # remote_batch_test also starts a PostgreSQL for a replica set.
 target_link_libraries(remote_batch_test PRIVATE PkgConfig::LIBPQ impactctl_remote)
 # Every preset through every path (simulate, run, compare, sweep, ci, plot).

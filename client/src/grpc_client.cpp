@@ -2,6 +2,8 @@
 
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <mutex>
 #include <sstream>
 
 #include "exit_codes.hpp"
@@ -17,17 +19,48 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
-}  // namespace
-
-std::shared_ptr<grpc::ChannelCredentials> credentials(const Connection& c) {
-  if (c.tls_ca.empty()) return grpc::InsecureChannelCredentials();
+// The TLS files' contents (empty without TLS).
+grpc::SslCredentialsOptions ssl_options(const Connection& c) {
   grpc::SslCredentialsOptions ssl;
+  if (c.tls_ca.empty()) return ssl;
   ssl.pem_root_certs = read_file(c.tls_ca);
   if (!c.tls_cert.empty()) {
     ssl.pem_cert_chain = read_file(c.tls_cert);
     ssl.pem_private_key = read_file(c.tls_key);
   }
-  return grpc::SslCredentials(ssl);
+  return ssl;
+}
+
+std::shared_ptr<grpc::ChannelCredentials> credentials_from(const Connection& c,
+                                                           const grpc::SslCredentialsOptions& ssl) {
+  return c.tls_ca.empty() ? grpc::InsecureChannelCredentials() : grpc::SslCredentials(ssl);
+}
+
+}  // namespace
+
+std::shared_ptr<grpc::Channel> shared_channel(const Connection& c) {
+  const grpc::SslCredentialsOptions ssl = ssl_options(c);
+  // Lengths first, so that no two sets of parts make the same key.
+  std::string key;
+  for (const std::string* part : {&c.server, &ssl.pem_root_certs, &ssl.pem_cert_chain, &ssl.pem_private_key})
+    key += std::to_string(part->size()) + ':' + *part;
+  key += c.tls_ca.empty() ? "plain" : "tls";
+  static std::mutex mu;
+  // Never destroyed (see the header): reachable from here until the exit.
+  static auto* channels = new std::map<std::string, std::shared_ptr<grpc::Channel>>();
+  const std::lock_guard<std::mutex> lock(mu);
+  std::shared_ptr<grpc::Channel>& channel = (*channels)[key];
+  if (!channel) {
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(64 << 20);
+    args.SetMaxSendMessageSize(64 << 20);
+    // pick_first: every call of a command reaches the same server, so that a
+    // job is always asked for where it runs (sweeps over several servers
+    // use a channel per server instead).
+    args.SetLoadBalancingPolicyName("pick_first");
+    channel = grpc::CreateCustomChannel(c.server, credentials_from(c, ssl), args);
+  }
+  return channel;
 }
 
 bool server_draining(const grpc::ClientContext& ctx) {

@@ -16,24 +16,26 @@
 
 namespace impactsim::client {
 
-// TLS when a CA is given (with a client certificate for mTLS), else plaintext.
-std::shared_ptr<grpc::ChannelCredentials> credentials(const Connection& c);
 // The server's signal that it is shutting down (impactsim-server's
 // kDrainingTrailer): trailing metadata `impactsim-draining: 1`.
 bool server_draining(const grpc::ClientContext& ctx);
 
+// The channel to c's server (TLS when a CA is given, with a client
+// certificate for mTLS, else plaintext) with c's TLS files, one per process for each
+// server and set of files (their contents, so that a rotated certificate
+// gets a channel of its own), shared by every Client of the process and
+// never torn down: the last channel's teardown quiesces gRPC's event
+// engine, whose threads' wake-up makes abseil measure the CPU's frequency
+// by sleeping (1 + 2 ms on a machine without cpufreq), and a command
+// would wait for that before it exits. A command that makes a Client per
+// job (ci, a suite's runs) shares one connection. Channels reconnect by
+// themselves, so a kept channel to a server that restarted works again.
+std::shared_ptr<grpc::Channel> shared_channel(const Connection& c);
+
 class Client {
  public:
-  explicit Client(const Connection& c) : c_(c) {
-    std::shared_ptr<grpc::ChannelCredentials> creds = credentials(c);
-    grpc::ChannelArguments args;
-    args.SetMaxReceiveMessageSize(64 << 20);
-    args.SetMaxSendMessageSize(64 << 20);
-    // pick_first: every call of a command reaches the same server, so that a
-    // job is always asked for where it runs (sweeps over several servers
-    // use a channel per server instead).
-    args.SetLoadBalancingPolicyName("pick_first");
-    stub_ = v1::Simulation::NewStub(grpc::CreateCustomChannel(c.server, creds, args));
+  explicit Client(const Connection& c) : c_(c), channel_(shared_channel(c)) {
+    stub_ = v1::Simulation::NewStub(channel_);
   }
 
   void prepare(grpc::ClientContext& ctx, double timeout) const {
@@ -69,9 +71,11 @@ class Client {
 
   v1::Simulation::Stub& stub() { return *stub_; }
   const Connection& connection() const { return c_; }
+  const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
 
  private:
   const Connection& c_;
+  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Simulation::Stub> stub_;
   mutable bool draining_ = false;
 };

@@ -195,7 +195,7 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
 }
 
 int run_health(const Connection& c, bool json, std::ostream& out, std::ostream& err) {
-  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(c.server, credentials(c)));
+  auto stub = grpc::health::v1::Health::NewStub(shared_channel(c));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() +
                    std::chrono::microseconds(static_cast<long long>(c.timeout * 1e6)));

@@ -1,4 +1,6 @@
-// impactctl's gRPC client: retries (and the draining trailer that stops them), and what a failed call means for the exit code.
+// impactctl's gRPC client: its channels (one per server and TLS files, shared by a process's Clients), retries (and the draining trailer that stops them), and what a failed call means for the exit code.
+#include "grpc_client.hpp"
+
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
@@ -55,6 +57,60 @@ class RefusingServer final : public impactsim::v1::Simulation::Service {
   std::atomic<int> calls_{0};
   std::unique_ptr<grpc::Server> server_;
 };
+
+void write_file(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+TEST(SharedChannel, TheClientsOfOneServerAndOneSetOfTlsFilesShareAChannelAndAnyOtherGetsItsOwn) {
+  using impactsim::client::Client;
+  using impactsim::client::Connection;
+  Connection a;
+  a.server = "127.0.0.1:1";
+  Connection a_again = a;
+  a_again.token = "other-token";  // per call, not per channel
+  a_again.retries = 0;
+  Connection b = a;
+  b.server = "127.0.0.1:2";
+  const Client first(a), second(a_again), other(b);
+  EXPECT_EQ(first.channel(), second.channel());
+  EXPECT_NE(first.channel(), other.channel());
+  EXPECT_EQ(Client(b).channel(), other.channel()) << "kept after its Client ended";
+
+  // TLS: the files' contents make the key. Plaintext and TLS to one server
+  // differ; the same files share; a file rewritten in place (a rotated
+  // certificate) gets a channel of its own.
+  const std::string dir = impactsim::testing::make_temp_dir();
+  write_file(dir + "/ca.pem", "-----BEGIN CERTIFICATE-----\nAAAA\n-----END CERTIFICATE-----\n");
+  Connection tls = a;
+  tls.tls_ca = dir + "/ca.pem";
+  const Client secured(tls);
+  EXPECT_NE(secured.channel(), first.channel());
+  EXPECT_EQ(Client(tls).channel(), secured.channel());
+  write_file(dir + "/ca.pem", "-----BEGIN CERTIFICATE-----\nBBBB\n-----END CERTIFICATE-----\n");
+  EXPECT_NE(Client(tls).channel(), secured.channel());
+  std::filesystem::remove_all(dir);
+}
+
+TEST(SharedChannel, AKeptChannelReachesItsServerAgainAfterARestartOnTheSamePort) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  impactsim::client::Connection c;
+  c.retries = 8;  // the channel's reconnection, within the call's retries
+  c.timeout = 5.0;
+  std::string address;
+  for (int round = 0; round < 2; ++round) {
+    ServerProcess server(kServer, dir,
+                         round == 0 ? std::vector<std::string>{} : std::vector<std::string>{"--listen", address});
+    ASSERT_TRUE(server.started()) << server.log();
+    address = server.address();
+    c.server = address;
+    impactsim::client::Client client(c);
+    impactsim::v1::ListJobsRequest req;
+    impactsim::v1::ListJobsResponse resp;
+    const grpc::Status st = client.call(&impactsim::v1::Simulation::Stub::ListJobs, req, &resp);
+    EXPECT_TRUE(st.ok()) << "round " << round << ": " << st.error_message();
+    EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
+  }
+  std::filesystem::remove_all(dir);
+}
 
 TEST(RemoteDraining, TheDrainingTrailerStopsTheRetriesWhateverTheMessage) {
   RefusingServer server("going away", /*draining=*/true);

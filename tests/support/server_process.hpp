@@ -33,6 +33,7 @@ inline std::string make_temp_dir(const std::string& prefix = "impactsim-test-") 
 class ServerProcess {
  public:
   // `dir` holds the port file, the log and (unless args name --store) the store.
+  // It listens on 127.0.0.1:0 unless args name --listen.
   // `max_file_bytes` > 0 caps the size of any file the server writes
   // (RLIMIT_FSIZE, SIGXFSZ left as the server finds it by default, which it
   // ignores): a full disk, without needing one.
@@ -43,9 +44,15 @@ class ServerProcess {
     port_file_ = dir + "/port";
     log_file_ = dir + "/server.log";
     std::remove(port_file_.c_str());
-    std::vector<std::string> argv{binary, "--listen", "127.0.0.1:0", "--port-file", port_file_};
-    bool has_store = false;
-    for (const auto& a : args) has_store = has_store || a == "--store";
+    // An ephemeral loopback port unless args name --listen (a restart on
+    // the port of a server before it).
+    bool has_store = false, has_listen = false;
+    for (const auto& a : args) {
+      has_store = has_store || a == "--store";
+      has_listen = has_listen || a == "--listen";
+    }
+    std::vector<std::string> argv{binary, "--port-file", port_file_};
+    if (!has_listen) argv.insert(argv.begin() + 1, {"--listen", "127.0.0.1:0"});
     if (!has_store) {
       argv.push_back("--store");
       argv.push_back(dir + "/jobs.db");
