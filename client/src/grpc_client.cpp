@@ -50,8 +50,14 @@ std::shared_ptr<grpc::Channel> shared_channel(const Connection& c) {
   static auto* channels = new std::map<std::string, std::shared_ptr<grpc::Channel>>();
   const std::lock_guard<std::mutex> lock(mu);
   std::shared_ptr<grpc::Channel>& channel = (*channels)[key];
-  if (!channel) {
+  // A kept channel whose connection failed waits out a backoff (1 s,
+  // growing to 120 s) before it tries again, and fails every call until
+  // then: a new Client gets a new channel, which tries at once (its own
+  // subchannel: none shared with the failed one), as it did before channels
+  // were kept. The old one ends with its last Client.
+  if (!channel || channel->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE) {
     grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
     // pick_first: every call of a command reaches the same server, so that a

@@ -28,8 +28,10 @@ bool server_draining(const grpc::ClientContext& ctx);
 // engine, whose threads' wake-up makes abseil measure the CPU's frequency
 // by sleeping (1 + 2 ms on a machine without cpufreq), and a command
 // would wait for that before it exits. A command that makes a Client per
-// job (ci, a suite's runs) shares one connection. Channels reconnect by
-// themselves, so a kept channel to a server that restarted works again.
+// job (ci, a suite's runs) shares one connection. A kept channel whose
+// connection failed (TRANSIENT_FAILURE) is replaced for the next Client,
+// so that the Client's own retries, not gRPC's reconnection backoff,
+// decide how long it tries.
 std::shared_ptr<grpc::Channel> shared_channel(const Connection& c);
 
 class Client {

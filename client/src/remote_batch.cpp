@@ -172,8 +172,8 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
 
 namespace {
 
-// "ipv4:h1:p1,h2:p2" or "h1:p1,h2:p2": several servers, each reached on its
-// own channel. Anything else (one address, dns:///...) is one target.
+// "ipv4:h1:p1,h2:p2" or "h1:p1,h2:p2": several servers, a channel per
+// distinct address. Anything else (one address, dns:///...) is one target.
 std::vector<std::string> server_list(const std::string& target) {
   std::string list = target;
   if (list.rfind("ipv4:", 0) == 0) list = list.substr(5);

@@ -90,25 +90,45 @@ TEST(SharedChannel, TheClientsOfOneServerAndOneSetOfTlsFilesShareAChannelAndAnyO
   std::filesystem::remove_all(dir);
 }
 
+// A server stopped, its port asked while it is down (the kept channel's
+// connection fails and backs off, 1 s at first and growing), the server
+// started again on that port: a new Client gets a new channel and reaches
+// the server within two quick retries (0.3 s), without waiting out the
+// backoff; the Client after it shares that channel again.
 TEST(SharedChannel, AKeptChannelReachesItsServerAgainAfterARestartOnTheSamePort) {
   const std::string dir = impactsim::testing::make_temp_dir();
   impactsim::client::Connection c;
-  c.retries = 8;  // the channel's reconnection, within the call's retries
+  c.retries = 0;
   c.timeout = 5.0;
-  std::string address;
-  for (int round = 0; round < 2; ++round) {
-    ServerProcess server(kServer, dir,
-                         round == 0 ? std::vector<std::string>{} : std::vector<std::string>{"--listen", address});
-    ASSERT_TRUE(server.started()) << server.log();
-    address = server.address();
-    c.server = address;
-    impactsim::client::Client client(c);
+  auto list_jobs = [&c] {
+    const impactsim::client::Client client(c);
     impactsim::v1::ListJobsRequest req;
     impactsim::v1::ListJobsResponse resp;
-    const grpc::Status st = client.call(&impactsim::v1::Simulation::Stub::ListJobs, req, &resp);
-    EXPECT_TRUE(st.ok()) << "round " << round << ": " << st.error_message();
-    EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
+    return std::make_pair(client.call(&impactsim::v1::Simulation::Stub::ListJobs, req, &resp), client.channel());
+  };
+  std::shared_ptr<grpc::Channel> first;
+  {
+    ServerProcess server(kServer, dir, {"--no-dds"});
+    ASSERT_TRUE(server.started()) << server.log();
+    c.server = server.address();
+    auto [st, channel] = list_jobs();
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    first = channel;
+    ASSERT_EQ(server.stop(SIGTERM), 0) << server.log();
   }
+  auto [down, channel] = list_jobs();
+  EXPECT_EQ(down.error_code(), grpc::StatusCode::UNAVAILABLE) << down.error_message();
+  EXPECT_EQ(channel, first) << "not failed yet when it was taken";
+  ServerProcess again(kServer, dir, {"--no-dds", "--listen", c.server});
+  if (!again.started() && again.log().find("cannot listen") != std::string::npos)
+    GTEST_SKIP() << "the port was taken while the server was down: " << again.log();
+  ASSERT_TRUE(again.started()) << again.log();
+  c.retries = 2;
+  auto [up, replaced] = list_jobs();
+  EXPECT_TRUE(up.ok()) << up.error_message();
+  EXPECT_NE(replaced, first);
+  EXPECT_EQ(list_jobs().second, replaced);
+  EXPECT_EQ(again.stop(SIGTERM), 0) << again.log();
   std::filesystem::remove_all(dir);
 }
 

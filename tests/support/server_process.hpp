@@ -49,7 +49,7 @@ class ServerProcess {
     bool has_store = false, has_listen = false;
     for (const auto& a : args) {
       has_store = has_store || a == "--store";
-      has_listen = has_listen || a == "--listen";
+      has_listen = has_listen || a == "--listen" || a.rfind("--listen=", 0) == 0;
     }
     std::vector<std::string> argv{binary, "--port-file", port_file_};
     if (!has_listen) argv.insert(argv.begin() + 1, {"--listen", "127.0.0.1:0"});
