@@ -22,6 +22,7 @@ ArmDataT<N>::ArmDataT(const ArmModel& model)
     : n(model.dof()),
       abs_angle(Vec::Zero(n)),
       joints(Points::Zero(2, n + 1)),
+      axes(Task::Zero(2, n)),
       coms(Task::Zero(2, n)),
       jacobian(Task::Zero(2, n)),
       abs_rate(Vec::Zero(n)),
@@ -38,6 +39,7 @@ void ArmDataT<N>::assign(const ArmDataT<M>& o) {
   n = o.n;
   copy_sized(abs_angle, o.abs_angle);
   copy_sized(joints, o.joints);
+  copy_sized(axes, o.axes);
   copy_sized(coms, o.coms);
   copy_sized(jacobian, o.jacobian);
   copy_sized(abs_rate, o.abs_rate);
@@ -58,9 +60,11 @@ int size_of(const ArmDataT<N>& data) {
   return N == Eigen::Dynamic ? data.n : N;
 }
 
-// Joint and centre-of-mass positions (the first half of kinematics()).
-template <int N>
-void positions(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+// Joint and centre-of-mass positions from each link's unit vector, set
+// by `axis(i, φ_i, u)` (the first half of kinematics()).
+template <int N, typename Axis>
+void positions_by(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                  Axis&& axis) {
   const int n = size_of(data);
   double phi = 0.0;
   data.joints.col(0).setZero();
@@ -68,11 +72,17 @@ void positions(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes
     phi += theta[i];
     data.abs_angle[i] = phi;
     Vec2 u;
-    sin_cos(phi, u.y(), u.x());
+    axis(i, phi, u);
+    data.axes.col(i) = u;
     const Vec2 base = data.joints.col(i);
     data.coms.col(i) = base + model.links[i].com * u;
     data.joints.col(i + 1) = base + model.links[i].length * u;
   }
+}
+
+template <int N>
+void positions(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+  positions_by(model, data, theta, [](int, double phi, Vec2& u) { sin_cos(phi, u.y(), u.x()); });
 }
 
 }  // namespace
@@ -227,15 +237,34 @@ void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSiz
   dynamics(model, data);
 }
 
+namespace {
+
 template <int N>
-void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
-                    const typename ArmSizes<N>::Vec& theta_dot) {
-  positions(model, data, theta);
+void absolute_rates(ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta_dot) {
   double omega = 0.0;
   for (int i = 0; i < size_of(data); ++i) {
     omega += theta_dot[i];
     data.abs_rate[i] = omega;
   }
+}
+
+}  // namespace
+
+template <int N>
+void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                    const typename ArmSizes<N>::Vec& theta_dot) {
+  positions(model, data, theta);
+  absolute_rates(data, theta_dot);
+  dynamics(model, data);
+}
+
+template <int N>
+void stage_dynamics_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                         const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near) {
+  positions_by(model, data, theta, [&near](int i, double phi, Vec2& u) {
+    sin_cos_near(phi, near.abs_angle[i], near.axes(1, i), near.axes(0, i), u.y(), u.x());
+  });
+  absolute_rates(data, theta_dot);
   dynamics(model, data);
 }
 
@@ -285,6 +314,8 @@ double sigma_min_of_gram(const Mat2& g) {
                                const ArmSizes<N>::Vec&);                                           \
   template void stage_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,          \
                                   const ArmSizes<N>::Vec&);                                        \
+  template void stage_dynamics_near<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,     \
+                                       const ArmSizes<N>::Vec&, const ArmDataT<N>&);               \
   template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
                                     ArmSizes<N>::Vec&);                                            \
   template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&); \

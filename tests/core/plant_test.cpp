@@ -121,5 +121,39 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
   }
 }
 
+// The plant's step against the textbook's: rk4_step with every stage
+// evaluated whole (stage_dynamics). The plant evaluates k3 and k4 near k2
+// (their sines and cosines rotated from k2's): the same step to round-off.
+TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
+  std::mt19937 rng(21);
+  for (int n = 2; n <= 9; ++n) {
+    for (int trial = 0; trial < 10; ++trial) {
+      SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
+      const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
+      const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
+                     tau = testing::random_vec(n, rng, 200.0);
+      PlantT<Eigen::Dynamic> plant(arm);
+      ArmData start(arm), stage(arm);
+      plant.compute_all(q, qd, start);
+      JointVec a0(n);
+      plant.forward_dynamics(start, tau, a0);
+      auto textbook = [&](double h, JointVec& th, JointVec& thd) {
+        rk4_step(
+            q, qd, a0, h,
+            [&](const JointVec& th_s, const JointVec& thd_s, double, JointVec& acc) {
+              stage_dynamics(arm, stage, th_s, thd_s);
+              forward_dynamics(stage, tau, acc);
+            },
+            th, thd);
+      };
+      JointVec th, thd, th_ref, thd_ref;
+      plant.rk4(q, qd, a0, tau, 1e-3, th, thd);
+      textbook(1e-3, th_ref, thd_ref);
+      EXPECT_LT((th - th_ref).norm(), 1e-15 * (1.0 + th_ref.norm()));
+      EXPECT_LT((thd - thd_ref).norm(), 1e-13 * (1.0 + thd_ref.norm()));
+    }
+  }
+}
+
 }  // namespace
 }  // namespace impactsim::core

@@ -65,5 +65,50 @@ TEST(SinCos, HugeAndNonFiniteAnglesAreLibms) {
   }
 }
 
+// sin_cos_near: sin and cos of x rotated from a reference angle's within
+// kNearAngle. Good to about an ulp of 1 absolute (as sin_cos is near the
+// zeros of sin and cos) and to 2 ulps of the value above 0.5, wherever the
+// reference is.
+TEST(SinCos, NearRotatesFromTheReferenceToWithinAnUlpOrSoOfLibm) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> ref(-1000.0, 1000.0), delta(-kNearAngle, kNearAngle);
+  double worst_abs = 0.0, worst_ulps = 0.0;
+  for (int i = 0; i < 400000; ++i) {
+    const double x_ref = ref(rng);
+    // Every fifth: the edge of the range, or a tiny step.
+    const double d = i % 5 == 0 ? (i % 10 == 0 ? kNearAngle : -1e-9) : delta(rng);
+    const double x = x_ref + d;
+    double s_ref, c_ref, s, c;
+    sin_cos(x_ref, s_ref, c_ref);
+    sin_cos_near(x, x_ref, s_ref, c_ref, s, c);
+    worst_abs = std::max({worst_abs, std::abs(s - std::sin(x)), std::abs(c - std::cos(x))});
+    // In ulps of the value where it is not much smaller than the
+    // reference's (whose own ulp error the rotation carries over).
+    if (std::abs(std::sin(x)) > 0.5) worst_ulps = std::max(worst_ulps, ulps(s, std::sin(x)));
+    if (std::abs(std::cos(x)) > 0.5) worst_ulps = std::max(worst_ulps, ulps(c, std::cos(x)));
+  }
+  EXPECT_LE(worst_abs, 2.3e-16);
+  EXPECT_LE(worst_ulps, 2.0);
+}
+
+TEST(SinCos, NearIsSinCosBeyondItsRangeAndForNonFiniteAngles) {
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  for (double x_ref : {0.3, -2.0, 500.0}) {
+    double s_ref, c_ref;
+    sin_cos(x_ref, s_ref, c_ref);
+    for (double x : {x_ref + 2.0 * kNearAngle, x_ref - 1.0, nan, inf, -inf}) {
+      double s, c, s_whole, c_whole;
+      sin_cos_near(x, x_ref, s_ref, c_ref, s, c);
+      sin_cos(x, s_whole, c_whole);
+      if (std::isnan(s_whole)) {
+        EXPECT_TRUE(std::isnan(s) && std::isnan(c)) << x;
+      } else {
+        EXPECT_EQ(s, s_whole) << x;
+        EXPECT_EQ(c, c_whole) << x;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace impactsim::core

@@ -77,6 +77,7 @@ struct ArmDataT {
   // Kinematics (kinematics()).
   Vec abs_angle;   // φ_i = θ_1 + … + θ_i
   Points joints;   // p_0 (base) … p_n (tip)
+  Task axes;       // (cos φ_i, sin φ_i): the unit vector along link i
   Task coms;       // centre of mass of each link
   Task jacobian;   // J, eq. 2
   // Velocity-dependent kinematics (velocities()).
@@ -126,6 +127,15 @@ void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSiz
 template <int N>
 void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                     const typename ArmSizes<N>::Vec& theta_dot);
+// The same at a θ near that of `near` (a workspace stage_dynamics or
+// compute_all left, not `data`): each link's sine and cosine rotated from
+// `near`'s through the difference of the absolute angles (sin_cos_near,
+// sincos.hpp), where that difference is under kNearAngle. M, N and the
+// factor agree with stage_dynamics' to round-off (not to the bit): the
+// integrator's later stages, near its first.
+template <int N>
+void stage_dynamics_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                         const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near);
 
 // Recursive Newton-Euler inverse dynamics: τ = M(θ)θ̈ + N(θ, θ̇). Needs
 // kinematics() and velocities() at (θ, θ̇) first.

@@ -57,4 +57,38 @@ inline void sin_cos(double x, double& s, double& c) {
   }
 }
 
+// The largest |x − x_ref| sin_cos_near rotates through: there the series
+// below are truncated under 3e-19 (their next terms, d¹¹/11! and d¹⁰/10!).
+inline constexpr double kNearAngle = 1.0 / 16.0;
+
+// sin x and cos x from s_ref = sin x_ref and c_ref = cos x_ref of a nearby
+// angle, by rotating through d = x − x_ref: sin x = s_ref + (s_ref (cos d − 1)
+// + c_ref sin d) and cos x = c_ref + (c_ref (cos d − 1) − s_ref sin d), with
+// sin d and cos d − 1 by their Taylor series (to d⁹ and d⁸; Horner's steps
+// on the pair in one SSE2 register, as sin_cos). A small correction added
+// to the reference: within an ulp or so of the reference's own error, in
+// about three quarters of sin_cos's instructions and a shorter chain of
+// dependent ones (no reduction, no quadrant). Farther than kNearAngle (or
+// non-finite): sin_cos(x).
+inline void sin_cos_near(double x, double x_ref, double s_ref, double c_ref, double& s, double& c) {
+  const double d = x - x_ref;
+  if (!(std::abs(d) <= kNearAngle)) {
+    sin_cos(x, s, c);
+    return;
+  }
+  const double z = d * d;
+  typedef double Pair __attribute__((vector_size(16)));
+  const Pair zz = {z, z};
+  // sin d = d + d z (−1/3! + z (1/5! − z (1/7! − z/9!))),
+  // cos d − 1 = z (−1/2! + z (1/4! − z (1/6! − z/8!))).
+  Pair pq = {2.75573192239858906526e-06, 2.48015873015873015873e-05};                  // 1/9!, 1/8!
+  pq = Pair{-1.98412698412698412698e-04, -1.38888888888888888889e-03} + zz * pq;     // 1/7!, 1/6!
+  pq = Pair{8.33333333333333333333e-03, 4.16666666666666666667e-02} + zz * pq;       // 1/5!, 1/4!
+  pq = Pair{-1.66666666666666666667e-01, -5.0e-01} + zz * pq;                        // 1/3!, 1/2!
+  const double sin_d = d + d * z * pq[0];
+  const double cos_d_m1 = z * pq[1];
+  s = s_ref + (s_ref * cos_d_m1 + c_ref * sin_d);
+  c = c_ref + (c_ref * cos_d_m1 - s_ref * sin_d);
+}
+
 }  // namespace impactsim::core
