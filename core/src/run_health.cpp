@@ -52,11 +52,12 @@ PlannedPath plan_path(const Scenario& s) {
   Vec2 prev = Vec2::Zero();
   for (int i = 0; i <= kPathSamples; ++i) {
     const double t = T * i / kPathSamples;
-    const Vec2 x = s.trajectory.at(t, start).x;
+    const Vec2 x = s.trajectory.position_at(t, start);
     if (i > 0) plan.length += (x - prev).norm();
     prev = x;
-    if (x.norm() > plan.farthest) {
-      plan.farthest = x.norm();
+    const double r = x.norm();
+    if (r > plan.farthest) {
+      plan.farthest = r;
       plan.farthest_time = t;
       plan.farthest_point = x;
     }
@@ -79,7 +80,7 @@ PlannedPath plan_path(const Scenario& s) {
     const Crossing& c = crossings[w];
     if (!c.found) continue;
     const Wall& wall = s.walls[w];
-    auto distance = [&](double t) { return wall.signed_distance(s.trajectory.at(t, start).x); };
+    auto distance = [&](double t) { return wall.signed_distance(s.trajectory.position_at(t, start)); };
     const double t = locate_crossing(distance, c.t0, c.d0, c.t1, c.d1, 1e-12);
     plan.contacts[w] = PlannedContact{t, s.trajectory.at(t, start)};
   }

@@ -42,4 +42,21 @@ TaskTarget Trajectory::at(double t, const Vec2& start) const {
   return target;
 }
 
+Vec2 Trajectory::position_at(double t, const Vec2& start) const {
+  // at()'s expressions for x, term by term.
+  const double T = duration;
+  if (t >= T || T <= 0.0) return final_point(start);
+  if (t < 0.0) t = 0.0;
+  if (kind == Kind::bang_bang) {
+    if (t < 0.5 * T) return start + 0.5 * acceleration * t * t;
+    const double remaining = T - t;
+    return final_point(start) - 0.5 * acceleration * remaining * remaining;
+  }
+  const double s = t / T;
+  const double s2 = s * s;
+  const double s3 = s2 * s;
+  const double pos = s3 * (10.0 - 15.0 * s + 6.0 * s2);
+  return start + pos * (end_point - start);
+}
+
 }  // namespace impactsim::core

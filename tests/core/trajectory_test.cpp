@@ -67,5 +67,28 @@ TEST(Trajectory, ZeroDurationHoldsTheEndPoint) {
   EXPECT_EQ(tr.at(0.0, start).xddot, Vec2::Zero());
 }
 
+// position_at (the path's samples in plan_path) is at()'s x, to the bit:
+// both kinds, before the start, across the switch, after the end, and a
+// path of no duration.
+TEST(Trajectory, PositionAtIsAtsPositionToTheBit) {
+  Trajectory bang;
+  Trajectory quintic;
+  quintic.kind = Trajectory::Kind::quintic;
+  quintic.end_point = Vec2(1.5, 0.5);
+  quintic.duration = 1.7;
+  Trajectory still;
+  still.duration = 0.0;
+  const Vec2 start(-1.0, 2.0);
+  int checked = 0;
+  for (const Trajectory* tr : {&bang, &quintic, &still}) {
+    for (int i = -50; i <= 2600; ++i) {
+      const double t = i * 1e-3 * 1.0000001;
+      EXPECT_EQ(tr->position_at(t, start), tr->at(t, start).x) << "t = " << t;
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 3 * 2651);
+}
+
 }  // namespace
 }  // namespace impactsim::core

@@ -28,6 +28,8 @@ struct Trajectory {
   // Target at time t for a path that starts at rest at `start` (= FK(θ0)).
   // After T the end point is held.
   TaskTarget at(double t, const Vec2& start) const;
+  // at(t, start).x alone (the same bits), for what samples the path.
+  Vec2 position_at(double t, const Vec2& start) const;
   // Where the path ends.
   Vec2 final_point(const Vec2& start) const;
 };
