@@ -281,9 +281,11 @@ void Loop<N>::advance(const Vec& th, const Vec& thd, const Vec& a0, double time,
     return;
   }
   // Classical RK4 on (θ, θ̇): under a zero-order hold, all of it in the
-  // plant; per stage, with the controller in every stage.
+  // plant, its stages' sines and cosines rotated from the workspace's (at
+  // θ, or at the period's end while a crossing is located); per stage,
+  // with the controller in every stage.
   if (sc.simulation.control_hold == ControlHold::zoh) {
-    plant.rk4(th, thd, a0, out.tau, h, th_out, thd_out);
+    plant.rk4(th, thd, a0, out.tau, h, data, th_out, thd_out);
     return;
   }
   rk4_step(

@@ -103,18 +103,18 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
         // One RK4 step under a held τ, on both paths.
         Vec th_fast, thd_fast;
         JointVec th_generic, thd_generic;
-        fast.rk4(qv, qdv, Vec(a0), tauv, 1e-3, th_fast, thd_fast);
-        generic.rk4(q, qd, a0, tau, 1e-3, th_generic, thd_generic);
+        fast.rk4(qv, qdv, Vec(a0), tauv, 1e-3, a, th_fast, thd_fast);
+        generic.rk4(q, qd, a0, tau, 1e-3, b, th_generic, thd_generic);
         EXPECT_TRUE(close("rk4 theta", th_fast, th_generic));
         EXPECT_TRUE(close("rk4 theta_dot", thd_fast, thd_generic));
         // And it is a high-order step: two half steps land where the whole
         // step does, to a millionth of the step's own change of θ̇.
         JointVec th_mid, thd_mid, th_half, thd_half, a_mid(n);
-        generic.rk4(q, qd, a0, tau, 5e-4, th_mid, thd_mid);
+        generic.rk4(q, qd, a0, tau, 5e-4, b, th_mid, thd_mid);
         ArmData mid(arm);
         generic.compute_all(th_mid, thd_mid, mid);
         mid.mass_factor.solve_in_place(a_mid = tau - mid.bias);
-        generic.rk4(th_mid, thd_mid, a_mid, tau, 5e-4, th_half, thd_half);
+        generic.rk4(th_mid, thd_mid, a_mid, tau, 5e-4, mid, th_half, thd_half);
         EXPECT_LT((thd_half - thd_generic).norm(), 1e-6 * (thd_generic - qd).norm());
       });
     }
@@ -147,7 +147,7 @@ TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
             th, thd);
       };
       JointVec th, thd, th_ref, thd_ref;
-      plant.rk4(q, qd, a0, tau, 1e-3, th, thd);
+      plant.rk4(q, qd, a0, tau, 1e-3, start, th, thd);
       textbook(1e-3, th_ref, thd_ref);
       EXPECT_LT((th - th_ref).norm(), 1e-15 * (1.0 + th_ref.norm()));
       EXPECT_LT((thd - thd_ref).norm(), 1e-13 * (1.0 + thd_ref.norm()));

@@ -34,7 +34,7 @@ class PlantT {
   using Vec = typename ArmSizes<N>::Vec;
   using Data = ArmDataT<N>;
 
-  explicit PlantT(const ArmModel& model) : model_(model), first_stage_(model), stage_(model) {}
+  explicit PlantT(const ArmModel& model) : model_(model), stage_(model) {}
 
   // kinematics + velocities + dynamics at (θ, θ̇), into `data`.
   void compute_all(const Vec& theta, const Vec& theta_dot, Data& data) const {
@@ -42,23 +42,20 @@ class PlantT {
   }
   // One classical RK4 step of length h from (θ, θ̇), whose θ̈ is a0, with τ
   // held over the step: the simulator's integrator under a zero-order hold
-  // (its stages on the plant's own workspaces). k2's stage is evaluated
-  // whole; k3's and k4's, whose angles are within h·|θ̇| or so of k2's, near
-  // it (stage_dynamics_near: their sines and cosines rotated from k2's).
-  void rk4(const Vec& theta, const Vec& theta_dot, const Vec& a0, const Vec& tau, double h, Vec& theta_out,
-           Vec& theta_dot_out) {
-    bool first = true;
+  // (its stages on the plant's own workspace). `near` is a workspace at
+  // angles near θ's (the simulator's, at the step's start or at its end):
+  // every stage's sines and cosines are rotated from near's
+  // (stage_dynamics_near), each evaluated whole where a stage's angle is
+  // farther than kNearAngle from near's. The step is the textbook RK4 step
+  // to round-off, whichever workspace `near` is; only its last bits depend
+  // on it.
+  void rk4(const Vec& theta, const Vec& theta_dot, const Vec& a0, const Vec& tau, double h, const Data& near,
+           Vec& theta_out, Vec& theta_dot_out) {
     rk4_step(
         theta, theta_dot, a0, h,
-        [this, &tau, &first](const Vec& th, const Vec& thd, double, Vec& acc) {
-          if (first) {
-            core::stage_dynamics(model_, first_stage_, th, thd);
-            core::forward_dynamics(first_stage_, tau, acc);
-            first = false;
-          } else {
-            core::stage_dynamics_near(model_, stage_, th, thd, first_stage_);
-            core::forward_dynamics(stage_, tau, acc);
-          }
+        [this, &tau, &near](const Vec& th, const Vec& thd, double, Vec& acc) {
+          core::stage_dynamics_near(model_, stage_, th, thd, near);
+          core::forward_dynamics(stage_, tau, acc);
         },
         theta_out, theta_dot_out);
   }
@@ -73,7 +70,7 @@ class PlantT {
 
  private:
   const ArmModel& model_;
-  Data first_stage_, stage_;  // the RK4 stages' workspaces: k2's, and k3's and k4's near it
+  Data stage_;  // the RK4 stages' workspace
 };
 
 }  // namespace impactsim::core
