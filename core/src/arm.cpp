@@ -87,13 +87,31 @@ void positions(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes
 
 }  // namespace
 
+namespace {
+
+// eq. 2: column j of J is ẑ × (tip − p_j), the tip velocity per unit θ̇_j.
 template <int N>
-void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+void jacobian_from_positions(ArmDataT<N>& data) {
   const int n = size_of(data);
-  positions(model, data, theta);
-  // eq. 2: column j of J is ẑ × (tip − p_j), the tip velocity per unit θ̇_j.
   const Vec2 tip = data.joints.col(n);
   for (int j = 0; j < n; ++j) data.jacobian.col(j) = perp(tip - data.joints.col(j));
+}
+
+// positions() with each sine and cosine rotated from `near`'s.
+template <int N>
+void positions_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                    const ArmDataT<N>& near) {
+  positions_by(model, data, theta, [&near](int i, double phi, Vec2& u) {
+    sin_cos_near(phi, near.abs_angle[i], near.axes(1, i), near.axes(0, i), u.y(), u.x());
+  });
+}
+
+}  // namespace
+
+template <int N>
+void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta) {
+  positions(model, data, theta);
+  jacobian_from_positions(data);
 }
 
 template <int N>
@@ -237,6 +255,15 @@ void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSiz
   dynamics(model, data);
 }
 
+template <int N>
+void compute_all_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
+                      const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near) {
+  positions_near(model, data, theta, near);
+  jacobian_from_positions(data);
+  velocities(model, data, theta_dot);
+  dynamics(model, data);
+}
+
 namespace {
 
 template <int N>
@@ -261,9 +288,7 @@ void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename Arm
 template <int N>
 void stage_dynamics_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                          const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near) {
-  positions_by(model, data, theta, [&near](int i, double phi, Vec2& u) {
-    sin_cos_near(phi, near.abs_angle[i], near.axes(1, i), near.axes(0, i), u.y(), u.x());
-  });
+  positions_near(model, data, theta, near);
   absolute_rates(data, theta_dot);
   dynamics(model, data);
 }
@@ -312,6 +337,8 @@ double sigma_min_of_gram(const Mat2& g) {
   template void dynamics<N>(const ArmModel&, ArmDataT<N>&);                                        \
   template void compute_all<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,             \
                                const ArmSizes<N>::Vec&);                                           \
+  template void compute_all_near<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,        \
+                                    const ArmSizes<N>::Vec&, const ArmDataT<N>&);                  \
   template void stage_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,          \
                                   const ArmSizes<N>::Vec&);                                        \
   template void stage_dynamics_near<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,     \

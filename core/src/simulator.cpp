@@ -366,14 +366,15 @@ bool Loop<N>::control(Vec2& tracking_error) {
   if (predict_hold) {
     // Two passes: predict with the previous period's acceleration, then
     // again with the acceleration the first pass's torque gives here. The
-    // predicted state has its own workspace: `data` stays at the actual one.
+    // predicted state has its own workspace, its sines and cosines rotated
+    // from the actual one's: `data` stays at the actual state.
     const double half = 0.5 * cfg.dt;
     const TaskTarget mid = sc.trajectory.at(t + half, start_point);
     acc = previous_acc;
     for (int pass = 0; pass < 2; ++pass) {
       th_probe = theta + half * theta_dot + (0.5 * half * half) * acc;
       thd_probe = theta_dot + half * acc;
-      plant.compute_all(th_probe, thd_probe, probe_data);
+      plant.compute_all_near(th_probe, thd_probe, data, probe_data);
       controller->compute_sized<N>(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
       if (pass == 0) plant.forward_dynamics(data, out.tau, acc);
     }

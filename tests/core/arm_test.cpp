@@ -325,6 +325,47 @@ TEST_P(RandomArms, StageDynamicsNearAWorkspaceAgreeWithStageDynamics) {
   }
 }
 
+// A predicted state's workspace: compute_all_near gives compute_all's
+// every field to round-off near the reference, its bits far from it.
+TEST_P(RandomArms, ComputeAllNearAWorkspaceAgreesWithComputeAll) {
+  const int n = GetParam();
+  std::mt19937 rng(3200 + n);
+  for (int trial = 0; trial < 10; ++trial) {
+    const ArmModel arm = random_arm(n, rng, /*gravity=*/trial % 2 == 0);
+    const JointVec q_near = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0);
+    const JointVec q = q_near + random_vec(n, rng, 0.9 * kNearAngle / n);
+    ArmData near(arm), whole(arm), rotated(arm);
+    compute_all(arm, near, q_near, -qd);
+    compute_all(arm, rotated, JointVec::Constant(n, 0.7), JointVec::Constant(n, -0.4));
+    compute_all(arm, whole, q, qd);
+    compute_all_near(arm, rotated, q, qd, near);
+    auto expect_close = [](const char* what, const auto& a, const auto& b) {
+      EXPECT_LT((a - b).norm(), 1e-13 * (1.0 + b.norm())) << what;
+    };
+    expect_close("joints", rotated.joints, whole.joints);
+    expect_close("axes", rotated.axes, whole.axes);
+    expect_close("jacobian", rotated.jacobian, whole.jacobian);
+    expect_close("joint_vel", rotated.joint_vel, whole.joint_vel);
+    expect_close("jdot_qdot", rotated.jdot_qdot, whole.jdot_qdot);
+    expect_close("mass", rotated.mass, whole.mass);
+    expect_close("bias", rotated.bias, whole.bias);
+    EXPECT_EQ(rotated.abs_rate, whole.abs_rate);
+    // Rotated from the reference: from one whose axes point the other way,
+    // the links do.
+    ArmData flipped = near;
+    flipped.axes = -near.axes;
+    compute_all_near(arm, rotated, q, qd, flipped);
+    expect_close("joints from a flipped reference", -rotated.joints, whole.joints);
+    const JointVec far = q_near + JointVec::Constant(n, 2.0 * kNearAngle);
+    compute_all(arm, whole, far, qd);
+    compute_all_near(arm, rotated, far, qd, near);
+    EXPECT_EQ(rotated.joints, whole.joints);
+    EXPECT_EQ(rotated.jacobian, whole.jacobian);
+    EXPECT_EQ(rotated.mass, whole.mass);
+    EXPECT_EQ(rotated.bias, whole.bias);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(N2to7, RandomArms, ::testing::Range(2, 8));
 
 TEST(Arm, PaperArmAtStartPose) {

@@ -122,8 +122,9 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
 }
 
 // The plant's step against the textbook's: rk4_step with every stage
-// evaluated whole (stage_dynamics). The plant evaluates k3 and k4 near k2
-// (their sines and cosines rotated from k2's): the same step to round-off.
+// evaluated whole (stage_dynamics). The plant evaluates its stages near a
+// workspace (their sines and cosines rotated from its): the same step to
+// round-off, and to the bit when the workspace is far.
 TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
   std::mt19937 rng(21);
   for (int n = 2; n <= 9; ++n) {
@@ -151,6 +152,13 @@ TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
       textbook(1e-3, th_ref, thd_ref);
       EXPECT_LT((th - th_ref).norm(), 1e-15 * (1.0 + th_ref.norm()));
       EXPECT_LT((thd - thd_ref).norm(), 1e-13 * (1.0 + thd_ref.norm()));
+      // From a workspace whose every angle is a radian or more away, every
+      // stage is evaluated whole: the textbook step to the bit.
+      ArmData far(arm);
+      plant.compute_all(q + JointVec::Constant(n, 1.0), qd, far);
+      plant.rk4(q, qd, a0, tau, 1e-3, far, th, thd);
+      EXPECT_EQ(th, th_ref);
+      EXPECT_EQ(thd, thd_ref);
     }
   }
 }

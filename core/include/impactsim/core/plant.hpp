@@ -40,6 +40,11 @@ class PlantT {
   void compute_all(const Vec& theta, const Vec& theta_dot, Data& data) const {
     core::compute_all(model_, data, theta, theta_dot);
   }
+  // The same near another workspace's angles (compute_all_near): not the
+  // tip's bits (tip() is compute_all's).
+  void compute_all_near(const Vec& theta, const Vec& theta_dot, const Data& near, Data& data) const {
+    core::compute_all_near(model_, data, theta, theta_dot, near);
+  }
   // One classical RK4 step of length h from (θ, θ̇), whose θ̈ is a0, with τ
   // held over the step: the simulator's integrator under a zero-order hold
   // (its stages on the plant's own workspace). `near` is a workspace at
