@@ -3,6 +3,7 @@
 #include "impactsim/core/sincos.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 
 namespace impactsim::core {
@@ -31,7 +32,11 @@ ArmDataT<N>::ArmDataT(const ArmModel& model)
       mass(Mat::Identity(n, n)),
       bias(Vec::Zero(n)),
       mass_factor(n),
-      scratch_acc(Task::Zero(2, n)) {}
+      scratch_acc(Task::Zero(2, n)) {
+  // The axes of the angles it starts at (every φ_i = 0): a consistent
+  // reference for the *_near functions even before it is computed.
+  axes.row(0).setOnes();
+}
 
 template <int N>
 template <int M>
@@ -97,10 +102,12 @@ void jacobian_from_positions(ArmDataT<N>& data) {
   for (int j = 0; j < n; ++j) data.jacobian.col(j) = perp(tip - data.joints.col(j));
 }
 
-// positions() with each sine and cosine rotated from `near`'s.
+// positions() with each sine and cosine rotated from `near`'s (another
+// workspace: link i's angle is written before its axis is read).
 template <int N>
 void positions_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                     const ArmDataT<N>& near) {
+  assert(&data != &near);
   positions_by(model, data, theta, [&near](int i, double phi, Vec2& u) {
     sin_cos_near(phi, near.abs_angle[i], near.axes(1, i), near.axes(0, i), u.y(), u.x());
   });

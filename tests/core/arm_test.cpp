@@ -283,7 +283,7 @@ TEST_P(RandomArms, StageDynamicsGiveTheSameMassBiasAndFactorAsComputeAll) {
   }
 }
 
-// The integrator's later stages: near a workspace whose angles are within
+// The integrator's stages: near a workspace whose angles are within
 // kNearAngle, stage_dynamics_near gives stage_dynamics' M, N and factor to
 // round-off; farther, it is stage_dynamics (the same bits). The workspace
 // it starts from is at another state: every field it reads is rewritten.
@@ -315,6 +315,12 @@ TEST_P(RandomArms, StageDynamicsNearAWorkspaceAgreeWithStageDynamics) {
     ArmData from_flipped(arm);
     stage_dynamics_near(arm, from_flipped, q, qd, flipped);
     EXPECT_LT((from_flipped.joints + whole.joints).norm(), 1e-12 * (1.0 + whole.joints.norm()));
+    // A workspace never computed is a reference at every φ_i = 0.
+    const ArmData fresh(arm);
+    const JointVec small = random_vec(n, rng, 0.9 * kNearAngle / n);
+    stage_dynamics(arm, whole, small, qd);
+    stage_dynamics_near(arm, rotated, small, qd, fresh);
+    EXPECT_LT((rotated.joints - whole.joints).norm(), 1e-14 * (1.0 + whole.joints.norm()));
     // Farther than kNearAngle: the whole sines and cosines.
     const JointVec far = q_near + JointVec::Constant(n, 2.0 * kNearAngle);
     stage_dynamics(arm, whole, far, qd);
