@@ -3,7 +3,6 @@
 #include "impactsim/core/sincos.hpp"
 
 #include <algorithm>
-#include <cassert>
 #include <cmath>
 
 namespace impactsim::core {
@@ -102,12 +101,16 @@ void jacobian_from_positions(ArmDataT<N>& data) {
   for (int j = 0; j < n; ++j) data.jacobian.col(j) = perp(tip - data.joints.col(j));
 }
 
-// positions() with each sine and cosine rotated from `near`'s (another
-// workspace: link i's angle is written before its axis is read).
+// positions() with each sine and cosine rotated from `near`'s. Given
+// `data` itself (whose link i's angle is written before its axis is read)
+// or a workspace of another arm size: positions().
 template <int N>
 void positions_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                     const ArmDataT<N>& near) {
-  assert(&data != &near);
+  if (&data == &near || near.n != data.n) {
+    positions(model, data, theta);
+    return;
+  }
   positions_by(model, data, theta, [&near](int i, double phi, Vec2& u) {
     sin_cos_near(phi, near.abs_angle[i], near.axes(1, i), near.axes(0, i), u.y(), u.x());
   });

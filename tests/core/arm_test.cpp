@@ -315,6 +315,12 @@ TEST_P(RandomArms, StageDynamicsNearAWorkspaceAgreeWithStageDynamics) {
     ArmData from_flipped(arm);
     stage_dynamics_near(arm, from_flipped, q, qd, flipped);
     EXPECT_LT((from_flipped.joints + whole.joints).norm(), 1e-12 * (1.0 + whole.joints.norm()));
+    // Given itself as its reference: the whole evaluation, not its old axes.
+    ArmData self(arm);
+    compute_all(arm, self, q_near, qd);
+    stage_dynamics_near(arm, self, q, qd, self);
+    stage_dynamics(arm, whole, q, qd);
+    EXPECT_EQ(self.joints, whole.joints);
     // A workspace never computed is a reference at every φ_i = 0.
     const ArmData fresh(arm);
     const JointVec small = random_vec(n, rng, 0.9 * kNearAngle / n);

@@ -77,6 +77,8 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
           other.assign(a);
           EXPECT_EQ(other.n, n);
           EXPECT_EQ(other.joints, a.joints);
+          EXPECT_EQ(other.abs_angle, a.abs_angle);
+          EXPECT_EQ(other.axes, a.axes);  // the *_near functions' reference
           EXPECT_EQ(other.jacobian, a.jacobian);
           EXPECT_EQ(other.joint_vel, a.joint_vel);
           EXPECT_EQ(other.mass, a.mass);

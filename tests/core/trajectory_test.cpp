@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace impactsim::core {
 namespace {
 
@@ -79,15 +81,16 @@ TEST(Trajectory, PositionAtIsAtsPositionToTheBit) {
   Trajectory still;
   still.duration = 0.0;
   const Vec2 start(-1.0, 2.0);
-  int checked = 0;
   for (const Trajectory* tr : {&bang, &quintic, &still}) {
     for (int i = -50; i <= 2600; ++i) {
       const double t = i * 1e-3 * 1.0000001;
       EXPECT_EQ(tr->position_at(t, start), tr->at(t, start).x) << "t = " << t;
-      ++checked;
     }
+    // The branches' edges: the start, the switch, the end.
+    const double T = tr->duration;
+    for (double t : {-0.0, 0.0, 0.5 * T, std::nextafter(0.5 * T, 0.0), T, std::nextafter(T, 0.0)})
+      EXPECT_EQ(tr->position_at(t, start), tr->at(t, start).x) << "t = " << t;
   }
-  EXPECT_EQ(checked, 3 * 2651);
 }
 
 }  // namespace

@@ -7,7 +7,10 @@
 // joints (fixed-size Eigen types, loops the compiler unrolls) and the
 // generic fixed-capacity one (N = Eigen::Dynamic) for every other arm. Both
 // run the same algorithms of arm.hpp; they differ only in how the compiler
-// orders the floating-point operations (tests hold them to 1e-12).
+// orders the floating-point operations, and so, for an angle within
+// round-off of kNearAngle from its reference, in whether sin_cos_near
+// rotates or evaluates it whole (an ulp either way; tests hold the paths
+// to 1e-12).
 #pragma once
 
 #include "impactsim/core/arm.hpp"

@@ -66,7 +66,8 @@ inline constexpr double kNearAngle = 1.0 / 16.0;
 // + c_ref sin d) and cos x = c_ref + (c_ref (cos d − 1) − s_ref sin d), with
 // sin d and cos d − 1 by their Taylor series (to d⁹ and d⁸; Horner's steps
 // on the pair in one SSE2 register, as sin_cos). A small correction added
-// to the reference: within an ulp or so of the reference's own error, in
+// to the reference: within about an ulp of 1 absolute (the reference's own
+// error carried over, sincos_test), in
 // about three quarters of sin_cos's instructions and a shorter chain of
 // dependent ones (no reduction, no quadrant). Farther than kNearAngle (or
 // non-finite): sin_cos(x).
