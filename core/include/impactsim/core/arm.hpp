@@ -132,7 +132,9 @@ void compute_all_near(const ArmModel& model, ArmDataT<N>& data, const typename A
 // M, N and the mass factor at (θ, θ̇) with only what they need: the joint
 // and centre-of-mass positions and the absolute rates (the Jacobian, the
 // point velocities and J̇θ̇ are left as they were). The same M and N as
-// compute_all: the integrator's stages, which need only θ̈ = M⁻¹(τ − N).
+// compute_all: an RK4 stage, which needs only θ̈ = M⁻¹(τ − N), with every
+// sine evaluated whole. The plant's stages use stage_dynamics_near below;
+// this is the textbook stage the tests hold it to.
 template <int N>
 void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                     const typename ArmSizes<N>::Vec& theta_dot);
