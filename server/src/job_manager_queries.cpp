@@ -146,11 +146,11 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
     out = rec->loaded.lock();  // another reader's copy, still in use
     if (out) return {};
   }
-  bool damaged = false;
-  std::optional<v1::Result> stored = store_.get_result(job_id, &damaged);
-  if (damaged)
-    return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
-                                               " is in the store but does not parse (damaged): it is lost");
+  std::string damage;
+  std::optional<v1::Result> stored = store_.get_result(job_id, &damage);
+  if (!damage.empty())
+    return Status::error(Code::data_loss, "the result of job " + quoted(job_id) + " is in the store but damaged (" +
+                                              damage + "): it is lost");
   if (!stored) {
     std::lock_guard<std::mutex> lock(mu_);
     if (rec->stored_bytes > 0) {

@@ -331,11 +331,11 @@ Status JobManager::shared_result(const std::string& job_id, std::shared_ptr<cons
     return Status::error(Code::failed_precondition,
                          "job " + quoted(job_id) + " is " + state_name(j.job.state()) +
                              ": its result exists once it has finished (WatchJob tells when)");
-  bool damaged = false;
-  std::optional<v1::Result> stored = store_.get_result(job_id, &damaged);
-  if (damaged)
-    return Status::error(Code::data_loss, "the result of job " + quoted(job_id) +
-                                               " is in the store but does not parse (damaged): it is lost");
+  std::string damage;
+  std::optional<v1::Result> stored = store_.get_result(job_id, &damage);
+  if (!damage.empty())
+    return Status::error(Code::data_loss, "the result of job " + quoted(job_id) + " is in the store but damaged (" +
+                                              damage + "): it is lost");
   if (!stored && (j.job.state() == v1::JOB_STATE_SUCCEEDED || store_.unreachable()))
     return Status::error(Code::unavailable, "the result of job " + quoted(job_id) +
                                                 " cannot be read from the store: " + store_.last_error());

@@ -55,9 +55,11 @@ class JobStore {
   // Bytes of each stored result, by job id (for the retention budget).
   virtual std::map<std::string, std::size_t> load_result_sizes() = 0;
 
-  // nullopt if the job has no result; with `damaged`, also when its row
-  // does not parse (then *damaged is true).
-  virtual std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr) = 0;
+  // nullopt if the job has no result, and also when the stored result is
+  // damaged: its row does not parse, or (SQLite) its file is missing, cut
+  // short or altered. Then `damage`, if given, says what is wrong ("its row
+  // does not parse", "its file F is missing"); it is empty otherwise.
+  virtual std::optional<v1::Result> get_result(const std::string& job_id, std::string* damage = nullptr) = 0;
   // The scenario a job was submitted with (the job manager keeps only
   // unfinished jobs' scenarios in memory).
   virtual std::optional<v1::Scenario> get_scenario(const std::string& job_id) = 0;

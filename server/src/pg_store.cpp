@@ -242,14 +242,14 @@ std::vector<v1::Sweep> PgStore::load_sweeps() {
   return sweeps;
 }
 
-std::optional<v1::Result> PgStore::get_result(const std::string& job_id, bool* damaged) {
-  if (damaged) *damaged = false;
+std::optional<v1::Result> PgStore::get_result(const std::string& job_id, std::string* damage) {
+  if (damage) damage->clear();
   std::optional<v1::Result> result;
   read("SELECT result FROM results WHERE job_id = $1", {text(job_id)}, [&](const Query& q) {
     if (q.rows() != 1) return;
     if (!result.emplace().ParseFromString(q.bytes(0, 0))) {
       result.reset();
-      if (damaged) *damaged = true;
+      if (damage) *damage = "its row does not parse";
     }
   });
   return result;

@@ -50,7 +50,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;
-  std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr) override;
+  std::optional<v1::Result> get_result(const std::string& job_id, std::string* damage = nullptr) override;
   std::optional<v1::Scenario> get_scenario(const std::string& job_id) override;
   SharedQueue* queue() override { return this; }
 

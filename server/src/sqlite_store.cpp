@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 #include <system_error>
+#include <unordered_set>
 
 namespace impactsim::server {
 
@@ -76,6 +77,11 @@ CREATE TABLE IF NOT EXISTS jobs(
   job BLOB NOT NULL,
   scenario BLOB NOT NULL);
 CREATE TABLE IF NOT EXISTS results(job_id TEXT PRIMARY KEY, result BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS result_files(
+  job_id TEXT PRIMARY KEY,
+  file TEXT NOT NULL,
+  bytes INTEGER NOT NULL,
+  checksum INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL);
 )sql";
 
@@ -110,10 +116,10 @@ int lock_store(const std::string& path, std::string& error) {
 }  // namespace
 
 std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::string& error,
-                                               const WalOptions& wal) {
+                                               const Options& options) {
   std::unique_ptr<SqliteStore> store(new SqliteStore());
   store->path_ = path;
-  store->wal_ = wal;
+  store->options_ = options;
   if (path != ":memory:") {
     const std::filesystem::path parent = std::filesystem::path(path).parent_path();
     std::error_code ec;
@@ -192,6 +198,15 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     error = "cannot write to the store " + path + ": " + store->last_error();
     return nullptr;
   }
+  if (path != ":memory:") {
+    const std::string folder = path + ".results";
+    if (!ResultFiles::prepare(folder, error)) return nullptr;
+    store->files_ = std::make_unique<ResultFiles>(folder);
+    std::unordered_set<std::string> named;
+    Statement files(store->db_, "SELECT file FROM result_files");
+    while (files.ok() && files.step() == SQLITE_ROW) named.insert(files.text(0));
+    store->files_->sweep(named);
+  }
   Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
   if (max.ok() && max.step() == SQLITE_ROW) store->note_seq(max.integer(0));
   if (path != ":memory:" && !store->start_checkpointer(error)) return nullptr;
@@ -217,8 +232,8 @@ bool SqliteStore::start_checkpointer(std::string& error) {
     return false;
   }
   // In pages, whatever the file's page size (an older store's are 4 KiB).
-  checkpoint_pages_ = std::max<std::int64_t>(1, wal_.checkpoint_bytes / page_size);
-  wal_limit_pages_ = std::max<std::int64_t>(checkpoint_pages_, wal_.wal_limit_bytes / page_size);
+  checkpoint_pages_ = std::max<std::int64_t>(1, options_.checkpoint_bytes / page_size);
+  wal_limit_pages_ = std::max<std::int64_t>(checkpoint_pages_, options_.wal_limit_bytes / page_size);
   // Replaces SQLite's automatic checkpoints (wal_autocheckpoint) on this connection.
   sqlite3_wal_hook(db_, &SqliteStore::on_commit, this);
   bound_at_ = wal_limit_pages_;
@@ -232,7 +247,7 @@ bool SqliteStore::start_checkpointer(std::string& error) {
     error = "cannot initialise the store " + path_ + ": " + last_error();
     return false;
   }
-  if (!wal_.background) return true;
+  if (!options_.background) return true;
   if (sqlite3_open_v2(path_.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr) !=
           SQLITE_OK ||
       sqlite3_exec(checkpoint_db_, "PRAGMA synchronous=NORMAL", nullptr, nullptr, nullptr) != SQLITE_OK) {
@@ -412,7 +427,7 @@ std::vector<StoredJob> SqliteStore::load_jobs() {
 std::map<std::string, std::size_t> SqliteStore::load_result_sizes() {
   std::lock_guard<std::mutex> lock(mutex_);
   std::map<std::string, std::size_t> sizes;
-  Statement q(db_, "SELECT job_id, length(result) FROM results");
+  Statement q(db_, "SELECT job_id, length(result) FROM results UNION ALL SELECT job_id, bytes FROM result_files");
   while (q.ok() && q.step() == SQLITE_ROW) sizes[q.text(0)] = static_cast<std::size_t>(q.integer(1));
   return sizes;
 }
@@ -428,15 +443,35 @@ std::vector<v1::Sweep> SqliteStore::load_sweeps() {
   return sweeps;
 }
 
-std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, bool* damaged) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (damaged) *damaged = false;
-  Statement q(prepared("SELECT result FROM results WHERE job_id = ?1"));
-  q.bind(1, job_id);
-  if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
+std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, std::string* damage) {
+  if (damage) damage->clear();
+  std::string bytes;
+  {
+    // The file is read under the lock too: retention cannot remove it midway.
+    std::lock_guard<std::mutex> lock(mutex_);
+    Statement f(prepared("SELECT file, bytes, checksum FROM result_files WHERE job_id = ?1"));
+    f.bind(1, job_id);
+    if (f.ok() && f.step() == SQLITE_ROW) {
+      std::string problem = "its file " + f.text(0) + " is not beside a memory store";
+      std::optional<std::string> read =
+          files_ ? files_->read(f.text(0), static_cast<std::uint64_t>(f.integer(1)),
+                                static_cast<std::uint64_t>(f.integer(2)), problem)
+                 : std::nullopt;
+      if (!read) {
+        if (damage) *damage = problem;
+        return std::nullopt;
+      }
+      bytes = std::move(*read);
+    } else {
+      Statement q(prepared("SELECT result FROM results WHERE job_id = ?1"));
+      q.bind(1, job_id);
+      if (!q.ok() || q.step() != SQLITE_ROW) return std::nullopt;
+      bytes = q.blob(0);
+    }
+  }
   v1::Result r;
-  if (!r.ParseFromString(q.blob(0))) {
-    if (damaged) *damaged = true;
+  if (!r.ParseFromString(bytes)) {
+    if (damage) *damage = "its row does not parse";
     return std::nullopt;
   }
   return r;
@@ -470,10 +505,16 @@ class SqliteStore::SqliteBatch final : public JobStore::Batch {
   // (SQLITE_FULL, SQLITE_IOERR, ...); statements after that would run in
   // autocommit mode and persist on their own.
   bool fail();
+  // The job's result file, if it has one: its row goes, and the file once
+  // this transaction has committed.
+  bool drop_result_file(const std::string& job_id);
+  bool run(const char* sql, const std::string& job_id);  // a statement of one job_id
   SqliteStore& store_;
   std::unique_lock<std::mutex> lock_;
   bool open_ = false;
   bool failed_ = false;
+  std::vector<std::string> written_;   // result files made here: removed unless committed
+  std::vector<std::string> obsolete_;  // result files this transaction unlinks from their rows
 };
 
 std::unique_ptr<JobStore::Batch> SqliteStore::begin() { return std::make_unique<SqliteBatch>(*this); }
@@ -485,6 +526,7 @@ SqliteStore::SqliteBatch::SqliteBatch(SqliteStore& store) : store_(store), lock_
 
 SqliteStore::SqliteBatch::~SqliteBatch() {
   if (open_ && sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
+  for (const std::string& name : written_) store_.files_->remove(name);  // cleared by a commit
 }
 
 bool SqliteStore::SqliteBatch::fail() {
@@ -529,27 +571,57 @@ bool SqliteStore::SqliteBatch::put_job(std::int64_t seq, const v1::Job& job, con
   return true;
 }
 
-bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const std::string& result) {
-  if (!open_ || failed_) return false;
-  Statement s(store_.prepared("INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)"));
+bool SqliteStore::SqliteBatch::run(const char* sql, const std::string& job_id) {
+  Statement s(store_.prepared(sql));
   s.bind(1, job_id);
-  s.bind_blob_static(2, result);
   if (s.ok() && s.step() == SQLITE_DONE) return true;
   store_.set_error(store_.sqlite_error());
   return fail();
 }
 
-bool SqliteStore::SqliteBatch::delete_job(const std::string& job_id) {
-  if (!open_ || failed_) return false;
-  for (const char* sql : {"DELETE FROM results WHERE job_id = ?1", "DELETE FROM jobs WHERE job_id = ?1"}) {
-    Statement s(store_.prepared(sql));
-    s.bind(1, job_id);
-    if (!s.ok() || s.step() != SQLITE_DONE) {
-      store_.set_error(store_.sqlite_error());
+bool SqliteStore::SqliteBatch::drop_result_file(const std::string& job_id) {
+  if (!store_.files_) return true;  // a memory store has none
+  Statement q(store_.prepared("SELECT file FROM result_files WHERE job_id = ?1"));
+  q.bind(1, job_id);
+  const int rc = q.ok() ? q.step() : SQLITE_ERROR;
+  if (rc == SQLITE_DONE) return true;
+  if (rc != SQLITE_ROW) {
+    store_.set_error(store_.sqlite_error());
+    return fail();
+  }
+  obsolete_.push_back(q.text(0));
+  return run("DELETE FROM result_files WHERE job_id = ?1", job_id);
+}
+
+bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const std::string& result) {
+  if (!open_ || failed_ || !drop_result_file(job_id)) return false;
+  if (store_.files_ && result.size() >= store_.options_.result_file_bytes) {
+    std::string name, error;
+    if (!store_.files_->write(job_id, result, name, error)) {
+      store_.set_error(error);
       return fail();
     }
+    written_.push_back(name);
+    if (!run("DELETE FROM results WHERE job_id = ?1", job_id)) return false;
+    Statement s(store_.prepared("INSERT INTO result_files(job_id, file, bytes, checksum) VALUES(?1, ?2, ?3, ?4)"));
+    s.bind(1, job_id);
+    s.bind(2, name);
+    s.bind(3, static_cast<std::int64_t>(result.size()));
+    s.bind(4, static_cast<std::int64_t>(content_checksum(result)));
+    if (s.ok() && s.step() == SQLITE_DONE) return true;
+  } else {
+    Statement s(store_.prepared("INSERT OR REPLACE INTO results(job_id, result) VALUES(?1, ?2)"));
+    s.bind(1, job_id);
+    s.bind_blob_static(2, result);
+    if (s.ok() && s.step() == SQLITE_DONE) return true;
   }
-  return true;
+  store_.set_error(store_.sqlite_error());
+  return fail();
+}
+
+bool SqliteStore::SqliteBatch::delete_job(const std::string& job_id) {
+  if (!open_ || failed_ || !drop_result_file(job_id)) return false;
+  return run("DELETE FROM results WHERE job_id = ?1", job_id) && run("DELETE FROM jobs WHERE job_id = ?1", job_id);
 }
 
 bool SqliteStore::SqliteBatch::put_sweep(const v1::Sweep& sweep) {
@@ -567,7 +639,11 @@ bool SqliteStore::SqliteBatch::put_sweep(const v1::Sweep& sweep) {
 bool SqliteStore::SqliteBatch::commit() {
   if (!open_) return false;
   open_ = false;
-  if (!failed_ && store_.exec("COMMIT")) return true;
+  if (!failed_ && store_.exec("COMMIT")) {
+    written_.clear();
+    for (const std::string& name : obsolete_) store_.files_->remove(name);
+    return true;
+  }
   if (sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
   return false;
 }

@@ -1,9 +1,12 @@
 // The SQLite job store (WAL mode): the embedded default for one server. One
 // connection, serialized by a mutex, reads and writes; a file store's WAL is
 // checkpointed into the file by a thread of its own, on a second connection,
-// so that no commit waits for a checkpoint's copy and fsyncs. A file serves
-// one server only: an exclusive lock on PATH.lock, which names the holder's
-// pid.
+// so that no commit waits for a checkpoint's copy and fsyncs. A file store's
+// big results (a run with every sample) are files of their own in the
+// folder PATH.results/ (result_files.hpp), each written once instead of
+// twice through the WAL; the database names each file, with its size and
+// checksum, in the same transaction as the job. A file serves one server
+// only: an exclusive lock on PATH.lock, which names the holder's pid.
 #pragma once
 
 #include <atomic>
@@ -16,6 +19,7 @@
 #include <unordered_map>
 
 #include "job_store.hpp"
+#include "result_files.hpp"
 
 struct sqlite3;
 struct sqlite3_stmt;
@@ -24,8 +28,15 @@ namespace impactsim::server {
 
 class SqliteStore final : public JobStore {
  public:
-  // How a file store's write-ahead log is moved into the file.
-  struct WalOptions {
+  // Where a file store's results go, and how its write-ahead log is moved
+  // into the file.
+  struct Options {
+    // A result of at least this many bytes, serialized, is a file in
+    // PATH.results/; a smaller one a row of the database (a summary: a file
+    // each would cost a create and a removal per job). SIZE_MAX: every
+    // result in the database (tests of the WAL). A memory store keeps all
+    // its results in the database.
+    std::size_t result_file_bytes = std::size_t{64} << 10;
     // The background checkpointer starts once the WAL holds this much
     // (SQLite's own default, 1000 pages of 4 KiB, whatever the page size).
     std::int64_t checkpoint_bytes = std::int64_t{4} << 20;
@@ -41,12 +52,13 @@ class SqliteStore final : public JobStore {
   // `path` is a file (its directory is created) or ":memory:". Returns
   // nullptr and sets `error`, naming the file and the reason, if the store
   // cannot be opened, is held by another server, fails PRAGMA quick_check,
-  // or cannot be written (a write probe at open: a read-only file is
-  // refused, not served until the first submit fails).
+  // or cannot be written (a write probe at open: a read-only file or result
+  // folder is refused, not served until the first submit fails). At open,
+  // result files that no row names are removed (left by a crash).
   static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error) {
-    return open(path, error, WalOptions());
+    return open(path, error, Options());
   }
-  static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error, const WalOptions& wal);
+  static std::unique_ptr<SqliteStore> open(const std::string& path, std::string& error, const Options& options);
   ~SqliteStore() override;
 
   // Checkpoints so far: the background thread's that copied something
@@ -61,7 +73,7 @@ class SqliteStore final : public JobStore {
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;
-  std::optional<v1::Result> get_result(const std::string& job_id, bool* damaged = nullptr) override;
+  std::optional<v1::Result> get_result(const std::string& job_id, std::string* damage = nullptr) override;
   std::optional<v1::Scenario> get_scenario(const std::string& job_id) override;
 
  protected:
@@ -90,7 +102,8 @@ class SqliteStore final : public JobStore {
   std::mutex mutex_;
   std::unordered_map<const char*, sqlite3_stmt*> prepared_;
 
-  WalOptions wal_;
+  Options options_;
+  std::unique_ptr<ResultFiles> files_;  // nullptr for :memory:
   std::int64_t checkpoint_pages_ = 0, wal_limit_pages_ = 0;  // 0: no checkpointer (:memory:)
   std::int64_t wal_frames_ = 0;  // in the WAL after the last commit (mutex_)
   std::int64_t bound_at_ = 0;    // the bound's next checkpoint at this many (mutex_)

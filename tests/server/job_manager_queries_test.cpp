@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
@@ -277,7 +278,7 @@ TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult)
   r.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  const std::string del = "DELETE FROM results WHERE job_id = '" + job.job_id() + "'";
+  const std::string del = "DELETE FROM result_files WHERE job_id = '" + job.job_id() + "'";  // a big result's row
   EXPECT_EQ(sqlite3_exec(db, del.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
   EXPECT_EQ(sqlite3_changes(db), 1);
   sqlite3_close(db);
@@ -285,6 +286,41 @@ TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult)
   EXPECT_EQ(st.code, Code::unavailable) << dump(st);
   EXPECT_NE(st.message.find("could not be read from the store"), std::string::npos) << st.message;
   EXPECT_FALSE(r) << "no result, not an empty one";
+}
+
+// A result whose file went behind the store's back is DATA_LOSS, naming
+// the file: lost, not absent, not empty.
+TEST(JobManagerResults, AResultWhoseFileIsGoneIsDataLossNamingTheFile) {
+  impactsim::testing::TempDir dir;
+  const std::string path = dir.file("jobs.db");
+  std::unique_ptr<JobStore> store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.result_cache_bytes = 0;  // every result read from the store
+  JobManager m(*store, o);
+  m.start();
+  v1::Job job;
+  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  std::shared_ptr<const v1::Result> r;
+  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
+    ASSERT_TRUE(m.result(job.job_id(), r).ok());
+    if (r.use_count() == 1) break;
+    r.reset();
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_EQ(r.use_count(), 1) << "read from the store";
+  r.reset();
+  std::vector<std::string> files;
+  for (const auto& e : std::filesystem::directory_iterator(path + ".results")) files.push_back(e.path().string());
+  ASSERT_EQ(files.size(), 1u);
+  std::filesystem::remove(files[0]);
+  const Status st = m.result(job.job_id(), r);
+  EXPECT_EQ(st.code, Code::data_loss) << dump(st);
+  EXPECT_NE(st.message.find("is in the store but damaged (its file " + files[0] + " is missing): it is lost"),
+            std::string::npos)
+      << st.message;
+  EXPECT_FALSE(r);
 }
 
 TEST_F(JobManagerTest, FinishedJobsGiveTheirScenarioBackAndReadItFromTheStore) {

@@ -166,13 +166,17 @@ TEST_P(JobStoreTest, InsertThenUpdateRoundTrips) {
 TEST_P(JobStoreTest, ARowThatDoesNotParseIsReportedNeverSkipped) {
   const std::string path = fresh();
   const v1::Scenario sc = paper_proto(core::Preset::proposed);
+  // A summary: a row of the results table on every backend (a SQLite
+  // store's big results are files, whose damage sqlite_store_test covers).
+  v1::Result small;
+  *small.mutable_summary() = paper_result().summary();
   {
     auto store = open_ok(path);
     ASSERT_NE(store, nullptr);
     JobStore::Transaction tx(*store);
     ASSERT_TRUE(tx.put_job(1, make_job("x-00000001", v1::JOB_STATE_SUCCEEDED), &sc));
     ASSERT_TRUE(tx.put_job(2, make_job("x-00000002", v1::JOB_STATE_SUCCEEDED), &sc));
-    ASSERT_TRUE(tx.put_result("x-00000001", paper_result()));
+    ASSERT_TRUE(tx.put_result("x-00000001", small));
     ASSERT_TRUE(tx.commit());
   }
   backend().raw_sql(path, "UPDATE jobs SET job = " + backend().bytes_literal("ffffffff") + " WHERE seq = 2");
@@ -186,11 +190,11 @@ TEST_P(JobStoreTest, ARowThatDoesNotParseIsReportedNeverSkipped) {
   EXPECT_TRUE(jobs[1].damaged);
   EXPECT_EQ(jobs[1].seq, 2);
   EXPECT_EQ(jobs[1].job.job_id(), "x-00000002");
-  bool damaged = false;
-  EXPECT_FALSE(store->get_result("x-00000001", &damaged));
-  EXPECT_TRUE(damaged) << "a damaged result is not an absent one";
-  EXPECT_FALSE(store->get_result("x-00000002", &damaged));
-  EXPECT_FALSE(damaged);
+  std::string damage;
+  EXPECT_FALSE(store->get_result("x-00000001", &damage));
+  EXPECT_EQ(damage, "its row does not parse") << "a damaged result is not an absent one";
+  EXPECT_FALSE(store->get_result("x-00000002", &damage));
+  EXPECT_EQ(damage, "");
 }
 
 TEST_P(JobStoreTest, LoadedInSeqOrderAndSurviveReopen) {
@@ -301,14 +305,21 @@ TEST_P(JobStoreTest, PutAgainReplaces) {
   v1::Result first;
   first.mutable_summary()->set_end_reason(v1::END_REASON_CANCELLED);
   const v1::Result second = paper_result();
-  for (const v1::Result* r : {static_cast<const v1::Result*>(&first), &second}) {
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_result("x-00000001", *r));
-    ASSERT_TRUE(tx.commit());
+  // Small over big and back (a SQLite store's row, then its file, then its row).
+  const v1::Result* const in_turn[] = {&first, &second, &first, &second};
+  for (const v1::Result* r : in_turn) {
+    {
+      JobStore::Transaction tx(*store);
+      ASSERT_TRUE(tx.put_result("x-00000001", *r));
+      ASSERT_TRUE(tx.commit());
+    }
+    const auto got = store->get_result("x-00000001");
+    ASSERT_TRUE(got.has_value());
+    EXPECT_EQ(got->SerializeAsString(), r->SerializeAsString());
+    const auto sizes = store->load_result_sizes();
+    ASSERT_EQ(sizes.size(), 1u);
+    EXPECT_EQ(sizes.at("x-00000001"), r->ByteSizeLong());
   }
-  const auto got = store->get_result("x-00000001");
-  ASSERT_TRUE(got.has_value());
-  EXPECT_EQ(got->SerializeAsString(), second.SerializeAsString());
 }
 
 TEST_P(JobStoreTest, RoundTripInInsertionOrderAndReplace) {

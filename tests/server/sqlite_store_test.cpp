@@ -21,6 +21,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <set>
 #include <string>
 #include <thread>
@@ -148,10 +149,18 @@ void write_watching_the_wal(JobStore& store, const std::string& path, int first,
   }
 }
 
+// Every result a row of the database, however big: what the WAL's tests
+// write through it.
+SqliteStore::Options inline_results() {
+  SqliteStore::Options options;
+  options.result_file_bytes = SIZE_MAX;
+  return options;
+}
+
 // Checkpoints at the bound alone (the background thread kept off): from 1
 // MiB, bounded at 2 MiB.
-SqliteStore::WalOptions bound_only() {
-  SqliteStore::WalOptions wal;
+SqliteStore::Options bound_only() {
+  SqliteStore::Options wal = inline_results();
   wal.checkpoint_bytes = 1 << 20;
   wal.wal_limit_bytes = 2 << 20;
   wal.background = false;
@@ -182,7 +191,7 @@ class WalAtPageSize : public ::testing::TestWithParam<int> {
 TEST_P(WalAtPageSize, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibytes) {
   const std::string& path = path_;
   std::string error;
-  auto store = SqliteStore::open(path, error);
+  auto store = SqliteStore::open(path, error, inline_results());
   ASSERT_NE(store, nullptr) << error;
   ASSERT_EQ(page_size_of(path), page());
   ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 5));
@@ -383,10 +392,11 @@ TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
 TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
   TempDir tmp;
   const std::string path = tmp.file("jobs.db");
-  auto store = open_ok(path);
-  ASSERT_NE(store, nullptr);
+  std::string error;
+  std::unique_ptr<JobStore> store = SqliteStore::open(path, error, inline_results());
+  ASSERT_NE(store, nullptr) << error;
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
-  const v1::Result big = paper_result();  // ~0.3 MB with every sample
+  const v1::Result big = paper_result();  // ~0.3 MB with every sample, in the WAL
 
   rlimit saved{};
   ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
@@ -435,6 +445,266 @@ TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
     EXPECT_FALSE(present.count("f-" + std::to_string(2 * i))) << "half of a refused transaction persisted: " << i;
     EXPECT_FALSE(present.count("f-" + std::to_string(2 * i + 1))) << "half of a refused transaction persisted: " << i;
   }
+}
+
+// ---------------------------------------------------------------- result files
+
+// The result files of the store at `path`, by name.
+std::set<std::string> result_files(const std::string& path) {
+  std::set<std::string> names;
+  std::error_code ec;
+  for (fs::directory_iterator it(path + ".results", ec), end; !ec && it != end; it.increment(ec))
+    names.insert(it->path().filename().string());
+  return names;
+}
+
+std::int64_t count_rows(const std::string& path, const std::string& table) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  sqlite3_stmt* q = nullptr;
+  std::int64_t n = -1;
+  if (sqlite3_prepare_v2(db, ("SELECT count(*) FROM " + table).c_str(), -1, &q, nullptr) == SQLITE_OK &&
+      sqlite3_step(q) == SQLITE_ROW)
+    n = sqlite3_column_int64(q, 0);
+  sqlite3_finalize(q);
+  sqlite3_close(db);
+  return n;
+}
+
+void put_result_now(JobStore& store, const std::string& id, const v1::Result& r) {
+  JobStore::Transaction tx(store);
+  ASSERT_TRUE(tx.put_result(id, r)) << store.last_error();
+  ASSERT_TRUE(tx.commit()) << store.last_error();
+}
+
+v1::Result summary_only() {
+  v1::Result small;
+  *small.mutable_summary() = full_result().summary();
+  return small;
+}
+
+// A result with every sample is a file of its own in PATH.results/, written
+// once; a summary stays a row (no file per job). Both read back the same,
+// also after the store is opened again.
+TEST(JobStoreResultFiles, ABigResultIsAFileBesideTheDatabaseASummaryARow) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  {
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-2", summary_only()));
+  }
+  const std::set<std::string> files = result_files(path);
+  ASSERT_EQ(files.size(), 1u);
+  EXPECT_EQ(files.begin()->rfind("x-1.", 0), 0u) << *files.begin();
+  EXPECT_EQ(fs::file_size(path + ".results/" + *files.begin()), full_result().ByteSizeLong());
+  EXPECT_EQ(count_rows(path, "result_files"), 1);
+  EXPECT_EQ(count_rows(path, "results"), 1);
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
+  EXPECT_EQ(store->get_result("x-2")->SerializeAsString(), summary_only().SerializeAsString());
+}
+
+// A file leaves only with the commit of the transaction that replaced or
+// deleted its result; a transaction rolled back leaves no file of its own.
+TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionCommits) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, make_job("x-1", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.commit());
+  }
+  const std::set<std::string> first = result_files(path);
+  ASSERT_EQ(first.size(), 1u);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    EXPECT_EQ(result_files(path).size(), 2u) << "the replacement is written before the commit";
+    ASSERT_TRUE(tx.commit());
+  }
+  const std::set<std::string> second = result_files(path);
+  ASSERT_EQ(second.size(), 1u);
+  EXPECT_NE(*second.begin(), *first.begin()) << "a replacement is a new file";
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.delete_job("x-1"));
+  }  // rolled back
+  EXPECT_EQ(result_files(path), second) << "a rolled-back transaction left or removed a file";
+  ASSERT_TRUE(store->get_result("x-1").has_value());
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_result("x-1", summary_only()));  // the file's row gives way to a row of its own
+    ASSERT_TRUE(tx.commit());
+  }
+  EXPECT_TRUE(result_files(path).empty());
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), summary_only().SerializeAsString());
+  ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.delete_job("x-1"));
+    EXPECT_EQ(result_files(path).size(), 1u) << "removed before the commit";
+    ASSERT_TRUE(tx.commit());
+  }
+  EXPECT_TRUE(result_files(path).empty());
+  EXPECT_FALSE(store->get_result("x-1").has_value());
+  EXPECT_TRUE(store->load_result_sizes().empty());
+}
+
+// A result whose file is missing, cut short or altered is damaged, never an
+// absent result nor a wrong one, and the damage names the file.
+TEST(JobStoreResultFiles, AMissingShortOrAlteredFileIsDamageNamingTheFile) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  for (const char* id : {"x-1", "x-2", "x-3", "x-4"}) ASSERT_NO_FATAL_FAILURE(put_result_now(*store, id, full_result()));
+  std::map<std::string, std::string> file_of;
+  for (const std::string& name : result_files(path)) file_of[name.substr(0, 3)] = path + ".results/" + name;
+  ASSERT_EQ(file_of.size(), 4u);
+  fs::remove(file_of["x-1"]);
+  fs::resize_file(file_of["x-2"], 1000);
+  {
+    std::FILE* f = std::fopen(file_of["x-3"].c_str(), "r+b");
+    ASSERT_NE(f, nullptr);
+    std::fseek(f, 100000, SEEK_SET);
+    const int c = std::fgetc(f);
+    std::fseek(f, 100000, SEEK_SET);
+    std::fputc(c ^ 0x10, f);
+    std::fclose(f);
+  }
+  const std::pair<const char*, const char*> expected[] = {
+      {"x-1", " is missing"}, {"x-2", " is 1000 bytes, not "}, {"x-3", " does not have the bytes that were written"}};
+  for (const auto& [id, words] : expected) {
+    std::string damage;
+    EXPECT_FALSE(store->get_result(id, &damage).has_value()) << id;
+    EXPECT_NE(damage.find("its file " + file_of[id] + words), std::string::npos) << id << ": " << damage;
+  }
+  std::string damage = "unset";
+  EXPECT_TRUE(store->get_result("x-4", &damage).has_value());
+  EXPECT_EQ(damage, "");
+}
+
+// A crash between a file's write and its commit, or between a commit and
+// the removal it allowed, leaves a file that no row names: the next open
+// removes it, and nothing else of the folder.
+TEST(JobStoreResultFiles, FilesNoRowNamesAreRemovedAtOpen) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  {
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+  }
+  const std::set<std::string> named = result_files(path);
+  ASSERT_EQ(named.size(), 1u);
+  for (const char* stray : {"x-2.17.result", "notes.txt"}) {
+    std::FILE* f = std::fopen((path + ".results/" + stray).c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::fputs("left behind", f);
+    std::fclose(f);
+  }
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  std::set<std::string> expected = named;
+  expected.insert("notes.txt");
+  EXPECT_EQ(result_files(path), expected);
+  EXPECT_TRUE(store->get_result("x-1").has_value());
+}
+
+// A result file that cannot be made fails its transaction, naming the
+// file and the reason, and the transaction's other writes do not persist.
+TEST(JobStoreResultFiles, AFileThatCannotBeWrittenFailsItsTransactionNamingIt) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  fs::remove(path + ".results");
+  { std::FILE* f = std::fopen((path + ".results").c_str(), "wb"); ASSERT_NE(f, nullptr); std::fclose(f); }
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, make_job("x-1", v1::JOB_STATE_SUCCEEDED), &sc));
+    EXPECT_FALSE(tx.put_result("x-1", full_result()));
+    EXPECT_FALSE(tx.commit());
+  }
+  EXPECT_NE(store->last_error().find("cannot create the result file " + path + ".results/x-1."), std::string::npos)
+      << store->last_error();
+  EXPECT_NE(store->last_error().find("Not a directory"), std::string::npos) << store->last_error();
+  EXPECT_TRUE(store->load_jobs().empty()) << "half of a failed transaction persisted";
+  // A summary is still a row: the store goes on taking what it can.
+  ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-2", summary_only()));
+}
+
+TEST(JobStoreResultFiles, AFileWhereTheResultFolderGoesIsRefusedAtOpenNamingIt) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  { std::FILE* f = std::fopen((path + ".results").c_str(), "wb"); ASSERT_NE(f, nullptr); std::fclose(f); }
+  std::string error;
+  EXPECT_EQ(JobStore::open(path, error), nullptr);
+  EXPECT_NE(error.find("cannot create the store's result folder " + path + ".results"), std::string::npos) << error;
+}
+
+TEST(JobStoreResultFiles, AResultFolderThatCannotBeWrittenIsRefusedAtOpen) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  ASSERT_NE(open_ok(path), nullptr);
+  // Root writes anywhere: the check runs as an unprivileged user, in a child.
+  ASSERT_EQ(chmod(tmp.path().c_str(), 0777), 0);
+  for (const std::string& f : {path, path + "-wal", path + "-shm", path + ".lock"}) chmod(f.c_str(), 0666);
+  ASSERT_EQ(chmod((path + ".results").c_str(), 0555), 0);
+  const pid_t child = fork();
+  if (child == 0) {
+    if (geteuid() == 0 && (setgid(65534) != 0 || setuid(65534) != 0)) _exit(3);
+    std::string error;
+    auto store = JobStore::open(path, error);
+    const bool named = error.find("the store's result folder " + path + ".results cannot be written") != std::string::npos;
+    _exit(store == nullptr && named ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "a store whose result folder is read-only was opened, or the error did not name it";
+}
+
+// A store made before result files keeps its big results as rows: they read
+// back, and a result put again becomes a file, its row gone.
+TEST(JobStoreResultFiles, AnOlderStoresResultRowsReadBackAndGiveWayToFiles) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  {
+    std::string error;
+    auto before = SqliteStore::open(path, error, inline_results());
+    ASSERT_NE(before, nullptr) << error;
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*before, "x-1", full_result()));
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*before, "x-2", full_result()));
+  }
+  EXPECT_TRUE(result_files(path).empty());
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
+  ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-2", full_result()));
+  EXPECT_EQ(result_files(path).size(), 1u);
+  EXPECT_EQ(count_rows(path, "results"), 1);
+  EXPECT_EQ(store->get_result("x-2")->SerializeAsString(), full_result().SerializeAsString());
+  const auto sizes = store->load_result_sizes();
+  EXPECT_EQ(sizes.size(), 2u);
+}
+
+// A memory store has no folder: its results, however big, are rows.
+TEST(JobStoreResultFiles, AMemoryStoreKeepsEveryResultInTheDatabase) {
+  auto store = open_ok(":memory:");
+  ASSERT_NE(store, nullptr);
+  ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
+  EXPECT_FALSE(fs::exists(":memory:.results"));
 }
 
 }  // namespace

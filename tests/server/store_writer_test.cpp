@@ -73,7 +73,7 @@ class RecordingStore final : public JobStore {
   std::vector<StoredJob> load_jobs() override { return {}; }
   std::vector<v1::Sweep> load_sweeps() override { return {}; }
   std::map<std::string, std::size_t> load_result_sizes() override { return {}; }
-  std::optional<v1::Result> get_result(const std::string&, bool*) override { return std::nullopt; }
+  std::optional<v1::Result> get_result(const std::string&, std::string*) override { return std::nullopt; }
   std::optional<v1::Scenario> get_scenario(const std::string&) override { return std::nullopt; }
 
   void release() {
