@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <system_error>
@@ -26,6 +27,17 @@ std::uint64_t le64(const char* p) {
 }
 
 std::string os_error(int err) { return std::strerror(err); }
+
+// One step of a lane: the word in, a multiplication by an odd constant and
+// a shift of the high bits down, each a bijection, so that a lane's state
+// differs from the step of a changed word on. The shift keeps a difference
+// in the top bit from staying there, the same at every position.
+std::uint64_t lane_step(std::uint64_t h, std::uint64_t w) {
+  h = (h ^ w) * 0x9E3779B97F4A7C15u;
+  return h ^ (h >> 29);
+}
+
+constexpr const char* kStoreIdFile = ".store-id";
 
 // Writes all of `bytes` to `fd`; errno on failure.
 bool write_all(int fd, std::string_view bytes) {
@@ -49,15 +61,6 @@ bool write_all(int fd, std::string_view bytes) {
 
 }  // namespace
 
-// One step of a lane: the word in, a multiplication by an odd constant and
-// a shift of the high bits down, each a bijection, so that a lane's state
-// differs from the step of a changed word on. The shift keeps a difference
-// in the top bit from staying there, the same at every position.
-std::uint64_t lane_step(std::uint64_t h, std::uint64_t w) {
-  h = (h ^ w) * 0x9E3779B97F4A7C15u;
-  return h ^ (h >> 29);
-}
-
 std::uint64_t content_checksum(std::string_view bytes) {
   constexpr int kLanes = 4;  // independent chains, for the multiplier's latency
   constexpr std::size_t kBlock = kLanes * sizeof(std::uint64_t);
@@ -67,7 +70,7 @@ std::uint64_t content_checksum(std::string_view bytes) {
   for (; i + kBlock <= bytes.size(); i += kBlock)
     for (int k = 0; k < kLanes; ++k) h[k] = lane_step(h[k], le64(p + i + k * sizeof(std::uint64_t)));
   char tail[kBlock] = {};
-  std::memcpy(tail, p + i, bytes.size() - i);
+  if (bytes.size() > i) std::memcpy(tail, p + i, bytes.size() - i);
   for (int k = 0; k < kLanes; ++k) h[k] = lane_step(h[k], le64(tail + k * sizeof(std::uint64_t)));
   // The lanes and the length (the tail's zeros are no bytes) into one.
   std::uint64_t out = lane_step(0xCBF29CE484222325u, static_cast<std::uint64_t>(bytes.size()));
@@ -151,7 +154,12 @@ std::optional<std::string> ResultFiles::read(const std::string& name, std::uint6
     return std::nullopt;
   }
   struct stat st {};
-  if (fstat(fd, &st) != 0 || static_cast<std::uint64_t>(st.st_size) != size) {
+  if (fstat(fd, &st) != 0) {
+    problem = "its file " + file + " cannot be examined: " + os_error(errno);
+    ::close(fd);
+    return std::nullopt;
+  }
+  if (static_cast<std::uint64_t>(st.st_size) != size) {
     problem = "its file " + file + " is " + std::to_string(static_cast<long long>(st.st_size)) + " bytes, not " +
               std::to_string(size);
     ::close(fd);
@@ -159,18 +167,17 @@ std::optional<std::string> ResultFiles::read(const std::string& name, std::uint6
   }
   std::string bytes(static_cast<std::size_t>(size), '\0');
   std::size_t got = 0;
-  errno = 0;
+  int read_errno = 0;  // 0: the file ended early
   while (got < bytes.size()) {
     const ssize_t n = ::read(fd, bytes.data() + got, bytes.size() - got);
     if (n < 0 && errno == EINTR) continue;
+    if (n < 0) read_errno = errno;
     if (n <= 0) break;
     got += static_cast<std::size_t>(n);
   }
-  const int read_errno = errno;
   ::close(fd);
   if (got != bytes.size()) {
-    problem = "its file " + file + " cannot be read: " +
-              (got < bytes.size() && read_errno != 0 ? os_error(read_errno) : std::string("it ended early"));
+    problem = "its file " + file + " cannot be read: " + (read_errno != 0 ? os_error(read_errno) : "it ended early");
     return std::nullopt;
   }
   if (content_checksum(bytes) != checksum) {
@@ -178,6 +185,49 @@ std::optional<std::string> ResultFiles::read(const std::string& name, std::uint6
     return std::nullopt;
   }
   return bytes;
+}
+
+bool ResultFiles::belongs_to(const std::string& store_id, std::string& error) {
+  const std::string id_file = path(kStoreIdFile);
+  if (std::FILE* f = std::fopen(id_file.c_str(), "rb")) {
+    char buf[64] = {};
+    const std::size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+    std::fclose(f);
+    std::string owner(buf, n);
+    while (!owner.empty() && (owner.back() == '\n' || owner.back() == ' ')) owner.pop_back();
+    if (owner == store_id) return true;
+    error = "the result folder " + dir_ + " is the store " + (owner.empty() ? "(unnamed)" : owner) +
+            "'s, not this one's (" + store_id + "; " + id_file +
+            "): a database and its result folder move together; put back the folder of this database, "
+            "or move both away to start with an empty store";
+    return false;
+  }
+  if (errno != ENOENT) {
+    error = "cannot read " + id_file + ": " + os_error(errno);
+    return false;
+  }
+  std::error_code ec;
+  for (std::filesystem::directory_iterator it(dir_, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() > kSuffix.size() && name.compare(name.size() - kSuffix.size(), kSuffix.size(), kSuffix) == 0) {
+      error = "the result folder " + dir_ + " holds result files but does not say whose (no " + id_file +
+              "): move it away, or put back the folder of this database";
+      return false;
+    }
+  }
+  const std::string content = store_id + "\n";
+  const int fd = ::open(id_file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    error = "cannot create " + id_file + ": " + os_error(errno);
+    return false;
+  }
+  const bool written = write_all(fd, content);
+  const int write_errno = errno;
+  const bool closed = ::close(fd) == 0;
+  if (written && closed) return true;
+  error = "cannot write " + id_file + ": " + os_error(written ? errno : write_errno);
+  ::unlink(id_file.c_str());
+  return false;
 }
 
 void ResultFiles::remove(const std::string& name) const {

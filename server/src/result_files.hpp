@@ -36,6 +36,13 @@ class ResultFiles {
   static bool prepare(const std::string& dir, std::string& error);
   explicit ResultFiles(std::string dir);
   const std::string& dir() const { return dir_; }
+
+  // Whether the folder is the store `store_id`'s: its file .store-id says
+  // so, or (a new folder) it has no result file yet and now says so. A
+  // folder of another store (a database moved away or restored without
+  // its folder) is refused: the sweep would remove that store's results.
+  // False with `error`, naming the folder and both stores, if not.
+  bool belongs_to(const std::string& store_id, std::string& error);
   std::string path(const std::string& name) const { return dir_ + "/" + name; }
 
   // Writes `bytes` into a file that did not exist (O_EXCL), named after the

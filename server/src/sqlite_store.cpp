@@ -150,7 +150,8 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     const std::string verdict = rc == SQLITE_ROW ? check.text(0) : store->sqlite_error();
     if (verdict != "ok") {
       error = "the store " + path + " is damaged (PRAGMA quick_check: " + verdict.substr(0, 300) +
-              "); restore it from a backup, or move it away to start with an empty store";
+              "); restore it from a backup, or move it away with its result folder " + path +
+              ".results to start with an empty store";
       return nullptr;
     }
   }
@@ -202,15 +203,83 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     const std::string folder = path + ".results";
     if (!ResultFiles::prepare(folder, error)) return nullptr;
     store->files_ = std::make_unique<ResultFiles>(folder);
-    std::unordered_set<std::string> named;
-    Statement files(store->db_, "SELECT file FROM result_files");
-    while (files.ok() && files.step() == SQLITE_ROW) named.insert(files.text(0));
-    store->files_->sweep(named);
+    if (!store->files_->belongs_to(store->server_id_, error)) return nullptr;
   }
-  Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
-  if (max.ok() && max.step() == SQLITE_ROW) store->note_seq(max.integer(0));
+  {
+    // Finalized before the checkpoint below, which its read would hold off
+    // (SQLITE_LOCKED: a WAL left by a crash stayed until the next commits'
+    // checkpoints, before 2026-12-24).
+    Statement max(store->db_, "SELECT COALESCE(MAX(seq), 0) FROM jobs");
+    if (max.ok() && max.step() == SQLITE_ROW) store->note_seq(max.integer(0));
+  }
   if (path != ":memory:" && !store->start_checkpointer(error)) return nullptr;
+  if (store->files_) store->sweep_result_files();
   return store;
+}
+
+// The files no row names (a crash between a file's write and its commit,
+// or between a commit and the removal it allowed), removed only from a
+// state on disk (the WAL a crash left behind checkpointed at open) and a
+// complete list of the rows: never on a list that failed midway.
+void SqliteStore::sweep_result_files() {
+  if (!opened_durable_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::unordered_set<std::string> named;
+  Statement files(db_, "SELECT file FROM result_files");
+  int rc = files.ok() ? files.step() : SQLITE_ERROR;
+  for (; rc == SQLITE_ROW; rc = files.step()) named.insert(files.text(0));
+  if (rc == SQLITE_DONE) swept_files_ = files_->sweep(named);
+}
+
+void SqliteStore::defer_removals(std::vector<std::string>& names) {
+  if (names.empty()) return;
+  bool ask = false;
+  {
+    std::lock_guard<std::mutex> lock(removals_mu_);
+    for (std::string& name : names) removals_.push_back(std::move(name));
+    ask = removals_.size() >= kRemovalsPerCheckpoint;
+  }
+  names.clear();
+  if (ask && checkpoint_db_ != nullptr) {
+    {
+      std::lock_guard<std::mutex> lock(checkpoint_mu_);
+      checkpoint_due_ = true;
+    }
+    checkpoint_cv_.notify_one();
+  }
+}
+
+std::vector<std::string> SqliteStore::take_removals() {
+  std::lock_guard<std::mutex> lock(removals_mu_);
+  std::vector<std::string> taken;
+  taken.swap(removals_);
+  return taken;
+}
+
+void SqliteStore::finish_removals(std::vector<std::string>& taken, bool durable) {
+  if (durable) {
+    for (const std::string& name : taken) files_->remove(name);
+    return;
+  }
+  std::lock_guard<std::mutex> lock(removals_mu_);
+  for (std::string& name : taken) removals_.push_back(std::move(name));
+}
+
+std::size_t SqliteStore::pending_removals() {
+  std::lock_guard<std::mutex> lock(removals_mu_);
+  return removals_.size();
+}
+
+bool SqliteStore::checkpoint() {
+  if (!files_) return true;
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::lock_guard<std::mutex> running(checkpointing_);
+  std::vector<std::string> taken = take_removals();
+  int log = 0, done = 0;
+  const bool complete =
+      sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK && done == log;
+  finish_removals(taken, complete);
+  return complete;
 }
 
 // The WAL's checkpoints. SQLite's own (wal_autocheckpoint) run in the commit
@@ -239,8 +308,9 @@ bool SqliteStore::start_checkpointer(std::string& error) {
   bound_at_ = wal_limit_pages_;
   // A WAL left behind (a crash) is checkpointed now, and counted.
   int log = 0, done = 0;
-  if (sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done) == SQLITE_OK && log > 0)
-    wal_frames_ = log;
+  const int rc = sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+  if (rc == SQLITE_OK && log > 0) wal_frames_ = log;
+  opened_durable_ = rc == SQLITE_OK && done == log;
   // After a restart the WAL file is cut back to the bound (it keeps its
   // size otherwise, and is written over from its beginning).
   if (!exec(("PRAGMA journal_size_limit=" + std::to_string(wal_limit_pages_ * page_size)).c_str())) {
@@ -293,8 +363,12 @@ void SqliteStore::checkpoint_loop() {
     // over the size asks again, and the bound holds either way.
     {
       std::lock_guard<std::mutex> running(checkpointing_);
+      // Removals asked for before this pass began: their commits are in the
+      // WAL it syncs, when it copies all of it.
+      std::vector<std::string> removals = take_removals();
       int log = 0, done = 0;
       const int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, "main", SQLITE_CHECKPOINT_PASSIVE, &log, &done);
+      finish_removals(removals, rc == SQLITE_OK && done == log);
       if (rc == SQLITE_OK) {
         // `done` counts every frame checkpointed since the WAL started, this
         // pass's and the earlier ones'.
@@ -321,10 +395,12 @@ void SqliteStore::bound_wal() {
   // what it can, and is tried again only once the WAL has grown by another
   // checkpoint's worth, not at every commit.
   std::lock_guard<std::mutex> running(checkpointing_);
+  std::vector<std::string> removals = take_removals();
   sqlite3_busy_timeout(db_, 0);
   int log = 0, done = 0;
   const int rc = sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_RESTART, &log, &done);
   sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+  finish_removals(removals, rc == SQLITE_OK);
   if (rc == SQLITE_OK) {
     wal_frames_ = 0;
     bound_at_ = wal_limit_pages_;
@@ -445,7 +521,7 @@ std::vector<v1::Sweep> SqliteStore::load_sweeps() {
 
 std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, std::string* damage) {
   if (damage) damage->clear();
-  std::string bytes;
+  std::string bytes, from = "its row";
   {
     // The file is read under the lock too: retention cannot remove it midway.
     std::lock_guard<std::mutex> lock(mutex_);
@@ -462,6 +538,7 @@ std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, std
         return std::nullopt;
       }
       bytes = std::move(*read);
+      from = "its file " + files_->path(f.text(0));
     } else {
       Statement q(prepared("SELECT result FROM results WHERE job_id = ?1"));
       q.bind(1, job_id);
@@ -471,7 +548,7 @@ std::optional<v1::Result> SqliteStore::get_result(const std::string& job_id, std
   }
   v1::Result r;
   if (!r.ParseFromString(bytes)) {
-    if (damage) *damage = "its row does not parse";
+    if (damage) *damage = from + " does not parse";
     return std::nullopt;
   }
   return r;
@@ -639,11 +716,22 @@ bool SqliteStore::SqliteBatch::put_sweep(const v1::Sweep& sweep) {
 bool SqliteStore::SqliteBatch::commit() {
   if (!open_) return false;
   open_ = false;
-  if (!failed_ && store_.exec("COMMIT")) {
+  if (failed_) {
+    if (sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
+    return false;
+  }
+  if (store_.exec("COMMIT")) {
     written_.clear();
-    for (const std::string& name : obsolete_) store_.files_->remove(name);
+    // Not yet: at synchronous=NORMAL this commit reaches the disk with the
+    // next checkpoint, and a power cut before it would bring back rows that
+    // name these files.
+    store_.defer_removals(obsolete_);
     return true;
   }
+  // A COMMIT that failed may still have reached the WAL whole (a failure
+  // after its frames were written), and the next open would find the
+  // transaction: its files stay, for that open's sweep to keep or remove.
+  written_.clear();
   if (sqlite3_get_autocommit(store_.db_) == 0) store_.exec("ROLLBACK");
   return false;
 }

@@ -17,6 +17,7 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
+#include <vector>
 
 #include "job_store.hpp"
 #include "result_files.hpp"
@@ -69,6 +70,22 @@ class SqliteStore final : public JobStore {
   std::uint64_t bound_checkpoints() const { return bound_checkpoints_.load(); }
   std::uint64_t failed_checkpoints() const { return failed_checkpoints_.load(); }
 
+  // Result files whose rows a committed transaction replaced or deleted are
+  // removed only after a checkpoint that copied the whole WAL (so synced
+  // it): at synchronous=NORMAL a commit reaches the disk with the next
+  // checkpoint, and a power cut before it would bring back rows naming
+  // them. From kRemovalsPerCheckpoint waiting on, a commit asks the
+  // checkpointer for a pass (retention's deletions would otherwise wait
+  // for 4 MiB of WAL, holding their disk space). What is still waiting at
+  // close is removed by the next open's sweep.
+  static constexpr std::size_t kRemovalsPerCheckpoint = 32;
+  std::size_t pending_removals();
+  // A PASSIVE checkpoint now, on the store's connection, with the removals
+  // it makes safe; true if it copied the whole WAL (tests, tools).
+  bool checkpoint();
+  // Files the open removed because no row named them.
+  std::size_t swept_files() const { return swept_files_; }
+
   std::string describe() const override { return "SQLite " + path_; }
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
@@ -95,6 +112,13 @@ class SqliteStore final : public JobStore {
   static int on_commit(void* self, sqlite3* db, const char* name, int frames);
   // Before a transaction (mutex_ held): the bound's checkpoint, if due.
   void bound_wal();
+  // The result files of the open: see swept_files().
+  void sweep_result_files();
+  // The deferred removals (see kRemovalsPerCheckpoint): queued by a commit,
+  // taken by a checkpoint before it starts, done or put back after it.
+  void defer_removals(std::vector<std::string>& names);
+  std::vector<std::string> take_removals();
+  void finish_removals(std::vector<std::string>& taken, bool durable);
 
   std::string path_;
   sqlite3* db_ = nullptr;
@@ -104,6 +128,10 @@ class SqliteStore final : public JobStore {
 
   Options options_;
   std::unique_ptr<ResultFiles> files_;  // nullptr for :memory:
+  bool opened_durable_ = false;         // the open's checkpoint copied the whole WAL
+  std::size_t swept_files_ = 0;
+  std::mutex removals_mu_;               // after mutex_ and checkpointing_, never before
+  std::vector<std::string> removals_;   // removals_mu_
   std::int64_t checkpoint_pages_ = 0, wal_limit_pages_ = 0;  // 0: no checkpointer (:memory:)
   std::int64_t wal_frames_ = 0;  // in the WAL after the last commit (mutex_)
   std::int64_t bound_at_ = 0;    // the bound's next checkpoint at this many (mutex_)

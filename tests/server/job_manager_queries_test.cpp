@@ -312,7 +312,8 @@ TEST(JobManagerResults, AResultWhoseFileIsGoneIsDataLossNamingTheFile) {
   ASSERT_EQ(r.use_count(), 1) << "read from the store";
   r.reset();
   std::vector<std::string> files;
-  for (const auto& e : std::filesystem::directory_iterator(path + ".results")) files.push_back(e.path().string());
+  for (const auto& e : std::filesystem::directory_iterator(path + ".results"))
+    if (e.path().extension() == ".result") files.push_back(e.path().string());
   ASSERT_EQ(files.size(), 1u);
   std::filesystem::remove(files[0]);
   const Status st = m.result(job.job_id(), r);

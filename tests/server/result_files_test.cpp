@@ -6,6 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <random>
@@ -39,7 +42,7 @@ TEST(ContentChecksum, EveryFlippedBitAndEveryCutChangesIt) {
   EXPECT_EQ(content_checksum(bytes), whole);
   std::set<std::uint64_t> seen{whole};
   for (std::size_t i = 0; i < bytes.size(); ++i) {
-    for (int bit : {0, 7}) {
+    for (int bit = 0; bit < 8; ++bit) {
       std::string changed = bytes;
       changed[i] = static_cast<char>(changed[i] ^ (1 << bit));
       EXPECT_TRUE(seen.insert(content_checksum(changed)).second) << "byte " << i << " bit " << bit;
@@ -132,6 +135,50 @@ TEST(ResultFiles, AFailedWriteNamesTheFileAndLeavesNothing) {
   EXPECT_EQ(error.rfind("cannot create the result file " + dir + "/x-1.", 0), 0u) << error;
   EXPECT_NE(error.find("No such file or directory"), std::string::npos) << error;
   EXPECT_FALSE(fs::exists(dir));
+}
+
+// A write that stops midway (the process's file size limit, as a full disk
+// would) names the file and the reason, and leaves no part of it.
+TEST(ResultFiles, AWriteCutShortLeavesNoPartOfTheFile) {
+  TempDir tmp;
+  const std::string dir = tmp.file("r");
+  std::string error, name;
+  ASSERT_TRUE(ResultFiles::prepare(dir, error)) << error;
+  ResultFiles files(dir);
+  rlimit saved{};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
+  const auto previous = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit capped = saved;
+  capped.rlim_cur = 100000;
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &capped), 0);
+  const bool written = files.write("x-1", random_bytes(300000, 5), name, error);
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &saved), 0);
+  std::signal(SIGXFSZ, previous);
+  EXPECT_FALSE(written);
+  EXPECT_EQ(error.rfind("cannot write the result file " + dir + "/x-1.", 0), 0u) << error;
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  EXPECT_TRUE(names_in(dir).empty());
+}
+
+TEST(ResultFiles, BelongsToOneStore) {
+  TempDir tmp;
+  const std::string dir = tmp.file("r");
+  std::string error, name;
+  ASSERT_TRUE(ResultFiles::prepare(dir, error)) << error;
+  ResultFiles files(dir);
+  ASSERT_TRUE(files.belongs_to("abc123", error)) << error;
+  EXPECT_EQ(names_in(dir), (std::set<std::string>{".store-id"}));
+  EXPECT_TRUE(files.belongs_to("abc123", error)) << error;
+  EXPECT_FALSE(files.belongs_to("def456", error));
+  EXPECT_NE(error.find("the result folder " + dir + " is the store abc123's, not this one's (def456"),
+            std::string::npos)
+      << error;
+  TempDir other;
+  ASSERT_TRUE(ResultFiles::prepare(other.file("r"), error)) << error;
+  ResultFiles unowned(other.file("r"));
+  ASSERT_TRUE(unowned.write("x-1", "bytes", name, error)) << error;
+  EXPECT_FALSE(unowned.belongs_to("abc123", error));
+  EXPECT_NE(error.find("holds result files but does not say whose"), std::string::npos) << error;
 }
 
 TEST(ResultFiles, RemoveAndSweepTouchOnlyResultFiles) {

@@ -449,12 +449,12 @@ TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
 
 // ---------------------------------------------------------------- result files
 
-// The result files of the store at `path`, by name.
+// The result files (*.result) of the store at `path`, by name.
 std::set<std::string> result_files(const std::string& path) {
   std::set<std::string> names;
   std::error_code ec;
   for (fs::directory_iterator it(path + ".results", ec), end; !ec && it != end; it.increment(ec))
-    names.insert(it->path().filename().string());
+    if (it->path().extension() == ".result") names.insert(it->path().filename().string());
   return names;
 }
 
@@ -492,8 +492,12 @@ TEST(JobStoreResultFiles, ABigResultIsAFileBesideTheDatabaseASummaryARow) {
   {
     auto store = open_ok(path);
     ASSERT_NE(store, nullptr);
+    const std::uintmax_t wal_at_open = size_or_zero(path + "-wal");
     ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
     ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-2", summary_only()));
+    // Written once: the WAL got the rows, not the result (as a row it
+    // would hold the result's bytes and more).
+    EXPECT_LT(size_or_zero(path + "-wal") - wal_at_open, full_result().ByteSizeLong());
   }
   const std::set<std::string> files = result_files(path);
   ASSERT_EQ(files.size(), 1u);
@@ -507,13 +511,15 @@ TEST(JobStoreResultFiles, ABigResultIsAFileBesideTheDatabaseASummaryARow) {
   EXPECT_EQ(store->get_result("x-2")->SerializeAsString(), summary_only().SerializeAsString());
 }
 
-// A file leaves only with the commit of the transaction that replaced or
-// deleted its result; a transaction rolled back leaves no file of its own.
-TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionCommits) {
+// A file leaves only after the commit of the transaction that replaced or
+// deleted its result has reached the disk (a checkpoint that copied the
+// whole WAL); a transaction rolled back leaves no file of its own.
+TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionIsOnDisk) {
   TempDir tmp;
   const std::string path = tmp.file("jobs.db");
-  auto store = open_ok(path);
-  ASSERT_NE(store, nullptr);
+  std::string error;
+  auto store = SqliteStore::open(path, error);
+  ASSERT_NE(store, nullptr) << error;
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   {
     JobStore::Transaction tx(*store);
@@ -529,6 +535,10 @@ TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionCommits)
     EXPECT_EQ(result_files(path).size(), 2u) << "the replacement is written before the commit";
     ASSERT_TRUE(tx.commit());
   }
+  EXPECT_EQ(result_files(path).size(), 2u) << "removed before its removal's commit was on disk";
+  EXPECT_EQ(store->pending_removals(), 1u);
+  ASSERT_TRUE(store->checkpoint());
+  EXPECT_EQ(store->pending_removals(), 0u);
   const std::set<std::string> second = result_files(path);
   ASSERT_EQ(second.size(), 1u);
   EXPECT_NE(*second.begin(), *first.begin()) << "a replacement is a new file";
@@ -537,25 +547,110 @@ TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionCommits)
     ASSERT_TRUE(tx.put_result("x-1", full_result()));
     ASSERT_TRUE(tx.delete_job("x-1"));
   }  // rolled back
+  ASSERT_TRUE(store->checkpoint());
   EXPECT_EQ(result_files(path), second) << "a rolled-back transaction left or removed a file";
   ASSERT_TRUE(store->get_result("x-1").has_value());
   {
+    // Twice in one transaction, then a summary in the file's place.
     JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_result("x-1", summary_only()));  // the file's row gives way to a row of its own
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.put_result("x-1", summary_only()));
     ASSERT_TRUE(tx.commit());
   }
+  ASSERT_TRUE(store->checkpoint());
   EXPECT_TRUE(result_files(path).empty());
   EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), summary_only().SerializeAsString());
   ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
   {
     JobStore::Transaction tx(*store);
     ASSERT_TRUE(tx.delete_job("x-1"));
-    EXPECT_EQ(result_files(path).size(), 1u) << "removed before the commit";
     ASSERT_TRUE(tx.commit());
   }
-  EXPECT_TRUE(result_files(path).empty());
+  EXPECT_EQ(result_files(path).size(), 1u);
   EXPECT_FALSE(store->get_result("x-1").has_value());
   EXPECT_TRUE(store->load_result_sizes().empty());
+  ASSERT_TRUE(store->checkpoint());
+  EXPECT_TRUE(result_files(path).empty());
+}
+
+// A transaction that fails after it wrote a file removes that file, and
+// the result committed before stays whole.
+TEST(JobStoreResultFiles, ATransactionThatFailsAfterWritingAFileRemovesIt) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, make_job("x-1", v1::JOB_STATE_SUCCEEDED), &sc));
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.commit());
+  }
+  const std::set<std::string> committed = result_files(path);
+  {
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_result("x-1", full_result()));
+    ASSERT_TRUE(tx.put_result("x-2", full_result()));
+    EXPECT_EQ(result_files(path).size(), 3u);
+    EXPECT_FALSE(tx.put_job(2, make_job("x-1", v1::JOB_STATE_SUCCEEDED), &sc)) << "job_id is UNIQUE";
+    EXPECT_FALSE(tx.commit());
+  }
+  EXPECT_EQ(result_files(path), committed);
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
+  EXPECT_FALSE(store->get_result("x-2").has_value());
+}
+
+// Retention deletes many results at once: from kRemovalsPerCheckpoint on,
+// their commit asks the checkpointer for a pass, and their files go without
+// waiting for 4 MiB of WAL.
+TEST(JobStoreResultFiles, ManyRemovalsAskForACheckpointOfTheirOwn) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  std::string error;
+  auto store = SqliteStore::open(path, error);
+  ASSERT_NE(store, nullptr) << error;
+  const int n = static_cast<int>(SqliteStore::kRemovalsPerCheckpoint);
+  {
+    JobStore::Transaction tx(*store);
+    for (int i = 0; i < n; ++i) ASSERT_TRUE(tx.put_result("x-" + std::to_string(i), full_result()));
+    ASSERT_TRUE(tx.commit());
+  }
+  ASSERT_EQ(result_files(path).size(), static_cast<std::size_t>(n));
+  {
+    JobStore::Transaction tx(*store);
+    for (int i = 0; i < n; ++i) ASSERT_TRUE(tx.delete_job("x-" + std::to_string(i)));
+    ASSERT_TRUE(tx.commit());
+  }
+  // Behaviour, not speed: waited for as long as a loaded machine may need.
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (!result_files(path).empty() && std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_TRUE(result_files(path).empty());
+  EXPECT_EQ(store->pending_removals(), 0u);
+}
+
+// Removals still waiting when the store closes are the next open's sweep's.
+TEST(JobStoreResultFiles, RemovalsWaitingAtCloseAreSweptAtTheNextOpen) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  std::set<std::string> kept;
+  {
+    std::string error;
+    auto store = SqliteStore::open(path, error);
+    ASSERT_NE(store, nullptr) << error;
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+    ASSERT_EQ(store->pending_removals(), 1u);
+    ASSERT_EQ(result_files(path).size(), 2u);
+  }
+  std::string error;
+  auto store = SqliteStore::open(path, error);
+  ASSERT_NE(store, nullptr) << error;
+  EXPECT_EQ(store->swept_files(), 1u);
+  EXPECT_EQ(result_files(path).size(), 1u);
+  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
 }
 
 // A result whose file is missing, cut short or altered is damaged, never an
@@ -611,11 +706,12 @@ TEST(JobStoreResultFiles, FilesNoRowNamesAreRemovedAtOpen) {
     std::fputs("left behind", f);
     std::fclose(f);
   }
-  auto store = open_ok(path);
-  ASSERT_NE(store, nullptr);
-  std::set<std::string> expected = named;
-  expected.insert("notes.txt");
-  EXPECT_EQ(result_files(path), expected);
+  std::string error;
+  auto store = SqliteStore::open(path, error);
+  ASSERT_NE(store, nullptr) << error;
+  EXPECT_EQ(result_files(path), named);
+  EXPECT_EQ(store->swept_files(), 1u);
+  EXPECT_TRUE(fs::exists(path + ".results/notes.txt")) << "not a result file: not the store's to remove";
   EXPECT_TRUE(store->get_result("x-1").has_value());
 }
 
@@ -626,7 +722,7 @@ TEST(JobStoreResultFiles, AFileThatCannotBeWrittenFailsItsTransactionNamingIt) {
   const std::string path = tmp.file("jobs.db");
   auto store = open_ok(path);
   ASSERT_NE(store, nullptr);
-  fs::remove(path + ".results");
+  fs::remove_all(path + ".results");
   { std::FILE* f = std::fopen((path + ".results").c_str(), "wb"); ASSERT_NE(f, nullptr); std::fclose(f); }
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
   {
@@ -641,6 +737,49 @@ TEST(JobStoreResultFiles, AFileThatCannotBeWrittenFailsItsTransactionNamingIt) {
   EXPECT_TRUE(store->load_jobs().empty()) << "half of a failed transaction persisted";
   // A summary is still a row: the store goes on taking what it can.
   ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-2", summary_only()));
+}
+
+// A database moved away (or another restored in its place) without its
+// result folder: the new database's open would sweep the other store's
+// results. The folder says whose it is, and another store's is refused.
+TEST(JobStoreResultFiles, AnotherStoresResultFolderIsRefusedAtOpenAndKept) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  std::string owner;
+  {
+    auto store = open_ok(path);
+    ASSERT_NE(store, nullptr);
+    owner = store->server_id();
+    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
+  }
+  const std::set<std::string> files = result_files(path);
+  ASSERT_EQ(files.size(), 1u);
+  fs::rename(path, tmp.file("moved.db"));
+  std::string error;
+  EXPECT_EQ(JobStore::open(path, error), nullptr);
+  EXPECT_NE(error.find("the result folder " + path + ".results is the store " + owner + "'s, not this one's"),
+            std::string::npos)
+      << error;
+  EXPECT_EQ(result_files(path), files) << "another store's results were removed";
+  // Both moved back together: it opens, with its result.
+  fs::remove(path);
+  fs::rename(tmp.file("moved.db"), path);
+  auto store = open_ok(path);
+  ASSERT_NE(store, nullptr);
+  EXPECT_TRUE(store->get_result("x-1").has_value());
+}
+
+TEST(JobStoreResultFiles, AFolderWithResultFilesThatSaysNotWhoseIsRefused) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  fs::create_directories(path + ".results");
+  { std::FILE* f = std::fopen((path + ".results/x-1.7.result").c_str(), "wb"); ASSERT_NE(f, nullptr); std::fclose(f); }
+  std::string error;
+  EXPECT_EQ(JobStore::open(path, error), nullptr);
+  EXPECT_NE(error.find("the result folder " + path + ".results holds result files but does not say whose"),
+            std::string::npos)
+      << error;
+  EXPECT_TRUE(fs::exists(path + ".results/x-1.7.result"));
 }
 
 TEST(JobStoreResultFiles, AFileWhereTheResultFolderGoesIsRefusedAtOpenNamingIt) {
