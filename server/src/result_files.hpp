@@ -24,8 +24,8 @@ namespace impactsim::server {
 // its lane by a multiply and a shift (bijections: one changed word always
 // changes the result), then the lanes and the length. Not cryptographic: it
 // tells a file whole from one cut short, one with blocks of zeros (a power
-// cut before the data reached the disk) or one with changed words, at ~1.5
-// cycles per 8 bytes. Little-endian words on every machine.
+// cut before the data reached the disk) or one with changed words. Little-
+// endian words on every machine.
 std::uint64_t content_checksum(std::string_view bytes);
 
 class ResultFiles {

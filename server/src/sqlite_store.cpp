@@ -658,15 +658,17 @@ bool SqliteStore::SqliteBatch::run(const char* sql, const std::string& job_id) {
 
 bool SqliteStore::SqliteBatch::drop_result_file(const std::string& job_id) {
   if (!store_.files_) return true;  // a memory store has none
-  Statement q(store_.prepared("SELECT file FROM result_files WHERE job_id = ?1"));
-  q.bind(1, job_id);
-  const int rc = q.ok() ? q.step() : SQLITE_ERROR;
-  if (rc == SQLITE_DONE) return true;
-  if (rc != SQLITE_ROW) {
-    store_.set_error(store_.sqlite_error());
-    return fail();
+  {
+    Statement q(store_.prepared("SELECT file FROM result_files WHERE job_id = ?1"));  // reset before the DELETE
+    q.bind(1, job_id);
+    const int rc = q.ok() ? q.step() : SQLITE_ERROR;
+    if (rc == SQLITE_DONE) return true;
+    if (rc != SQLITE_ROW) {
+      store_.set_error(store_.sqlite_error());
+      return fail();
+    }
+    obsolete_.push_back(q.text(0));
   }
-  obsolete_.push_back(q.text(0));
   return run("DELETE FROM result_files WHERE job_id = ?1", job_id);
 }
 
