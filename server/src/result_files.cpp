@@ -59,6 +59,31 @@ bool write_all(int fd, std::string_view bytes) {
   return true;
 }
 
+bool is_result_file(const std::string& name) {
+  return name.size() > kSuffix.size() && name.compare(name.size() - kSuffix.size(), kSuffix.size(), kSuffix) == 0;
+}
+
+enum class Made { ok, exists, failed };
+
+// Makes `file`, which must not exist (O_EXCL), with `bytes` in it. On a
+// failure `error` names `what` and the OS's reason, and a file cut short
+// is removed; `exists`: there is a file of that name already, untouched.
+Made make_file(const std::string& file, std::string_view bytes, const std::string& what, std::string& error) {
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    if (errno == EEXIST) return Made::exists;
+    error = "cannot create " + what + ": " + os_error(errno);
+    return Made::failed;
+  }
+  const bool written = write_all(fd, bytes);
+  const int write_errno = errno;
+  const bool closed = ::close(fd) == 0;
+  if (written && closed) return Made::ok;
+  error = "cannot write " + what + ": " + os_error(written ? errno : write_errno);
+  ::unlink(file.c_str());
+  return Made::failed;
+}
+
 }  // namespace
 
 std::uint64_t content_checksum(std::string_view bytes) {
@@ -123,19 +148,8 @@ bool ResultFiles::write(const std::string& job_id, std::string_view bytes, std::
   for (int attempt = 0; attempt < 100; ++attempt) {
     name = stem + "." + std::to_string(next_.fetch_add(1)) + std::string(kSuffix);
     const std::string file = path(name);
-    const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-    if (fd < 0) {
-      if (errno == EEXIST) continue;
-      error = "cannot create the result file " + file + ": " + os_error(errno);
-      return false;
-    }
-    const bool written = write_all(fd, bytes);
-    const int write_errno = errno;
-    const bool closed = ::close(fd) == 0;
-    if (written && closed) return true;
-    error = "cannot write the result file " + file + ": " + os_error(written ? errno : write_errno);
-    ::unlink(file.c_str());
-    return false;
+    const Made made = make_file(file, bytes, "the result file " + file, error);
+    if (made != Made::exists) return made == Made::ok;
   }
   error = "cannot name a new result file in " + dir_ + ": 100 names in a row were taken";
   return false;
@@ -208,25 +222,17 @@ bool ResultFiles::belongs_to(const std::string& store_id, std::string& error) {
   }
   std::error_code ec;
   for (std::filesystem::directory_iterator it(dir_, ec), end; !ec && it != end; it.increment(ec)) {
-    const std::string name = it->path().filename().string();
-    if (name.size() > kSuffix.size() && name.compare(name.size() - kSuffix.size(), kSuffix.size(), kSuffix) == 0) {
+    if (is_result_file(it->path().filename().string())) {
       error = "the result folder " + dir_ + " holds result files but does not say whose (no " + id_file +
               "): move it away, or put back the folder of this database";
       return false;
     }
   }
-  const std::string content = store_id + "\n";
-  const int fd = ::open(id_file.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    error = "cannot create " + id_file + ": " + os_error(errno);
-    return false;
+  switch (make_file(id_file, store_id + "\n", id_file, error)) {
+    case Made::ok: return true;
+    case Made::exists: error = "cannot create " + id_file + ": another process made it meanwhile"; return false;
+    case Made::failed: return false;
   }
-  const bool written = write_all(fd, content);
-  const int write_errno = errno;
-  const bool closed = ::close(fd) == 0;
-  if (written && closed) return true;
-  error = "cannot write " + id_file + ": " + os_error(written ? errno : write_errno);
-  ::unlink(id_file.c_str());
   return false;
 }
 
@@ -239,9 +245,7 @@ std::size_t ResultFiles::sweep(const std::unordered_set<std::string>& referenced
   std::error_code ec;
   for (std::filesystem::directory_iterator it(dir_, ec), end; !ec && it != end; it.increment(ec)) {
     const std::string name = it->path().filename().string();
-    if (name.size() <= kSuffix.size() || name.compare(name.size() - kSuffix.size(), kSuffix.size(), kSuffix) != 0)
-      continue;
-    if (referenced.count(name) || !it->is_regular_file(ec)) continue;
+    if (!is_result_file(name) || referenced.count(name) || !it->is_regular_file(ec)) continue;
     if (::unlink(it->path().c_str()) == 0) ++removed;
   }
   return removed;

@@ -251,6 +251,20 @@ TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {
   EXPECT_EQ(a.use_count(), 1);
 }
 
+// Runs the paper's baseline on `m` (its result cache off) and reads its
+// result until it comes from the store, not from memory.
+void finish_and_read_from_the_store(JobManager& m, v1::Job& job, std::shared_ptr<const v1::Result>& r) {
+  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
+  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
+    ASSERT_TRUE(m.result(job.job_id(), r).ok());
+    if (r.use_count() == 1) break;
+    r.reset();
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_EQ(r.use_count(), 1) << "read from the store";
+}
+
 // A finished job whose result the store does not give back (its row gone
 // behind the store's back: as a read error would) is UNAVAILABLE, naming
 // the store, and never an empty result.
@@ -264,16 +278,8 @@ TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult)
   JobManager m(*store, o);
   m.start();
   v1::Job job;
-  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
-  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
   std::shared_ptr<const v1::Result> r;
-  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
-    ASSERT_TRUE(m.result(job.job_id(), r).ok());
-    if (r.use_count() == 1) break;
-    r.reset();
-    std::this_thread::sleep_for(5ms);
-  }
-  ASSERT_EQ(r.use_count(), 1) << "read from the store";
+  ASSERT_NO_FATAL_FAILURE(finish_and_read_from_the_store(m, job, r));
   EXPECT_GT(schema::rows(r->columns()), 1000);
   r.reset();
   sqlite3* db = nullptr;
@@ -300,16 +306,8 @@ TEST(JobManagerResults, AResultWhoseFileIsGoneIsDataLossNamingTheFile) {
   JobManager m(*store, o);
   m.start();
   v1::Job job;
-  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
-  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
   std::shared_ptr<const v1::Result> r;
-  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
-    ASSERT_TRUE(m.result(job.job_id(), r).ok());
-    if (r.use_count() == 1) break;
-    r.reset();
-    std::this_thread::sleep_for(5ms);
-  }
-  ASSERT_EQ(r.use_count(), 1) << "read from the store";
+  ASSERT_NO_FATAL_FAILURE(finish_and_read_from_the_store(m, job, r));
   r.reset();
   std::vector<std::string> files;
   for (const auto& e : std::filesystem::directory_iterator(path + ".results"))
