@@ -388,15 +388,20 @@ TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
 // A disk that fills mid-transaction (the store's files capped with
 // RLIMIT_FSIZE): SQLite rolls the transaction back by itself, and nothing
 // put after the failure may persist on its own. Every transaction is all or
-// nothing; the reason says what failed.
-TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
+// nothing; the reason says what failed. With the results in the WAL, and
+// as files: then the files of a refused transaction do not outlive it (or
+// the next open's sweep), and every committed one's is there.
+class FullDisk : public ::testing::TestWithParam<bool> {};
+
+TEST_P(FullDisk, AFullDiskMidTransactionLeavesAllOrNothing) {
+  const bool files = GetParam();
   TempDir tmp;
   const std::string path = tmp.file("jobs.db");
   std::string error;
-  std::unique_ptr<JobStore> store = SqliteStore::open(path, error, inline_results());
+  std::unique_ptr<JobStore> store = SqliteStore::open(path, error, files ? SqliteStore::Options() : inline_results());
   ASSERT_NE(store, nullptr) << error;
   const v1::Scenario sc = paper_proto(core::Preset::baseline);
-  const v1::Result big = paper_result();  // ~0.3 MB with every sample, in the WAL
+  const v1::Result big = paper_result();  // ~0.3 MB with every sample
 
   rlimit saved{};
   ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
@@ -445,7 +450,17 @@ TEST(JobStoreTransaction, AFullDiskMidTransactionLeavesAllOrNothing) {
     EXPECT_FALSE(present.count("f-" + std::to_string(2 * i))) << "half of a refused transaction persisted: " << i;
     EXPECT_FALSE(present.count("f-" + std::to_string(2 * i + 1))) << "half of a refused transaction persisted: " << i;
   }
+  if (files) {
+    std::size_t result_files = 0;
+    for (const auto& e : fs::directory_iterator(path + ".results")) result_files += e.path().extension() == ".result";
+    EXPECT_EQ(result_files, committed.size()) << "a refused transaction's file outlived it";
+  }
 }
+
+INSTANTIATE_TEST_SUITE_P(JobStoreTransaction, FullDisk, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return info.param ? "results_as_files" : "results_in_the_wal";
+                         });
 
 // ---------------------------------------------------------------- result files
 
