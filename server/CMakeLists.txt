@@ -9,6 +9,7 @@ add_library(impactsim_jobs
   src/log.cpp
   src/job_store.cpp
   src/sqlite_store.cpp
+  src/sqlite_checkpoints.cpp
   src/result_files.cpp
   src/pg_store.cpp
   src/pg_queue.cpp

@@ -120,6 +120,9 @@ class SqliteStore final : public JobStore {
   std::vector<std::string> take_removals();
   void finish_removals(std::vector<std::string>& taken, bool durable);
 
+  // How long a statement waits for another connection's lock, ms.
+  static constexpr int kBusyTimeoutMs = 5000;
+
   std::string path_;
   sqlite3* db_ = nullptr;
   int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:

@@ -1,12 +1,15 @@
 // The SQLite backend's own cases: a memory store, files and folders that
 // cannot be created, the exclusive lock, a read-only or damaged file refused
-// at open, and a full disk mid-transaction. What every backend must do is
-// job_store_test.cpp's.
+// at open, a full disk mid-transaction, and big results as files (written,
+// read back or found damaged, removed, swept, the folder's owner). Its
+// checkpoints are sqlite_checkpoints_test.cpp's; what every backend must do
+// is job_store_test.cpp's.
 #include "sqlite_store.hpp"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include "support/sqlite_fixtures.hpp"
 #include "support/store_fixtures.hpp"
 #include "support/temp_dir.hpp"
 
@@ -36,6 +39,7 @@ namespace fs = std::filesystem;
 
 using impactsim::testing::TempDir;
 using namespace store_testing;
+using namespace sqlite_testing;
 
 // ---------------------------------------------------------------- opening
 
@@ -48,18 +52,6 @@ TEST(JobStoreOpen, MemoryStoreStartsEmpty) {
   EXPECT_TRUE(store->load_jobs().empty());
   EXPECT_TRUE(store->load_sweeps().empty());
   EXPECT_FALSE(store->get_result("nope-00000001").has_value());
-}
-
-// The page size the file's header records (bytes 16-17, big-endian; 1 means 65536).
-int page_size_of(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (!f) return -1;
-  unsigned char header[18] = {};
-  const std::size_t got = std::fread(header, 1, sizeof header, f);
-  std::fclose(f);
-  if (got != sizeof header) return -1;
-  const int size = header[16] << 8 | header[17];
-  return size == 1 ? 65536 : size;
 }
 
 // A new store's pages are 64 KiB (a full result is a few overflow pages);
@@ -93,184 +85,6 @@ TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
   ASSERT_TRUE(back.has_value());
   EXPECT_EQ(back->SerializeAsString(), paper_result().SerializeAsString());
   EXPECT_EQ(page_size_of(older), 4096);
-}
-
-// The paper's baseline with every sample, as the server stores it (columns).
-const v1::Result& full_result() {
-  static const v1::Result full = [] {
-    core::Scenario scenario = core::paper_scenario(core::Preset::baseline);
-    scenario.simulation.sample_every = 1;
-    const core::Result run = core::simulate(scenario);
-    v1::Result r;
-    schema::to_proto(run, scenario.name, r, false);
-    schema::to_columns(run.samples, 1, *r.mutable_columns());
-    return r;
-  }();
-  return full;
-}
-
-// Writes `count` full paper results, one transaction each, from job `first` on.
-void write_full_results(JobStore& store, int first, int count) {
-  ASSERT_GT(full_result().ByteSizeLong(), 200000u);
-  const v1::Scenario proto = paper_proto(core::Preset::baseline);
-  for (int i = first; i < first + count; ++i) {
-    JobStore::Transaction tx(store);
-    const std::string id = "x-" + std::to_string(i);
-    ASSERT_TRUE(tx.put_job(i, make_job(id, v1::JOB_STATE_SUCCEEDED), &proto));
-    ASSERT_TRUE(tx.put_result(id, full_result()));
-    ASSERT_TRUE(tx.commit());
-  }
-}
-
-// A store file of `page` bytes pages at `path`: a new one (64 KiB), or one
-// made before with SQLite's default 4 KiB.
-void make_store_file(const std::string& path, int page) {
-  if (page == 65536) return;
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  const std::string sql = "PRAGMA page_size=" + std::to_string(page) + "; CREATE TABLE before(x)";
-  ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
-  sqlite3_close(db);
-}
-
-std::uintmax_t size_or_zero(const std::string& path) {
-  std::error_code ec;
-  const auto size = fs::file_size(path, ec);
-  return ec ? 0 : size;
-}
-
-// Writes full results `first`..`last`, one commit each, into the store at
-// `path`; `largest`: the WAL file's largest size meanwhile.
-void write_watching_the_wal(JobStore& store, const std::string& path, int first, int last, std::uintmax_t& largest) {
-  largest = 0;
-  for (int i = first; i <= last; ++i) {
-    ASSERT_NO_FATAL_FAILURE(write_full_results(store, i, 1));
-    largest = std::max(largest, size_or_zero(path + "-wal"));
-  }
-}
-
-// Every result a row of the database, however big: what the WAL's tests
-// write through it.
-SqliteStore::Options inline_results() {
-  SqliteStore::Options options;
-  options.result_file_bytes = SIZE_MAX;
-  return options;
-}
-
-// Checkpoints at the bound alone (the background thread kept off): from 1
-// MiB, bounded at 2 MiB.
-SqliteStore::Options bound_only() {
-  SqliteStore::Options wal = inline_results();
-  wal.checkpoint_bytes = 1 << 20;
-  wal.wal_limit_bytes = 2 << 20;
-  wal.background = false;
-  return wal;
-}
-
-// A store file at each page size: a new one's 64 KiB, and SQLite's default
-// 4 KiB of a store made before.
-class WalAtPageSize : public ::testing::TestWithParam<int> {
- protected:
-  void SetUp() override {
-    path_ = tmp_.file("jobs.db");
-    ASSERT_NO_FATAL_FAILURE(make_store_file(path_, page()));
-  }
-  int page() const { return GetParam(); }
-  TempDir tmp_;
-  std::string path_;
-};
-
-// The write-ahead log is checkpointed into the file by the store's own
-// thread once it holds about 4 MiB, whatever the page size: not at
-// SQLite's 1000 pages (64 MiB of a new store's pages), nor at 64 of an
-// older store's 4 KiB (256 KiB). 5 full results (a WAL of 2.9 MB at 64 KiB
-// pages, where a result's commit writes ~9 pages) stay in the WAL; after 40
-// (9 MB of results) the file has them, the WAL stayed within its bound and
-// one commit, and every one reads back the same after the store is closed
-// and opened again.
-TEST_P(WalAtPageSize, TheWriteAheadLogIsCheckpointedInTheBackgroundFromFourMebibytes) {
-  const std::string& path = path_;
-  std::string error;
-  auto store = SqliteStore::open(path, error, inline_results());
-  ASSERT_NE(store, nullptr) << error;
-  ASSERT_EQ(page_size_of(path), page());
-  ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 5));
-  EXPECT_GT(size_or_zero(path + "-wal"), 1u << 20);
-  EXPECT_EQ(store->background_checkpoints(), 0u) << "checkpointed before 4 MiB";
-  std::uintmax_t largest = 0;
-  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 6, 40, largest));
-  // What the file must get: all but what a WAL that started again near
-  // the end may hold unasked for (under 4 MiB and a commit). Behaviour,
-  // not speed: waited for as long as a loaded machine may need.
-  const std::uintmax_t at_least = 40 * full_result().ByteSizeLong() - (5u << 20);
-  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while ((store->background_checkpoints() == 0 || size_or_zero(path) < at_least) &&
-         std::chrono::steady_clock::now() < give_up)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  EXPECT_GE(store->background_checkpoints(), 1u);
-  EXPECT_GE(size_or_zero(path), at_least) << "the file never got the WAL's results";
-  EXPECT_LE(largest, (16u << 20) + (1u << 20)) << "the WAL outgrew its bound (16 MiB) and a commit";
-  store.reset();
-  std::unique_ptr<JobStore> again = open_ok(path);  // its quick_check passes
-  ASSERT_NE(again, nullptr);
-  const std::string expected = full_result().SerializeAsString();
-  for (int i = 1; i <= 40; ++i) {
-    const std::optional<v1::Result> back = again->get_result("x-" + std::to_string(i));
-    ASSERT_TRUE(back.has_value()) << i;
-    EXPECT_EQ(back->SerializeAsString(), expected) << i;
-  }
-}
-
-// The bound: with no background checkpoints (the thread kept off), a commit
-// that finds the WAL at its bound checkpoints it first, and the WAL is
-// written again from its start. 40 full results (9 MB) through a WAL
-// bounded at 2 MiB: it never holds more than the bound and one result.
-TEST_P(WalAtPageSize, TheWriteAheadLogStaysWithinItsBound) {
-  const std::string& path = path_;
-  std::string error;
-  auto store = SqliteStore::open(path, error, bound_only());
-  ASSERT_NE(store, nullptr) << error;
-  std::uintmax_t largest = 0;
-  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 1, 40, largest));
-  // The bound, less a frame, and one commit: the result and ~9 pages.
-  const std::uintmax_t one_commit = full_result().ByteSizeLong() + 9 * (static_cast<std::uintmax_t>(page()) + 24);
-  EXPECT_LE(largest, (2u << 20) + one_commit) << "the WAL outgrew its bound";
-  EXPECT_GE(store->bound_checkpoints(), 3u);
-  EXPECT_EQ(store->background_checkpoints(), 0u);
-  EXPECT_GT(size_or_zero(path), 6u << 20) << "the file did not get the checkpointed results";
-}
-
-INSTANTIATE_TEST_SUITE_P(JobStoreOpen, WalAtPageSize, ::testing::Values(65536, 4096),
-                         [](const ::testing::TestParamInfo<int>& info) {
-                           return "pages_of_" + std::to_string(info.param);
-                         });
-
-// Another process reading the file (the sqlite3 shell, a backup) keeps the
-// bound's checkpoint from finishing: the commits go on, each without
-// waiting for that reader, and the checkpoint is tried again only as the
-// WAL grows by another checkpoint's worth, not at every commit. Once the
-// reader is gone the next one finishes and the WAL starts again.
-TEST(JobStoreOpen, AReaderThatHoldsTheWriteAheadLogDelaysTheBoundNotTheCommits) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  std::string error;
-  auto store = SqliteStore::open(path, error, bound_only());
-  ASSERT_NE(store, nullptr) << error;
-  ASSERT_NO_FATAL_FAILURE(write_full_results(*store, 1, 1));
-  sqlite3* reader = nullptr;
-  ASSERT_EQ(sqlite3_open_v2(path.c_str(), &reader, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(reader, "BEGIN; SELECT count(*) FROM jobs;", nullptr, nullptr, nullptr), SQLITE_OK);
-  std::uintmax_t largest = 0;
-  ASSERT_NO_FATAL_FAILURE(write_watching_the_wal(*store, path, 2, 40, largest));
-  EXPECT_GT(largest, 4u << 20) << "the reader did not hold the WAL";
-  EXPECT_GE(store->failed_checkpoints(), 1u);
-  EXPECT_LE(store->failed_checkpoints(), 1 + largest / (1u << 20)) << "tried at every commit";
-  EXPECT_EQ(store->bound_checkpoints(), 0u);
-  ASSERT_EQ(sqlite3_exec(reader, "COMMIT", nullptr, nullptr, nullptr), SQLITE_OK);
-  sqlite3_close(reader);
-  for (int i = 41; i <= 60 && store->bound_checkpoints() == 0; ++i)
-    ASSERT_NO_FATAL_FAILURE(write_full_results(*store, i, 1));
-  EXPECT_GE(store->bound_checkpoints(), 1u) << "never checkpointed once the reader was gone";
 }
 
 TEST(JobStoreOpen, CreatesTheMissingDirectory) {
@@ -464,40 +278,6 @@ INSTANTIATE_TEST_SUITE_P(JobStoreTransaction, FullDisk, ::testing::Bool(),
 
 // ---------------------------------------------------------------- result files
 
-// The result files (*.result) of the store at `path`, by name.
-std::set<std::string> result_files(const std::string& path) {
-  std::set<std::string> names;
-  std::error_code ec;
-  for (fs::directory_iterator it(path + ".results", ec), end; !ec && it != end; it.increment(ec))
-    if (it->path().extension() == ".result") names.insert(it->path().filename().string());
-  return names;
-}
-
-std::int64_t count_rows(const std::string& path, const std::string& table) {
-  sqlite3* db = nullptr;
-  EXPECT_EQ(sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
-  sqlite3_stmt* q = nullptr;
-  std::int64_t n = -1;
-  if (sqlite3_prepare_v2(db, ("SELECT count(*) FROM " + table).c_str(), -1, &q, nullptr) == SQLITE_OK &&
-      sqlite3_step(q) == SQLITE_ROW)
-    n = sqlite3_column_int64(q, 0);
-  sqlite3_finalize(q);
-  sqlite3_close(db);
-  return n;
-}
-
-void put_result_now(JobStore& store, const std::string& id, const v1::Result& r) {
-  JobStore::Transaction tx(store);
-  ASSERT_TRUE(tx.put_result(id, r)) << store.last_error();
-  ASSERT_TRUE(tx.commit()) << store.last_error();
-}
-
-v1::Result summary_only() {
-  v1::Result small;
-  *small.mutable_summary() = full_result().summary();
-  return small;
-}
-
 // A result with every sample is a file of its own in PATH.results/, written
 // once; a summary stays a row (no file per job). Both read back the same,
 // also after the store is opened again.
@@ -526,69 +306,6 @@ TEST(JobStoreResultFiles, ABigResultIsAFileBesideTheDatabaseASummaryARow) {
   EXPECT_EQ(store->get_result("x-2")->SerializeAsString(), summary_only().SerializeAsString());
 }
 
-// A file leaves only after the commit of the transaction that replaced or
-// deleted its result has reached the disk (a checkpoint that copied the
-// whole WAL); a transaction rolled back leaves no file of its own.
-TEST(JobStoreResultFiles, AFileIsRemovedOnlyOnceItsReplacementOrDeletionIsOnDisk) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  std::string error;
-  auto store = SqliteStore::open(path, error);
-  ASSERT_NE(store, nullptr) << error;
-  const v1::Scenario sc = paper_proto(core::Preset::baseline);
-  {
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_job(1, make_job("x-1", v1::JOB_STATE_SUCCEEDED), &sc));
-    ASSERT_TRUE(tx.put_result("x-1", full_result()));
-    ASSERT_TRUE(tx.commit());
-  }
-  const std::set<std::string> first = result_files(path);
-  ASSERT_EQ(first.size(), 1u);
-  {
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_result("x-1", full_result()));
-    EXPECT_EQ(result_files(path).size(), 2u) << "the replacement is written before the commit";
-    ASSERT_TRUE(tx.commit());
-  }
-  EXPECT_EQ(result_files(path).size(), 2u) << "removed before its removal's commit was on disk";
-  EXPECT_EQ(store->pending_removals(), 1u);
-  ASSERT_TRUE(store->checkpoint());
-  EXPECT_EQ(store->pending_removals(), 0u);
-  const std::set<std::string> second = result_files(path);
-  ASSERT_EQ(second.size(), 1u);
-  EXPECT_NE(*second.begin(), *first.begin()) << "a replacement is a new file";
-  {
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_result("x-1", full_result()));
-    ASSERT_TRUE(tx.delete_job("x-1"));
-  }  // rolled back
-  ASSERT_TRUE(store->checkpoint());
-  EXPECT_EQ(result_files(path), second) << "a rolled-back transaction left or removed a file";
-  ASSERT_TRUE(store->get_result("x-1").has_value());
-  {
-    // Twice in one transaction, then a summary in the file's place.
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.put_result("x-1", full_result()));
-    ASSERT_TRUE(tx.put_result("x-1", full_result()));
-    ASSERT_TRUE(tx.put_result("x-1", summary_only()));
-    ASSERT_TRUE(tx.commit());
-  }
-  ASSERT_TRUE(store->checkpoint());
-  EXPECT_TRUE(result_files(path).empty());
-  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), summary_only().SerializeAsString());
-  ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
-  {
-    JobStore::Transaction tx(*store);
-    ASSERT_TRUE(tx.delete_job("x-1"));
-    ASSERT_TRUE(tx.commit());
-  }
-  EXPECT_EQ(result_files(path).size(), 1u);
-  EXPECT_FALSE(store->get_result("x-1").has_value());
-  EXPECT_TRUE(store->load_result_sizes().empty());
-  ASSERT_TRUE(store->checkpoint());
-  EXPECT_TRUE(result_files(path).empty());
-}
-
 // A transaction that fails after it wrote a file removes that file, and
 // the result committed before stays whole.
 TEST(JobStoreResultFiles, ATransactionThatFailsAfterWritingAFileRemovesIt) {
@@ -615,57 +332,6 @@ TEST(JobStoreResultFiles, ATransactionThatFailsAfterWritingAFileRemovesIt) {
   EXPECT_EQ(result_files(path), committed);
   EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
   EXPECT_FALSE(store->get_result("x-2").has_value());
-}
-
-// Retention deletes many results at once: from kRemovalsPerCheckpoint on,
-// their commit asks the checkpointer for a pass, and their files go without
-// waiting for 4 MiB of WAL.
-TEST(JobStoreResultFiles, ManyRemovalsAskForACheckpointOfTheirOwn) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  std::string error;
-  auto store = SqliteStore::open(path, error);
-  ASSERT_NE(store, nullptr) << error;
-  const int n = static_cast<int>(SqliteStore::kRemovalsPerCheckpoint);
-  {
-    JobStore::Transaction tx(*store);
-    for (int i = 0; i < n; ++i) ASSERT_TRUE(tx.put_result("x-" + std::to_string(i), full_result()));
-    ASSERT_TRUE(tx.commit());
-  }
-  ASSERT_EQ(result_files(path).size(), static_cast<std::size_t>(n));
-  {
-    JobStore::Transaction tx(*store);
-    for (int i = 0; i < n; ++i) ASSERT_TRUE(tx.delete_job("x-" + std::to_string(i)));
-    ASSERT_TRUE(tx.commit());
-  }
-  // Behaviour, not speed: waited for as long as a loaded machine may need.
-  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (!result_files(path).empty() && std::chrono::steady_clock::now() < give_up)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  EXPECT_TRUE(result_files(path).empty());
-  EXPECT_EQ(store->pending_removals(), 0u);
-}
-
-// Removals still waiting when the store closes are the next open's sweep's.
-TEST(JobStoreResultFiles, RemovalsWaitingAtCloseAreSweptAtTheNextOpen) {
-  TempDir tmp;
-  const std::string path = tmp.file("jobs.db");
-  std::set<std::string> kept;
-  {
-    std::string error;
-    auto store = SqliteStore::open(path, error);
-    ASSERT_NE(store, nullptr) << error;
-    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
-    ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
-    ASSERT_EQ(store->pending_removals(), 1u);
-    ASSERT_EQ(result_files(path).size(), 2u);
-  }
-  std::string error;
-  auto store = SqliteStore::open(path, error);
-  ASSERT_NE(store, nullptr) << error;
-  EXPECT_EQ(store->swept_files(), 1u);
-  EXPECT_EQ(result_files(path).size(), 1u);
-  EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
 }
 
 // A result whose file is missing, cut short or altered is damaged, never an
