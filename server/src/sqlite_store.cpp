@@ -214,6 +214,15 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   return store;
 }
 
+std::string SqliteStore::describe() const {
+  std::string d = "SQLite " + path_;
+  if (!files_) return d;
+  d += " (results of " + std::to_string(options_.result_file_bytes >> 10) + " KiB or more in " + files_->dir() + "/";
+  if (swept_files_ > 0)
+    d += "; " + std::to_string(swept_files_) + " result file(s) that no row named removed at open";
+  return d + ")";
+}
+
 // The files no row names (a crash between a file's write and its commit,
 // or between a commit and the removal it allowed), removed only from a
 // state on disk (the WAL a crash left behind checkpointed at open) and a

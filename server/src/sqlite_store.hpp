@@ -86,7 +86,9 @@ class SqliteStore final : public JobStore {
   // Files the open removed because no row named them.
   std::size_t swept_files() const { return swept_files_; }
 
-  std::string describe() const override { return "SQLite " + path_; }
+  // "SQLite PATH", and for a file store where its big results are and how
+  // many files no row named its open removed (if any).
+  std::string describe() const override;
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;

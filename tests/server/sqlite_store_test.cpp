@@ -304,6 +304,7 @@ TEST(JobStoreResultFiles, ABigResultIsAFileBesideTheDatabaseASummaryARow) {
   ASSERT_NE(store, nullptr);
   EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
   EXPECT_EQ(store->get_result("x-2")->SerializeAsString(), summary_only().SerializeAsString());
+  EXPECT_EQ(store->describe(), "SQLite " + path + " (results of 64 KiB or more in " + path + ".results/)");
 }
 
 // A transaction that fails after it wrote a file removes that file, and
@@ -392,6 +393,9 @@ TEST(JobStoreResultFiles, FilesNoRowNamesAreRemovedAtOpen) {
   ASSERT_NE(store, nullptr) << error;
   EXPECT_EQ(result_files(path), named);
   EXPECT_EQ(store->swept_files(), 1u);
+  // The server's startup line says so.
+  EXPECT_EQ(store->describe(), "SQLite " + path + " (results of 64 KiB or more in " + path +
+                                   ".results/; 1 result file(s) that no row named removed at open)");
   EXPECT_TRUE(fs::exists(path + ".results/notes.txt")) << "not a result file: not the store's to remove";
   EXPECT_TRUE(store->get_result("x-1").has_value());
 }
@@ -522,6 +526,7 @@ TEST(JobStoreResultFiles, AnOlderStoresResultRowsReadBackAndGiveWayToFiles) {
 TEST(JobStoreResultFiles, AMemoryStoreKeepsEveryResultInTheDatabase) {
   auto store = open_ok(":memory:");
   ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->describe(), "SQLite :memory:");
   ASSERT_NO_FATAL_FAILURE(put_result_now(*store, "x-1", full_result()));
   EXPECT_EQ(store->get_result("x-1")->SerializeAsString(), full_result().SerializeAsString());
   EXPECT_FALSE(fs::exists(":memory:.results"));
