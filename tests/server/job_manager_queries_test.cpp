@@ -251,35 +251,41 @@ TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {
   EXPECT_EQ(a.use_count(), 1);
 }
 
-// Runs the paper's baseline on `m` (its result cache off) and reads its
-// result until it comes from the store, not from memory.
-void finish_and_read_from_the_store(JobManager& m, v1::Job& job, std::shared_ptr<const v1::Result>& r) {
-  ASSERT_TRUE(m.submit(paper_proto(core::Preset::baseline), "", job).ok());
-  ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
-  for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
-    ASSERT_TRUE(m.result(job.job_id(), r).ok());
-    if (r.use_count() == 1) break;
-    r.reset();
-    std::this_thread::sleep_for(5ms);
+// A manager on a SQLite file store with its result cache off, and the
+// paper's baseline run on it and read back until its result comes from the
+// store, not from memory.
+class ResultFromTheStore : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    path = dir.file("jobs.db");
+    store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManagerOptions o = options(1);
+    o.result_cache_bytes = 0;  // every result read from the store
+    m = std::make_unique<JobManager>(*store, o);
+    m->start();
+    ASSERT_TRUE(m->submit(paper_proto(core::Preset::baseline), "", job).ok());
+    ASSERT_EQ(wait_terminal(*m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+    for (int i = 0; i < 500; ++i) {  // its eviction from memory follows the terminal state
+      ASSERT_TRUE(m->result(job.job_id(), r).ok());
+      if (r.use_count() == 1) break;
+      r.reset();
+      std::this_thread::sleep_for(5ms);
+    }
+    ASSERT_EQ(r.use_count(), 1) << "read from the store";
   }
-  ASSERT_EQ(r.use_count(), 1) << "read from the store";
-}
+  impactsim::testing::TempDir dir;
+  std::string path;
+  std::unique_ptr<JobStore> store;
+  std::unique_ptr<JobManager> m;
+  v1::Job job;
+  std::shared_ptr<const v1::Result> r;
+};
 
 // A finished job whose result the store does not give back (its row gone
 // behind the store's back: as a read error would) is UNAVAILABLE, naming
 // the store, and never an empty result.
-TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult) {
-  impactsim::testing::TempDir dir;
-  const std::string path = dir.file("jobs.db");
-  std::unique_ptr<JobStore> store = open_store(path);
-  ASSERT_NE(store, nullptr);
-  JobManagerOptions o = options(1);
-  o.result_cache_bytes = 0;  // every result read from the store
-  JobManager m(*store, o);
-  m.start();
-  v1::Job job;
-  std::shared_ptr<const v1::Result> r;
-  ASSERT_NO_FATAL_FAILURE(finish_and_read_from_the_store(m, job, r));
+TEST_F(ResultFromTheStore, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult) {
   EXPECT_GT(schema::rows(r->columns()), 1000);
   r.reset();
   sqlite3* db = nullptr;
@@ -288,7 +294,7 @@ TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult)
   EXPECT_EQ(sqlite3_exec(db, del.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
   EXPECT_EQ(sqlite3_changes(db), 1);
   sqlite3_close(db);
-  const Status st = m.result(job.job_id(), r);
+  const Status st = m->result(job.job_id(), r);
   EXPECT_EQ(st.code, Code::unavailable) << dump(st);
   EXPECT_NE(st.message.find("could not be read from the store"), std::string::npos) << st.message;
   EXPECT_FALSE(r) << "no result, not an empty one";
@@ -296,25 +302,14 @@ TEST(JobManagerResults, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResult)
 
 // A result whose file went behind the store's back is DATA_LOSS, naming
 // the file: lost, not absent, not empty.
-TEST(JobManagerResults, AResultWhoseFileIsGoneIsDataLossNamingTheFile) {
-  impactsim::testing::TempDir dir;
-  const std::string path = dir.file("jobs.db");
-  std::unique_ptr<JobStore> store = open_store(path);
-  ASSERT_NE(store, nullptr);
-  JobManagerOptions o = options(1);
-  o.result_cache_bytes = 0;  // every result read from the store
-  JobManager m(*store, o);
-  m.start();
-  v1::Job job;
-  std::shared_ptr<const v1::Result> r;
-  ASSERT_NO_FATAL_FAILURE(finish_and_read_from_the_store(m, job, r));
+TEST_F(ResultFromTheStore, AResultWhoseFileIsGoneIsDataLossNamingTheFile) {
   r.reset();
   std::vector<std::string> files;
   for (const auto& e : std::filesystem::directory_iterator(path + ".results"))
     if (e.path().extension() == ".result") files.push_back(e.path().string());
   ASSERT_EQ(files.size(), 1u);
   std::filesystem::remove(files[0]);
-  const Status st = m.result(job.job_id(), r);
+  const Status st = m->result(job.job_id(), r);
   EXPECT_EQ(st.code, Code::data_loss) << dump(st);
   EXPECT_NE(st.message.find("is in the store but damaged (its file " + files[0] + " is missing): it is lost"),
             std::string::npos)
