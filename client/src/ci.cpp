@@ -171,7 +171,7 @@ int finish_expectations(const std::vector<Expectation>& expectations, const std:
       c.error_message = r.error;
     } else {
       judge(c, r.summary, expectations, o.reference, o.strict);
-      if (c.error_kind == CaseError::failed) {
+      if (c.error_kind == CaseError::failed || c.error_kind == CaseError::cancelled) {
         broken = true;
         if (!expectations.empty())
           err << paint("error", Colour::red, colour) << which << ": " << c.error_message

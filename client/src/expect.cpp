@@ -322,6 +322,7 @@ const char* to_string(CaseError e) {
     case CaseError::none: return "";
     case CaseError::invalid: return "invalid";
     case CaseError::failed: return "failed";
+    case CaseError::cancelled: return "cancelled";
     case CaseError::unavailable: return "unavailable";
     case CaseError::timeout: return "timeout";
     case CaseError::warning: return "warning";
@@ -342,6 +343,14 @@ void judge(CaseReport& c, const v1::Summary& s, const std::vector<Expectation>& 
     c.error = true;
     c.error_kind = CaseError::failed;
     c.error_message = "simulation failed: " + s.failure().message();
+    return;
+  }
+  if (s.end_reason() == v1::END_REASON_CANCELLED) {
+    // Nor is a partial run read as a whole one.
+    c.error = true;
+    c.error_kind = CaseError::cancelled;
+    c.error_message = "the job was cancelled at t = " + fmt(s.end_time()) +
+                      " s, before its run ended: its numbers are a partial run's";
     return;
   }
   for (const Expectation& e : expectations) c.checks.emplace_back(e, check(e, s, reference));

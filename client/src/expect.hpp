@@ -53,6 +53,7 @@ enum class CaseError {
   none,
   invalid,      // the scenario or the case could not be loaded
   failed,       // the simulation ended FAILED
+  cancelled,    // the job was cancelled (by a client, or a server's shutdown): a partial run
   unavailable,  // no server answered
   timeout,      // the case ran over its timeout
   warning,      // --strict and the run carries warnings
@@ -71,8 +72,9 @@ struct CaseReport {
   bool passed() const;
 };
 
-// Fills `c` from a run that produced `summary`: a FAILED run is an error
-// (never an expectation failure), the expectations are checked otherwise,
+// Fills `c` from a run that produced `summary`: a FAILED or CANCELLED run is
+// an error (never an expectation failure, nor a pass: a cancelled job's
+// numbers are those of the part it ran), the expectations are checked otherwise,
 // the warnings are recorded, and with `strict` a warning makes it an error.
 void judge(CaseReport& c, const v1::Summary& summary, const std::vector<Expectation>& expectations,
            const v1::Summary* reference, bool strict);

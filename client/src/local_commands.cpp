@@ -179,7 +179,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
   std::vector<NamedRun> runs;
   for (const BatchRow& r : rows) {
     any_invalid = any_invalid || !r.valid;
-    any_failed = any_failed || r.summary.end_reason() == v1::END_REASON_FAILED;
+    any_failed = any_failed || !ran_to_its_end(r.summary);
     std::string name;
     for (const std::string& l : r.labels) name += (name.empty() ? "" : " ") + l;
     runs.push_back({name, r.valid, r.error, r.summary, 0});

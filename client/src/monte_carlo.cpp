@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <ostream>
 
+#include "report.hpp"
+
 namespace impactsim::client {
 
 bool plan_trials(const v1::Scenario& base, long long trials, std::uint64_t seed,
@@ -69,6 +71,10 @@ TrialStatistics trial_statistics(const std::vector<BatchRow>& rows) {
       ++s.failed;
       continue;
     }
+    if (!ran_to_its_end(m)) {  // cancelled: a partial run is no trial's outcome
+      ++s.cancelled;
+      continue;
+    }
     torque.push_back(largest(m.peak_abs_tau()));
     if (m.joint_limit_exceedances() > 0) ++s.torque_exceeded;
     if (m.impact_limit_exceedances() > 0) ++s.impact_bound_exceeded;
@@ -107,8 +113,9 @@ std::string share(int part, int whole) {
 }  // namespace
 
 void print_trial_statistics(const TrialStatistics& s, std::ostream& out) {
-  const int ran = s.valid - s.failed;
-  out << "trials            " << s.trials << " (" << s.valid << " valid, " << s.failed << " failed)\n";
+  const int ran = s.valid - s.failed - s.cancelled;
+  out << "trials            " << s.trials << " (" << s.valid << " valid, " << s.failed << " failed"
+      << (s.cancelled > 0 ? ", " + std::to_string(s.cancelled) + " cancelled" : std::string()) << ")\n";
   out << "with an impact    " << share(s.with_impact, ran) << "\n";
   char head[128];
   std::snprintf(head, sizeof head, "%-28s %10s %10s %10s %10s %8s\n", "", "p5", "p50", "p95", "max", "spread");

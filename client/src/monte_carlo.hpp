@@ -31,7 +31,7 @@ struct Quantiles {
 Quantiles quantiles(std::vector<double> values);
 
 struct TrialStatistics {
-  int trials = 0, valid = 0, failed = 0, with_impact = 0;
+  int trials = 0, valid = 0, failed = 0, cancelled = 0, with_impact = 0;
   Quantiles impulse;            // N·s, trials with an impact
   Quantiles floor_ratio;        // impulse / the trial's floor
   Quantiles peak_torque;        // max_i peak |τ_i| before the first impact, N·m

@@ -9,6 +9,7 @@
 #include "plot.hpp"
 #include "impactsim/schema/numbers.hpp"
 #include "plot_script.hpp"
+#include "report.hpp"
 
 namespace impactsim::client {
 
@@ -20,7 +21,7 @@ namespace {
 // A run's point on the plane: its largest peak |τ_i| before the first
 // impact, and its impulse; false without an impact (or failed).
 bool plane_point(const BatchRow& r, double& peak, double& impulse) {
-  if (!r.valid || r.summary.end_reason() == v1::END_REASON_FAILED || !r.summary.has_first_impact()) return false;
+  if (!r.valid || !ran_to_its_end(r.summary) || !r.summary.has_first_impact()) return false;
   peak = 0.0;
   for (double t : r.summary.peak_abs_tau()) peak = std::max(peak, std::abs(t));
   impulse = r.summary.first_impact().impulse();
@@ -174,7 +175,7 @@ std::string batch_plot_script(const std::vector<std::string>& label_names,
       key += (key.empty() ? "" : ", ") + label_names[l].substr(label_names[l].rfind('.') + 1) + "=" + r.labels[l];
     if (!series.count(key)) series_names.push_back(key);
     series[key].push_back(&r);
-    if (r.valid && r.summary.end_reason() != v1::END_REASON_FAILED) {
+    if (r.valid && ran_to_its_end(r.summary)) {
       dof = std::max(dof, r.summary.peak_abs_tau_size());
       if (!std::isfinite(limit) && r.summary.torque_limit_norm() > 0) limit = r.summary.torque_limit_norm();
     }
@@ -198,7 +199,7 @@ std::string batch_plot_script(const std::vector<std::string>& label_names,
     // x, impulse, peak ‖τ‖, peak |τ1..n|
     data << "$B" << k << " << EOD\n";
     for (const auto& [x, r] : points) {
-      const bool ok = r->valid && r->summary.end_reason() != v1::END_REASON_FAILED;
+      const bool ok = r->valid && ran_to_its_end(r->summary);
       const v1::Summary& s = r->summary;
       data << num(x) << " " << num(ok && s.has_first_impact() ? s.first_impact().impulse() : nan) << " "
            << num(ok ? s.peak_tau_norm() : nan);

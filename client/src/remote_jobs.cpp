@@ -266,7 +266,7 @@ int print_result(const v1::Result& result, const v1::Scenario* scenario, const R
     out << format_summary(result.summary());
     if (!o.csv_path.empty()) out << "samples         " << o.csv_path << "\n";
   }
-  return result.summary().end_reason() == v1::END_REASON_FAILED ? kExitJobFailed : kExitOk;
+  return ran_to_its_end(result.summary()) ? kExitOk : kExitJobFailed;
 }
 
 bool submit(Client& client, const v1::Scenario& scenario, const std::string& key, v1::Job& job,

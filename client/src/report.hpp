@@ -10,6 +10,14 @@
 
 namespace impactsim::client {
 
+// False for a run that did not end by its own rules: FAILED, or CANCELLED
+// (by a client, or by a server's shutdown), whose numbers are those of the
+// part it ran. No verdict, exit code, statistic or figure reads such a
+// summary as a whole run's.
+inline bool ran_to_its_end(const v1::Summary& s) {
+  return s.end_reason() != v1::END_REASON_FAILED && s.end_reason() != v1::END_REASON_CANCELLED;
+}
+
 // The summary `impactctl simulate` prints.
 std::string format_summary(const v1::Summary& summary);
 

@@ -177,6 +177,26 @@ TEST(Expect, AFailedRunIsAnErrorAndItsExpectationsAreNotChecked) {
   EXPECT_EQ(c.error_message, "simulation failed: singular pose");
 }
 
+// A cancelled job's summary is the part it ran: neither a pass nor a failed expectation.
+TEST(Expect, ACancelledRunIsAnErrorAndItsExpectationsAreNotChecked) {
+  std::string error;
+  const std::vector<Expectation> es = {*parse_expectation("impact_count <= 1", error)};
+  v1::Summary cancelled = summary();
+  cancelled.set_end_reason(v1::END_REASON_CANCELLED);
+  cancelled.set_end_time(0.25);
+  CaseReport c;
+  judge(c, cancelled, es, nullptr, false);
+  EXPECT_TRUE(c.error);
+  EXPECT_FALSE(c.passed());
+  EXPECT_EQ(c.error_kind, CaseError::cancelled);
+  EXPECT_TRUE(c.checks.empty());
+  EXPECT_EQ(c.error_message, "the job was cancelled at t = 0.25 s, before its run ended: its numbers are a partial run's");
+  c.name = "paced";
+  std::ostringstream out;
+  write_junit("s", {c}, out);
+  EXPECT_NE(out.str().find("type=\"cancelled\""), std::string::npos) << out.str();
+}
+
 TEST(Expect, JunitCarriesWarningsAsPropertiesAndTheErrorType) {
   v1::Summary s = summary();
   v1::Warning* w = s.add_warnings();

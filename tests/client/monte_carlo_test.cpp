@@ -30,7 +30,11 @@ TEST(MonteCarlo, QuantilesByNearestRank) {
 }
 
 TEST(MonteCarlo, StatisticsCountWhatEachTrialDid) {
-  std::vector<BatchRow> rows(5);
+  std::vector<BatchRow> rows(6);
+  rows[5].valid = true;  // cancelled after it hit the wall: a partial run, in no statistic
+  rows[5].summary.set_end_reason(v1::END_REASON_CANCELLED);
+  rows[5].summary.mutable_first_impact()->set_impulse(1000.0);
+  rows[5].summary.add_peak_abs_tau(5000.0);
   rows[0].valid = false;  // invalid
   rows[1].valid = true;
   rows[1].summary.set_end_reason(v1::END_REASON_FAILED);
@@ -52,9 +56,10 @@ TEST(MonteCarlo, StatisticsCountWhatEachTrialDid) {
   rows[4].summary.set_impact_limit_exceedances(1);
   rows[4].summary.add_warnings()->set_message("w");
   const TrialStatistics s = trial_statistics(rows);
-  EXPECT_EQ(s.trials, 5);
-  EXPECT_EQ(s.valid, 4);
+  EXPECT_EQ(s.trials, 6);
+  EXPECT_EQ(s.valid, 5);
   EXPECT_EQ(s.failed, 1);
+  EXPECT_EQ(s.cancelled, 1);
   EXPECT_EQ(s.with_impact, 2);
   EXPECT_EQ(s.impulse.count, 2);
   EXPECT_EQ(s.impulse.p50, 30.0);
@@ -70,6 +75,7 @@ TEST(MonteCarlo, StatisticsCountWhatEachTrialDid) {
   EXPECT_EQ(s.warned, 1);
   std::ostringstream out;
   print_trial_statistics(s, out);
+  EXPECT_NE(out.str().find("trials            6 (5 valid, 1 failed, 1 cancelled)"), std::string::npos) << out.str();
   EXPECT_NE(out.str().find("with an impact    2/3 (66.7 %)"), std::string::npos) << out.str();
   EXPECT_NE(out.str().find("impulse [N*s]"), std::string::npos);
   EXPECT_NE(out.str().find("spread"), std::string::npos);

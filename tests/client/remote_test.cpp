@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <fstream>
+#include <sstream>
 #include <thread>
+#include <vector>
 
 #include "impactsim/v1/service.grpc.pb.h"
 #include "support/certificates.hpp"
@@ -237,6 +240,50 @@ TEST_F(Remote, CiCancelsACaseOverItsTimeout) {
   EXPECT_NE(xml.find("type=\"timeout\""), std::string::npos) << xml;
   const auto listed = ctl("list --state cancelled");
   EXPECT_NE(listed.out.find("cancelled"), std::string::npos) << "the job was cancelled:\n" << listed.out;
+}
+
+// A job cancelled while ci, sweep, compare or result waits for it (by a
+// client, here, or by a server's shutdown) is a partial run: exit 1 and a
+// JUnit error, never a pass of the expectations on the part it ran.
+TEST_F(Remote, ACancelledJobIsNeverAPass) {
+  std::ofstream(dir_ + "/long.yaml") << "trajectory: {bang_bang: {acceleration: [3, -2]}}\n"
+                                        "controller: {preset: baseline}\n"
+                                        "simulation: {duration: 20000, sample_every: 10000}\n";
+  std::ofstream(dir_ + "/suite.yaml") << "cases:\n  - {name: long, scenario: long.yaml, expect: ['impact_count >= 0']}\n";
+  // Runs `args`, cancelling every job that runs meanwhile, until it ends.
+  std::vector<std::string> cancelled;
+  auto run_cancelling = [&](const std::string& args) {
+    std::atomic<bool> done{false};
+    impactsim::testing::ProcessResult r;
+    std::thread command([&] {
+      r = ctl(args);
+      done = true;
+    });
+    while (!done) {
+      std::istringstream running(ctl("list --state running").out);
+      for (std::string line; std::getline(running, line);) {
+        const std::string id = line.substr(0, line.find(' '));
+        if (!id.empty() && ctl("cancel " + id).exit_code == 0) cancelled.push_back(id);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    command.join();
+    return r;
+  };
+  const auto ci = run_cancelling("ci " + dir_ + "/suite.yaml --junit " + dir_ + "/junit.xml");
+  EXPECT_EQ(ci.exit_code, 1) << ci.out << ci.err;
+  EXPECT_NE(ci.out.find("cancelled at t = "), std::string::npos) << ci.out;
+  std::ifstream in(dir_ + "/junit.xml");
+  const std::string xml{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  EXPECT_NE(xml.find("type=\"cancelled\""), std::string::npos) << xml;
+  const auto sweep = run_cancelling("sweep " + dir_ + "/long.yaml --axis simulation.dt=0.001,0.0005 --expect 'impact_count >= 0'");
+  EXPECT_EQ(sweep.exit_code, 1) << sweep.out << sweep.err;
+  const auto compare = run_cancelling("compare " + dir_ + "/long.yaml --variants baseline,min_norm");
+  EXPECT_EQ(compare.exit_code, 1) << compare.out << compare.err;
+  ASSERT_GE(cancelled.size(), 5u);
+  const auto result = ctl("result " + cancelled.front());
+  EXPECT_EQ(result.exit_code, 1) << result.out << result.err;
+  EXPECT_NE(result.out.find("cancelled at t = "), std::string::npos) << result.out;
 }
 
 // --strict on the server commands: a warning is exit 1 naming it (a torque
