@@ -127,11 +127,13 @@ class JobManager {
   std::size_t scenarios_in_memory() const;
 
   // Blocks until the job changes after `version` or `timeout` passes. Fills
-  // `job`, the impacts after `impacts_seen` and the new version. Returns
+  // `job`, the impacts after `impacts_seen` (at most `max_new_impacts` of
+  // them, `impacts_seen` advanced past those) and the new version. Returns
   // false if the job is unknown.
   bool wait_for_change(const std::string& job_id, std::uint64_t& version,
                        std::size_t& impacts_seen, std::chrono::milliseconds timeout,
-                       v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts) const;
+                       v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts,
+                       std::size_t max_new_impacts = SIZE_MAX) const;
   // For watchers that do not block in wait_for_change() (the streams'
   // pump): `hook` is called with the id of a job that changed here, or that
   // a replica says changed (an empty id: any job may have). It is called

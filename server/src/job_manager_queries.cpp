@@ -179,7 +179,8 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
 
 bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& version,
                                  std::size_t& impacts_seen, std::chrono::milliseconds timeout,
-                                 v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts) const {
+                                 v1::Job& job, std::vector<v1::ImpactEvent>& new_impacts,
+                                 std::size_t max_new_impacts) const {
   std::unique_lock<std::mutex> lock(mu_);
   auto rec = find(job_id);
   if (!rec && shared_) return wait_for_shared_change(lock, job_id, version, timeout, job);
@@ -187,8 +188,9 @@ bool JobManager::wait_for_change(const std::string& job_id, std::uint64_t& versi
   rec->changed.wait_for(lock, timeout, [&] { return rec->version != version; });
   version = rec->version;
   job = rec->job;
-  for (std::size_t i = impacts_seen; i < rec->impacts.size(); ++i) new_impacts.push_back(rec->impacts[i]);
-  impacts_seen = rec->impacts.size();
+  std::size_t i = impacts_seen;
+  for (; i < rec->impacts.size() && new_impacts.size() < max_new_impacts; ++i) new_impacts.push_back(rec->impacts[i]);
+  impacts_seen = i;
   return true;
 }
 

@@ -76,8 +76,16 @@ Status check_scenario(const v1::Scenario& scenario, const Limits& lim, core::Sce
                                                      " samples exceed this server's limit of " +
                                                      fmt(lim.max_samples) +
                                                      " per job: raise sample_every"});
+  const double impact_bytes = impact_event_bytes(s.arm.dof()) * s.simulation.max_impacts;
+  if (impact_bytes > kMaxImpactBytes)
+    issues.push_back({"simulation.max_impacts",
+                      std::to_string(s.simulation.max_impacts) + " impacts would be about " +
+                          fmt(impact_bytes / 1048576.0) + " MiB of impact events, more than this server's limit of " +
+                          fmt(kMaxImpactBytes / 1048576.0) + " MiB per job (they are sent in one message): at most " +
+                          std::to_string(static_cast<long long>(kMaxImpactBytes / impact_event_bytes(s.arm.dof()))) +
+                          " for this arm"});
   const double row_bytes = (4.0 * s.arm.dof() + 11.0) * 8.0;
-  const double result_bytes = steps / s.simulation.sample_every * row_bytes;
+  const double result_bytes = steps / s.simulation.sample_every * row_bytes + impact_bytes;
   if (result_bytes > lim.max_result_bytes)
     issues.push_back({"simulation.sample_every", "the result would be about " + fmt(result_bytes / 1048576.0) +
                                                      " MiB, more than this server's limit of " +

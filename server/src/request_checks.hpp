@@ -43,6 +43,14 @@ bool constant_time_equal(std::string_view a, std::string_view b);
 
 inline constexpr std::size_t kMaxIdempotencyKey = 128;
 
+// A result's impact events go to a GetResult reader in one message, and a
+// running job keeps them in memory: at most this many bytes of them
+// (estimated, impact_event_bytes() each times simulation.max_impacts).
+inline constexpr double kMaxImpactBytes = 4.0 * 1048576;
+// One impact event of an arm of `dof` joints, serialized, about (its five
+// joint vectors, its two task vectors, the scalars and the framing).
+inline double impact_event_bytes(int dof) { return 109.0 + 40.0 * dof; }
+
 Status check_request(const v1::SubmitScenarioRequest& request);
 Status check_request(const v1::SubmitSweepRequest& request);
 Status check_request(const v1::GetJobRequest& request);

@@ -257,7 +257,11 @@ class SimulationService::WatchStream final : public PumpedStream<v1::JobUpdate> 
     if (!idle()) return Clock::time_point::max();
     v1::Job job;
     std::vector<v1::ImpactEvent> new_impacts;
-    if (!service_.jobs_.wait_for_change(job_id_, version_, impacts_, std::chrono::milliseconds(0), job, new_impacts)) {
+    // At most kImpactsPerPoll impacts a poll: a reader that is behind holds
+    // that many updates, not one per impact of the job (the next poll, once
+    // they are written, takes the next ones).
+    if (!service_.jobs_.wait_for_change(job_id_, version_, impacts_, std::chrono::milliseconds(0), job, new_impacts,
+                                        kImpactsPerPoll)) {
       fail("WatchJob", grpc::Status(grpc::StatusCode::NOT_FOUND, "no job " + quoted(job_id_)));
       return Clock::time_point::max();
     }
@@ -268,7 +272,7 @@ class SimulationService::WatchStream final : public PumpedStream<v1::JobUpdate> 
       *u.mutable_impact() = ev;
     }
     const auto now = Clock::now();
-    const bool done = terminal(job.state());
+    const bool done = terminal(job.state()) && new_impacts.size() < kImpactsPerPoll;
     // Polled again at least every second (a shared store's copy is read
     // again every 5 s), or when a held-back update is due.
     Clock::time_point due = now + std::chrono::seconds(1);
@@ -285,6 +289,7 @@ class SimulationService::WatchStream final : public PumpedStream<v1::JobUpdate> 
   }
 
  private:
+  static constexpr std::size_t kImpactsPerPoll = 64;
   const std::string job_id_;
   std::uint64_t version_ = 0, sent_version_ = 0;
   std::size_t impacts_ = 0;
@@ -320,7 +325,7 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
           v1::Job job;
           std::vector<v1::ImpactEvent> impacts;
           if (!service_.jobs_.wait_for_change(req_.job_id(), version_, impacts_, std::chrono::milliseconds(0), job,
-                                              impacts)) {
+                                              impacts, 0)) {  // the result brings them
             fail("GetResult", Status::error(Code::not_found, "no job " + quoted(req_.job_id())));
             return kNever;
           }

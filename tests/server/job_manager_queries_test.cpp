@@ -223,6 +223,38 @@ TEST_F(JobManagerTest, WaitForChangeDeliversImpactsOnce) {
   EXPECT_EQ(events.size(), 1u);
 }
 
+// A rebounding run's impacts are handed out at most max_new_impacts a call,
+// each once, in order (a stream that is behind holds that many).
+TEST_F(JobManagerTest, WaitForChangeHandsOutAtMostTheImpactsAskedFor) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  core::Scenario s = core::paper_scenario(core::Preset::baseline);
+  s.simulation.on_impact = core::OnImpact::rebound;
+  s.walls[0].restitution = 1.0;
+  s.simulation.contact_speed = 1e-12;
+  s.simulation.duration = 3.0;
+  s.simulation.max_impacts = 150;
+  v1::Job job;
+  ASSERT_TRUE(m().submit(schema::to_proto(s), "", job).ok());
+  std::uint64_t version = 0;
+  std::size_t seen = 0;
+  std::vector<v1::ImpactEvent> events;
+  for (int i = 0; i < 100000 && !terminal(job.state()); ++i)
+    ASSERT_TRUE(m().wait_for_change(job.job_id(), version, seen, kPatience, job, events, 0));
+  ASSERT_EQ(job.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(events.empty());
+  EXPECT_EQ(seen, 0u);
+  std::vector<v1::ImpactEvent> all;
+  for (int call = 0; call < 10; ++call) {
+    events.clear();
+    ASSERT_TRUE(m().wait_for_change(job.job_id(), version, seen, 0ms, job, events, 64));
+    EXPECT_EQ(events.size(), std::min<std::size_t>(64, 150 - all.size())) << call;
+    all.insert(all.end(), events.begin(), events.end());
+    EXPECT_EQ(seen, all.size());
+  }
+  ASSERT_EQ(all.size(), 150u);
+  for (std::size_t i = 1; i < all.size(); ++i) EXPECT_LT(all[i - 1].time(), all[i].time()) << i;
+}
+
 // ---------------------------------------------------------------- memory budget (issue 12)
 
 TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {

@@ -69,6 +69,48 @@ TEST(RequestChecks, ScenarioAgainstTheLimitsNamesTheFieldAndTheFlag) {
   EXPECT_TRUE(names(check_scenario(bad, Limits{}, s), "simulation.dt"));
 }
 
+// A job's impact events are bounded: they are kept in memory while it runs
+// and sent in one GetResult message (review: 10^7 allowed impacts of a
+// rebounding run took 1.8 GB and a result no client could read).
+TEST(RequestChecks, ImpactEventsAreBoundedBeforeTheJobRuns) {
+  // The estimate is not below an event's size, of every arm size, with the
+  // largest wall index and step a server allows (every field set: a double
+  // is 8 bytes whatever its value).
+  for (int dof : {1, 3, 7, 32}) {
+    v1::ImpactEvent ev;
+    ev.set_wall(static_cast<int>(Limits{}.max_walls) - 1);
+    ev.set_step(static_cast<std::int64_t>(Limits{}.max_steps));
+    for (double v : {1.0, 2.0, 3.0, 4.0}) {
+      ev.set_time(v);
+      ev.set_h(v);
+      ev.set_impulse(v);
+      ev.set_effective_mass(v);
+    }
+    for (int i = 0; i < dof; ++i)
+      for (auto* f : {ev.mutable_theta(), ev.mutable_theta_dot(), ev.mutable_delta_theta_dot(),
+                      ev.mutable_theta_dot_after(), ev.mutable_joint_impulse()})
+        f->Add(0.1 * i);
+    for (int i = 0; i < 2; ++i)
+      for (auto* f : {ev.mutable_x(), ev.mutable_xdot()}) f->Add(0.5);
+    v1::ImpactEventList one;
+    *one.add_events() = ev;  // with its framing in the list
+    EXPECT_GE(impact_event_bytes(dof), static_cast<double>(one.ByteSizeLong())) << dof;
+    EXPECT_LE(impact_event_bytes(dof), 1.5 * static_cast<double>(one.ByteSizeLong())) << dof;
+  }
+  core::Scenario s;
+  v1::Scenario many = paper();
+  const int most = static_cast<int>(kMaxImpactBytes / impact_event_bytes(3));
+  many.mutable_simulation()->set_max_impacts(most);
+  EXPECT_TRUE(check_scenario(many, Limits{}, s).ok());
+  many.mutable_simulation()->set_max_impacts(10000000);
+  const Status st = check_scenario(many, Limits{}, s);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  ASSERT_EQ(st.issues.size(), 2u) << st.message;  // and the result's size
+  EXPECT_EQ(st.issues[0].path, "simulation.max_impacts");
+  EXPECT_NE(st.issues[0].message.find("at most " + std::to_string(most) + " for this arm"), std::string::npos)
+      << st.issues[0].message;
+}
+
 TEST(RequestChecks, IdempotencyKeyLength) {
   EXPECT_TRUE(check_idempotency_key(std::string(kMaxIdempotencyKey, 'k')).ok());
   EXPECT_TRUE(names(check_idempotency_key(std::string(kMaxIdempotencyKey + 1, 'k')), "idempotency_key"));

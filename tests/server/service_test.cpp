@@ -179,6 +179,29 @@ v1::Result in_process(const v1::Scenario& proto) {
   return r;
 }
 
+// A watcher that is behind a rebounding job's 500 impacts gets each once,
+// in order, a bounded number a poll, and then the job's end (review: one
+// update per impact was queued for it at once).
+TEST_F(Fixture, WatchJobDeliversEveryImpactOfAManyImpactJobAndEnds) {
+  start({"--no-dds"});
+  v1::Scenario s = paper(core::Preset::baseline);
+  s.mutable_simulation()->set_on_impact(v1::ON_IMPACT_REBOUND);
+  s.mutable_walls(0)->set_restitution(1.0);
+  s.mutable_simulation()->set_contact_speed(1e-12);
+  s.mutable_simulation()->set_duration(3.0);
+  s.mutable_simulation()->set_max_impacts(500);
+  const v1::Job job = submit(s);
+  ASSERT_EQ(wait_for(job.job_id(), v1::JOB_STATE_SUCCEEDED).state(), v1::JOB_STATE_SUCCEEDED);
+  std::vector<v1::JobUpdate> updates;
+  EXPECT_EQ(watch_to_end(job.job_id(), &updates).state(), v1::JOB_STATE_SUCCEEDED);
+  std::vector<double> times;
+  for (const v1::JobUpdate& u : updates)
+    if (u.has_impact()) times.push_back(u.impact().time());
+  ASSERT_EQ(times.size(), 500u);
+  for (std::size_t i = 1; i < times.size(); ++i) EXPECT_LT(times[i - 1], times[i]) << i;
+  EXPECT_EQ(result(job.job_id(), false).impacts_size(), 500);
+}
+
 TEST_F(Fixture, EveryRpcHappyPathAndResultsBitIdenticalToInProcess) {
   start();
   EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
