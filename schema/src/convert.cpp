@@ -642,48 +642,68 @@ void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns
 
 int rows(const v1::SampleColumns& c) { return c.t_size(); }
 
+namespace {
+
+// f(from, to, width) for every column of a batch, in field order (the
+// Term column too: `from` is a RepeatedField of doubles or of ints).
+template <typename F>
+void for_each_column(const v1::SampleColumns& in, v1::SampleColumns& out, F&& f) {
+  const int n = in.dof();
+  f(in.t(), out.mutable_t(), 1);
+  f(in.theta(), out.mutable_theta(), n);
+  f(in.theta_dot(), out.mutable_theta_dot(), n);
+  f(in.theta_ddot(), out.mutable_theta_ddot(), n);
+  f(in.tau(), out.mutable_tau(), n);
+  f(in.x(), out.mutable_x(), 2);
+  f(in.xdot(), out.mutable_xdot(), 2);
+  f(in.x_desired(), out.mutable_x_desired(), 2);
+  f(in.h(), out.mutable_h(), 1);
+  f(in.kappa(), out.mutable_kappa(), 1);
+  f(in.kappa_max(), out.mutable_kappa_max(), 1);
+  f(in.terms_added(), out.mutable_terms_added(), 1);
+  f(in.tau_norm(), out.mutable_tau_norm(), 1);
+}
+
+}  // namespace
+
 void slice(const v1::SampleColumns& in, int begin, int end, v1::SampleColumns& out) {
   out.Clear();
-  const int n = in.dof();
-  out.set_dof(n);
+  out.set_dof(in.dof());
   out.set_first_index(in.first_index() + begin);
-  auto copy = [&](const google::protobuf::RepeatedField<double>& from,
-                  google::protobuf::RepeatedField<double>* to, int width) {
+  for_each_column(in, out, [&](const auto& from, auto* to, int width) {
     to->Reserve((end - begin) * width);
     to->Add(from.begin() + begin * width, from.begin() + end * width);
-  };
-  copy(in.t(), out.mutable_t(), 1);
-  copy(in.theta(), out.mutable_theta(), n);
-  copy(in.theta_dot(), out.mutable_theta_dot(), n);
-  copy(in.theta_ddot(), out.mutable_theta_ddot(), n);
-  copy(in.tau(), out.mutable_tau(), n);
-  copy(in.x(), out.mutable_x(), 2);
-  copy(in.xdot(), out.mutable_xdot(), 2);
-  copy(in.x_desired(), out.mutable_x_desired(), 2);
-  copy(in.h(), out.mutable_h(), 1);
-  copy(in.kappa(), out.mutable_kappa(), 1);
-  copy(in.kappa_max(), out.mutable_kappa_max(), 1);
-  out.mutable_terms_added()->Add(in.terms_added().begin() + begin, in.terms_added().begin() + end);
-  copy(in.tau_norm(), out.mutable_tau_norm(), 1);
+  });
+}
+
+int thinned_rows(const v1::SampleColumns& in, int every) {
+  const int count = rows(in);
+  every = std::max(1, every);
+  if (count == 0) return 0;
+  return (count - 1) / every + 1 + ((count - 1) % every != 0 ? 1 : 0);
+}
+
+void thinned_slice(const v1::SampleColumns& in, int every, int begin, int end, v1::SampleColumns& out) {
+  every = std::max(1, every);
+  const int count = rows(in);
+  const int last = thinned_rows(in, every) - 1;
+  // Thinned row j is row j·every of `in`, but for a last one of its own.
+  auto source = [&](int j) { return j == last ? count - 1 : j * every; };
+  out.Clear();
+  out.set_dof(in.dof());
+  out.set_first_index(begin);
+  for_each_column(in, out, [&](const auto& from, auto* to, int width) {
+    to->Reserve((end - begin) * width);
+    for (int j = begin; j < end; ++j) to->Add(from.begin() + source(j) * width, from.begin() + (source(j) + 1) * width);
+  });
 }
 
 void thin(const v1::SampleColumns& in, int every, v1::SampleColumns& out) {
-  const int count = rows(in);
-  every = std::max(1, every);
-  if (every == 1) {
+  if (std::max(1, every) == 1) {
     out = in;
     return;
   }
-  out.Clear();
-  out.set_dof(in.dof());
-  v1::SampleColumns row;
-  auto take = [&](int r) {
-    slice(in, r, r + 1, row);
-    out.MergeFrom(row);
-  };
-  for (int r = 0; r < count; r += every) take(r);
-  if (count > 0 && (count - 1) % every != 0) take(count - 1);
-  out.set_first_index(0);
+  thinned_slice(in, every, 0, thinned_rows(in, every), out);
 }
 
 void append_samples(const v1::SampleColumns& in, v1::Result& out) {

@@ -308,8 +308,8 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
 
   // One message per poll: the summary, the scenario, the impacts, then the
   // samples in chunks cut from the shared result itself (a reader holds one
-  // chunk of its own at a time, never a copy of the result; thinning with
-  // sample_every > 1 copies every k-th row first, at most half of it).
+  // chunk of its own at a time, never a copy of the result, thinned with
+  // sample_every > 1 or not).
   Clock::time_point poll() override {
     constexpr auto kNever = Clock::time_point::max();
     if (!idle()) return kNever;
@@ -341,9 +341,6 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
           return kNever;
         }
         *chunk.mutable_summary() = result_->summary();
-        // Thinned here, on the pump, not in a write's completion.
-        if (req_.include_samples() && req_.sample_every() > 1)
-          schema::thin(result_->columns(), req_.sample_every(), thinned_);
         advance();
         break;
       case Step::scenario:
@@ -386,22 +383,32 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
  private:
   enum class Step { summary, scenario, impacts, samples, done };
   void next_samples(v1::ResultChunk& chunk) {
-    const int n = schema::rows(rows());
-    const std::size_t row_bytes = (4 * static_cast<std::size_t>(rows().dof()) + 10) * sizeof(double);
+    const v1::SampleColumns& all = result_->columns();
+    const int n = rows();
+    const std::size_t row_bytes = (4 * static_cast<std::size_t>(all.dof()) + 10) * sizeof(double);
     const int per_chunk = static_cast<int>(std::max<std::size_t>(1, kChunkBytes / row_bytes));
     const int end = std::min(n, begin_ + per_chunk);
-    schema::slice(rows(), begin_, end, *chunk.mutable_samples());
+    // Thinned or not, a chunk is cut from the shared result itself.
+    if (req_.sample_every() > 1) {
+      schema::thinned_slice(all, req_.sample_every(), begin_, end, *chunk.mutable_samples());
+    } else {
+      schema::slice(all, begin_, end, *chunk.mutable_samples());
+    }
     begin_ = end;
     if (begin_ >= n) advance();
   }
-  const v1::SampleColumns& rows() const { return req_.sample_every() > 1 ? thinned_ : result_->columns(); }
+  // The rows this reader gets: every one, or every k-th and the last.
+  int rows() const {
+    return req_.sample_every() > 1 ? schema::thinned_rows(result_->columns(), req_.sample_every())
+                                   : schema::rows(result_->columns());
+  }
   // To the next step with something to write (the result is loaded).
   void advance() {
     while (step_ != Step::done) {
       step_ = static_cast<Step>(static_cast<int>(step_) + 1);
       if (step_ == Step::scenario && req_.include_scenario()) return;
       if (step_ == Step::impacts && result_->impacts_size() > 0) return;
-      if (step_ == Step::samples && req_.include_samples() && schema::rows(rows()) > 0) return;
+      if (step_ == Step::samples && req_.include_samples() && rows() > 0) return;
     }
   }
 
@@ -411,7 +418,6 @@ class SimulationService::ResultStream final : public PumpedStream<v1::ResultChun
   bool seen_end_ = false;
   Step step_ = Step::summary;
   std::shared_ptr<const v1::Result> result_;
-  v1::SampleColumns thinned_;
   int begin_ = 0;
 };
 

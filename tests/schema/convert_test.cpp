@@ -178,6 +178,45 @@ TEST(Convert, CoreToProtoToCoreIsTheIdentity) {
   }
 }
 
+// thin() is every k-th row and the last; thinned_slice() cuts the same rows
+// in batches without building it (GetResult's readers of one shared result).
+TEST(Convert, ThinnedSlicesAreTheThinnedRowsInBatches) {
+  const core::Result r = core::simulate(core::paper_scenario(core::Preset::proposed));
+  v1::SampleColumns cols;
+  to_columns(r.samples, 1, cols);
+  const int count = rows(cols);
+  ASSERT_GT(count, 100);
+  for (int every : {1, 2, 3, 7, 100, count - 1, count, count + 5}) {
+    v1::SampleColumns thinned;
+    thin(cols, every, thinned);
+    // The rows expected: 0, k, 2k, … and the last.
+    std::vector<int> expected;
+    for (int i = 0; i < count; i += every) expected.push_back(i);
+    if (expected.back() != count - 1) expected.push_back(count - 1);
+    ASSERT_EQ(rows(thinned), static_cast<int>(expected.size())) << every;
+    EXPECT_EQ(thinned_rows(cols, every), rows(thinned)) << every;
+    for (std::size_t j = 0; j < expected.size(); ++j) {
+      v1::SampleColumns want, got;
+      slice(cols, expected[j], expected[j] + 1, want);
+      slice(thinned, static_cast<int>(j), static_cast<int>(j) + 1, got);
+      want.set_first_index(0);
+      got.set_first_index(0);
+      ASSERT_EQ(got.SerializeAsString(), want.SerializeAsString()) << every << " row " << j;
+    }
+    for (int batch : {1, 7, 64}) {
+      for (int b = 0; b < rows(thinned); b += batch) {
+        const int e = std::min(rows(thinned), b + batch);
+        v1::SampleColumns want, got;
+        slice(thinned, b, e, want);
+        thinned_slice(cols, every, b, e, got);
+        ASSERT_EQ(got.SerializeAsString(), want.SerializeAsString()) << every << " batch " << b;
+      }
+    }
+  }
+  v1::SampleColumns empty, out;
+  EXPECT_EQ(thinned_rows(empty, 3), 0);
+}
+
 TEST(Convert, ResultCarriesSummaryImpactsAndThinnedSamples) {
   const core::Scenario s = core::paper_scenario(core::Preset::baseline);
   const core::Result r = core::simulate(s);

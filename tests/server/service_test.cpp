@@ -239,6 +239,10 @@ TEST_F(Fixture, EveryRpcHappyPathAndResultsBitIdenticalToInProcess) {
   // Thinned: every 100th and the last.
   const v1::Result thin = result(submitted.job_id(), true, 100);
   EXPECT_EQ(thin.samples_size(), (local.samples_size() - 1) / 100 + 1 + ((local.samples_size() - 1) % 100 != 0));
+  for (int j = 0; j < thin.samples_size(); ++j) {
+    const int row = j == thin.samples_size() - 1 ? local.samples_size() - 1 : 100 * j;
+    ASSERT_EQ(thin.samples(j).SerializeAsString(), local.samples(row).SerializeAsString()) << j;
+  }
   EXPECT_EQ(result(submitted.job_id(), false).samples_size(), 0);
 
   // ListJobs
@@ -380,30 +384,36 @@ TEST_F(Fixture, SlowReadersShareOneCopyOfAResult) {
   big.mutable_simulation()->set_duration(160.0);
   const v1::Job job = submit(big);
   ASSERT_EQ(wait_for(job.job_id(), v1::JOB_STATE_SUCCEEDED).state(), v1::JOB_STATE_SUCCEEDED);
-  v1::GetResultRequest req;
-  req.set_job_id(job.job_id());
-  req.set_include_samples(true);
-  // One reader to the end first, so that what one reader costs is in the baseline.
-  result(job.job_id(), true);
-  const std::size_t before = rss_bytes(server_->pid());
-  ASSERT_GT(before, 0u);
-  // Eight readers that each take one chunk and stall.
-  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
-  std::vector<std::unique_ptr<grpc::ClientReader<v1::ResultChunk>>> readers;
-  for (int i = 0; i < 8; ++i) {
-    contexts.push_back(ctx());
-    readers.push_back(stub_->GetResult(contexts.back().get(), req));
-    v1::ResultChunk chunk;
-    ASSERT_TRUE(readers.back()->Read(&chunk));
+  // Every sample, and every other one (which each reader thinned into a
+  // copy of its own before: 8 × 14.5 MB).
+  for (int every : {1, 2}) {
+    v1::GetResultRequest req;
+    req.set_job_id(job.job_id());
+    req.set_include_samples(true);
+    req.set_sample_every(every);
+    // One reader to the end first, so that what one reader costs is in the baseline.
+    result(job.job_id(), true, every);
+    const std::size_t before = rss_bytes(server_->pid());
+    ASSERT_GT(before, 0u);
+    // Eight readers that each take one chunk and stall.
+    std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+    std::vector<std::unique_ptr<grpc::ClientReader<v1::ResultChunk>>> readers;
+    for (int i = 0; i < 8; ++i) {
+      contexts.push_back(ctx());
+      readers.push_back(stub_->GetResult(contexts.back().get(), req));
+      v1::ResultChunk chunk;
+      ASSERT_TRUE(readers.back()->Read(&chunk));
+    }
+    std::this_thread::sleep_for(300ms);
+    const std::size_t during = rss_bytes(server_->pid());
+    // Before, each reader copied the whole result (8 × 29 MB); now they share
+    // it and hold a chunk each. Three copies' worth is a generous bound.
+    const std::size_t result_bytes = 160000u * 184u;
+    EXPECT_LT(during, before + 3 * result_bytes)
+        << "every " << every << ": RSS " << before / 1048576 << " -> " << during / 1048576 << " MiB";
+    for (auto& c : contexts) c->TryCancel();
+    for (auto& r : readers) r->Finish();
   }
-  std::this_thread::sleep_for(300ms);
-  const std::size_t during = rss_bytes(server_->pid());
-  // Before, each reader copied the whole result (8 × 29 MB); now they share
-  // it and hold a chunk each. Three copies' worth is a generous bound.
-  const std::size_t result_bytes = 160000u * 184u;
-  EXPECT_LT(during, before + 3 * result_bytes) << "RSS " << before / 1048576 << " -> " << during / 1048576 << " MiB";
-  for (auto& c : contexts) c->TryCancel();
-  for (auto& r : readers) r->Finish();
 }
 
 TEST_F(Fixture, HugeValidationsAndOversizedSweepsInParallelStayUnderTheMemoryBudget) {

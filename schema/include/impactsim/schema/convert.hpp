@@ -56,6 +56,11 @@ void to_columns(const core::SampleTable& in, int sample_every, v1::SampleColumns
 void thin(const v1::SampleColumns& in, int every, v1::SampleColumns& out);
 // Rows [begin, end) of `in` as a batch of their own.
 void slice(const v1::SampleColumns& in, int begin, int end, v1::SampleColumns& out);
+// The rows of thin(in, every) without building it: how many, and rows
+// [begin, end) of them as a batch (first_index = begin), each copied from
+// `in` (a reader of a shared result holds one batch, not a thinned copy).
+int thinned_rows(const v1::SampleColumns& in, int every);
+void thinned_slice(const v1::SampleColumns& in, int every, int begin, int end, v1::SampleColumns& out);
 int rows(const v1::SampleColumns& columns);
 // Appends the rows as Sample messages (for JSON and CSV).
 void append_samples(const v1::SampleColumns& in, v1::Result& out);
