@@ -83,10 +83,12 @@ CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL
 )sql";
 
 // The lock that makes a store one server's: flock(LOCK_EX) on PATH.lock,
-// released by the kernel when the holder exits, however it exits. The file
-// holds the holder's pid, for the message of the server that is refused.
-int lock_store(const std::string& path, std::string& error) {
-  const std::string lock_path = path + ".lock";
+// PATH the database's own name with every symbolic link resolved, released
+// by the kernel when the holder exits, however it exits. The file holds the
+// holder's pid, for the message of the server that is refused. `path` is
+// the name the server was given, for the messages.
+int lock_store(const std::string& path, const std::string& real_path, std::string& error) {
+  const std::string lock_path = real_path + ".lock";
   const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) {
     error = "cannot create the store's lock file " + lock_path + ": " + std::strerror(errno);
@@ -97,7 +99,8 @@ int lock_store(const std::string& path, std::string& error) {
     const ssize_t n = pread(fd, holder, sizeof holder - 1, 0);
     std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "";
     while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
-    error = "the store " + path + " is in use by another impactsim-server" +
+    error = "the store " + path + (real_path == path ? "" : " (" + real_path + ")") +
+            " is in use by another impactsim-server" +
             (pid.empty() ? "" : " (pid " + pid + ")") + ", which holds " + lock_path +
             "; one store serves one server: stop that one or give this one another --store";
     ::close(fd);
@@ -106,6 +109,30 @@ int lock_store(const std::string& path, std::string& error) {
   const std::string pid = std::to_string(getpid()) + "\n";
   if (ftruncate(fd, 0) != 0 || pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
     // The lock holds without the pid; only the message of a refused server is poorer.
+  }
+  return fd;
+}
+
+// The same lock on the database file itself: a hard link to a store that
+// another server holds under its own name is refused as well. (flock, not
+// SQLite's POSIX locks: the two do not interact; the descriptor stays open
+// until after SQLite closed the file, since closing one would drop
+// SQLite's POSIX locks on it.)
+int lock_database_file(const std::string& path, std::string& error) {
+  int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // A file it may not write: locked all the same (SQLite's open then says
+  // that it is read-only).
+  if (fd < 0 && (errno == EACCES || errno == EROFS)) fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    error = "cannot open the store " + path + ": " + std::strerror(errno);
+    return -1;
+  }
+  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    error = "the store " + path +
+            " is in use by another impactsim-server under another name (a hard link to the same file); one "
+            "store serves one server: stop that one or give this one another --store";
+    ::close(fd);
+    return -1;
   }
   return fd;
 }
@@ -126,7 +153,16 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
       return nullptr;
     }
   }
-  if (path != ":memory:" && (store->lock_fd_ = lock_store(path, error)) < 0) return nullptr;
+  // The database's own name (symbolic links resolved): its lock and its
+  // result folder are beside it, whatever name leads to it.
+  std::string real_path = path;
+  if (path != ":memory:") {
+    std::error_code ec;
+    const std::filesystem::path real = std::filesystem::weakly_canonical(path, ec);
+    if (!ec) real_path = real.string();
+    if ((store->lock_fd_ = lock_store(path, real_path, error)) < 0) return nullptr;
+    if ((store->file_lock_fd_ = lock_database_file(path, error)) < 0) return nullptr;
+  }
   if (sqlite3_open_v2(path.c_str(), &store->db_,
                       SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                       nullptr) != SQLITE_OK) {
@@ -197,7 +233,7 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     return nullptr;
   }
   if (path != ":memory:") {
-    const std::string folder = path + ".results";
+    const std::string folder = real_path + ".results";
     if (!ResultFiles::prepare(folder, error)) return nullptr;
     store->files_ = std::make_unique<ResultFiles>(folder);
     if (!store->files_->belongs_to(store->server_id_, error)) return nullptr;
@@ -249,6 +285,7 @@ SqliteStore::~SqliteStore() {
   sqlite3_close_v2(checkpoint_db_);  // before the last connection, which checkpoints the rest
   for (const auto& [sql, stmt] : prepared_) sqlite3_finalize(stmt);
   sqlite3_close_v2(db_);
+  if (file_lock_fd_ >= 0) ::close(file_lock_fd_);  // after SQLite's own descriptors
   if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the lock
 }
 

@@ -127,7 +127,8 @@ class SqliteStore final : public JobStore {
 
   std::string path_;
   sqlite3* db_ = nullptr;
-  int lock_fd_ = -1;  // flock()ed PATH.lock; -1 for :memory:
+  int lock_fd_ = -1;       // flock()ed PATH.lock; -1 for :memory:
+  int file_lock_fd_ = -1;  // the database file itself, flock()ed; -1 for :memory:
   std::mutex mutex_;
   std::unordered_map<const char*, sqlite3_stmt*> prepared_;
 

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <unistd.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -146,6 +147,35 @@ TEST(JobStoreOpen, ASecondServerOnTheSameFileIsRefusedNamingTheHolder) {
   EXPECT_NE(error.find(path + ".lock"), std::string::npos) << error;
   first.reset();  // the lock goes with its holder
   EXPECT_NE(open_ok(path), nullptr);
+}
+
+// Review: a symbolic link (or a hard link) to a store in use named another
+// lock file, and a second server ran the first one's jobs.
+TEST(JobStoreOpen, ASecondServerThroughALinkToTheSameFileIsRefused) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  auto first = open_ok(path);
+  ASSERT_NE(first, nullptr);
+  const std::string symlink = tmp.file("link.db"), hardlink = tmp.file("hard.db");
+  ASSERT_EQ(::symlink("jobs.db", symlink.c_str()), 0);
+  ASSERT_EQ(::link(path.c_str(), hardlink.c_str()), 0);
+  std::string error;
+  EXPECT_EQ(JobStore::open(symlink, error), nullptr);
+  EXPECT_NE(error.find("the store " + symlink + " (" + path + ") is in use by another impactsim-server (pid " +
+                       std::to_string(getpid()) + ")"),
+            std::string::npos)
+      << error;
+  EXPECT_FALSE(fs::exists(symlink + ".lock")) << "the lock is the database's, beside it";
+  EXPECT_FALSE(fs::exists(symlink + ".results"));
+  error.clear();
+  EXPECT_EQ(JobStore::open(hardlink, error), nullptr);
+  EXPECT_NE(error.find("the store " + hardlink + " is in use by another impactsim-server under another name"),
+            std::string::npos)
+      << error;
+  first.reset();
+  // Alone, the store opens through its link, with its lock and results beside the file.
+  EXPECT_NE(open_ok(symlink), nullptr);
+  EXPECT_FALSE(fs::exists(symlink + ".results"));
 }
 
 TEST(JobStoreOpen, AReadOnlyFileIsRefusedAtOpenNotAtTheFirstSubmit) {
