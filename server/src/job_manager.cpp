@@ -529,6 +529,10 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           log().warn("job " + snapshot.job_id() + ": its end could not be written; it is not reported, and runs again");
           return;
         }
+        if (!committed)  // one server's store (a full disk): reported from memory all the same
+          log().warn("job " + snapshot.job_id() + " " + state_name(snapshot.state()) +
+                     ", but its end could not be written to the store: its result is held in memory only, and "
+                     "after a restart the job runs again (or, with --on-restart fail, is failed as interrupted)");
         {
           std::lock_guard<std::mutex> lock(mu_);
           rec->job = snapshot;
