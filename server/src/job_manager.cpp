@@ -175,7 +175,8 @@ Status JobManager::submit(const v1::Scenario& scenario, const std::string& key, 
 }
 
 Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool wait,
-                           const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked) {
+                           const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked,
+                           std::size_t* reserved) {
   if (draining_) return Status::draining();
   CheckedPoint point;
   if (checked) {
@@ -212,7 +213,13 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
         return {};
       }
     }
-    if (queue_.size() >= options_.queue_capacity) return queue_full(queue_.size());
+    if (reserved != nullptr && *reserved > 0) {
+      --*reserved;
+      --reserved_;
+    } else if (queue_.size() + entering_ + reserved_ >= options_.queue_capacity) {
+      return queue_full(queue_.size() + entering_);
+    }
+    ++entering_;
     rec = std::move(fresh);
     rec->seq = next_seq_++;
     ++scenarios_in_memory_;
@@ -239,6 +246,7 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
   // Acknowledged only once the store has it.
   if (wait && !inserted.get()) {
     std::lock_guard<std::mutex> lock(mu_);
+    --entering_;
     by_id_.erase(rec->job.job_id());
     by_seq_.erase(rec->seq);
     if (!key.empty()) by_key_.erase(key);
@@ -253,6 +261,7 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
   bool cancelled_by_drain = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
+    --entering_;
     if (draining_ && rec->job.state() == v1::JOB_STATE_QUEUED) {
       // drain() has emptied the queue already: this one would never run.
       rec->job.set_state(v1::JOB_STATE_CANCELLED);

@@ -180,8 +180,12 @@ class JobManager {
   // submit() without waiting for the store when `wait` is false (sweeps
   // wait once for all their jobs). `checked`: the scenario passed check()
   // already (a sweep's point, in its plan), with this hash and name.
+  // `reserved`: the caller's places in the queue (reserved_, a sweep's):
+  // a new job takes one of them instead of checking the queue's room, and
+  // counts it down.
   Status enqueue(v1::Scenario scenario, const std::string& key, bool wait,
-                 const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked = nullptr);
+                 const std::string& sweep_id, v1::Job& job, const CheckedPoint* checked = nullptr,
+                 std::size_t* reserved = nullptr);
   Status enqueue_shared(v1::Scenario scenario, const std::string& name,
                         const std::string& hash, const std::string& key, bool wait,
                         const std::string& sweep_id, v1::Job& job);
@@ -236,6 +240,12 @@ class JobManager {
   std::map<std::int64_t, std::shared_ptr<Record>> by_seq_;
   std::unordered_map<std::string, std::shared_ptr<Record>> by_key_;
   std::deque<std::shared_ptr<Record>> queue_;
+  // Places in the queue that sweeps being submitted have reserved for their
+  // points (one server's queue): a sweep is queued whole or not at all.
+  std::size_t reserved_ = 0;
+  // Jobs admitted to the queue whose insert is being written (they join
+  // queue_ after it): counted against its capacity like the queued ones.
+  std::size_t entering_ = 0;
   std::map<std::string, v1::Sweep> sweeps_;
   std::set<std::string> pending_sweeps_;  // being submitted: not recorded in sweeps_ yet
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first

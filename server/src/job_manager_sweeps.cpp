@@ -27,7 +27,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     room = options_.queue_capacity - std::min<std::size_t>(options_.queue_capacity, static_cast<std::size_t>(queued));
   } else {
     std::lock_guard<std::mutex> lock(mu_);
-    room = options_.queue_capacity - std::min(options_.queue_capacity, queue_.size());
+    room = options_.queue_capacity - std::min(options_.queue_capacity, queue_.size() + entering_ + reserved_);
   }
   SweepPlan plan;
   if (Status st = server::plan_sweep(request, options_.limits, plan, room); !st.ok()) return st;
@@ -37,13 +37,43 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   if (plan.checked.size() != scenarios.size())
     return Status::error(Code::internal, "the sweep's plan has " + std::to_string(plan.checked.size()) +
                                              " checked points for " + std::to_string(scenarios.size()) + " scenarios");
+  // One server's queue: the sweep is queued whole or refused before any of
+  // its points is. Its points' idempotency keys are checked first, and the
+  // places its new points need are reserved (others' submissions meanwhile
+  // find them taken); whatever fails after that cancels the points it
+  // queued (below).
+  struct Reservation {
+    JobManager& m;
+    std::size_t left = 0;
+    ~Reservation() {
+      std::lock_guard<std::mutex> lock(m.mu_);
+      m.reserved_ -= left;
+    }
+  } reservation{*this};
   if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);  // again: others may have queued meanwhile
-    if (queue_.size() + grid.size() > options_.queue_capacity)
+    std::size_t fresh = 0;
+    for (std::size_t p = 0; p < grid.size(); ++p) {
+      if (!request.idempotency_key().empty()) {
+        const std::string key = request.idempotency_key() + "/" + std::to_string(p);
+        auto it = by_key_.find(key);
+        if (it != by_key_.end()) {
+          if (it->second->job.scenario_hash() != plan.checked[p].hash)
+            return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
+                                                                it->second->job.job_id() + " with a different scenario");
+          continue;  // that job is the point's (a retried submission)
+        }
+      }
+      ++fresh;
+    }
+    const std::size_t taken = queue_.size() + entering_ + reserved_;
+    if (taken + fresh > options_.queue_capacity)
       return Status::error(Code::resource_exhausted,
-                           "the sweep's " + std::to_string(grid.size()) + " jobs do not fit in the "
-                           "queue (" + std::to_string(queue_.size()) + " of " +
+                           "the sweep's " + std::to_string(fresh) + " jobs do not fit in the "
+                           "queue (" + std::to_string(taken) + " of " +
                            std::to_string(options_.queue_capacity) + " taken); retry later");
+    reserved_ += fresh;
+    reservation.left = fresh;
   }
   v1::Sweep s;
   {
@@ -76,14 +106,27 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       if (!m.shared_) m.enforce_retention();  // a shared store's runs once a minute
     }
   } pending{*this, s.sweep_id()};
+  // A refused sweep's points that this call queued are cancelled (one
+  // server's queue): nothing the client was told was refused runs.
+  std::vector<std::string> queued_here;
+  auto refuse = [&](Status st) {
+    for (const std::string& id : queued_here) {
+      v1::Job ignored;
+      cancel(id, ignored);
+    }
+    return st;
+  };
   for (const schema::Axis& a : axes) s.add_axis_paths(a.path);
   for (std::size_t p = 0; p < grid.size(); ++p) {
     v1::Job job;
     const std::string key = request.idempotency_key().empty()
                                 ? std::string()
                                 : request.idempotency_key() + "/" + std::to_string(p);
-    Status st = enqueue(std::move(scenarios[p]), key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p]);
-    if (!st.ok()) return st;  // jobs already queued stay; the sweep is not recorded
+    const std::size_t before = reservation.left;
+    Status st = enqueue(std::move(scenarios[p]), key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p],
+                        shared_ ? nullptr : &reservation.left);
+    if (!st.ok()) return refuse(st);  // the sweep is not recorded
+    if (reservation.left < before) queued_here.push_back(job.job_id());
     v1::SweepRow* row = s.add_rows();
     for (const std::string& l : grid[p].labels) row->add_values(l);
     row->set_job_id(job.job_id());
@@ -115,7 +158,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   }
   // Acknowledged once the store has the sweep and, before it, all its jobs.
   if (!persist(0, v1::Job(), nullptr, nullptr, &s, /*wait=*/true))
-    return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
+    return refuse(Status::error(Code::internal, "the job store could not be written: " + store_.last_error()));
   if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;

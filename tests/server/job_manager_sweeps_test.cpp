@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <string>
+#include <atomic>
 #include <thread>
 #include <vector>
 
@@ -321,6 +322,92 @@ TEST_F(JobManagerTest, SweepThatDoesNotFitTheQueueIsResourceExhausted) {
   v1::ListJobsResponse all;
   ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
   EXPECT_EQ(all.jobs_size(), 0);
+}
+
+// Review: a point whose key KEY/p another job holds with another scenario
+// failed the sweep after its first points were queued, and they ran under
+// a sweep that does not exist. Now the keys are checked first.
+TEST_F(JobManagerTest, ASweepWhosePointKeyIsTakenQueuesNothing) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1)));
+  v1::Job other;
+  v1::Scenario different = paper_proto(core::Preset::proposed);
+  ASSERT_TRUE(m().submit(different, "kk/5", other).ok());
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* dt = req.add_axes();
+  dt->set_path("simulation.dt");
+  for (int i = 0; i < 20; ++i) dt->add_values(std::to_string(0.001 + 1.0e-5 * i));
+  req.set_idempotency_key("kk");
+  v1::Sweep sweep;
+  const Status st = m().submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::failed_precondition);
+  EXPECT_NE(st.message.find("idempotency key 'kk/5' was used for job " + other.job_id()), std::string::npos)
+      << st.message;
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_UNSPECIFIED, 0, "", all).ok());
+  ASSERT_EQ(all.jobs_size(), 1) << "only the other job";
+  EXPECT_EQ(all.jobs(0).job_id(), other.job_id());
+  // The same sweep under another key is queued whole; retried, the same jobs.
+  req.set_idempotency_key("k2");
+  ASSERT_TRUE(m().submit_sweep(req, sweep).ok());
+  v1::Sweep again;
+  ASSERT_TRUE(m().submit_sweep(req, again).ok());
+  ASSERT_EQ(again.rows_size(), 20);
+  for (int p = 0; p < 20; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
+}
+
+// A sweep's places in the queue are reserved before its first point is
+// queued: single submissions racing it are refused for a full queue, never
+// the sweep halfway (review: 998 of a 1000-point sweep stayed queued under
+// a sweep that answered NOT_FOUND).
+TEST_F(JobManagerTest, ASweepIsQueuedWholeOrNotAtAllWhileOthersSubmit) {
+  ASSERT_NO_FATAL_FAILURE(start(options(1, /*queue_capacity=*/60)));
+  v1::Job paced;  // holds the only worker: nothing leaves the queue
+  v1::Scenario slow = long_proto();
+  ASSERT_TRUE(m().submit(slow, "", paced).ok());
+  ASSERT_EQ(wait_running(m(), paced.job_id()).state(), v1::JOB_STATE_RUNNING);
+  std::atomic<bool> stop{false};
+  std::atomic<int> singles{0};
+  std::thread others([&] {
+    for (int i = 0; i < 2000 && !stop; ++i) {
+      v1::Job j;
+      if (m().submit(paper_proto(core::Preset::baseline), "", j).ok()) ++singles;
+    }
+  });
+  int whole = 0, refused = 0;
+  for (int round = 0; round < 20; ++round) {
+    v1::SubmitSweepRequest req;
+    *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+    v1::SweepAxis* dt = req.add_axes();
+    dt->set_path("simulation.dt");
+    for (int i = 0; i < 10; ++i) dt->add_values(std::to_string(0.001 + 1.0e-5 * i));
+    v1::Sweep sweep;
+    const Status st = m().submit_sweep(req, sweep);
+    if (st.ok()) {
+      ++whole;
+      EXPECT_EQ(sweep.rows_size(), 10);
+    } else {
+      ++refused;
+      EXPECT_EQ(st.code, Code::resource_exhausted) << st.message;
+    }
+  }
+  stop = true;
+  others.join();
+  // Every queued job is a single submission or a point of a recorded sweep.
+  v1::ListJobsResponse queued;
+  ASSERT_TRUE(m().list(v1::JOB_STATE_QUEUED, 1000, "", queued).ok());
+  int points = 0;
+  for (const v1::Job& j : queued.jobs()) {
+    if (j.sweep_id().empty()) continue;
+    ++points;
+    v1::Sweep s;
+    EXPECT_TRUE(m().get_sweep(j.sweep_id(), s).ok()) << "job " << j.job_id() << " of no recorded sweep";
+  }
+  EXPECT_EQ(points, 10 * whole);
+  EXPECT_EQ(queued.jobs_size(), singles + points) << whole << " sweeps, " << refused << " refused";
+  EXPECT_LE(queued.jobs_size(), 60);
+  v1::Job c;
+  m().cancel(paced.job_id(), c);
 }
 
 // Found by tests/fuzz/request_fuzz: point p's job gets the key KEY/p, which
