@@ -17,6 +17,8 @@ using core::fmt;
 namespace {
 // The longest value schema::linspace writes ("%.15g").
 constexpr std::size_t kLinspaceValueBytes = 24;
+// The values a whole sweep's rows carry (GetSweep sends them in one reply).
+constexpr double kMaxSweepLabelBytes = 4.0 * 1048576;
 
 
 // One point checked: its scenario, its problems, and what its job records.
@@ -214,6 +216,7 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
                           std::to_string(kMaxSweepAxes) + " per sweep"}}};
   std::size_t points = 1;       // as schema::grid_size counts: at most 2^40
   std::size_t point_bytes = 0;  // of one point's PATH=VALUE assignments, at most
+  std::size_t label_bytes = 0;  // of one row's values, at most
   for (int i = 0; i < request.axes_size(); ++i) {
     const v1::SweepAxis& a = request.axes(i);
     const std::string path = "axes[" + std::to_string(i) + "]";
@@ -227,13 +230,23 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
     } else if (a.values_size() > 0) {
       size = static_cast<std::size_t>(a.values_size());
       std::size_t longest = 0;
-      for (const std::string& v : a.values()) longest = std::max(longest, v.size());
+      for (int j = 0; j < a.values_size(); ++j) {
+        const std::string& v = a.values(j);
+        longest = std::max(longest, v.size());
+        // A value is its row's label too (GetSweep's rows carry it).
+        if (v.size() > limits.max_name_bytes && issues.size() < limits.max_issues)
+          issues.push_back({path + ".values[" + std::to_string(j) + "]",
+                            "is " + std::to_string(v.size()) + " bytes, more than the limit of " +
+                                std::to_string(limits.max_name_bytes) + " (--max-name-bytes)"});
+      }
       point_bytes += a.path().size() + 1 + longest;
+      label_bytes += longest;
     } else {
       std::string error;
       size = schema::linspace_size(a.path(), a.start(), a.stop(), a.count(), error);
       if (size == 0) issues.push_back({path, error});
       point_bytes += a.path().size() + 1 + kLinspaceValueBytes;
+      label_bytes += kLinspaceValueBytes;
     }
     if (size > 0) points = points > (std::size_t{1} << 40) / size ? std::size_t{1} << 40 : points * size;
   }
@@ -248,6 +261,15 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
     return Status::error(Code::resource_exhausted,
                          "the sweep's " + std::to_string(points) + " jobs do not fit in the queue (room for " +
                              std::to_string(capacity) + " more, --queue-capacity); retry later");
+  // The rows' values, every one a GetSweep reply carries: they fit in one
+  // message with room to spare.
+  if (static_cast<double>(label_bytes) * static_cast<double>(points) > kMaxSweepLabelBytes)
+    return {Code::invalid_argument, "over a server limit",
+            {{"axes", "the sweep's rows would carry up to " +
+                          fmt(static_cast<double>(label_bytes) * static_cast<double>(points) / 1048576.0) +
+                          " MiB of values (" + std::to_string(points) + " points of up to " +
+                          std::to_string(label_bytes) + " bytes), more than this server's limit of " +
+                          fmt(kMaxSweepLabelBytes / 1048576.0) + " MiB: fewer points or shorter values"}}};
   // Every point parses all of its assignments: no more of them than a
   // whole scenario may have.
   if (static_cast<double>(point_bytes) > limits.max_scenario_bytes)

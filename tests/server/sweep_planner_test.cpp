@@ -96,6 +96,29 @@ TEST(SweepPlanner, ABigGridIsCheckedInGridOrderAndItsProblemsListedInPointOrder)
       << st.issues.back().message;
 }
 
+// Review: values padded with YAML comments made an accepted sweep whose
+// GetSweep reply (18 MB of row labels) no client could receive.
+TEST(SweepPlanner, ValuesAreBoundedOneByOneAndOverTheWholeSweep) {
+  SweepPlan plan;
+  const std::string long_value = "0.001 #" + std::string(300, 'x');
+  const Status one = plan_sweep(sweep_of({{"simulation.dt", {"0.001", long_value}}}), Limits{}, plan);
+  EXPECT_EQ(one.code, Code::invalid_argument);
+  ASSERT_EQ(one.issues.size(), 1u) << one.message;
+  EXPECT_EQ(one.issues[0].path, "axes[0].values[1]");
+  EXPECT_EQ(one.issues[0].message, "is 307 bytes, more than the limit of 256 (--max-name-bytes)");
+  // 10 × 10 × 100 points of three 250-byte values: 7.2 MiB of row values.
+  const std::string v = std::string(250, '1');
+  const std::vector<std::string> ten(10, v), hundred(100, v);
+  const Status all = plan_sweep(sweep_of({{"controller.kappa", ten}, {"controller.kp", ten}, {"controller.kv", hundred}}),
+                                Limits{}, plan, 100000);
+  EXPECT_EQ(all.code, Code::invalid_argument);
+  ASSERT_EQ(all.issues.size(), 1u) << all.message;
+  EXPECT_EQ(all.issues[0].path, "axes");
+  EXPECT_NE(all.issues[0].message.find("the sweep's rows would carry up to 7.15256 MiB of values (10000 points of up to 750 bytes), more than this server's limit of 4 MiB"),
+            std::string::npos)
+      << all.issues[0].message;
+}
+
 TEST(SweepPlanner, ASweepThatCannotFitTheQueueIsRefusedBeforeItsScenariosAreBuilt) {
   SweepPlan plan;
   const Status st = plan_sweep(sweep_of({{"controller.kappa", {"1", "2", "3", "4"}}}), Limits{}, plan, 3);
