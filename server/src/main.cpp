@@ -246,6 +246,7 @@ int main(int argc, char** argv) {
   opts.on_restart = on_restart == "fail" ? OnRestart::fail : OnRestart::requeue;
   opts.limits.max_sweep_points = static_cast<std::size_t>(max_sweep_points);
   opts.limits.max_eval_states = static_cast<std::size_t>(max_eval_states);
+  opts.limits.max_reply_bytes = max_message;
 
   std::string error;
   if (!token_file.empty()) {

@@ -171,6 +171,18 @@ Status check_request(const v1::EvaluateStateRequest& request, const Limits& limi
   }
   std::vector<schema::Issue> issues = schema::to_core(request.scenario(), scenario);
   for (auto& i : issues) i.path = "scenario." + i.path;
+  // Before any state is evaluated: a reply over the message limit would be
+  // built whole and then refused by gRPC.
+  const double reply_bytes = state_evaluation_bytes(scenario.arm.dof()) * request.states_size();
+  if (issues.empty() && reply_bytes > limits.max_reply_bytes)
+    return Status::error(
+        Code::invalid_argument,
+        "states: " + std::to_string(request.states_size()) + " states of a " + std::to_string(scenario.arm.dof()) +
+            "-joint arm make a reply of about " + fmt(reply_bytes / 1048576.0) +
+            " MiB, more than this server's limit of " + fmt(limits.max_reply_bytes / 1048576.0) +
+            " MiB (--max-message-bytes): at most " +
+            std::to_string(static_cast<long long>(limits.max_reply_bytes / state_evaluation_bytes(scenario.arm.dof()))) +
+            " states per request for this arm");
   queries.assign(static_cast<std::size_t>(request.states_size()), core::StateQuery{});
   if (issues.empty()) {
     for (int i = 0; i < request.states_size(); ++i)

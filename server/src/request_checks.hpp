@@ -30,6 +30,7 @@ struct Limits {
   std::size_t max_name_bytes = 256;           // the scenario's name, a sweep axis's path
   std::size_t max_issues = 100;               // problems listed in one rejection
   std::size_t max_streams = 256;              // WatchJob and GetResult streams open at once
+  double max_reply_bytes = 16.0 * 1048576;    // one response message (--max-message-bytes)
 };
 
 // How an id (or any client-given text) is quoted in a message: whole when it
@@ -50,6 +51,9 @@ inline constexpr double kMaxImpactBytes = 4.0 * 1048576;
 // One impact event of an arm of `dof` joints, serialized, about (its five
 // joint vectors, its two task vectors, the scalars and the framing).
 inline double impact_event_bytes(int dof) { return 109.0 + 40.0 * dof; }
+// One state's evaluation of an arm of `dof` joints in an EvaluateState
+// reply, serialized, about (M, the vectors of the controller and its terms).
+inline double state_evaluation_bytes(int dof) { return 9.0 * (dof * dof + 12.0 * dof + 24.0); }
 
 Status check_request(const v1::SubmitScenarioRequest& request);
 Status check_request(const v1::SubmitSweepRequest& request);

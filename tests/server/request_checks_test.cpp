@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include "impactsim/core/evaluate_state.hpp"
 #include "impactsim/core/paper_scenario.hpp"
+#include "impactsim/core/validation.hpp"
 #include "impactsim/schema/convert.hpp"
 
 namespace impactsim::server {
@@ -126,6 +128,46 @@ TEST(RequestChecks, EvaluateStateCountsAndChecksEveryState) {
   EXPECT_TRUE(names(check_request(r, limits, s, q), "states[0].theta_deg"));
   limits.max_eval_states = 0;
   EXPECT_EQ(check_request(r, limits, s, q).code, Code::invalid_argument);
+}
+
+// Review: 3700 states of a 32-joint arm fit the request limits and built a
+// 43 MB reply that gRPC then refused without naming a field. The estimate
+// holds every real evaluation's size, and the refusal comes first.
+TEST(RequestChecks, AnEvaluateStateReplyOverTheMessageLimitIsRefusedFirst) {
+  for (int dof : {3, 7, 32}) {
+    core::Scenario sc = core::paper_scenario(core::Preset::proposed);
+    sc.arm.links.assign(static_cast<std::size_t>(dof), core::Link::rod(3.0 / dof, 30.0 / dof));
+    sc.theta0 = core::JointVec::Constant(dof, 0.2);
+    sc.walls[0].point = core::Vec2(5.0, 0.0);  // beyond the arm's reach of 3 m
+    sc.controller.torque_limit = core::JointVec::Constant(dof, 1000.0);
+    ASSERT_TRUE(core::validate(sc).empty()) << dof << ": " << core::validate(sc)[0].path << " " << core::validate(sc)[0].message;
+    core::StateQuery q;
+    q.theta = core::JointVec::Constant(dof, 0.2);
+    q.theta_dot = core::JointVec::Constant(dof, 0.1);
+    q.target.x = core::Vec2(1.0, 0.5);
+    const auto ev = core::evaluate_state(sc, q);
+    ASSERT_TRUE(ev) << dof;
+    v1::EvaluateStateResponse reply;
+    schema::to_proto(*ev, *reply.add_evaluations());
+    EXPECT_GE(state_evaluation_bytes(dof), static_cast<double>(reply.ByteSizeLong())) << dof;
+    EXPECT_LE(state_evaluation_bytes(dof), 1.5 * static_cast<double>(reply.ByteSizeLong())) << dof;
+  }
+  v1::EvaluateStateRequest r;
+  core::Scenario big = core::paper_scenario(core::Preset::proposed);
+  big.arm.links.assign(32, core::Link::rod(0.1, 1.0));
+  big.theta0 = core::JointVec::Constant(32, 0.05);
+  big.walls[0].point = core::Vec2(5.0, 0.0);
+  big.controller.torque_limit = core::JointVec::Constant(32, 1000.0);
+  ASSERT_TRUE(core::validate(big).empty());
+  *r.mutable_scenario() = schema::to_proto(big);
+  for (int i = 0; i < 3700; ++i) r.add_states();
+  core::Scenario s;
+  std::vector<core::StateQuery> q;
+  const Status st = check_request(r, Limits{}, s, q);
+  EXPECT_EQ(st.code, Code::invalid_argument);
+  EXPECT_EQ(st.message.rfind("states: 3700 states of a 32-joint arm make a reply of about ", 0), 0u) << st.message;
+  EXPECT_NE(st.message.find("(--max-message-bytes): at most 1301 states per request for this arm"), std::string::npos)
+      << st.message;
 }
 
 TEST(RequestChecks, SizesAreRefusedBeforeAnyConversion) {
