@@ -35,6 +35,18 @@ const char* grpc_code_name(grpc::StatusCode code) {
   }
 }
 
+// The encoded status message's budget, under a client's 8 KiB of metadata
+// with room for the other headers and trailers.
+constexpr std::size_t kMaxStatusMessage = 6000;
+
+// `text`'s size in grpc-message's percent-encoding (bytes outside
+// printable ASCII, and '%', as %XX).
+std::size_t encoded_size(const std::string& text) {
+  std::size_t n = 0;
+  for (const unsigned char c : text) n += (c < 0x20 || c > 0x7e || c == '%') ? 3 : 1;
+  return n;
+}
+
 }  // namespace
 
 grpc::Status to_grpc(const Status& s) {
@@ -49,10 +61,28 @@ grpc::Status to_grpc(const Status& s) {
     case Code::internal: code = grpc::StatusCode::INTERNAL; break;
     case Code::data_loss: code = grpc::StatusCode::DATA_LOSS; break;
   }
+  // The status message travels in a header (grpc-message, percent-encoded:
+  // 3 bytes for a newline or a byte of a non-ASCII letter), and a client
+  // refuses a response whose headers pass its metadata limit (8 KiB by
+  // default in the C++ and Python clients) without reading the status: the
+  // problems are listed while the encoded message stays within
+  // kMaxStatusMessage bytes, and the rest are counted.
   std::string message = s.message;
+  std::size_t encoded = encoded_size(message);
   if (!s.issues.empty()) {
     message += ":";
-    for (const auto& i : s.issues) message += "\n" + (i.path.empty() ? "" : i.path + ": ") + i.message;
+    std::size_t listed = 0;
+    for (const auto& i : s.issues) {
+      const std::string line = "\n" + (i.path.empty() ? "" : i.path + ": ") + i.message;
+      if (encoded + encoded_size(line) > kMaxStatusMessage) break;
+      message += line;
+      encoded += encoded_size(line);
+      ++listed;
+    }
+    if (listed < s.issues.size())
+      message += "\n" + std::to_string(s.issues.size() - listed) + " more problems are not listed (the first " +
+                 std::to_string(listed) + " are; a status message is kept under " +
+                 std::to_string(kMaxStatusMessage) + " bytes)";
   }
   return grpc::Status(code, message);
 }

@@ -668,6 +668,34 @@ TEST_F(Fixture, EveryEndedStreamGivesItsPlaceBackAndRefusedOnesTakeNone) {
   }
 }
 
+// Review: 100 listed problems made an 8.3 kB status message, over a C++
+// client's default 8 KiB of metadata, so the client saw RESOURCE_EXHAUSTED
+// ("received initial metadata size exceeds limit") instead of the problems;
+// whatever lists them, the message is kept within the budget.
+TEST_F(Fixture, AnyRefusalReachesADefaultClientWithItsFirstProblems) {
+  start({"--no-dds"});
+  v1::Scenario bad = paper(core::Preset::baseline);
+  bad.mutable_arm()->clear_links();
+  for (int i = 0; i < 32; ++i) {
+    v1::Link* l = bad.mutable_arm()->add_links();
+    for (auto set : {&v1::Link::set_length, &v1::Link::set_mass, &v1::Link::set_com, &v1::Link::set_inertia,
+                     &v1::Link::set_impulse_limit})
+      (l->*set)(std::numeric_limits<double>::quiet_NaN());
+    l->set_impact_speed_limit(std::numeric_limits<double>::infinity());
+    l->add_angle_limit_deg(std::numeric_limits<double>::quiet_NaN());
+    l->add_angle_limit_deg(std::numeric_limits<double>::quiet_NaN());
+  }
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = bad;
+  v1::Job job;
+  const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message().substr(0, 200);
+  EXPECT_NE(st.error_message().find("invalid scenario:\narm.links[0].impact_speed_limit: must be a finite number > 0"), std::string::npos)
+      << st.error_message().substr(0, 300);
+  EXPECT_NE(st.error_message().find("more problems are not listed"), std::string::npos);
+  EXPECT_LE(st.error_message().size(), 6200u);
+}
+
 TEST_F(Fixture, ErrorCodesNameTheProblem) {
   start({"--max-duration", "10"});
   v1::SubmitScenarioRequest req;
