@@ -42,10 +42,7 @@ Status check_scenario_size(const v1::Scenario& scenario, const Limits& lim) {
   return {};
 }
 
-namespace {
-
-// At most `limit` problems, and a last one that says how many were left out.
-std::vector<schema::Issue> capped(std::vector<schema::Issue> issues, std::size_t limit) {
+std::vector<core::ValidationIssue> capped(std::vector<core::ValidationIssue> issues, std::size_t limit) {
   if (issues.size() <= limit) return issues;
   const std::size_t more = issues.size() - limit;
   issues.resize(limit);
@@ -53,8 +50,6 @@ std::vector<schema::Issue> capped(std::vector<schema::Issue> issues, std::size_t
                             " are)"});
   return issues;
 }
-
-}  // namespace
 
 Status check_scenario(const v1::Scenario& scenario, const Limits& lim, core::Scenario& s) {
   if (Status st = check_scenario_size(scenario, lim); !st.ok()) return st;

@@ -11,6 +11,7 @@
 
 #include "impactsim/core/evaluate_state.hpp"
 #include "impactsim/core/scenario.hpp"
+#include "impactsim/core/validation.hpp"
 #include "impactsim/v1/service.pb.h"
 #include "status.hpp"
 
@@ -37,6 +38,9 @@ struct Limits {
 // is short, else its first kMaxQuotedBytes bytes and its length.
 inline constexpr std::size_t kMaxQuotedBytes = 64;
 std::string quoted(const std::string& text);
+
+// At most `limit` problems, and a last one that says how many were left out.
+std::vector<core::ValidationIssue> capped(std::vector<core::ValidationIssue> issues, std::size_t limit);
 
 // A token comparison whose time does not depend on where the texts differ
 // (the gRPC API and the web view check the bearer token with it).

@@ -177,7 +177,7 @@ Status plan_random(const v1::SubmitSweepRequest& request, const Limits& limits, 
         i.path = i.path.rfind("perturb", 0) == 0 ? "random." + i.path
                  : i.path == "random"            ? std::string("random.trials")
                                                  : "scenario." + i.path;
-      return {Code::invalid_argument, "invalid sweep", std::move(issues)};
+      return {Code::invalid_argument, "invalid sweep", capped(std::move(issues), limits.max_issues)};
     }
     if (n == 1) {
       const std::size_t drawn = trials.label_names.size() - 1;  // values, lists counted below

@@ -220,5 +220,25 @@ TEST(SweepPlanner, RowFromItsJob) {
   EXPECT_EQ(row.peak_abs_tau_size(), 1);
 }
 
+// A Monte Carlo refusal lists at most --max-issues problems, as any other.
+TEST(SweepPlanner, AMonteCarloRefusalListsAtMostMaxIssuesProblems) {
+  auto r = trials_of(1, {"arm.links[*].length=±5"});  // lengths of 0.1 m: about half drawn negative
+  v1::Scenario& s = *r.mutable_scenario();
+  s.mutable_arm()->clear_links();
+  for (int i = 0; i < 32; ++i) s.mutable_arm()->add_links()->set_length(0.1);
+  s.mutable_walls(0)->set_point(0, 10.0);  // beyond the arm's reach
+  s.mutable_controller()->clear_torque_limit();
+  s.mutable_initial()->clear_theta();
+  for (int i = 0; i < 32; ++i) s.mutable_initial()->add_theta(0.05);
+  Limits small;
+  small.max_issues = 3;
+  SweepPlan plan;
+  const Status st = plan_sweep(r, small, plan);
+  ASSERT_EQ(st.code, Code::invalid_argument) << st.message;
+  ASSERT_EQ(st.issues.size(), 4u) << st.message << ": " << st.issues[0].path << " " << st.issues[0].message;
+  EXPECT_NE(st.issues[3].message.find("more problems are not listed (the first 3 are)"), std::string::npos)
+      << st.issues[3].message;
+}
+
 }  // namespace
 }  // namespace impactsim::server
