@@ -220,23 +220,25 @@ TEST(SweepPlanner, RowFromItsJob) {
   EXPECT_EQ(row.peak_abs_tau_size(), 1);
 }
 
-// A Monte Carlo refusal lists at most --max-issues problems, as any other.
+// A Monte Carlo refusal lists at most --max-issues problems, as any other
+// (review: the same field perturbed 8 times over a 32-link arm gave 3584).
 TEST(SweepPlanner, AMonteCarloRefusalListsAtMostMaxIssuesProblems) {
-  auto r = trials_of(1, {"arm.links[*].length=±5"});  // lengths of 0.1 m: about half drawn negative
+  auto r = trials_of(1, {"arm.links[*].mass=±2%", "arm.links[*].mass=±3%"});  // 32 fields perturbed twice
   v1::Scenario& s = *r.mutable_scenario();
   s.mutable_arm()->clear_links();
   for (int i = 0; i < 32; ++i) s.mutable_arm()->add_links()->set_length(0.1);
-  s.mutable_walls(0)->set_point(0, 10.0);  // beyond the arm's reach
-  s.mutable_controller()->clear_torque_limit();
   s.mutable_initial()->clear_theta();
   for (int i = 0; i < 32; ++i) s.mutable_initial()->add_theta(0.05);
+  s.mutable_controller()->clear_torque_limit();
+  s.mutable_walls(0)->set_point(0, 10.0);  // beyond the arm's reach
   Limits small;
   small.max_issues = 3;
   SweepPlan plan;
   const Status st = plan_sweep(r, small, plan);
   ASSERT_EQ(st.code, Code::invalid_argument) << st.message;
   ASSERT_EQ(st.issues.size(), 4u) << st.message << ": " << st.issues[0].path << " " << st.issues[0].message;
-  EXPECT_NE(st.issues[3].message.find("more problems are not listed (the first 3 are)"), std::string::npos)
+  EXPECT_EQ(st.issues[0].path, "random.perturb[1]");
+  EXPECT_NE(st.issues[3].message.find("29 more problems are not listed (the first 3 are)"), std::string::npos)
       << st.issues[3].message;
 }
 
