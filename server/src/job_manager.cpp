@@ -185,7 +185,7 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
   } else {
     core::Scenario converted;
     if (Status st = check_submit(scenario, key, &converted); !st.ok()) return st;
-    point = {scenario_hash(converted), converted.name};
+    point = {scenario_hash(converted, scenario.stream()), converted.name};
   }
   const std::string& hash = point.hash;
   if (shared_) return enqueue_shared(std::move(scenario), point.name, hash, key, wait, sweep_id, job);

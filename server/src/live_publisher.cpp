@@ -2,6 +2,7 @@
 
 #include <optional>
 
+#include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
 
 namespace impactsim::server {
@@ -71,7 +72,7 @@ void LivePublisher::on_sample(const std::string& job_id, const v1::Scenario& sce
                               std::int64_t sequence, const core::Sample& sample, double progress) {
   const v1::StreamOptions& stream = scenario.stream();
   if (stream.has_enabled() && !stream.enabled()) return;
-  const std::int64_t every = stream.has_publish_every() ? stream.publish_every() : 10;
+  const std::int64_t every = stream.has_publish_every() ? stream.publish_every() : schema::kDefaultPublishEvery;
   if (sequence % every != 0) return;
   bool wanted = false;
   for (const auto& sink : sinks_) wanted = wanted || sink->wants_states();

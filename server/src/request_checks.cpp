@@ -189,13 +189,22 @@ Status check_request(const v1::EvaluateStateRequest& request, const Limits& limi
   return {};
 }
 
-std::string scenario_hash(const core::Scenario& scenario) {
+std::string scenario_hash(const core::Scenario& scenario, const v1::StreamOptions& stream) {
   std::string bytes;
   google::protobuf::io::StringOutputStream raw(&bytes);
   {
     google::protobuf::io::CodedOutputStream out(&raw);
     out.SetSerializationDeterministic(true);
-    schema::to_proto(scenario).SerializeToCodedStream(&out);
+    v1::Scenario full = schema::to_proto(scenario);
+    // An option set to its default is the option left out; all defaults
+    // serialize to nothing, and such a scenario's hash is what it was
+    // before the stream was hashed.
+    v1::StreamOptions s = stream;
+    if (s.has_enabled() && s.enabled()) s.clear_enabled();
+    if (s.has_publish_every() && s.publish_every() == schema::kDefaultPublishEvery) s.clear_publish_every();
+    if (s.has_realtime_factor() && s.realtime_factor() == 0.0) s.clear_realtime_factor();
+    if (s.ByteSizeLong() > 0) *full.mutable_stream() = s;
+    full.SerializeToCodedStream(&out);
   }
   std::uint64_t h = 1469598103934665603ull;
   for (const unsigned char c : bytes) {

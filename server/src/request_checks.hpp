@@ -82,7 +82,10 @@ Status check_scenario(const v1::Scenario& scenario, const Limits& limits, core::
 // At most kMaxIdempotencyKey characters.
 Status check_idempotency_key(const std::string& key);
 
-// FNV-1a 64 of the fully specified scenario's deterministic serialization.
-std::string scenario_hash(const core::Scenario& scenario);
+// FNV-1a 64 of the fully specified scenario's deterministic serialization,
+// and of its stream options (`stream`, the submitted scenario's: they are
+// not the core's), unless they are all defaults: the idempotency check's
+// "the same scenario" covers how the job streams and is paced too.
+std::string scenario_hash(const core::Scenario& scenario, const v1::StreamOptions& stream = {});
 
 }  // namespace impactsim::server

@@ -496,7 +496,7 @@ grpc::Status SimulationService::ValidateScenario(grpc::ServerContext* ctx, const
     issue->set_path(i.path);
     issue->set_message(i.message);
   }
-  if (s.ok()) out->set_scenario_hash(scenario_hash(converted));
+  if (s.ok()) out->set_scenario_hash(scenario_hash(converted, req->stream()));
   return grpc::Status::OK;
 }
 

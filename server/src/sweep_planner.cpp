@@ -41,7 +41,7 @@ void check_range(const v1::Scenario& base, const Limits& limits, const std::vect
       for (auto& i : schema::apply_assignment(c.scenario, a)) c.issues.push_back(i);
     core::Scenario converted;
     if (c.issues.empty()) c.issues = check_scenario(c.scenario, limits, converted).issues;
-    if (c.issues.empty()) c.checked = {scenario_hash(converted), converted.name};
+    if (c.issues.empty()) c.checked = {scenario_hash(converted, c.scenario.stream()), converted.name};
     found += c.issues.size();
   }
 }

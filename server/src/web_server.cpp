@@ -163,7 +163,7 @@ std::string view_json(const std::string& job_id, const v1::Scenario& proto, cons
   const v1::StreamOptions& stream = proto.stream();
   out += "],\"duration\":" + json_number(s.simulation.duration) + ",\"dt\":" + json_number(s.simulation.dt) +
          ",\"sample_every\":" + std::to_string(s.simulation.sample_every) +
-         ",\"publish_every\":" + std::to_string(stream.has_publish_every() ? stream.publish_every() : 10) +
+         ",\"publish_every\":" + std::to_string(stream.has_publish_every() ? stream.publish_every() : schema::kDefaultPublishEvery) +
          ",\"realtime_factor\":" + json_number(stream.realtime_factor()) + "}";
   return out;
 }

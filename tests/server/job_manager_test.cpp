@@ -305,6 +305,14 @@ TEST_F(JobManagerTest, IdempotencyKeyWithAnotherScenarioIsAPreconditionFailure) 
   EXPECT_EQ(st.code, Code::failed_precondition);
   EXPECT_NE(st.message.find("'k'"), std::string::npos) << st.message;
   EXPECT_NE(st.message.find(first.job_id()), std::string::npos) << st.message;
+  // Other stream options are another scenario too; the defaults written out are not.
+  v1::Scenario quiet = paper_proto(core::Preset::baseline);
+  quiet.mutable_stream()->set_enabled(false);
+  EXPECT_EQ(m().submit(quiet, "k", second).code, Code::failed_precondition);
+  v1::Scenario written = paper_proto(core::Preset::baseline);
+  written.mutable_stream()->set_enabled(true);
+  ASSERT_TRUE(m().submit(written, "k", second).ok());
+  EXPECT_EQ(second.job_id(), first.job_id());
 }
 
 TEST_F(JobManagerTest, OverlongIdempotencyKeyIsInvalid) {

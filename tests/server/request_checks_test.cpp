@@ -226,6 +226,21 @@ TEST(RequestChecks, ScenarioHashIsStableAndTellsScenariosApart) {
   EXPECT_EQ(scenario_hash(a).size(), 16u);
   b.controller.kappa = 1.0;
   EXPECT_NE(scenario_hash(a), scenario_hash(b));
+  // The stream options count (review: a resubmission with the same key and
+  // stream.enabled: false got the first, streaming, job back), but options
+  // at their defaults are the options left out.
+  v1::StreamOptions defaults;
+  defaults.set_enabled(true);
+  defaults.set_publish_every(schema::kDefaultPublishEvery);
+  defaults.set_realtime_factor(0.0);
+  EXPECT_EQ(scenario_hash(a, defaults), scenario_hash(a));
+  for (int field = 0; field < 3; ++field) {
+    v1::StreamOptions other;
+    if (field == 0) other.set_enabled(false);
+    if (field == 1) other.set_publish_every(3);
+    if (field == 2) other.set_realtime_factor(0.5);
+    EXPECT_NE(scenario_hash(a, other), scenario_hash(a)) << field;
+  }
 }
 
 TEST(RequestChecks, TokensCompareWholeAndExactly) {

@@ -17,6 +17,10 @@ namespace impactsim::schema {
 
 using Issue = core::ValidationIssue;
 
+// stream.publish_every when a scenario leaves it out (every k-th recorded
+// sample is published live).
+inline constexpr int kDefaultPublishEvery = 10;
+
 // Applies the documented defaults, checks the proto-level rules and then
 // core::validate(). Returns every problem; `out` is usable only if empty.
 std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out);
