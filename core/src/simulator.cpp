@@ -381,10 +381,14 @@ bool Loop<N>::control(Vec2& tracking_error) {
   } else {
     controller->compute_sized<N>(data, theta_dot, data.joints.col(n), target, out);
   }
-  if (out.sigma_min < cfg.singular_threshold) {
+  // σmin = 0 is singular whatever the threshold (0 included): its command
+  // is no number, and would otherwise be reported as an overflow.
+  if (out.sigma_min < cfg.singular_threshold || !(out.sigma_min > 0.0)) {
     fail(Failure::Kind::singular, "sigma_min(J)", -1,
          "singular pose: sigma_min(J) = " + fmt(out.sigma_min) +
-             " is below simulation.singular_threshold = " + fmt(cfg.singular_threshold));
+             (out.sigma_min < cfg.singular_threshold
+                  ? " is below simulation.singular_threshold = " + fmt(cfg.singular_threshold)
+                  : std::string(": the task cannot be resolved there")));
     return false;
   }
   // From a finite state: the command overflowed.
@@ -574,7 +578,16 @@ typename Loop<N>::ImpactOutcome Loop<N>::impact(int wall_index, double hit_h, Pe
     return ImpactOutcome::ended;
   }
   theta_dot += ev.delta_theta_dot;  // eq. 20
-  resting[static_cast<std::size_t>(wall_index)] = true;
+  // The wall hit rests, and so does any other the tip is on and leaves with
+  // it (the same line given twice, say): located at the rebound's own
+  // instant, such a wall's "crossing" would be no impact.
+  const Vec2 tip_rate_after = impact_data.jacobian * theta_dot;
+  for (std::size_t w = 0; w < sc.walls.size(); ++w) {
+    const Wall& other = sc.walls[w];
+    if (static_cast<int>(w) == wall_index ||
+        (std::abs(other.signed_distance(ev.x)) <= kContactTolerance && tip_rate_after.dot(other.normal) >= 0.0))
+      resting[w] = true;
+  }
   if (p.remaining <= 0.0) return ImpactOutcome::period_done;
   plant.compute_all(theta, theta_dot, data);
   return ImpactOutcome::go_on;

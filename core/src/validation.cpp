@@ -84,7 +84,16 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
   }
   arm_ok = check.all_finite("arm.gravity", s.arm.gravity) && arm_ok;
 
-  const bool theta_finite = check.all_finite("initial.theta", s.theta0);
+  bool theta_finite = check.all_finite("initial.theta", s.theta0);
+  // Beyond 1e6 rad a double holds an angle to no better than 1e-10 rad (and
+  // the tip, a turn in 10^10 away, to micrometres): no pose needs it.
+  for (int i = 0; theta_finite && i < s.theta0.size(); ++i)
+    if (std::abs(s.theta0[i]) > kMaxInitialAngle) {
+      check.fail("initial.theta[" + std::to_string(i) + "]",
+                 "must be within ±" + fmt(kMaxInitialAngle) + " rad (a joint's angle, turns included), got " +
+                     fmt(s.theta0[i]));
+      theta_finite = false;
+    }
   bool start_ok =
       arm_ok && check.size_is("initial.theta", s.theta0, n, "one per joint") && theta_finite;
   if (s.theta_dot0.size() != 0) {
@@ -156,6 +165,12 @@ std::vector<ValidationIssue> validate(const Scenario& s) {
   const SimulationConfig& sim = s.simulation;
   check.positive("simulation.dt", sim.dt);
   check.non_negative("simulation.duration", sim.duration);
+  // A run is a whole number of control periods: one longer than the run
+  // would run past its duration by up to the period itself.
+  if (std::isfinite(sim.dt) && sim.dt > 0.0 && std::isfinite(sim.duration) && sim.duration > 0.0 &&
+      sim.dt > sim.duration)
+    check.fail("simulation.dt", "must be at most simulation.duration (" + fmt(sim.duration) +
+                                    " s): a run is a whole number of control periods, got " + fmt(sim.dt));
   if (std::isfinite(sim.dt) && sim.dt > 0.0 && std::isfinite(sim.duration) &&
       sim.duration / sim.dt > kMaxControlPeriods) {
     check.fail("simulation.duration", "is " + fmt(sim.duration / sim.dt) +

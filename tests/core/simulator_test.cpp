@@ -162,6 +162,33 @@ TEST(Simulate, ReboundObeysRestitutionAndEndsInSustainedContact) {
   for (std::size_t i = 1; i < r.impacts.size(); ++i) EXPECT_GT(r.impacts[i].time, r.impacts[i - 1].time);
 }
 
+// Review: the same wall given twice turned the rebounding run's end into a
+// false "the integration diverged" (the second wall, not resting, was
+// "crossed" at the rebound's own instant). Twice is once; a wall on the
+// same line but elsewhere along it too, on both paths.
+TEST(Simulate, AWallGivenTwiceIsHitAsOnce) {
+  Scenario once = paper_scenario(Preset::baseline);
+  once.simulation.on_impact = OnImpact::rebound;
+  once.simulation.duration = 3.0;
+  for (const Vec2 point : {once.walls[0].point, Vec2(once.walls[0].point.x(), 5.0)}) {
+    Scenario twice = once;
+    twice.walls.push_back(once.walls[0]);
+    twice.walls[1].point = point;
+    for (const DynamicsPath path : {DynamicsPath::fastest, DynamicsPath::generic}) {
+      const Result a = simulate(once, nullptr, path), b = simulate(twice, nullptr, path);
+      ASSERT_FALSE(b.summary.failure) << b.summary.failure->message;
+      EXPECT_EQ(b.summary.end_reason, a.summary.end_reason);
+      EXPECT_EQ(b.summary.end_time, a.summary.end_time);
+      ASSERT_EQ(b.impacts.size(), a.impacts.size());
+      ASSERT_GE(a.impacts.size(), 10u);
+      for (std::size_t i = 0; i < a.impacts.size(); ++i) {
+        EXPECT_EQ(b.impacts[i].time, a.impacts[i].time) << i;
+        EXPECT_EQ(b.impacts[i].impulse, a.impacts[i].impulse) << i;
+      }
+    }
+  }
+}
+
 TEST(Simulate, JumpMetricsAreEachImpactsVelocityJumpAndJointImpulse) {
   Scenario s = paper_scenario(Preset::baseline);
   s.simulation.on_impact = OnImpact::rebound;
@@ -414,6 +441,22 @@ TEST(Simulate, SingularStartFailsNamingTheReason) {
   EXPECT_EQ(r.summary.failure->step, 0);
   EXPECT_NE(r.summary.failure->message.find("sigma_min(J)"), std::string::npos);
   EXPECT_NE(r.summary.failure->message.find("step 0"), std::string::npos);
+}
+
+// Review: with singular_threshold 0 the same pose failed as "the command
+// overflowed: lower controller.kappa ...".
+TEST(Simulate, AZeroSigmaMinIsSingularWhateverTheThreshold) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.theta0 = JointVec::Zero(3);
+  s.walls.clear();
+  s.controller.term_mode[Term::impact] = TermMode::off;
+  s.simulation.singular_threshold = 0.0;
+  const Result r = simulate(s);
+  ASSERT_TRUE(r.summary.failure);
+  EXPECT_EQ(r.summary.failure->kind, Failure::Kind::singular) << r.summary.failure->message;
+  EXPECT_NE(r.summary.failure->message.find("singular pose: sigma_min(J) = 0: the task cannot be resolved there"),
+            std::string::npos)
+      << r.summary.failure->message;
 }
 
 TEST(Simulate, BlowUpEndsAsNonFiniteNamingStepAndJoint) {

@@ -73,6 +73,28 @@ TEST(Validate, EveryRuleNamesItsFieldAndAllAreReported) {
 }
 
 
+// Review: a control period longer than the run ran one period of 1e9 s and
+// reported success; an angle of 10^10 turns put the tip micrometres off.
+TEST(Validate, APeriodLongerThanTheRunAndAnglesOfAbsurdTurnsAreRefused) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.dt = 1e9;
+  auto issues = validate(s);
+  ASSERT_EQ(issues.size(), 1u);
+  EXPECT_EQ(issues[0].path, "simulation.dt");
+  EXPECT_EQ(issues[0].message, "must be at most simulation.duration (2 s): a run is a whole number of control periods, got 1e+09");
+  s.simulation.dt = s.simulation.duration;  // one period: allowed
+  EXPECT_TRUE(validate(s).empty());
+  s = paper_scenario(Preset::baseline);
+  s.theta0[1] += 2 * M_PI * 1e10;
+  issues = validate(s);
+  ASSERT_GE(issues.size(), 1u);
+  EXPECT_EQ(issues[0].path, "initial.theta[1]");
+  EXPECT_EQ(issues[0].message.rfind("must be within ±1e+06 rad (a joint's angle, turns included), got ", 0), 0u)
+      << issues[0].message;
+  s.theta0[1] = paper_scenario(Preset::baseline).theta0[1] + 2 * M_PI * 1e5;  // 10^5 turns: fine
+  EXPECT_TRUE(validate(s).empty());
+}
+
 TEST(Validate, StartPoseAndWallsAndSizes) {
   Scenario s = paper_scenario(Preset::baseline);
   s.walls[0].point = Vec2(-1.5, 0);  // the tip (−1, 2) is behind this wall

@@ -12,6 +12,8 @@ namespace impactsim::core {
 // Longest run accepted by the core, in control periods; servers may set
 // lower limits.
 inline constexpr double kMaxControlPeriods = 1.0e9;
+// The largest |initial.theta[i]|, rad.
+inline constexpr double kMaxInitialAngle = 1.0e6;
 
 // One field-level problem with a scenario: "arm.links[1].length", "must be > 0, got -1".
 struct ValidationIssue {
