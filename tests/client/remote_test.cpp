@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -280,7 +281,7 @@ TEST_F(Remote, ACancelledJobIsNeverAPass) {
   EXPECT_EQ(sweep.exit_code, 1) << sweep.out << sweep.err;
   const auto compare = run_cancelling("compare " + dir_ + "/long.yaml --variants baseline,min_norm");
   EXPECT_EQ(compare.exit_code, 1) << compare.out << compare.err;
-  ASSERT_GE(cancelled.size(), 5u);
+  ASSERT_GE(std::set<std::string>(cancelled.begin(), cancelled.end()).size(), 3u);  // a job of each command at least
   const auto result = ctl("result " + cancelled.front());
   EXPECT_EQ(result.exit_code, 1) << result.out << result.err;
   EXPECT_NE(result.out.find("cancelled at t = "), std::string::npos) << result.out;
