@@ -192,7 +192,7 @@ int distributed_sweep(const Connection& c, const std::vector<std::string>& serve
   if (!batch_expectations_fit(o, base, err)) return kExitInvalidInput;
   if (o.random > 0) {
     // Monte Carlo: the trials are drawn here, as --local draws them, and
-    // each perturbs the scenario with its defaults written out.
+    // each is the scenario with --set of the values drawn.
     schema::TrialPlan plan;
     if (!plan_trials(base, o.random, o.seed, o.perturb, plan, err)) return kExitInvalidInput;
     base = std::move(plan.canonical);

@@ -41,8 +41,12 @@ struct Leaf {
   // radians (initial.theta_deg ↔ initial.theta): that field is cleared and
   // the whole list written in degrees.
   std::string radians_path;
-  // With radians_path: the one entry perturbed (-1: all of them).
+  // With radians_path, or for an entry of a list the scenario file leaves
+  // out: the one entry perturbed (-1: all of them).
   int entry = -1;
+  // The list's other unit the file gives it in (initial.theta_deg for a
+  // perturbed initial.theta): cleared before the list is written.
+  std::string cleared_path;
 };
 
 struct Segment {
@@ -147,7 +151,7 @@ bool leaves(const pb::Message& msg, const std::vector<Segment>& segments, std::s
                      "preset decides? set it explicitly)";
       return false;
     }
-    out.push_back({here, {r->GetDouble(msg, f)}, false, "", -1});
+    out.push_back({here, {r->GetDouble(msg, f)}, false, "", -1, ""});
     return true;
   }
   std::string radians;
@@ -168,7 +172,7 @@ bool leaves(const pb::Message& msg, const std::vector<Segment>& segments, std::s
     return false;
   }
   if (s.index >= 0 && radians.empty()) {
-    out.push_back({here + "[" + std::to_string(s.index) + "]", {r->GetRepeatedDouble(msg, f, s.index)}, false, "", -1});
+    out.push_back({here + "[" + std::to_string(s.index) + "]", {r->GetRepeatedDouble(msg, f, s.index)}, false, "", -1, ""});
     return true;
   }
   if (n == 0) {
@@ -186,6 +190,71 @@ bool leaves(const pb::Message& msg, const std::vector<Segment>& segments, std::s
 }
 
 std::string number(double v) { return format_general(v, 17); }
+
+// The number of entries of the list `path` (no index on its last segment)
+// in `msg`: 0 when a message on the way is not there.
+int list_size(const pb::Message& msg, const std::string& path) {
+  std::vector<Segment> segments;
+  std::string error;
+  if (!parse_segments(path, segments, error)) return 0;
+  const pb::Message* at = &msg;
+  for (std::size_t k = 0; k < segments.size(); ++k) {
+    const pb::FieldDescriptor* f = at->GetDescriptor()->FindFieldByName(segments[k].name);
+    if (f == nullptr) return 0;
+    const pb::Reflection* r = at->GetReflection();
+    if (k + 1 == segments.size()) return f->is_repeated() ? r->FieldSize(*at, f) : 0;
+    if (f->cpp_type() != pb::FieldDescriptor::CPPTYPE_MESSAGE) return 0;
+    if (f->is_repeated()) {
+      if (segments[k].index < 0 || segments[k].index >= r->FieldSize(*at, f)) return 0;
+      at = &r->GetRepeatedMessage(*at, f, segments[k].index);
+    } else {
+      if (!r->HasField(*at, f)) return 0;
+      at = &r->GetMessage(*at, f);
+    }
+  }
+  return 0;
+}
+
+// The paper's arm, which a file gets by leaving the arm out, written into
+// `doc` as a file would write it: each link's length and mass, and its
+// centre of mass and inertia only where they are not the rod's that those
+// two give (so that they follow a perturbed length or mass); and the
+// initial angles, which a custom arm needs.
+void write_default_arm(const v1::Scenario& defaulted, v1::Scenario& doc) {
+  v1::Arm* arm = doc.mutable_arm();
+  for (v1::Link link : defaulted.arm().links()) {
+    const core::Link rod = core::Link::rod(link.length(), link.mass());
+    if (link.com() == rod.com) link.clear_com();
+    if (link.inertia() == rod.inertia) link.clear_inertia();
+    *arm->add_links() = std::move(link);
+  }
+  if (doc.initial().theta_size() == 0 && doc.initial().theta_deg_size() == 0)
+    *doc.mutable_initial()->mutable_theta() = defaulted.initial().theta();
+}
+
+// Makes `leaf`, found in the scenario with its defaults written out, a
+// value that can be written into `doc`, the scenario as its file gives it,
+// as --set would write it: an entry of a list the file leaves out (or
+// gives in the other unit) becomes the whole list with that entry drawn,
+// and a link of the paper's arm makes the arm written out.
+bool fit_to_document(Leaf& leaf, const v1::Scenario& defaulted, v1::Scenario& doc, std::string& error) {
+  if (leaf.path.rfind("arm.links[", 0) == 0 && doc.arm().links_size() == 0) write_default_arm(defaulted, doc);
+  const std::string list = leaf.list                   ? leaf.path
+                           : leaf.path.back() == ']' ? leaf.path.substr(0, leaf.path.rfind('['))
+                                                      : std::string();
+  if (list.empty()) return true;
+  if (!leaf.list) {
+    const int index = std::atoi(leaf.path.c_str() + list.size() + 1);
+    if (list_size(doc, list) > index && list_size(doc, list + "_deg") == 0) return true;
+    std::vector<Segment> segments;
+    std::vector<Leaf> whole;
+    if (!parse_segments(list, segments, error) || !leaves(defaulted, segments, 0, "", whole, error)) return false;
+    whole[0].entry = index;
+    leaf = std::move(whole[0]);
+  }
+  if (leaf.radians_path.empty() && list_size(doc, leaf.path + "_deg") > 0) leaf.cleared_path = leaf.path + "_deg";
+  return true;
+}
 
 }  // namespace
 
@@ -233,7 +302,13 @@ std::vector<Issue> random_trials(const v1::Scenario& base, const std::vector<Per
   std::vector<Issue> issues = to_core(base, converted);
   if (!issues.empty()) return issues;
   plan = TrialPlan();
-  plan.canonical = to_proto(converted);
+  // A perturbation's nominal value is read with every default written out;
+  // the values drawn are written into the scenario as given, so that what
+  // derives from a perturbed field (a link's inertia from its mass,
+  // simulation.duration from the trajectory's) follows it as with --set.
+  v1::Scenario defaulted = to_proto(converted);
+  if (base.has_stream()) *defaulted.mutable_stream() = base.stream();
+  plan.canonical = base;
   std::vector<Leaf> all;
   std::vector<const Perturbation*> owner;
   for (std::size_t k = 0; k < perturbations.size(); ++k) {
@@ -241,11 +316,15 @@ std::vector<Issue> random_trials(const v1::Scenario& base, const std::vector<Per
     std::string error;
     std::vector<Leaf> found;
     if (!parse_segments(perturbations[k].path, segments, error) ||
-        !leaves(plan.canonical, segments, 0, "", found, error)) {
+        !leaves(defaulted, segments, 0, "", found, error)) {
       issues.push_back({"perturb[" + std::to_string(k) + "]", error});
       continue;
     }
     for (Leaf& l : found) {
+      if (!fit_to_document(l, defaulted, plan.canonical, error)) {
+        issues.push_back({"perturb[" + std::to_string(k) + "]", error});
+        break;
+      }
       all.push_back(std::move(l));
       owner.push_back(&perturbations[k]);
     }
@@ -299,6 +378,7 @@ std::vector<Issue> random_trials(const v1::Scenario& base, const std::vector<Per
         value = label = number(draw(leaf.values[0]));
       }
       if (!leaf.radians_path.empty()) point.assignments.push_back(leaf.radians_path + "=[]");
+      if (!leaf.cleared_path.empty()) point.assignments.push_back(leaf.cleared_path + "=[]");
       point.assignments.push_back(leaf.path + "=" + value);
       point.labels.push_back(label);
     }

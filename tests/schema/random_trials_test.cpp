@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "impactsim/core/simulator.hpp"
 #include "impactsim/schema/document.hpp"
 #include "impactsim/schema/numbers.hpp"
 
@@ -119,6 +120,124 @@ TEST(RandomTrials, OneEntryOfAnAngleListKeptInRadians) {
     double label = 0;
     ASSERT_TRUE(parse_number(plan.points[t].labels[1], label));
     EXPECT_NEAR(c.theta0[2], label * kPi / 180, 1e-15);
+  }
+}
+
+// A file as people write it: links by length and mass (com and inertia
+// derived), no simulation.duration (the trajectory's), stream options.
+constexpr const char* kDerivedDefaults = R"(
+name: derived-defaults
+arm:
+  links:
+    - {length: 1.0, mass: 10.0}
+    - {length: 1.0, mass: 10.0}
+    - {length: 1.0, mass: 10.0}
+initial: {theta_deg: [180, -90, 0]}
+trajectory:
+  bang_bang: {acceleration: [3, -2], duration: 2.0}
+walls:
+  - {point: [WALL_X, 0], normal: [-1, 0], restitution: 0.9}
+controller: {preset: proposed, kappa: 1.0e4}
+simulation: {dt: 0.001}
+stream: {enabled: false, publish_every: 3, realtime_factor: 0.5}
+)";
+
+v1::Scenario derived_defaults(const char* wall_x) {
+  std::string text = kDerivedDefaults;
+  text.replace(text.find("WALL_X"), 6, wall_x);
+  v1::Scenario s;
+  const auto issues = parse_document(text, s);
+  EXPECT_TRUE(issues.empty()) << format_issues(issues);
+  return s;
+}
+
+// The file with --set LABEL=VALUE of each value trial t drew, as simulate
+// --set runs it.
+core::Scenario with_set(const v1::Scenario& file, const TrialPlan& plan, std::size_t t) {
+  v1::Scenario s = file;
+  for (std::size_t k = 1; k < plan.label_names.size(); ++k) {
+    const std::string set = plan.label_names[k] + "=" + plan.points[t].labels[k];
+    EXPECT_TRUE(apply_assignment(s, set).empty()) << set;
+  }
+  core::Scenario c;
+  const auto issues = to_core(s, c);
+  EXPECT_TRUE(issues.empty()) << format_issues(issues);
+  return c;
+}
+
+std::string summary_of(const core::Scenario& c) {
+  v1::Summary out;
+  to_proto(core::simulate(c).summary, c.arm.dof(), out);
+  return out.SerializeAsString();
+}
+
+v1::Scenario trial_document(const TrialPlan& plan, std::size_t t) {
+  v1::Scenario s = plan.canonical;
+  for (const std::string& a : plan.points[t].assignments) EXPECT_TRUE(apply_assignment(s, a).empty()) << a;
+  return s;
+}
+
+TEST(RandomTrials, ATrialIsTheFileWithSetOfTheValuesDrawnSoADerivedInertiaFollowsItsMass) {
+  const v1::Scenario file = derived_defaults("1");
+  TrialPlan plan;
+  ASSERT_TRUE(random_trials(file, parse_all({"arm.links[*].mass=±2%", "walls[0].restitution=±0.05"}), 4, 3, plan)
+                  .empty());
+  for (std::size_t t = 0; t < plan.points.size(); ++t) {
+    const core::Scenario c = trial(plan, t);
+    for (const core::Link& l : c.arm.links) EXPECT_DOUBLE_EQ(l.inertia, l.mass * l.length * l.length / 12.0);
+    EXPECT_NE(c.arm.links[0].mass, 10.0);
+    const std::string ran = summary_of(c);
+    EXPECT_EQ(ran, summary_of(with_set(file, plan, t))) << "trial " << t;
+    // The stream options stay: a trial job on a server streams as the file says.
+    EXPECT_EQ(trial_document(plan, t).stream().SerializeAsString(), file.stream().SerializeAsString());
+  }
+}
+
+TEST(RandomTrials, APerturbedTrajectoryDurationMovesTheDefaultSimulationDuration) {
+  const v1::Scenario file = derived_defaults("10");  // out of reach: each run lasts its duration
+  TrialPlan plan;
+  ASSERT_TRUE(random_trials(file, parse_all({"trajectory.bang_bang.duration=±0.2"}), 4, 3, plan).empty());
+  for (std::size_t t = 0; t < plan.points.size(); ++t) {
+    const core::Scenario c = trial(plan, t);
+    EXPECT_NE(c.trajectory.duration, 2.0);
+    EXPECT_EQ(c.simulation.duration, c.trajectory.duration) << "trial " << t;
+    EXPECT_EQ(summary_of(c), summary_of(with_set(file, plan, t))) << "trial " << t;
+    EXPECT_EQ(trial_document(plan, t).stream().SerializeAsString(), file.stream().SerializeAsString());
+  }
+}
+
+TEST(RandomTrials, OneLinkOfThePapersArmOfAFileThatLeavesTheArmOut) {
+  v1::Scenario file = derived_defaults("1");
+  file.clear_arm();
+  file.clear_initial();
+  TrialPlan plan;
+  ASSERT_TRUE(random_trials(file, parse_all({"arm.links[1].mass=±2%"}), 3, 1, plan).empty());
+  core::Scenario nominal;
+  ASSERT_TRUE(to_core(file, nominal).empty());
+  for (std::size_t t = 0; t < plan.points.size(); ++t) {
+    const core::Scenario c = trial(plan, t);
+    ASSERT_EQ(c.arm.dof(), 3);
+    EXPECT_EQ(c.theta0, nominal.theta0);
+    EXPECT_EQ(c.arm.links[0].mass, nominal.arm.links[0].mass);
+    EXPECT_LE(std::abs(c.arm.links[1].mass / nominal.arm.links[1].mass - 1), 0.02);
+    EXPECT_DOUBLE_EQ(c.arm.links[1].inertia, c.arm.links[1].mass / 12.0);
+  }
+}
+
+TEST(RandomTrials, AnEntryOfAListTheFileGivesInTheOtherUnit) {
+  const v1::Scenario file = derived_defaults("1");  // initial.theta_deg
+  TrialPlan plan;
+  ASSERT_TRUE(random_trials(file, parse_all({"initial.theta[1]=±0.001"}), 3, 1, plan).empty());
+  EXPECT_EQ(plan.label_names, (std::vector<std::string>{"trial", "initial.theta[1]"}));
+  core::Scenario nominal;
+  ASSERT_TRUE(to_core(file, nominal).empty());
+  for (std::size_t t = 0; t < plan.points.size(); ++t) {
+    const core::Scenario c = trial(plan, t);
+    EXPECT_NEAR(c.theta0[0], nominal.theta0[0], 1e-14);
+    EXPECT_LE(std::abs(c.theta0[1] - nominal.theta0[1]), 0.001);
+    double label = 0;
+    ASSERT_TRUE(parse_number(plan.points[t].labels[1], label));
+    EXPECT_EQ(c.theta0[1], label);
   }
 }
 

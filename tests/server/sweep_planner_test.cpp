@@ -143,6 +143,27 @@ TEST(SweepPlanner, MonteCarloTrialsAreTheSchemasTrials) {
   }
 }
 
+// A trial job is the submitted scenario with the values drawn set: its
+// stream options stay, and a link's inertia follows its perturbed mass.
+TEST(SweepPlanner, MonteCarloTrialJobsKeepTheStreamAndDerivedDefaults) {
+  auto r = trials_of(3, {"arm.links[*].mass=±2%"});
+  v1::Scenario& s = *r.mutable_scenario();
+  for (v1::Link& l : *s.mutable_arm()->mutable_links()) l.clear_com(), l.clear_inertia();
+  s.mutable_stream()->set_publish_every(3);
+  s.mutable_stream()->set_enabled(false);
+  s.mutable_stream()->set_realtime_factor(0.5);
+  SweepPlan plan;
+  ASSERT_TRUE(plan_sweep(r, Limits{}, plan).ok());
+  ASSERT_EQ(plan.scenarios.size(), 3u);
+  for (const v1::Scenario& job : plan.scenarios) {
+    EXPECT_EQ(job.stream().SerializeAsString(), s.stream().SerializeAsString());
+    core::Scenario c;
+    ASSERT_TRUE(schema::to_core(job, c).empty());
+    EXPECT_NE(c.arm.links[0].mass, 10.0);
+    for (const core::Link& l : c.arm.links) EXPECT_DOUBLE_EQ(l.inertia, l.mass * l.length * l.length / 12.0);
+  }
+}
+
 TEST(SweepPlanner, MonteCarloRequestsMeetTheirLimits) {
   SweepPlan plan;
   auto first = [&](const v1::SubmitSweepRequest& r, std::size_t capacity = static_cast<std::size_t>(-1)) {

@@ -30,9 +30,13 @@ struct Perturbation {
 bool parse_perturbation(const std::string& spec, Perturbation& p, std::string& error);
 
 struct TrialPlan {
-  // The scenario the trials perturb: `base` with every default written out
-  // (what a perturbation reads its value from); apply a point's assignments
-  // to it, not to `base`.
+  // The scenario a point's assignments apply to: `base` as given, so that a
+  // trial is `base` with --set PATH=VALUE of each value drawn, and what a
+  // default derives from a perturbed field (a link's inertia from its mass,
+  // simulation.duration from the trajectory's) follows it, and the fields
+  // the core scenario has not (stream) stay. Only where `base` leaves out
+  // what a perturbation names is it written out: the paper's arm's links.
+  // A perturbation's nominal value is read with every default written out.
   v1::Scenario canonical;
   // "trial", then one per perturbed value (the [*] expanded).
   std::vector<std::string> label_names;
