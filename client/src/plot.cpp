@@ -357,6 +357,11 @@ bool parse_batch_json(const std::string& text, std::vector<std::string>& label_n
         row.valid = true;
       } else if (key == "error") {
         row.error = kv.second.IsScalar() ? kv.second.as<std::string>() : "";
+      } else if (key == "share_of_reduction") {
+        // A result compare/sweep --json writes beside the labels (only for a
+        // row that has one), not a label: the figures work it out as
+        // compare --plot does.
+        continue;
       } else if (kv.second.IsScalar()) {
         names.push_back(key);
         row.labels.push_back(kv.second.as<std::string>());

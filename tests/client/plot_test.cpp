@@ -286,6 +286,51 @@ TEST_F(Plot, SweepJsonRoundTripsAndPlotsAgainstTheSweptValue) {
   EXPECT_NE(peak.text.find("peak torque [N·m]"), std::string::npos);
 }
 
+// compare --plot DIR and plot of what compare --json printed draw the same
+// figures: share_of_reduction, which compare --json writes beside the
+// labels of the rows that have one, is a result, not a label.
+TEST_F(Plot, ACompareJsonPlotsAsCompareDoes) {
+  BatchOptions b;
+  b.file = kExamples + "/paper-proposed.yaml";
+  b.variants = {"min_norm", "baseline", "proposed"};
+  b.json = true;
+  b.plot_dir = dir_ + "/compare";
+  std::ostringstream json, err;
+  ASSERT_EQ(run_compare(b, json, err), kExitOk) << err.str();
+  ASSERT_NE(json.str().find("\"share_of_reduction\""), std::string::npos) << json.str();
+  std::vector<std::string> names;
+  std::vector<BatchRow> rows;
+  std::string error;
+  ASSERT_TRUE(parse_batch_json(json.str(), names, rows, error)) << error;
+  EXPECT_EQ(names, (std::vector<std::string>{"variant"}));
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[2].labels, (std::vector<std::string>{"proposed"}));
+  {
+    std::ofstream f(dir_ + "/compare.json");
+    f << json.str();
+  }
+  PlotOptions o;
+  o.source = dir_ + "/compare.json";
+  o.out_dir = dir_ + "/plot";
+  o.name = "paper-proposed-compare";
+  std::ostringstream out;
+  ASSERT_EQ(run_plot(o, nullptr, nullptr, out, err), kExitOk) << err.str();
+  std::string from_compare = read(dir_ + "/compare/paper-proposed-compare.gp");
+  std::string from_json = read(dir_ + "/plot/paper-proposed-compare.gp");
+  ASSERT_FALSE(from_compare.empty());
+  for (std::size_t at; (at = from_compare.find(dir_ + "/compare/")) != std::string::npos;)
+    from_compare.replace(at, dir_.size() + 9, "DIR/");
+  for (std::size_t at; (at = from_json.find(dir_ + "/plot/")) != std::string::npos;)
+    from_json.replace(at, dir_.size() + 6, "DIR/");
+  EXPECT_EQ(from_json, from_compare);
+  // A row with no share (no impact, or none to reduce) has the labels of one with a share.
+  ASSERT_TRUE(parse_batch_json(R"([{"variant": "baseline", "share_of_reduction": 0, "summary": {}},
+                                  {"variant": "proposed", "summary": {}}])",
+                               names, rows, error))
+      << error;
+  EXPECT_EQ(names, (std::vector<std::string>{"variant"}));
+}
+
 TEST_F(Plot, FileNamesHaveNoBracketOrDotDebris) {
   EXPECT_EQ(sanitize_stem("paper-proposed-sweep-walls[0].restitution"), "paper-proposed-sweep-walls-0-restitution");
   EXPECT_EQ(sanitize_stem("base line"), "base-line");
