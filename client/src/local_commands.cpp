@@ -45,7 +45,8 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
   const core::Result result = core::simulate(scenario);
   v1::Result message;
   schema::to_proto(result, scenario.name, message, o.include_samples || !o.csv_path.empty());
-  *message.mutable_scenario() = schema::to_proto(scenario);
+  // Under the preset the file named, as a server keeps it.
+  *message.mutable_scenario() = schema::to_proto(scenario, schema::to_core(proto.controller().preset()));
 
   if (!o.csv_path.empty()) {
     std::ofstream csv;

@@ -389,7 +389,8 @@ int local_run_result(const v1::Scenario& proto, v1::Result& result, std::ostream
     return kExitInvalidInput;
   }
   schema::to_proto(core::simulate(scenario), scenario.name, result, true);
-  *result.mutable_scenario() = schema::to_proto(scenario);
+  // Under the preset the file named, as a server keeps it.
+  *result.mutable_scenario() = schema::to_proto(scenario, schema::to_core(proto.controller().preset()));
   return kExitOk;
 }
 

@@ -375,6 +375,22 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out) {
 }
 
 v1::Scenario to_proto(const core::Scenario& in) {
+  // The preset that decides most of what the config holds, and explicitly
+  // only the preset fields where the config differs from it: so that a file
+  // written from it and then given another preset gets that preset.
+  core::Preset best = core::Preset::proposed;
+  int best_matches = -1;
+  for (core::Preset p : core::kPresets) {
+    const int m = preset_field_matches(in.controller, core::preset_config(p));
+    if (m > best_matches) {
+      best = p;
+      best_matches = m;
+    }
+  }
+  return to_proto(in, best);
+}
+
+v1::Scenario to_proto(const core::Scenario& in, core::Preset preset_named) {
   v1::Scenario out;
   out.set_name(in.name);
   for (const core::Link& l : in.arm.links) {
@@ -412,20 +428,8 @@ v1::Scenario to_proto(const core::Scenario& in) {
   if (in.health.null_speed) out.mutable_health()->set_null_speed(*in.health.null_speed);
   const core::ControllerConfig& c = in.controller;
   v1::Controller* pc = out.mutable_controller();
-  // The preset that decides most of what this config holds, and explicitly
-  // only the preset fields where the config differs from it: so that a file
-  // written from it and then given another preset gets that preset.
-  core::Preset best = core::Preset::proposed;
-  int best_matches = -1;
-  for (core::Preset p : core::kPresets) {
-    const int m = preset_field_matches(c, core::preset_config(p));
-    if (m > best_matches) {
-      best = p;
-      best_matches = m;
-    }
-  }
-  pc->set_preset(to_proto(best));
-  const core::ControllerConfig preset = core::preset_config(best);
+  pc->set_preset(to_proto(preset_named));
+  const core::ControllerConfig preset = core::preset_config(preset_named);
   write_preset_fields(c, &preset, *pc);
   pc->set_kappa(c.kappa);
   put(pc->mutable_kp(), c.kp);

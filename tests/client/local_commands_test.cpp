@@ -53,6 +53,31 @@ TEST(LocalCommands, SimulateJsonIsTheResultMessage) {
   EXPECT_EQ(r.summary().first_impact().impulse(), core::simulate(s).summary.first_impact->impulse);
 }
 
+// The preset the file names stays in the Result's scenario (as a server
+// keeps it), with the fields the file overrides it by, though another
+// preset decides more of them: baseline with impact_term switched is
+// proposed but for its damping and hold fields.
+TEST(LocalCommands, SimulateJsonKeepsThePresetTheFileNamed) {
+  SimulateOptions o;
+  o.file = kExamples + "/paper-baseline.yaml";
+  o.overrides = {"controller.impact_term=switched"};
+  o.json = true;
+  o.include_samples = false;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_simulate(o, out, err), kExitOk) << err.str();
+  v1::Result r;
+  const auto issues = schema::parse_document(out.str(), r);
+  ASSERT_TRUE(issues.empty()) << schema::format_issues(issues);
+  EXPECT_EQ(r.scenario().controller().preset(), v1::PRESET_BASELINE);
+  EXPECT_EQ(r.scenario().controller().impact_term(), v1::TERM_MODE_SWITCHED);
+  // The same controller as the file's.
+  v1::Scenario proto;
+  core::Scenario file, saved;
+  ASSERT_TRUE(schema::load_scenario(o.file, proto, file, o.overrides).empty());
+  ASSERT_TRUE(schema::to_core(r.scenario(), saved).empty());
+  EXPECT_EQ(schema::to_proto(saved).SerializeAsString(), schema::to_proto(file).SerializeAsString());
+}
+
 TEST(LocalCommands, InvalidScenarioExitsTwoNamingEveryField) {
   const std::string path = write_temp_file(R"(
 trajectory: {bang_bang: {acceleration: [3, -2]}}

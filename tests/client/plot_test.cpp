@@ -366,6 +366,26 @@ TEST_F(Plot, TitlesNameTheVariantDrawn) {
   EXPECT_NE(parse_svg(dir_ + "/my-run-torque.svg").text.find("my run: joint torques"), std::string::npos);
 }
 
+// A local plot's title names the preset the file named, as a server's
+// does, though another preset decides more of the controller.
+TEST_F(Plot, ALocalPlotIsTitledWithThePresetTheFileNamed) {
+  std::string text = read(kExamples + "/paper-baseline.yaml");
+  text.replace(text.find("name: paper-baseline"), 20, "name: named-preset");
+  {
+    std::ofstream f(dir_ + "/named.yaml");
+    f << text;
+  }
+  PlotOptions o;
+  o.source = dir_ + "/named.yaml";
+  o.overrides = {"controller.impact_term=switched"};
+  o.out_dir = dir_;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_plot(o, nullptr, local_run_result, out, err), kExitOk) << err.str();
+  const Svg torque = parse_svg(dir_ + "/named-preset-torque.svg");
+  ASSERT_TRUE(torque.well_formed) << torque.error;
+  EXPECT_NE(torque.text.find("named-preset (baseline): "), std::string::npos) << torque.text;
+}
+
 // Issue 15: before, peaks 1000× τL squashed ±τL onto the time axis.
 TEST_F(Plot, TorqueLimitsStayVisibleWhenThePeaksAreFarAboveThem) {
   v1::Result r = paper_result(core::Preset::baseline);

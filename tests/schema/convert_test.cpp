@@ -376,6 +376,23 @@ TEST(Convert, ToProtoWritesOnlyThePresetFieldsThatDifferFromThePreset) {
   }
 }
 
+// Written against a named preset: that preset, and explicitly each of its
+// fields the config differs from it in; the same config back.
+TEST(Convert, ToProtoAgainstANamedPresetKeepsItsName) {
+  core::Scenario s = core::paper_scenario(core::Preset::baseline);
+  s.controller.term_mode[core::Term::impact] = core::TermMode::switched;
+  for (core::Preset named : core::kPresets) {
+    SCOPED_TRACE(std::string(core::to_string(named)));
+    const v1::Scenario p = to_proto(s, named);
+    EXPECT_EQ(p.controller().preset(), to_proto(named));
+    core::Scenario back;
+    ASSERT_TRUE(to_core(p, back).empty());
+    expect_same(s, back);
+  }
+  EXPECT_EQ(explicit_preset_fields(to_proto(s, core::Preset::baseline).controller()),
+            (std::vector<std::string>{"impact_term"}));
+}
+
 TEST(Convert, RadiansThatLookLikeDegreesAreAWarningNamingThetaDeg) {
   core::Scenario s;
   ASSERT_TRUE(convert("initial: {theta: [3.1, 180, -90]}\ntrajectory: {bang_bang: {acceleration: [3, -2]}}\n"

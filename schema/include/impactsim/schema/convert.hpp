@@ -27,6 +27,10 @@ std::vector<Issue> to_core(const v1::Scenario& in, core::Scenario& out);
 // to_core(to_proto(s)) == s, and a file written from it and given another
 // preset runs that preset.
 v1::Scenario to_proto(const core::Scenario& in);
+// The same, with the controller written against `preset` (the one the
+// scenario's file named) rather than the one that decides most of it: the
+// same runs, under the name its file gave it.
+v1::Scenario to_proto(const core::Scenario& in, core::Preset preset);
 
 // The fields a preset decides (core::preset_fields()) of `config`, written
 // explicitly into `out`; with `unless_as_in`, only those that differ from it.
