@@ -52,6 +52,11 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
   v1::Scenario scenario;
   if (!load(o.file, o.overrides, scenario, err)) return kExitInvalidInput;
   if (!batch_expectations_fit(o, scenario, err)) return kExitInvalidInput;
+  // The note --local prints when an axis sets the preset.
+  std::vector<BatchPoint> axis_values;
+  for (const v1::SweepAxis& a : axes)
+    for (const std::string& v : a.values()) axis_values.push_back({{v}, {a.path() + "=" + v}});
+  note_preset_overrides(scenario, axis_values, err);
   Client client(c);
   v1::SubmitSweepRequest req;
   *req.mutable_scenario() = scenario;
@@ -190,6 +195,7 @@ int distributed_sweep(const Connection& c, const std::vector<std::string>& serve
   v1::Scenario base;
   if (!load(o.file, o.overrides, base, err)) return kExitInvalidInput;
   if (!batch_expectations_fit(o, base, err)) return kExitInvalidInput;
+  note_preset_overrides(base, points, err);
   if (o.random > 0) {
     // Monte Carlo: the trials are drawn here, as --local draws them, and
     // each is the scenario with --set of the values drawn.

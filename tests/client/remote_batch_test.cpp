@@ -49,6 +49,25 @@ TEST_F(Remote, CompareAndSweepThroughTheServerMatchLocal) {
   EXPECT_EQ(remote_sweep.out, local_sweep.out);
 }
 
+// The note that the file's explicit preset fields override each preset an
+// axis sets: through a server as with --local.
+std::string preset_axis() {
+  return " sweep " + kExamples + "/paper-proposed.yaml --set controller.kappa_mode=fixed" +
+         " --axis controller.preset=proposed,robust";
+}
+const std::string kPresetNote = "note: the scenario sets controller.kappa_mode explicitly, which overrides what "
+                                "each preset decides";
+
+TEST_F(Remote, AGridSweepOverPresetsNotesTheFilesPresetFields) {
+  const auto local = run_command(kCtl + preset_axis() + " --local");
+  ASSERT_EQ(local.exit_code, 0) << local.err;
+  EXPECT_NE(local.err.find(kPresetNote), std::string::npos) << local.err;
+  const auto remote = ctl(preset_axis().substr(1));
+  ASSERT_EQ(remote.exit_code, 0) << remote.err;
+  EXPECT_NE(remote.err.find(kPresetNote), std::string::npos) << remote.err;
+  EXPECT_EQ(remote.out, local.out);
+}
+
 // A sweep whose finished jobs come back a few per GetSweep (the server's
 // smallest page, 1 KiB, about two jobs): the client reads every page, as
 // the sweep runs and after, and prints what --local prints.
@@ -149,6 +168,12 @@ TEST_F(ScaleOut, SixtyJobSweepSpreadsOverThreeServers) {
   EXPECT_EQ(r.out.find("invalid"), std::string::npos);
   for (const auto& s : servers_)
     EXPECT_NE(r.err.find(s->address() + "=20"), std::string::npos) << r.err;
+}
+
+TEST_F(ScaleOut, AGridSweepOverPresetsNotesTheFilesPresetFields) {
+  const auto r = run_command(kCtl + " --server " + target() + preset_axis());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find(kPresetNote), std::string::npos) << r.err;
 }
 
 TEST_F(ScaleOut, MonteCarloTrialsSpreadOverThreeServersAreTheLocalOnes) {
