@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "expect.hpp"
+#include "text_out.hpp"
 #include "impactsim/core/impulse_floor.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
@@ -196,7 +197,7 @@ void print_table(const std::vector<std::string>& label_names, const std::vector<
     if (!r.valid) {
       out << "invalid (";
       for (std::size_t i = 0; i < r.labels.size(); ++i) out << (i ? ", " : "") << r.labels[i];
-      out << "):\n" << r.error;
+      out << "):\n" << ended_line(r.error);
     }
 }
 

@@ -161,7 +161,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
   } else if (o.random > 0) {
     print_trial_statistics(trial_statistics(rows), out);
     for (const BatchRow& r : rows)
-      if (!r.valid) out << "invalid (trial " << (r.labels.empty() ? "?" : r.labels[0]) << "):\n" << r.error;
+      if (!r.valid) out << "invalid (trial " << (r.labels.empty() ? "?" : r.labels[0]) << "):\n" << ended_line(r.error);
   } else {
     print_table(label_names, rows, out);
   }

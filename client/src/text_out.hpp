@@ -19,6 +19,12 @@ namespace impactsim::client {
 using schema::json_number;
 using schema::json_string;
 
+// `text` ending its last line: a message as a server gives it has no
+// newline at its end, one that lists issues has.
+inline std::string ended_line(const std::string& text) {
+  return text.empty() || text.back() == '\n' ? text : text + "\n";
+}
+
 inline std::string json_numbers(const std::vector<double>& v) {
   std::string s = "[";
   for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + json_number(v[i]);

@@ -76,6 +76,21 @@ TEST(Batch, InvalidPointsAreReportedNotDropped) {
   EXPECT_EQ(n, 4);
 }
 
+// A row's error as a server gives it ends without a newline: the next
+// row's, and whatever follows the table, still start on a line of their own.
+TEST(Batch, EachInvalidRowsErrorEndsItsLine) {
+  std::vector<BatchRow> rows(2);
+  rows[0].labels = {"baseline"};
+  rows[0].error = "rejected by the server";
+  rows[1].labels = {"robust"};
+  rows[1].error = "  walls[0].restitution: must be in [0, 1], got 1.5\n";
+  std::ostringstream table;
+  print_table({"variant"}, rows, table);
+  EXPECT_NE(table.str().find("rejected by the server\ninvalid (robust):\n  walls[0]"), std::string::npos)
+      << table.str();
+  EXPECT_EQ(table.str().substr(table.str().size() - 5), " 1.5\n") << "one newline, not two";
+}
+
 TEST(Batch, TableHasUnitsAndOneLinePerRow) {
   const auto rows = run_local(paper(), variants({"min_norm", "baseline", "proposed"}));
   std::ostringstream out;

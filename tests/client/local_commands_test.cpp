@@ -78,6 +78,22 @@ TEST(LocalCommands, SimulateJsonKeepsThePresetTheFileNamed) {
   EXPECT_EQ(schema::to_proto(saved).SerializeAsString(), schema::to_proto(file).SerializeAsString());
 }
 
+// Monte Carlo's invalid trials, listed under the statistics: an error as a
+// server gives it (no newline at its end) does not run into the next one.
+TEST(LocalCommands, EachInvalidTrialsErrorEndsItsLine) {
+  BatchOptions o;
+  o.random = 2;
+  std::vector<BatchRow> rows(2);
+  rows[0].labels = {"4"};
+  rows[0].error = "invalid scenario: walls[0].restitution: must be in [0, 1], got 1.11517";
+  rows[1].labels = {"5"};
+  rows[1].error = "rejected by the server";
+  std::ostringstream out, err;
+  EXPECT_EQ(finish_batch(o, {"trial"}, rows, out, err), kExitInvalidInput);
+  EXPECT_NE(out.str().find("got 1.11517\ninvalid (trial 5):\nrejected by the server\n"), std::string::npos)
+      << out.str();
+}
+
 TEST(LocalCommands, InvalidScenarioExitsTwoNamingEveryField) {
   const std::string path = write_temp_file(R"(
 trajectory: {bang_bang: {acceleration: [3, -2]}}

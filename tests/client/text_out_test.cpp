@@ -15,6 +15,12 @@ TEST(TextOut, JsonNumbersArrays) {
   EXPECT_EQ(json_numbers({}), "[]");
 }
 
+TEST(TextOut, EndedLineAddsANewlineOnlyWhereNoneEndsTheText) {
+  EXPECT_EQ(ended_line("rejected by the server"), "rejected by the server\n");
+  EXPECT_EQ(ended_line("  a: b\n"), "  a: b\n");
+  EXPECT_EQ(ended_line(""), "");
+}
+
 TEST(TextOut, ColourOnlyOnATerminalAndNeverWithNoColor) {
   // A pipe is not a terminal.
   int fds[2];
