@@ -45,7 +45,8 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
   const core::Result result = core::simulate(scenario);
   v1::Result message;
   schema::to_proto(result, scenario.name, message, o.include_samples || !o.csv_path.empty());
-  *message.mutable_scenario() = schema::to_proto(scenario);
+  // Under the preset the file named, as a server keeps it.
+  *message.mutable_scenario() = schema::to_proto(scenario, schema::to_core(proto.controller().preset()));
 
   if (!o.csv_path.empty()) {
     std::ofstream csv;
@@ -160,7 +161,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
   } else if (o.random > 0) {
     print_trial_statistics(trial_statistics(rows), out);
     for (const BatchRow& r : rows)
-      if (!r.valid) out << "invalid (trial " << (r.labels.empty() ? "?" : r.labels[0]) << "):\n" << r.error;
+      if (!r.valid) out << "invalid (trial " << (r.labels.empty() ? "?" : r.labels[0]) << "):\n" << ended_line(r.error);
   } else {
     print_table(label_names, rows, out);
   }
