@@ -75,7 +75,16 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
   req.set_idempotency_key(random_key());
   v1::Sweep sweep;
   grpc::Status st = client.call(&v1::Simulation::Stub::SubmitSweep, req, &sweep);
-  if (!st.ok()) return report(st, c, err, client.draining());
+  if (!st.ok()) {
+    const int code = report(st, c, err, client.draining());
+    // A server refuses a sweep with an invalid point whole (it checks every
+    // point before it queues any): --junit still gets its report, one
+    // error saying why, as a malformed ci suite's does.
+    if (code != kExitInvalidInput || o.junit_path.empty()) return code;
+    NamedRun refused{"sweep " + o.file, false, "refused by the server: " + st.error_message(), v1::Summary(), 0};
+    return finish_expectations({}, {refused}, VerdictOptions{"impactctl", o.junit_path, o.strict, nullptr}, code,
+                               err);
+  }
   const bool tty = isatty(STDERR_FILENO);
   if (names.empty()) names.assign(sweep.axis_paths().begin(), sweep.axis_paths().end());
   const int total = sweep.rows_size();

@@ -126,6 +126,26 @@ TEST_F(Remote, MonteCarloTrialsOnTheServerAreTheLocalOnes) {
   std::filesystem::remove_all(dir);
 }
 
+// A grid with an invalid point: one server refuses it whole (exit 2, the
+// point named) and --junit still gets its report, as --local's run does
+// (review: no report was written on this path).
+TEST_F(Remote, AGridRefusedForAnInvalidPointStillWritesItsJunitReport) {
+  const std::string junit = dir_ + "/out/junit.xml";
+  const auto r = ctl("sweep " + kExamples + "/paper-proposed.yaml --axis walls[0].restitution=0.9,1.5 "
+                     "--expect 'impulse < 100' --junit " + junit);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("walls[0].restitution"), std::string::npos) << r.err;
+  std::ifstream in(junit);
+  const std::string xml{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  EXPECT_NE(xml.find("type=\"invalid\""), std::string::npos) << xml;
+  EXPECT_NE(xml.find("refused by the server"), std::string::npos) << xml;
+  const auto local = run_command(kCtl + " sweep --local " + kExamples + "/paper-proposed.yaml "
+                                 "--axis walls[0].restitution=0.9,1.5 --expect 'impulse < 100' --junit " + dir_ +
+                                 "/out/local.xml");
+  EXPECT_EQ(local.exit_code, 2) << local.err;
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/out/local.xml"));
+}
+
 class ScaleOut : public ::testing::Test {
  protected:
   void SetUp() override {

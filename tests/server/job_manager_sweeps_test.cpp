@@ -491,8 +491,21 @@ TEST_F(JobManagerTest, SweepAxesAssignmentsAndListedProblemsAreBounded) {
   name->add_values(std::string(70000, 'n'));
   st = m().submit_sweep(names, sweep);
   EXPECT_EQ(st.code, Code::invalid_argument);
-  EXPECT_TRUE(has_issue(st, "axes", "up to 70005 bytes, more than this server's limit of 65536"))
+  // A value is its row's label: at most --max-name-bytes.
+  EXPECT_TRUE(has_issue(st, "axes[0].values[1]", "is 70000 bytes, more than the limit of 256 (--max-name-bytes)"))
       << dump(st);
+  {
+    // With longer values allowed, a point's assignments are still bounded.
+    JobManagerOptions o = options(1);
+    o.limits.max_name_bytes = 100000;
+    auto store = open_store(":memory:");
+    ASSERT_NE(store, nullptr);
+    JobManager lenient(*store, o);
+    lenient.start();
+    st = lenient.submit_sweep(names, sweep);
+    EXPECT_EQ(st.code, Code::invalid_argument);
+    EXPECT_TRUE(has_issue(st, "axes", "up to 70005 bytes, more than this server's limit of 65536")) << dump(st);
+  }
 
   v1::SubmitSweepRequest bad;
   *bad.mutable_scenario() = paper_proto(core::Preset::baseline);
