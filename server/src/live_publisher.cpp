@@ -116,6 +116,11 @@ void LivePublisher::on_impact(const std::string& job_id, const core::ImpactEvent
   if (ended_.count(job_id)) return;
   dds::StatusRecord& s = live_[job_id];
   s.job_id = job_id;
+  // The first impact and the latest ones: a status (DDS, the live view)
+  // with every impact of a rebounding run grew with each, and the traffic
+  // of all of them with their square (review: 143 MB to one browser tab
+  // for 3,200 impacts). The result has them all.
+  if (s.impacts.size() >= kStatusImpacts) s.impacts.erase(s.impacts.begin() + 1);
   s.impacts.push_back({event.time, event.impulse, event.h, event.wall});
   s.wall_time_ns = dds::now_ns();
   s.states_published = states_published(job_id, false);

@@ -74,6 +74,10 @@ class DdsSink final : public LiveSink {
   std::unique_ptr<dds::Publisher> publisher_;
 };
 
+// A job's status carries its first impact and at most this many in all
+// (the first and the latest), however many it has.
+inline constexpr std::size_t kStatusImpacts = 16;
+
 class LivePublisher final : public JobListener {
  public:
   // How long the thread, woken by a status, gathers more before it

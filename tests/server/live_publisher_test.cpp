@@ -45,6 +45,8 @@ class RecordingSink final : public LiveSink {
     cv_.wait(lock, [&] { return open_; });
     records_.push_back("status " + s.job_id + " " + s.state_name + " " + std::to_string(s.states_published) +
                        " " + std::to_string(s.impacts.size()));
+    impact_times_.clear();
+    for (const dds::ImpactRecord& r : s.impacts) impact_times_.push_back(r.time);
   }
   void end_states(const std::string& job_id) override {
     std::lock_guard<std::mutex> lock(mu_);
@@ -66,6 +68,11 @@ class RecordingSink final : public LiveSink {
     std::lock_guard<std::mutex> lock(mu_);
     return records_;
   }
+  // The times of the last status's impacts.
+  std::vector<double> impact_times() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return impact_times_;
+  }
 
  private:
   std::mutex mu_;
@@ -74,6 +81,7 @@ class RecordingSink final : public LiveSink {
   int entered_ = 0;
   std::atomic<bool> wants_{true};
   std::vector<std::string> records_;
+  std::vector<double> impact_times_;
 };
 
 v1::Job job_in(const std::string& id, v1::JobState state) {
@@ -141,6 +149,25 @@ TEST(LivePublisher, AJobsWaitingStatusIsReplacedByItsLatest) {
                                              "status a succeeded 0 1", "end a"};
   EXPECT_EQ(sink->records(), expected);
   EXPECT_EQ(publisher.statuses_published(), 3);
+}
+
+// A rebounding job's status carries its first impact and the latest ones,
+// kStatusImpacts in all, not every one (review: its size grew with each
+// impact, and the traffic to every reader with their square).
+TEST(LivePublisher, AStatusCarriesTheFirstAndTheLatestImpactsOnly) {
+  auto sink = std::make_shared<RecordingSink>();
+  LivePublisher publisher({sink});
+  publisher.on_job(job_in("r", v1::JOB_STATE_RUNNING));
+  for (int i = 0; i < 100; ++i) {
+    core::ImpactEvent ev;
+    ev.time = i;
+    publisher.on_impact("r", ev);
+  }
+  publisher.on_job(job_in("r", v1::JOB_STATE_SUCCEEDED));
+  publisher.flush();
+  std::vector<double> expected = {0.0};
+  for (int i = 100 - static_cast<int>(kStatusImpacts) + 1; i < 100; ++i) expected.push_back(i);
+  EXPECT_EQ(sink->impact_times(), expected);
 }
 
 // With no sink that wants states (nobody subscribed) none is handed on,
