@@ -409,7 +409,13 @@ int main(int argc, char** argv) {
     const int sig = byte;
     log.info("signal " + std::to_string(sig) + ", draining (grace " + seconds(grace) + " s)");
     server->GetHealthCheckService()->SetServingStatus(false);
-    if (web) web->stop();  // ends the event streams
+    // Ends the event streams. Its threads are joined, and a client that
+    // sends its request's head slowly holds one for as long as it likes
+    // (cpp-httplib has no deadline for a whole head): on a thread of its
+    // own, so that the drain does not wait for it and the deadline below
+    // bounds it like every open call.
+    std::thread web_stop;
+    if (web) web_stop = std::thread([&web] { web->stop(); });
     jobs.drain(std::chrono::milliseconds(static_cast<long long>(grace * 1000)));  // the store is flushed
     // A hard deadline: gRPC's Shutdown waits for every open call, and a
     // client that stops reading a long reply would hold it for as long as
@@ -422,6 +428,7 @@ int main(int argc, char** argv) {
       std::_Exit(0);
     }).detach();
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    if (web_stop.joinable()) web_stop.join();
   });
   server->Wait();
   waiter.join();

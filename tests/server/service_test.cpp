@@ -5,9 +5,13 @@
 #include <google/protobuf/util/message_differencer.h>
 #include <google/protobuf/util/time_util.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <sqlite3.h>
+#include <sys/socket.h>
+#include <unistd.h>
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -1087,6 +1091,49 @@ TEST_F(Fixture, SigkillThenRestartWithOnRestartFailMarksInterrupted) {
   const v1::Job j = get(interrupted.job_id());
   EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
   EXPECT_EQ(j.error().rfind("interrupted", 0), 0u) << j.error();
+}
+
+// Review: clients that send their request's head to the live view a byte at
+// a time held every view thread, and SIGTERM waited for them (50 s and
+// more) before draining the jobs. The shutdown no longer waits for them
+// beyond --shutdown-deadline. (Bounded: the clients trickle for 120 s, the
+// test gives the server 60 to exit.)
+TEST_F(Fixture, SlowLiveViewClientsDoNotHoldTheShutdown) {
+  const std::string port_file = testing::make_temp_dir() + "/http-port";
+  start({"--no-dds", "--http", "127.0.0.1:0", "--http-port-file", port_file, "--http-max-streams", "2",
+         "--grace-period", "0", "--shutdown-deadline", "1"});
+  int http_port = 0;
+  for (int i = 0; i < 500 && http_port == 0; ++i) {
+    std::ifstream(port_file) >> http_port;
+    if (http_port == 0) std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_GT(http_port, 0) << server_->log();
+  std::atomic<bool> stop{false};
+  std::vector<int> sockets;
+  for (int i = 0; i < 6; ++i) {  // the view's 2 + 4 threads
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<std::uint16_t>(http_port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    const std::string head = "GET / HTTP/1.1\r\nHost: x\r\n";
+    ASSERT_EQ(::send(fd, head.data(), head.size(), MSG_NOSIGNAL), static_cast<ssize_t>(head.size()));
+    sockets.push_back(fd);
+  }
+  std::thread trickle([&] {
+    for (int t = 0; t < 1200 && !stop; ++t) {
+      if (t % 10 == 0)
+        for (int fd : sockets) ::send(fd, "X", 1, MSG_NOSIGNAL);  // a header that never ends, a byte a second
+      std::this_thread::sleep_for(100ms);
+    }
+  });
+  std::this_thread::sleep_for(500ms);
+  const int code = server_->stop(SIGTERM, 60s);
+  stop = true;
+  trickle.join();
+  for (int fd : sockets) ::close(fd);
+  EXPECT_EQ(code, 0) << "the server did not exit within 60 s of SIGTERM:\n" << server_->log();
 }
 
 TEST_F(Fixture, SigtermDrainsHealthTurnsNotServingAndSubmissionsAreRefused) {
