@@ -277,9 +277,13 @@ int main(int argc, char** argv) {
   if (*watch) {
     if (!wo.job_id.empty()) {
       // Ask the server first: an unknown id ends here, not after waiting on DDS forever.
-      switch (look_up_job(conn, wo.job_id)) {
+      std::string why;
+      switch (look_up_job(conn, wo.job_id, &why)) {
         case JobLookup::not_found:
           err << "error: no job " << wo.job_id << " on " << conn.server << "\n";
+          return kExitInvalidInput;
+        case JobLookup::refused:  // a missing or wrong token: not "no server"
+          err << "error: " << conn.server << " refused to look up job " << wo.job_id << ": " << why << "\n";
           return kExitInvalidInput;
         case JobLookup::unreachable:
           if (!wo.quiet)

@@ -245,7 +245,7 @@ RunOutcome remote_summary(const Connection& c, const v1::Scenario& scenario, dou
   return RunOutcome::ok;
 }
 
-JobLookup look_up_job(const Connection& c, const std::string& job_id) {
+JobLookup look_up_job(const Connection& c, const std::string& job_id, std::string* why) {
   v1::Job job;
   Connection quick = c;
   quick.retries = 0;
@@ -256,6 +256,10 @@ JobLookup look_up_job(const Connection& c, const std::string& job_id) {
   const grpc::Status st = client.call(&v1::Simulation::Stub::GetJob, req, &job);
   if (st.ok()) return JobLookup::found;
   if (st.error_code() == grpc::StatusCode::NOT_FOUND) return JobLookup::not_found;
+  if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED || st.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
+    if (why) *why = st.error_message();
+    return JobLookup::refused;
+  }
   return JobLookup::unreachable;
 }
 

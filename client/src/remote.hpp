@@ -62,8 +62,10 @@ int remote_run_result(const Connection& c, const v1::Scenario& scenario, v1::Res
                       std::ostream& err);
 // Whether the server knows a job (impactctl watch JOB asks first, so that a
 // mistyped id ends at once instead of waiting on DDS).
-enum class JobLookup { found, not_found, unreachable };
-JobLookup look_up_job(const Connection& c, const std::string& job_id);
+// refused: the server answered but would not say (a missing or wrong
+// token): `why` is its answer.
+enum class JobLookup { found, not_found, unreachable, refused };
+JobLookup look_up_job(const Connection& c, const std::string& job_id, std::string* why = nullptr);
 
 // How long impactctl waits before it asks again how a sweep stands: a
 // quarter of the time the rate so far says is left, between 5 and 100 ms;

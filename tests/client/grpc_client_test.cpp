@@ -201,6 +201,12 @@ TEST(RemoteUnreachable, TokenErrorsExitTwo) {
   EXPECT_NE(r.err.find("needs a token"), std::string::npos) << r.err;
   r = run_command("IMPACTSIM_TOKEN=t0k " + kCtl + " --server " + server.address() + " list");
   EXPECT_EQ(r.exit_code, 0) << r.err;
+  // watch looks its job up first: a refusal is not "no server" (review:
+  // it said so, and then waited on DDS until its timeout).
+  r = run_command(kCtl + " --server " + server.address() + " watch j-1 --timeout 30 --dds-domain 197");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("refused to look up job j-1: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("needs a token"), std::string::npos) << r.err;
   std::filesystem::remove_all(dir);
 }
 
