@@ -7,7 +7,13 @@
 #include <atomic>
 #include <charconv>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
 
 #include "impactsim/core/arm.hpp"
 #include "impactsim/core/null_space_terms.hpp"
@@ -20,6 +26,67 @@ using schema::json_number;
 using schema::json_string;
 
 namespace {
+
+// cpp-httplib's ThreadPool queues every accepted connection, without a
+// bound and without a deadline: idle connections opened faster than the
+// threads time them out took every file descriptor of the process, and
+// gRPC stopped accepting (review, 2026-12-24). This pool queues at most
+// `max_queued`; a connection beyond that is served on the accepting thread
+// itself, which accepts no other meanwhile, so that the kernel's backlog,
+// not this process's descriptors, holds the rest.
+class BoundedPool final : public httplib::TaskQueue {
+ public:
+  BoundedPool(std::size_t threads, std::size_t max_queued) : max_queued_(max_queued) {
+    for (std::size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { work(); });
+  }
+  ~BoundedPool() override { shutdown(); }
+
+  void enqueue(std::function<void()> fn) override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (!stopping_ && queued_.size() < max_queued_) {
+        queued_.push_back(std::move(fn));
+        ready_.notify_one();
+        return;
+      }
+    }
+    fn();  // on the accepting thread: no more accepts until it is done
+  }
+
+  void shutdown() override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (stopping_ && threads_.empty()) return;
+      stopping_ = true;
+    }
+    ready_.notify_all();
+    for (std::thread& t : threads_) t.join();
+    threads_.clear();
+  }
+
+ private:
+  void work() {
+    while (true) {
+      std::function<void()> fn;
+      {
+        std::unique_lock<std::mutex> lock(mu_);
+        ready_.wait(lock, [&] { return stopping_ || !queued_.empty(); });
+        if (queued_.empty()) return;  // stopping, and every queued connection served
+        fn = std::move(queued_.front());
+        queued_.pop_front();
+      }
+      fn();
+    }
+  }
+
+  const std::size_t max_queued_;
+  std::mutex mu_;
+  std::condition_variable ready_;
+  std::deque<std::function<void()>> queued_;
+  bool stopping_ = false;
+  std::vector<std::thread> threads_;
+};
+
 
 constexpr auto kEventWait = std::chrono::milliseconds(1000);
 constexpr int kKeepaliveEvery = 15;  // waits without events before a comment line keeps the stream open
@@ -221,9 +288,10 @@ bool WebServer::start(std::string& error) {
     setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
     if (send_buffer > 0) setsockopt(sock, SOL_SOCKET, SO_SNDBUF, &send_buffer, sizeof send_buffer);
   });
-  // One thread per open event stream and a few for everything else.
+  // One thread per open event stream and a few for everything else, and as
+  // many connections again waiting for them (BoundedPool).
   const std::size_t threads = hub_.options().max_subscribers + 4;
-  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  http_->new_task_queue = [threads] { return new BoundedPool(threads, threads); };
   http_->set_write_timeout(options_.write_timeout_seconds, 0);
   http_->set_read_timeout(5, 0);
   http_->set_keep_alive_timeout(2);

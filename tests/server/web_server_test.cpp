@@ -11,7 +11,11 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
 #include <thread>
+#include <vector>
 
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/schema/convert.hpp"
@@ -267,6 +271,40 @@ TEST_F(WebServerTest, ASecondServerOnTheSamePortIsRefusedNamingTheAddress) {
   WebServer bad(*jobs_, other_hub, {"localhost"});
   EXPECT_FALSE(bad.start(error));
   EXPECT_NE(error.find("is not host:port"), std::string::npos) << error;
+}
+
+// Open descriptors of this process.
+std::size_t open_fds() {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) ++n;
+  return n;
+}
+
+// Review: idle connections opened faster than the view's threads time them
+// out were all accepted and queued, until the process had no descriptor
+// left and gRPC stopped accepting. The view now holds at most its threads'
+// connections and as many waiting (the rest wait in the kernel's backlog),
+// and answers again once they are gone.
+TEST_F(WebServerTest, IdleConnectionsBeyondItsThreadsAndQueueAreNotAccepted) {
+  start({}, {4, 64});  // 4 + 4 threads, and 8 waiting
+  const std::size_t before = open_fds();
+  std::vector<int> idle;
+  for (int i = 0; i < 100; ++i) {
+    // Not blocking: past the listen backlog a connect waits for the server.
+    const int fd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<std::uint16_t>(web_->port()));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    const int rc = connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+    ASSERT_TRUE(rc == 0 || errno == EINPROGRESS) << i << ": " << std::strerror(errno);
+    idle.push_back(fd);  // and sends nothing
+  }
+  std::this_thread::sleep_for(500ms);  // for the view to accept what it accepts
+  const std::size_t accepted = open_fds() - before - idle.size();
+  EXPECT_LE(accepted, 8u + 8u + 1u + 4u) << "descriptors the view took for 100 idle connections";
+  for (int fd : idle) close(fd);
+  EXPECT_EQ(client_->Get("/api/jobs")->status, 200);
 }
 
 TEST_F(WebServerTest, AReaderThatStopsReadingIsCutOffAndItsStreamFreed) {
