@@ -359,6 +359,25 @@ void WebServer::routes() {
     return httplib::Server::HandlerResponse::Handled;
   });
 
+  // What cpp-httplib answers itself (a route or method the view has not, a
+  // request it could not parse) came with an empty body: JSON naming the
+  // rule instead, as every other refusal of the view.
+  http.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;
+    std::string message;
+    switch (res.status) {
+      case 404:
+        message = "no such route: " + req.method + " " + server::quoted(req.path) +
+                  " (the view serves GET /, /app.js, /api/jobs, /api/jobs/ID, /api/jobs/ID/view, "
+                  "/api/jobs/ID/result and /api/events)";
+        break;
+      case 400: message = "malformed request: its request line or a header cannot be read as HTTP/1.1"; break;
+      case 413: message = "the request has a body over 64 KiB (the view reads no body)"; break;
+      case 414: message = "the request's target is too long"; break;
+      default: message = "HTTP " + std::to_string(res.status);
+    }
+    reply_error(res, res.status, message);
+  });
   http.Get("/", [](const httplib::Request&, httplib::Response& res) {
     res.set_header("Content-Security-Policy",
                    "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'");

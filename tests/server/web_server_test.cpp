@@ -174,6 +174,10 @@ TEST_F(WebServerTest, BadParametersNameTheFieldAndTheRule) {
            {"/api/jobs/nope/view", 404, "", "no job"},
            {"/api/events?job=nope", 404, "", "no job"},
            {"/api/jobs/" + std::string(5000, 'x'), 404, "", "5000 bytes"},
+           // Routes the view has not: JSON naming them (review: an empty body).
+           {"/api/nope", 404, "", "no such route: GET '/api/nope' (the view serves GET /,"},
+           {"/api/jobs/a/b", 404, "", "no such route: GET '/api/jobs/a/b'"},
+           {"/" + std::string(5000, 'y'), 404, "", "5001 bytes"},
        }) {
     auto res = client_->Get(c.path);
     ASSERT_TRUE(res) << c.path;
@@ -183,6 +187,13 @@ TEST_F(WebServerTest, BadParametersNameTheFieldAndTheRule) {
     if (!c.field.empty()) EXPECT_EQ(body.fields().at("field").string_value(), c.field) << res->body;
     EXPECT_LT(res->body.size(), 400u) << c.path;  // ids are quoted truncated, never echoed whole
   }
+  // And a method it has not.
+  auto del = client_->Delete("/api/jobs");
+  ASSERT_TRUE(del);
+  EXPECT_EQ(del->status, 404);
+  EXPECT_NE(parse(del->body).fields().at("error").string_value().find("no such route: DELETE '/api/jobs'"),
+            std::string::npos)
+      << del->body;
 }
 
 TEST_F(WebServerTest, TheViewIsTheScenarioWithItsDefaults) {
