@@ -205,10 +205,7 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
     if (!key.empty()) {
       auto it = by_key_.find(key);
       if (it != by_key_.end()) {
-        if (it->second->job.scenario_hash() != hash)
-          return Status::error(Code::failed_precondition,
-                               "idempotency key " + quoted(key) + " was used for job " +
-                                   it->second->job.job_id() + " with a different scenario");
+        if (Status st = same_scenario_for_key(key, it->second->job, hash); !st.ok()) return st;
         job = it->second->job;
         return {};
       }

@@ -25,9 +25,7 @@ Status JobManager::enqueue_shared(v1::Scenario scenario, const std::string& name
                                   const std::string& sweep_id, v1::Job& job) {
   // The same key at any replica is the same job.
   auto same_key = [&](const StoredJob& j) -> Status {
-    if (j.job.scenario_hash() != hash)
-      return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
-                                                          j.job.job_id() + " with a different scenario");
+    if (Status st = same_scenario_for_key(key, j.job, hash); !st.ok()) return st;
     job = j.job;
     return {};
   };

@@ -58,9 +58,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
         const std::string key = request.idempotency_key() + "/" + std::to_string(p);
         auto it = by_key_.find(key);
         if (it != by_key_.end()) {
-          if (it->second->job.scenario_hash() != plan.checked[p].hash)
-            return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
-                                                                it->second->job.job_id() + " with a different scenario");
+          if (Status st = same_scenario_for_key(key, it->second->job, plan.checked[p].hash); !st.ok()) return st;
           continue;  // that job is the point's (a retried submission)
         }
       }
@@ -150,9 +148,8 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       if (!same)
         return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
                                                  "): " + store_.last_error());
-      if (same->job.scenario_hash() != plan.checked[static_cast<std::size_t>(p)].hash)
-        return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
-                                                            same->job.job_id() + " with a different scenario");
+      if (Status st = same_scenario_for_key(key, same->job, plan.checked[static_cast<std::size_t>(p)].hash); !st.ok())
+        return st;
       row.set_job_id(same->job.job_id());
     }
   }

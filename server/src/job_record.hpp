@@ -33,6 +33,14 @@ inline std::string state_name(v1::JobState s) {
 
 inline bool paced(const v1::Scenario& s) { return s.stream().realtime_factor() > 0; }
 
+// An idempotency key held by `holder` with another scenario than `hash`:
+// FAILED_PRECONDITION naming both; ok if it is the same scenario.
+inline Status same_scenario_for_key(const std::string& key, const v1::Job& holder, const std::string& hash) {
+  if (holder.scenario_hash() == hash) return {};
+  return Status::error(Code::failed_precondition, "idempotency key " + quoted(key) + " was used for job " +
+                                                      holder.job_id() + " with a different scenario");
+}
+
 }  // namespace job_detail
 
 struct JobManager::Record {
