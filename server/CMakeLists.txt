@@ -11,6 +11,7 @@ add_library(impactsim_jobs
   src/sqlite_store.cpp
   src/sqlite_checkpoints.cpp
   src/result_files.cpp
+  src/store_lock.cpp
   src/pg_store.cpp
   src/pg_queue.cpp
   src/request_checks.cpp

@@ -1,8 +1,6 @@
 #include "sqlite_store.hpp"
 
-#include <fcntl.h>
 #include <sqlite3.h>
-#include <sys/file.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -12,6 +10,8 @@
 #include <filesystem>
 #include <system_error>
 #include <unordered_set>
+
+#include "store_lock.hpp"
 
 namespace impactsim::server {
 
@@ -81,61 +81,6 @@ CREATE TABLE IF NOT EXISTS result_files(
   checksum INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS sweeps(sweep_id TEXT PRIMARY KEY, sweep BLOB NOT NULL);
 )sql";
-
-// The lock that makes a store one server's: flock(LOCK_EX) on PATH.lock,
-// PATH the database's own name with every symbolic link resolved, released
-// by the kernel when the holder exits, however it exits. The file holds the
-// holder's pid, for the message of the server that is refused. `path` is
-// the name the server was given, for the messages.
-int lock_store(const std::string& path, const std::string& real_path, std::string& error) {
-  const std::string lock_path = real_path + ".lock";
-  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    error = "cannot create the store's lock file " + lock_path + ": " + std::strerror(errno);
-    return -1;
-  }
-  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    char holder[32] = {0};
-    const ssize_t n = pread(fd, holder, sizeof holder - 1, 0);
-    std::string pid = n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "";
-    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
-    error = "the store " + path + (real_path == path ? "" : " (" + real_path + ")") +
-            " is in use by another impactsim-server" +
-            (pid.empty() ? "" : " (pid " + pid + ")") + ", which holds " + lock_path +
-            "; one store serves one server: stop that one or give this one another --store";
-    ::close(fd);
-    return -1;
-  }
-  const std::string pid = std::to_string(getpid()) + "\n";
-  if (ftruncate(fd, 0) != 0 || pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
-    // The lock holds without the pid; only the message of a refused server is poorer.
-  }
-  return fd;
-}
-
-// The same lock on the database file itself: a hard link to a store that
-// another server holds under its own name is refused as well. (flock, not
-// SQLite's POSIX locks: the two do not interact; the descriptor stays open
-// until after SQLite closed the file, since closing one would drop
-// SQLite's POSIX locks on it.)
-int lock_database_file(const std::string& path, std::string& error) {
-  int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  // A file it may not write: locked all the same (SQLite's open then says
-  // that it is read-only).
-  if (fd < 0 && (errno == EACCES || errno == EROFS)) fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) {
-    error = "cannot open the store " + path + ": " + std::strerror(errno);
-    return -1;
-  }
-  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    error = "the store " + path +
-            " is in use by another impactsim-server under another name (a hard link to the same file); one "
-            "store serves one server: stop that one or give this one another --store";
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
 
 }  // namespace
 
