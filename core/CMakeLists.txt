@@ -4,6 +4,7 @@
 # the sample table, the simulator, the paper's scenario and state evaluation.
 add_library(impactsim_core
   src/arm.cpp
+  src/chain_dynamics.cpp
   src/impact.cpp
   src/impulse_floor.cpp
   src/trajectory.cpp

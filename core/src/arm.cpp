@@ -274,35 +274,6 @@ void compute_all_near(const ArmModel& model, ArmDataT<N>& data, const typename A
   dynamics(model, data);
 }
 
-namespace {
-
-template <int N>
-void absolute_rates(ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta_dot) {
-  double omega = 0.0;
-  for (int i = 0; i < size_of(data); ++i) {
-    omega += theta_dot[i];
-    data.abs_rate[i] = omega;
-  }
-}
-
-}  // namespace
-
-template <int N>
-void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
-                    const typename ArmSizes<N>::Vec& theta_dot) {
-  positions(model, data, theta);
-  absolute_rates(data, theta_dot);
-  dynamics(model, data);
-}
-
-template <int N>
-void stage_dynamics_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
-                         const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near) {
-  positions_near(model, data, theta, near);
-  absolute_rates(data, theta_dot);
-  dynamics(model, data);
-}
-
 template <int N>
 void forward_dynamics(const ArmDataT<N>& data, const typename ArmSizes<N>::Vec& tau,
                       typename ArmSizes<N>::Vec& theta_ddot) {
@@ -349,10 +320,6 @@ double sigma_min_of_gram(const Mat2& g) {
                                const ArmSizes<N>::Vec&);                                           \
   template void compute_all_near<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,        \
                                     const ArmSizes<N>::Vec&, const ArmDataT<N>&);                  \
-  template void stage_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,          \
-                                  const ArmSizes<N>::Vec&);                                        \
-  template void stage_dynamics_near<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&,     \
-                                       const ArmSizes<N>::Vec&, const ArmDataT<N>&);               \
   template void inverse_dynamics<N>(const ArmModel&, ArmDataT<N>&, const ArmSizes<N>::Vec&, bool, \
                                     ArmSizes<N>::Vec&);                                            \
   template void forward_dynamics<N>(const ArmDataT<N>&, const ArmSizes<N>::Vec&, ArmSizes<N>::Vec&); \

@@ -262,78 +262,18 @@ TEST_P(RandomArms, EnergyConservedUnderZeroTorque) {
   }
 }
 
-// The integrator's stages: stage_dynamics gives compute_all's M, N and
-// factor exactly, and N is inverse dynamics at θ̈ = 0.
-TEST_P(RandomArms, StageDynamicsGiveTheSameMassBiasAndFactorAsComputeAll) {
+// N is inverse dynamics at θ̈ = 0 (the recursive algorithms agree).
+TEST_P(RandomArms, BiasIsInverseDynamicsAtZeroAcceleration) {
   const int n = GetParam();
   std::mt19937 rng(3000 + n);
   for (int trial = 0; trial < 5; ++trial) {
     const ArmModel arm = random_arm(n, rng, /*gravity=*/trial % 2 == 0);
-    const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0), tau = random_vec(n, rng, 50.0);
-    ArmData full(arm), stage(arm);
+    const JointVec q = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0);
+    ArmData full(arm);
     compute_all(arm, full, q, qd);
-    compute_all(arm, stage, JointVec::Constant(n, 0.7), JointVec::Constant(n, -0.4));  // another state first
-    stage_dynamics(arm, stage, q, qd);
-    EXPECT_EQ(stage.mass, full.mass);
-    EXPECT_EQ(stage.bias, full.bias);
-    EXPECT_EQ(stage.mass_factor.solve(tau), full.mass_factor.solve(tau));
     JointVec rnea;
     inverse_dynamics(arm, full, JointVec::Zero(n), true, rnea);
     EXPECT_LT((rnea - full.bias).norm(), 1e-12 * (1.0 + rnea.norm()));
-  }
-}
-
-// The integrator's stages: near a workspace whose angles are within
-// kNearAngle, stage_dynamics_near gives stage_dynamics' M, N and factor to
-// round-off; farther, it is stage_dynamics (the same bits). The workspace
-// it starts from is at another state: every field it reads is rewritten.
-TEST_P(RandomArms, StageDynamicsNearAWorkspaceAgreeWithStageDynamics) {
-  const int n = GetParam();
-  std::mt19937 rng(3100 + n);
-  for (int trial = 0; trial < 10; ++trial) {
-    const ArmModel arm = random_arm(n, rng, /*gravity=*/trial % 2 == 0);
-    const JointVec q_near = random_vec(n, rng, 3.0), qd = random_vec(n, rng, 2.0), tau = random_vec(n, rng, 50.0);
-    // Joint steps that keep every absolute angle within kNearAngle of
-    // q_near's (n steps of at most kNearAngle / n each).
-    const JointVec step = random_vec(n, rng, 0.9 * kNearAngle / n);
-    ArmData near(arm), whole(arm), rotated(arm);
-    stage_dynamics(arm, near, q_near, qd);
-    compute_all(arm, rotated, JointVec::Constant(n, 0.7), JointVec::Constant(n, -0.4));
-    const JointVec q = q_near + step;
-    stage_dynamics(arm, whole, q, qd);
-    stage_dynamics_near(arm, rotated, q, qd, near);
-    const double m_scale = whole.mass.norm(), n_scale = 1.0 + whole.bias.norm();
-    EXPECT_LT((rotated.mass - whole.mass).norm(), 1e-14 * m_scale);
-    EXPECT_LT((rotated.bias - whole.bias).norm(), 1e-13 * n_scale);
-    EXPECT_LT((rotated.joints - whole.joints).norm(), 1e-14 * (1.0 + whole.joints.norm()));
-    const JointVec acc = whole.mass_factor.solve(tau);
-    EXPECT_LT((rotated.mass_factor.solve(tau) - acc).norm(), 1e-12 * (1.0 + acc.norm()));
-    // The sines and cosines are the reference's rotated (not evaluated
-    // whole): from a reference whose axes point the other way, the links do.
-    ArmData flipped = near;
-    flipped.axes = -near.axes;
-    ArmData from_flipped(arm);
-    stage_dynamics_near(arm, from_flipped, q, qd, flipped);
-    EXPECT_LT((from_flipped.joints + whole.joints).norm(), 1e-12 * (1.0 + whole.joints.norm()));
-    // Given itself as its reference: the whole evaluation, not its old axes.
-    ArmData self(arm);
-    compute_all(arm, self, q_near, qd);
-    stage_dynamics_near(arm, self, q, qd, self);
-    stage_dynamics(arm, whole, q, qd);
-    EXPECT_EQ(self.joints, whole.joints);
-    // A workspace never computed is a reference at every φ_i = 0.
-    const ArmData fresh(arm);
-    const JointVec small = random_vec(n, rng, 0.9 * kNearAngle / n);
-    stage_dynamics(arm, whole, small, qd);
-    stage_dynamics_near(arm, rotated, small, qd, fresh);
-    EXPECT_LT((rotated.joints - whole.joints).norm(), 1e-14 * (1.0 + whole.joints.norm()));
-    // Farther than kNearAngle: the whole sines and cosines.
-    const JointVec far = q_near + JointVec::Constant(n, 2.0 * kNearAngle);
-    stage_dynamics(arm, whole, far, qd);
-    stage_dynamics_near(arm, rotated, far, qd, near);
-    EXPECT_EQ(rotated.joints, whole.joints);
-    EXPECT_EQ(rotated.mass, whole.mass);
-    EXPECT_EQ(rotated.bias, whole.bias);
   }
 }
 

@@ -123,13 +123,15 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
   }
 }
 
-// The plant's step against the textbook's: rk4_step with every stage
-// evaluated whole (stage_dynamics). The plant evaluates its stages near a
-// workspace (their sines and cosines rotated from its): the same step to
-// round-off, and to the bit when the workspace is far.
+// The plant's step against the textbook's: rk4_step with every stage's θ̈
+// from the recursive algorithms of arm.hpp (compute_all, forward_dynamics),
+// every sine evaluated whole. The plant's stages take θ̈ in the absolute
+// angles (chain_dynamics.hpp), their sines and cosines rotated from a
+// workspace's: the same step to round-off, from a workspace near the step
+// or far from it (where every stage evaluates its sines whole).
 TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
   std::mt19937 rng(21);
-  for (int n = 2; n <= 9; ++n) {
+  for (int n = 1; n <= 9; ++n) {
     for (int trial = 0; trial < 10; ++trial) {
       SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
       const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
@@ -144,7 +146,7 @@ TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
         rk4_step(
             q, qd, a0, h,
             [&](const JointVec& th_s, const JointVec& thd_s, double, JointVec& acc) {
-              stage_dynamics(arm, stage, th_s, thd_s);
+              compute_all(arm, stage, th_s, thd_s);
               forward_dynamics(stage, tau, acc);
             },
             th, thd);
@@ -154,13 +156,11 @@ TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
       textbook(1e-3, th_ref, thd_ref);
       EXPECT_LT((th - th_ref).norm(), 1e-15 * (1.0 + th_ref.norm()));
       EXPECT_LT((thd - thd_ref).norm(), 1e-13 * (1.0 + thd_ref.norm()));
-      // From a workspace whose every angle is a radian or more away, every
-      // stage is evaluated whole: the textbook step to the bit.
       ArmData far(arm);
       plant.compute_all(q + JointVec::Constant(n, 1.0), qd, far);
       plant.rk4(q, qd, a0, tau, 1e-3, far, th, thd);
-      EXPECT_EQ(th, th_ref);
-      EXPECT_EQ(thd, thd_ref);
+      EXPECT_LT((th - th_ref).norm(), 1e-15 * (1.0 + th_ref.norm()));
+      EXPECT_LT((thd - thd_ref).norm(), 1e-13 * (1.0 + thd_ref.norm()));
     }
   }
 }

@@ -120,34 +120,15 @@ template <int N>
 void compute_all(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                  const typename ArmSizes<N>::Vec& theta_dot);
 
-// The same at a θ near that of `near` (a workspace compute_all or
-// stage_dynamics left, not `data`), each link's sine and cosine rotated
-// from near's as stage_dynamics_near's below: compute_all's workspace to
+// The same at a θ near that of `near` (a workspace compute_all left, not
+// `data`), each link's sine and cosine rotated from near's (sin_cos_near,
+// sincos.hpp, where an absolute angle is within kNearAngle of near's; the
+// RK4 stages of chain_dynamics.hpp do the same): compute_all's workspace to
 // round-off (its bits where every angle is farther than kNearAngle). A
 // predicted state near the actual one.
 template <int N>
 void compute_all_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
                       const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near);
-
-// M, N and the mass factor at (θ, θ̇) with only what they need: the joint
-// and centre-of-mass positions and the absolute rates (the Jacobian, the
-// point velocities and J̇θ̇ are left as they were). The same M and N as
-// compute_all: an RK4 stage, which needs only θ̈ = M⁻¹(τ − N), with every
-// sine evaluated whole. The plant's stages use stage_dynamics_near below;
-// this is the textbook stage the tests hold it to.
-template <int N>
-void stage_dynamics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
-                    const typename ArmSizes<N>::Vec& theta_dot);
-// The same at a θ near that of `near` (a workspace stage_dynamics or
-// compute_all left, not `data`): each link's sine and cosine rotated from
-// `near`'s through the difference of the absolute angles (sin_cos_near,
-// sincos.hpp), where that difference is under kNearAngle. M, N and the
-// factor agree with stage_dynamics' to round-off (not to the bit), and
-// are its bits where every angle is farther: the integrator's stages, near
-// the simulator's workspace.
-template <int N>
-void stage_dynamics_near(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta,
-                         const typename ArmSizes<N>::Vec& theta_dot, const ArmDataT<N>& near);
 
 // Recursive Newton-Euler inverse dynamics: τ = M(θ)θ̈ + N(θ, θ̇). Needs
 // kinematics() and velocities() at (θ, θ̇) first.

@@ -6,7 +6,8 @@
 // a compile-time-sized one for arms of kMinFixedJoints…kMaxFixedJoints
 // joints (fixed-size Eigen types, loops the compiler unrolls) and the
 // generic fixed-capacity one (N = Eigen::Dynamic) for every other arm. Both
-// run the same algorithms of arm.hpp; they differ only in how the compiler
+// run the same algorithms (arm.hpp's for the workspace, chain_dynamics.hpp's
+// for the stages); they differ only in how the compiler
 // orders the floating-point operations, and so, for an angle within
 // round-off of kNearAngle from its reference, in whether sin_cos_near
 // rotates or evaluates it whole (an ulp either way; tests hold the paths
@@ -14,6 +15,7 @@
 #pragma once
 
 #include "impactsim/core/arm.hpp"
+#include "impactsim/core/chain_dynamics.hpp"
 #include "impactsim/core/rk4.hpp"
 
 namespace impactsim::core {
@@ -37,7 +39,7 @@ class PlantT {
   using Vec = typename ArmSizes<N>::Vec;
   using Data = ArmDataT<N>;
 
-  explicit PlantT(const ArmModel& model) : model_(model), stage_(model) {}
+  explicit PlantT(const ArmModel& model) : model_(model), chain_(model) {}
 
   // kinematics + velocities + dynamics at (θ, θ̇), into `data`.
   void compute_all(const Vec& theta, const Vec& theta_dot, Data& data) const {
@@ -50,20 +52,20 @@ class PlantT {
   }
   // One classical RK4 step of length h from (θ, θ̇), whose θ̈ is a0, with τ
   // held over the step: the simulator's integrator under a zero-order hold
-  // (its stages on the plant's own workspace). `near` is a workspace at
-  // angles near θ's (the simulator's, at the step's start or at its end):
-  // every stage's sines and cosines are rotated from near's
-  // (stage_dynamics_near), each evaluated whole where a stage's angle is
-  // farther than kNearAngle from near's. The step is the textbook RK4 step
-  // to round-off, whichever workspace `near` is; only its last bits depend
-  // on it.
+  // (its stages' θ̈ in the absolute angles, chain_dynamics.hpp: the same
+  // θ̈ as compute_all + forward_dynamics to round-off, for a third of their
+  // instructions). `near` is a workspace at angles near θ's (the
+  // simulator's, at the step's start or at its end): every stage's sines
+  // and cosines are rotated from near's, each evaluated whole where a
+  // stage's angle is farther than kNearAngle from near's. The step is the
+  // textbook RK4 step to round-off, whichever workspace `near` is; only its
+  // last bits depend on it.
   void rk4(const Vec& theta, const Vec& theta_dot, const Vec& a0, const Vec& tau, double h, const Data& near,
            Vec& theta_out, Vec& theta_dot_out) {
     rk4_step(
         theta, theta_dot, a0, h,
         [this, &tau, &near](const Vec& th, const Vec& thd, double, Vec& acc) {
-          core::stage_dynamics_near(model_, stage_, th, thd, near);
-          core::forward_dynamics(stage_, tau, acc);
+          chain_.acceleration(th, thd, tau, near, acc);
         },
         theta_out, theta_dot_out);
   }
@@ -78,7 +80,7 @@ class PlantT {
 
  private:
   const ArmModel& model_;
-  Data stage_;  // the RK4 stages' workspace
+  ChainDynamicsT<N> chain_;  // the RK4 stages' θ̈, in the absolute angles
 };
 
 }  // namespace impactsim::core

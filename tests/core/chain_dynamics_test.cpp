@@ -1,0 +1,161 @@
+#include "impactsim/core/chain_dynamics.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include "impactsim/core/sincos.hpp"
+#include "test_arms.hpp"
+
+namespace impactsim::core {
+namespace {
+
+// θ̈ = M⁻¹(τ − N) by the recursive algorithms of arm.hpp: the reference.
+JointVec recursive_acceleration(const ArmModel& arm, const JointVec& q, const JointVec& qd, const JointVec& tau) {
+  ArmData data(arm);
+  compute_all(arm, data, q, qd);
+  JointVec acc(arm.dof());
+  forward_dynamics(data, tau, acc);
+  return acc;
+}
+
+double relative(const JointVec& a, const JointVec& b) { return (a - b).norm() / (1.0 + b.norm()); }
+
+// The absolute-angle equations are the recursive ones: on random arms of 1
+// to kMaxJoints links, with and without gravity, at random states and
+// torques, from a workspace at another state (every angle evaluated whole)
+// and from one within kNearAngle (every angle rotated).
+TEST(ChainDynamics, IsTheRecursiveAlgorithmsAccelerationOnRandomArms) {
+  std::mt19937 rng(11);
+  for (int n : {1, 2, 3, 4, 5, 7, 8, 12, 20, kMaxJoints}) {
+    for (int trial = 0; trial < 20; ++trial) {
+      SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
+      const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
+      const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
+                     tau = testing::random_vec(n, rng, 200.0);
+      const JointVec expected = recursive_acceleration(arm, q, qd, tau);
+      ChainDynamics chain(arm);
+      ArmData far(arm), near(arm);
+      compute_all(arm, far, q + JointVec::Constant(n, 1.0), qd);
+      compute_all(arm, near, q + testing::random_vec(n, rng, 0.9 * kNearAngle / n), qd);
+      JointVec from_far, from_near;
+      ASSERT_TRUE(chain.acceleration(q, qd, tau, far, from_far));
+      ASSERT_TRUE(chain.acceleration(q, qd, tau, near, from_near));
+      EXPECT_LT(relative(from_far, expected), 1e-11);
+      EXPECT_LT(relative(from_near, expected), 1e-11);
+    }
+  }
+}
+
+// Each term on its own, on the paper's arm (three 1 m, 10 kg rods), where
+// the numbers can be checked by hand: at rest with no torque nothing moves;
+// gravity alone on the straight horizontal arm; a torque alone at the
+// shoulder of the straight arm; the centripetal terms alone.
+TEST(ChainDynamics, EachTermAloneMatchesTheRecursiveAlgorithmsOnThePaperArm) {
+  ArmModel arm = ArmModel::paper();
+  ChainDynamics chain(arm);
+  const ArmData fresh(arm);
+  const JointVec zero = JointVec::Zero(3);
+  JointVec acc;
+  ASSERT_TRUE(chain.acceleration(zero, zero, zero, fresh, acc));
+  EXPECT_EQ(acc, zero);
+  JointVec tau(3);
+  tau << 30.0, 0.0, 0.0;
+  ASSERT_TRUE(chain.acceleration(zero, zero, tau, fresh, acc));
+  EXPECT_LT(relative(acc, recursive_acceleration(arm, zero, zero, tau)), 1e-13);
+  JointVec q(3), qd(3);
+  q << 0.4, 1.1, -0.7;
+  qd << 1.5, -2.0, 0.8;
+  ASSERT_TRUE(chain.acceleration(q, qd, zero, fresh, acc));
+  EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, zero)), 1e-13);
+  EXPECT_GT(acc.norm(), 1.0);  // the centripetal terms are not zero here
+  arm.gravity = Vec2(0.0, -9.81);
+  ChainDynamics heavy(arm);
+  ASSERT_TRUE(heavy.acceleration(zero, zero, zero, fresh, acc));
+  EXPECT_LT(relative(acc, recursive_acceleration(arm, zero, zero, zero)), 1e-13);
+  EXPECT_LT(acc[0], -1.0);  // the straight arm falls
+  // Gravity along the straight arm exerts no torque.
+  arm.gravity = Vec2(-9.81, 0.0);
+  ChainDynamics along(arm);
+  ASSERT_TRUE(along.acceleration(zero, zero, zero, fresh, acc));
+  EXPECT_LT(acc.norm(), 1e-15);
+}
+
+// Every fixed size gives the generic size's θ̈ to round-off.
+TEST(ChainDynamics, EveryFixedSizeAgreesWithTheGenericOne) {
+  std::mt19937 rng(12);
+  for (int n = kMinFixedJoints; n <= kMaxFixedJoints; ++n) {
+    for (int trial = 0; trial < 20; ++trial) {
+      SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
+      const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
+      const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
+                     tau = testing::random_vec(n, rng, 200.0);
+      const JointVec q_near = q + testing::random_vec(n, rng, 0.9 * kNearAngle / n);
+      ArmData near(arm);
+      compute_all(arm, near, q_near, qd);
+      ChainDynamics generic(arm);
+      JointVec expected;
+      ASSERT_TRUE(generic.acceleration(q, qd, tau, near, expected));
+      testing::at_size(n, [&](auto size) {
+        constexpr int N = decltype(size)::value;
+        using Vec = typename ArmSizes<N>::Vec;
+        ArmDataT<N> near_fixed(arm);
+        compute_all(arm, near_fixed, Vec(q_near), Vec(qd));
+        ChainDynamicsT<N> fixed(arm);
+        Vec acc;
+        ASSERT_TRUE(fixed.acceleration(Vec(q), Vec(qd), Vec(tau), near_fixed, acc));
+        EXPECT_LT(relative(JointVec(acc), expected), 1e-13);
+      });
+    }
+  }
+}
+
+// The sines and cosines are the reference's rotated, not evaluated whole:
+// from a reference whose axes point the other way (every link turned by π),
+// θ̈ is that of the arm turned by π, whose gravity terms change sign. A
+// reference of another arm's size, or one never computed (every φ = 0),
+// still gives the right θ̈.
+TEST(ChainDynamics, RotatesFromTheReferencesAxesAndFallsBackWhereItCannot) {
+  std::mt19937 rng(13);
+  for (int n : {2, 3, 6, 9}) {
+    SCOPED_TRACE(std::to_string(n) + " joints");
+    const ArmModel arm = testing::random_arm(n, rng, true);
+    const JointVec q = testing::random_vec(n, rng, 0.9 * kNearAngle / n), qd = testing::random_vec(n, rng, 2.0),
+                   tau = testing::random_vec(n, rng, 50.0);
+    ChainDynamics chain(arm);
+    ArmData fresh(arm);
+    JointVec acc;
+    ASSERT_TRUE(chain.acceleration(q, qd, tau, fresh, acc));
+    EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, tau)), 1e-11);
+    ArmData flipped = fresh;
+    flipped.axes = -fresh.axes;
+    ASSERT_TRUE(chain.acceleration(q, qd, tau, flipped, acc));
+    JointVec turned = q;
+    turned[0] += 3.14159265358979323846;
+    EXPECT_LT(relative(acc, recursive_acceleration(arm, turned, qd, tau)), 1e-11);
+    const ArmData other(testing::random_arm(n + 1, rng, true));
+    ASSERT_TRUE(chain.acceleration(q, qd, tau, other, acc));
+    EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, tau)), 1e-11);
+  }
+}
+
+// A non-finite state gives a NaN θ̈ and false, not a silent number.
+TEST(ChainDynamics, ANonFiniteStateIsRefused) {
+  const ArmModel arm = ArmModel::paper();
+  ChainDynamics chain(arm);
+  const ArmData fresh(arm);
+  JointVec q = JointVec::Zero(3), acc;
+  q[1] = std::nan("");
+  EXPECT_FALSE(chain.acceleration(q, JointVec::Zero(3), JointVec::Zero(3), fresh, acc));
+  EXPECT_TRUE(std::isnan(acc[0]));
+  q[1] = 0.0;
+  JointVec qd = JointVec::Zero(3);
+  qd[2] = std::numeric_limits<double>::infinity();
+  chain.acceleration(q, qd, JointVec::Zero(3), fresh, acc);
+  EXPECT_FALSE(acc.allFinite());
+}
+
+}  // namespace
+}  // namespace impactsim::core
