@@ -1,5 +1,6 @@
 #include "impactsim/core/arm.hpp"
 
+#include "impactsim/core/chain_dynamics.hpp"
 #include "impactsim/core/sincos.hpp"
 
 #include <algorithm>
@@ -201,55 +202,45 @@ void inverse_dynamics(const ArmModel& model, ArmDataT<N>& data,
 
 template <int N>
 void dynamics(const ArmModel& model, ArmDataT<N>& data) {
+  using Vec = typename ArmSizes<N>::Vec;
+  using Mat = typename ArmSizes<N>::Mat;
   const int n = size_of(data);
-  // N(θ, θ̇) = inverse dynamics at θ̈ = 0, with gravity (without its terms
-  // in θ̈: zeros, the same values). Forward: each centre of mass's
-  // acceleration, gravity entering as an upward acceleration of the base.
-  Vec2 a_joint = -model.gravity;
-  for (int i = 0; i < n; ++i) {
-    const double omega = data.abs_rate[i];
-    const Vec2 base = data.joints.col(i);
-    const Vec2 r_com = data.coms.col(i) - base;
-    const Vec2 r_link = data.joints.col(i + 1) - base;
-    data.scratch_acc.col(i) = a_joint - omega * omega * r_com;
-    a_joint -= omega * omega * r_link;
+  // Lagrange's equations in the absolute angles φ (chain_dynamics.hpp has
+  // the derivation): M_φ,kl = D_kl cos(φ_k − φ_l) and the generalized force
+  // f_k = h_k + g_k = Σ_l D_kl sin(φ_k − φ_l) ω_l² + e_k (g_x sin φ_k − g_y cos φ_k),
+  // with e_k = m_k c_k + m_{>k} ℓ_k, D_kk = I_k + m_k c_k² + m_{>k} ℓ_k² and
+  // D_kl = ℓ_k e_l (k < l). In the joint angles θ = T⁻¹φ (T lower
+  // triangular ones): M = Tᵀ M_φ T, the sums of M_φ over k ≥ i, l ≥ j, and
+  // N = Tᵀ f, the sums of f over k ≥ i. No recursion and no division; the
+  // diagonal of M_φ is a sum of non-negative parts. (N at θ̈ = 0 is the
+  // recursive Newton-Euler's, inverse_dynamics, to 1e-12: arm_test; M is
+  // the Lagrangian's and DART's.)
+  Mat m_phi(n, n);
+  Vec length(n), moment(n), diagonal(n), force(n), rate_sq(n);
+  chain_constants<N>(model, n, length, moment, diagonal);
+  for (int k = 0; k < n; ++k) {
+    m_phi(k, k) = diagonal[k];
+    rate_sq[k] = data.abs_rate[k] * data.abs_rate[k];
   }
-  // Backward, in one pass: the bias torques (Newton-Euler, the force and
-  // moment link i exerts on link i+1 through joint i+1 carried down), and
-  // M(θ) by the composite rigid body of links i..n-1 about joint i:
-  //   A_i = Σ_k≥i I_k + m_k |c_k − p_i|²   (= M_ii)
-  //   S_i = Σ_k≥i m_k (c_k − p_i)          (its first moment)
-  // moved from joint i+1 to joint i by ℓ_i = p_i+1 − p_i:
-  //   A_i = A_i+1 + 2 ℓ_i·S_i+1 + m_{>i} |ℓ_i|² + I_i + m_i |c_i − p_i|²
-  //   S_i = S_i+1 + m_{>i} ℓ_i + m_i (c_i − p_i)
-  // (m_{>i} the mass of links i+1..n-1), and for j < i
-  //   M_ij = Σ_k≥i I_k + m_k (c_k − p_i)·(c_k − p_j) = A_i + (p_i − p_j)·S_i.
-  // No division. (2 ℓ_i·S_i+1 is negative when the outer links fold back
-  // over joint i: the diagonal is no longer a sum of non-negative parts, and
-  // its absolute error is ~ε·m_{>i}|ℓ_i|², against at least I_i + m_i|c_i − p_i|²;
-  // the Lagrangian test holds M to 1e-10 on random arms of 2-7 links.)
-  Vec2 f_next = Vec2::Zero();
-  double n_next = 0.0;
-  Vec2 first_moment = Vec2::Zero();
-  double inertia = 0.0, outer_mass = 0.0;
+  chain_terms<N>(n, length, moment, model.gravity, model.gravity != Vec2::Zero(), data.axes, rate_sq, m_phi, force);
+  // M's lower triangle (mirrored): M_ij = Σ_k≥i R_kj, R_kj = Σ_l≥j M_φ,kl.
+  // R in place of M_φ's lower triangle, row by row from its right end (the
+  // entries right of the diagonal read as their mirror images below it,
+  // in rows not yet replaced).
+  for (int k = 0; k < n; ++k) {
+    double r = 0.0;
+    for (int l = n - 1; l > k; --l) r += m_phi(l, k);
+    for (int j = k; j >= 0; --j) {
+      r += m_phi(k, j);
+      m_phi(k, j) = r;
+    }
+  }
+  double bias = 0.0;
   for (int i = n - 1; i >= 0; --i) {
-    const Link& link = model.links[i];
-    const Vec2 base = data.joints.col(i);
-    const Vec2 r_com = data.coms.col(i) - base;
-    const Vec2 r_link = data.joints.col(i + 1) - base;
-    const Vec2 f_inertial = link.mass * data.scratch_acc.col(i);
-    const double moment = n_next + cross2(r_com, f_inertial) + cross2(r_link, f_next);
-    data.bias[i] = moment;
-    f_next = f_inertial + f_next;
-    n_next = moment;
-
-    inertia += 2.0 * r_link.dot(first_moment) + outer_mass * r_link.squaredNorm() + link.inertia +
-               link.mass * r_com.squaredNorm();
-    first_moment += outer_mass * r_link + link.mass * r_com;
-    outer_mass += link.mass;
-    data.mass(i, i) = inertia;
-    for (int j = 0; j < i; ++j) {
-      const double value = inertia + (base - data.joints.col(j)).dot(first_moment);
+    bias += force[i];
+    data.bias[i] = bias;
+    for (int j = 0; j <= i; ++j) {
+      const double value = (i + 1 < n ? data.mass(i + 1, j) : 0.0) + m_phi(i, j);
       data.mass(i, j) = value;
       data.mass(j, i) = value;
     }

@@ -103,7 +103,7 @@ Eigen::VectorXd gravity_by_potential(const ArmModel& arm, const JointVec& q) {
 
 class RandomArms : public ::testing::TestWithParam<int> {};
 
-TEST_P(RandomArms, RecursiveDynamicsMatchLagrangianFormulation) {
+TEST_P(RandomArms, DynamicsMatchLagrangianFormulation) {
   const int n = GetParam();
   std::mt19937 rng(1000 + n);
   for (int trial = 0; trial < 5; ++trial) {
@@ -119,7 +119,7 @@ TEST_P(RandomArms, RecursiveDynamicsMatchLagrangianFormulation) {
     const auto dm = mass_derivatives(arm, q);
     const Eigen::VectorXd n_ref = coriolis_matrix(dm, qd) * qd + gravity_by_potential(arm, q);
     EXPECT_LT((Eigen::VectorXd(data.bias) - n_ref).norm(), 1e-6 * (1.0 + n_ref.norm()))
-        << "N recursive = " << data.bias.transpose() << "\nN lagrange  = " << n_ref.transpose();
+        << "N ours     = " << data.bias.transpose() << "\nN lagrange  = " << n_ref.transpose();
 
     // Inverse dynamics agrees with M θ̈ + N.
     const JointVec qdd = random_vec(n, rng, 5.0);

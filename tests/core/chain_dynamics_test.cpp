@@ -12,8 +12,9 @@
 namespace impactsim::core {
 namespace {
 
-// θ̈ = M⁻¹(τ − N) by the recursive algorithms of arm.hpp: the reference.
-JointVec recursive_acceleration(const ArmModel& arm, const JointVec& q, const JointVec& qd, const JointVec& tau) {
+// θ̈ = M⁻¹(τ − N) by compute_all and forward_dynamics (arm.hpp): the
+// reference.
+JointVec arm_acceleration(const ArmModel& arm, const JointVec& q, const JointVec& qd, const JointVec& tau) {
   ArmData data(arm);
   compute_all(arm, data, q, qd);
   JointVec acc(arm.dof());
@@ -23,11 +24,23 @@ JointVec recursive_acceleration(const ArmModel& arm, const JointVec& q, const Jo
 
 double relative(const JointVec& a, const JointVec& b) { return (a - b).norm() / (1.0 + b.norm()); }
 
-// The absolute-angle equations are the recursive ones: on random arms of 1
+// τ = M θ̈ + N by recursive Newton-Euler (inverse_dynamics: no mass matrix,
+// no absolute angles), the independent check.
+JointVec newton_euler_torque(const ArmModel& arm, const JointVec& q, const JointVec& qd, const JointVec& acc) {
+  ArmData data(arm);
+  kinematics(arm, data, q);
+  velocities(arm, data, qd);
+  JointVec tau;
+  inverse_dynamics(arm, data, acc, true, tau);
+  return tau;
+}
+
+// The absolute-angle equations are arm.hpp's, and recursive Newton-Euler
+// gives back the torque from their θ̈: on random arms of 1
 // to kMaxJoints links, with and without gravity, at random states and
 // torques, from a workspace at another state (every angle evaluated whole)
 // and from one within kNearAngle (every angle rotated).
-TEST(ChainDynamics, IsTheRecursiveAlgorithmsAccelerationOnRandomArms) {
+TEST(ChainDynamics, IsTheArmsAccelerationAndNewtonEulersOnRandomArms) {
   std::mt19937 rng(11);
   for (int n : {1, 2, 3, 4, 5, 7, 8, 12, 20, kMaxJoints}) {
     for (int trial = 0; trial < 20; ++trial) {
@@ -35,7 +48,7 @@ TEST(ChainDynamics, IsTheRecursiveAlgorithmsAccelerationOnRandomArms) {
       const ArmModel arm = testing::random_arm(n, rng, trial % 2 == 0);
       const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
                      tau = testing::random_vec(n, rng, 200.0);
-      const JointVec expected = recursive_acceleration(arm, q, qd, tau);
+      const JointVec expected = arm_acceleration(arm, q, qd, tau);
       ChainDynamics chain(arm);
       ArmData far(arm), near(arm);
       compute_all(arm, far, q + JointVec::Constant(n, 1.0), qd);
@@ -45,6 +58,11 @@ TEST(ChainDynamics, IsTheRecursiveAlgorithmsAccelerationOnRandomArms) {
       ASSERT_TRUE(chain.acceleration(q, qd, tau, near, from_near));
       EXPECT_LT(relative(from_far, expected), 1e-11);
       EXPECT_LT(relative(from_near, expected), 1e-11);
+      // A residual: to round-off of M θ̈ and N, not of τ (M is ill-conditioned on long arms).
+      ArmData at(arm);
+      compute_all(arm, at, q, qd);
+      const double scale = 1.0 + tau.norm() + at.mass.norm() * from_near.norm() + at.bias.norm();
+      EXPECT_LT((newton_euler_torque(arm, q, qd, from_near) - tau).norm(), 1e-13 * scale);
     }
   }
 }
@@ -53,7 +71,7 @@ TEST(ChainDynamics, IsTheRecursiveAlgorithmsAccelerationOnRandomArms) {
 // the numbers can be checked by hand: at rest with no torque nothing moves;
 // gravity alone on the straight horizontal arm; a torque alone at the
 // shoulder of the straight arm; the centripetal terms alone.
-TEST(ChainDynamics, EachTermAloneMatchesTheRecursiveAlgorithmsOnThePaperArm) {
+TEST(ChainDynamics, EachTermAloneMatchesTheArmsOnThePaperArm) {
   ArmModel arm = ArmModel::paper();
   ChainDynamics chain(arm);
   const ArmData fresh(arm);
@@ -64,17 +82,17 @@ TEST(ChainDynamics, EachTermAloneMatchesTheRecursiveAlgorithmsOnThePaperArm) {
   JointVec tau(3);
   tau << 30.0, 0.0, 0.0;
   ASSERT_TRUE(chain.acceleration(zero, zero, tau, fresh, acc));
-  EXPECT_LT(relative(acc, recursive_acceleration(arm, zero, zero, tau)), 1e-13);
+  EXPECT_LT(relative(acc, arm_acceleration(arm, zero, zero, tau)), 1e-13);
   JointVec q(3), qd(3);
   q << 0.4, 1.1, -0.7;
   qd << 1.5, -2.0, 0.8;
   ASSERT_TRUE(chain.acceleration(q, qd, zero, fresh, acc));
-  EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, zero)), 1e-13);
+  EXPECT_LT(relative(acc, arm_acceleration(arm, q, qd, zero)), 1e-13);
   EXPECT_GT(acc.norm(), 1.0);  // the centripetal terms are not zero here
   arm.gravity = Vec2(0.0, -9.81);
   ChainDynamics heavy(arm);
   ASSERT_TRUE(heavy.acceleration(zero, zero, zero, fresh, acc));
-  EXPECT_LT(relative(acc, recursive_acceleration(arm, zero, zero, zero)), 1e-13);
+  EXPECT_LT(relative(acc, arm_acceleration(arm, zero, zero, zero)), 1e-13);
   EXPECT_LT(acc[0], -1.0);  // the straight arm falls
   // Gravity along the straight arm exerts no torque.
   arm.gravity = Vec2(-9.81, 0.0);
@@ -128,16 +146,16 @@ TEST(ChainDynamics, RotatesFromTheReferencesAxesAndFallsBackWhereItCannot) {
     ArmData fresh(arm);
     JointVec acc;
     ASSERT_TRUE(chain.acceleration(q, qd, tau, fresh, acc));
-    EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, tau)), 1e-11);
+    EXPECT_LT(relative(acc, arm_acceleration(arm, q, qd, tau)), 1e-11);
     ArmData flipped = fresh;
     flipped.axes = -fresh.axes;
     ASSERT_TRUE(chain.acceleration(q, qd, tau, flipped, acc));
     JointVec turned = q;
     turned[0] += 3.14159265358979323846;
-    EXPECT_LT(relative(acc, recursive_acceleration(arm, turned, qd, tau)), 1e-11);
+    EXPECT_LT(relative(acc, arm_acceleration(arm, turned, qd, tau)), 1e-11);
     const ArmData other(testing::random_arm(n + 1, rng, true));
     ASSERT_TRUE(chain.acceleration(q, qd, tau, other, acc));
-    EXPECT_LT(relative(acc, recursive_acceleration(arm, q, qd, tau)), 1e-11);
+    EXPECT_LT(relative(acc, arm_acceleration(arm, q, qd, tau)), 1e-11);
   }
 }
 

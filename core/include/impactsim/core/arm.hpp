@@ -110,9 +110,10 @@ void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSize
 template <int N>
 void velocities(const ArmModel& model, ArmDataT<N>& data,
                 const typename ArmSizes<N>::Vec& theta_dot);
-// M(θ) by the composite-rigid-body recursion and N(θ, θ̇) by recursive
-// Newton-Euler with θ̈ = 0, plus the Cholesky factor of M. Needs kinematics()
-// and velocities() first.
+// M(θ) and N(θ, θ̇) from Lagrange's equations in the absolute angles (the
+// chain's constants, chain_dynamics.hpp) carried to the joint angles, plus
+// the Cholesky factor of M. Needs kinematics() (the axes) and velocities()
+// (the absolute rates) first.
 template <int N>
 void dynamics(const ArmModel& model, ArmDataT<N>& data);
 // kinematics + velocities + dynamics.

@@ -13,16 +13,54 @@
 //   τ_φ,k = τ_k − τ_k+1                     (a joint's torque acts on its two links),
 // then θ̈_k = φ̈_k − φ̈_k−1. M_φ's diagonal is constant and the velocity
 // terms are centripetal only: a stage costs the sines and cosines of the
-// angles, n(n−1)/2 products of pairs and one n × n solve. The same equations
-// as dynamics() + forward_dynamics() (arm.hpp, the recursive algorithms the
-// controller's workspace keeps), to round-off: chain_dynamics_test holds them
-// to 1e-11 on random arms with gravity.
+// angles, n(n−1)/2 products of pairs and one n × n solve. dynamics() (arm.hpp)
+// takes M and N from the same equations for the controller's workspace, in
+// the joint angles; chain_dynamics_test holds the stage to it to 1e-11 on
+// random arms with gravity, and recursive Newton-Euler (inverse_dynamics)
+// gives back τ from the stage's θ̈.
 #pragma once
 
 #include "impactsim/core/arm.hpp"
 #include "impactsim/core/cholesky.hpp"
 
 namespace impactsim::core {
+
+// The parts both take the equations from (dynamics() and ChainDynamicsT):
+// each link's length ℓ_k, e_k and D_kk.
+template <int N>
+void chain_constants(const ArmModel& model, int n, typename ArmSizes<N>::Vec& length,
+                     typename ArmSizes<N>::Vec& moment, typename ArmSizes<N>::Vec& diagonal) {
+  double outer_mass = 0.0;  // m_{>k}
+  for (int k = n - 1; k >= 0; --k) {
+    const Link& link = model.links[k];
+    length[k] = link.length;
+    moment[k] = link.mass * link.com + outer_mass * link.length;
+    diagonal[k] = link.inertia + link.mass * link.com * link.com + outer_mass * link.length * link.length;
+    outer_mass += link.mass;
+  }
+}
+
+// M_φ's lower triangle off its diagonal and f = h + g, from each link's
+// unit vector (cos φ_k, sin φ_k) and ω_k², under gravity g (none when
+// `gravity` is false).
+template <int N>
+void chain_terms(int n, const typename ArmSizes<N>::Vec& length, const typename ArmSizes<N>::Vec& moment,
+                 const Vec2& g, bool gravity, const typename ArmSizes<N>::Task& axes,
+                 const typename ArmSizes<N>::Vec& rate_sq, typename ArmSizes<N>::Mat& m_phi,
+                 typename ArmSizes<N>::Vec& force) {
+  for (int k = 0; k < n; ++k) force[k] = gravity ? moment[k] * (g.x() * axes(1, k) - g.y() * axes(0, k)) : 0.0;
+  for (int l = 1; l < n; ++l) {
+    for (int k = 0; k < l; ++k) {
+      const double d = length[k] * moment[l];
+      const double c = axes(0, k) * axes(0, l) + axes(1, k) * axes(1, l);  // cos(φ_k − φ_l)
+      const double s = axes(1, k) * axes(0, l) - axes(0, k) * axes(1, l);  // sin(φ_k − φ_l)
+      m_phi(l, k) = d * c;
+      const double ds = d * s;
+      force[k] += ds * rate_sq[l];
+      force[l] -= ds * rate_sq[k];
+    }
+  }
+}
 
 template <int N>
 class ChainDynamicsT {
@@ -44,13 +82,10 @@ class ChainDynamicsT {
   int size() const { return N == Eigen::Dynamic ? n_ : N; }
 
   int n_;
-  Mat coefficient_;  // D (symmetric)
-  Vec moment_;       // e
+  Vec length_, moment_;  // ℓ, e
   Vec2 gravity_;
   bool gravity_on_;
-  // The stage's M_φ (its diagonal D's) and factor.
-  Mat mass_;
-  CholeskyFactorT<N> factor_;
+  Mat mass_;  // the stage's M_φ, its diagonal the D_kk
 };
 
 using ChainDynamics = ChainDynamicsT<Eigen::Dynamic>;
