@@ -27,8 +27,6 @@ ArmDataT<N>::ArmDataT(const ArmModel& model)
       coms(Task::Zero(2, n)),
       jacobian(Task::Zero(2, n)),
       abs_rate(Vec::Zero(n)),
-      joint_vel(Points::Zero(2, n + 1)),
-      com_vel(Task::Zero(2, n)),
       mass(Mat::Identity(n, n)),
       bias(Vec::Zero(n)),
       mass_factor(n),
@@ -48,8 +46,6 @@ void ArmDataT<N>::assign(const ArmDataT<M>& o) {
   copy_sized(coms, o.coms);
   copy_sized(jacobian, o.jacobian);
   copy_sized(abs_rate, o.abs_rate);
-  copy_sized(joint_vel, o.joint_vel);
-  copy_sized(com_vel, o.com_vel);
   jdot_qdot = o.jdot_qdot;
   copy_sized(mass, o.mass);
   copy_sized(bias, o.bias);
@@ -131,20 +127,12 @@ void velocities(const ArmModel& model, ArmDataT<N>& data,
   (void)model;
   const int n = size_of(data);
   double omega = 0.0;
-  Vec2 v = Vec2::Zero();
   Vec2 jdot_qdot = Vec2::Zero();
-  data.joint_vel.col(0).setZero();
   for (int i = 0; i < n; ++i) {
     omega += theta_dot[i];
     data.abs_rate[i] = omega;
-    const Vec2 base = data.joints.col(i);
-    const Vec2 r_com = data.coms.col(i) - base;
-    const Vec2 r_link = data.joints.col(i + 1) - base;
-    data.com_vel.col(i) = v + omega * perp(r_com);
-    v += omega * perp(r_link);
-    data.joint_vel.col(i + 1) = v;
     // Tip acceleration with θ̈ = 0 is the sum of centripetal terms.
-    jdot_qdot -= omega * omega * r_link;
+    jdot_qdot -= omega * omega * (data.joints.col(i + 1) - data.joints.col(i));
   }
   data.jdot_qdot = jdot_qdot;
 }

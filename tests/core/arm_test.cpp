@@ -297,7 +297,6 @@ TEST_P(RandomArms, ComputeAllNearAWorkspaceAgreesWithComputeAll) {
     expect_close("joints", rotated.joints, whole.joints);
     expect_close("axes", rotated.axes, whole.axes);
     expect_close("jacobian", rotated.jacobian, whole.jacobian);
-    expect_close("joint_vel", rotated.joint_vel, whole.joint_vel);
     expect_close("jdot_qdot", rotated.jdot_qdot, whole.jdot_qdot);
     expect_close("mass", rotated.mass, whole.mass);
     expect_close("bias", rotated.bias, whole.bias);

@@ -62,8 +62,6 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
         EXPECT_TRUE(close("coms", a.coms, b.coms));
         EXPECT_TRUE(close("jacobian", a.jacobian, b.jacobian));
         EXPECT_TRUE(close("abs_rate", a.abs_rate, b.abs_rate));
-        EXPECT_TRUE(close("joint_vel", a.joint_vel, b.joint_vel));
-        EXPECT_TRUE(close("com_vel", a.com_vel, b.com_vel));
         EXPECT_TRUE(close("jdot_qdot", a.jdot_qdot, b.jdot_qdot));
         EXPECT_TRUE(close("mass", a.mass, b.mass));
         EXPECT_TRUE(close("bias", a.bias, b.bias));
@@ -80,7 +78,6 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
           EXPECT_EQ(other.abs_angle, a.abs_angle);
           EXPECT_EQ(other.axes, a.axes);  // the *_near functions' reference
           EXPECT_EQ(other.jacobian, a.jacobian);
-          EXPECT_EQ(other.joint_vel, a.joint_vel);
           EXPECT_EQ(other.mass, a.mass);
           EXPECT_EQ(other.bias, a.bias);
           EXPECT_EQ(other.mass_factor.solve(tau), JointVec(a.mass_factor.solve(tauv)));

@@ -82,8 +82,6 @@ struct ArmDataT {
   Task jacobian;   // J, eq. 2
   // Velocity-dependent kinematics (velocities()).
   Vec abs_rate;     // ω_i = θ̇_1 + … + θ̇_i
-  Points joint_vel;  // velocity of p_0 … p_n
-  Task com_vel;     // velocity of each centre of mass
   Vec2 jdot_qdot = Vec2::Zero();  // J̇θ̇
   // Dynamics (dynamics()).
   Mat mass;  // M(θ), eq. 4
@@ -106,7 +104,7 @@ using ArmData = ArmDataT<Eigen::Dynamic>;
 // Joint and centre-of-mass positions and the tip Jacobian J(θ).
 template <int N>
 void kinematics(const ArmModel& model, ArmDataT<N>& data, const typename ArmSizes<N>::Vec& theta);
-// Joint and centre-of-mass velocities and J̇θ̇. Needs kinematics() first.
+// The absolute rates ω_i and J̇θ̇. Needs kinematics() first.
 template <int N>
 void velocities(const ArmModel& model, ArmDataT<N>& data,
                 const typename ArmSizes<N>::Vec& theta_dot);
