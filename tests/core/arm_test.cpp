@@ -183,7 +183,7 @@ TEST_P(RandomArms, MassDotMinusTwoCoriolisIsSkewSymmetric) {
   for (int k = 0; k < n; ++k) mdot += dm[k] * qd[k];
   const Eigen::MatrixXd s = mdot - 2.0 * coriolis_matrix(dm, qd);
   EXPECT_LT((s + s.transpose()).cwiseAbs().maxCoeff(), 1e-6 * (1.0 + s.norm()));
-  // The recursive N (no gravity) is C(θ, θ̇)θ̇ for that same C.
+  // N (no gravity) is C(θ, θ̇)θ̇ for that same C.
   ArmData data(arm);
   compute_all(arm, data, q, qd);
   const Eigen::VectorXd c_qd = coriolis_matrix(dm, qd) * qd;
@@ -262,7 +262,8 @@ TEST_P(RandomArms, EnergyConservedUnderZeroTorque) {
   }
 }
 
-// N is inverse dynamics at θ̈ = 0 (the recursive algorithms agree).
+// N is inverse dynamics at θ̈ = 0 (the absolute-angle N and recursive
+// Newton-Euler agree).
 TEST_P(RandomArms, BiasIsInverseDynamicsAtZeroAcceleration) {
   const int n = GetParam();
   std::mt19937 rng(3000 + n);

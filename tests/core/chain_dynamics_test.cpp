@@ -67,22 +67,24 @@ TEST(ChainDynamics, IsTheArmsAccelerationAndNewtonEulersOnRandomArms) {
   }
 }
 
-// Each term on its own, on the paper's arm (three 1 m, 10 kg rods), where
-// the numbers can be checked by hand: at rest with no torque nothing moves;
-// gravity alone on the straight horizontal arm; a torque alone at the
-// shoulder of the straight arm; the centripetal terms alone.
+// Each term on its own, on the paper's arm (three 1 m, 10 kg rods): a
+// torque alone at the shoulder, and at the elbow, of the straight arm at
+// rest; the centripetal terms alone; gravity alone on the straight
+// horizontal arm, and along it.
 TEST(ChainDynamics, EachTermAloneMatchesTheArmsOnThePaperArm) {
   ArmModel arm = ArmModel::paper();
   ChainDynamics chain(arm);
   const ArmData fresh(arm);
   const JointVec zero = JointVec::Zero(3);
   JointVec acc;
-  ASSERT_TRUE(chain.acceleration(zero, zero, zero, fresh, acc));
-  EXPECT_EQ(acc, zero);
   JointVec tau(3);
   tau << 30.0, 0.0, 0.0;
   ASSERT_TRUE(chain.acceleration(zero, zero, tau, fresh, acc));
   EXPECT_LT(relative(acc, arm_acceleration(arm, zero, zero, tau)), 1e-13);
+  tau << 0.0, 30.0, 0.0;  // τ_φ = (−30, 30, 0): both links it acts between
+  ASSERT_TRUE(chain.acceleration(zero, zero, tau, fresh, acc));
+  EXPECT_LT(relative(acc, arm_acceleration(arm, zero, zero, tau)), 1e-13);
+  EXPECT_LT(acc[0], 0.0);  // the upper arm turns back as the forearm is driven
   JointVec q(3), qd(3);
   q << 0.4, 1.1, -0.7;
   qd << 1.5, -2.0, 0.8;
@@ -159,7 +161,8 @@ TEST(ChainDynamics, RotatesFromTheReferencesAxesAndFallsBackWhereItCannot) {
   }
 }
 
-// A non-finite state gives a NaN θ̈ and false, not a silent number.
+// A non-finite angle gives a NaN θ̈ and false; a non-finite rate a
+// non-finite θ̈: never a finite number.
 TEST(ChainDynamics, ANonFiniteStateIsRefused) {
   const ArmModel arm = ArmModel::paper();
   ChainDynamics chain(arm);
@@ -173,6 +176,53 @@ TEST(ChainDynamics, ANonFiniteStateIsRefused) {
   qd[2] = std::numeric_limits<double>::infinity();
   chain.acceleration(q, qd, JointVec::Zero(3), fresh, acc);
   EXPECT_FALSE(acc.allFinite());
+}
+
+// Arms the validation accepts beyond test_arms' (centres of mass at the
+// joint, behind it and beyond the link's end, no centroidal inertia, gravity
+// in any direction, masses over six decades): the stage's θ̈ and the
+// workspace's M⁻¹(τ − N) both give τ back by recursive Newton-Euler, which
+// shares no code with them.
+TEST(ChainDynamics, OddArmsTheValidationAcceptsGiveNewtonEulersTorque) {
+  std::mt19937 rng(14);
+  std::uniform_real_distribution<double> len(0.2, 1.5), log_mass(-3.0, 3.0), frac(-1.0, 2.0),
+      angle(-3.14159, 3.14159);
+  for (int n : {1, 2, 3, 5, 8}) {
+    for (int trial = 0; trial < 40; ++trial) {
+      SCOPED_TRACE(std::to_string(n) + " joints, trial " + std::to_string(trial));
+      ArmModel arm;
+      for (int i = 0; i < n; ++i) {
+        Link l;
+        l.length = len(rng);
+        l.mass = std::pow(10.0, log_mass(rng));
+        switch ((trial + i) % 4) {
+          case 0: l.com = 0.0; break;                  // at the joint (needs I > 0)
+          case 1: l.com = -0.5 * l.length; break;      // behind it
+          case 2: l.com = 1.7 * l.length; break;       // beyond the link's end
+          default: l.com = frac(rng) * l.length;
+        }
+        l.inertia = (trial + i) % 4 == 0 || trial % 3 != 0 ? 0.1 * l.mass * l.length * l.length : 0.0;
+        arm.links.push_back(l);
+      }
+      const double g = angle(rng);
+      arm.gravity = trial % 5 == 0 ? Vec2::Zero() : Vec2(9.81 * std::cos(g), 9.81 * std::sin(g));
+      const JointVec q = testing::random_vec(n, rng, 3.0), qd = testing::random_vec(n, rng, 4.0),
+                     tau = testing::random_vec(n, rng, 200.0);
+      ArmData at(arm), near(arm);
+      compute_all(arm, at, q, qd);
+      ASSERT_TRUE(at.mass_factor.ok());
+      compute_all(arm, near, q + testing::random_vec(n, rng, 0.9 * kNearAngle / n), qd);
+      ChainDynamics chain(arm);
+      JointVec stage, workspace(n);
+      ASSERT_TRUE(chain.acceleration(q, qd, tau, near, stage));
+      forward_dynamics(at, tau, workspace);
+      for (const JointVec* acc : {&stage, &workspace}) {
+        const double scale = 1.0 + tau.norm() + at.mass.norm() * acc->norm() + at.bias.norm();
+        EXPECT_LT((newton_euler_torque(arm, q, qd, *acc) - tau).norm(), 1e-13 * scale)
+            << (acc == &stage ? "the stage" : "the workspace");
+      }
+    }
+  }
 }
 
 }  // namespace

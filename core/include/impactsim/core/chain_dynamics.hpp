@@ -73,8 +73,10 @@ class ChainDynamicsT {
   // θ̈ at (θ, θ̇) under τ. Each link's sine and cosine is rotated from
   // `near`'s (sin_cos_near: a workspace compute_all left at nearby angles),
   // or evaluated whole where its angle is farther than kNearAngle from
-  // near's or near is another arm's. False, θ̈ NaN, where M_φ is not
-  // positive definite (a non-finite state, or an arm validation refuses).
+  // near's or near is another arm's. False, θ̈ NaN, only where M_φ is not
+  // positive definite (a non-finite θ with two or more joints, or an arm
+  // validation refuses); a non-finite θ̇ or τ gives a non-finite θ̈ and true
+  // (the simulator's finite check ends such a run), never a finite one.
   bool acceleration(const Vec& theta, const Vec& theta_dot, const Vec& tau, const ArmDataT<N>& near,
                     Vec& theta_ddot);
 
