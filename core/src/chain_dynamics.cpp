@@ -17,6 +17,7 @@ ChainDynamicsT<N>::ChainDynamicsT(const ArmModel& model)
   Vec diagonal(n_);
   chain_constants<N>(model, n_, length_, moment_, diagonal);
   for (int k = 0; k < n_; ++k) mass_(k, k) = diagonal[k];
+  inv_first_pivot_ = n_ > 0 && diagonal[0] > 0.0 ? 1.0 / diagonal[0] : 0.0;  // else compute() refuses M_φ
 }
 
 template <int N>
@@ -41,7 +42,7 @@ bool ChainDynamicsT<N>::acceleration(const Vec& theta, const Vec& theta_dot, con
   chain_terms<N>(n, length_, moment_, gravity_, gravity_on_, axes, rate_sq, mass_, force);
   // The factor on the stack: only this solve needs it.
   CholeskyFactorT<N> factor(n);
-  if (!factor.compute(mass_)) {
+  if (!factor.compute(mass_, &inv_first_pivot_)) {
     theta_ddot.setConstant(n, std::numeric_limits<double>::quiet_NaN());
     return false;
   }

@@ -109,9 +109,9 @@ void SizedController<N>::add_terms(const Context& c, const ArmDataT<N>& data, Co
   const bool redundant = c.model.redundant();
   Vec committed = out.thdd_min_norm;
   out.added = 0;
+  // Once for every kernel: `committed` is read through it as it grows.
+  const TermInputsT<N> in{c.model, data, c.config, projector_, c.normal, c.torque_limit_sq, committed, c.floor_pose};
   for (const TermStepT<N>& step : kEvaluationOrderT<N>) {
-    const TermInputsT<N> in{c.model, data, c.config, projector_, c.normal, c.torque_limit_sq, committed,
-                            c.floor_pose};
     Vec& acc = out.term_acceleration[step.term];
     const bool can_add = step.kernel(in, out, acc);
     out.switch_product[step.term] = ordered_dot(out.thetadot_null, acc);

@@ -172,6 +172,34 @@ TEST(Arm, TheMassFactorRefusesAMatrixThatIsNotPositiveDefinite) {
   EXPECT_FALSE(f.compute(a));
 }
 
+// With 1 / a(0, 0) handed in (the RK4 stage's constant first pivot), the
+// same factor to the bit, and the same refusals.
+TEST(Arm, TheMassFactorWithItsFirstPivotGivenIsTheSameFactor) {
+  std::mt19937 rng(77);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int n = 1; n <= 8; ++n) {
+    for (int trial = 0; trial < 50; ++trial) {
+      Eigen::MatrixXd g = Eigen::MatrixXd::NullaryExpr(n, n, [&] { return u(rng); });
+      const JointMat a = g * g.transpose() + 1e-3 * Eigen::MatrixXd::Identity(n, n);
+      const double inv0 = 1.0 / a(0, 0);
+      CholeskyFactor plain, given;
+      ASSERT_TRUE(plain.compute(a));
+      ASSERT_TRUE(given.compute(a, &inv0));
+      JointVec x = JointVec::NullaryExpr(n, [&] { return u(rng); }), y = x;
+      plain.solve_in_place(x);
+      given.solve_in_place(y);
+      for (int i = 0; i < n; ++i) EXPECT_EQ(x[i], y[i]) << "n = " << n << ", entry " << i;
+    }
+  }
+  JointMat a(3, 3);
+  a << 4, 1, 0, 1, 3, 0, 0, 0, 0;  // singular
+  const double inv0 = 0.25;
+  CholeskyFactor f;
+  EXPECT_FALSE(f.compute(a, &inv0));
+  a(0, 0) = -4.0;  // the first pivot's own test stays
+  EXPECT_FALSE(f.compute(a, &inv0));
+}
+
 TEST_P(RandomArms, MassDotMinusTwoCoriolisIsSkewSymmetric) {
   const int n = GetParam();
   std::mt19937 rng(3000 + n);

@@ -91,6 +91,32 @@ TEST(SinCos, NearRotatesFromTheReferenceToWithinAnUlpOrSoOfLibm) {
   EXPECT_LE(worst_ulps, 2.0);
 }
 
+// Up to kShortNearAngle the rotation's series stop a term earlier, in
+// Estrin's form: from a reference rounded from long double, as good as the
+// full series (and libm's long double) up to that bound and just past it,
+// where the full series takes over.
+TEST(SinCos, NearsShortSeriesIsAsGoodAsTheFullOneUpToItsBound) {
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> ref(-1000.0, 1000.0), delta(-kShortNearAngle, kShortNearAngle);
+  const double past = std::nextafter(kShortNearAngle, 1.0);
+  double worst = 0.0;
+  for (int i = 0; i < 400000; ++i) {
+    const double x_ref = ref(rng);
+    const double edges[] = {kShortNearAngle, -kShortNearAngle, past, -past};
+    const double d = i % 2 == 0 ? edges[(i / 2) % 4] : delta(rng);
+    const double x = x_ref + d;
+    const double s_ref = static_cast<double>(sinl(x_ref)), c_ref = static_cast<double>(cosl(x_ref));
+    double s, c;
+    sin_cos_near(x, x_ref, s_ref, c_ref, s, c);
+    const long double xl = x;
+    worst = std::max({worst, static_cast<double>(std::abs(s - sinl(xl))),
+                      static_cast<double>(std::abs(c - cosl(xl)))});
+  }
+  // The reference's rounding (≤ 2^-54) carried over, and the correction's
+  // and the sum's.
+  EXPECT_LE(worst, 2.3e-16);
+}
+
 TEST(SinCos, NearIsSinCosBeyondItsRangeAndForNonFiniteAngles) {
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
   for (double x_ref : {0.3, -2.0, 500.0}) {

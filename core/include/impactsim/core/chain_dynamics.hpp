@@ -88,6 +88,7 @@ class ChainDynamicsT {
   Vec2 gravity_;
   bool gravity_on_;
   Mat mass_;  // the stage's M_φ, its diagonal the D_kk
+  double inv_first_pivot_;  // 1 / D_00: M_φ's first pivot is constant
 };
 
 using ChainDynamics = ChainDynamicsT<Eigen::Dynamic>;

@@ -24,9 +24,11 @@ class CholeskyFactorT {
 
   // Factors the lower triangle of `a` as M = Uᵀ D U (U unit upper
   // triangular, D diagonal): no square roots, one division per column. False
-  // if `a` is not positive definite.
+  // if `a` is not positive definite. `inv_first`, if given, is 1 / a(0, 0)
+  // computed beforehand (a constant first pivot: the RK4 stage's M_φ), one
+  // division fewer on a stage's critical path and the same bits.
   template <typename Matrix>
-  bool compute(const Matrix& a) {
+  bool compute(const Matrix& a, const double* inv_first = nullptr) {
     n_ = static_cast<int>(a.rows());
     u_.resize(n_, n_);
     inv_diag_.resize(n_);
@@ -41,7 +43,7 @@ class CholeskyFactorT {
         ok_ = false;
         return false;
       }
-      inv_diag_[j] = 1.0 / d;
+      inv_diag_[j] = j == 0 && inv_first != nullptr ? *inv_first : 1.0 / d;
       for (int i = j + 1; i < n; ++i) {
         double s = a(i, j);
         for (int k = 0; k < j; ++k) s -= u_(i, k) * u_(k, j);

@@ -60,12 +60,17 @@ inline void sin_cos(double x, double& s, double& c) {
 // The largest |x − x_ref| sin_cos_near rotates through: there the series
 // below are truncated under 3e-19 (their next terms, d¹¹/11! and d¹⁰/10!).
 inline constexpr double kNearAngle = 1.0 / 16.0;
+// Up to this |x − x_ref| (an RK4 stage's angles from the period start's, at
+// up to 15 rad/s with dt = 1 ms) the series stop a term earlier: their next
+// terms, d⁹/9! and d⁸/8!, are then under 1e-19.
+inline constexpr double kShortNearAngle = 1.0 / 64.0;
 
 // sin x and cos x from s_ref = sin x_ref and c_ref = cos x_ref of a nearby
 // angle, by rotating through d = x − x_ref: sin x = s_ref + (s_ref (cos d − 1)
 // + c_ref sin d) and cos x = c_ref + (c_ref (cos d − 1) − s_ref sin d), with
-// sin d and cos d − 1 by their Taylor series (to d⁹ and d⁸; Horner's steps
-// on the pair in one SSE2 register, as sin_cos). A small correction added
+// sin d and cos d − 1 by their Taylor series (to d⁹ and d⁸, or within
+// kShortNearAngle to d⁷ and d⁶; on the pair in one SSE2 register, as
+// sin_cos: the same bits as two scalar evaluations). A small correction added
 // to the reference: within about an ulp of 1 absolute (the reference's own
 // error carried over, sincos_test), in
 // about three quarters of sin_cos's instructions and a shorter chain of
@@ -80,12 +85,24 @@ inline void sin_cos_near(double x, double x_ref, double s_ref, double c_ref, dou
   const double z = d * d;
   typedef double Pair __attribute__((vector_size(16)));
   const Pair zz = {z, z};
-  // sin d = d + d z (−1/3! + z (1/5! − z (1/7! − z/9!))),
-  // cos d − 1 = z (−1/2! + z (1/4! − z (1/6! − z/8!))).
-  Pair pq = {2.75573192239858906526e-06, 2.48015873015873015873e-05};                  // 1/9!, 1/8!
-  pq = Pair{-1.98412698412698412698e-04, -1.38888888888888888889e-03} + zz * pq;     // 1/7!, 1/6!
-  pq = Pair{8.33333333333333333333e-03, 4.16666666666666666667e-02} + zz * pq;       // 1/5!, 1/4!
-  pq = Pair{-1.66666666666666666667e-01, -5.0e-01} + zz * pq;                        // 1/3!, 1/2!
+  Pair pq;
+  if (std::abs(d) <= kShortNearAngle) {
+    // sin d = d + d z (−1/3! + z (1/5! − z/7!)), cos d − 1 = z (−1/2! +
+    // z (1/4! − z/6!)), in Estrin's form: (a + b z) + z² c, whose two
+    // halves run side by side (a control period's stages are a chain, each
+    // waiting on the last: this is on its critical path).
+    const Pair z2 = zz * zz;
+    const Pair low = Pair{-1.66666666666666666667e-01, -5.0e-01} +
+                     zz * Pair{8.33333333333333333333e-03, 4.16666666666666666667e-02};  // 1/3!, 1/2!; 1/5!, 1/4!
+    pq = low + z2 * Pair{-1.98412698412698412698e-04, -1.38888888888888888889e-03};    // 1/7!, 1/6!
+  } else {
+    // sin d = d + d z (−1/3! + z (1/5! − z (1/7! − z/9!))),
+    // cos d − 1 = z (−1/2! + z (1/4! − z (1/6! − z/8!))).
+    pq = Pair{2.75573192239858906526e-06, 2.48015873015873015873e-05};                 // 1/9!, 1/8!
+    pq = Pair{-1.98412698412698412698e-04, -1.38888888888888888889e-03} + zz * pq;   // 1/7!, 1/6!
+    pq = Pair{8.33333333333333333333e-03, 4.16666666666666666667e-02} + zz * pq;     // 1/5!, 1/4!
+    pq = Pair{-1.66666666666666666667e-01, -5.0e-01} + zz * pq;                      // 1/3!, 1/2!
+  }
   const double sin_d = d + d * z * pq[0];
   const double cos_d_m1 = z * pq[1];
   s = s_ref + (s_ref * cos_d_m1 + c_ref * sin_d);
