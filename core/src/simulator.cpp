@@ -223,8 +223,13 @@ Loop<N>::Loop(const Scenario& s, DynamicsPath path)
   resting.assign(s.walls.size(), false);
   result.samples.reset(n, std::min(kMaxReservedSamples,
                                    static_cast<std::size_t>(periods / s.simulation.sample_every) + 3));
-  result.impacts.reserve(std::min<std::size_t>(kMaxReservedImpacts,
-                                               static_cast<std::size_t>(s.simulation.max_impacts)));
+  // Stopping at the first impact, a run records one; rebounding, up to
+  // max_impacts (an event is ~1.4 KB: room for 1000 of them is 1.4 MB that
+  // every job would otherwise ask for and a server's heap hand out fresh).
+  result.impacts.reserve(s.simulation.on_impact == OnImpact::stop
+                             ? std::size_t{1}
+                             : std::min<std::size_t>(kMaxReservedImpacts,
+                                                     static_cast<std::size_t>(s.simulation.max_impacts)));
   sum.peak_abs_tau = JointVec::Zero(n);
   sum.peak_abs_tau_after_impact = JointVec::Zero(n);
   sum.warnings = s.input_warnings;
