@@ -123,10 +123,11 @@ TEST(Plant, BothPathsGiveTheSameWorkspaceAndAccelerationAtEverySize) {
 // The plant's step against the textbook's: rk4_step with every stage's θ̈
 // from the workspace of arm.hpp (compute_all, forward_dynamics), every sine
 // evaluated whole (the equations both share are checked against recursive
-// Newton-Euler and the Lagrangian in chain_dynamics_test and arm_test). The plant's stages take θ̈ in the absolute
-// angles (chain_dynamics.hpp), their sines and cosines rotated from a
-// workspace's: the same step to round-off, from a workspace near the step
-// or far from it (where every stage evaluates its sines whole).
+// Newton-Euler and the Lagrangian in chain_dynamics_test and arm_test).
+// The plant's stages take θ̈ in the absolute angles (chain_dynamics.hpp),
+// their sines and cosines rotated from a workspace's: the same step to
+// round-off, from a workspace near the step or far from it (where every
+// stage evaluates its sines whole).
 TEST(Plant, TheStepIsTheTextbookRk4StepToRoundOff) {
   std::mt19937 rng(21);
   for (int n = 1; n <= 9; ++n) {
