@@ -27,6 +27,7 @@ foreach(t document convert grid random_trials numbers pem)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
 impactsim_test(live_state_test SOURCES dds/live_state_test.cpp LIBS impactsim_dds)
+target_include_directories(live_state_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 foreach(t report local_commands batch monte_carlo expect ci plot plot_script plot_batch)
   impactsim_test(${t}_test SOURCES client/${t}_test.cpp LIBS impactctl_lib)

@@ -12,6 +12,7 @@
 
 #include "impactsim/v1/service.grpc.pb.h"
 #include "support/certificates.hpp"
+#include "support/dds_domain.hpp"
 #include "support/process.hpp"
 #include "support/server_fixture.hpp"
 #include "support/server_process.hpp"
@@ -194,7 +195,7 @@ TEST_F(Remote, WatchOnAnUnknownJobEndsAtOnce) {
 // exited 0 at once. A DDS domain of this test's own keeps other processes' jobs out.
 TEST(RemoteWatch, FinishedJobsOfBeforeTheWatchAreNotCounted) {
   const std::string dir = impactsim::testing::make_temp_dir();
-  const int domain = 100 + static_cast<int>(getpid() % 100);
+  const int domain = impactsim::testing::reserve_dds_domain();
   {
     ServerProcess server(kServer, dir, {"--dds-domain", std::to_string(domain)});
     ASSERT_TRUE(server.started()) << server.log();

@@ -2,18 +2,19 @@
 #include "impactsim/dds/live_state.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <set>
 #include <thread>
+
+#include "support/dds_domain.hpp"
 
 namespace impactsim::dds {
 namespace {
 
 using namespace std::chrono_literals;
 
-int test_domain(int offset) { return 100 + (getpid() * 7 + offset) % 120; }
+using impactsim::testing::reserve_dds_domain;
 
 core::Sample sample(double t, int n) {
   core::Sample s;
@@ -65,9 +66,21 @@ TEST(LiveState, LoopbackConfigPinsLoopback) {
   }
 }
 
+// The tests' domains (support/dds_domain.hpp): a domain is held by one
+// claim at a time, in this process as in any other.
+TEST(LiveState, EachTestDomainIsClaimedOnce) {
+  std::set<int> claimed;
+  for (int i = 0; i < 5; ++i) {
+    const int d = reserve_dds_domain();
+    EXPECT_GE(d, impactsim::testing::kFirstTestDomain);
+    EXPECT_LE(d, impactsim::testing::kLastTestDomain);
+    EXPECT_TRUE(claimed.insert(d).second) << "domain " << d << " claimed twice";
+  }
+}
+
 TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
   Options o;
-  o.domain = test_domain(1);
+  o.domain = reserve_dds_domain();
   std::string error;
   o.ros_reader = true;
   auto pub = Publisher::create(o, error);
@@ -119,7 +132,7 @@ TEST(LiveState, StatesStatusesAndRosStatesArriveReliablyInOrder) {
 
 TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
   Options o;
-  o.domain = test_domain(3);
+  o.domain = reserve_dds_domain();
   std::string error;
   auto pub = Publisher::create(o, error);
   ASSERT_TRUE(pub) << error;
@@ -160,7 +173,7 @@ TEST(LiveState, EachStateTopicIsWrittenOnlyWhileAReaderListens) {
 
 TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
   Options o;
-  o.domain = test_domain(2);
+  o.domain = reserve_dds_domain();
   std::string error;
   auto pub = Publisher::create(o, error);
   ASSERT_TRUE(pub) << error;
@@ -195,7 +208,7 @@ TEST(LiveState, LateJoinerGetsTheLatestStatusOfEveryJob) {
 // those, so the writer's history is bounded however many jobs have run.
 TEST(LiveState, EndStatesUnregistersTheInstancesOfJobsThatWroteStatesAndNoOthers) {
   Options o;
-  o.domain = test_domain(4);
+  o.domain = reserve_dds_domain();
   std::string error;
   auto pub = Publisher::create(o, error);
   ASSERT_TRUE(pub) << error;
@@ -222,7 +235,7 @@ TEST(LiveState, EndStatesUnregistersTheInstancesOfJobsThatWroteStatesAndNoOthers
 
 TEST(LiveState, TheStatusWriterKeepsTheLastFinishedStatusesAndEveryUnfinishedOne) {
   Options o;
-  o.domain = test_domain(3);
+  o.domain = reserve_dds_domain();
   o.finished_statuses = 4;
   std::string error;
   auto pub = Publisher::create(o, error);

@@ -15,6 +15,7 @@
 #include "impactsim/dds/live_state.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/v1/service.grpc.pb.h"
+#include "support/dds_domain.hpp"
 #include "support/process.hpp"
 #include "support/server_process.hpp"
 
@@ -27,7 +28,7 @@ using testing::ServerProcess;
 const std::string kServer = IMPACTSIM_SERVER_PATH;
 const std::string kCtl = IMPACTCTL_PATH;
 
-int domain_for(int offset) { return 10 + (getpid() * 5 + offset) % 90; }
+using testing::reserve_dds_domain;
 
 // A background `impactctl watch` process: stdout and stderr in files.
 class Watcher {
@@ -185,7 +186,7 @@ std::string joined_vec(const std::vector<double>& v) {
 }
 
 TEST_F(Live, ReliableStreamDeliversEverySampleOnceInOrderEqualToTheStoredResult) {
-  start(domain_for(1));
+  start(reserve_dds_domain());
   Watcher w(dir_, watch_args("--all --jobs 1 --quiet --csv " + dir_ + "/samples.csv"));
   // --quiet hides the ready message; use a second, chatty watcher to know when DDS matched.
   std::filesystem::create_directories(dir_ + "/probe");
@@ -208,7 +209,7 @@ TEST_F(Live, ReliableStreamDeliversEverySampleOnceInOrderEqualToTheStoredResult)
 }
 
 TEST_F(Live, JsonLinesCarryEveryStateAndTheEnd) {
-  start(domain_for(7));
+  start(reserve_dds_domain());
   Watcher w(dir_, watch_args("--all --jobs 1 --json"));
   ASSERT_TRUE(w.ready()) << w.err();
   const std::string id = submit(paper(core::Preset::baseline, 1));
@@ -245,7 +246,7 @@ TEST_F(Live, JsonLinesCarryEveryStateAndTheEnd) {
 }
 
 TEST_F(Live, ALateSubscriberReceivesTheFinalStatusOfFinishedJobs) {
-  start(domain_for(2));
+  start(reserve_dds_domain());
   const std::string a = submit(paper(core::Preset::baseline));
   const std::string b = submit(paper(core::Preset::min_norm));
   result(a);
@@ -258,7 +259,7 @@ TEST_F(Live, ALateSubscriberReceivesTheFinalStatusOfFinishedJobs) {
 }
 
 TEST_F(Live, ConcurrentJobsStayApartByKey) {
-  start(domain_for(3));
+  start(reserve_dds_domain());
   Watcher w(dir_, watch_args("--all --jobs 2 --csv " + dir_ + "/both.csv"));
   ASSERT_TRUE(w.ready()) << w.err();
   const std::string a = submit(paper(core::Preset::baseline, 1));
@@ -275,7 +276,7 @@ TEST_F(Live, ConcurrentJobsStayApartByKey) {
 }
 
 TEST_F(Live, KillingASubscriberMidStreamChangesNothingForTheJob) {
-  start(domain_for(4));
+  start(reserve_dds_domain());
   Watcher w(dir_, watch_args("--all --raw"));
   ASSERT_TRUE(w.ready()) << w.err();
   // Paced at half real time: long enough to kill the subscriber mid-stream.
@@ -293,7 +294,7 @@ TEST_F(Live, KillingASubscriberMidStreamChangesNothingForTheJob) {
 }
 
 TEST_F(Live, DisabledStreamStillPublishesStatus) {
-  start(domain_for(5));
+  start(reserve_dds_domain());
   Watcher w(dir_, watch_args("--all --jobs 1 --raw"));
   ASSERT_TRUE(w.ready()) << w.err();
   v1::Scenario s = paper(core::Preset::baseline);
@@ -305,7 +306,7 @@ TEST_F(Live, DisabledStreamStillPublishesStatus) {
 }
 
 TEST_F(Live, Ros2JointStatesArriveWithTheirTopicTypeAndNames) {
-  start(domain_for(6));
+  start(reserve_dds_domain());
   dds::Options o;
   o.domain = domain_;
   o.ros_reader = true;
