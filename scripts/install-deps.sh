@@ -7,8 +7,8 @@
 # (libFuzzer, sanitizers) build the fuzz targets that scripts/test.sh runs.
 # locales brings localedef and the POSIX locale source: the number tests
 # compile a locale with a decimal comma from them (they fall back to an
-# iostreams-only stand-in without it). libcpp-httplib-dev serves the live view
-# (--http); chromium is the headless browser its test drives. libpq-dev is
+# iostreams-only stand-in without it). libcpp-httplib-dev is the live view's
+# tests' HTTP client (the server serves it with its own front); chromium is the headless browser its test drives. libpq-dev is
 # the PostgreSQL store's client library; postgresql-15 is the server the
 # store and replica tests start themselves (initdb + pg_ctl in a temporary
 # folder, on 127.0.0.1): the package's own "main" cluster is not used, and

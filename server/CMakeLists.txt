@@ -32,9 +32,9 @@ target_link_libraries(impactsim_jobs PUBLIC impactsim_schema impactsim_service_p
 add_library(impactsim_live src/live_publisher.cpp)
 target_link_libraries(impactsim_live PUBLIC impactsim_jobs impactsim_dds)
 
-# The live view in the browser (--http): cpp-httplib (Debian's, built with
-# OpenSSL) serving server/web/, compiled in.
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# The live view in the browser (--http): an HTTP/1.1 front of our own
+# (http_front.cpp, TLS through OpenSSL) serving server/web/, compiled in.
+find_package(OpenSSL REQUIRED)
 set(web_assets ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cpp)
 add_custom_command(
   OUTPUT ${web_assets}
@@ -42,8 +42,8 @@ add_custom_command(
           -P ${CMAKE_CURRENT_SOURCE_DIR}/web/embed.cmake
   DEPENDS web/index.html web/app.js web/embed.cmake
   COMMENT "Embedding the web view")
-add_library(impactsim_web src/live_hub.cpp src/web_server.cpp ${web_assets})
-target_link_libraries(impactsim_web PUBLIC impactsim_live PkgConfig::HTTPLIB)
+add_library(impactsim_web src/live_hub.cpp src/http_front.cpp src/web_server.cpp ${web_assets})
+target_link_libraries(impactsim_web PUBLIC impactsim_live OpenSSL::SSL)
 
 add_library(impactsim_service src/service.cpp)
 target_link_libraries(impactsim_service PUBLIC impactsim_jobs impactsim_grpc)

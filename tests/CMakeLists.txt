@@ -77,10 +77,16 @@ endif()
 # Server: the job store and manager without gRPC, then the service through a
 # real impactsim-server process.
 impactsim_test(live_publisher_test SOURCES server/live_publisher_test.cpp LIBS impactsim_live)
-foreach(t live_hub web_server)
+# cpp-httplib's client (Debian's) as an independent peer of the view's own
+# HTTP front; the server does not link it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+foreach(t live_hub http_front web_server)
   impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_web)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()
+target_link_libraries(http_front_test PRIVATE PkgConfig::HTTPLIB)
+target_link_libraries(web_server_test PRIVATE PkgConfig::HTTPLIB)
 foreach(t log job_store sqlite_store sqlite_checkpoints result_files store_lock pg_store pg_queue request_checks sweep_planner job_observer store_writer job_manager job_manager_shared job_manager_queries job_manager_sweeps job_manager_retention watch_pump)
   impactsim_test(${t}_test SOURCES server/${t}_test.cpp LIBS impactsim_jobs LABELS tsan)
   target_include_directories(${t}_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -409,11 +409,9 @@ int main(int argc, char** argv) {
     const int sig = byte;
     log.info("signal " + std::to_string(sig) + ", draining (grace " + seconds(grace) + " s)");
     server->GetHealthCheckService()->SetServingStatus(false);
-    // Ends the event streams. Its threads are joined, and a client that
-    // sends its request's head slowly holds one for as long as it likes
-    // (cpp-httplib has no deadline for a whole head): on a thread of its
-    // own, so that the drain does not wait for it and the deadline below
-    // bounds it like every open call.
+    // Ends the event streams and closes every view connection (a stream
+    // ends within its 1 s wait for events): on a thread of its own, beside
+    // the drain, and bounded by the deadline below like every open call.
     std::thread web_stop;
     if (web) web_stop = std::thread([&web] { web->stop(); });
     jobs.drain(std::chrono::milliseconds(static_cast<long long>(grace * 1000)));  // the store is flushed

@@ -1,18 +1,8 @@
 #include "web_server.hpp"
 
-#include <httplib.h>
-#include <sys/socket.h>
-
 #include <algorithm>
-#include <atomic>
 #include <charconv>
 #include <chrono>
-#include <condition_variable>
-#include <cstdio>
-#include <deque>
-#include <functional>
-#include <mutex>
-#include <thread>
 #include <vector>
 
 #include "impactsim/core/arm.hpp"
@@ -27,68 +17,8 @@ using schema::json_string;
 
 namespace {
 
-// cpp-httplib's ThreadPool queues every accepted connection, without a
-// bound and without a deadline: idle connections opened faster than the
-// threads time them out took every file descriptor of the process, and
-// gRPC stopped accepting (review, 2026-12-24). This pool queues at most
-// `max_queued`; a connection beyond that is served on the accepting thread
-// itself, which accepts no other meanwhile, so that the kernel's backlog,
-// not this process's descriptors, holds the rest.
-class BoundedPool final : public httplib::TaskQueue {
- public:
-  BoundedPool(std::size_t threads, std::size_t max_queued) : max_queued_(max_queued) {
-    for (std::size_t i = 0; i < threads; ++i) threads_.emplace_back([this] { work(); });
-  }
-  ~BoundedPool() override { shutdown(); }
-
-  void enqueue(std::function<void()> fn) override {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (!stopping_ && queued_.size() < max_queued_) {
-        queued_.push_back(std::move(fn));
-        ready_.notify_one();
-        return;
-      }
-    }
-    fn();  // on the accepting thread: no more accepts until it is done
-  }
-
-  void shutdown() override {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (stopping_ && threads_.empty()) return;
-      stopping_ = true;
-    }
-    ready_.notify_all();
-    for (std::thread& t : threads_) t.join();
-    threads_.clear();
-  }
-
- private:
-  void work() {
-    while (true) {
-      std::function<void()> fn;
-      {
-        std::unique_lock<std::mutex> lock(mu_);
-        ready_.wait(lock, [&] { return stopping_ || !queued_.empty(); });
-        if (queued_.empty()) return;  // stopping, and every queued connection served
-        fn = std::move(queued_.front());
-        queued_.pop_front();
-      }
-      fn();
-    }
-  }
-
-  const std::size_t max_queued_;
-  std::mutex mu_;
-  std::condition_variable ready_;
-  std::deque<std::function<void()>> queued_;
-  bool stopping_ = false;
-  std::vector<std::thread> threads_;
-};
-
-
 constexpr auto kEventWait = std::chrono::milliseconds(1000);
+constexpr std::size_t kOtherConnections = 8;  // besides the event streams
 constexpr int kKeepaliveEvery = 15;  // waits without events before a comment line keeps the stream open
 constexpr int kMaxJobsPerPage = 1000;
 constexpr int kDefaultJobs = 100;
@@ -123,19 +53,20 @@ int http_code(Code code) {
   return 500;
 }
 
-void reply_json(httplib::Response& res, int code, const std::string& json) {
+void reply_json(HttpResponse& res, int code, std::string json) {
   res.status = code;
   res.set_header("Cache-Control", "no-store");
-  res.set_content(json, "application/json");
+  res.content_type = "application/json";
+  res.body = std::move(json);
 }
 
 // {"error": message, "field": field}: what the page shows, naming the field and the rule.
-void reply_error(httplib::Response& res, int code, const std::string& message, const std::string& field = "") {
+void reply_error(HttpResponse& res, int code, const std::string& message, const std::string& field = "") {
   reply_json(res, code,
              "{\"error\":" + json_string(message) + (field.empty() ? "" : ",\"field\":" + json_string(field)) + "}");
 }
 
-void reply_status(httplib::Response& res, const Status& st) {
+void reply_status(HttpResponse& res, const Status& st) {
   std::string field, message = st.message;
   if (!st.issues.empty()) {
     field = st.issues.front().path;
@@ -145,9 +76,9 @@ void reply_status(httplib::Response& res, const Status& st) {
 }
 
 // A query parameter as an integer in [lo, hi]; `value` keeps its default when absent.
-bool int_param(const httplib::Request& req, httplib::Response& res, const char* name, int lo, int hi, int& value) {
+bool int_param(const HttpRequest& req, HttpResponse& res, const char* name, int lo, int hi, int& value) {
   if (!req.has_param(name)) return true;
-  const std::string text = req.get_param_value(name);
+  const std::string text = req.param(name);
   int v = 0;
   const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (ec != std::errc() || ptr != text.data() + text.size() || v < lo || v > hi) {
@@ -269,211 +200,183 @@ bool WebServer::start(std::string& error) {
     error = "--http: " + server::quoted(options_.listen) + " is not host:port (e.g. 127.0.0.1:8080 or [::1]:8080)";
     return false;
   }
-  if (tls()) {
-    const char* ca = options_.tls_client_ca.empty() ? nullptr : options_.tls_client_ca.c_str();
-    auto https = std::make_unique<httplib::SSLServer>(options_.tls_cert.c_str(), options_.tls_key.c_str(), ca);
-    if (!https->is_valid()) {
-      error = "--http: cannot serve TLS with " + options_.tls_cert + " and " + options_.tls_key;
-      return false;
-    }
-    http_ = std::move(https);
-  } else {
-    http_ = std::make_unique<httplib::Server>();
-  }
-  // Exclusive: SO_REUSEADDR only (cpp-httplib would add SO_REUSEPORT, which
-  // lets a second server listen on the same port and take half the clients).
-  // Accepted connections inherit the listening socket's buffer size.
-  http_->set_socket_options([send_buffer = options_.send_buffer_bytes](socket_t sock) {
-    int yes = 1;
-    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
-    if (send_buffer > 0) setsockopt(sock, SOL_SOCKET, SO_SNDBUF, &send_buffer, sizeof send_buffer);
-  });
-  // One thread per open event stream and a few for everything else, and as
-  // many connections again waiting for them (BoundedPool).
-  const std::size_t threads = hub_.options().max_subscribers + 4;
-  http_->new_task_queue = [threads] { return new BoundedPool(threads, threads); };
-  http_->set_write_timeout(options_.write_timeout_seconds, 0);
-  http_->set_read_timeout(5, 0);
-  http_->set_keep_alive_timeout(2);
-  http_->set_payload_max_length(64 * 1024);  // the view only reads; no request needs a body
-  routes();
-  port_ = port == 0 ? http_->bind_to_any_port(host) : (http_->bind_to_port(host, port) ? port : -1);
-  if (port_ <= 0) {
-    error = "--http: cannot listen on " + options_.listen + " (" + (port == 0 ? "no free port" : "in use, or not an address of this machine") + ")";
-    port_ = 0;
+  HttpFrontOptions fo;
+  // Every open event stream and a few connections for everything else,
+  // each on a thread of its own; the rest wait in the kernel's backlog.
+  fo.max_connections = hub_.options().max_subscribers + kOtherConnections;
+  fo.write_timeout = std::chrono::seconds(options_.write_timeout_seconds);
+  fo.head_deadline = options_.head_deadline;
+  fo.send_buffer_bytes = options_.send_buffer_bytes;
+  fo.tls_cert = options_.tls_cert;
+  fo.tls_key = options_.tls_key;
+  fo.tls_client_ca = options_.tls_client_ca;
+  front_ = std::make_unique<HttpFront>(fo, [this](const HttpRequest& req, HttpResponse& res) { handle(req, res); });
+  std::string why;
+  if (!front_->start(host, port, why)) {
+    error = tls() && why.rfind("cannot serve TLS", 0) == 0
+                ? "--http: " + why
+                : "--http: cannot listen on " + options_.listen + " (" + why + ")";
+    front_.reset();
     return false;
   }
-  auto ended = std::make_shared<std::atomic<bool>>(false);
-  thread_ = std::thread([this, ended] {
-    http_->listen_after_bind();
-    *ended = true;
-  });
-  // Serving before start() returns: cpp-httplib's stop() is a no-op until
-  // its accept loop runs, so a stop() right after start() would hang the join.
-  while (!http_->is_running() && !*ended) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  if (*ended) {
-    error = "--http: the server on " + options_.listen + " stopped as it started";
-    thread_.join();
-    return false;
-  }
+  port_ = front_->port();
   return true;
 }
 
 void WebServer::stop() {
   hub_.close();
-  if (http_) http_->stop();
-  if (thread_.joinable()) thread_.join();
+  if (front_) front_->stop();
 }
 
-void WebServer::routes() {
-  httplib::Server& http = *http_;
-  const std::string token = options_.token;
-  const bool secure = tls();
-  http.set_pre_routing_handler([token, secure](const httplib::Request& req, httplib::Response& res) {
-    res.set_header("X-Content-Type-Options", "nosniff");
-    if (token.empty()) return httplib::Server::HandlerResponse::Unhandled;
-    if (constant_time_equal(req.get_header_value("Authorization"), "Bearer " + token))
-      return httplib::Server::HandlerResponse::Unhandled;
-    const std::string cookies = req.get_header_value("Cookie");
-    const std::string want = std::string(kCookie) + "=" + hex(token);
-    for (std::size_t at = 0; at < cookies.size();) {
-      std::size_t end = cookies.find(';', at);
-      if (end == std::string::npos) end = cookies.size();
-      std::size_t begin = at;
-      while (begin < end && cookies[begin] == ' ') ++begin;
-      if (constant_time_equal(std::string_view(cookies).substr(begin, end - begin), want))
-        return httplib::Server::HandlerResponse::Unhandled;
-      at = end + 1;
-    }
-    // /?token=T: the token moves into an HttpOnly cookie and out of the address bar.
-    if (req.path == "/" && req.has_param("token") && constant_time_equal(req.get_param_value("token"), token)) {
-      res.status = 303;
-      res.set_header("Location", "/");
-      res.set_header("Set-Cookie", want + "; Path=/; HttpOnly; SameSite=Strict" + (secure ? "; Secure" : ""));
-      return httplib::Server::HandlerResponse::Handled;
-    }
-    res.status = 401;
-    res.set_header("WWW-Authenticate", "Bearer");
-    res.set_content("this server needs a token: open /?token=<token> once, or send 'Authorization: Bearer <token>'\n",
-                    "text/plain");
-    return httplib::Server::HandlerResponse::Handled;
-  });
+// The token, by header or cookie; /?token=T moves it into a cookie. False
+// (with `res` the refusal) without it.
+bool WebServer::authorized(const HttpRequest& req, HttpResponse& res) const {
+  const std::string& token = options_.token;
+  if (token.empty()) return true;
+  if (constant_time_equal(req.header("authorization"), "Bearer " + token)) return true;
+  const std::string cookies = req.header("cookie");
+  const std::string want = std::string(kCookie) + "=" + hex(token);
+  for (std::size_t at = 0; at < cookies.size();) {
+    std::size_t end = cookies.find(';', at);
+    if (end == std::string::npos) end = cookies.size();
+    std::size_t begin = at;
+    while (begin < end && cookies[begin] == ' ') ++begin;
+    if (constant_time_equal(std::string_view(cookies).substr(begin, end - begin), want)) return true;
+    at = end + 1;
+  }
+  // /?token=T: the token moves into an HttpOnly cookie and out of the address bar.
+  if (req.path == "/" && req.has_param("token") && constant_time_equal(req.param("token"), token)) {
+    res.status = 303;
+    res.set_header("Location", "/");
+    res.set_header("Set-Cookie", want + "; Path=/; HttpOnly; SameSite=Strict" + (tls() ? "; Secure" : ""));
+    return false;
+  }
+  res.status = 401;
+  res.set_header("WWW-Authenticate", "Bearer");
+  res.content_type = "text/plain";
+  res.body = "this server needs a token: open /?token=<token> once, or send 'Authorization: Bearer <token>'\n";
+  return false;
+}
 
-  // What cpp-httplib answers itself (a route or method the view has not, a
-  // request it could not parse) came with an empty body: JSON naming the
-  // rule instead, as every other refusal of the view.
-  http.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
-    if (!res.body.empty()) return;
-    std::string message;
-    switch (res.status) {
-      case 404:
-        message = "no such route: " + req.method + " " + server::quoted(req.path) +
+void WebServer::handle(const HttpRequest& req, HttpResponse& res) {
+  if (!authorized(req, res)) return;
+  const std::string& path = req.path;
+  const std::string jobs_prefix = "/api/jobs/";
+  if (req.method == "GET") {
+    if (path == "/") {
+      res.set_header("Content-Security-Policy",
+                     "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'");
+      res.content_type = "text/html; charset=utf-8";
+      res.body = web_index_html();
+      return;
+    }
+    if (path == "/app.js") {
+      res.content_type = "text/javascript; charset=utf-8";
+      res.body = web_app_js();
+      return;
+    }
+    if (path == "/api/jobs") return list_jobs(req, res);
+    if (path == "/api/events") return events(req, res);
+    if (path.rfind(jobs_prefix, 0) == 0) {
+      // /api/jobs/ID, /api/jobs/ID/view, /api/jobs/ID/result
+      const std::string rest = path.substr(jobs_prefix.size());
+      const std::size_t slash = rest.find('/');
+      const std::string id = rest.substr(0, slash), what = slash == std::string::npos ? "" : rest.substr(slash);
+      if (!id.empty() && what.empty()) return job(id, res);
+      if (!id.empty() && what == "/view") return view(id, res);
+      if (!id.empty() && what == "/result") return result(id, req, res);
+    }
+  }
+  reply_error(res, 404,
+              "no such route: " + req.method + " " + server::quoted(path) +
                   " (the view serves GET /, /app.js, /api/jobs, /api/jobs/ID, /api/jobs/ID/view, "
-                  "/api/jobs/ID/result and /api/events)";
-        break;
-      case 400: message = "malformed request: its request line or a header cannot be read as HTTP/1.1"; break;
-      case 413: message = "the request has a body over 64 KiB (the view reads no body)"; break;
-      case 414: message = "the request's target is too long"; break;
-      default: message = "HTTP " + std::to_string(res.status);
-    }
-    reply_error(res, res.status, message);
-  });
-  http.Get("/", [](const httplib::Request&, httplib::Response& res) {
-    res.set_header("Content-Security-Policy",
-                   "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'");
-    res.set_content(web_index_html(), "text/html; charset=utf-8");
-  });
-  http.Get("/app.js", [](const httplib::Request&, httplib::Response& res) {
-    res.set_content(web_app_js(), "text/javascript; charset=utf-8");
-  });
+                  "/api/jobs/ID/result and /api/events)");
+}
 
-  http.Get("/api/jobs", [this](const httplib::Request& req, httplib::Response& res) {
-    int limit = kDefaultJobs;
-    if (!int_param(req, res, "limit", 1, kMaxJobsPerPage, limit)) return;
-    v1::JobState state = v1::JOB_STATE_UNSPECIFIED;
-    if (req.has_param("state")) {
-      const std::string name = req.get_param_value("state");
-      bool found = false;
-      for (v1::JobState s : {v1::JOB_STATE_QUEUED, v1::JOB_STATE_RUNNING, v1::JOB_STATE_SUCCEEDED,
-                             v1::JOB_STATE_FAILED, v1::JOB_STATE_CANCELLED})
-        if (schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(s)) == name) {
-          state = s;
-          found = true;
-        }
-      if (!found)
-        return reply_error(res, 400, "state must be queued, running, succeeded, failed or cancelled, got " + server::quoted(name),
-                           "state");
-    }
-    v1::ListJobsResponse page;
-    const Status st = jobs_.list(state, limit, "", page, /*newest_first=*/true);
+void WebServer::list_jobs(const HttpRequest& req, HttpResponse& res) {
+  int limit = kDefaultJobs;
+  if (!int_param(req, res, "limit", 1, kMaxJobsPerPage, limit)) return;
+  v1::JobState state = v1::JOB_STATE_UNSPECIFIED;
+  if (req.has_param("state")) {
+    const std::string name = req.param("state");
+    bool found = false;
+    for (v1::JobState s : {v1::JOB_STATE_QUEUED, v1::JOB_STATE_RUNNING, v1::JOB_STATE_SUCCEEDED,
+                           v1::JOB_STATE_FAILED, v1::JOB_STATE_CANCELLED})
+      if (schema::enum_short_name(*v1::JobState_descriptor()->FindValueByNumber(s)) == name) {
+        state = s;
+        found = true;
+      }
+    if (!found)
+      return reply_error(res, 400, "state must be queued, running, succeeded, failed or cancelled, got " + server::quoted(name),
+                         "state");
+  }
+  v1::ListJobsResponse page;
+  const Status st = jobs_.list(state, limit, "", page, /*newest_first=*/true);
+  if (!st.ok()) return reply_status(res, st);
+  reply_json(res, 200, schema::to_json(page, kOneLine));
+}
+
+void WebServer::job(const std::string& id, HttpResponse& res) {
+  v1::Job job;
+  const Status st = jobs_.get(id, job);
+  if (!st.ok()) return reply_status(res, st);
+  reply_json(res, 200, schema::to_json(job, kOneLine));
+}
+
+void WebServer::view(const std::string& id, HttpResponse& res) {
+  v1::Scenario scenario;
+  const Status st = jobs_.scenario(id, scenario);
+  if (!st.ok()) return reply_status(res, st);
+  core::Scenario converted;
+  const std::vector<core::ValidationIssue> issues = schema::to_core(scenario, converted);
+  if (!issues.empty())  // it was valid when it was submitted
+    return reply_error(res, 500, "the job's scenario no longer converts: " + issues.front().path + " " +
+                                     issues.front().message);
+  reply_json(res, 200, view_json(id, scenario, converted));
+}
+
+void WebServer::result(const std::string& id, const HttpRequest& req, HttpResponse& res) {
+  int points = 2000;
+  if (!int_param(req, res, "points", 2, static_cast<int>(options_.max_result_points), points)) return;
+  std::shared_ptr<const v1::Result> result;
+  const Status st = jobs_.result(id, result);
+  if (!st.ok()) return reply_status(res, st);
+  v1::Result reply;
+  *reply.mutable_summary() = result->summary();
+  *reply.mutable_impacts() = result->impacts();
+  *reply.mutable_columns() = downsample(result->columns(), static_cast<std::size_t>(points));
+  reply_json(res, 200, schema::to_json(reply, kOneLine));
+}
+
+void WebServer::events(const HttpRequest& req, HttpResponse& res) {
+  const std::string job = req.param("job");
+  if (!job.empty()) {
+    v1::Job found;
+    const Status st = jobs_.get(job, found);
     if (!st.ok()) return reply_status(res, st);
-    reply_json(res, 200, schema::to_json(page, kOneLine));
-  });
-
-  http.Get(R"(/api/jobs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
-    v1::Job job;
-    const Status st = jobs_.get(req.matches[1], job);
-    if (!st.ok()) return reply_status(res, st);
-    reply_json(res, 200, schema::to_json(job, kOneLine));
-  });
-
-  http.Get(R"(/api/jobs/([^/]+)/view)", [this](const httplib::Request& req, httplib::Response& res) {
-    const std::string id = req.matches[1];
-    v1::Scenario scenario;
-    const Status st = jobs_.scenario(id, scenario);
-    if (!st.ok()) return reply_status(res, st);
-    core::Scenario converted;
-    const std::vector<core::ValidationIssue> issues = schema::to_core(scenario, converted);
-    if (!issues.empty())  // it was valid when it was submitted
-      return reply_error(res, 500, "the job's scenario no longer converts: " + issues.front().path + " " +
-                                       issues.front().message);
-    reply_json(res, 200, view_json(id, scenario, converted));
-  });
-
-  http.Get(R"(/api/jobs/([^/]+)/result)", [this](const httplib::Request& req, httplib::Response& res) {
-    int points = 2000;
-    if (!int_param(req, res, "points", 2, static_cast<int>(options_.max_result_points), points)) return;
-    std::shared_ptr<const v1::Result> result;
-    const Status st = jobs_.result(req.matches[1], result);
-    if (!st.ok()) return reply_status(res, st);
-    v1::Result reply;
-    *reply.mutable_summary() = result->summary();
-    *reply.mutable_impacts() = result->impacts();
-    *reply.mutable_columns() = downsample(result->columns(), static_cast<std::size_t>(points));
-    reply_json(res, 200, schema::to_json(reply, kOneLine));
-  });
-
-  http.Get("/api/events", [this](const httplib::Request& req, httplib::Response& res) {
-    const std::string job = req.get_param_value("job");
-    if (!job.empty()) {
-      v1::Job found;
-      const Status st = jobs_.get(job, found);
-      if (!st.ok()) return reply_status(res, st);
+  }
+  std::string error;
+  std::shared_ptr<LiveHub::Subscription> sub = hub_.subscribe(job, error);
+  if (!sub) {
+    res.set_header("Retry-After", "5");
+    return reply_error(res, 503, error);
+  }
+  res.set_header("Cache-Control", "no-store");
+  res.content_type = "text/event-stream";
+  auto idle = std::make_shared<int>(0);
+  auto first = std::make_shared<bool>(true);
+  res.stream = [sub, idle, first](const HttpWrite& write) {
+    std::string out;
+    if (*first) {  // the page knows the stream is up before the first event
+      out = "retry: 2000\n" + sse_event("hello", "{}");
+      *first = false;
     }
-    std::string error;
-    std::shared_ptr<LiveHub::Subscription> sub = hub_.subscribe(job, error);
-    if (!sub) {
-      res.set_header("Retry-After", "5");
-      return reply_error(res, 503, error);
-    }
-    res.set_header("Cache-Control", "no-store");
-    auto idle = std::make_shared<int>(0);
-    auto first = std::make_shared<bool>(true);
-    res.set_chunked_content_provider(
-        "text/event-stream", [sub, idle, first](std::size_t, httplib::DataSink& sink) {
-          std::string out;
-          if (*first) {  // the page knows the stream is up before the first event
-            out = "retry: 2000\n" + sse_event("hello", "{}");
-            *first = false;
-          }
-          const bool open = sub->next(kEventWait, out);
-          if (out.empty() && ++*idle >= kKeepaliveEvery) out = ": keepalive\n\n";
-          if (!out.empty()) *idle = 0;
-          if (!out.empty() && !sink.write(out.data(), out.size())) return false;
-          if (!open) sink.done();
-          return true;
-        });
-  });
+    const bool open = sub->next(kEventWait, out);
+    if (out.empty() && ++*idle >= kKeepaliveEvery) out = ": keepalive\n\n";
+    if (!out.empty()) *idle = 0;
+    if (!out.empty() && !write(out)) return false;
+    return open;
+  };
 }
 
 }  // namespace impactsim::server

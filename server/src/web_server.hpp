@@ -1,6 +1,7 @@
 // The live view in the browser: `impactsim-server --http 127.0.0.1:PORT`
 // serves one page (server/web/) and the JSON and Server-Sent-Event streams it
-// reads, with cpp-httplib:
+// reads, through an HTTP front of its own (http_front.hpp: every request's
+// head bounded in size and time, the connections in number):
 //
 //   GET /                          the page (/?token=T once sets the token cookie)
 //   GET /app.js                    its script
@@ -18,14 +19,10 @@
 
 #include <memory>
 #include <string>
-#include <thread>
 
+#include "http_front.hpp"
 #include "job_manager.hpp"
 #include "live_hub.hpp"
-
-namespace httplib {
-class Server;
-}
 
 namespace impactsim::server {
 
@@ -37,6 +34,7 @@ struct WebOptions {
   std::size_t max_result_points = 20000;  // samples one /result reply carries at most
   int write_timeout_seconds = 5;          // a reader that takes longer for one write is cut off
   int send_buffer_bytes = 0;              // SO_SNDBUF of each connection; 0: the system's
+  std::chrono::milliseconds head_deadline{5000};  // for a request's head, whole, from its connection's accept
 };
 
 // The page and its script, compiled in from server/web/.
@@ -66,13 +64,18 @@ class WebServer {
   void stop();
 
  private:
-  void routes();
+  void handle(const HttpRequest& req, HttpResponse& res);
+  bool authorized(const HttpRequest& req, HttpResponse& res) const;
+  void list_jobs(const HttpRequest& req, HttpResponse& res);
+  void job(const std::string& id, HttpResponse& res);
+  void view(const std::string& id, HttpResponse& res);
+  void result(const std::string& id, const HttpRequest& req, HttpResponse& res);
+  void events(const HttpRequest& req, HttpResponse& res);
 
   JobManager& jobs_;
   LiveHub& hub_;
   WebOptions options_;
-  std::unique_ptr<httplib::Server> http_;
-  std::thread thread_;
+  std::unique_ptr<HttpFront> front_;
   int port_ = 0;
 };
 

@@ -1,5 +1,6 @@
 // The web view's server in-process: a JobManager on an in-memory store, the
-// live publisher feeding a LiveHub, and cpp-httplib's client on loopback.
+// live publisher feeding a LiveHub, and cpp-httplib's client (an independent
+// peer of the view's own HTTP front) on loopback.
 #include "web_server.hpp"
 
 #include <google/protobuf/struct.pb.h>
@@ -293,11 +294,11 @@ std::size_t open_fds() {
 
 // Review: idle connections opened faster than the view's threads time them
 // out were all accepted and queued, until the process had no descriptor
-// left and gRPC stopped accepting. The view now holds at most its threads'
-// connections and as many waiting (the rest wait in the kernel's backlog),
-// and answers again once they are gone.
-TEST_F(WebServerTest, IdleConnectionsBeyondItsThreadsAndQueueAreNotAccepted) {
-  start({}, {4, 64});  // 4 + 4 threads, and 8 waiting
+// left and gRPC stopped accepting. The view now holds at most its streams'
+// connections and 8 more (the rest wait in the kernel's backlog), and
+// answers again once they are gone.
+TEST_F(WebServerTest, IdleConnectionsBeyondItsBoundAreNotAccepted) {
+  start({}, {4, 64});  // 4 streams: 4 + 8 connections
   const std::size_t before = open_fds();
   std::vector<int> idle;
   for (int i = 0; i < 100; ++i) {
@@ -313,9 +314,33 @@ TEST_F(WebServerTest, IdleConnectionsBeyondItsThreadsAndQueueAreNotAccepted) {
   }
   std::this_thread::sleep_for(500ms);  // for the view to accept what it accepts
   const std::size_t accepted = open_fds() - before - idle.size();
-  EXPECT_LE(accepted, 8u + 8u + 1u + 4u) << "descriptors the view took for 100 idle connections";
+  EXPECT_LE(accepted, 4u + 8u) << "descriptors the view took for 100 idle connections";
   for (int fd : idle) close(fd);
   EXPECT_EQ(client_->Get("/api/jobs")->status, 200);
+}
+
+// Review: cpp-httplib read a header however long, before the token was
+// checked (100 MiB of headers took the server to 1.3 GB). The view's own
+// front refuses a head past 8 KiB, token or not, and goes on serving.
+TEST_F(WebServerTest, AHeadPastItsBoundIsRefusedBeforeTheToken) {
+  WebOptions options;
+  options.token = "s3cret";
+  start(options);
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(web_->port()));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  const std::string head = "GET /api/jobs HTTP/1.1\r\nCookie: " + std::string(64 << 10, 'c');  // never ends
+  send(fd, head.data(), head.size(), MSG_NOSIGNAL);  // the server stops reading at its bound
+  std::string out;
+  char buf[4096];
+  for (ssize_t r; (r = recv(fd, buf, sizeof buf, 0)) > 0;) out.append(buf, static_cast<std::size_t>(r));
+  close(fd);
+  EXPECT_EQ(out.rfind("HTTP/1.1 431 ", 0), 0u) << out.substr(0, 300);
+  EXPECT_NE(out.find("is over 8192 bytes"), std::string::npos) << out;
+  EXPECT_EQ(client_->Get("/api/jobs", {{"Authorization", "Bearer s3cret"}})->status, 200);
 }
 
 TEST_F(WebServerTest, AReaderThatStopsReadingIsCutOffAndItsStreamFreed) {
