@@ -87,6 +87,12 @@ std::optional<double> share_of_reduction(const std::vector<BatchRow>& rows, std:
                                   s.impulse_floor().impulse());
 }
 
+std::string csv_quoted(const std::string& field) {
+  std::string out = "\"";
+  for (char c : field) out += c == '"' ? std::string("\"\"") : std::string(1, c);  // RFC 4180
+  return out + "\"";
+}
+
 bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, std::ostream& err) {
   for (const std::string& spec : specs) {
     Axis axis;
@@ -95,7 +101,17 @@ bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, 
       err << "error: " << error << "\n";
       return false;
     }
+    for (const Axis& earlier : axes)
+      if (earlier.path == axis.path) {
+        err << "error: --axis " << axis.path << " is given twice (an axis per field)\n";
+        return false;
+      }
     axes.push_back(std::move(axis));
+  }
+  if (const std::size_t points = schema::grid_size(axes); points > schema::kMaxGridPoints) {
+    err << "error: --axis: the grid has " << points << " points, more than " << schema::kMaxGridPoints
+        << " (split the sweep)\n";
+    return false;
   }
   return true;
 }
@@ -213,15 +229,14 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
   out << "\n";
   for (std::size_t index = 0; index < rows.size(); ++index) {
     const BatchRow& r = rows[index];
-    for (const std::string& l : r.labels) out << '"' << l << "\",";
+    for (const std::string& l : r.labels) out << csv_quoted(l) << ",";
     const v1::Summary& s = r.summary;
     if (!r.valid) {
       out << "invalid,,,,,";
       for (int i = 0; i < dof; ++i) out << ",";
       std::string e = r.error;
-      std::replace(e.begin(), e.end(), '"', '\'');
       std::replace(e.begin(), e.end(), '\n', ';');
-      out << ",,,,,,,\"" << e << "\"\n";
+      out << ",,,,,,," << csv_quoted(e) << "\n";
       continue;
     }
     // Every number as to_chars writes it: the same bytes in any locale.

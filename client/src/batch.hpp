@@ -24,6 +24,8 @@ bool parse_axes(const std::vector<std::string>& specs, std::vector<Axis>& axes, 
 // One point per variant: a preset name, optionally followed by overrides
 // joined with '+', e.g. "proposed+controller.kappa_mode=bounded".
 std::vector<BatchPoint> variants(const std::vector<std::string>& specs);
+// A CSV field in quotes, its quotes doubled (RFC 4180).
+std::string csv_quoted(const std::string& field);
 // When the points set controller.preset and the base scenario sets some of
 // the fields a preset decides explicitly, says on `err` that those fields
 // override every point's preset.

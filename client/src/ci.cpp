@@ -15,6 +15,7 @@
 #include <sstream>
 #include <system_error>
 
+#include "connection.hpp"
 #include "exit_codes.hpp"
 #include "text_out.hpp"
 #include "impactsim/core/simulator.hpp"
@@ -312,8 +313,9 @@ int run_ci(const CiOptions& o, const ScenarioRunner& runner, std::ostream& out, 
         }
         references[i] = std::move(ref);
       }
-      if (c.has_timeout() && !(std::isfinite(c.timeout()) && c.timeout() > 0))
-        problems << "case '" << name << "': timeout must be a finite number of seconds > 0\n";
+      if (c.has_timeout() && !(c.timeout() > 0 && c.timeout() <= kMaxSeconds))
+        problems << "case '" << name << "': timeout must be a number of seconds in (0, 1e9], got "
+                 << schema::json_number(c.timeout()) << "\n";
       if (!expectations_fit(expectations[i], scenario.arm.dof(), references[i].has_value(), why))
         problems << "case '" << name << "': " << why.str();
     }

@@ -6,12 +6,16 @@
 
 namespace impactsim::client {
 
+// The longest deadline or timeout any option or suite field takes, s (~31
+// years): past it the clocks' nanoseconds overflow.
+inline constexpr double kMaxSeconds = 1e9;
+
 struct Connection {
   std::string server = "127.0.0.1:50051";  // --server / IMPACTSIM_SERVER
   std::string token;                       // --token / IMPACTSIM_TOKEN
   std::string tls_ca;                      // --tls-ca: verify the server with this CA (enables TLS)
   std::string tls_cert, tls_key;           // --tls-cert/--tls-key: client certificate (mTLS)
-  double timeout = 30.0;                   // per call, s
+  double timeout = 30.0;                   // per call, s (0: none)
   int retries = 5;                         // on UNAVAILABLE, with exponential backoff
 };
 

@@ -33,7 +33,9 @@ std::string xml_escape(const std::string& s) {
       case '<': out += "&lt;"; break;
       case '>': out += "&gt;"; break;
       case '"': out += "&quot;"; break;
-      default: out += c;
+      // XML 1.0 has no way to write the other control characters, not even
+      // as a reference: each becomes U+FFFD.
+      default: out += static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\n' && c != '\r' ? "\xEF\xBF\xBD" : std::string(1, c);
     }
   }
   return out;
@@ -99,6 +101,10 @@ std::optional<double> value(const std::string& metric, int index, const v1::Summ
   return std::nullopt;
 }
 
+// Joint indices have at most this many digits (the arm check names the arm's
+// joints after that; more digits would overflow the parse).
+constexpr std::size_t kMaxIndexDigits = 6;
+
 const char* const kKnownMetrics[] = {"impulse", "impact_time", "h_at_impact", "peak_torque",
                                      "peak_torque_norm", "exceedances", "norm_exceedances",
                                      "joint_exceedances", "max_tracking_error", "max_null_speed",
@@ -152,6 +158,7 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
     const std::size_t num_start = i;
     while (i < text.size() && std::isdigit(static_cast<unsigned char>(text[i]))) ++i;
     if (i == num_start || i >= text.size() || text[i] != ']') return at("expected a joint index and ']'");
+    if (i - num_start > kMaxIndexDigits) return at("joint index " + text.substr(num_start, i - num_start) + " is over 999999");
     e.index = std::atoi(text.substr(num_start, i - num_start).c_str());
     ++i;
   }
@@ -231,6 +238,8 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
         const std::size_t num_start = i;
         while (i < text.size() && std::isdigit(static_cast<unsigned char>(text[i]))) ++i;
         if (i == num_start || i >= text.size() || text[i] != ']') return at("expected a joint index and ']'");
+        if (i - num_start > kMaxIndexDigits)
+          return at("joint index " + text.substr(num_start, i - num_start) + " is over 999999");
         e.ref_index = std::atoi(text.substr(num_start, i - num_start).c_str());
         ++i;
       }

@@ -41,7 +41,7 @@ class Client {
   }
 
   void prepare(grpc::ClientContext& ctx, double timeout) const {
-    if (timeout > 0)
+    if (timeout > 0 && timeout <= kMaxSeconds)  // the options and suite fields are checked against it
       ctx.set_deadline(std::chrono::system_clock::now() +
                        std::chrono::microseconds(static_cast<long long>(timeout * 1e6)));
     if (!c_.token.empty()) ctx.AddMetadata("authorization", "Bearer " + c_.token);
@@ -55,7 +55,7 @@ class Client {
     grpc::Status st;
     double backoff = 0.1;
     draining_ = false;
-    for (int attempt = 0; attempt <= c_.retries; ++attempt) {
+    for (int attempt = 0; attempt <= std::max(c_.retries, 0); ++attempt) {  // one attempt at least
       grpc::ClientContext ctx;
       prepare(ctx, c_.timeout);
       st = (stub_.get()->*method)(&ctx, req, resp);

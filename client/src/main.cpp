@@ -1,7 +1,9 @@
 // impactctl: the thin command-line client of impactsim.
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <iostream>
+#include <string>
 
 #include "exit_codes.hpp"
 #include "ci.hpp"
@@ -14,6 +16,41 @@
 
 using namespace impactsim;
 using namespace impactsim::client;
+
+namespace {
+
+// A time in seconds for a deadline or a timeout: a finite number in
+// [0, kMaxSeconds] (0: none, where the option says so). Past ~31 years a
+// deadline would overflow the clocks' nanoseconds.
+const CLI::Validator kSeconds(
+    [](std::string& text) -> std::string {
+      double v = 0.0;
+      try {
+        std::size_t used = 0;
+        v = std::stod(text, &used);
+        if (used != text.size()) v = NAN;
+      } catch (const std::exception&) {
+        v = NAN;
+      }
+      if (!(v >= 0.0 && v <= kMaxSeconds))
+        return "must be a number of seconds in 0.." + std::to_string(static_cast<long long>(kMaxSeconds)) +
+               ", got '" + text + "'";
+      return "";
+    },
+    "SECONDS");
+
+// A seed: a decimal integer in 0..2^64-1 (CLI11 would saturate larger ones
+// and wrap negative ones).
+const CLI::Validator kSeed(
+    [](std::string& text) -> std::string {
+      const bool digits = !text.empty() && text.size() <= 20 &&
+                          text.find_first_not_of("0123456789") == std::string::npos &&
+                          (text.size() < 20 || text <= "18446744073709551615");
+      return digits ? "" : "must be an integer in 0..18446744073709551615, got '" + text + "'";
+    },
+    "UINT64");
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"impactctl: impact-aware control of redundant arms (Chung et al.), "
@@ -34,8 +71,10 @@ int main(int argc, char** argv) {
       ->envname("IMPACTCTL_TLS_CA");
   app.add_option("--tls-cert", conn.tls_cert, "PEM client certificate (mTLS)")->envname("IMPACTCTL_TLS_CERT");
   app.add_option("--tls-key", conn.tls_key, "PEM key of --tls-cert")->envname("IMPACTCTL_TLS_KEY");
-  app.add_option("--rpc-timeout", conn.timeout, "Deadline of each unary call, s")->capture_default_str();
-  app.add_option("--retries", conn.retries, "Retries on UNAVAILABLE, with backoff")->capture_default_str();
+  app.add_option("--rpc-timeout", conn.timeout, "Deadline of each unary call, s (0: none)")
+      ->capture_default_str()->check(kSeconds);
+  app.add_option("--retries", conn.retries, "Retries on UNAVAILABLE, with backoff")
+      ->capture_default_str()->check(CLI::Range(0, 100));
 
   // ---- in-process
   SimulateOptions sim;
@@ -86,7 +125,8 @@ int main(int argc, char** argv) {
     cmd->add_flag("--local", local, "Run in-process on every core instead of on the server");
     cmd->add_flag("--json", o.json, "Print the rows as a JSON array of summaries");
     cmd->add_option("--csv", o.csv_path, "Also write the table as CSV");
-    cmd->add_option("--threads", o.threads, "With --local: worker threads (0: every core)")->capture_default_str();
+    cmd->add_option("--threads", o.threads, "With --local: worker threads (0: every core)")
+        ->capture_default_str()->check(CLI::Range(0, 4096));
     cmd->add_option("--expect", o.expectations, expect_help + " — checked on every row");
     cmd->add_option("--junit", o.junit_path, "Write the expectations as a JUnit XML report (a test case per row)");
     cmd->add_flag("--strict", o.strict, strict_help + " (on any row)");
@@ -100,9 +140,17 @@ int main(int argc, char** argv) {
       "compare", "Run one scenario under several controller variants and print the paper-style table");
   compare->add_option("FILE", cmp.file, "Scenario file")->required();
   compare->add_option("--variants", cmp.variants,
-                      "Comma-separated variants: a preset (min_norm, baseline, proposed), "
+                      "Comma-separated variants: a preset (min_norm, baseline, proposed, robust, qp), "
                       "optionally with overrides joined by '+', e.g. proposed+controller.kappa_mode=bounded")
-      ->delimiter(',')->capture_default_str();
+      ->delimiter(',')->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            // The preset itself is checked as --set controller.preset=NAME is.
+            if (v.empty() || v.front() == '+')
+              return "a variant starts with its preset (min_norm, baseline, proposed, robust, qp), got '" + v + "'";
+            return "";
+          },
+          "VARIANT"));
   batch_options(compare, cmp, cmp_local);
 
   BatchOptions swp;
@@ -117,7 +165,7 @@ int main(int argc, char** argv) {
                     "Monte Carlo instead of a grid: N seeded random trials of the --perturb perturbations; "
                     "prints p5/p50/p95/max of impulse, peak torque and the jump metrics");
   sweep->add_option("--seed", swp.seed, "With --random: the seed (the same seed, the same trials)")
-      ->capture_default_str();
+      ->capture_default_str()->check(kSeed);
   sweep->add_option("--perturb", swp.perturb,
                     "With --random: PATH=±A (uniform in [-A, A)) or PATH=±A% (relative), e.g. "
                     "walls[0].restitution=±0.05 or 'arm.links[*].mass=±2%' (repeatable)");
@@ -141,7 +189,7 @@ int main(int argc, char** argv) {
   CLI::App* wait = app.add_subcommand("wait", "Wait for a job to finish (progress bar on a terminal)");
   job_argument(wait);
   wait->add_option("--timeout", ro.wait_timeout, "Give up after this many seconds (exit 3); 0: never")
-      ->capture_default_str();
+      ->capture_default_str()->check(kSeconds);
   wait->add_flag("--json", ro.json, "Print the final Job as JSON");
   wait->add_flag("--quiet", ro.quiet, "No progress bar");
   CLI::App* result = app.add_subcommand("result", "Fetch a finished job's result");
@@ -160,7 +208,7 @@ int main(int argc, char** argv) {
   CLI::App* list = app.add_subcommand(
       "list", "List the server's newest jobs, newest first: id, state, submitted time (UTC), name, sweep");
   list->add_option("--state", ro.state, "Only jobs in this state (queued, running, succeeded, failed, cancelled)");
-  list->add_option("--limit", ro.limit, "The newest this many")->capture_default_str();
+  list->add_option("--limit", ro.limit, "The newest this many")->capture_default_str()->check(CLI::Range(1, 1000000));
   list->add_flag("--json", ro.json, "One JSON document: {\"jobs\": [Job, ...]}, newest first");
   CLI::App* run = app.add_subcommand("run", "Submit a scenario, wait for it, print the summary (as simulate)");
   scenario_options(run);
@@ -169,7 +217,7 @@ int main(int argc, char** argv) {
   bool run_no_samples = false;
   run->add_flag("--no-samples", run_no_samples, "With --json: leave the samples out");
   run->add_option("--timeout", ro.wait_timeout, "Give up waiting after this many seconds (exit 3); 0: never")
-      ->capture_default_str();
+      ->capture_default_str()->check(kSeconds);
   run->add_flag("--quiet", ro.quiet, "No progress bar");
   run->add_option("--expect", ro.expectations, expect_help);
   run->add_option("--junit", ro.junit_path, "Write the expectations as a JUnit XML report");
@@ -205,7 +253,7 @@ int main(int argc, char** argv) {
   ci->add_option("--case-timeout", co.case_timeout,
                  "Stop a case still running after this many seconds: a JUnit <error type=\"timeout\"> (exit 1); "
                  "0: none")
-      ->capture_default_str();
+      ->capture_default_str()->check(kSeconds);
   ci->add_flag("--strict", co.strict, "A case whose run carries a run-health warning is an error (exit 1)");
   ci->add_flag("--json", co.json, "Print the cases (result, summary, each expectation) as JSON instead of the table");
 
@@ -223,7 +271,8 @@ int main(int argc, char** argv) {
   watch->add_flag("--finished", wo.include_finished,
                   "With --all: also report, and count, jobs that had ended before watch started (their final "
                   "status, kept by DDS for late joiners)");
-  watch->add_option("--timeout", wo.timeout, "Give up after this many seconds (exit 3); 0: never")->capture_default_str();
+  watch->add_option("--timeout", wo.timeout, "Give up after this many seconds (exit 3); 0: never")
+      ->capture_default_str()->check(kSeconds);
   watch->add_flag("--quiet", wo.quiet, "No progress bar or subscription message");
   watch->add_flag("--json", wo.json, "JSON Lines: one object per joint state received and one per job end");
   bool run_watch_flag = false;

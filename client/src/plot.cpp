@@ -458,19 +458,10 @@ int run_plot(const PlotOptions& o, const JobResultSource& job_source,
   std::error_code ec;
   const bool is_file = o.source == "-" || fs::is_regular_file(o.source, ec);
   if (is_file) {
-    std::string text;
-    if (o.source == "-") {
-      text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
-    } else {
-      std::ifstream in(o.source, std::ios::binary);
-      in.seekg(0, std::ios::end);
-      const auto size = static_cast<std::size_t>(in.tellg());
-      if (!in || size > schema::kMaxDocumentBytes) {
-        err << "error: " << o.source << ": " << (in ? "larger than " + std::to_string(schema::kMaxDocumentBytes) + " bytes" : std::string(std::strerror(errno))) << "\n";
-        return kExitInvalidInput;
-      }
-      in.seekg(0);
-      text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    std::string text, why;
+    if (!schema::read_document_text(o.source, text, why)) {
+      err << "error: " << why << "\n";
+      return kExitInvalidInput;
     }
     YAML::Node root;
     try {

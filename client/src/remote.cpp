@@ -197,8 +197,9 @@ int run_remote(const Connection& c, const RemoteOptions& o, std::ostream& out, s
 int run_health(const Connection& c, bool json, std::ostream& out, std::ostream& err) {
   auto stub = grpc::health::v1::Health::NewStub(shared_channel(c));
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() +
-                   std::chrono::microseconds(static_cast<long long>(c.timeout * 1e6)));
+  if (c.timeout > 0)  // 0: no deadline, as every other call
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     std::chrono::microseconds(static_cast<long long>(c.timeout * 1e6)));
   grpc::health::v1::HealthCheckRequest req;
   grpc::health::v1::HealthCheckResponse resp;
   const grpc::Status st = stub->Check(&ctx, req, &resp);

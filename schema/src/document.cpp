@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -572,21 +573,44 @@ std::vector<Issue> parse_document(std::string_view text, pb::Message& message) {
   return issues;
 }
 
-std::vector<Issue> load_document(const std::string& path, pb::Message& message) {
-  std::string text;
-  if (path == "-") {
-    text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
-  } else {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) return {{"", "cannot read " + path + ": " + std::strerror(errno)}};
-    in.seekg(0, std::ios::end);
-    const auto size = static_cast<std::size_t>(in.tellg());
-    if (size > kMaxDocumentBytes)
-      return {{"", path + " is " + std::to_string(size) + " bytes, more than the limit of " +
-                       std::to_string(kMaxDocumentBytes)}};
-    in.seekg(0);
-    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+bool read_document_text(const std::string& path, std::string& text, std::string& error) {
+  const std::string name = path == "-" ? std::string("standard input") : path;
+  std::ifstream file;
+  if (path != "-") {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) {
+      error = "cannot read " + path + ": it is a directory";
+      return false;
+    }
+    file.open(path, std::ios::binary);
+    if (!file) {
+      error = "cannot read " + path + ": " + std::strerror(errno);
+      return false;
+    }
   }
+  std::istream& in = path == "-" ? std::cin : file;
+  text.clear();
+  char buf[1 << 16];
+  while (in.read(buf, sizeof buf) || in.gcount() > 0) {
+    text.append(buf, static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxDocumentBytes) {
+      error = name + " is more than the limit of " + std::to_string(kMaxDocumentBytes) + " bytes";
+      text.clear();
+      return false;
+    }
+  }
+  if (in.bad()) {
+    error = "cannot read " + name + ": " + std::strerror(errno);
+    return false;
+  }
+  return true;
+}
+
+std::vector<Issue> load_document(const std::string& path, pb::Message& message) {
+  std::string text, error;
+  if (!read_document_text(path, text, error)) return {{"", error}};
+  if (text.find_first_not_of(" \t\r\n") == std::string::npos)
+    return {{"", (path == "-" ? std::string("standard input") : path) + " is empty"}};
   return parse_document(text, message);
 }
 

@@ -35,6 +35,12 @@ TEST(Batch, AVariantIsItsPresetAsSetThenItsOverrides) {
   EXPECT_GT(torque, 0);
 }
 
+// Review: a label's quotes were not doubled, so a CSV reader read another label.
+TEST(Batch, CsvFieldsDoubleTheirQuotes) {
+  EXPECT_EQ(csv_quoted("a\"b,c"), "\"a\"\"b,c\"");
+  EXPECT_EQ(csv_quoted(""), "\"\"");
+}
+
 TEST(Batch, SaysWhenTheFileOverridesWhatThePresetsDecide) {
   v1::Scenario s = paper();
   std::ostringstream quiet, noted;

@@ -197,6 +197,20 @@ TEST(Expect, ACancelledRunIsAnErrorAndItsExpectationsAreNotChecked) {
   EXPECT_NE(out.str().find("type=\"cancelled\""), std::string::npos) << out.str();
 }
 
+// Review: a suite or case name with a control character made XML that no
+// parser reads (XML 1.0 cannot write them, not even as references).
+TEST(Expect, JunitWritesNoControlCharacter) {
+  CaseReport c;
+  c.name = std::string("a\x1b" "b\x01<c>");
+  std::ostringstream out;
+  write_junit("s\x02x", {c}, out);
+  const std::string xml = out.str();
+  for (char ch : xml)
+    EXPECT_FALSE(static_cast<unsigned char>(ch) < 0x20 && ch != '\n' && ch != '\t' && ch != '\r')
+        << "control character " << static_cast<int>(ch) << " in\n" << xml;
+  EXPECT_NE(xml.find("a\xEF\xBF\xBD" "b\xEF\xBF\xBD&lt;c&gt;"), std::string::npos) << xml;
+}
+
 TEST(Expect, JunitCarriesWarningsAsPropertiesAndTheErrorType) {
   v1::Summary s = summary();
   v1::Warning* w = s.add_warnings();

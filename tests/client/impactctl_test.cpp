@@ -39,6 +39,60 @@ TEST(Impactctl, BadArgumentsExitTwo) {
   EXPECT_EQ(run_command(kCtl + " simulate a.yaml --bogus").exit_code, 2);
 }
 
+// Review (2026-12-24): each of these was accepted and did something else
+// (no call at all and exit 0, a crash, a deadline in the past, a wrapped
+// seed, an index read as another joint, a grid that took all the memory, an
+// axis given twice whose table showed the first value): each is exit 2 now,
+// naming the option and its rule.
+TEST(Impactctl, OutOfRangeOptionsExitTwoNamingTheRule) {
+  const std::string file = kExamples + "/paper-proposed.yaml";
+  const struct {
+    std::string args, words;
+  } cases[] = {
+      {"--retries -1 list", "--retries: Value -1 not in range 0 to 100"},
+      {"--rpc-timeout nan list", "--rpc-timeout: must be a number of seconds in 0..1000000000, got 'nan'"},
+      {"compare --local " + file + " --variants ''", "--variants: a variant starts with its preset"},
+      {"compare --local " + file + " --variants +controller.kappa=1", "got '+controller.kappa=1'"},
+      {"ci --local x.yaml --case-timeout 1e10", "--case-timeout: must be a number of seconds in 0..1000000000"},
+      {"ci --local x.yaml --case-timeout -5", "--case-timeout: must be a number of seconds"},
+      {"wait j --timeout inf", "--timeout: must be a number of seconds"},
+      {"sweep --local " + file + " --random 2 --seed -1 --perturb walls[0].restitution=0.01",
+       "--seed: must be an integer in 0..18446744073709551615, got '-1'"},
+      {"sweep --local " + file + " --random 2 --seed 18446744073709551616 --perturb walls[0].restitution=0.01",
+       "--seed: must be an integer"},
+      {"sweep --local " + file + " --axis controller.kappa=1,2 --threads -3", "--threads: Value -3 not in range"},
+      {"list --limit 0", "--limit: Value 0 not in range"},
+      {"simulate " + file + " --expect 'peak_torque[4294967296] < 1000'", "joint index 4294967296 is over 999999"},
+      {"sweep --local " + file + " --axis controller.kappa=0:1:100000 --axis walls[0].restitution=0:1:100000",
+       "the grid has 10000000000 points, more than 100000"},
+      {"sweep --local " + file + " --axis controller.kappa=1 --axis controller.kappa=20000",
+       "--axis controller.kappa is given twice"},
+  };
+  for (const auto& c : cases) {
+    const auto r = run_command(kCtl + " " + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.out << r.err;
+    EXPECT_NE(r.err.find(c.words), std::string::npos) << c.args << "\n" << r.err;
+  }
+}
+
+// Standard input, a directory and an empty file: each refused naming what
+// it is (stdin had no bound and a large one ended in std::bad_alloc).
+TEST(Impactctl, ADocumentPastItsBoundOrEmptyOrADirectoryExitsTwo) {
+  const std::string big(17000000, ' ');
+  auto r = run_command(kCtl + " simulate -", big);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("standard input is more than the limit of 16777216 bytes"), std::string::npos) << r.err;
+  r = run_command(kCtl + " plot -", big);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("standard input is more than the limit of 16777216 bytes"), std::string::npos) << r.err;
+  r = run_command(kCtl + " simulate /tmp");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("cannot read /tmp: it is a directory"), std::string::npos) << r.err;
+  r = run_command(kCtl + " simulate /dev/null");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/dev/null is empty"), std::string::npos) << r.err;
+}
+
 TEST(Impactctl, SimulatesEveryExample) {
   for (const char* name : {"paper-baseline", "paper-proposed", "paper-min-norm",
                            "five-link-gravity-rebound"}) {

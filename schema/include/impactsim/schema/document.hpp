@@ -35,6 +35,10 @@ std::vector<Issue> parse_node(const YAML::Node& node, google::protobuf::Message&
 // Reads a file (or "-" for standard input) and parses it. A read failure is
 // reported with path "" and the reason.
 std::vector<Issue> load_document(const std::string& path, google::protobuf::Message& message);
+// The bytes of `path` ('-': standard input; a pipe or FIFO too), at most
+// kMaxDocumentBytes of them, read in pieces: false with `error` ("PATH is
+// more than the limit of N bytes", "cannot read PATH: ...") otherwise.
+bool read_document_text(const std::string& path, std::string& text, std::string& error);
 
 struct JsonOptions {
   int indent = 2;                  // 0: one line

@@ -35,6 +35,11 @@ std::vector<GridPoint> grid(const std::vector<Axis>& axes);
 // trailing empty part.
 std::vector<std::string> split(const std::string& s, char sep);
 
+// The most points a client-side grid may have (sweep --local, and a sweep
+// spread over several servers), as --random's kMaxTrials: each point is
+// built before the first runs.
+inline constexpr std::size_t kMaxGridPoints = 100000;
+
 // Points in a grid of these axes, without building it (0 if none).
 std::size_t grid_size(const std::vector<Axis>& axes);
 
