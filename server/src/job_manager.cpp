@@ -44,6 +44,12 @@ JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* 
 
 JobManager::~JobManager() {
   if (shared_) shared_->on_change(nullptr);  // the store outlives this manager: no call after here
+  // Without drain() (a server that could not listen, say): the same as a
+  // drain with no grace, so that a running job ends as the server's
+  // shutdown, never "cancelled by request", and a replica gives its jobs
+  // back to the queue (review: a replica that failed to bind its port
+  // ended the job it had just claimed CANCELLED).
+  draining_ = true;
   {
     std::lock_guard<std::mutex> lock(mu_);
     stopping_ = true;
@@ -53,6 +59,7 @@ JobManager::~JobManager() {
   janitor_wake_.notify_all();
   for (auto& t : workers_) t.join();
   if (janitor_.joinable()) janitor_.join();
+  if (shared_ && !workers_.empty()) shared_->release_mine();
   writer_.stop();
 }
 

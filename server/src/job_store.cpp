@@ -13,6 +13,15 @@ bool JobStore::is_postgresql(const std::string& spec) {
 
 std::unique_ptr<JobStore> JobStore::open(const std::string& spec, std::string& error) {
   if (is_postgresql(spec)) return PgStore::open(spec, error);
+  // libpq's key=value form would otherwise be a SQLite file of that name:
+  // a private store per replica, silently (review).
+  if (spec.find('=') != std::string::npos && spec.find(' ') != std::string::npos &&
+      (spec.rfind("host=", 0) == 0 || spec.find(" dbname=") != std::string::npos ||
+       spec.rfind("dbname=", 0) == 0 || spec.find(" host=") != std::string::npos)) {
+    error = "--store '" + spec + "' looks like a libpq key=value connection string: give a PostgreSQL store "
+            "as a URI, postgresql://USER@HOST:PORT/DATABASE";
+    return nullptr;
+  }
   return SqliteStore::open(spec, error);
 }
 

@@ -151,8 +151,20 @@ int main(int argc, char** argv) {
                  "GetSweep with include_jobs: about this many bytes of finished jobs per response (1 KiB to 2 MiB)")
       ->envname("IMPACTSIM_SWEEP_PAGE_BYTES")->capture_default_str()->check(CLI::Range(1024.0, 2097152.0));
   app.add_option("--retain-seconds", opts.retain_seconds,
-                 "Finished jobs and their results are deleted this long after they finished, s (0: kept for ever)")
-      ->envname("IMPACTSIM_RETAIN_SECONDS")->capture_default_str()->check(CLI::NonNegativeNumber);
+                 "Finished jobs and their results are deleted this long after they finished, s (0: kept for ever; "
+                 "at most 1e10, ~317 years)")
+      ->envname("IMPACTSIM_RETAIN_SECONDS")->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            // PostgreSQL's cutoff, now() - the interval, is out of range
+            // past ~2e11 s (review: 1e12 stopped every retention, --retain-bytes too).
+            char* end = nullptr;
+            const double v = std::strtod(text.c_str(), &end);
+            if (end == text.c_str() || *end != '\0' || !(v >= 0.0 && v <= 1e10))
+              return "must be a number of seconds in 0..1e10 (0: kept for ever), got '" + text + "'";
+            return "";
+          },
+          "SECONDS"));
   app.add_option("--retain-bytes", opts.retain_bytes,
                  "Finished jobs are deleted, oldest first, while their stored results take more than this, "
                  "bytes (0: no limit)")
@@ -240,7 +252,13 @@ int main(int argc, char** argv) {
                  "error, warn, info or debug: the messages of this level and of the levels before it")
       ->check(CLI::IsMember(log_level_names()))->envname("IMPACTSIM_LOG_LEVEL")
       ->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version exit 0; every usage error 2 (CLI11's own codes,
+    // 105 for a value out of range, said nothing to a script).
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   const Logger log(parse_log_level(log_level).value_or(LogLevel::info));
   opts.log = &log;
   opts.on_restart = on_restart == "fail" ? OnRestart::fail : OnRestart::requeue;
@@ -354,6 +372,7 @@ int main(int argc, char** argv) {
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
     log.error("cannot listen on " + listen + " (in use by another process, or not an address of this machine)");
+    jobs.drain(std::chrono::milliseconds(0));  // a replica's claimed jobs go back to the queue
     return 1;
   }
   std::unique_ptr<WebServer> web;

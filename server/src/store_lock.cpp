@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -11,9 +12,18 @@ namespace impactsim::server {
 
 int lock_store(const std::string& path, const std::string& real_path, std::string& error) {
   const std::string lock_path = real_path + ".lock";
-  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // Never through a symbolic link (review: one to another file had that
+  // file truncated to the pid), and only a regular file.
+  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd < 0) {
-    error = "cannot create the store's lock file " + lock_path + ": " + std::strerror(errno);
+    error = "cannot create the store's lock file " + lock_path + ": " +
+            (errno == ELOOP ? std::string("it is a symbolic link") : std::strerror(errno));
+    return -1;
+  }
+  struct stat st {};
+  if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    error = "cannot use the store's lock file " + lock_path + ": it is not a regular file";
+    ::close(fd);
     return -1;
   }
   if (flock(fd, LOCK_EX | LOCK_NB) != 0) {

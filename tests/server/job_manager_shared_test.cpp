@@ -97,6 +97,35 @@ TEST(JobManagerReplicas, TwoManagersShareOneQueue) {
   b.drain(1000ms);
 }
 
+// Review: a replica whose server could not bind its port returned without
+// drain(); the manager's destructor cancelled the job it had just claimed
+// and wrote it CANCELLED "cancelled by request". Destroyed without a drain,
+// a replica gives its running jobs back, and another one runs them.
+TEST(JobManagerReplicas, AReplicaDestroyedWithoutADrainGivesItsJobsBack) {
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  JobManagerOptions o = options(1);
+  o.lease_seconds = 3;
+  v1::Scenario paced = long_proto();
+  paced.mutable_stream()->set_realtime_factor(50);  // ~10 s of a 500 s run
+  v1::Job job;
+  {
+    JobManager a(*stores.a, o);
+    a.start();
+    ASSERT_TRUE(a.submit(paced, "", job).ok());
+    wait_running(a, job.job_id());
+  }  // no drain
+  JobManager b(*stores.b, o);
+  b.start();
+  v1::Job seen;
+  ASSERT_TRUE(b.get(job.job_id(), seen).ok());
+  EXPECT_NE(seen.state(), v1::JOB_STATE_CANCELLED) << seen.error();
+  wait_running(b, job.job_id());  // claimed again, here
+  ASSERT_TRUE(b.cancel(job.job_id(), seen).ok());
+  EXPECT_EQ(wait_terminal(b, job.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  b.drain(1000ms);
+}
+
 // --queue-capacity bounds the database's queue: every replica's queued
 // jobs count, for single jobs and for sweeps, and queued() says how many
 // there are at every replica.

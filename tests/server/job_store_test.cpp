@@ -7,6 +7,8 @@
 #include "job_store.hpp"
 
 #include <gtest/gtest.h>
+
+#include <filesystem>
 #include <sqlite3.h>
 
 #include <google/protobuf/util/time_util.h>
@@ -460,6 +462,16 @@ TEST_P(JobStoreTest, UpdatingAJobThatIsNotThereFailsTheTransaction) {
   }
   EXPECT_NE(store->last_error().find("no job with sequence number 9"), std::string::npos) << store->last_error();
   EXPECT_TRUE(store->load_sweeps().empty()) << "all or nothing";
+}
+
+// Review: libpq's key=value form was opened as a SQLite file of that name
+// (a private store per replica, silently).
+TEST(JobStoreOpen, ALibpqKeyValueStringIsRefusedNamingTheUriForm) {
+  std::string error;
+  EXPECT_EQ(JobStore::open("host=127.0.0.1 port=5432 dbname=jobs user=me", error), nullptr);
+  EXPECT_NE(error.find("looks like a libpq key=value connection string"), std::string::npos) << error;
+  EXPECT_NE(error.find("postgresql://USER@HOST:PORT/DATABASE"), std::string::npos) << error;
+  EXPECT_FALSE(std::filesystem::exists("host=127.0.0.1 port=5432 dbname=jobs user=me"));
 }
 
 }  // namespace

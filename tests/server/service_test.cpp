@@ -1349,6 +1349,21 @@ testing::ProcessResult start_expecting_refusal(const std::string& args) {
   return testing::run_command("timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store :memory: " + args);
 }
 
+// Review: --retain-seconds 1e12 ("for ever") was accepted, and PostgreSQL's
+// cutoff, out of range, stopped every retention round (--retain-bytes's
+// too); a libpq key=value --store became a SQLite file of that name.
+TEST(ServerFlags, AStoreOrRetentionThePostgreSqlStoreCannotTakeIsRefused) {
+  for (const char* v : {"1e12", "nan", "-1"}) {
+    const auto r = start_expecting_refusal(std::string("--retain-seconds ") + v);
+    EXPECT_EQ(r.exit_code, 2) << v << "\n" << r.err;
+    EXPECT_NE(r.err.find("--retain-seconds: must be a number of seconds in 0..1e10"), std::string::npos) << r.err;
+  }
+  const auto r = testing::run_command("timeout 60 " + kServer +
+                                      " --no-dds --listen 127.0.0.1:0 --store 'host=127.0.0.1 dbname=jobs'");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("looks like a libpq key=value connection string"), std::string::npos) << r.err;
+}
+
 TEST(ServerTls, IncompleteOrUnusableTlsFlagsAreUsageErrorsNamingTheFlagAndFile) {
   testing::TempDir tmp;
   ASSERT_TRUE(tmp.ok());

@@ -41,6 +41,25 @@ TEST(StoreLock, TheStoresLockHoldsItsPidAndRefusesASecondHolderNamingIt) {
   close(again);
 }
 
+// Review: a lock file that was a symbolic link had its target truncated to
+// the pid. It is refused, and the target is untouched.
+TEST(StoreLock, ALockFileThatIsASymbolicLinkOrNotAFileIsRefused) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db"), victim = tmp.file("victim");
+  std::ofstream(victim) << "important contents";
+  fs::create_symlink(victim, path + ".lock");
+  std::string error;
+  EXPECT_EQ(lock_store(path, path, error), -1);
+  EXPECT_EQ(error, "cannot create the store's lock file " + path + ".lock: it is a symbolic link");
+  std::string kept;
+  std::getline(std::ifstream(victim), kept);
+  EXPECT_EQ(kept, "important contents");
+  const std::string other = tmp.file("other.db");
+  fs::create_directory(other + ".lock");
+  EXPECT_EQ(lock_store(other, other, error), -1);
+  EXPECT_NE(error.find(other + ".lock"), std::string::npos) << error;
+}
+
 TEST(StoreLock, TheDatabaseFileIsLockedUnderEveryNameItHas) {
   TempDir tmp;
   const std::string path = tmp.file("jobs.db"), hard = tmp.file("hard.db");
