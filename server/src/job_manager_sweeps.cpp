@@ -73,6 +73,23 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     reserved_ += fresh;
     reservation.left = fresh;
   }
+  // A replica: the same check of its points' keys in the database, before
+  // any is inserted (review: a taken point key refused the sweep after its
+  // earlier points were queued, and they ran). A key taken by the same
+  // scenario is that point's job already (a retried submission). Two
+  // submissions racing for one key can still both pass here; the insert's
+  // unique key then refuses the later one, whose queued points are
+  // cancelled (below).
+  std::vector<std::string> existing(grid.size());
+  if (shared_ && !request.idempotency_key().empty()) {
+    for (std::size_t p = 0; p < grid.size(); ++p) {
+      const std::string key = request.idempotency_key() + "/" + std::to_string(p);
+      if (std::optional<StoredJob> same = shared_->find_by_key(key)) {
+        if (Status st = same_scenario_for_key(key, same->job, plan.checked[p].hash); !st.ok()) return st;
+        existing[p] = same->job.job_id();
+      }
+    }
+  }
   v1::Sweep s;
   {
     std::int64_t n;
@@ -104,10 +121,12 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       if (!m.shared_) m.enforce_retention();  // a shared store's runs once a minute
     }
   } pending{*this, s.sweep_id()};
-  // A refused sweep's points that this call queued are cancelled (one
-  // server's queue): nothing the client was told was refused runs.
+  // A refused sweep's points that this call queued are cancelled (on one
+  // server's queue and on a shared one): nothing the client was told was
+  // refused runs.
   std::vector<std::string> queued_here;
   auto refuse = [&](Status st) {
+    if (shared_) persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // their inserts first
     for (const std::string& id : queued_here) {
       v1::Job ignored;
       cancel(id, ignored);
@@ -120,11 +139,15 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     const std::string key = request.idempotency_key().empty()
                                 ? std::string()
                                 : request.idempotency_key() + "/" + std::to_string(p);
-    const std::size_t before = reservation.left;
-    Status st = enqueue(std::move(scenarios[p]), key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p],
-                        shared_ ? nullptr : &reservation.left);
-    if (!st.ok()) return refuse(st);  // the sweep is not recorded
-    if (reservation.left < before) queued_here.push_back(job.job_id());
+    if (!existing[p].empty()) {
+      job.set_job_id(existing[p]);
+    } else {
+      const std::size_t before = reservation.left;
+      Status st = enqueue(std::move(scenarios[p]), key, /*wait=*/false, s.sweep_id(), job, &plan.checked[p],
+                          shared_ ? nullptr : &reservation.left);
+      if (!st.ok()) return refuse(st);  // the sweep is not recorded
+      if (shared_ || reservation.left < before) queued_here.push_back(job.job_id());
+    }
     v1::SweepRow* row = s.add_rows();
     for (const std::string& l : grid[p].labels) row->add_values(l);
     row->set_job_id(job.job_id());
@@ -136,7 +159,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     // is that replica's job; any other failure fails the sweep.
     persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // the points' inserts, committed or not
     std::optional<std::vector<v1::Job>> stored = shared_->sweep_jobs(s.sweep_id());
-    if (!stored) return Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error());
+    if (!stored) return refuse(Status::error(Code::unavailable, "the job store cannot be read: " + store_.last_error()));
     std::set<std::string> present;
     for (const v1::Job& j : *stored) present.insert(j.job_id());
     for (int p = 0; p < s.rows_size(); ++p) {
@@ -146,10 +169,10 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       const std::string key = request.idempotency_key() + "/" + std::to_string(p);
       if (!request.idempotency_key().empty()) same = shared_->find_by_key(key);
       if (!same)
-        return Status::error(Code::internal, "the job store could not be written (point " + std::to_string(p) +
-                                                 "): " + store_.last_error());
+        return refuse(Status::error(Code::internal, "the job store could not be written (point " +
+                                                        std::to_string(p) + "): " + store_.last_error()));
       if (Status st = same_scenario_for_key(key, same->job, plan.checked[static_cast<std::size_t>(p)].hash); !st.ok())
-        return st;
+        return refuse(st);
       row.set_job_id(same->job.job_id());
     }
   }

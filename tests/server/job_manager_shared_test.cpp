@@ -126,6 +126,43 @@ TEST(JobManagerReplicas, AReplicaDestroyedWithoutADrainGivesItsJobsBack) {
   b.drain(1000ms);
 }
 
+// Review: on a shared store a sweep refused for a taken point key had its
+// earlier points queued already, and they ran. The keys are checked in the
+// database before any point is inserted; retried, the sweep is its jobs.
+TEST(JobManagerReplicas, ASweepWhosePointKeyIsTakenQueuesNothing) {
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  JobManagerOptions o = options(1);
+  JobManager a(*stores.a, o), b(*stores.b, o);
+  a.start();
+  b.start();
+  v1::Job other;
+  ASSERT_TRUE(b.submit(paper_proto(core::Preset::proposed), "kk/2", other).ok());
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* kappa = req.add_axes();
+  kappa->set_path("controller.kappa");
+  for (int i = 0; i < 4; ++i) kappa->add_values(std::to_string(1000 * (i + 1)));
+  req.set_idempotency_key("kk");
+  v1::Sweep sweep;
+  const Status st = a.submit_sweep(req, sweep);
+  EXPECT_EQ(st.code, Code::failed_precondition);
+  EXPECT_NE(st.message.find("idempotency key 'kk/2' was used for job " + other.job_id()), std::string::npos)
+      << st.message;
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(a.list(v1::JOB_STATE_UNSPECIFIED, 1000, "", all).ok());
+  ASSERT_EQ(all.jobs_size(), 1) << "only the other job";
+  EXPECT_EQ(all.jobs(0).job_id(), other.job_id());
+  req.set_idempotency_key("k2");
+  ASSERT_TRUE(a.submit_sweep(req, sweep).ok());
+  v1::Sweep again;
+  ASSERT_TRUE(b.submit_sweep(req, again).ok()) << "retried at the other replica";
+  ASSERT_EQ(again.rows_size(), 4);
+  for (int p = 0; p < 4; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
+  a.drain(1000ms);
+  b.drain(1000ms);
+}
+
 // --queue-capacity bounds the database's queue: every replica's queued
 // jobs count, for single jobs and for sweeps, and queued() says how many
 // there are at every replica.
