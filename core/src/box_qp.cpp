@@ -118,7 +118,11 @@ BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b
     } else {
       p = d;
     }
-    if (at_minimum || p.lpNorm<Eigen::Infinity>() <= 1e-13 * scale) {
+    // m independent working rows leave no direction: p is round-off, and a
+    // step along it would block on more rows than there are variables, which
+    // the working set then leaves out (review: an infeasible z reported
+    // converged).
+    if (at_minimum || w >= m || p.lpNorm<Eigen::Infinity>() <= 1e-13 * scale) {
       at_minimum = false;
       int worst = -1;
       double most = -1e-12 * scale;

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 
 #include "impactsim/core/term_kernels.hpp"
@@ -8,7 +9,10 @@ namespace impactsim::core {
 // space toward the impulse floor's pose, the pose of least impulse at the
 // planned contact (impulse_floor.hpp). Each joint's difference is taken the
 // short way round (in (−π, π]): a revolute joint is the same a turn away;
-// but for a joint with angle limits, whose floor angle is within them.
+// for a joint with angle limits, toward the floor angle's representative
+// (a whole number of turns from it) within the limits that is nearest the
+// joint (review: limits wider than a turn sent a joint the long way round,
+// the qp preset's impulse 15.4 → 27.5 N·s with [−400°, 400°] never reached).
 // Zero without a floor or with kf = 0; the damping term damps it.
 template <int N>
 bool floor_term(const TermInputsT<N>& in, ControlOutputT<N>& /*out*/, typename ArmSizes<N>::Vec& acc) {
@@ -23,11 +27,18 @@ bool floor_term(const TermInputsT<N>& in, ControlOutputT<N>& /*out*/, typename A
   for (int i = 0; i < n; ++i) {
     const double theta = in.data.abs_angle[i] - previous;
     previous = in.data.abs_angle[i];
-    // The short way round, but for a joint with limits: both poses lie
-    // within them, and the way round may leave them.
+    // The short way round, but for a joint with limits: the way between two
+    // angles within them stays within them, the way round may not.
     const Link& l = in.model.links[static_cast<std::size_t>(i)];
-    difference[i] = std::isfinite(l.angle_min) ? (*in.floor_pose)[i] - theta
-                                               : std::remainder((*in.floor_pose)[i] - theta, kTurn);
+    const double target = (*in.floor_pose)[i];
+    if (std::isfinite(l.angle_min)) {
+      // Turns k with target + k·2π in [angle_min, angle_max], the one nearest θ.
+      const double lo = std::ceil((l.angle_min - target) / kTurn), hi = std::floor((l.angle_max - target) / kTurn);
+      const double k = lo <= hi ? std::clamp(std::round((theta - target) / kTurn), lo, hi) : 0.0;
+      difference[i] = (k == 0.0 ? target : target + k * kTurn) - theta;
+    } else {
+      difference[i] = std::remainder(target - theta, kTurn);
+    }
   }
   ordered_product(in.projector, difference, acc);
   acc *= in.config.floor_gain;

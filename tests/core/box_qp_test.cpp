@@ -135,5 +135,40 @@ TEST(PolytopeProjection, ABoxIsClampingAndAPolytopeMeetsItsKktConditions) {
   }
 }
 
+// Review: with pairs of opposite rows (slabs, some of zero width) the
+// working set grew past the m variables: the rows past m were then left out
+// of the step, and an infeasible z was reported converged (2 of these 6000
+// problems, one 16.2 over a row). Whatever it reports converged is feasible.
+TEST(PolytopeProjection, WhatItReportsConvergedIsFeasibleAlsoOnSlabs) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> g(0.0, 1.0);
+  int converged = 0;
+  for (int t = 0; t < 6000; ++t) {
+    const int m = 1 + t % 6, k = 2 * m + (t % 3) * 2;
+    ConstraintMat A(k, m);
+    ConstraintVec b(k);
+    JointVec z(m), z0(m);
+    for (int j = 0; j < m; ++j) {
+      z[j] = g(rng);
+      z0[j] = 5 * g(rng);
+    }
+    for (int i = 0; i < k; ++i) {
+      for (int j = 0; j < m; ++j) A(i, j) = g(rng);
+      if (t % 7 == 0 && i % 2 == 1) A.row(i) = -A.row(i - 1);  // a slab
+      b[i] = A.row(i).dot(z) + std::abs(g(rng));               // z feasible
+      if (t % 14 == 0 && i % 2 == 1) {                         // of zero width, through z
+        b[i - 1] = A.row(i - 1).dot(z);
+        b[i] = -b[i - 1];
+      }
+    }
+    const BoxQpResult res = project_onto_polytope(A, b, z0, z);
+    if (!res.converged) continue;
+    ++converged;
+    for (int i = 0; i < k; ++i)
+      ASSERT_LE(A.row(i).dot(z) - b[i], 1e-9 * (1.0 + std::abs(b[i]))) << "problem " << t << ", row " << i;
+  }
+  EXPECT_EQ(converged, 6000);
+}
+
 }  // namespace
 }  // namespace impactsim::core
