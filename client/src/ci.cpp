@@ -114,6 +114,16 @@ bool load_reference(const std::string& path, const v1::Scenario& run, v1::Result
         << " (only the controller may differ)\n";
     return false;
   }
+  // As no verdict reads a FAILED or cancelled run's numbers as a whole run's
+  // (report.hpp), no reference is one (review: a FAILED reference's 4e302 N·m
+  // passed every 'peak_torque <= ref.peak_torque').
+  const v1::EndReason end = reference.summary().end_reason();
+  if (end == v1::END_REASON_FAILED || end == v1::END_REASON_CANCELLED) {
+    err << "error: reference " << path << " is a run that ended "
+        << schema::enum_short_name(*v1::EndReason_descriptor()->FindValueByNumber(end))
+        << ": its numbers are not a whole run's\n";
+    return false;
+  }
   return true;
 }
 

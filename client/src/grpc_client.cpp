@@ -97,8 +97,13 @@ int report(const grpc::Status& st, const Connection& c, std::ostream& err, bool 
       err << "error: " << st.error_message() << "\n";
       return kExitInvalidInput;
     case grpc::StatusCode::NOT_FOUND:
+    case grpc::StatusCode::FAILED_PRECONDITION:  // a key used for another scenario, a result not there yet
+    case grpc::StatusCode::PERMISSION_DENIED:
       err << "error: " << st.error_message() << "\n";
       return kExitInvalidInput;
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:  // the queue is full: the server cannot take it now
+      err << "error: " << st.error_message() << "\n";
+      return kExitUnreachable;
     default:
       err << "error: " << st.error_message() << " (" << static_cast<int>(st.error_code()) << ")\n";
       return kExitJobFailed;

@@ -304,7 +304,8 @@ int main(int argc, char** argv) {
     return false;
   };
   const bool remote = (*compare && !cmp_local) || (*sweep && !swp_local) || *submit || *status || *wait ||
-                      *result || *cancel || *list || *health || (*ci && !co.local) || *run;
+                      *result || *cancel || *list || *health || (*ci && !co.local) || *run ||
+                      (*watch && !wo.job_id.empty());  // watch JOB looks the job up on the server first
   if (remote && !tls_usable(err)) return kExitInvalidInput;
   if (*simulate) {
     sim.include_samples = !no_samples;

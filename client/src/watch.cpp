@@ -31,8 +31,8 @@ using schema::parse_number_prefix;
 
 namespace {
 
-std::atomic<bool> g_interrupted{false};
-extern "C" void on_interrupt(int) { g_interrupted = true; }
+std::atomic<int> g_interrupted{0};  // the signal that interrupted the watch
+extern "C" void on_interrupt(int sig) { g_interrupted = sig; }
 
 struct JobView {
   std::int64_t states = 0;  // received
@@ -239,6 +239,15 @@ int run_watch(const WatchOptions& o, std::ostream& out, std::ostream& err) {
       if (report_end(it->second.first)) return failed > 0 ? kExitJobFailed : kExitOk;
       it = ending.erase(it);
     }
+  }
+  // Interrupted before the end it waits for (a job, or --jobs of them): not
+  // a success (review: `watch $id && next` went on after a Ctrl-C). Without
+  // one (--all alone), an interrupt is how a watch ends.
+  if (!o.job_id.empty() || o.jobs > 0) {
+    if (tty) err << "\n";
+    err << "impactctl watch: interrupted (signal " << g_interrupted.load() << ") before "
+        << (o.job_id.empty() ? std::to_string(o.jobs) + " job(s) ended" : "job " + o.job_id + " ended") << "\n";
+    return 128 + g_interrupted.load();
   }
   return failed > 0 ? kExitJobFailed : kExitOk;
 }

@@ -1,11 +1,13 @@
 // impactctl's gRPC client: its channels (one per server and TLS files, shared by a process's Clients), retries (and the draining trailer that stops them), and what a failed call means for the exit code.
 #include "grpc_client.hpp"
+#include "exit_codes.hpp"
 
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "impactsim/v1/service.grpc.pb.h"
@@ -17,6 +19,7 @@
 namespace {
 
 using namespace impactsim::testing::process_tests;
+using namespace impactsim::client;
 
 
 // A stand-in server that refuses every GetJob and SubmitScenario with
@@ -129,6 +132,28 @@ TEST(SharedChannel, AKeptChannelReachesItsServerAgainAfterARestartOnTheSamePort)
   EXPECT_EQ(list_jobs().second, replaced);
   EXPECT_EQ(again.stop(SIGTERM), 0) << again.log();
   std::filesystem::remove_all(dir);
+}
+
+// Review: a key reused with another scenario (FAILED_PRECONDITION) exited 1,
+// "the job failed", where nothing ran; a full queue too. Each status's exit
+// code, as docs/cli.md's table has them.
+TEST(RemoteReport, EveryStatusHasTheExitCodeOfItsKind) {
+  Connection c;
+  const struct {
+    grpc::StatusCode code;
+    int exit;
+  } cases[] = {
+      {grpc::StatusCode::INVALID_ARGUMENT, kExitInvalidInput}, {grpc::StatusCode::NOT_FOUND, kExitInvalidInput},
+      {grpc::StatusCode::FAILED_PRECONDITION, kExitInvalidInput}, {grpc::StatusCode::UNAUTHENTICATED, kExitInvalidInput},
+      {grpc::StatusCode::PERMISSION_DENIED, kExitInvalidInput}, {grpc::StatusCode::UNAVAILABLE, kExitUnreachable},
+      {grpc::StatusCode::DEADLINE_EXCEEDED, kExitUnreachable}, {grpc::StatusCode::RESOURCE_EXHAUSTED, kExitUnreachable},
+      {grpc::StatusCode::INTERNAL, kExitJobFailed},         {grpc::StatusCode::DATA_LOSS, kExitJobFailed},
+  };
+  for (const auto& k : cases) {
+    std::ostringstream err;
+    EXPECT_EQ(report(grpc::Status(k.code, "why"), c, err), k.exit) << static_cast<int>(k.code);
+    EXPECT_NE(err.str().find("error: "), std::string::npos);
+  }
 }
 
 TEST(RemoteDraining, TheDrainingTrailerStopsTheRetriesWhateverTheMessage) {

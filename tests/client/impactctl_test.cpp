@@ -1,6 +1,8 @@
 // impactctl as a process: argument parsing, exit codes, stdin.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include "support/process.hpp"
 
 namespace {
@@ -91,6 +93,23 @@ TEST(Impactctl, ADocumentPastItsBoundOrEmptyOrADirectoryExitsTwo) {
   r = run_command(kCtl + " simulate /dev/null");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("/dev/null is empty"), std::string::npos) << r.err;
+}
+
+// Review: a FAILED reference's numbers (a peak torque of 4e302 N·m) passed
+// every 'peak_torque <= ref.peak_torque'; no verdict reads a FAILED run as a
+// whole run, and no reference is one.
+TEST(Impactctl, AFailedRunIsNoReference) {
+  const std::string file = kExamples + "/paper-baseline.yaml";
+  const std::string dir = ::testing::TempDir();
+  const std::string ref = dir + "/impactctl-failed-ref.json";
+  const auto failed = run_command(kCtl + " simulate " + file +
+                                  " --set controller.kappa=1e308 --set controller.preset=proposed --json --no-samples > " + ref);
+  ASSERT_EQ(failed.exit_code, 1) << failed.err;
+  const auto r = run_command(kCtl + " simulate " + file + " --reference " + ref +
+                             " --expect 'peak_torque[0] <= ref.peak_torque[0]'");
+  EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("is a run that ended failed: its numbers are not a whole run's"), std::string::npos) << r.err;
+  std::remove(ref.c_str());
 }
 
 TEST(Impactctl, SimulatesEveryExample) {

@@ -218,6 +218,34 @@ TEST(RemoteWatch, FinishedJobsOfBeforeTheWatchAreNotCounted) {
   std::filesystem::remove_all(dir);
 }
 
+// Review: a watch interrupted before its job ended exited 0, so that
+// `watch $id && next` went on after a Ctrl-C. It says so and exits 128 + the
+// signal; a bad TLS set is a usage error for watch too, as for every other
+// command that reaches a server.
+TEST(RemoteWatch, AWatchInterruptedBeforeItsJobEndsIsNotASuccess) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  const int domain = impactsim::testing::reserve_dds_domain();
+  {
+    ServerProcess server(kServer, dir, {"--dds-domain", std::to_string(domain)});
+    ASSERT_TRUE(server.started()) << server.log();
+    const std::string s = kCtl + " --server " + server.address() + " ";
+    // Paced: ~12 s of wall time for the paper's 1.18 s.
+    const std::string id = first_line(
+        run_command(s + "submit " + kExamples + "/paper-baseline.yaml --set stream.realtime_factor=0.1").out);
+    ASSERT_FALSE(id.empty());
+    const auto r = run_command("timeout --preserve-status -s INT 2 " + s + "watch " + id +
+                               " --quiet --timeout 60 --dds-domain " + std::to_string(domain));
+    EXPECT_EQ(r.exit_code, 128 + 2) << r.out << r.err;
+    EXPECT_NE(r.err.find("interrupted (signal 2) before job " + id + " ended"), std::string::npos) << r.err;
+    const auto tls = run_command(kCtl + " --server " + server.address() + " --tls-cert " + dir +
+                                 "/none.pem watch " + id + " --timeout 3");
+    EXPECT_EQ(tls.exit_code, 2) << tls.err;
+    EXPECT_NE(tls.err.find("--tls-cert"), std::string::npos) << tls.err;
+    run_command(s + "cancel " + id);
+  }
+  std::filesystem::remove_all(dir);
+}
+
 // Issue 15, bug 1 through the server.
 TEST_F(Remote, AFailedJobWithExpectationsExitsOne) {
   const auto r = ctl("run " + kExamples + "/paper-baseline.yaml --quiet --set 'initial.theta_deg=[0,0,0]' "
