@@ -149,6 +149,16 @@ bool open_output(const std::string& path, std::ofstream& file, std::ostream& err
   return true;
 }
 
+bool close_output(const std::string& path, std::ofstream& file, std::ostream& err) {
+  file.flush();
+  const bool ok = !file.fail();
+  const int why = errno;
+  file.close();
+  if (ok && !file.fail()) return true;
+  err << "error: cannot write " << path << ": " << std::strerror(why ? why : EIO) << "\n";
+  return false;
+}
+
 namespace {
 
 bool write_junit_file(const std::string& path, const std::string& suite, const std::vector<CaseReport>& cases,
@@ -160,7 +170,7 @@ bool write_junit_file(const std::string& path, const std::string& suite, const s
     return false;
   }
   write_junit(suite, cases, junit);
-  return true;
+  return close_output(path, junit, err);
 }
 
 }  // namespace

@@ -59,6 +59,9 @@ int finish_expectations(const std::vector<Expectation>& expectations, const std:
 bool make_parent_dirs(const std::string& file, std::ostream& err);
 // make_parent_dirs, then opens `path` for writing; false with the reason on `err`.
 bool open_output(const std::string& path, std::ofstream& file, std::ostream& err);
+// Flushes and closes what open_output opened; false, saying so, if any write
+// failed (a full disk): no truncated file is reported as written.
+bool close_output(const std::string& path, std::ofstream& file, std::ostream& err);
 
 struct CiOptions {
   std::string file;

@@ -52,6 +52,7 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
     std::ofstream csv;
     if (!open_output(o.csv_path, csv, err)) return kExitInvalidInput;
     write_samples_csv(message, csv, &scenario.arm);
+    if (!close_output(o.csv_path, csv, err)) return kExitInvalidInput;
   }
   if (o.json) {
     if (!o.include_samples) message.clear_samples();
@@ -142,6 +143,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     std::ofstream csv;
     if (!open_output(o.csv_path, csv, err)) return kExitInvalidInput;
     write_csv(label_names, rows, csv);
+    if (!close_output(o.csv_path, csv, err)) return kExitInvalidInput;
   }
   if (o.json) {
     out << "[";
@@ -165,6 +167,10 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
   } else {
     print_table(label_names, rows, out);
   }
+  // A figure that cannot be drawn (gnuplot missing) still leaves the
+  // expectations checked and the JUnit report written (review: it returned
+  // before them); its exit code, 2, wins as usual.
+  int plot_code = kExitOk;
   if (!o.plot_dir.empty()) {
     // compare: FILE-compare; sweep: FILE-sweep-AXIS, so that sweeps of one file over
     // different axes do not overwrite each other's figures.
@@ -173,8 +179,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
                              (compare         ? "-compare"
                               : o.random > 0 ? "-trials"
                                              : "-sweep-" + (label_names.empty() ? "" : label_names[0]));
-    if (const int code = write_batch_plots(o.plot_dir, stem, o.plot_style, label_names, rows, err); code != kExitOk)
-      return code;
+    plot_code = write_batch_plots(o.plot_dir, stem, o.plot_style, label_names, rows, err);
   }
   bool any_invalid = false, any_failed = false;
   std::vector<NamedRun> runs;
@@ -185,7 +190,7 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     for (const std::string& l : r.labels) name += (name.empty() ? "" : " ") + l;
     runs.push_back({name, r.valid, r.error, r.summary, 0});
   }
-  const int code = any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
+  const int code = plot_code != kExitOk ? plot_code : any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
   return finish_expectations(expectations, runs, VerdictOptions{"impactctl", o.junit_path, o.strict, nullptr},
                              code, err);
 }

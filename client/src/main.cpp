@@ -307,6 +307,7 @@ int main(int argc, char** argv) {
                       *result || *cancel || *list || *health || (*ci && !co.local) || *run ||
                       (*watch && !wo.job_id.empty());  // watch JOB looks the job up on the server first
   if (remote && !tls_usable(err)) return kExitInvalidInput;
+  const int code = [&]() -> int {
   if (*simulate) {
     sim.include_samples = !no_samples;
     return run_simulate(sim, out, err);
@@ -382,4 +383,13 @@ int main(int argc, char** argv) {
     });
   }
   return kExitInvalidInput;
+  }();
+  // What went to standard output, all of it (review: `--json > /dev/full`
+  // exited 0 with nothing written).
+  std::cout.flush();
+  if (std::cout.fail()) {
+    std::cerr << "error: cannot write standard output (a full disk, or a closed file)\n";
+    return code == kExitOk || code == kExitExpectationFailed ? int(kExitInvalidInput) : code;
+  }
+  return code;
 }

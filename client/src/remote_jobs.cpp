@@ -253,6 +253,7 @@ int print_result(const v1::Result& result, const v1::Scenario* scenario, const R
     } else {
       write_samples_csv(result, csv);
     }
+    if (!close_output(o.csv_path, csv, err)) return kExitInvalidInput;
   }
   if (o.json) {
     if (o.include_samples) {

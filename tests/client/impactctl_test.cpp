@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 
 #include "support/process.hpp"
 
@@ -110,6 +112,41 @@ TEST(Impactctl, AFailedRunIsNoReference) {
   EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
   EXPECT_NE(r.err.find("is a run that ended failed: its numbers are not a whole run's"), std::string::npos) << r.err;
   std::remove(ref.c_str());
+}
+
+// Review: a write that failed (a full disk) exited 0, the file truncated or
+// empty. Each output, to /dev/full, is exit 2 naming it.
+TEST(Impactctl, AnOutputThatCannotBeWrittenExitsTwo) {
+  const std::string file = kExamples + "/paper-baseline.yaml";
+  const struct {
+    std::string args, words;
+  } cases[] = {
+      {"simulate " + file + " --csv /dev/full", "cannot write /dev/full"},
+      {"simulate " + file + " --junit /dev/full --expect 'impulse < 137'", "cannot write /dev/full"},
+      {"compare --local " + file + " --variants baseline --csv /dev/full", "cannot write /dev/full"},
+      {"simulate " + file + " --json > /dev/full", "cannot write standard output"},
+  };
+  for (const auto& c : cases) {
+    const auto r = run_command(kCtl + " " + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.words), std::string::npos) << c.args << "\n" << r.err;
+  }
+}
+
+// Review: with --plot failing (gnuplot missing) the sweep returned before
+// its expectations: no JUnit report, no failed expectation said.
+TEST(Impactctl, AFigureThatCannotBeDrawnStillLeavesTheJunitReport) {
+  const std::string dir = ::testing::TempDir() + "/impactctl-plot-junit";
+  const auto r = run_command("rm -rf " + dir + " && " + kCtl + " sweep --local " + kExamples +
+                             "/paper-proposed.yaml --axis controller.kappa=1,2 --plot " + dir + "/figs --gnuplot " +
+                             dir + "/no-gnuplot --junit " + dir + "/j.xml --expect 'impulse < 1'");
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("expectation failed"), std::string::npos) << r.err;
+  std::ifstream junit(dir + "/j.xml");
+  ASSERT_TRUE(junit) << "no JUnit report:\n" << r.err;
+  const std::string xml((std::istreambuf_iterator<char>(junit)), std::istreambuf_iterator<char>());
+  EXPECT_NE(xml.find("<failure"), std::string::npos) << xml;
+  run_command("rm -rf " + dir);
 }
 
 TEST(Impactctl, SimulatesEveryExample) {
