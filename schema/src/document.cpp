@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <charconv>
 
 #include <cctype>
@@ -146,11 +147,18 @@ class Parser {
       return;
     }
     const pb::Descriptor* d = msg.GetDescriptor();
+    std::vector<std::string> seen;  // a mapping's keys: a field once (review: a second
+                                    // `simulation:` replaced the first without a word)
     for (const auto& kv : node) {
       if (!spend(path)) return;
       const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : "?";
       const pb::FieldDescriptor* f = d->FindFieldByName(key);
       const std::string field_path = join_path(path, key);
+      if (std::find(seen.begin(), seen.end(), key) != seen.end()) {
+        fail(field_path, "is given twice (a field once per mapping)");
+        continue;
+      }
+      seen.push_back(key);
       if (f == nullptr) {
         std::string known;
         for (int i = 0; i < d->field_count(); ++i)

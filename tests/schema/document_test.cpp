@@ -100,6 +100,20 @@ TEST(Document, UnknownFieldsAreErrorsNamingThePathAndTheKnownFields) {
   EXPECT_EQ(issues.size(), 2u);
 }
 
+// Review: a key given twice was read twice, the second replacing the first
+// (a second `simulation:` block halved the run without a word) or, for a
+// list, adding to it.
+TEST(Document, AKeyGivenTwiceInAMappingIsAnError) {
+  v1::Scenario s;
+  auto issues = parse_document("simulation: {dt: 0.001}\nwalls: []\nsimulation: {dt: 0.002}\n", s);
+  EXPECT_TRUE(has(issues, "simulation", "is given twice")) << dump(issues);
+  EXPECT_EQ(issues.size(), 1u) << dump(issues);
+  issues = parse_document("{\"simulation\": {\"dt\": 0.001, \"dt\": 0.002}}", s);
+  EXPECT_TRUE(has(issues, "simulation.dt", "is given twice")) << dump(issues);
+  // The same key in two mappings is two fields.
+  EXPECT_TRUE(parse_document("simulation: {dt: 0.001}\ncontroller: {kappa: 1}\n", s).empty());
+}
+
 TEST(Document, TypeErrorsNameTheFieldAndTheValue) {
   v1::Scenario s;
   const auto issues = parse_document(R"(
