@@ -273,6 +273,11 @@ class JobManager {
   mutable std::unordered_map<std::string, Watched> watched_;
   // Results of jobs read from a shared store, while some reader holds them.
   mutable std::unordered_map<std::string, std::weak_ptr<const v1::Result>> shared_results_;
+  // The janitor's (its thread only): since when this replica's lease rounds
+  // have reached the database without a failure. Other replicas' expired
+  // leases are taken back only after a whole lease of that: after an outage
+  // of the database every replica first renews its own.
+  std::chrono::steady_clock::time_point renewing_since_ = std::chrono::steady_clock::now();
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);
   std::function<void(const std::string&)> change_hook_;  // mu_
   std::int64_t next_seq_ = 1;

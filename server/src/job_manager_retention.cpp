@@ -23,12 +23,26 @@ std::size_t JobManager::retained_bytes() const {
 
 std::size_t JobManager::enforce_retention() {
   if (shared_) {
-    // In the database, for every replica's jobs, one replica at a time.
-    const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes);
-    if (n < 0) log().warn("retention: the store could not be cleaned: " + store_.last_error());
-    if (n > 0 && log().enabled(LogLevel::debug))
-      log().debug("retention: " + std::to_string(n) + " finished job(s) evicted");
-    return n > 0 ? static_cast<std::size_t>(n) : 0;
+    // In the database, for every replica's jobs, one replica at a time, in
+    // batches with a lease round between them (on the janitor's thread: the
+    // only caller on a shared store). Review: 300,000 jobs evicted in one
+    // transaction held the connection for 16 s, past the leases, and this
+    // replica's running job was re-run elsewhere.
+    std::size_t total = 0;
+    while (true) {
+      const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes);
+      if (n < 0) log().warn("retention: the store could not be cleaned: " + store_.last_error());
+      if (n > 0) total += static_cast<std::size_t>(n);
+      if (n < SharedQueue::kEvictBatch || draining_) break;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (stopping_) break;
+      }
+      shared_tick();
+    }
+    if (total > 0 && log().enabled(LogLevel::debug))
+      log().debug("retention: " + std::to_string(total) + " finished job(s) evicted");
+    return total;
   }
   std::vector<std::string> evicted;
   std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said

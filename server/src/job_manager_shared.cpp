@@ -255,9 +255,16 @@ void JobManager::shared_tick() {
     w->guard = {rec->claim, /*may_miss=*/true};
     writer_.queue(w);
   }
+  // Review: after a database outage longer than the leases, the first
+  // replica back took every other replica's jobs for lost and re-ran them,
+  // though their replicas were alive and renewed a moment later.
+  const auto now = std::chrono::steady_clock::now();
+  if (!held) renewing_since_ = now;
+  if (now - renewing_since_ < std::chrono::duration<double>(options_.lease_seconds)) return;
   if (const int n = shared_->requeue_expired(); n > 0)
-    log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases went back to the queue "
-               "(or ended CANCELLED, where a cancel had been asked for)");
+    log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases (for longer than "
+               "--lease-seconds while this one reached the database) went back to the queue (or ended "
+               "CANCELLED, where a cancel had been asked for)");
 }
 
 bool JobManager::wait_for_shared_change(std::unique_lock<std::mutex>& lock, const std::string& job_id,

@@ -259,8 +259,8 @@ std::string text_array(const std::vector<std::string>& ids) {
 }
 }  // namespace
 
-int PgStore::evict(double retain_seconds, std::size_t retain_bytes) {
-  if (retain_seconds <= 0 && retain_bytes == 0) return 0;
+int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs) {
+  if ((retain_seconds <= 0 && retain_bytes == 0) || max_jobs <= 0) return 0;
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return -1;
   auto run = [&](const char* sql, const std::vector<Param>& params) {
@@ -287,8 +287,8 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes) {
             "sum(COALESCE(octet_length(r.result), 0)) OVER (ORDER BY j.finished DESC, j.seq DESC) AS upto "
             "FROM jobs j LEFT JOIN results r USING (job_id) WHERE j.finished IS NOT NULL) t "
             "WHERE ($1::float8 > 0 AND finished < now() - make_interval(secs => $1::float8)) "
-            "OR ($2::bigint > 0 AND upto > $2::bigint)",
-            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes))});
+            "OR ($2::bigint > 0 AND upto > $2::bigint) ORDER BY finished LIMIT $3::bigint",
+            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes)), integer(max_jobs)});
   if (!old.ok()) {
     set_error(old.error());
     return fail();

@@ -72,7 +72,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) override;
   std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) override;
   Cancel cancel(const std::string& job_id, v1::Job& job) override;
-  int evict(double retain_seconds, std::size_t retain_bytes) override;
+  int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch) override;
   void on_change(std::function<void(const std::vector<Change>&)> wake) override;
 
  protected:

@@ -78,8 +78,12 @@ class SharedQueue {
   // longer ago than `retain_seconds` (0: no age limit) or, oldest first,
   // while all finished jobs' results take more than `retain_bytes` (0: no
   // limit); a sweep's rows keep what their deleted jobs said. One replica
-  // at a time (the others skip the round). How many went; -1 on a store error.
-  virtual int evict(double retain_seconds, std::size_t retain_bytes) = 0;
+  // at a time (the others skip the round). At most `max_jobs`, the oldest,
+  // in one transaction (so that a large backlog never holds the connection
+  // for long: the caller renews its leases between batches). How many
+  // went; -1 on a store error.
+  virtual int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch) = 0;
+  static constexpr int kEvictBatch = 1000;
 
   enum class Cancel { not_found, cancelled, requested, finished, failed };
   // A queued job is cancelled at once (`job` is what it became); a running

@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "job_manager.hpp"
@@ -161,6 +162,39 @@ TEST(JobManagerReplicas, ASweepWhosePointKeyIsTakenQueuesNothing) {
   for (int p = 0; p < 4; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
   a.drain(1000ms);
   b.drain(1000ms);
+}
+
+// Review: after a database outage longer than the leases, the first replica
+// back took every other replica's expired leases for lost and re-ran their
+// jobs, though those replicas were alive and renewed a moment later. A
+// replica takes expired leases back only once its own lease rounds have
+// reached the database for a whole lease; its start counts as a failure.
+// Here a job whose lease lapsed is not taken back within b's first three
+// rounds (its lease is 30 s); before, b re-ran it (a paper run: done at once).
+TEST(JobManagerReplicas, ExpiredLeasesAreTakenBackOnlyAfterALeaseOfRenewals) {
+  TwoStores stores;
+  ASSERT_TRUE(stores.open());
+  SharedQueue* dead = stores.a->queue();
+  dead->set_replica("dead-replica");
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  {
+    JobStore::Transaction tx(*stores.a);
+    v1::Job j;
+    j.set_job_id("dead-1");
+    j.set_state(v1::JOB_STATE_QUEUED);
+    ASSERT_TRUE(tx.put_job(dead->next_job_seq(), j, &sc));
+    ASSERT_TRUE(tx.commit());
+  }
+  ASSERT_TRUE(dead->claim(true, 0.001)) << "its lease lapses at once";
+  JobManagerOptions o = options(1);
+  o.lease_seconds = 30;
+  JobManager b(*stores.b, o);
+  b.start();
+  std::this_thread::sleep_for(3s);  // b's lease rounds: every min(1 s, lease / 3)
+  v1::Job seen;
+  ASSERT_TRUE(b.get("dead-1", seen).ok());
+  EXPECT_EQ(seen.state(), v1::JOB_STATE_RUNNING) << "taken back (and run) before b had renewed for a lease";
+  b.drain(0ms);
 }
 
 // --queue-capacity bounds the database's queue: every replica's queued

@@ -396,8 +396,13 @@ TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   EXPECT_EQ(a->queue()->evict(0, 0), 0) << "no limits, nothing goes";
+  // A batch at a time, the oldest first (review: an unbounded eviction held
+  // the connection past the leases).
+  EXPECT_EQ(a->queue()->evict(0, 2 * each + each / 2, 1), 1);
+  EXPECT_FALSE(a->queue()->get_job("r-1"));
+  EXPECT_TRUE(a->queue()->get_job("r-2"));
   // Room for two results: the two oldest go.
-  EXPECT_EQ(a->queue()->evict(0, 2 * each + each / 2), 2);
+  EXPECT_EQ(a->queue()->evict(0, 2 * each + each / 2), 1);
   EXPECT_FALSE(a->queue()->get_job("r-1"));
   EXPECT_FALSE(a->queue()->get_job("r-2"));
   EXPECT_TRUE(a->queue()->get_job("r-3"));
