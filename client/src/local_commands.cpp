@@ -45,8 +45,10 @@ int run_simulate(const SimulateOptions& o, std::ostream& out, std::ostream& err)
   const core::Result result = core::simulate(scenario);
   v1::Result message;
   schema::to_proto(result, scenario.name, message, o.include_samples || !o.csv_path.empty());
-  // Under the preset the file named, as a server keeps it.
-  *message.mutable_scenario() = schema::to_proto(scenario, schema::to_core(proto.controller().preset()));
+  // As loaded, the overrides applied: as a server keeps it (review: with
+  // every default written out, a field derived from another, a link's com
+  // from its length, no longer followed a later --set of it).
+  *message.mutable_scenario() = proto;
 
   if (!o.csv_path.empty()) {
     std::ofstream csv;

@@ -389,8 +389,10 @@ int local_run_result(const v1::Scenario& proto, v1::Result& result, std::ostream
     return kExitInvalidInput;
   }
   schema::to_proto(core::simulate(scenario), scenario.name, result, true);
-  // Under the preset the file named, as a server keeps it.
-  *result.mutable_scenario() = schema::to_proto(scenario, schema::to_core(proto.controller().preset()));
+  // As loaded, the overrides applied: as a server keeps it (review: with
+  // every default written out, a field derived from another, a link's com
+  // from its length, no longer followed a later --set of it).
+  *result.mutable_scenario() = proto;
   return kExitOk;
 }
 

@@ -78,6 +78,37 @@ TEST(LocalCommands, SimulateJsonKeepsThePresetTheFileNamed) {
   EXPECT_EQ(schema::to_proto(saved).SerializeAsString(), schema::to_proto(file).SerializeAsString());
 }
 
+// Review: simulate stored the scenario with every default written out (a
+// link's com and inertia included), where a server keeps it as submitted;
+// a later --set of a link's length on the saved scenario then kept the old
+// com. The saved scenario is the file as loaded, its overrides applied, and
+// a field derived from another follows it from there on every path.
+TEST(LocalCommands, SimulateJsonKeepsTheScenarioAsLoaded) {
+  SimulateOptions o;
+  o.file = kExamples + "/paper-baseline.yaml";
+  o.overrides = {"controller.kappa=3"};
+  o.json = true;
+  o.include_samples = false;
+  std::ostringstream out, err;
+  ASSERT_EQ(run_simulate(o, out, err), kExitOk) << err.str();
+  v1::Result r;
+  ASSERT_TRUE(schema::parse_document(out.str(), r).empty());
+  v1::Scenario proto;
+  core::Scenario loaded;
+  ASSERT_TRUE(schema::load_scenario(o.file, proto, loaded, o.overrides).empty());
+  EXPECT_EQ(r.scenario().SerializeAsString(), proto.SerializeAsString());
+  // Saved, then a link lengthened: its com follows (half the new length).
+  const testing::TempDir tmp;
+  const std::string saved = tmp.file("saved.json");
+  std::ofstream(saved) << schema::to_json(r.scenario());
+  v1::Scenario again, fresh;
+  core::Scenario longer, from_file;
+  ASSERT_TRUE(schema::load_scenario(saved, again, longer, {"arm.links[0].length=2"}).empty());
+  ASSERT_TRUE(schema::load_scenario(o.file, fresh, from_file, {"controller.kappa=3", "arm.links[0].length=2"}).empty());
+  EXPECT_EQ(longer.arm.links[0].com, from_file.arm.links[0].com);
+  EXPECT_EQ(longer.arm.links[0].inertia, from_file.arm.links[0].inertia);
+}
+
 // Monte Carlo's invalid trials, listed under the statistics: an error as a
 // server gives it (no newline at its end) does not run into the next one.
 TEST(LocalCommands, EachInvalidTrialsErrorEndsItsLine) {
