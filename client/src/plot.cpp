@@ -398,11 +398,12 @@ int local_run_result(const v1::Scenario& proto, v1::Result& result, std::ostream
 
 namespace {
 
-bool prepare_dir(const std::string& dir, std::ostream& err) {
+// `flag`: the option that named the folder (-o, --plot).
+bool prepare_dir(const std::string& dir, std::ostream& err, const char* flag = "-o") {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) {
-    err << "error: -o " << dir << ": cannot create the directory: " << (ec ? ec.message() : "not a directory") << "\n";
+    err << "error: " << flag << " " << dir << ": cannot create the directory: " << (ec ? ec.message() : "not a directory") << "\n";
     return false;
   }
   return true;
@@ -434,7 +435,7 @@ int draw(const std::string& script, const std::string& stem, const PlotStyle& st
 int write_batch_plots(const std::string& dir, const std::string& stem, const PlotStyle& style,
                       const std::vector<std::string>& label_names,
                       const std::vector<BatchRow>& rows, std::ostream& err) {
-  if (!prepare_dir(dir, err)) return kExitInvalidInput;
+  if (!prepare_dir(dir, err, "--plot")) return kExitInvalidInput;
   std::vector<Figure> figures;
   const std::string path = (fs::path(dir) / sanitize(stem)).string();
   const std::string script = batch_plot_script(label_names, rows, path, style, figures);

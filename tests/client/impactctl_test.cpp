@@ -71,6 +71,8 @@ TEST(Impactctl, OutOfRangeOptionsExitTwoNamingTheRule) {
        "the grid has 10000000000 points, more than 100000"},
       {"sweep --local " + file + " --axis controller.kappa=1 --axis controller.kappa=20000",
        "--axis controller.kappa is given twice"},
+      {"sweep --local " + file + " --axis controller.kappa=1,2 --plot /etc/passwd",
+       "--plot /etc/passwd: cannot create the directory"},
   };
   for (const auto& c : cases) {
     const auto r = run_command(kCtl + " " + c.args);
