@@ -308,81 +308,81 @@ int main(int argc, char** argv) {
                       (*watch && !wo.job_id.empty());  // watch JOB looks the job up on the server first
   if (remote && !tls_usable(err)) return kExitInvalidInput;
   const int code = [&]() -> int {
-  if (*simulate) {
-    sim.include_samples = !no_samples;
-    return run_simulate(sim, out, err);
-  }
-  if (*eval) return run_eval(ev, out, err);
-  if (*compare) return cmp_local ? run_compare(cmp, out, err) : run_remote_compare(conn, cmp, out, err);
-  if (*sweep) return swp_local ? run_sweep(swp, out, err) : run_remote_sweep(conn, swp, out, err);
-  if (*scenario) return run_print_default(default_json, out);
-  if (*submit) return run_submit(conn, ro, out, err);
-  if (*status) return run_status(conn, ro, out, err);
-  if (*wait) return run_wait(conn, ro, out, err);
-  if (*result) {
-    ro.include_samples = !result_no_samples;
-    return run_result(conn, ro, out, err);
-  }
-  if (*cancel) return run_cancel(conn, ro, out, err);
-  if (*list) return run_list(conn, ro, out, err);
-  if (*watch) {
-    if (!wo.job_id.empty()) {
-      // Ask the server first: an unknown id ends here, not after waiting on DDS forever.
-      std::string why;
-      switch (look_up_job(conn, wo.job_id, &why)) {
-        case JobLookup::not_found:
-          err << "error: no job " << wo.job_id << " on " << conn.server << "\n";
-          return kExitInvalidInput;
-        case JobLookup::refused:  // a missing or wrong token: not "no server"
-          err << "error: " << conn.server << " refused to look up job " << wo.job_id << ": " << why << "\n";
-          return kExitInvalidInput;
-        case JobLookup::unreachable:
-          if (!wo.quiet)
-            err << "note: no server at " << conn.server << " to check job " << wo.job_id
-                << "; waiting for it on DDS" << (wo.timeout > 0 ? "" : " until interrupted (use --timeout)") << "\n";
-          break;
-        case JobLookup::found: break;
+    if (*simulate) {
+      sim.include_samples = !no_samples;
+      return run_simulate(sim, out, err);
+    }
+    if (*eval) return run_eval(ev, out, err);
+    if (*compare) return cmp_local ? run_compare(cmp, out, err) : run_remote_compare(conn, cmp, out, err);
+    if (*sweep) return swp_local ? run_sweep(swp, out, err) : run_remote_sweep(conn, swp, out, err);
+    if (*scenario) return run_print_default(default_json, out);
+    if (*submit) return run_submit(conn, ro, out, err);
+    if (*status) return run_status(conn, ro, out, err);
+    if (*wait) return run_wait(conn, ro, out, err);
+    if (*result) {
+      ro.include_samples = !result_no_samples;
+      return run_result(conn, ro, out, err);
+    }
+    if (*cancel) return run_cancel(conn, ro, out, err);
+    if (*list) return run_list(conn, ro, out, err);
+    if (*watch) {
+      if (!wo.job_id.empty()) {
+        // Ask the server first: an unknown id ends here, not after waiting on DDS forever.
+        std::string why;
+        switch (look_up_job(conn, wo.job_id, &why)) {
+          case JobLookup::not_found:
+            err << "error: no job " << wo.job_id << " on " << conn.server << "\n";
+            return kExitInvalidInput;
+          case JobLookup::refused:  // a missing or wrong token: not "no server"
+            err << "error: " << conn.server << " refused to look up job " << wo.job_id << ": " << why << "\n";
+            return kExitInvalidInput;
+          case JobLookup::unreachable:
+            if (!wo.quiet)
+              err << "note: no server at " << conn.server << " to check job " << wo.job_id
+                  << "; waiting for it on DDS" << (wo.timeout > 0 ? "" : " until interrupted (use --timeout)") << "\n";
+            break;
+          case JobLookup::found: break;
+        }
       }
+      return run_watch(wo, out, err);
     }
-    return run_watch(wo, out, err);
-  }
-  if (*health) return run_health(conn, health_json, out, err);
-  if (*plot) {
-    return run_plot(
-        po,
-        [&](const std::string& id, v1::Result& r, std::ostream& e) {
-          return tls_usable(e) ? remote_job_result(conn, id, r, e) : int(kExitInvalidInput);
-        },
-        [&](const v1::Scenario& s, v1::Result& r, std::ostream& e) {
-          if (plot_local) return local_run_result(s, r, e);
-          return tls_usable(e) ? remote_run_result(conn, s, r, e) : int(kExitInvalidInput);
-        },
-        out, err);
-  }
-  if (*ci) {
-    ScenarioRunner runner;
-    if (co.local) {
-      runner = [](const v1::Scenario& proto, double timeout_s, v1::Summary& summary, std::string& error) {
-        return run_local_case(proto, timeout_s, summary, error);
-      };
-    } else {
-      runner = [&](const v1::Scenario& proto, double timeout_s, v1::Summary& summary, std::string& error) {
-        return remote_summary(conn, proto, timeout_s, summary, error);
-      };
+    if (*health) return run_health(conn, health_json, out, err);
+    if (*plot) {
+      return run_plot(
+          po,
+          [&](const std::string& id, v1::Result& r, std::ostream& e) {
+            return tls_usable(e) ? remote_job_result(conn, id, r, e) : int(kExitInvalidInput);
+          },
+          [&](const v1::Scenario& s, v1::Result& r, std::ostream& e) {
+            if (plot_local) return local_run_result(s, r, e);
+            return tls_usable(e) ? remote_run_result(conn, s, r, e) : int(kExitInvalidInput);
+          },
+          out, err);
     }
-    return run_ci(co, runner, out, err);
-  }
-  if (*run) {
-    ro.include_samples = !run_no_samples;
-    if (!run_watch_flag) return run_remote(conn, ro, out, err);
-    wo.timeout = ro.wait_timeout;
-    wo.quiet = ro.quiet;
-    return run_remote(conn, ro, out, err, [&](const std::string& job_id) {
-      wo.job_id = job_id;
-      return run_watch(wo, err, err);  // live lines on stderr; the summary on stdout
-    });
-  }
-  return kExitInvalidInput;
+    if (*ci) {
+      ScenarioRunner runner;
+      if (co.local) {
+        runner = [](const v1::Scenario& proto, double timeout_s, v1::Summary& summary, std::string& error) {
+          return run_local_case(proto, timeout_s, summary, error);
+        };
+      } else {
+        runner = [&](const v1::Scenario& proto, double timeout_s, v1::Summary& summary, std::string& error) {
+          return remote_summary(conn, proto, timeout_s, summary, error);
+        };
+      }
+      return run_ci(co, runner, out, err);
+    }
+    if (*run) {
+      ro.include_samples = !run_no_samples;
+      if (!run_watch_flag) return run_remote(conn, ro, out, err);
+      wo.timeout = ro.wait_timeout;
+      wo.quiet = ro.quiet;
+      return run_remote(conn, ro, out, err, [&](const std::string& job_id) {
+        wo.job_id = job_id;
+        return run_watch(wo, err, err);  // live lines on stderr; the summary on stdout
+      });
+    }
+    return kExitInvalidInput;
   }();
   // What went to standard output, all of it (review: `--json > /dev/full`
   // exited 0 with nothing written).

@@ -382,9 +382,15 @@ int run_remote_compare(const Connection& c, const BatchOptions& o, std::ostream&
     int code = 0;
     if (!issues.empty()) {
       row.error = schema::format_issues(issues);
-    } else if (!submit(client, s, "", job, err, code)) {
+    } else if (std::ostringstream why; !submit(client, s, "", job, why, code)) {
+      err << why.str();
       if (code != kExitInvalidInput) return code;
-      row.error = "rejected by the server";
+      // The server's reason, as --local's row has its own (review: the
+      // JUnit message said only "rejected by the server").
+      std::string reason = why.str();
+      if (reason.rfind("error: ", 0) == 0) reason.erase(0, 7);
+      while (!reason.empty() && reason.back() == '\n') reason.pop_back();
+      row.error = "rejected by the server: " + reason;
     } else {
       row.valid = true;
     }

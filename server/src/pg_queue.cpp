@@ -351,6 +351,11 @@ void PgStore::listen_loop() {
                             "keepalives_interval", "keepalives_count", "dbname", nullptr};
       const char* values[] = {"impactsim-server listener", "10", "1", "5", "2", "3", uri_.c_str(), nullptr};
       conn = PQconnectdbParams(keys, values, 1);
+      // Its notices are not the server's to print, as the other
+      // connections' (review: a restart of the database printed its FATAL
+      // line on the server's stderr, unprefixed; the lost connection is
+      // noticed and made again below).
+      if (conn != nullptr) PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
       PGresult* r = PQstatus(conn) == CONNECTION_OK ? PQexec(conn, "LISTEN impactsim_jobs") : nullptr;
       const bool listening = r != nullptr && PQresultStatus(r) == PGRES_COMMAND_OK;
       PQclear(r);

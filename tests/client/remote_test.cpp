@@ -2,6 +2,10 @@
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
+#include <iterator>
+
 #include <atomic>
 #include <chrono>
 #include <fstream>
@@ -244,6 +248,21 @@ TEST(RemoteWatch, AWatchInterruptedBeforeItsJobEndsIsNotASuccess) {
     run_command(s + "cancel " + id);
   }
   std::filesystem::remove_all(dir);
+}
+
+// Review: a remote compare's variant the server refused said only
+// "rejected by the server" in its JUnit report; it says why, as --local's.
+TEST_F(Remote, ARefusedVariantsJunitErrorSaysWhy) {
+  const std::string junit = ::testing::TempDir() + "/remote-refused-variant.xml";
+  const auto r = ctl("compare " + kExamples + "/paper-baseline.yaml --variants 'baseline,baseline+controller.kappa=-1' "
+                     "--junit " + junit);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  std::ifstream in(junit);
+  const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(xml.find("rejected by the server: invalid scenario:\ncontroller.kappa: must be &gt;= 0, got -1"),
+            std::string::npos)
+      << xml;
+  std::remove(junit.c_str());
 }
 
 // Issue 15, bug 1 through the server.

@@ -1899,6 +1899,13 @@ TEST_F(Replicas, APostgresRestartMidSweepIsSurvivedByEveryReplica) {
         << row.job_id();
   }
   for (std::size_t i = 0; i < 2; ++i) EXPECT_GT(claims(i), 0) << "replica " << i << " ran none of the sweep";
+  // Review: the listener's connection printed PostgreSQL's FATAL line on
+  // the server's stderr, without the server's prefix.
+  for (std::size_t i = 0; i < 2; ++i) {
+    std::istringstream lines(servers_[i]->log());
+    for (std::string line; std::getline(lines, line);)
+      EXPECT_NE(line.rfind("FATAL:", 0), 0u) << "replica " << i << ": " << line;
+  }
 }
 
 }  // namespace
