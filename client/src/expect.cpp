@@ -35,7 +35,11 @@ std::string xml_escape(const std::string& s) {
       case '"': out += "&quot;"; break;
       // XML 1.0 has no way to write the other control characters, not even
       // as a reference: each becomes U+FFFD.
-      default: out += static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\n' && c != '\r' ? "\xEF\xBF\xBD" : std::string(1, c);
+      default:
+        if (static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\n' && c != '\r')
+          out += "\xEF\xBF\xBD";
+        else
+          out += c;
     }
   }
   return out;
@@ -158,7 +162,8 @@ std::optional<Expectation> parse_expectation(const std::string& text, std::strin
     const std::size_t num_start = i;
     while (i < text.size() && std::isdigit(static_cast<unsigned char>(text[i]))) ++i;
     if (i == num_start || i >= text.size() || text[i] != ']') return at("expected a joint index and ']'");
-    if (i - num_start > kMaxIndexDigits) return at("joint index " + text.substr(num_start, i - num_start) + " is over 999999");
+    if (i - num_start > kMaxIndexDigits)
+      return at("joint index " + text.substr(num_start, i - num_start) + " is over 999999");
     e.index = std::atoi(text.substr(num_start, i - num_start).c_str());
     ++i;
   }

@@ -192,7 +192,10 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
     for (const std::string& l : r.labels) name += (name.empty() ? "" : " ") + l;
     runs.push_back({name, r.valid, r.error, r.summary, 0});
   }
-  const int code = plot_code != kExitOk ? plot_code : any_invalid ? kExitInvalidInput : any_failed ? kExitJobFailed : kExitOk;
+  const int code = plot_code != kExitOk ? plot_code
+                   : any_invalid         ? kExitInvalidInput
+                   : any_failed          ? kExitJobFailed
+                                         : kExitOk;
   return finish_expectations(expectations, runs, VerdictOptions{"impactctl", o.junit_path, o.strict, nullptr},
                              code, err);
 }

@@ -403,7 +403,8 @@ bool prepare_dir(const std::string& dir, std::ostream& err, const char* flag = "
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) {
-    err << "error: " << flag << " " << dir << ": cannot create the directory: " << (ec ? ec.message() : "not a directory") << "\n";
+    err << "error: " << flag << " " << dir
+        << ": cannot create the directory: " << (ec ? ec.message() : "not a directory") << "\n";
     return false;
   }
   return true;

@@ -375,7 +375,8 @@ void HttpFront::serve(Connection& c) {
     const std::string body = http_error_json(message);
     const std::string out = "HTTP/1.1 " + std::to_string(status) + " " + reason(status) +
                             "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
-                            "\r\nX-Content-Type-Options: nosniff\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n" +
+                            "\r\nX-Content-Type-Options: nosniff\r\nCache-Control: no-store"
+                            "\r\nConnection: close\r\n\r\n" +
                             body;
     c.write_all(out, Clock::now() + options_.write_timeout);
   };

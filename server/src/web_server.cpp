@@ -307,7 +307,8 @@ void WebServer::list_jobs(const HttpRequest& req, HttpResponse& res) {
         found = true;
       }
     if (!found)
-      return reply_error(res, 400, "state must be queued, running, succeeded, failed or cancelled, got " + server::quoted(name),
+      return reply_error(res, 400,
+                         "state must be queued, running, succeeded, failed or cancelled, got " + server::quoted(name),
                          "state");
   }
   v1::ListJobsResponse page;

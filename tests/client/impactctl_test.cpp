@@ -106,8 +106,8 @@ TEST(Impactctl, AFailedRunIsNoReference) {
   const std::string file = kExamples + "/paper-baseline.yaml";
   const std::string dir = ::testing::TempDir();
   const std::string ref = dir + "/impactctl-failed-ref.json";
-  const auto failed = run_command(kCtl + " simulate " + file +
-                                  " --set controller.kappa=1e308 --set controller.preset=proposed --json --no-samples > " + ref);
+  const auto failed = run_command(kCtl + " simulate " + file + " --set controller.kappa=1e308" +
+                                  " --set controller.preset=proposed --json --no-samples > " + ref);
   ASSERT_EQ(failed.exit_code, 1) << failed.err;
   const auto r = run_command(kCtl + " simulate " + file + " --reference " + ref +
                              " --expect 'peak_torque[0] <= ref.peak_torque[0]'");

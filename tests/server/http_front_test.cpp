@@ -87,7 +87,8 @@ class HttpFrontTest : public ::testing::Test {
 TEST_F(HttpFrontTest, ARequestIsDecodedAndTheConnectionKeptForTheNext) {
   start();
   const int fd = connect_raw();  // the bytes as written here (a client library would escape them its way)
-  ASSERT_TRUE(send_all(fd, "GET /a%20b/c?x=1+2&y=%41%zz&flag HTTP/1.1\r\nUser-Agent:  peer \r\nConnection: close\r\n\r\n"));
+  ASSERT_TRUE(send_all(fd, "GET /a%20b/c?x=1+2&y=%41%zz&flag HTTP/1.1\r\n"
+                           "User-Agent:  peer \r\nConnection: close\r\n\r\n"));
   const std::string out = read_to_close(fd);
   close(fd);
   EXPECT_EQ(out.rfind("HTTP/1.1 200 OK\r\n", 0), 0u) << out;
@@ -107,7 +108,8 @@ TEST_F(HttpFrontTest, ARequestIsDecodedAndTheConnectionKeptForTheNext) {
 TEST_F(HttpFrontTest, PipelinedRequestsAreAnsweredInOrder) {
   start();
   const int fd = connect_raw();
-  ASSERT_TRUE(send_all(fd, "GET /one HTTP/1.1\r\nHost: x\r\n\r\nGET /two HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"));
+  ASSERT_TRUE(send_all(fd, "GET /one HTTP/1.1\r\nHost: x\r\n\r\n"
+                           "GET /two HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"));
   const std::string out = read_to_close(fd);
   close(fd);
   const std::size_t one = out.find("GET /one"), two = out.find("GET /two");
