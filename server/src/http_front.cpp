@@ -462,15 +462,23 @@ void HttpFront::serve(Connection& c) {
       req.headers.emplace_back(lower(h.substr(0, colon)), std::string(trim(h.substr(colon + 1))));
     }
     const std::string length = req.header("content-length");
+    const auto lengths = std::count_if(req.headers.begin(), req.headers.end(),
+                                       [](const auto& h) { return h.first == "content-length"; });
+    if (lengths > 1) return refuse(400, "the request has more than one Content-Length header");
     if ((!length.empty() && length != "0") || !req.header("transfer-encoding").empty())
       return refuse(413, "the request has a body: the view reads none");
-    c.in.erase(0, body_at);  // what follows is the next request's
-
+    // Before the head's bytes go: `version` is a view of them (review: read
+    // after the erase, a pipelined request's bytes decided the keep-alive).
     const std::string connection = lower(req.header("connection"));
     bool keep = version == "HTTP/1.1" ? connection.find("close") == std::string::npos
                                       : connection.find("keep-alive") != std::string::npos;
+    c.in.erase(0, body_at);  // what follows is the next request's
     HttpResponse res;
-    handler_(req, res);
+    try {
+      handler_(req, res);
+    } catch (const std::exception& e) {  // a handler's failure ends this request, not the process
+      return refuse(500, std::string("the request failed: ") + e.what());
+    }
     keep = keep && !res.stream && served + 1 < options_.max_requests && !stopping_;
     std::string out = "HTTP/1.1 " + std::to_string(res.status) + " " + reason(res.status) +
                       "\r\nContent-Type: " + res.content_type + "\r\nX-Content-Type-Options: nosniff\r\n";
@@ -496,7 +504,15 @@ void HttpFront::serve(Connection& c) {
       open = !stopping_ && c.write_all(chunk, Clock::now() + options_.write_timeout);
       return open;
     };
-    while (open && !stopping_ && res.stream(write)) {
+    // Between its pieces, whether the reader is still there: it sends
+    // nothing after its request, so anything readable, a hang-up or an
+    // error ends the stream (review: a closed tab held its stream until a
+    // keepalive write failed, 15 to 30 s).
+    auto reader_gone = [&] {
+      pollfd p{c.fd, static_cast<short>(POLLIN | POLLRDHUP), 0};
+      return poll(&p, 1, 0) > 0 && (p.revents & (POLLIN | POLLRDHUP | POLLHUP | POLLERR)) != 0;
+    };
+    while (open && !stopping_ && !reader_gone() && res.stream(write)) {
     }
     if (open) c.write_all("0\r\n\r\n", Clock::now() + options_.write_timeout);
     return;

@@ -118,6 +118,22 @@ TEST_F(HttpFrontTest, PipelinedRequestsAreAnsweredInOrder) {
   EXPECT_LT(one, two);
 }
 
+// Review: the keep-alive decision read the request's version after its
+// bytes had gone, from the next pipelined request's: the first of two
+// different requests was answered "Connection: close" and the second lost.
+TEST_F(HttpFrontTest, PipelinedRequestsOfDifferentLengthsAreBothAnswered) {
+  start();
+  const int fd = connect_raw();
+  ASSERT_TRUE(send_all(fd, "GET /nope HTTP/1.1\r\nAuthorization: Bearer T\r\n\r\n"
+                           "GET /api/jobs?limit=5 HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"));
+  const std::string out = read_to_close(fd);
+  close(fd);
+  const std::size_t first = out.find("Connection: keep-alive\r\n\r\nGET /nope");
+  const std::size_t second = out.find("Connection: close\r\n\r\nGET /api/jobs [limit=5]");
+  EXPECT_NE(first, std::string::npos) << out;
+  EXPECT_NE(second, std::string::npos) << out;
+}
+
 // Without the bound, the server would wait for the head's end (which never
 // comes) and answer 408 at its deadline instead.
 TEST_F(HttpFrontTest, AHeadOverItsBytesIs431BeforeItEnds) {
@@ -191,6 +207,8 @@ TEST_F(HttpFrontTest, ABodyOrAMalformedHeadIsRefusedNamingTheRule) {
       {"G(T / HTTP/1.1\r\n\r\n", "400", "malformed request line"},
       {"GET / HTTP/1.1\r\nno colon here\r\n\r\n", "400", "malformed header line 1"},
       {"GET / HTTP/1.1\r\nA: b\r\n folded: c\r\n\r\n", "400", "malformed header line 2"},
+      {"GET / HTTP/1.1\r\nContent-Length: 0\r\nContent-Length: 38\r\n\r\n", "400",
+       "more than one Content-Length header"},
   };
   for (const auto& c : cases) {
     const int fd = connect_raw();
@@ -271,6 +289,28 @@ TEST_F(HttpFrontTest, AStreamWhoseReaderStopsIsCutOffAtTheWriteTimeout) {
   while (front_->connections() != 0 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(10ms);
   EXPECT_EQ(front_->connections(), 0u);
   close(fd);
+}
+
+// Review: a stream whose reader had gone kept its connection until a write
+// failed (a keepalive every 15 s in the view). The front looks for the
+// hang-up between pieces: this stream never writes, and still ends.
+TEST_F(HttpFrontTest, AStreamWhoseReaderHangsUpEndsWithoutAWrite) {
+  auto calls = std::make_shared<std::atomic<int>>(0);
+  start({}, [calls](const HttpRequest&, HttpResponse& res) {
+    res.stream = [calls](const HttpWrite&) {
+      ++*calls;
+      std::this_thread::sleep_for(20ms);  // no event: nothing written
+      return true;
+    };
+  });
+  const int fd = connect_raw();
+  ASSERT_TRUE(send_all(fd, "GET /events HTTP/1.1\r\n\r\n"));
+  const auto until = std::chrono::steady_clock::now() + kPatience;
+  while (*calls == 0 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(5ms);
+  ASSERT_GT(*calls, 0);
+  close(fd);  // the tab is closed
+  while (front_->connections() != 0 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(front_->connections(), 0u) << "the stream outlived its reader";
 }
 
 // stop() ends every connection, even one in the middle of a slow head.
