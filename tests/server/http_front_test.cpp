@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "support/certificates.hpp"
+#include "support/loopback_socket.hpp"
 #include "support/temp_dir.hpp"
 
 namespace impactsim::server {
@@ -46,13 +47,9 @@ class HttpFrontTest : public ::testing::Test {
   void TearDown() override {
     if (front_) front_->stop();
   }
-  int connect_raw() const {
-    const int fd = socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(static_cast<std::uint16_t>(front_->port()));
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    EXPECT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0) << std::strerror(errno);
+  int connect_raw(int receive_buffer = 0) const {
+    const int fd = testing::connect_loopback(front_->port(), receive_buffer);
+    EXPECT_GE(fd, 0) << std::strerror(errno);
     return fd;
   }
   // Everything the server sends until it closes (or kPatience passes).
@@ -274,14 +271,7 @@ TEST_F(HttpFrontTest, AStreamWhoseReaderStopsIsCutOffAtTheWriteTimeout) {
       return false;
     };
   });
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  int small = 4096;
-  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(front_->port()));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  const int fd = connect_raw(/*receive_buffer=*/4096);
   ASSERT_TRUE(send_all(fd, "GET / HTTP/1.1\r\n\r\n"));  // and never reads
   const auto until = std::chrono::steady_clock::now() + kPatience;
   while (!*ended && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(10ms);

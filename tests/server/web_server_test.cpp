@@ -21,6 +21,7 @@
 #include "impactsim/core/paper_scenario.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
+#include "support/loopback_socket.hpp"
 
 namespace impactsim::server {
 namespace {
@@ -326,12 +327,8 @@ TEST_F(WebServerTest, AHeadPastItsBoundIsRefusedBeforeTheToken) {
   WebOptions options;
   options.token = "s3cret";
   start(options);
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(web_->port()));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  const int fd = testing::connect_loopback(web_->port());
+  ASSERT_GE(fd, 0);
   const std::string head = "GET /api/jobs HTTP/1.1\r\nCookie: " + std::string(64 << 10, 'c');  // never ends
   send(fd, head.data(), head.size(), MSG_NOSIGNAL);  // the server stops reading at its bound
   std::string out;
@@ -354,14 +351,8 @@ TEST_F(WebServerTest, AReaderThatStopsReadingIsCutOffAndItsStreamFreed) {
   s.mutable_stream()->set_realtime_factor(0.25);
   const std::string id = submit(s);
   // A raw socket with a small receive buffer that asks for the stream and never reads.
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  int small = 4096;
-  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(web_->port()));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  const int fd = testing::connect_loopback(web_->port(), /*receive_buffer=*/4096);
+  ASSERT_GE(fd, 0);
   const std::string request = "GET /api/events?job=" + id + " HTTP/1.1\r\nHost: x\r\n\r\n";
   ASSERT_EQ(write(fd, request.data(), request.size()), static_cast<ssize_t>(request.size()));
   const auto until = std::chrono::steady_clock::now() + kPatience;
