@@ -8,6 +8,7 @@ pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET GLOBAL libpq)
 add_library(impactsim_jobs
   src/log.cpp
   src/job_store.cpp
+  src/running_marks.cpp
   src/sqlite_store.cpp
   src/sqlite_checkpoints.cpp
   src/result_files.cpp

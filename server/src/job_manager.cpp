@@ -78,6 +78,10 @@ std::string JobManager::start() {
     return "store: shared (" + store_.describe() + "), replica " + shared_->replica() + ", lease " +
            core::fmt(options_.lease_seconds) + " s; " + std::to_string(options_.workers) + " worker(s)";
   }
+  std::string marks_error;
+  if (!marks_.open(store_.running_marks_path(), marks_error))
+    log().warn(marks_error + "; a job that takes the server down within " +
+               std::to_string(StoreWriter::kLazyDelay.count()) + " ms of its start is not counted as interrupted");
   std::vector<StoredJob> stored = store_.load_jobs();
   std::size_t requeued = 0, failed = 0, damaged = 0;
   std::vector<std::shared_ptr<Record>> changed;
@@ -103,7 +107,13 @@ std::string JobManager::start() {
       if (!rec->job.idempotency_key().empty()) by_key_[rec->job.idempotency_key()] = rec;
       const v1::JobState st = rec->job.state();
       if (st != v1::JOB_STATE_QUEUED && st != v1::JOB_STATE_RUNNING) continue;
-      if (options_.on_restart == OnRestart::requeue) {
+      // Found RUNNING, or marked as running (its RUNNING row may not have
+      // been written yet): the server died while it ran (a drain leaves none).
+      const bool lost = st == v1::JOB_STATE_RUNNING || marks_.left_running().count(rec->job.job_id()) > 0;
+      if (lost && options_.on_restart == OnRestart::requeue &&
+          count_interrupted_run(rec->job, options_.max_interrupted_runs)) {
+        ++failed;
+      } else if (options_.on_restart == OnRestart::requeue) {
         rec->job.set_state(v1::JOB_STATE_QUEUED);
         rec->job.set_progress(0);
         rec->job.set_sim_time(0);
@@ -121,6 +131,11 @@ std::string JobManager::start() {
     }
   }
   for (const auto& rec : changed) persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
+  if (!marks_.left_running().empty()) {
+    // The counts durable before the marks go (a crash now must not lose them).
+    persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);
+    marks_.reset();
+  }
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
@@ -145,7 +160,7 @@ std::string JobManager::start() {
     }
   }
   const std::size_t evicted = enforce_retention();
-  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { worker_loop(); });
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this, i] { worker_loop(i); });
   work_.notify_all();
   janitor_ = std::thread([this] { janitor_loop(); });
   if (damaged > 0)
@@ -381,7 +396,7 @@ std::deque<std::shared_ptr<JobManager::Record>>::iterator JobManager::next_job()
   return queue_.end();
 }
 
-void JobManager::worker_loop() {
+void JobManager::worker_loop(int slot) {
   while (true) {
     std::shared_ptr<Record> rec;
     v1::Job snapshot;
@@ -402,18 +417,18 @@ void JobManager::worker_loop() {
       bump(*rec);
       snapshot = rec->job;
     }
-    // Lazy: it rides with the next commit (or the job's end replaces it).
+    // Lazy: it rides with the next commit (or the job's end replaces it);
+    // the mark says at once that it runs, should it take the server down.
+    marks_.mark(slot, snapshot.job_id());
     persist(rec->seq, snapshot, nullptr, nullptr, nullptr, false, nullptr, JobStore::Guard(), StoreWrite::Timing::lazy);
     if (listener_) listener_->on_job(snapshot);
     if (log().enabled(LogLevel::debug)) log().debug("job " + snapshot.job_id() + " running");
     run(rec);  // leaves running_ (and running_paced_) decremented
+    marks_.clear(slot);
     changed_.notify_all();
     work_.notify_all();  // a paced job's worker is free for the next paced one
   }
 }
-
-
-
 
 void JobManager::run(const std::shared_ptr<Record>& rec) {
   bool timed_out = false;

@@ -33,6 +33,7 @@
 #include "shared_queue.hpp"
 #include "status.hpp"
 #include "store_writer.hpp"
+#include "running_marks.hpp"
 #include "sweep_planner.hpp"
 
 namespace impactsim::server {
@@ -47,6 +48,10 @@ struct JobManagerOptions {
   std::size_t queue_capacity = 1000;
   Limits limits;
   OnRestart on_restart = OnRestart::requeue;
+  // A job lost with its server this many times (v1::Job.interrupted_runs:
+  // RUNNING when the server died, or its replica's lease expired) ends
+  // FAILED instead of running again. At least 1.
+  int max_interrupted_runs = 3;
   // CPU budget. A job that runs longer than this of wall time ends FAILED
   // ("time limit"), its partial result kept as for a cancellation; 0: none.
   double max_job_seconds = 0.0;
@@ -189,7 +194,7 @@ class JobManager {
   Status enqueue_shared(v1::Scenario scenario, const std::string& name,
                         const std::string& hash, const std::string& key, bool wait,
                         const std::string& sweep_id, v1::Job& job);
-  void worker_loop();
+  void worker_loop(int slot);
   // The first queued job a worker may take (mu_ held): the oldest, but for
   // paced jobs once max_paced_workers of them run. queue_.end() if none.
   std::deque<std::shared_ptr<Record>>::iterator next_job();
@@ -289,6 +294,7 @@ class JobManager {
   std::vector<std::thread> workers_;
 
   StoreWriter writer_;
+  RunningMarks marks_;  // the local workers' jobs, for a crash's count (running_marks.hpp)
 };
 
 }  // namespace impactsim::server

@@ -261,10 +261,10 @@ void JobManager::shared_tick() {
   const auto now = std::chrono::steady_clock::now();
   if (!held) renewing_since_ = now;
   if (now - renewing_since_ < std::chrono::duration<double>(options_.lease_seconds)) return;
-  if (const int n = shared_->requeue_expired(); n > 0)
+  if (const int n = shared_->requeue_expired(options_.max_interrupted_runs); n > 0)
     log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases (for longer than "
                "--lease-seconds while this one reached the database) went back to the queue (or ended "
-               "CANCELLED, where a cancel had been asked for)");
+               "CANCELLED, where a cancel had been asked for, or FAILED, lost --max-interrupted-runs times)");
 }
 
 bool JobManager::wait_for_shared_change(std::unique_lock<std::mutex>& lock, const std::string& job_id,

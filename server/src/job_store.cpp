@@ -1,9 +1,11 @@
 #include "job_store.hpp"
 
+#include <algorithm>
 #include <random>
 
 #include "pg_store.hpp"
 #include "sqlite_store.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -47,6 +49,19 @@ std::string new_store_id() {
   std::string s;
   for (int i = 0; i < 6; ++i) s += "0123456789abcdef"[hex(rd)];
   return s;
+}
+
+bool count_interrupted_run(v1::Job& job, int max_interrupted_runs) {
+  const std::uint32_t runs = job.interrupted_runs() + 1;
+  job.set_interrupted_runs(runs);
+  if (runs < static_cast<std::uint32_t>(std::max(1, max_interrupted_runs))) return false;
+  job.set_state(v1::JOB_STATE_FAILED);
+  job.set_error("interrupted: its server (or replica) stopped while it ran, " + std::to_string(runs) +
+                " time(s); a job that may take its server down is not run again (--max-interrupted-runs " +
+                std::to_string(max_interrupted_runs) + ")");
+  job.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
+  *job.mutable_finished_at() = now_timestamp();
+  return true;
 }
 
 }  // namespace impactsim::server

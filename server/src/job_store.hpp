@@ -71,6 +71,9 @@ class JobStore {
   // True while the store cannot be reached (a database server restarting):
   // a write that failed for that reason is worth retrying. Never for SQLite.
   virtual bool unreachable() { return false; }
+  // The file beside the store in which its server marks the jobs it runs
+  // (running_marks.hpp); empty: none (a memory store, a shared one).
+  virtual std::string running_marks_path() const { return ""; }
 
   // An update of a job that a replica claimed from a shared queue: written
   // only while that claim still holds the job (else the write is refused,
@@ -145,5 +148,10 @@ class JobStore {
 
 // Six random hex digits: a new store's id.
 std::string new_store_id();
+
+// A run of `job` (RUNNING) was lost with its server: counts it in
+// interrupted_runs and, at `max_interrupted_runs`, ends the job FAILED
+// (true) instead of letting it run again (false: the caller re-queues it).
+bool count_interrupted_run(v1::Job& job, int max_interrupted_runs);
 
 }  // namespace impactsim::server

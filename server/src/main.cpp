@@ -192,6 +192,10 @@ int main(int argc, char** argv) {
                  "postgresql://USER@HOST:PORT/DB that any number of replicas share (the password from "
                  "PGPASSWORD or a password file, never in the URI)")
       ->envname("IMPACTSIM_STORE")->capture_default_str();
+  app.add_option("--max-interrupted-runs", opts.max_interrupted_runs,
+                 "A job whose server (or replica) stopped while it ran this many times ends FAILED instead of "
+                 "running again")
+      ->envname("IMPACTSIM_MAX_INTERRUPTED_RUNS")->capture_default_str()->check(CLI::Range(1, 1000));
   app.add_option("--on-restart", on_restart,
                  "What happens to jobs found QUEUED or RUNNING at start: requeue, or fail "
                  "(FAILED, error 'interrupted')")
@@ -414,7 +418,8 @@ int main(int argc, char** argv) {
            << ", result " << opts.limits.max_result_bytes << " B, scenario " << opts.limits.max_scenario_bytes
            << " B, walls " << opts.limits.max_walls << ", issues " << opts.limits.max_issues
            << ", paced " << opts.limits.max_paced_seconds << " s, message " << max_message
-           << " B; grace period " << grace << " s; on restart " << on_restart;
+           << " B; grace period " << grace << " s; on restart " << on_restart << ", at most "
+           << opts.max_interrupted_runs << " interrupted run(s)";
     log.debug(limits.str());
   }
   if (web && !http_port_file.empty()) write_port_file(http_port_file, web->port());

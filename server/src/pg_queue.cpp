@@ -4,6 +4,7 @@
 #include <google/protobuf/util/time_util.h>
 #include <poll.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <thread>
@@ -91,7 +92,7 @@ std::optional<std::vector<SharedQueue::Held>> PgStore::renew(double lease_second
   return held;
 }
 
-int PgStore::requeue_where(const std::string& where, const std::vector<std::string>& params) {
+int PgStore::requeue_where(const std::string& where, const std::vector<std::string>& params, int lost_runs_up_to) {
   std::vector<Param> p;
   for (const std::string& v : params) p.push_back(text(v));
   auto run = [&](const char* sql, const std::vector<Param>& ps) {
@@ -109,7 +110,25 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
   for (int r = 0; r < rows.rows(); ++r) {
     const std::int64_t seq = rows.integer(r, 0);
     bool ok;
-    if (rows.integer(r, 3) == 0) {
+    if (rows.integer(r, 3) == 0 && lost_runs_up_to > 0) {
+      // A lost run: counted in the job, which may end here (a job that
+      // takes its replica down must not take every replica down in turn).
+      StoredJob j = row_job(seq, rows.bytes(r, 1), rows.bytes(r, 2), v1::JOB_STATE_RUNNING);
+      const bool ends = !j.damaged && count_interrupted_run(j.job, lost_runs_up_to);
+      if (!ends) {
+        j.job.set_state(v1::JOB_STATE_QUEUED);
+        j.job.set_progress(0);
+        j.job.set_sim_time(0);
+        j.job.clear_started_at();
+      }
+      ok = j.damaged ? run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL "
+                           "WHERE seq = $1::bigint",
+                           {integer(seq)})
+                     : run("UPDATE jobs SET state = $2::integer, job = $3, owner = NULL, claim = NULL, "
+                           "lease_until = NULL, finished = CASE WHEN $2::integer = 4 THEN now() END "
+                           "WHERE seq = $1::bigint",
+                           {integer(seq), integer(j.job.state()), bytes(j.job.SerializeAsString())});
+    } else if (rows.integer(r, 3) == 0) {
       ok = run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL WHERE seq = $1::bigint",
                {integer(seq)});
     } else {
@@ -127,12 +146,12 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
   return rows.rows();
 }
 
-int PgStore::requeue_expired() {
+int PgStore::requeue_expired(int max_interrupted_runs) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return 0;
   Query begin(conn_, "BEGIN");
   if (!begin.ok()) return 0;
-  const int n = requeue_where("lease_until < now()", {});
+  const int n = requeue_where("lease_until < now()", {}, std::max(1, max_interrupted_runs));
   Query end(conn_, n >= 0 ? "COMMIT" : "ROLLBACK");
   return n >= 0 && end.ok() ? n : 0;
 }

@@ -62,7 +62,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::int64_t next_sweep_seq() override;
   std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) override;
   std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) override;
-  int requeue_expired() override;
+  int requeue_expired(int max_interrupted_runs) override;
   int give_back(std::int64_t claim) override;
   int release_mine() override;
   std::optional<StoredJob> get_job(const std::string& job_id) override;
@@ -98,7 +98,11 @@ class PgStore final : public JobStore, public SharedQueue {
   // mutex_ held, inside a transaction. Puts the running jobs that `where`
   // selects back in the queue, or ends them CANCELLED if a cancel was asked
   // for; how many (-1 on a store error).
-  int requeue_where(const std::string& where, const std::vector<std::string>& params);
+  // Running jobs matching `where` back to the queue (CANCELLED where a
+  // cancel was asked for). `lost_runs_up_to` > 0: their runs were lost (an
+  // expired lease), counted in interrupted_runs, and a job at that count
+  // ends FAILED instead (count_interrupted_run).
+  int requeue_where(const std::string& where, const std::vector<std::string>& params, int lost_runs_up_to = 0);
 
   std::string uri_;
   std::string where_;  // db@host:port, no credentials

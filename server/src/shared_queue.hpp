@@ -55,8 +55,10 @@ class SharedQueue {
   // end could not be written) is not renewed, so it expires and goes back
   // to the queue. nullopt if the store failed.
   virtual std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) = 0;
-  // Puts running jobs whose lease expired back in the queue; how many.
-  virtual int requeue_expired() = 0;
+  // Puts running jobs whose lease expired back in the queue, each such run
+  // counted in the job's interrupted_runs; a job that reaches
+  // `max_interrupted_runs` ends FAILED instead. How many went back or ended.
+  virtual int requeue_expired(int max_interrupted_runs) = 0;
   // Gives one claim, or all of this replica's (shutdown), back to the queue.
   virtual int give_back(std::int64_t claim) = 0;
   virtual int release_mine() = 0;

@@ -106,6 +106,7 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     const std::filesystem::path real = std::filesystem::weakly_canonical(path, ec);
     if (!ec) real_path = real.string();
     if ((store->lock_fd_ = lock_store(path, real_path, error)) < 0) return nullptr;
+    store->marks_path_ = real_path + ".running";
     if ((store->file_lock_fd_ = lock_database_file(path, error)) < 0) return nullptr;
   }
   if (sqlite3_open_v2(path.c_str(), &store->db_,

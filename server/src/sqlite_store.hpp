@@ -89,6 +89,7 @@ class SqliteStore final : public JobStore {
   // "SQLite PATH", and for a file store where its big results are and how
   // many files no row named its open removed (if any).
   std::string describe() const override;
+  std::string running_marks_path() const override { return marks_path_; }
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;
@@ -126,6 +127,7 @@ class SqliteStore final : public JobStore {
   static constexpr int kBusyTimeoutMs = 5000;
 
   std::string path_;
+  std::string marks_path_;  // PATH.running beside the lock; empty for :memory:
   sqlite3* db_ = nullptr;
   int lock_fd_ = -1;       // flock()ed PATH.lock; -1 for :memory:
   int file_lock_fd_ = -1;  // the database file itself, flock()ed; -1 for :memory:

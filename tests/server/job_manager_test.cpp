@@ -534,6 +534,69 @@ TEST_F(RestartTest, FailMarksInterruptedJobs) {
   }
 }
 
+// A run lost with the server is counted whether the store's row says
+// RUNNING or only the running marks do (the row is written lazily: a job
+// that took its server down at once reads QUEUED); a job only queued counts
+// nothing. At --max-interrupted-runs the job ends FAILED; the marks are
+// forgotten once the counts are durable.
+TEST_F(RestartTest, LostRunsAreCountedFromTheRowOrTheMarksAndTheLastOneFails) {
+  const std::string waiting_id = sid_ + "-00000003";
+  {
+    auto store = open_store(path_);
+    ASSERT_NE(store, nullptr);
+    const v1::Scenario c = paper_proto(core::Preset::min_norm);
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(3, stored_job(waiting_id, v1::JOB_STATE_QUEUED, c), &c));
+    ASSERT_TRUE(tx.commit());
+    RunningMarks dead;  // what the dead server had marked: the queued row's job
+    std::string error;
+    ASSERT_TRUE(dead.open(store->running_marks_path(), error)) << error;
+    dead.mark(1, queued_id_);
+  }
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->running_marks_path(), path_ + ".running");
+  {
+    JobManagerOptions o = options(1);
+    o.max_interrupted_runs = 1;
+    JobManager m(*store, o);
+    const std::string log = m.start();
+    EXPECT_NE(log.find("3 job(s), 1 re-queued, 2 marked interrupted"), std::string::npos) << log;
+    for (const std::string& id : {running_id_, queued_id_}) {
+      v1::Job job;
+      ASSERT_TRUE(m.get(id, job).ok());
+      EXPECT_EQ(job.state(), v1::JOB_STATE_FAILED) << id;
+      EXPECT_EQ(job.interrupted_runs(), 1u) << id;
+      EXPECT_EQ(job.error(), "interrupted: its server (or replica) stopped while it ran, 1 time(s); a job that "
+                             "may take its server down is not run again (--max-interrupted-runs 1)");
+    }
+    EXPECT_EQ(std::filesystem::file_size(path_ + ".running"), 0u) << "the marks are forgotten";
+    const v1::Job waited = wait_terminal(m, waiting_id);
+    EXPECT_EQ(waited.state(), v1::JOB_STATE_SUCCEEDED);
+    EXPECT_EQ(waited.interrupted_runs(), 0u);
+  }
+  store.reset();
+  store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  for (const StoredJob& j : store->load_jobs()) {
+    if (j.job.job_id() != waiting_id) {
+      EXPECT_EQ(j.job.state(), v1::JOB_STATE_FAILED) << "durable";
+    }
+  }
+}
+
+// Under the bound, a lost run is counted and the job runs again.
+TEST_F(RestartTest, ALostRunUnderTheBoundRunsAgainCounted) {
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(1));  // the default bound, 3
+  m.start();
+  const v1::Job again = wait_terminal(m, running_id_);
+  EXPECT_EQ(again.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(again.interrupted_runs(), 1u);
+  EXPECT_EQ(wait_terminal(m, queued_id_).interrupted_runs(), 0u);
+}
+
 TEST(JobManagerRestart, FinishedJobsAndResultsAreServedUnchanged) {
   TempDir tmp;
   ASSERT_TRUE(tmp.ok());

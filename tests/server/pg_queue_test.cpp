@@ -115,9 +115,9 @@ TEST(PgQueue, AnExpiredLeaseRequeuesTheJobAndTheLateWriterLoses) {
   ASSERT_NE(b, nullptr);
   std::optional<StoredJob> mine = a->queue()->claim(true, 0.3);
   ASSERT_TRUE(mine);
-  EXPECT_EQ(b->queue()->requeue_expired(), 0) << "not expired yet";
+  EXPECT_EQ(b->queue()->requeue_expired(3), 0) << "not expired yet";
   std::this_thread::sleep_for(std::chrono::milliseconds(600));
-  EXPECT_EQ(b->queue()->requeue_expired(), 1);
+  EXPECT_EQ(b->queue()->requeue_expired(3), 1);
   EXPECT_EQ(b->queue()->get_job("q-1")->job.state(), v1::JOB_STATE_QUEUED);
   std::optional<StoredJob> theirs = b->queue()->claim(true, 30);
   ASSERT_TRUE(theirs);
@@ -162,7 +162,7 @@ TEST(PgQueue, AClaimIsItsOwnNotTheReplicas) {
   std::optional<StoredJob> first = a->queue()->claim(true, 0.2);
   ASSERT_TRUE(first);
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
-  ASSERT_EQ(a->queue()->requeue_expired(), 1);
+  ASSERT_EQ(a->queue()->requeue_expired(3), 1);
   std::optional<StoredJob> second = a->queue()->claim(true, 30);
   ASSERT_TRUE(second);
   EXPECT_NE(first->claim, second->claim);
@@ -190,7 +190,7 @@ TEST(PgQueue, AClaimNothingRunsIsNotRenewedAndExpires) {
   ASSERT_EQ(held->size(), 1u);
   EXPECT_EQ((*held)[0].job_id, runs->job.job_id());
   std::this_thread::sleep_for(std::chrono::milliseconds(600));
-  EXPECT_EQ(a->queue()->requeue_expired(), 1) << "only the one nothing renewed";
+  EXPECT_EQ(a->queue()->requeue_expired(3), 1) << "only the one nothing renewed";
   EXPECT_EQ(a->queue()->get_job(orphan->job.job_id())->job.state(), v1::JOB_STATE_QUEUED);
   EXPECT_EQ(a->queue()->get_job(runs->job.job_id())->job.state(), v1::JOB_STATE_RUNNING);
   // A drain gives back the rest; a cancel asked for meanwhile ends it instead.
@@ -203,6 +203,56 @@ TEST(PgQueue, AClaimNothingRunsIsNotRenewedAndExpires) {
   EXPECT_EQ(again->job.job_id(), orphan->job.job_id());
   EXPECT_EQ(a->queue()->give_back(again->claim), 1);
   EXPECT_EQ(a->queue()->get_job(orphan->job.job_id())->job.state(), v1::JOB_STATE_QUEUED);
+}
+
+// A job whose replica dies while it runs goes back to the queue, its lost
+// run counted; at --max-interrupted-runs it ends FAILED instead, so that a
+// job that takes its replica down does not take every replica down in turn
+// (review: it circulated for ever). A run given back by a drain is not lost.
+TEST(PgQueue, ALostRunIsCountedAndTheLastOneEndsTheJobFailed) {
+  const std::string uri = postgres().fresh_database();
+  queue_jobs(uri, 1);
+  auto a = replica(uri, "a"), b = replica(uri, "b");
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  auto lose = [&](JobStore& at) {
+    std::optional<StoredJob> j = at.queue()->claim(true, 0.2);
+    ASSERT_TRUE(j);
+    v1::Job running = j->job;
+    running.set_progress(0.5);
+    JobStore::Transaction tx(at);
+    ASSERT_TRUE(tx.put_job(j->seq, running, nullptr, {j->claim, false}));
+    ASSERT_TRUE(tx.commit());
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  };
+  lose(*a);
+  ASSERT_EQ(b->queue()->requeue_expired(2), 1);
+  v1::Job j = b->queue()->get_job("q-1")->job;
+  EXPECT_EQ(j.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(j.interrupted_runs(), 1u);
+  EXPECT_EQ(j.progress(), 0.0) << "back in the queue, it has not started";
+  EXPECT_FALSE(j.has_started_at());
+  // A drain's give-back is not a lost run.
+  std::optional<StoredJob> given = b->queue()->claim(true, 30);
+  ASSERT_TRUE(given);
+  EXPECT_EQ(given->job.interrupted_runs(), 1u);
+  ASSERT_EQ(b->queue()->release_mine(), 1);
+  EXPECT_EQ(b->queue()->get_job("q-1")->job.interrupted_runs(), 1u);
+  lose(*b);
+  ASSERT_EQ(a->queue()->requeue_expired(2), 1);
+  j = a->queue()->get_job("q-1")->job;
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.interrupted_runs(), 2u);
+  EXPECT_EQ(j.error().rfind("interrupted: its server (or replica) stopped while it ran, 2 time(s)", 0), 0u)
+      << j.error();
+  EXPECT_TRUE(j.has_finished_at());
+  EXPECT_FALSE(a->queue()->claim(true, 30)) << "a failed job is not queued again";
+  std::vector<StoredJob> failed;
+  ASSERT_TRUE(a->queue()->list(v1::JOB_STATE_FAILED, 0, 10, false, failed));
+  EXPECT_EQ(failed.size(), 1u);
+  // Finished in the database too: retention by age takes it.
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(a->queue()->evict(0.01, 0), 1);
 }
 
 TEST(PgQueue, CancelQueuedRunningAndFinishedJobs) {
@@ -229,7 +279,7 @@ TEST(PgQueue, CancelQueuedRunningAndFinishedJobs) {
   ASSERT_TRUE(orphan);
   EXPECT_EQ(a->queue()->cancel("q-3", j), SharedQueue::Cancel::requested);
   std::this_thread::sleep_for(std::chrono::milliseconds(400));
-  EXPECT_EQ(a->queue()->requeue_expired(), 1);
+  EXPECT_EQ(a->queue()->requeue_expired(3), 1);
   EXPECT_EQ(a->queue()->get_job("q-3")->job.state(), v1::JOB_STATE_CANCELLED);
   EXPECT_FALSE(a->queue()->claim(true, 30)) << "a cancelled job is not queued again";
 }

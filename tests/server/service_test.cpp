@@ -1093,6 +1093,34 @@ TEST_F(Fixture, SigkillThenRestartWithOnRestartFailMarksInterrupted) {
   EXPECT_EQ(j.error().rfind("interrupted", 0), 0u) << j.error();
 }
 
+// A job found RUNNING at a restart was lost with its server: it runs again,
+// counted, and at --max-interrupted-runs it ends FAILED instead (a job that
+// takes its server down must not do so at every restart). A job that was
+// only queued, and a drain, count nothing.
+TEST_F(Fixture, AJobLostWithItsServerTooOftenEndsFailed) {
+  std::vector<std::string> args = kLongJobs;
+  args.insert(args.end(), {"--max-interrupted-runs", "2", "--workers", "1"});
+  start(args);
+  const v1::Job lost = submit(long_job());
+  wait_for(lost.job_id(), v1::JOB_STATE_RUNNING);
+  const v1::Job queued = submit(long_job());  // behind it, on the one worker
+  EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+  start(args);
+  wait_for(lost.job_id(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(get(lost.job_id()).interrupted_runs(), 1u);
+  EXPECT_EQ(get(queued.job_id()).interrupted_runs(), 0u) << "it never ran";
+  EXPECT_EQ(server_->stop(SIGKILL), 128 + SIGKILL);
+  start(args);
+  const v1::Job j = get(lost.job_id());
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(j.interrupted_runs(), 2u);
+  EXPECT_EQ(j.error().rfind("interrupted: its server (or replica) stopped while it ran, 2 time(s)", 0), 0u)
+      << j.error();
+  // The one behind it takes the worker now; it was never lost.
+  wait_for(queued.job_id(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(get(queued.job_id()).interrupted_runs(), 0u);
+}
+
 // Review: clients that send their request's head to the live view a byte at
 // a time held every view thread, and SIGTERM waited for them (50 s and
 // more) before draining the jobs. The shutdown no longer waits for them
@@ -1362,6 +1390,14 @@ TEST(ServerFlags, AStoreOrRetentionThePostgreSqlStoreCannotTakeIsRefused) {
                                       " --no-dds --listen 127.0.0.1:0 --store 'host=127.0.0.1 dbname=jobs'");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("looks like a libpq key=value connection string"), std::string::npos) << r.err;
+}
+
+TEST(ServerFlags, TheInterruptedRunsBoundIsAtLeastOne) {
+  for (const char* v : {"0", "-1", "1001", "x"}) {
+    const auto r = start_expecting_refusal(std::string("--max-interrupted-runs ") + v);
+    EXPECT_EQ(r.exit_code, 2) << v << "\n" << r.err;
+    EXPECT_NE(r.err.find("--max-interrupted-runs"), std::string::npos) << r.err;
+  }
 }
 
 TEST(ServerTls, IncompleteOrUnusableTlsFlagsAreUsageErrorsNamingTheFlagAndFile) {
