@@ -41,9 +41,12 @@ Status JobManager::enqueue_shared(v1::Scenario scenario, const std::string& name
     if (static_cast<std::size_t>(queued) >= options_.queue_capacity)
       return queue_full(static_cast<std::size_t>(queued));
   }
+  // A database that fails mid-submit (gone, or a statement past its
+  // timeout) is UNAVAILABLE, worth a retry (with the same idempotency key,
+  // never two jobs), not INTERNAL.
   const std::int64_t seq = shared_->next_job_seq();
   if (seq <= 0)
-    return Status::error(Code::internal, "the job store could not be read: " + store_.last_error());
+    return Status::error(Code::unavailable, "the job store could not be read: " + store_.last_error());
   char id[64];
   std::snprintf(id, sizeof id, "%s-%08lld", store_.server_id().c_str(), static_cast<long long>(seq));
   v1::Job fresh;
@@ -63,7 +66,7 @@ Status JobManager::enqueue_shared(v1::Scenario scenario, const std::string& name
     // Another replica took the key meanwhile: that job is this one.
     if (!key.empty())
       if (std::optional<StoredJob> j = shared_->find_by_key(key)) return same_key(*j);
-    return Status::error(Code::internal, "the job store could not be written: " + store_.last_error());
+    return Status::error(Code::unavailable, "the job store could not be written: " + store_.last_error());
   }
   job = fresh;
   if (listener_) listener_->on_job(fresh);

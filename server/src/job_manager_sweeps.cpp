@@ -169,7 +169,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       const std::string key = request.idempotency_key() + "/" + std::to_string(p);
       if (!request.idempotency_key().empty()) same = shared_->find_by_key(key);
       if (!same)
-        return refuse(Status::error(Code::internal, "the job store could not be written (point " +
+        return refuse(Status::error(Code::unavailable, "the job store could not be written (point " +
                                                         std::to_string(p) + "): " + store_.last_error()));
       if (Status st = same_scenario_for_key(key, same->job, plan.checked[static_cast<std::size_t>(p)].hash); !st.ok())
         return refuse(st);
@@ -177,8 +177,11 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     }
   }
   // Acknowledged once the store has the sweep and, before it, all its jobs.
+  // A shared database's failure is worth a retry (UNAVAILABLE); a local
+  // store's (a full disk) is not.
   if (!persist(0, v1::Job(), nullptr, nullptr, &s, /*wait=*/true))
-    return refuse(Status::error(Code::internal, "the job store could not be written: " + store_.last_error()));
+    return refuse(Status::error(shared_ ? Code::unavailable : Code::internal,
+                                "the job store could not be written: " + store_.last_error()));
   if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;

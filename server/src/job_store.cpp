@@ -13,8 +13,9 @@ bool JobStore::is_postgresql(const std::string& spec) {
   return spec.rfind("postgresql://", 0) == 0 || spec.rfind("postgres://", 0) == 0;
 }
 
-std::unique_ptr<JobStore> JobStore::open(const std::string& spec, std::string& error) {
-  if (is_postgresql(spec)) return PgStore::open(spec, error);
+std::unique_ptr<JobStore> JobStore::open(const std::string& spec, std::string& error,
+                                         double statement_timeout_seconds) {
+  if (is_postgresql(spec)) return PgStore::open(spec, error, statement_timeout_seconds);
   // libpq's key=value form would otherwise be a SQLite file of that name:
   // a private store per replica, silently (review).
   if (spec.find('=') != std::string::npos && spec.find(' ') != std::string::npos &&

@@ -38,7 +38,12 @@ class JobStore {
   // postgres://...) or a SQLite file (its directory is created) or
   // ":memory:". Returns nullptr and sets `error`, naming the store and the
   // reason, if it cannot be opened; see each backend for its checks.
-  static std::unique_ptr<JobStore> open(const std::string& spec, std::string& error);
+  // `statement_timeout_seconds` (PostgreSQL only; 0: none) bounds every
+  // statement the store runs: one held up longer (a lock another session
+  // holds, an overloaded database) fails, and its caller says UNAVAILABLE.
+  static std::unique_ptr<JobStore> open(const std::string& spec, std::string& error,
+                                        double statement_timeout_seconds = kStatementTimeoutSeconds);
+  static constexpr double kStatementTimeoutSeconds = 30.0;
   static bool is_postgresql(const std::string& spec);
   virtual ~JobStore() = default;
   JobStore(const JobStore&) = delete;

@@ -101,6 +101,7 @@ int main(int argc, char** argv) {
   JobManagerOptions opts;
   std::string store_path = "impactsim-data/jobs.db";
   std::string on_restart = "requeue";
+  double statement_timeout = JobStore::kStatementTimeoutSeconds;
   double grace = 10.0;
   double shutdown_deadline = 5.0;
   int max_message = 16 << 20;
@@ -137,6 +138,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-job-seconds", opts.max_job_seconds,
                  "Longest wall time of one job, s; over it the job ends FAILED (time limit) with its partial result (0: none)")
       ->envname("IMPACTSIM_MAX_JOB_SECONDS")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--store-statement-timeout", statement_timeout,
+                 "With a PostgreSQL store: the longest one statement may take, s (held up by a lock or an "
+                 "overloaded database); past it the call fails UNAVAILABLE. 0: none. A URI with options= of "
+                 "its own replaces it")
+      ->envname("IMPACTSIM_STORE_STATEMENT_TIMEOUT")->capture_default_str()->check(CLI::Range(0.0, 86400.0));
   app.add_option("--lease-seconds", opts.lease_seconds,
                  "With a PostgreSQL store (replicas): how long a claimed job stays this replica's without a "
                  "renewal; a replica that dies has its running jobs re-queued by the others after this")
@@ -313,7 +319,7 @@ int main(int argc, char** argv) {
   // EFBIG, which the store reports and the job's submitter gets (a full
   // store: INTERNAL, naming the file), instead of SIGXFSZ ending the server.
   signal(SIGXFSZ, SIG_IGN);
-  std::unique_ptr<JobStore> store = JobStore::open(store_path, error);
+  std::unique_ptr<JobStore> store = JobStore::open(store_path, error, statement_timeout);
   if (!store) {
     log.error(error);
     return 1;

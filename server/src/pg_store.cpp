@@ -5,6 +5,8 @@
 #include <libpq-fe.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <vector>
 
@@ -71,7 +73,8 @@ std::string host_name() {
 
 }  // namespace
 
-std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& error) {
+std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& error,
+                                       double statement_timeout_seconds) {
   // The password, if any, must not be on the command line, where every user
   // of the machine reads it (ps, /proc/PID/cmdline).
   char* parse_error = nullptr;
@@ -94,6 +97,8 @@ std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& erro
 
   std::unique_ptr<PgStore> store(new PgStore());
   store->uri_ = uri;
+  const long timeout_ms = std::lround(std::clamp(statement_timeout_seconds, 0.0, 2147483.0) * 1000.0);
+  store->options_ = "-c statement_timeout=" + std::to_string(timeout_ms);
   std::lock_guard<std::mutex> lock(store->mutex_);
   if (!store->connected()) {
     error = "cannot open the store " + store->describe() + ": " + store->last_error();
@@ -153,9 +158,15 @@ bool PgStore::connect(pg_conn*& conn, bool main) {
   if (conn != nullptr) {
     PQreset(conn);
   } else {
-    // The URI last, so that what it says wins over these defaults.
-    const char* keys[] = {"application_name", "connect_timeout", "dbname", nullptr};
-    const char* values[] = {"impactsim-server", "10", uri_.c_str(), nullptr};
+    // The URI last, so that what it says wins over these defaults. TCP
+    // keepalives: a database host gone without a word is noticed within
+    // about 11 s (5 idle, then 3 probes 2 s apart), not after the kernel's
+    // two hours; the statement timeout bounds a statement held up by a
+    // lock or an overloaded database (review: a submit waited as long as
+    // another session's lock on the jobs table, and the lease renewals with it).
+    const char* keys[] = {"application_name", "connect_timeout", "keepalives", "keepalives_idle",
+                          "keepalives_interval", "keepalives_count", "options", "dbname", nullptr};
+    const char* values[] = {"impactsim-server", "10", "1", "5", "2", "3", options_.c_str(), uri_.c_str(), nullptr};
     conn = PQconnectdbParams(keys, values, 1);
   }
   if (conn != nullptr && PQstatus(conn) == CONNECTION_OK) {

@@ -41,8 +41,12 @@ class PgStore final : public JobStore, public SharedQueue {
   // Returns nullptr and sets `error`, naming the database and the reason,
   // if the URI carries a password, the server cannot be reached or refuses
   // the login, the schema is newer than this server's, or the database
-  // cannot be written.
-  static std::unique_ptr<PgStore> open(const std::string& uri, std::string& error);
+  // cannot be written. Every connection has TCP keepalives (a peer gone
+  // without a word is noticed within ~11 s) and, unless the URI gives
+  // `options` of its own, PostgreSQL's statement_timeout at
+  // `statement_timeout_seconds` (0: none).
+  static std::unique_ptr<PgStore> open(const std::string& uri, std::string& error,
+                                       double statement_timeout_seconds = kStatementTimeoutSeconds);
   ~PgStore() override;
 
   std::string describe() const override { return "PostgreSQL " + where_; }
@@ -105,6 +109,7 @@ class PgStore final : public JobStore, public SharedQueue {
   int requeue_where(const std::string& where, const std::vector<std::string>& params, int lost_runs_up_to = 0);
 
   std::string uri_;
+  std::string options_;  // libpq's `options`: the statement timeout
   std::string where_;  // db@host:port, no credentials
   std::string replica_;  // set: this store is a replica's, and writes only the jobs it claimed
   pg_conn* conn_ = nullptr;  // writes, claims, lease rounds

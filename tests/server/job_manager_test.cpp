@@ -570,7 +570,14 @@ TEST_F(RestartTest, LostRunsAreCountedFromTheRowOrTheMarksAndTheLastOneFails) {
       EXPECT_EQ(job.error(), "interrupted: its server (or replica) stopped while it ran, 1 time(s); a job that "
                              "may take its server down is not run again (--max-interrupted-runs 1)");
     }
-    EXPECT_EQ(std::filesystem::file_size(path_ + ".running"), 0u) << "the marks are forgotten";
+    {
+      // Forgotten (the one worker may have marked the job it runs now).
+      RunningMarks now;
+      std::string error;
+      ASSERT_TRUE(now.open(path_ + ".running", error)) << error;
+      EXPECT_EQ(now.left_running().count(queued_id_), 0u);
+      EXPECT_LE(now.left_running().size(), 1u);
+    }
     const v1::Job waited = wait_terminal(m, waiting_id);
     EXPECT_EQ(waited.state(), v1::JOB_STATE_SUCCEEDED);
     EXPECT_EQ(waited.interrupted_runs(), 0u);

@@ -180,6 +180,37 @@ TEST(PgStore, AReadThatFindsTheServerDownMakesTheStoreUnreachable) {
   EXPECT_FALSE(store->unreachable());
 }
 
+// A statement held up by another session's lock fails at the store's
+// statement timeout (review: a write waited as long as the lock was held,
+// and every call behind it on the connection, the lease renewals too); the
+// connection stays, and the next write after the lock goes succeeds. The
+// lock holds for 60 s at most: without the timeout the write would succeed
+// then, and the test fail.
+TEST(PgStore, AStatementHeldUpByALockFailsAtTheTimeoutAndTheStoreGoesOn) {
+  const std::string uri = postgres().fresh_database();
+  std::string error;
+  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0.5);
+  ASSERT_NE(store, nullptr) << error;
+  v1::Scenario sc;
+  {
+    testing::HeldLock lock(uri, "LOCK TABLE jobs IN EXCLUSIVE MODE", std::chrono::seconds(60));
+    ASSERT_TRUE(lock.held());
+    EXPECT_EQ(store->load_jobs().size(), 0u) << "reads are not held up by this lock";
+    {
+      JobStore::Transaction tx(*store);
+      tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc);
+      EXPECT_FALSE(tx.commit());
+    }
+    EXPECT_NE(store->last_error().find("canceling statement due to statement timeout"), std::string::npos)
+        << store->last_error();
+    EXPECT_FALSE(store->unreachable()) << "the connection stays";
+  }
+  JobStore::Transaction tx(*store);
+  EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+  EXPECT_TRUE(tx.commit()) << store->last_error();
+  EXPECT_EQ(store->load_jobs().size(), 1u);
+}
+
 TEST(PgStore, WhileTheServerIsDownWritesFailNamingTheReason) {
   const std::string uri = postgres().fresh_database();
   auto store = open_ok(uri);

@@ -1652,6 +1652,35 @@ TEST_F(OnPostgres, APostgresRestartMidRunLosesNothing) {
   }
 }
 
+// A database that holds a submit up (another session's lock on the jobs
+// table) answers UNAVAILABLE at --store-statement-timeout, naming the
+// timeout (review: the submit waited as long as the lock, and INTERNAL was
+// the answer when the database failed mid-submit); the retry with the same
+// key, once the lock is gone, makes the one job. The lock holds 60 s at
+// most: without the timeout the first submit would succeed then.
+TEST_F(OnPostgres, ASubmitHeldUpByTheDatabaseIsUnavailableAtTheStatementTimeout) {
+  start_on_pg({"--store-statement-timeout", "0.5"});
+  v1::SubmitScenarioRequest req;
+  *req.mutable_scenario() = paper(core::Preset::baseline);
+  req.set_idempotency_key("held-up");
+  {
+    testing::HeldLock lock(uri_, "LOCK TABLE jobs IN EXCLUSIVE MODE", std::chrono::seconds(60));
+    ASSERT_TRUE(lock.held());
+    v1::Job job;
+    const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE) << st.error_message();
+    EXPECT_NE(st.error_message().find("statement timeout"), std::string::npos) << st.error_message();
+  }
+  v1::Job job;
+  const grpc::Status st = stub_->SubmitScenario(ctx().get(), req, &job);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(watch_to_end(job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+  v1::ListJobsRequest list;
+  v1::ListJobsResponse page;
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &page).ok());
+  EXPECT_EQ(page.jobs_size(), 1) << "one job for the key";
+}
+
 TEST_F(OnPostgres, AnUnreachableDatabaseOrAPasswordInTheUriRefusesToStart) {
   const testing::ProcessResult down = testing::run_command(
       "timeout 60 " + kServer + " --no-dds --listen 127.0.0.1:0 --store postgresql://postgres@127.0.0.1:1/x");

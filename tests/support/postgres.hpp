@@ -20,9 +20,11 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -219,6 +221,50 @@ class PostgresServer {
   int port_ = 0;
   pid_t pid_ = -1;
   int databases_ = 0;
+};
+
+// A lock held by a session of its own (`LOCK TABLE ...` in an open
+// transaction) until release() or the object goes, whichever is first, or
+// until `hold` has passed (so that a test whose server waits on it does not
+// wait for ever: the lock goes, and the test fails on what happened next).
+class HeldLock {
+ public:
+  HeldLock(const std::string& uri, const std::string& lock_sql, std::chrono::seconds hold)
+      : conn_(PQconnectdb(uri.c_str())) {
+    if (PQstatus(conn_) != CONNECTION_OK) return;
+    PGresult* r = PQexec(conn_, ("BEGIN; " + lock_sql).c_str());
+    held_ = PQresultStatus(r) == PGRES_COMMAND_OK;
+    PQclear(r);
+    if (held_) timer_ = std::thread([this, hold] {
+      std::unique_lock<std::mutex> lock(mu_);
+      if (!released_.wait_for(lock, hold, [&] { return done_; })) end();
+    });
+  }
+  ~HeldLock() {
+    release();
+    if (timer_.joinable()) timer_.join();
+    PQfinish(conn_);
+  }
+  HeldLock(const HeldLock&) = delete;
+  HeldLock& operator=(const HeldLock&) = delete;
+  bool held() const { return held_; }
+  void release() {
+    std::lock_guard<std::mutex> lock(mu_);
+    end();
+    released_.notify_all();
+  }
+
+ private:
+  void end() {  // mu_ held
+    if (done_) return;
+    done_ = true;
+    if (held_) PQclear(PQexec(conn_, "ROLLBACK"));
+  }
+  PGconn* conn_;
+  bool held_ = false, done_ = false;
+  std::mutex mu_;
+  std::condition_variable released_;
+  std::thread timer_;
 };
 
 }  // namespace impactsim::testing
