@@ -139,6 +139,7 @@ std::string JobManager::start() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
+    for (const auto& [id, s] : sweeps_) note_if_jobless(s);  // its rows' age decides (retention)
     // Past every sweep id ever handed out: stored sweeps, and jobs of sweeps
     // that were never stored (a failed or interrupted SubmitSweep).
     auto suffix = [](const std::string& id) -> std::int64_t {

@@ -252,6 +252,10 @@ class JobManager {
   // queue_ after it): counted against its capacity like the queued ones.
   std::size_t entering_ = 0;
   std::map<std::string, v1::Sweep> sweeps_;
+  // Sweeps whose every job is evicted, and when their last row ended: they
+  // go --retain-seconds after it (enforce_retention).
+  std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;
+  void note_if_jobless(const v1::Sweep& sweep);  // mu_ held
   std::set<std::string> pending_sweeps_;  // being submitted: not recorded in sweeps_ yet
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::size_t cached_bytes_ = 0;

@@ -16,6 +16,14 @@ namespace impactsim::server {
 using google::protobuf::util::TimeUtil;
 using namespace job_detail;
 
+namespace {
+// To the nanosecond (TimeUtil::DurationToSeconds truncates to whole seconds:
+// a retention under a second was a second).
+double seconds_between(const google::protobuf::Timestamp& from, const google::protobuf::Timestamp& to) {
+  return static_cast<double>(TimeUtil::DurationToNanoseconds(to - from)) * 1e-9;
+}
+}  // namespace
+
 std::size_t JobManager::retained_bytes() const {
   std::lock_guard<std::mutex> lock(mu_);
   return retained_bytes_;
@@ -46,6 +54,7 @@ std::size_t JobManager::enforce_retention() {
   }
   std::vector<std::string> evicted;
   std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
+  std::vector<std::string> gone_sweeps;     // whose every job is evicted: they go with the last
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (stopping_) return 0;
@@ -64,7 +73,7 @@ std::size_t JobManager::enforce_retention() {
       }
       const bool over_bytes = options_.retain_bytes > 0 && retained_bytes_ > options_.retain_bytes;
       const bool too_old = options_.retain_seconds > 0 && r.job.has_finished_at() &&
-                           TimeUtil::DurationToSeconds(now - r.job.finished_at()) > options_.retain_seconds;
+                           seconds_between(r.job.finished_at(), now) > options_.retain_seconds;
       if (!over_bytes && !too_old) break;
       evicted.push_back(r.job.job_id());
       r.changed.notify_all();  // its watchers see it gone
@@ -87,11 +96,28 @@ std::size_t JobManager::enforce_retention() {
       retained_bytes_ -= std::min(retained_bytes_, r.stored_bytes);
       it = by_seq_.erase(it);
     }
+    // A sweep whose jobs are all gone keeps its rows, and goes
+    // --retain-seconds after its last row's end (review: sweeps were kept
+    // for ever, 67 bytes a point, whatever the retention).
+    for (const auto& [id, sweep] : sweeps) note_if_jobless(sweep);
+    if (options_.retain_seconds > 0)
+      for (auto j = jobless_sweeps_.begin(); j != jobless_sweeps_.end();) {
+        if (seconds_between(j->second, now) <= options_.retain_seconds) {
+          ++j;
+          continue;
+        }
+        sweeps_.erase(j->first);
+        sweeps.erase(j->first);
+        gone_sweeps.push_back(j->first);
+        j = jobless_sweeps_.erase(j);
+      }
   }
-  if (evicted.empty()) return 0;
-  changed_.notify_all();  // watchers of an evicted job see it gone
+  if (evicted.empty() && gone_sweeps.empty()) return 0;
+  if (!evicted.empty()) changed_.notify_all();  // watchers of an evicted job see it gone
   auto w = std::make_shared<StoreWrite>();
   w->evict = evicted;
+  const std::size_t gone_sweeps_count = gone_sweeps.size();
+  w->evict_sweeps = std::move(gone_sweeps);
   writer_.queue(w);
   for (auto& [id, sweep] : sweeps) {
     auto sw = std::make_shared<StoreWrite>();
@@ -99,8 +125,18 @@ std::size_t JobManager::enforce_retention() {
     writer_.queue(sw);
   }
   if (log().enabled(LogLevel::debug))
-    log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted, oldest " + evicted.front());
+    log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted" +
+                (evicted.empty() ? "" : ", oldest " + evicted.front()) + ", " + std::to_string(gone_sweeps_count) +
+                " sweep(s) whose jobs were all gone");
   return evicted.size();
+}
+
+void JobManager::note_if_jobless(const v1::Sweep& sweep) {
+  const auto& rows = sweep.rows();
+  if (rows.empty() ||
+      std::any_of(rows.begin(), rows.end(), [&](const v1::SweepRow& row) { return by_id_.count(row.job_id()); }))
+    return;
+  jobless_sweeps_.emplace(sweep.sweep_id(), last_row_end(sweep));
 }
 
 void JobManager::janitor_loop() {

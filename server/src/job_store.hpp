@@ -99,6 +99,7 @@ class JobStore {
     virtual bool put_result(const std::string& job_id, const std::string& result) = 0;
     virtual bool put_sweep(const v1::Sweep& sweep) = 0;
     virtual bool delete_job(const std::string& job_id) = 0;
+    virtual bool delete_sweep(const std::string& sweep_id) = 0;
     virtual bool commit() = 0;
   };
 
@@ -127,6 +128,8 @@ class JobStore {
     bool put_sweep(const v1::Sweep& sweep) { return batch_->put_sweep(sweep); }
     // Retention: the job's row and its result's go.
     bool delete_job(const std::string& job_id) { return batch_->delete_job(job_id); }
+    // Retention: a sweep whose every job is gone goes too.
+    bool delete_sweep(const std::string& sweep_id) { return batch_->delete_sweep(sweep_id); }
     // False, rolling back, if any put failed: a transaction is all or
     // nothing. Destroyed without commit(), it rolls back.
     bool commit() { return batch_->commit(); }

@@ -299,6 +299,11 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs
     run("ROLLBACK", {});
     return 0;
   }
+  // Sweeps whose jobs are all gone, --retain-seconds after their last row's end.
+  auto drop_old_sweeps = [&] {
+    return run("DELETE FROM sweeps WHERE $1::float8 > 0 AND done < now() - make_interval(secs => $1::float8)",
+               {seconds(retain_seconds)});
+  };
   // Finished jobs, newest first, with the bytes of their results and of all
   // newer ones: past the age, or past the byte budget, they go.
   Query old(conn_,
@@ -313,7 +318,7 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs
     return fail();
   }
   if (old.rows() == 0) {
-    run("ROLLBACK", {});
+    if (!drop_old_sweeps() || !run("COMMIT", {})) return fail();
     return 0;
   }
   std::vector<std::string> ids;
@@ -328,6 +333,7 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs
     set_error(of_sweeps.error());
     return fail();
   }
+  std::vector<v1::Sweep> sweeps;
   for (int r = 0; r < of_sweeps.rows();) {
     const std::string sweep_id = of_sweeps.bytes(r, 4);
     Query row(conn_, "SELECT sweep FROM sweeps WHERE sweep_id = $1 FOR UPDATE", {text(sweep_id)});
@@ -340,13 +346,35 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs
       for (v1::SweepRow& sr : *sweep.mutable_rows())
         if (sr.job_id() == j.job.job_id()) fill_row(j.job, sr);
     }
-    if (have && !run("UPDATE sweeps SET sweep = $2 WHERE sweep_id = $1",
-                     {text(sweep_id), bytes(sweep.SerializeAsString())}))
-      return fail();
+    if (have) sweeps.push_back(std::move(sweep));
   }
   if (!run("DELETE FROM results WHERE job_id = ANY($1::text[])", {text(id_array)}) ||
-      !run("DELETE FROM jobs WHERE job_id = ANY($1::text[])", {text(id_array)}) || !run("COMMIT", {}))
+      !run("DELETE FROM jobs WHERE job_id = ANY($1::text[])", {text(id_array)}))
     return fail();
+  // The sweeps keep what their jobs said; one whose jobs are now all gone
+  // says since when (its last row's end), and goes --retain-seconds after
+  // it (review: sweeps were kept for ever, whatever the retention).
+  for (const v1::Sweep& sweep : sweeps) {
+    std::vector<std::string> row_ids;
+    for (const v1::SweepRow& sr : sweep.rows()) row_ids.push_back(sr.job_id());
+    Query left(conn_, "SELECT count(*)::bigint FROM jobs WHERE job_id = ANY($1::text[])", {text(text_array(row_ids))});
+    if (!left.ok() || left.rows() != 1) {
+      set_error(left.error());
+      return fail();
+    }
+    const std::string blob = sweep.SerializeAsString();
+    bool ok;
+    if (left.integer(0, 0) > 0) {
+      ok = run("UPDATE sweeps SET sweep = $2 WHERE sweep_id = $1", {text(sweep.sweep_id()), bytes(blob)});
+    } else {
+      const google::protobuf::Timestamp last = last_row_end(sweep);
+      const double since = static_cast<double>(last.seconds()) + last.nanos() * 1e-9;
+      ok = run("UPDATE sweeps SET sweep = $2, done = to_timestamp($3::float8) WHERE sweep_id = $1",
+               {text(sweep.sweep_id()), bytes(blob), seconds(since)});
+    }
+    if (!ok) return fail();
+  }
+  if (!drop_old_sweeps() || !run("COMMIT", {})) return fail();
   return static_cast<int>(ids.size());
 }
 

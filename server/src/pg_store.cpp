@@ -63,6 +63,16 @@ CREATE TRIGGER jobs_changed AFTER INSERT OR DELETE OR UPDATE OF state, job ON jo
   FOR EACH ROW EXECUTE FUNCTION impactsim_notify();
 )sql";
 
+// v2: a sweep whose jobs are all deleted says since when (its last row's
+// end): it is deleted --retain-seconds after that. Sweeps already without
+// jobs count from the migration.
+constexpr const char* kSchemaV2 = R"sql(
+ALTER TABLE sweeps ADD COLUMN done timestamptz;
+CREATE INDEX sweeps_done ON sweeps(done) WHERE done IS NOT NULL;
+UPDATE sweeps s SET done = now() WHERE NOT EXISTS (SELECT 1 FROM jobs j WHERE j.sweep_id = s.sweep_id);
+UPDATE schema_version SET version = 2;
+)sql";
+
 // Any two servers migrating the same database at once: the second waits.
 constexpr const char* kMigrationLock = "SELECT pg_advisory_xact_lock(727001700)";
 
@@ -215,11 +225,17 @@ bool PgStore::migrate(std::string& error) {
     run("ROLLBACK");
     return false;
   }
-  // Each version's steps, in order; today there is one.
+  // Each version's steps, in order.
   if (version < 1 && (!run(kSchemaV1) || !run("INSERT INTO schema_version(version) VALUES(1)"))) {
     const std::string why = error;
     run("ROLLBACK");
     error = "creating the schema: " + why;
+    return false;
+  }
+  if (version < 2 && !run(kSchemaV2)) {
+    const std::string why = error;
+    run("ROLLBACK");
+    error = "migrating the schema to version 2: " + why;
     return false;
   }
   return run("COMMIT");
@@ -372,6 +388,11 @@ class PgStore::PgBatch final : public JobStore::Batch {
     if (!open_ || failed_) return false;
     return run("DELETE FROM results WHERE job_id = $1", {text(job_id)}) &&
            run("DELETE FROM jobs WHERE job_id = $1", {text(job_id)});
+  }
+
+  bool delete_sweep(const std::string& sweep_id) override {
+    if (!open_ || failed_) return false;
+    return run("DELETE FROM sweeps WHERE sweep_id = $1", {text(sweep_id)});
   }
 
   bool commit() override {

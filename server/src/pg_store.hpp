@@ -36,7 +36,7 @@ class Query;
 class PgStore final : public JobStore, public SharedQueue {
  public:
   // The schema version this server writes.
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
 
   // Returns nullptr and sets `error`, naming the database and the reason,
   // if the URI carries a password, the server cannot be reached or refuses

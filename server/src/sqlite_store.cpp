@@ -383,6 +383,7 @@ class SqliteStore::SqliteBatch final : public JobStore::Batch {
   bool put_result(const std::string& job_id, const std::string& result) override;
   bool put_sweep(const v1::Sweep& sweep) override;
   bool delete_job(const std::string& job_id) override;
+  bool delete_sweep(const std::string& sweep_id) override;
   bool commit() override;
 
  private:
@@ -510,6 +511,11 @@ bool SqliteStore::SqliteBatch::put_result(const std::string& job_id, const std::
 bool SqliteStore::SqliteBatch::delete_job(const std::string& job_id) {
   if (!open_ || failed_ || !drop_result_file(job_id)) return false;
   return run("DELETE FROM results WHERE job_id = ?1", job_id) && run("DELETE FROM jobs WHERE job_id = ?1", job_id);
+}
+
+bool SqliteStore::SqliteBatch::delete_sweep(const std::string& sweep_id) {
+  if (!open_ || failed_) return false;
+  return run("DELETE FROM sweeps WHERE sweep_id = ?1", sweep_id);
 }
 
 bool SqliteStore::SqliteBatch::put_sweep(const v1::Sweep& sweep) {

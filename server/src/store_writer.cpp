@@ -53,6 +53,7 @@ bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
                                     : tx.put_result(w->job.job_id(), w->result_bytes)) &&
            ok;
     for (const auto& id : w->evict) ok = tx.delete_job(id) && ok;
+    for (const auto& id : w->evict_sweeps) ok = tx.delete_sweep(id) && ok;
   }
   return ok && tx.commit();
 }

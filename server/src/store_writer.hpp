@@ -50,6 +50,7 @@ struct StoreWrite {
   std::string result_bytes;
   std::optional<v1::Sweep> sweep;
   std::vector<std::string> evict;  // jobs (and results) to delete: retention
+  std::vector<std::string> evict_sweeps;  // sweeps to delete (after `sweep`, if both)
   // The claim it is written under (a shared queue's job), and whether a
   // write refused as late is no error (a running job's progress, which its
   // end may overtake).

@@ -1,5 +1,7 @@
 #include "sweep_planner.hpp"
 
+#include <google/protobuf/util/time_util.h>
+
 #include <algorithm>
 #include <atomic>
 #include <exception>
@@ -9,6 +11,7 @@
 #include "impactsim/schema/document.hpp"
 #include "impactsim/schema/random_trials.hpp"
 #include "impactsim/core/number_format.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 
@@ -303,6 +306,16 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
   return check_points(request.scenario(), limits, plan);
 }
 
+google::protobuf::Timestamp last_row_end(const v1::Sweep& sweep) {
+  const auto& rows = sweep.rows();
+  if (rows.empty() || !std::all_of(rows.begin(), rows.end(), [](const v1::SweepRow& r) { return r.has_finished_at(); }))
+    return now_timestamp();
+  google::protobuf::Timestamp last = rows.begin()->finished_at();
+  for (const v1::SweepRow& r : rows)
+    if (r.finished_at() > last) last = r.finished_at();
+  return last;
+}
+
 void fill_row(const v1::Job& job, v1::SweepRow& row) {
   row.set_state(job.state());
   const v1::Summary& s = job.summary();
@@ -314,6 +327,7 @@ void fill_row(const v1::Job& job, v1::SweepRow& row) {
     row.set_h_at_impact(s.first_impact().h());
   }
   *row.mutable_peak_abs_tau() = s.peak_abs_tau();
+  if (job.has_finished_at()) *row.mutable_finished_at() = job.finished_at();
 }
 
 }  // namespace impactsim::server

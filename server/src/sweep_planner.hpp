@@ -44,5 +44,8 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
 
 // The row's state and result columns from its job.
 void fill_row(const v1::Job& job, v1::SweepRow& row);
+// When the last of a sweep's rows ended (SweepRow.finished_at); now if a
+// row has no end on record (a row written before rows kept it).
+google::protobuf::Timestamp last_row_end(const v1::Sweep& sweep);
 
 }  // namespace impactsim::server

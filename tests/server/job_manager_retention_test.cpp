@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,7 @@ namespace {
 
 using namespace std::chrono_literals;
 using namespace manager_testing;
+using google::protobuf::util::TimeUtil;
 
 TEST_F(JobManagerTest, FinishedJobsPastTheByteBudgetAreEvictedOldestFirstFromMemoryAndStore) {
   TempDir tmp;
@@ -74,9 +76,14 @@ TEST_F(JobManagerTest, FinishedJobsPastTheByteBudgetAreEvictedOldestFirstFromMem
   EXPECT_FALSE(store->get_result(ids[0]).has_value());
 }
 
-TEST_F(JobManagerTest, ASweepKeepsItsRowsWhenItsJobsAreEvicted) {
+// A sweep's rows keep what their evicted jobs said, also once every job of
+// it is gone; such a sweep goes --retain-seconds after its last row's end
+// (review: sweeps were kept for ever, whatever the retention), from memory
+// and the store.
+TEST_F(JobManagerTest, ASweepWithoutJobsKeepsItsRowsAndGoesAfterTheRetention) {
   JobManagerOptions o = options(2);
   o.retain_bytes = 1;  // every finished job goes as soon as its end is persisted
+  o.retain_seconds = 0.5;
   start(o);
   v1::Sweep sweep;
   ASSERT_TRUE(m().submit_sweep(dt_by_preset_sweep(), sweep).ok());
@@ -89,7 +96,48 @@ TEST_F(JobManagerTest, ASweepKeepsItsRowsWhenItsJobsAreEvicted) {
     EXPECT_EQ(m().get(row.job_id(), probe).code, Code::not_found) << row.job_id();
     EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
     EXPECT_GT(row.impulse(), 0) << row.job_id();
+    EXPECT_TRUE(row.has_finished_at()) << row.job_id();
   }
+  std::this_thread::sleep_for(600ms);
+  m().enforce_retention();
+  EXPECT_EQ(m().get_sweep(sweep.sweep_id(), sweep).code, Code::not_found);
+  manager_.reset();  // its writes flushed
+  EXPECT_TRUE(store_->load_sweeps().empty()) << "and from the store";
+}
+
+// At a restart, a stored sweep without jobs is dated by its rows: one whose
+// last row ended longer ago than the retention goes at once; one with a row
+// of no recorded end (written before rows kept it) counts from the start.
+TEST_F(RestartTest, AStoredSweepWithoutJobsGoesByItsLastRowsEnd) {
+  {
+    auto store = open_store(path_);
+    ASSERT_NE(store, nullptr);
+    JobStore::Transaction tx(*store);
+    for (const char* id : {"old", "undated"}) {
+      v1::Sweep s;
+      s.set_sweep_id(id);
+      v1::SweepRow* row = s.add_rows();
+      row->set_job_id(std::string(id) + "-gone");
+      row->set_state(v1::JOB_STATE_SUCCEEDED);
+      if (std::string(id) == "old") *row->mutable_finished_at() = TimeUtil::SecondsToTimestamp(1700000000);
+      ASSERT_TRUE(tx.put_sweep(s));
+    }
+    ASSERT_TRUE(tx.commit());
+  }
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.retain_seconds = 3600;
+  {
+    JobManager m(*store, o);
+    m.start();
+    v1::Sweep s;
+    EXPECT_EQ(m.get_sweep("old", s).code, Code::not_found);
+    EXPECT_TRUE(m.get_sweep("undated", s).ok());
+  }
+  std::set<std::string> left;
+  for (const v1::Sweep& s : store->load_sweeps()) left.insert(s.sweep_id());
+  EXPECT_EQ(left, (std::set<std::string>{"undated"}));
 }
 
 TEST_F(RestartTest, JobsThatFinishedLongerAgoThanTheRetentionAreEvictedAtStart) {

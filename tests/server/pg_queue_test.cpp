@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "support/store_fixtures.hpp"
+#include "timestamp.hpp"
 
 namespace impactsim::server {
 namespace {
@@ -408,7 +409,9 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
 
 // Retention in the database: by age and, oldest first, by the bytes of the
 // finished jobs' results; unfinished jobs never go; a sweep's rows keep
-// what their deleted jobs said; a freed idempotency key can be used again.
+// what their deleted jobs said, and a sweep whose jobs are all gone goes
+// --retain-seconds after its last row's end; a freed idempotency key can be
+// used again.
 TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
   const std::string uri = postgres().fresh_database();
   auto a = replica(uri, "a");
@@ -440,6 +443,7 @@ TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
     done.set_sweep_id("sw");
     done.set_idempotency_key("key-" + std::to_string(i));
     *done.mutable_summary() = r.summary();
+    *done.mutable_finished_at() = now_timestamp();
     ASSERT_TRUE(tx.put_job(i, done, nullptr));
     ASSERT_TRUE(tx.put_result(done.job_id(), r));
     ASSERT_TRUE(tx.commit());
@@ -462,12 +466,21 @@ TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
   ASSERT_TRUE(sweep);
   EXPECT_EQ(sweep->rows(0).state(), v1::JOB_STATE_SUCCEEDED) << "the row keeps what its job said";
   EXPECT_EQ(sweep->rows(0).end_reason(), v1::END_REASON_IMPACT);
-  // By age: everything finished more than 0.2 s ago; the unfinished job stays.
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  EXPECT_EQ(a->queue()->evict(0.2, 0), 2);
+  // By bytes, the rest: the sweep has no job left, and keeps its rows.
+  EXPECT_EQ(a->queue()->evict(0, 1), 2);
   EXPECT_FALSE(a->queue()->get_job("r-4"));
-  EXPECT_TRUE(a->queue()->get_job("r-5"));
+  EXPECT_TRUE(a->queue()->get_job("r-5")) << "unfinished: it stays";
   EXPECT_FALSE(a->queue()->find_by_key("key-1")) << "its key is free again";
+  const std::optional<v1::Sweep> jobless = a->queue()->get_sweep("sw");
+  ASSERT_TRUE(jobless);
+  EXPECT_EQ(jobless->rows(3).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_TRUE(jobless->rows(3).has_finished_at()) << "the row keeps its job's end";
+  EXPECT_EQ(a->queue()->evict(10, 0), 0) << "its last row ended less than 10 s ago";
+  EXPECT_TRUE(a->queue()->get_sweep("sw"));
+  // By age: its last row ended more than 0.2 s ago, and the sweep goes.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(a->queue()->evict(0.2, 0), 0) << "no job left to go";
+  EXPECT_FALSE(a->queue()->get_sweep("sw")) << "the sweep went --retain-seconds after its last row's end";
 }
 
 }  // namespace

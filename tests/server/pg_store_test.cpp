@@ -100,6 +100,39 @@ TEST(PgStore, WhatAStoreWroteIsReadAfterAReopen) {
   EXPECT_EQ(b->get_scenario("x-00000001")->name(), "kept");
 }
 
+// A version 1 database (sweeps without their `done` column) is migrated at
+// open: a sweep it held without jobs counts its age from the migration.
+TEST(PgStore, AVersionOneSchemaIsMigrated) {
+  const std::string uri = postgres().fresh_database();
+  const std::string db = uri.substr(uri.rfind('/') + 1);
+  ASSERT_NE(open_ok(uri), nullptr);
+  v1::Sweep jobless, running;
+  jobless.set_sweep_id("jobless");
+  jobless.add_rows()->set_job_id("gone");
+  running.set_sweep_id("running");
+  running.add_rows()->set_job_id("x-00000001");
+  {
+    auto a = open_ok(uri);
+    ASSERT_NE(a, nullptr);
+    JobStore::Transaction tx(*a);
+    v1::Job j = job("x-00000001", v1::JOB_STATE_QUEUED);
+    j.set_sweep_id("running");
+    v1::Scenario sc;
+    ASSERT_TRUE(tx.put_job(1, j, &sc));
+    ASSERT_TRUE(tx.put_sweep(jobless));
+    ASSERT_TRUE(tx.put_sweep(running));
+    ASSERT_TRUE(tx.commit());
+  }
+  ASSERT_EQ(postgres().sql("ALTER TABLE sweeps DROP COLUMN done; UPDATE schema_version SET version = 1", db), "");
+  ASSERT_NE(open_ok(uri), nullptr);
+  EXPECT_EQ(postgres().sql("DO $$ BEGIN IF (SELECT max(version) FROM schema_version) <> 2 OR "
+                           "(SELECT count(*) FROM sweeps WHERE done IS NOT NULL) <> 1 OR "
+                           "(SELECT done FROM sweeps WHERE sweep_id = 'jobless') < now() - interval '1 minute' "
+                           "THEN RAISE EXCEPTION 'not migrated'; END IF; END $$",
+                           db),
+            "");
+}
+
 TEST(PgStore, ASchemaNewerThanTheServerIsRefused) {
   const std::string uri = postgres().fresh_database();
   const std::string db = uri.substr(uri.rfind('/') + 1);

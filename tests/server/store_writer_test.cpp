@@ -102,6 +102,7 @@ class RecordingStore final : public JobStore {
     }
     bool put_sweep(const v1::Sweep&) override { return true; }
     bool delete_job(const std::string&) override { return true; }
+    bool delete_sweep(const std::string&) override { return true; }
     bool commit() override {
       std::unique_lock<std::mutex> lock(s_.mu);
       if (s_.commits == 0) {
