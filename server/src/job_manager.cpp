@@ -121,10 +121,10 @@ std::string JobManager::start() {
         queue_.push_back(rec);
         ++requeued;
       } else {
-        rec->job.set_state(v1::JOB_STATE_FAILED);
-        rec->job.set_error("interrupted: the server stopped while the job was " + state_name(st));
-        rec->job.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
-        *rec->job.mutable_finished_at() = now_timestamp();
+        // --on-restart fail: a lost run is counted all the same (review).
+        if (lost) rec->job.set_interrupted_runs(rec->job.interrupted_runs() + 1);
+        end_interrupted(rec->job, "interrupted: the server stopped while the job was " +
+                                      state_name(lost ? v1::JOB_STATE_RUNNING : st));
         ++failed;
       }
       changed.push_back(rec);
@@ -392,8 +392,10 @@ Status JobManager::cancel(const std::string& job_id, v1::Job& job) {
 
 std::deque<std::shared_ptr<JobManager::Record>>::iterator JobManager::next_job() {
   const bool paced_full = running_paced_ >= static_cast<std::size_t>(options_.max_paced_workers);
+  const bool suspects_full = running_suspects_ >= 1;
   for (auto it = queue_.begin(); it != queue_.end(); ++it)
-    if (!paced_full || !paced((*it)->scenario)) return it;
+    if ((!paced_full || !paced((*it)->scenario)) && (!suspects_full || (*it)->job.interrupted_runs() == 0))
+      return it;
   return queue_.end();
 }
 
@@ -411,6 +413,10 @@ void JobManager::worker_loop(int slot) {
       if (paced(rec->scenario)) {
         ++running_paced_;
         rec->paced_slot = true;
+      }
+      if (rec->job.interrupted_runs() > 0) {
+        ++running_suspects_;
+        rec->suspect_slot = true;
       }
       rec->job.set_state(v1::JOB_STATE_RUNNING);
       *rec->job.mutable_started_at() = now_timestamp();
@@ -519,7 +525,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     }
     *job.mutable_finished_at() = now_timestamp();
   }
-  const bool was_paced = rec->paced_slot;
+  const bool was_paced = rec->paced_slot, was_suspect = rec->suspect_slot;
   rec->ending = true;  // a lease round from here on takes it for ending, not lost
   // Its map entries, unless a newer claim of the same job took them (mu_ held).
   auto forget = [this, rec] {
@@ -532,6 +538,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     std::lock_guard<std::mutex> lock(mu_);
     --running_;
     if (was_paced) --running_paced_;
+    if (was_suspect) --running_suspects_;
     changed_.notify_all();  // drain() waits for running_ to reach 0
     forget();
     release_scenario(*rec);
@@ -540,17 +547,20 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
   }
   persist(
       rec->seq, snapshot, nullptr, result, nullptr, false,
-      [this, rec, snapshot, result, was_paced, forget](bool committed) {
+      [this, rec, snapshot, result, was_paced, was_suspect, forget](bool committed) {
         if (shared_ && !committed) {
           // Not durable, so not reported: in the database the job is still
-          // this claim's, and goes back to the queue at the next lease round
-          // (or the claim was lost already). The writer logged why.
+          // this claim's, and the next lease round gives it back to the
+          // queue (review: left to expire, it counted as a lost run, as if
+          // this replica had died). The writer logged why.
           {
             std::lock_guard<std::mutex> lock(mu_);
+            give_back_.push_back(rec->claim);
             forget();
             release_scenario(*rec);
             --running_;
             if (was_paced) --running_paced_;
+            if (was_suspect) --running_suspects_;
             changed_.notify_all();  // drain() waits for running_ to reach 0
             bump(*rec);
           }
@@ -572,6 +582,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           // the job finished sees it no longer counted as running.
           --running_;
           if (was_paced) --running_paced_;
+          if (was_suspect) --running_suspects_;
           changed_.notify_all();  // drain() waits for running_ to reach 0
         }
         work_.notify_all();  // a paced job's worker share is free again

@@ -256,6 +256,11 @@ class JobManager {
   // go --retain-seconds after it (enforce_retention).
   std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;
   void note_if_jobless(const v1::Sweep& sweep);  // mu_ held
+  // The lease round's give-back of claims in give_back_ that `held` says
+  // this replica still holds.
+  void give_back_unwritten(const std::vector<SharedQueue::Held>& held);
+  // Frees a job's idempotency key (a refused sweep's point; best effort).
+  void release_key(const std::string& job_id);
   std::set<std::string> pending_sweeps_;  // being submitted: not recorded in sweeps_ yet
   std::deque<std::shared_ptr<Record>> cached_;  // persisted results kept in memory, oldest first
   std::size_t cached_bytes_ = 0;
@@ -287,12 +292,20 @@ class JobManager {
   // leases are taken back only after a whole lease of that: after an outage
   // of the database every replica first renews its own.
   std::chrono::steady_clock::time_point renewing_since_ = std::chrono::steady_clock::now();
+  // Claims of jobs whose end could not be written: renewed, and given back
+  // to the queue at the next lease round that reaches the database (not
+  // left to expire, which would count them as lost runs). Under mu_.
+  std::vector<std::int64_t> give_back_;
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);
   std::function<void(const std::string&)> change_hook_;  // mu_
   std::int64_t next_seq_ = 1;
   std::int64_t next_sweep_ = 1;
   std::size_t running_ = 0;
   std::size_t running_paced_ = 0;
+  // Jobs with lost runs (interrupted_runs > 0) running here: at most one at
+  // a time, so that a job that takes its server down does not count its
+  // lost runs against the jobs that happen to run beside it (review).
+  std::size_t running_suspects_ = 0;
   bool stopping_ = false;
   std::atomic<bool> draining_{false};
   std::vector<std::thread> workers_;

@@ -110,7 +110,7 @@ void JobManager::on_shared_change(const std::vector<SharedQueue::Change>& change
 
 void JobManager::shared_worker_loop() {
   while (true) {
-    bool paced_ok;
+    bool paced_ok, suspect_ok;
     std::uint64_t gen;
     {
       std::unique_lock<std::mutex> lock(mu_);
@@ -123,14 +123,19 @@ void JobManager::shared_worker_loop() {
       // at once stay within --max-paced-workers.
       paced_ok = running_paced_ < static_cast<std::size_t>(options_.max_paced_workers);
       if (paced_ok) ++running_paced_;
+      // So is the one slot of jobs with lost runs.
+      suspect_ok = running_suspects_ == 0;
+      if (suspect_ok) ++running_suspects_;
       gen = work_gen_;
     }
-    std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds);
-    // The slot is kept only by a paced job claimed with it.
+    std::optional<StoredJob> claimed = shared_->claim(paced_ok, options_.lease_seconds, suspect_ok);
+    // A slot is kept only by a job of its kind claimed with it.
     const bool slot = paced_ok && claimed && !claimed->damaged && paced(claimed->scenario);
-    if (paced_ok && !slot) {
+    const bool suspect_slot = suspect_ok && claimed && !claimed->damaged && claimed->job.interrupted_runs() > 0;
+    if ((paced_ok && !slot) || (suspect_ok && !suspect_slot)) {
       std::lock_guard<std::mutex> lock(mu_);
-      --running_paced_;  // the reservation was not needed
+      if (paced_ok && !slot) --running_paced_;  // the reservation was not needed
+      if (suspect_ok && !suspect_slot) --running_suspects_;
     }
     if (!claimed) {
       // Nothing to claim: until a replica queues or changes a job (the
@@ -141,7 +146,8 @@ void JobManager::shared_worker_loop() {
       std::unique_lock<std::mutex> lock(mu_);
       work_.wait_for(lock, std::chrono::seconds(1), [&] {
         return stopping_ || draining_ || work_gen_ != gen ||
-               (!paced_ok && running_paced_ < static_cast<std::size_t>(options_.max_paced_workers));
+               (!paced_ok && running_paced_ < static_cast<std::size_t>(options_.max_paced_workers)) ||
+               (!suspect_ok && running_suspects_ == 0);
       });
       continue;
     }
@@ -164,6 +170,7 @@ void JobManager::shared_worker_loop() {
     rec->scenario = std::move(claimed->scenario);
     rec->claim = claimed->claim;
     rec->paced_slot = slot;
+    rec->suspect_slot = suspect_slot;
     v1::Job snapshot;
     bool give_back = false;
     {
@@ -172,6 +179,7 @@ void JobManager::shared_worker_loop() {
         // Claimed as the drain began: registered now, it would never be
         // cancelled. Given back instead (below, not under mu_), not run.
         if (slot) --running_paced_;
+        if (suspect_slot) --running_suspects_;
         give_back = true;
       } else {
         ++scenarios_in_memory_;
@@ -223,8 +231,10 @@ void JobManager::shared_tick() {
         mine.push_back(rec);
         claims.push_back(rec->claim);
       }
+    claims.insert(claims.end(), give_back_.begin(), give_back_.end());
   }
   std::optional<std::vector<SharedQueue::Held>> held = shared_->renew(options_.lease_seconds, claims);
+  if (held) give_back_unwritten(*held);
   std::vector<std::pair<std::shared_ptr<Record>, v1::Job>> progress;
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -268,6 +278,25 @@ void JobManager::shared_tick() {
     log().warn(std::to_string(n) + " job(s) whose replica stopped renewing their leases (for longer than "
                "--lease-seconds while this one reached the database) went back to the queue (or ended "
                "CANCELLED, where a cancel had been asked for, or FAILED, lost --max-interrupted-runs times)");
+}
+
+void JobManager::give_back_unwritten(const std::vector<SharedQueue::Held>& held) {
+  std::vector<std::int64_t> pending;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    pending.swap(give_back_);
+  }
+  std::vector<std::int64_t> again;
+  for (const std::int64_t claim : pending) {
+    const bool still_mine = std::any_of(held.begin(), held.end(), [&](const SharedQueue::Held& h) {
+      return h.claim == claim;
+    });
+    if (!still_mine) continue;  // expired meanwhile, or cancelled: it is the database's now
+    if (shared_->give_back(claim) == 0) again.push_back(claim);  // the store failed: next round
+  }
+  if (again.empty()) return;
+  std::lock_guard<std::mutex> lock(mu_);
+  give_back_.insert(give_back_.end(), again.begin(), again.end());
 }
 
 bool JobManager::wait_for_shared_change(std::unique_lock<std::mutex>& lock, const std::string& job_id,

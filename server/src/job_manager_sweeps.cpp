@@ -123,13 +123,16 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   } pending{*this, s.sweep_id()};
   // A refused sweep's points that this call queued are cancelled (on one
   // server's queue and on a shared one): nothing the client was told was
-  // refused runs.
+  // refused runs. Their keys are freed: the sweep's retry makes its points
+  // anew (review: a retry after UNAVAILABLE took the cancelled points for
+  // its own, and came back all CANCELLED).
   std::vector<std::string> queued_here;
   auto refuse = [&](Status st) {
     if (shared_) persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // their inserts first
     for (const std::string& id : queued_here) {
       v1::Job ignored;
       cancel(id, ignored);
+      release_key(id);
     }
     return st;
   };
@@ -242,6 +245,27 @@ Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_onl
 }
 
 }  // namespace
+
+void JobManager::release_key(const std::string& job_id) {
+  if (shared_) {
+    if (!shared_->release_key(job_id))
+      log().warn("job " + job_id + ": its idempotency key could not be freed: " + store_.last_error());
+    // This replica may run it: its record's key goes too.
+  }
+  std::int64_t seq = 0;
+  v1::Job job;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const std::shared_ptr<Record> rec = find(job_id);
+    if (!rec || rec->job.idempotency_key().empty()) return;
+    if (auto k = by_key_.find(rec->job.idempotency_key()); k != by_key_.end() && k->second == rec) by_key_.erase(k);
+    rec->job.clear_idempotency_key();
+    bump(*rec);
+    seq = rec->seq;
+    job = rec->job;
+  }
+  if (!shared_) persist(seq, job, nullptr, nullptr, nullptr, false);
+}
 
 Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from,
                              bool progress_only, bool page_only) const {

@@ -54,6 +54,7 @@ struct JobManager::Record {
   std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
   std::int64_t claim = 0;  // the shared queue's claim it runs under (0: none)
   bool paced_slot = false;  // it holds one of --max-paced-workers' slots
+  bool suspect_slot = false;  // it holds the one slot of jobs with lost runs (interrupted_runs > 0)
   std::atomic<bool> ending{false};  // its end is being written
   std::uint64_t version = 1;
   // Its own wait list: a change of this job wakes this job's watchers only.

@@ -56,13 +56,23 @@ bool count_interrupted_run(v1::Job& job, int max_interrupted_runs) {
   const std::uint32_t runs = job.interrupted_runs() + 1;
   job.set_interrupted_runs(runs);
   if (runs < static_cast<std::uint32_t>(std::max(1, max_interrupted_runs))) return false;
-  job.set_state(v1::JOB_STATE_FAILED);
-  job.set_error("interrupted: its server (or replica) stopped while it ran, " + std::to_string(runs) +
-                " time(s); a job that may take its server down is not run again (--max-interrupted-runs " +
-                std::to_string(max_interrupted_runs) + ")");
-  job.mutable_summary()->set_end_reason(v1::END_REASON_FAILED);
-  *job.mutable_finished_at() = now_timestamp();
+  end_interrupted(job, "interrupted: its server (or replica) stopped while it ran, " + std::to_string(runs) +
+                           " time(s); a job that may take its server down is not run again "
+                           "(--max-interrupted-runs " + std::to_string(max_interrupted_runs) + ")");
   return true;
+}
+
+void end_interrupted(v1::Job& job, const std::string& error) {
+  job.set_state(v1::JOB_STATE_FAILED);
+  job.set_error(error);
+  v1::Summary* s = job.mutable_summary();
+  s->set_end_reason(v1::END_REASON_FAILED);
+  s->set_scenario_name(job.scenario_name());
+  v1::Failure* f = s->mutable_failure();
+  f->set_kind(v1::FAILURE_KIND_INTERRUPTED);
+  f->set_quantity("server");
+  f->set_message(error);
+  *job.mutable_finished_at() = now_timestamp();
 }
 
 }  // namespace impactsim::server

@@ -43,7 +43,10 @@ class JobStore {
   // holds, an overloaded database) fails, and its caller says UNAVAILABLE.
   static std::unique_ptr<JobStore> open(const std::string& spec, std::string& error,
                                         double statement_timeout_seconds = kStatementTimeoutSeconds);
-  static constexpr double kStatementTimeoutSeconds = 30.0;
+  // Under impactctl's 30 s call timeout with room for a queued write ahead,
+  // so that a client sees UNAVAILABLE, not its own deadline (review: at 30 s
+  // the client's deadline came first).
+  static constexpr double kStatementTimeoutSeconds = 5.0;
   static bool is_postgresql(const std::string& spec);
   virtual ~JobStore() = default;
   JobStore(const JobStore&) = delete;
@@ -161,5 +164,8 @@ std::string new_store_id();
 // interrupted_runs and, at `max_interrupted_runs`, ends the job FAILED
 // (true) instead of letting it run again (false: the caller re-queues it).
 bool count_interrupted_run(v1::Job& job, int max_interrupted_runs);
+// Ends `job` FAILED as interrupted (its summary says so too: kind
+// INTERRUPTED, `error` as its message).
+void end_interrupted(v1::Job& job, const std::string& error);
 
 }  // namespace impactsim::server

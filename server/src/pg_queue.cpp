@@ -42,16 +42,17 @@ std::int64_t PgStore::queued_count() {
   return n;
 }
 
-std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds) {
+std::optional<StoredJob> PgStore::claim(bool paced_ok, double lease_seconds, bool suspect_ok) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return std::nullopt;
   Query q(conn_,
           "UPDATE jobs SET state = 2, owner = $1, claim = nextval('claim_seq'), "
           "lease_until = now() + make_interval(secs => $2::float8) "
           "WHERE seq = (SELECT seq FROM jobs WHERE state = 1 AND ($3::boolean OR NOT paced) "
-          "ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) "
+          "AND ($4::boolean OR interrupted = 0) ORDER BY seq FOR UPDATE SKIP LOCKED LIMIT 1) "
           "RETURNING seq, job, job_id, scenario, claim",
-          {text(replica_), seconds(lease_seconds), text(paced_ok ? "true" : "false")});
+          {text(replica_), seconds(lease_seconds), text(paced_ok ? "true" : "false"),
+           text(suspect_ok ? "true" : "false")});
   if (!q.ok()) {
     set_error(q.error());
     return std::nullopt;
@@ -125,9 +126,10 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
                            "WHERE seq = $1::bigint",
                            {integer(seq)})
                      : run("UPDATE jobs SET state = $2::integer, job = $3, owner = NULL, claim = NULL, "
-                           "lease_until = NULL, finished = CASE WHEN $2::integer = 4 THEN now() END "
-                           "WHERE seq = $1::bigint",
-                           {integer(seq), integer(j.job.state()), bytes(j.job.SerializeAsString())});
+                           "lease_until = NULL, finished = CASE WHEN $2::integer = 4 THEN now() END, "
+                           "interrupted = $4::integer WHERE seq = $1::bigint",
+                           {integer(seq), integer(j.job.state()), bytes(j.job.SerializeAsString()),
+                            integer(j.job.interrupted_runs())});
     } else if (rows.integer(r, 3) == 0) {
       ok = run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL WHERE seq = $1::bigint",
                {integer(seq)});
@@ -260,6 +262,32 @@ SharedQueue::Cancel PgStore::cancel(const std::string& job_id, v1::Job& job) {
   }
   job = j.job;
   return outcome;
+}
+
+bool PgStore::release_key(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!connected()) return false;
+  auto run = [&](const char* sql, const std::vector<Param>& params) {
+    Query q(conn_, sql, params);
+    if (!q.ok()) set_error(q.error());
+    return q.ok();
+  };
+  if (!run("BEGIN", {})) return false;
+  Query row(conn_, "SELECT seq, job, job_id, state::bigint FROM jobs WHERE job_id = $1 FOR UPDATE", {text(job_id)});
+  bool ok = row.ok();
+  if (!ok) set_error(row.error());
+  if (ok && row.rows() == 1) {
+    StoredJob j = row_job(row.integer(0, 0), row.bytes(0, 1), row.bytes(0, 2), row.integer(0, 3));
+    j.job.clear_idempotency_key();
+    ok = j.damaged ? run("UPDATE jobs SET idempotency_key = NULL WHERE seq = $1::bigint", {integer(j.seq)})
+                   : run("UPDATE jobs SET idempotency_key = NULL, job = $2 WHERE seq = $1::bigint",
+                         {integer(j.seq), bytes(j.job.SerializeAsString())});
+  }
+  if (!ok || !run("COMMIT", {})) {
+    run("ROLLBACK", {});
+    return false;
+  }
+  return true;
 }
 
 namespace {

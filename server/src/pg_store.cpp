@@ -63,10 +63,12 @@ CREATE TRIGGER jobs_changed AFTER INSERT OR DELETE OR UPDATE OF state, job ON jo
   FOR EACH ROW EXECUTE FUNCTION impactsim_notify();
 )sql";
 
-// v2: a sweep whose jobs are all deleted says since when (its last row's
-// end): it is deleted --retain-seconds after that. Sweeps already without
-// jobs count from the migration.
+// v2: a job's lost runs (Job.interrupted_runs, for the claim: a replica
+// runs one such job at a time); a sweep whose jobs are all deleted says
+// since when (its last row's end): it is deleted --retain-seconds after
+// that. Sweeps already without jobs count from the migration.
 constexpr const char* kSchemaV2 = R"sql(
+ALTER TABLE jobs ADD COLUMN interrupted integer NOT NULL DEFAULT 0;
 ALTER TABLE sweeps ADD COLUMN done timestamptz;
 CREATE INDEX sweeps_done ON sweeps(done) WHERE done IS NOT NULL;
 UPDATE sweeps s SET done = now() WHERE NOT EXISTS (SELECT 1 FROM jobs j WHERE j.sweep_id = s.sweep_id);
@@ -107,8 +109,7 @@ std::unique_ptr<PgStore> PgStore::open(const std::string& uri, std::string& erro
 
   std::unique_ptr<PgStore> store(new PgStore());
   store->uri_ = uri;
-  const long timeout_ms = std::lround(std::clamp(statement_timeout_seconds, 0.0, 2147483.0) * 1000.0);
-  store->options_ = "-c statement_timeout=" + std::to_string(timeout_ms);
+  store->statement_timeout_ms_ = std::lround(std::clamp(statement_timeout_seconds, 0.0, 2147483.0) * 1000.0);
   std::lock_guard<std::mutex> lock(store->mutex_);
   if (!store->connected()) {
     error = "cannot open the store " + store->describe() + ": " + store->last_error();
@@ -171,18 +172,30 @@ bool PgStore::connect(pg_conn*& conn, bool main) {
     // The URI last, so that what it says wins over these defaults. TCP
     // keepalives: a database host gone without a word is noticed within
     // about 11 s (5 idle, then 3 probes 2 s apart), not after the kernel's
-    // two hours; the statement timeout bounds a statement held up by a
-    // lock or an overloaded database (review: a submit waited as long as
-    // another session's lock on the jobs table, and the lease renewals with it).
+    // two hours.
     const char* keys[] = {"application_name", "connect_timeout", "keepalives", "keepalives_idle",
-                          "keepalives_interval", "keepalives_count", "options", "dbname", nullptr};
-    const char* values[] = {"impactsim-server", "10", "1", "5", "2", "3", options_.c_str(), uri_.c_str(), nullptr};
+                          "keepalives_interval", "keepalives_count", "dbname", nullptr};
+    const char* values[] = {"impactsim-server", "10", "1", "5", "2", "3", uri_.c_str(), nullptr};
     conn = PQconnectdbParams(keys, values, 1);
   }
   if (conn != nullptr && PQstatus(conn) == CONNECTION_OK) {
     // PostgreSQL's NOTICEs ("relation ... already exists, skipping") are not
     // the server's to print.
     PQsetNoticeProcessor(conn, [](void*, const char*) {}, nullptr);
+    // The statement timeout bounds a statement held up by a lock or an
+    // overloaded database (review: a submit waited as long as another
+    // session's lock on the jobs table, the lease renewals with it). Set in
+    // the session, so that PGOPTIONS and a URI's options= still apply
+    // (review: a connection option replaced them); 0 leaves the database's
+    // own setting.
+    if (statement_timeout_ms_ > 0) {
+      const std::string set = "SET statement_timeout = " + std::to_string(statement_timeout_ms_);
+      PGresult* r = PQexec(conn, set.c_str());
+      const bool ok = PQresultStatus(r) == PGRES_COMMAND_OK;
+      if (!ok) set_error("cannot set the statement timeout: " + trimmed(PQresultErrorMessage(r)));
+      PQclear(r);
+      if (!ok) return false;
+    }
     if (!main) return true;
     const char* host = PQhost(conn);
     where_ = std::string(PQdb(conn)) + "@" + (host && host[0] == '/' ? std::string(host) : std::string(host ? host : "")) +

@@ -42,9 +42,9 @@ class PgStore final : public JobStore, public SharedQueue {
   // if the URI carries a password, the server cannot be reached or refuses
   // the login, the schema is newer than this server's, or the database
   // cannot be written. Every connection has TCP keepalives (a peer gone
-  // without a word is noticed within ~11 s) and, unless the URI gives
-  // `options` of its own, PostgreSQL's statement_timeout at
-  // `statement_timeout_seconds` (0: none).
+  // without a word is noticed within ~11 s), and the main and read ones
+  // PostgreSQL's statement_timeout at `statement_timeout_seconds` (SET in
+  // the session; 0: the database's own setting is left).
   static std::unique_ptr<PgStore> open(const std::string& uri, std::string& error,
                                        double statement_timeout_seconds = kStatementTimeoutSeconds);
   ~PgStore() override;
@@ -64,7 +64,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::int64_t next_job_seq() override;
   std::int64_t queued_count() override;
   std::int64_t next_sweep_seq() override;
-  std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) override;
+  std::optional<StoredJob> claim(bool paced_ok, double lease_seconds, bool suspect_ok = true) override;
   std::optional<std::vector<Held>> renew(double lease_seconds, const std::vector<std::int64_t>& claims) override;
   int requeue_expired(int max_interrupted_runs) override;
   int give_back(std::int64_t claim) override;
@@ -76,6 +76,7 @@ class PgStore final : public JobStore, public SharedQueue {
   std::optional<v1::Sweep> get_sweep(const std::string& sweep_id) override;
   std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) override;
   Cancel cancel(const std::string& job_id, v1::Job& job) override;
+  bool release_key(const std::string& job_id) override;
   int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch) override;
   void on_change(std::function<void(const std::vector<Change>&)> wake) override;
 
@@ -109,7 +110,7 @@ class PgStore final : public JobStore, public SharedQueue {
   int requeue_where(const std::string& where, const std::vector<std::string>& params, int lost_runs_up_to = 0);
 
   std::string uri_;
-  std::string options_;  // libpq's `options`: the statement timeout
+  long statement_timeout_ms_ = 0;  // SET in every session of the main and read connections; 0: not set
   std::string where_;  // db@host:port, no credentials
   std::string replica_;  // set: this store is a replica's, and writes only the jobs it claimed
   pg_conn* conn_ = nullptr;  // writes, claims, lease rounds

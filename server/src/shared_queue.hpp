@@ -39,10 +39,10 @@ class SharedQueue {
   // Jobs queued now, at every replica; -1 if it cannot be read.
   virtual std::int64_t queued_count() = 0;
 
-  // Claims the oldest queued job (not a paced one unless `paced_ok`): it is
-  // RUNNING, this replica's, leased for `lease_seconds`, with a new claim
-  // number. nullopt if none.
-  virtual std::optional<StoredJob> claim(bool paced_ok, double lease_seconds) = 0;
+  // Claims the oldest queued job (not a paced one unless `paced_ok`, nor
+  // one with lost runs unless `suspect_ok`): it is RUNNING, this replica's,
+  // leased for `lease_seconds`, with a new claim number. nullopt if none.
+  virtual std::optional<StoredJob> claim(bool paced_ok, double lease_seconds, bool suspect_ok = true) = 0;
   struct Held {
     std::string job_id;
     std::int64_t claim = 0;
@@ -93,6 +93,10 @@ class SharedQueue {
   // one gets its cancel_requested flag, which its replica reads at its next
   // renewal; a finished one is left alone.
   virtual Cancel cancel(const std::string& job_id, v1::Job& job) = 0;
+  // Frees the job's idempotency key (column and record): a refused sweep's
+  // point, so that the sweep's retry makes its points anew. False on a
+  // store error.
+  virtual bool release_key(const std::string& job_id) = 0;
 
   // Called (from the store's listener thread) when any replica queued,
   // claimed, re-queued, changed or deleted jobs: which, and their states now

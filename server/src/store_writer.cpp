@@ -6,6 +6,16 @@
 
 namespace impactsim::server {
 
+namespace {
+// What a write is about, for the log: its job, or its sweep, or retention.
+std::string what(const StoreWrite& w) {
+  if (w.seq > 0) return "job " + w.job.job_id();
+  if (w.sweep) return "sweep " + w.sweep->sweep_id();
+  if (!w.evict.empty() || !w.evict_sweeps.empty()) return "retention";
+  return "a flush";
+}
+}  // namespace
+
 void StoreWriter::start() { thread_ = std::thread([this] { loop(); }); }
 
 void StoreWriter::stop() {
@@ -76,6 +86,7 @@ void StoreWriter::loop() {
       urgent_ = 0;
     }
     std::vector<bool> written(batch.size(), true);
+    auto tried = std::chrono::steady_clock::now();
     bool ok = apply(batch);
     // The store's server is away (restarting): the batch waits for it,
     // kRetries times with a doubling pause (12.75 s in all), ...
@@ -84,13 +95,27 @@ void StoreWriter::loop() {
       if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
       std::this_thread::sleep_for(pause);
       pause *= 2;
+      tried = std::chrono::steady_clock::now();
       ok = apply(batch);
     }
     // ... and if it still fails, each write is tried alone: one bad write
-    // fails only itself.
+    // fails only itself. A try that fails after a second or more says the
+    // store is held up (a lock, a statement timeout): the writes not tried
+    // yet fail with it, instead of each waiting as long (review: behind a
+    // lock, a batch's writes took one statement timeout each, and the
+    // submit went past its client's deadline).
     if (!ok) {
+      bool held_up = std::chrono::steady_clock::now() - tried >= kHeldUp;
       for (std::size_t i = 0; i < batch.size(); ++i) {
+        if (held_up) {
+          written[i] = false;
+          log_.error("store write for " + what(*batch[i]) + " failed: the store is held up (" +
+                     store_.last_error() + ")");
+          continue;
+        }
+        tried = std::chrono::steady_clock::now();
         written[i] = apply({batch[i]});
+        held_up = !written[i] && std::chrono::steady_clock::now() - tried >= kHeldUp;
         // The store went away meanwhile: a few more tries (1.4 s).
         auto again = std::chrono::milliseconds(200);
         for (int attempt = 0; !written[i] && attempt < 3 && store_.unreachable(); ++attempt) {
@@ -99,7 +124,7 @@ void StoreWriter::loop() {
           written[i] = apply({batch[i]});
         }
         if (!written[i])
-          log_.error("store write for job " + batch[i]->job.job_id() + " failed: " + store_.last_error());
+          log_.error("store write for " + what(*batch[i]) + " failed: " + store_.last_error());
       }
     }
     for (std::size_t i = 0; i < batch.size(); ++i) {

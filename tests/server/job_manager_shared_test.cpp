@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -162,6 +163,77 @@ TEST(JobManagerReplicas, ASweepWhosePointKeyIsTakenQueuesNothing) {
   for (int p = 0; p < 4; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
   a.drain(1000ms);
   b.drain(1000ms);
+}
+
+// A sweep the database refuses once its points are queued (its own row
+// held up by a lock, past the statement timeout) is UNAVAILABLE, its points
+// cancelled and their keys freed: the retry with the same key makes the
+// points anew and they run (review: the retry took the cancelled points for
+// its own, and the sweep came back all CANCELLED).
+TEST(JobManagerReplicas, ASweepRefusedAfterItsPointsWereQueuedIsRetriedAnew) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0.5);
+  ASSERT_NE(store, nullptr) << error;
+  JobManager a(*store, options(1));
+  a.start();
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = paper_proto(core::Preset::baseline);
+  v1::SweepAxis* kappa = req.add_axes();
+  kappa->set_path("controller.kappa");
+  for (int i = 0; i < 3; ++i) kappa->add_values(std::to_string(1000 * (i + 1)));
+  req.set_idempotency_key("retried");
+  v1::Sweep sweep;
+  {
+    impactsim::testing::HeldLock lock(uri, "LOCK TABLE sweeps IN EXCLUSIVE MODE", std::chrono::seconds(60));
+    ASSERT_TRUE(lock.held());
+    const Status st = a.submit_sweep(req, sweep);
+    EXPECT_EQ(st.code, Code::unavailable) << st.message;
+  }
+  ASSERT_TRUE(a.submit_sweep(req, sweep).ok());
+  sweep = wait_sweep(a, sweep);
+  ASSERT_EQ(sweep.rows_size(), 3);
+  for (const v1::SweepRow& row : sweep.rows()) EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+  // The retry's points are new jobs (the refused attempt's, cancelled or
+  // finished before the cancel, are the other three).
+  std::set<std::string> rows;
+  for (const v1::SweepRow& row : sweep.rows()) rows.insert(row.job_id());
+  v1::ListJobsResponse all;
+  ASSERT_TRUE(a.list(v1::JOB_STATE_UNSPECIFIED, 1000, "", all).ok());
+  ASSERT_EQ(all.jobs_size(), 6);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(rows.count(all.jobs(i).job_id()), 0u) << "oldest first: the refused ones";
+  a.drain(1000ms);
+}
+
+// A job whose end the database refused (the results table held by a lock,
+// past the statement timeout) goes back to the queue at the next lease
+// round and runs again, not counted as a lost run (review: its claim was
+// left to expire, as if its replica had died, and three such ends failed a
+// healthy job).
+TEST(JobManagerReplicas, AnEndTheStoreRefusedGoesBackUncounted) {
+  std::string error;
+  auto pg = impactsim::testing::PostgresServer::start(error);
+  ASSERT_NE(pg, nullptr) << error;
+  const std::string uri = pg->fresh_database();
+  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0.3);
+  ASSERT_NE(store, nullptr) << error;
+  JobManagerOptions o = options(1);
+  o.lease_seconds = 1.5;
+  JobManager a(*store, o);
+  a.start();
+  v1::Job job;
+  {
+    impactsim::testing::HeldLock lock(uri, "LOCK TABLE results IN EXCLUSIVE MODE", std::chrono::seconds(60));
+    ASSERT_TRUE(lock.held());
+    ASSERT_TRUE(a.submit(paper_proto(core::Preset::baseline), "", job).ok());
+    std::this_thread::sleep_for(3s);  // ends refused, given back, claimed again, for two leases
+  }
+  const v1::Job done = wait_terminal(a, job.job_id());
+  EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(done.interrupted_runs(), 0u) << "its replica never stopped";
+  a.drain(1000ms);
 }
 
 // Review: after a database outage longer than the leases, the first replica

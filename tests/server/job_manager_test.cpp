@@ -516,6 +516,13 @@ TEST_F(RestartTest, FailMarksInterruptedJobs) {
       EXPECT_EQ(job.state(), v1::JOB_STATE_FAILED);
       EXPECT_EQ(job.error().rfind("interrupted", 0), 0u) << job.error();
       EXPECT_EQ(job.summary().end_reason(), v1::END_REASON_FAILED);
+      // Its summary says so too (review: a blank failure and no name).
+      EXPECT_EQ(job.summary().failure().kind(), v1::FAILURE_KIND_INTERRUPTED);
+      EXPECT_EQ(job.summary().failure().message(), job.error());
+      EXPECT_EQ(job.summary().scenario_name(), job.scenario_name());
+      EXPECT_FALSE(job.scenario_name().empty());
+      // A lost run is counted with --on-restart fail too (review: 0).
+      EXPECT_EQ(job.interrupted_runs(), id == running_id_ ? 1u : 0u) << id;
       std::shared_ptr<const v1::Result> result;
       ASSERT_TRUE(m.result(id, result).ok());
       EXPECT_EQ(result->summary().end_reason(), v1::END_REASON_FAILED);
@@ -569,6 +576,8 @@ TEST_F(RestartTest, LostRunsAreCountedFromTheRowOrTheMarksAndTheLastOneFails) {
       EXPECT_EQ(job.interrupted_runs(), 1u) << id;
       EXPECT_EQ(job.error(), "interrupted: its server (or replica) stopped while it ran, 1 time(s); a job that "
                              "may take its server down is not run again (--max-interrupted-runs 1)");
+      EXPECT_EQ(job.summary().failure().kind(), v1::FAILURE_KIND_INTERRUPTED);
+      EXPECT_EQ(job.summary().failure().message(), job.error());
     }
     {
       // Forgotten (the one worker may have marked the job it runs now).
@@ -590,6 +599,45 @@ TEST_F(RestartTest, LostRunsAreCountedFromTheRowOrTheMarksAndTheLastOneFails) {
       EXPECT_EQ(j.job.state(), v1::JOB_STATE_FAILED) << "durable";
     }
   }
+}
+
+// Jobs with lost runs run one at a time, beside any number of others: a job
+// that takes its server down must not count its lost runs against the jobs
+// that happen to run beside it (review: an innocent job re-queued with a
+// poison one ran beside it after every crash, and failed with it).
+TEST(JobManagerRestart, JobsWithLostRunsRunOneAtATime) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("jobs.db");
+  std::string sid;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    sid = store->server_id();
+    const v1::Scenario s = long_proto();
+    JobStore::Transaction tx(*store);
+    ASSERT_TRUE(tx.put_job(1, stored_job(sid + "-00000001", v1::JOB_STATE_RUNNING, s), &s));
+    ASSERT_TRUE(tx.put_job(2, stored_job(sid + "-00000002", v1::JOB_STATE_RUNNING, s), &s));
+    ASSERT_TRUE(tx.commit());
+  }
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManager m(*store, options(3));
+  m.start();
+  const std::string first = sid + "-00000001", second = sid + "-00000002";
+  EXPECT_EQ(wait_running(m, first).interrupted_runs(), 1u);
+  v1::Job fresh;
+  ASSERT_TRUE(m.submit(long_proto(), "", fresh).ok());
+  EXPECT_EQ(wait_running(m, fresh.job_id()).state(), v1::JOB_STATE_RUNNING) << "an ordinary job runs beside it";
+  v1::Job other;
+  ASSERT_TRUE(m.get(second, other).ok());
+  EXPECT_EQ(other.state(), v1::JOB_STATE_QUEUED) << "a worker is free, but another job with lost runs is running";
+  v1::Job c;
+  ASSERT_TRUE(m.cancel(first, c).ok());
+  EXPECT_EQ(wait_terminal(m, first).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(wait_running(m, second).state(), v1::JOB_STATE_RUNNING) << "its turn";
+  ASSERT_TRUE(m.cancel(second, c).ok());
+  ASSERT_TRUE(m.cancel(fresh.job_id(), c).ok());
 }
 
 // Under the bound, a lost run is counted and the job runs again.

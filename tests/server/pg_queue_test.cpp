@@ -239,6 +239,9 @@ TEST(PgQueue, ALostRunIsCountedAndTheLastOneEndsTheJobFailed) {
   EXPECT_EQ(given->job.interrupted_runs(), 1u);
   ASSERT_EQ(b->queue()->release_mine(), 1);
   EXPECT_EQ(b->queue()->get_job("q-1")->job.interrupted_runs(), 1u);
+  // With lost runs, it is claimed only by a worker that may run such a job
+  // (one at a time per replica).
+  EXPECT_FALSE(b->queue()->claim(true, 30, /*suspect_ok=*/false));
   lose(*b);
   ASSERT_EQ(a->queue()->requeue_expired(2), 1);
   j = a->queue()->get_job("q-1")->job;

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <chrono>
 #include <condition_variable>
 #include <map>
@@ -123,7 +124,10 @@ TEST(PgStore, AVersionOneSchemaIsMigrated) {
     ASSERT_TRUE(tx.put_sweep(running));
     ASSERT_TRUE(tx.commit());
   }
-  ASSERT_EQ(postgres().sql("ALTER TABLE sweeps DROP COLUMN done; UPDATE schema_version SET version = 1", db), "");
+  ASSERT_EQ(postgres().sql("ALTER TABLE sweeps DROP COLUMN done; ALTER TABLE jobs DROP COLUMN interrupted; "
+                           "UPDATE schema_version SET version = 1",
+                           db),
+            "");
   ASSERT_NE(open_ok(uri), nullptr);
   EXPECT_EQ(postgres().sql("DO $$ BEGIN IF (SELECT max(version) FROM schema_version) <> 2 OR "
                            "(SELECT count(*) FROM sweeps WHERE done IS NOT NULL) <> 1 OR "
@@ -242,6 +246,29 @@ TEST(PgStore, AStatementHeldUpByALockFailsAtTheTimeoutAndTheStoreGoesOn) {
   EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
   EXPECT_TRUE(tx.commit()) << store->last_error();
   EXPECT_EQ(store->load_jobs().size(), 1u);
+}
+
+// The statement timeout is SET in the session, so PGOPTIONS still applies
+// (review: a connection option replaced it, and the tables went to the
+// wrong schema); 0 leaves the database's own statement_timeout.
+TEST(PgStore, PgoptionsAndTheDatabasesOwnTimeoutStillApply) {
+  const std::string uri = postgres().fresh_database();
+  const std::string db = uri.substr(uri.rfind('/') + 1);
+  ASSERT_EQ(postgres().sql("CREATE SCHEMA imp; ALTER DATABASE " + db + " SET statement_timeout = '700ms'", db), "");
+  setenv("PGOPTIONS", "-c search_path=imp", 1);
+  std::string error;
+  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0);
+  unsetenv("PGOPTIONS");
+  ASSERT_NE(store, nullptr) << error;
+  EXPECT_EQ(postgres().sql("SELECT count(*) FROM imp.jobs", db), "") << "the schema PGOPTIONS named";
+  testing::HeldLock lock(uri + "?options=-c%20search_path%3Dimp", "LOCK TABLE jobs IN EXCLUSIVE MODE",
+                         std::chrono::seconds(60));
+  ASSERT_TRUE(lock.held());
+  v1::Scenario sc;
+  JobStore::Transaction tx(*store);
+  tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc);
+  EXPECT_FALSE(tx.commit()) << "the database's own 700 ms";
+  EXPECT_NE(store->last_error().find("statement timeout"), std::string::npos) << store->last_error();
 }
 
 TEST(PgStore, WhileTheServerIsDownWritesFailNamingTheReason) {
