@@ -169,6 +169,24 @@ TEST(RemoteDraining, TheDrainingTrailerStopsTheRetriesWhateverTheMessage) {
   EXPECT_EQ(server.calls(), 2);
 }
 
+// A server whose job store failed (UNAVAILABLE from the server itself) is
+// retried, and then named as such, not as a server that is not there
+// (review: "no server at ... start impactsim-server").
+TEST(RemoteReport, AServerWhoseStoreFailedIsRetriedAndNamedAsSuch) {
+  RefusingServer server("the job store could not be written: canceling statement due to statement timeout",
+                        /*draining=*/false);
+  ASSERT_NE(server.address(), "127.0.0.1:0");
+  const auto r = run_command(kCtl + " --server " + server.address() + " --retries 2 submit " +
+                             kExamples + "/paper-baseline.yaml");
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_EQ(server.calls(), 3) << "retried";
+  EXPECT_NE(r.err.find("error: the server at " + server.address() + " could not use its job store (the job store "
+                       "could not be written: canceling statement due to statement timeout) — retry later"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(r.err.find("no server at"), std::string::npos) << r.err;
+}
+
 TEST(RemoteDraining, WithoutTheTrailerTheWordsShuttingDownAreRetriedLikeAnyUnavailable) {
   RefusingServer server("the server is shutting down", /*draining=*/false);
   ASSERT_NE(server.address(), "127.0.0.1:0");
