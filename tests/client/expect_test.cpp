@@ -237,8 +237,8 @@ TEST(Expect, JunitHasATestCasePerRunAndItsFailures) {
   std::string error;
   const Expectation ok = *parse_expectation("impulse < 140", error);
   const Expectation bad = *parse_expectation("impulse < 70", error);
-  CaseReport a{"suite", "a & b", 0.5, false, "", {{ok, check(ok, summary())}, {bad, check(bad, summary())}}};
-  CaseReport b{"suite", "errored", 0.1, true, "no server at <x>", {}};
+  CaseReport a{"suite", "a & b", 0.5, false, "", {{ok, check(ok, summary())}, {bad, check(bad, summary())}}, CaseError::none, {}};
+  CaseReport b{"suite", "errored", 0.1, true, "no server at <x>", {}, CaseError::none, {}};
   std::ostringstream out;
   write_junit("paper", {a, b}, out);
   const std::string xml = out.str();
@@ -261,7 +261,7 @@ TEST(Expect, JunitHasATestCasePerRunAndItsFailures) {
 TEST(Expect, NumbersAreReadAndWrittenWithAPointUnderACommaLocale) {
   std::string error;
   const Expectation bad = *parse_expectation("impulse < 70", error);
-  CaseReport a{"suite", "a", 1234.5, false, "", {{bad, check(bad, summary())}}};
+  CaseReport a{"suite", "a", 1234.5, false, "", {{bad, check(bad, summary())}}, CaseError::none, {}};
   std::ostringstream classic;
   write_junit("paper", {a}, classic);
   testing::CommaLocale comma;

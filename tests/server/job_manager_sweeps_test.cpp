@@ -94,9 +94,10 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   EXPECT_EQ(early_page.rows_size(), early_page.jobs_end());
   for (int i = 0; i < early_page.rows_size(); ++i) {
     EXPECT_EQ(early_page.rows(i).has_job(), terminal(early_page.rows(i).state())) << "row " << i;
-    if (i + 1 < early_page.rows_size())
+    if (i + 1 < early_page.rows_size()) {
       EXPECT_TRUE(terminal(early_page.rows(i).state()))
           << "row " << i << ": the page ends after its first unfinished row";
+    }
   }
   sweep = wait_sweep(m(), sweep);
   ASSERT_EQ(sweep.finished(), 800);

@@ -105,7 +105,9 @@ TEST(WebAddress, LoopbackAddressesAreTheOnlyOnesWithoutAWarning) {
 }
 
 TEST_F(WebServerTest, TheTokenIsNeededEverywhereByHeaderOrByCookie) {
-  start({"127.0.0.1:0", "s3cret"});
+  WebOptions with_token;
+  with_token.token = "s3cret";
+  start(with_token);
   for (const char* path : {"/", "/app.js", "/api/jobs", "/api/events", "/api/jobs/x"}) {
     auto res = client_->Get(path);
     ASSERT_TRUE(res) << path;
@@ -186,7 +188,9 @@ TEST_F(WebServerTest, BadParametersNameTheFieldAndTheRule) {
     EXPECT_EQ(res->status, c.status) << c.path << " " << res->body;
     const Struct body = parse(res->body);
     EXPECT_NE(body.fields().at("error").string_value().find(c.words), std::string::npos) << res->body;
-    if (!c.field.empty()) EXPECT_EQ(body.fields().at("field").string_value(), c.field) << res->body;
+    if (!c.field.empty()) {
+      EXPECT_EQ(body.fields().at("field").string_value(), c.field) << res->body;
+    }
     EXPECT_LT(res->body.size(), 400u) << c.path;  // ids are quoted truncated, never echoed whole
   }
   // And a method it has not.
@@ -277,11 +281,15 @@ TEST_F(WebServerTest, ASecondServerOnTheSamePortIsRefusedNamingTheAddress) {
   start();
   LiveHub other_hub;
   const std::string address = "127.0.0.1:" + std::to_string(web_->port());
-  WebServer second(*jobs_, other_hub, {address});
+  WebOptions same_address;
+  same_address.listen = address;
+  WebServer second(*jobs_, other_hub, same_address);
   std::string error;
   EXPECT_FALSE(second.start(error));
   EXPECT_NE(error.find(address), std::string::npos) << error;
-  WebServer bad(*jobs_, other_hub, {"localhost"});
+  WebOptions no_port;
+  no_port.listen = "localhost";
+  WebServer bad(*jobs_, other_hub, no_port);
   EXPECT_FALSE(bad.start(error));
   EXPECT_NE(error.find("is not host:port"), std::string::npos) << error;
 }
