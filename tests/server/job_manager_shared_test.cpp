@@ -36,6 +36,23 @@ struct TwoStores {
   }
 };
 
+// A PostgreSQL of the test's own and one store on a fresh database of it,
+// whose statements time out after `statement_timeout_seconds`.
+struct TimedStore {
+  std::unique_ptr<impactsim::testing::PostgresServer> pg;
+  std::string uri;
+  std::unique_ptr<JobStore> store;
+  ::testing::AssertionResult open(double statement_timeout_seconds) {
+    std::string error;
+    pg = impactsim::testing::PostgresServer::start(error);
+    if (!pg) return ::testing::AssertionFailure() << error;
+    uri = pg->fresh_database();
+    store = JobStore::open(uri, error, statement_timeout_seconds);
+    if (!store) return ::testing::AssertionFailure() << error;
+    return ::testing::AssertionSuccess();
+  }
+};
+
 // Two managers on one PostgreSQL database, in one process (so that the
 // thread sanitizer sees the workers, the lease rounds and the listeners of
 // both): every job of a batch submitted at A is run by one of them, once,
@@ -171,13 +188,10 @@ TEST(JobManagerReplicas, ASweepWhosePointKeyIsTakenQueuesNothing) {
 // points anew and they run (review: the retry took the cancelled points for
 // its own, and the sweep came back all CANCELLED).
 TEST(JobManagerReplicas, ASweepRefusedAfterItsPointsWereQueuedIsRetriedAnew) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0.5);
-  ASSERT_NE(store, nullptr) << error;
-  JobManager a(*store, options(1));
+  TimedStore db;
+  ASSERT_TRUE(db.open(/*statement_timeout_seconds=*/0.5));
+  const std::string& uri = db.uri;
+  JobManager a(*db.store, options(1));
   a.start();
   v1::SubmitSweepRequest req;
   *req.mutable_scenario() = paper_proto(core::Preset::baseline);
@@ -213,15 +227,12 @@ TEST(JobManagerReplicas, ASweepRefusedAfterItsPointsWereQueuedIsRetriedAnew) {
 // left to expire, as if its replica had died, and three such ends failed a
 // healthy job).
 TEST(JobManagerReplicas, AnEndTheStoreRefusedGoesBackUncounted) {
-  std::string error;
-  auto pg = impactsim::testing::PostgresServer::start(error);
-  ASSERT_NE(pg, nullptr) << error;
-  const std::string uri = pg->fresh_database();
-  auto store = JobStore::open(uri, error, /*statement_timeout_seconds=*/0.3);
-  ASSERT_NE(store, nullptr) << error;
+  TimedStore db;
+  ASSERT_TRUE(db.open(/*statement_timeout_seconds=*/0.3));
+  const std::string& uri = db.uri;
   JobManagerOptions o = options(1);
   o.lease_seconds = 1.5;
-  JobManager a(*store, o);
+  JobManager a(*db.store, o);
   a.start();
   v1::Job job;
   {
