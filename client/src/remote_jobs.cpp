@@ -90,6 +90,9 @@ void print_job(const v1::Job& job, bool json, std::ostream& out) {
   }
   if (!job.scenario_name().empty()) out << "  " << job.scenario_name();
   if (!job.error().empty()) out << "  (" << job.error() << ")";
+  // Runs lost with its server before (the error says so once it failed for it).
+  if (job.interrupted_runs() > 0 && job.error().empty())
+    out << "  [" << job.interrupted_runs() << " interrupted run(s)]";
   out << "\n";
 }
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <set>
+#include <sstream>
 
 #include "exit_codes.hpp"
 
@@ -37,6 +38,23 @@ TEST(RemoteJobs, StatesTimestampsAndKeys) {
   std::set<std::string> keys;
   for (int i = 0; i < 100; ++i) keys.insert(random_key());
   EXPECT_EQ(keys.size(), 100u);
+}
+
+// A job that lost runs with its server says how many; once it failed for
+// them, its error says so instead.
+TEST(RemoteJobs, AJobsLostRunsAreShown) {
+  v1::Job job;
+  job.set_job_id("s-00000001");
+  job.set_state(v1::JOB_STATE_QUEUED);
+  job.set_interrupted_runs(2);
+  std::ostringstream out;
+  print_job(job, false, out);
+  EXPECT_EQ(out.str(), "s-00000001  queued  [2 interrupted run(s)]\n");
+  job.set_state(v1::JOB_STATE_FAILED);
+  job.set_error("interrupted: ...");
+  out.str("");
+  print_job(job, false, out);
+  EXPECT_EQ(out.str(), "s-00000001  failed  (interrupted: ...)\n");
 }
 
 }  // namespace
