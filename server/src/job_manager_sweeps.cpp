@@ -130,9 +130,9 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   auto refuse = [&](Status st) {
     if (shared_) persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);  // their inserts first
     for (const std::string& id : queued_here) {
+      release_key(id);  // first: the cancel's write of a queued point goes without it
       v1::Job ignored;
       cancel(id, ignored);
-      release_key(id);
     }
     return st;
   };
@@ -252,19 +252,18 @@ void JobManager::release_key(const std::string& job_id) {
       log().warn("job " + job_id + ": its idempotency key could not be freed: " + store_.last_error());
     // This replica may run it: its record's key goes too.
   }
-  std::int64_t seq = 0;
-  v1::Job job;
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    const std::shared_ptr<Record> rec = find(job_id);
-    if (!rec || rec->job.idempotency_key().empty()) return;
-    if (auto k = by_key_.find(rec->job.idempotency_key()); k != by_key_.end() && k->second == rec) by_key_.erase(k);
-    rec->job.clear_idempotency_key();
-    bump(*rec);
-    seq = rec->seq;
-    job = rec->job;
-  }
-  if (!shared_) persist(seq, job, nullptr, nullptr, nullptr, false);
+  // In memory only: the cancel that follows writes the record (a queued
+  // point), or its run's end does (a running one), without the key. A
+  // write of the whole record here could land after a finished point's
+  // deferred end, and put it back RUNNING (review). A point that finished
+  // before keeps its key in the store; at a restart the newer job with that
+  // key, the retry's, wins (jobs load in sequence order).
+  std::lock_guard<std::mutex> lock(mu_);
+  const std::shared_ptr<Record> rec = find(job_id);
+  if (!rec || rec->job.idempotency_key().empty()) return;
+  if (auto k = by_key_.find(rec->job.idempotency_key()); k != by_key_.end() && k->second == rec) by_key_.erase(k);
+  rec->job.clear_idempotency_key();
+  bump(*rec);
 }
 
 Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std::optional<int> jobs_from,

@@ -79,6 +79,10 @@ class JobStore {
   // True while the store cannot be reached (a database server restarting):
   // a write that failed for that reason is worth retrying. Never for SQLite.
   virtual bool unreachable() { return false; }
+  // True if the last transaction that failed failed because a statement of
+  // it was held up (a statement timeout, a lock not had in time): its other
+  // writes would wait as long (StoreWriter).
+  virtual bool held_up() const { return false; }
   // The file beside the store in which its server marks the jobs it runs
   // (running_marks.hpp); empty: none (a memory store, a shared one).
   virtual std::string running_marks_path() const { return ""; }

@@ -5,6 +5,8 @@
 
 #include <libpq-fe.h>
 
+#include <cstring>
+
 #include <cstdint>
 #include <cstdlib>
 #include <string>
@@ -55,6 +57,12 @@ class Query {
     res_ = PQexecParams(conn, sql, static_cast<int>(params.size()), nullptr, values.data(), lengths.data(),
                         formats.data(), 1);
     if (!ok()) error_ = trimmed(res_ ? PQresultErrorMessage(res_) : PQerrorMessage(conn));
+  }
+  // Failed because it was held up: a statement timeout (57014) or a lock it
+  // could not get in time (55P03).
+  bool held_up() const {
+    const char* state = res_ ? PQresultErrorField(res_, PG_DIAG_SQLSTATE) : nullptr;
+    return state != nullptr && (std::strcmp(state, "57014") == 0 || std::strcmp(state, "55P03") == 0);
   }
   ~Query() { PQclear(res_); }
   Query(const Query&) = delete;

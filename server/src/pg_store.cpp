@@ -327,6 +327,7 @@ bool PgStore::read(const char* sql, const std::vector<Param>& params, const std:
 class PgStore::PgBatch final : public JobStore::Batch {
  public:
   explicit PgBatch(PgStore& store) : store_(store), lock_(store.mutex_) {
+    store_.held_up_ = false;
     // A connection that broke since its last use (a PostgreSQL restart)
     // fails at BEGIN, before anything is written: connect again, once.
     for (int attempt = 0; attempt < 2 && !open_; ++attempt) {
@@ -418,6 +419,7 @@ class PgStore::PgBatch final : public JobStore::Batch {
  private:
   bool run(const char* sql, const std::vector<Param>& params) {
     Query q(store_.conn_, sql, params);
+    if (!q.ok() && q.held_up()) store_.held_up_ = true;
     return q.ok() || fail(q.error());
   }
   bool fail(const std::string& why) {

@@ -51,6 +51,7 @@ class PgStore final : public JobStore, public SharedQueue {
 
   std::string describe() const override { return "PostgreSQL " + where_; }
   bool unreachable() override;
+  bool held_up() const override { return held_up_; }
   std::vector<StoredJob> load_jobs() override;
   std::vector<v1::Sweep> load_sweeps() override;
   std::map<std::string, std::size_t> load_result_sizes() override;
@@ -110,6 +111,7 @@ class PgStore final : public JobStore, public SharedQueue {
   int requeue_where(const std::string& where, const std::vector<std::string>& params, int lost_runs_up_to = 0);
 
   std::string uri_;
+  std::atomic<bool> held_up_{false};  // see held_up(); set by a batch
   long statement_timeout_ms_ = 0;  // SET in every session of the main and read connections; 0: not set
   std::string where_;  // db@host:port, no credentials
   std::string replica_;  // set: this store is a replica's, and writes only the jobs it claimed

@@ -86,7 +86,6 @@ void StoreWriter::loop() {
       urgent_ = 0;
     }
     std::vector<bool> written(batch.size(), true);
-    auto tried = std::chrono::steady_clock::now();
     bool ok = apply(batch);
     // The store's server is away (restarting): the batch waits for it,
     // kRetries times with a doubling pause (12.75 s in all), ...
@@ -95,17 +94,17 @@ void StoreWriter::loop() {
       if (attempt == 0) log_.warn("the store is unreachable (" + store_.last_error() + "); retrying");
       std::this_thread::sleep_for(pause);
       pause *= 2;
-      tried = std::chrono::steady_clock::now();
       ok = apply(batch);
     }
     // ... and if it still fails, each write is tried alone: one bad write
-    // fails only itself. A try that fails after a second or more says the
-    // store is held up (a lock, a statement timeout): the writes not tried
-    // yet fail with it, instead of each waiting as long (review: behind a
-    // lock, a batch's writes took one statement timeout each, and the
-    // submit went past its client's deadline).
+    // fails only itself. A try that failed because the store held a
+    // statement up (a statement timeout, a lock) fails the writes not tried
+    // yet with it, instead of each waiting as long (review: behind a lock, a
+    // batch's writes took one statement timeout each, and the submit went
+    // past its client's deadline). Said by the store, not timed: a slow but
+    // good write beside a bad one is no hold-up (review).
     if (!ok) {
-      bool held_up = std::chrono::steady_clock::now() - tried >= kHeldUp;
+      bool held_up = store_.held_up();
       for (std::size_t i = 0; i < batch.size(); ++i) {
         if (held_up) {
           written[i] = false;
@@ -113,9 +112,8 @@ void StoreWriter::loop() {
                      store_.last_error() + ")");
           continue;
         }
-        tried = std::chrono::steady_clock::now();
         written[i] = apply({batch[i]});
-        held_up = !written[i] && std::chrono::steady_clock::now() - tried >= kHeldUp;
+        held_up = !written[i] && store_.held_up();
         // The store went away meanwhile: a few more tries (1.4 s).
         auto again = std::chrono::milliseconds(200);
         for (int attempt = 0; !written[i] && attempt < 3 && store_.unreachable(); ++attempt) {

@@ -75,8 +75,6 @@ class StoreWriter {
   static constexpr int kRetries = 8;
   // The longest a deferred (or lazy) write waits for another write's commit.
   static constexpr std::chrono::milliseconds kLazyDelay{20};
-  // A write that fails after this long says the store is held up (loop()).
-  static constexpr std::chrono::milliseconds kHeldUp{1000};
   // Failed writes are logged as errors on `log`.
   // `delay`: kLazyDelay but in tests.
   StoreWriter(JobStore& store, const Logger& log, std::chrono::milliseconds delay = kLazyDelay)

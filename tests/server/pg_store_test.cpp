@@ -241,11 +241,20 @@ TEST(PgStore, AStatementHeldUpByALockFailsAtTheTimeoutAndTheStoreGoesOn) {
     EXPECT_NE(store->last_error().find("canceling statement due to statement timeout"), std::string::npos)
         << store->last_error();
     EXPECT_FALSE(store->unreachable()) << "the connection stays";
+    EXPECT_TRUE(store->held_up()) << "the store says why: its writes would wait as long";
   }
-  JobStore::Transaction tx(*store);
-  EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
-  EXPECT_TRUE(tx.commit()) << store->last_error();
+  {
+    JobStore::Transaction tx(*store);
+    EXPECT_TRUE(tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc)) << store->last_error();
+    EXPECT_TRUE(tx.commit()) << store->last_error();
+  }
   EXPECT_EQ(store->load_jobs().size(), 1u);
+  {
+    JobStore::Transaction tx(*store);  // a write refused at once, for another reason: not held up
+    tx.put_job(1, job("x-00000001", v1::JOB_STATE_QUEUED), &sc);
+    EXPECT_FALSE(tx.commit());
+  }
+  EXPECT_FALSE(store->held_up()) << store->last_error();
 }
 
 // The statement timeout is SET in the session, so PGOPTIONS still applies

@@ -69,9 +69,9 @@ class RecordingStore final : public JobStore {
   int commits = 0;
   bool hold_first_commit = false;
   bool first_commit_started = false;
-  // Every commit after the first fails after StoreWriter::kHeldUp: a store
-  // held up by a lock.
-  bool held_up = false;
+  // Every commit after the first fails, held up (a lock, a statement timeout).
+  bool held = false;
+  bool held_up() const override { return held; }
 
   std::string describe() const override { return "recording"; }
   std::vector<StoredJob> load_jobs() override { return {}; }
@@ -113,10 +113,8 @@ class RecordingStore final : public JobStore {
         s_.first_commit_started = true;
         s_.cv.notify_all();
         s_.cv.wait(lock, [&] { return !s_.hold_first_commit; });
-      } else if (s_.held_up) {
+      } else if (s_.held) {
         ++s_.commits;
-        lock.unlock();
-        std::this_thread::sleep_for(StoreWriter::kHeldUp + std::chrono::milliseconds(50));
         return false;
       }
       ++s_.commits;
@@ -170,10 +168,11 @@ void release_and_stop(HeldWriter& h, std::vector<std::future<bool>> queued) {
 // A job's RUNNING state (lazy) waits for the next commit of a write that is
 // waited for; its end, in the same commit, replaces it: one statement, not
 // two. A lazy write of another job in that commit is written.
-// A batch that fails after the store held it up (a lock, a statement
-// timeout) fails whole: its writes are not tried one by one, each as long
-// (review: behind a lock, the writes of a batch took a statement timeout
-// each, and a submit behind them went past its client's deadline).
+// A batch that fails because the store held it up (a lock, a statement
+// timeout, as the store says) fails whole: its writes are not tried one by
+// one, each as long (review: behind a lock, the writes of a batch took a
+// statement timeout each, and a submit behind them went past its client's
+// deadline).
 TEST(StoreWriter, ABatchTheStoreHeldUpFailsWholeNotWriteByWrite) {
   HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
   ASSERT_TRUE(h.store.wait_first_commit());
@@ -182,7 +181,7 @@ TEST(StoreWriter, ABatchTheStoreHeldUpFailsWholeNotWriteByWrite) {
     queued.push_back(h.writer.queue(job_write(seq, v1::JOB_STATE_QUEUED, true, Timing::now)));
   {
     std::lock_guard<std::mutex> lock(h.store.mu);
-    h.store.held_up = true;
+    h.store.held = true;
   }
   h.store.release();
   EXPECT_TRUE(h.first.get());
