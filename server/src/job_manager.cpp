@@ -553,9 +553,16 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           // this claim's, and the next lease round gives it back to the
           // queue (review: left to expire, it counted as a lost run, as if
           // this replica had died). The writer logged why.
+          // A job whose end is refused time after time (a result the
+          // database cannot take within its statement timeout) is not run
+          // for ever (review): at the max_refused_ends-th refusal here, its
+          // end is written without its result, FAILED.
+          bool give_up = false;
           {
             std::lock_guard<std::mutex> lock(mu_);
-            give_back_.push_back(rec->claim);
+            give_up = ++refused_ends_[snapshot.job_id()] >= options_.max_refused_ends;
+            if (give_up) refused_ends_.erase(snapshot.job_id());
+            else give_back_.push_back(rec->claim);
             forget();
             release_scenario(*rec);
             --running_;
@@ -565,6 +572,10 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
             bump(*rec);
           }
           work_.notify_all();
+          if (give_up) {
+            fail_unstorable(rec->seq, rec->claim, snapshot);
+            return;
+          }
           log().warn("job " + snapshot.job_id() + ": its end could not be written; it is not reported, and runs again");
           return;
         }
@@ -577,7 +588,10 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           rec->job = snapshot;
           rec->result = result;
           bump(*rec);
-          if (shared_) forget();  // its end is in the database, where every replica reads it
+          if (shared_) {
+            forget();  // its end is in the database, where every replica reads it
+            refused_ends_.erase(snapshot.job_id());
+          }
           // In the same critical section as the terminal state: whoever sees
           // the job finished sees it no longer counted as running.
           --running_;
@@ -602,6 +616,26 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
       // the sweep's reader is waiting for it (the sweep's last rows).
       shared_ || snapshot.sweep_id().empty() || queued() == 0 ? StoreWrite::Timing::now
                                                               : StoreWrite::Timing::deferred);
+}
+
+void JobManager::fail_unstorable(std::int64_t seq, std::int64_t claim, const v1::Job& ended) {
+  v1::Job failed = ended;
+  failed.set_state(v1::JOB_STATE_FAILED);
+  failed.set_error("its end could not be written to the store " + std::to_string(options_.max_refused_ends) +
+                   " times (last: " + store_.last_error() + "); not run again, and its result is not kept");
+  v1::Summary* s = failed.mutable_summary();
+  s->set_end_reason(v1::END_REASON_FAILED);
+  v1::Failure* f = s->mutable_failure();
+  f->set_kind(v1::FAILURE_KIND_UNSTORABLE);
+  f->set_quantity("store");
+  f->set_message(failed.error());
+  *failed.mutable_finished_at() = now_timestamp();
+  log().error("job " + failed.job_id() + ": " + failed.error());
+  persist(seq, failed, nullptr, nullptr, nullptr, false, [this, claim](bool committed) {
+    if (committed) return;
+    std::lock_guard<std::mutex> lock(mu_);
+    give_back_.push_back(claim);  // not even that: back to the queue
+  }, {claim, false});
 }
 
 // ---------------------------------------------------------------- the store

@@ -72,6 +72,9 @@ struct JobManagerOptions {
   // replica renews it every min(1 s, lease / 3); a replica that stops
   // renewing for this long has its running jobs re-queued by the others.
   double lease_seconds = 10.0;
+  // With a shared store: a job whose end the database refused this many
+  // times at this replica ends FAILED without its result (not run for ever).
+  int max_refused_ends = 3;
   // GetSweep with include_jobs: about this many bytes of jobs per response,
   // well under gRPC's 4 MiB message limit beside the rows themselves.
   std::size_t sweep_page_bytes = std::size_t{1} << 20;
@@ -296,6 +299,9 @@ class JobManager {
   // to the queue at the next lease round that reaches the database (not
   // left to expire, which would count them as lost runs). Under mu_.
   std::vector<std::int64_t> give_back_;
+  // Refused ends of jobs here, by job id (options_.max_refused_ends). Under mu_.
+  std::map<std::string, int> refused_ends_;
+  void fail_unstorable(std::int64_t seq, std::int64_t claim, const v1::Job& ended);
   void on_shared_change(const std::vector<SharedQueue::Change>& changes);
   std::function<void(const std::string&)> change_hook_;  // mu_
   std::int64_t next_seq_ = 1;

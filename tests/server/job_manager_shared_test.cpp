@@ -232,6 +232,7 @@ TEST(JobManagerReplicas, AnEndTheStoreRefusedGoesBackUncounted) {
   const std::string& uri = db.uri;
   JobManagerOptions o = options(1);
   o.lease_seconds = 1.5;
+  o.max_refused_ends = 1000;  // not the bound of the test below
   JobManager a(*db.store, o);
   a.start();
   v1::Job job;
@@ -244,6 +245,34 @@ TEST(JobManagerReplicas, AnEndTheStoreRefusedGoesBackUncounted) {
   const v1::Job done = wait_terminal(a, job.job_id());
   EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
   EXPECT_EQ(done.interrupted_runs(), 0u) << "its replica never stopped";
+  a.drain(1000ms);
+}
+
+// ... but a job whose end is refused time after time (a result the
+// database cannot take in time) is not run for ever: at the
+// max_refused_ends-th refusal its end is written without its result,
+// FAILED, saying why (review: 34 runs in 90 s, for ever).
+TEST(JobManagerReplicas, AJobWhoseEndIsAlwaysRefusedEndsFailed) {
+  TimedStore db;
+  ASSERT_TRUE(db.open(/*statement_timeout_seconds=*/0.3));
+  JobManagerOptions o = options(1);
+  o.lease_seconds = 1.5;
+  o.max_refused_ends = 2;
+  JobManager a(*db.store, o);
+  a.start();
+  impactsim::testing::HeldLock lock(db.uri, "LOCK TABLE results IN EXCLUSIVE MODE", std::chrono::seconds(60));
+  ASSERT_TRUE(lock.held());
+  v1::Job job;
+  ASSERT_TRUE(a.submit(paper_proto(core::Preset::baseline), "", job).ok());
+  const v1::Job done = wait_terminal(a, job.job_id());
+  EXPECT_EQ(done.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(done.error().rfind("its end could not be written to the store 2 times (last: ", 0), 0u) << done.error();
+  EXPECT_EQ(done.summary().failure().kind(), v1::FAILURE_KIND_UNSTORABLE);
+  EXPECT_EQ(done.interrupted_runs(), 0u);
+  lock.release();
+  std::shared_ptr<const v1::Result> result;
+  const Status st = a.result(job.job_id(), result);
+  EXPECT_TRUE(!st.ok() || result->columns().t_size() == 0) << "no result kept";
   a.drain(1000ms);
 }
 
