@@ -83,8 +83,9 @@ int report(const grpc::Status& st, const Connection& c, std::ostream& err, bool 
             << ") — it takes no new work: retry once it is back, or pass another --server\n";
         return kExitUnreachable;
       }
-      // The server's own answer when its job store failed (its messages
-      // begin so: server/src/job_manager*.cpp), not a server that is not there
+      // The server's own answer when its job store failed (its UNAVAILABLE
+      // messages all begin so: server/src/job_manager*.cpp), not a server
+      // that is not there
       // (review: it said "no server at ...; start impactsim-server").
       if (st.error_message().rfind("the job store ", 0) == 0) {
         err << "error: the server at " << c.server << " could not use its job store (" << st.error_message()

@@ -136,10 +136,12 @@ std::string JobManager::start() {
     persist(0, v1::Job(), nullptr, nullptr, nullptr, /*wait=*/true);
     marks_.reset();
   }
+  std::vector<v1::Sweep> dated_sweeps;  // sweeps without jobs whose rows were dated now
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
-    for (const auto& [id, s] : sweeps_) note_if_jobless(s);  // its rows' age decides (retention)
+    for (const auto& [id, s] : sweeps_)
+      if (note_if_jobless(id)) dated_sweeps.push_back(s);  // its rows' age decides (retention)
     // Past every sweep id ever handed out: stored sweeps, and jobs of sweeps
     // that were never stored (a failed or interrupted SubmitSweep).
     auto suffix = [](const std::string& id) -> std::int64_t {
@@ -150,6 +152,7 @@ std::string JobManager::start() {
     for (const auto& [id, rec] : by_id_)
       if (!rec->job.sweep_id().empty()) next_sweep_ = std::max(next_sweep_, suffix(rec->job.sweep_id()) + 1);
   }
+  for (const v1::Sweep& s : dated_sweeps) persist(0, v1::Job(), nullptr, nullptr, &s, false);
   {
     const std::map<std::string, std::size_t> sizes = store_.load_result_sizes();
     std::lock_guard<std::mutex> lock(mu_);

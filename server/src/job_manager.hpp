@@ -258,7 +258,8 @@ class JobManager {
   // Sweeps whose every job is evicted, and when their last row ended: they
   // go --retain-seconds after it (enforce_retention).
   std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;
-  void note_if_jobless(const v1::Sweep& sweep);  // mu_ held
+  // mu_ held; true if it dated rows of the sweep (to be written).
+  bool note_if_jobless(const std::string& sweep_id);
   // The lease round's give-back of claims in give_back_ that `held` says
   // this replica still holds.
   void give_back_unwritten(const std::vector<SharedQueue::Held>& held);

@@ -158,8 +158,8 @@ Status JobManager::result(const std::string& job_id, std::shared_ptr<const v1::R
       // retention meanwhile, or a read error. Never an empty result.
       if (!find(job_id))
         return Status::error(Code::not_found, "no job " + quoted(job_id) + " (retention evicted it as it was read)");
-      return Status::error(Code::unavailable, "the result of job " + quoted(job_id) +
-                                                  " could not be read from the store: " + store_.last_error());
+      return Status::error(Code::unavailable, "the job store could not give the result of job " + quoted(job_id) +
+                                                  ": " + store_.last_error());
     }
     // Cancelled before it ran: an empty result with the job's summary.
     auto empty = std::make_shared<v1::Result>();

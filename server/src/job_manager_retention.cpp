@@ -99,7 +99,8 @@ std::size_t JobManager::enforce_retention() {
     // A sweep whose jobs are all gone keeps its rows, and goes
     // --retain-seconds after its last row's end (review: sweeps were kept
     // for ever, 67 bytes a point, whatever the retention).
-    for (const auto& [id, sweep] : sweeps) note_if_jobless(sweep);
+    for (auto& [id, copy] : sweeps)
+      if (note_if_jobless(id)) copy = sweeps_[id];  // with its rows' new dates
     if (options_.retain_seconds > 0)
       for (auto j = jobless_sweeps_.begin(); j != jobless_sweeps_.end();) {
         if (seconds_between(j->second, now) <= options_.retain_seconds) {
@@ -131,12 +132,27 @@ std::size_t JobManager::enforce_retention() {
   return evicted.size();
 }
 
-void JobManager::note_if_jobless(const v1::Sweep& sweep) {
+bool JobManager::note_if_jobless(const std::string& sweep_id) {
+  auto it = sweeps_.find(sweep_id);
+  if (it == sweeps_.end()) return false;
+  v1::Sweep& sweep = it->second;
   const auto& rows = sweep.rows();
   if (rows.empty() ||
       std::any_of(rows.begin(), rows.end(), [&](const v1::SweepRow& row) { return by_id_.count(row.job_id()); }))
-    return;
-  jobless_sweeps_.emplace(sweep.sweep_id(), last_row_end(sweep));
+    return false;
+  // A row without an end on record (written before rows kept it, or a
+  // damaged job's) is dated now, and the date kept: counted from every
+  // start instead, a server restarted more often than the retention would
+  // never delete it (review).
+  bool dated = false;
+  const google::protobuf::Timestamp now = now_timestamp();
+  for (v1::SweepRow& row : *sweep.mutable_rows())
+    if (!row.has_finished_at()) {
+      *row.mutable_finished_at() = now;
+      dated = true;
+    }
+  jobless_sweeps_.emplace(sweep_id, last_row_end(sweep));
+  return dated;
 }
 
 void JobManager::janitor_loop() {

@@ -374,8 +374,8 @@ Status JobManager::shared_result(const std::string& job_id, std::shared_ptr<cons
     return Status::error(Code::data_loss, "the result of job " + quoted(job_id) + " is in the store but damaged (" +
                                               damage + "): it is lost");
   if (!stored && (j.job.state() == v1::JOB_STATE_SUCCEEDED || store_.unreachable()))
-    return Status::error(Code::unavailable, "the result of job " + quoted(job_id) +
-                                                " cannot be read from the store: " + store_.last_error());
+    return Status::error(Code::unavailable, "the job store cannot give the result of job " + quoted(job_id) + ": " +
+                                                store_.last_error());
   auto r = std::make_shared<v1::Result>();
   if (stored) *r = std::move(*stored);
   else *r->mutable_summary() = j.job.summary();  // cancelled before it ran

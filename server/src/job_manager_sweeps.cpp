@@ -50,6 +50,20 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
       m.reserved_ -= left;
     }
   } reservation{*this};
+  // A retried SubmitSweep whose first attempt was recorded (its answer lost
+  // on the way) is answered with that sweep, not made again over the same
+  // points (review: a second sweep whose rows were all the first one's
+  // jobs, which retention never filled, dated or deleted).
+  std::string earlier;
+  auto answer_with_earlier = [&]() -> Status {
+    if (Status st = get_sweep(earlier, sweep); !st.ok()) return st;
+    if (sweep.total() != static_cast<int>(grid.size()))
+      return Status::error(Code::failed_precondition,
+                           "idempotency key " + quoted(request.idempotency_key()) + " was used for sweep " + earlier +
+                               " of " + std::to_string(sweep.total()) + " points; this one has " +
+                               std::to_string(grid.size()));
+    return {};
+  };
   if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);  // again: others may have queued meanwhile
     std::size_t fresh = 0;
@@ -59,11 +73,14 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
         auto it = by_key_.find(key);
         if (it != by_key_.end()) {
           if (Status st = same_scenario_for_key(key, it->second->job, plan.checked[p].hash); !st.ok()) return st;
+          const std::string& of = it->second->job.sweep_id();
+          if (earlier.empty() && !of.empty() && sweeps_.count(of)) earlier = of;
           continue;  // that job is the point's (a retried submission)
         }
       }
       ++fresh;
     }
+    if (!earlier.empty()) fresh = 0;  // nothing new is queued
     const std::size_t taken = queue_.size() + entering_ + reserved_;
     if (taken + fresh > options_.queue_capacity)
       return Status::error(Code::resource_exhausted,
@@ -73,6 +90,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     reserved_ += fresh;
     reservation.left = fresh;
   }
+  if (!earlier.empty()) return answer_with_earlier();
   // A replica: the same check of its points' keys in the database, before
   // any is inserted (review: a taken point key refused the sweep after its
   // earlier points were queued, and they ran). A key taken by the same
@@ -82,13 +100,17 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   // cancelled (below).
   std::vector<std::string> existing(grid.size());
   if (shared_ && !request.idempotency_key().empty()) {
+    std::set<std::string> looked_at;  // sweeps of found points, each read once
     for (std::size_t p = 0; p < grid.size(); ++p) {
       const std::string key = request.idempotency_key() + "/" + std::to_string(p);
       if (std::optional<StoredJob> same = shared_->find_by_key(key)) {
         if (Status st = same_scenario_for_key(key, same->job, plan.checked[p].hash); !st.ok()) return st;
         existing[p] = same->job.job_id();
+        const std::string& of = same->job.sweep_id();
+        if (earlier.empty() && !of.empty() && looked_at.insert(of).second && shared_->get_sweep(of)) earlier = of;
       }
     }
+    if (!earlier.empty()) return answer_with_earlier();
   }
   v1::Sweep s;
   {

@@ -328,7 +328,7 @@ TEST_F(ResultFromTheStore, AResultTheStoreDoesNotGiveBackIsAnErrorNotAnEmptyResu
   sqlite3_close(db);
   const Status st = m->result(job.job_id(), r);
   EXPECT_EQ(st.code, Code::unavailable) << dump(st);
-  EXPECT_NE(st.message.find("could not be read from the store"), std::string::npos) << st.message;
+  EXPECT_EQ(st.message.rfind("the job store could not give the result of job ", 0), 0u) << st.message;
   EXPECT_FALSE(r) << "no result, not an empty one";
 }
 

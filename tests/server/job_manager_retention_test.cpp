@@ -107,7 +107,8 @@ TEST_F(JobManagerTest, ASweepWithoutJobsKeepsItsRowsAndGoesAfterTheRetention) {
 
 // At a restart, a stored sweep without jobs is dated by its rows: one whose
 // last row ended longer ago than the retention goes at once; one with a row
-// of no recorded end (written before rows kept it) counts from the start.
+// of no recorded end (written before rows kept it) counts from the first
+// start that finds it so, its rows dated in the store.
 TEST_F(RestartTest, AStoredSweepWithoutJobsGoesByItsLastRowsEnd) {
   {
     auto store = open_store(path_);
@@ -136,7 +137,11 @@ TEST_F(RestartTest, AStoredSweepWithoutJobsGoesByItsLastRowsEnd) {
     EXPECT_TRUE(m.get_sweep("undated", s).ok());
   }
   std::set<std::string> left;
-  for (const v1::Sweep& s : store->load_sweeps()) left.insert(s.sweep_id());
+  for (const v1::Sweep& s : store->load_sweeps()) {
+    left.insert(s.sweep_id());
+    // Dated once, in the store: a restart does not start its clock again (review).
+    EXPECT_TRUE(s.rows(0).has_finished_at()) << s.sweep_id();
+  }
   EXPECT_EQ(left, (std::set<std::string>{"undated"}));
 }
 

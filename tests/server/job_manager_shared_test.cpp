@@ -178,6 +178,7 @@ TEST(JobManagerReplicas, ASweepWhosePointKeyIsTakenQueuesNothing) {
   ASSERT_TRUE(b.submit_sweep(req, again).ok()) << "retried at the other replica";
   ASSERT_EQ(again.rows_size(), 4);
   for (int p = 0; p < 4; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
+  EXPECT_EQ(again.sweep_id(), sweep.sweep_id()) << "the same sweep, not a second over its jobs";
   a.drain(1000ms);
   b.drain(1000ms);
 }

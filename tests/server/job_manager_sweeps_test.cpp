@@ -355,6 +355,16 @@ TEST_F(JobManagerTest, ASweepWhosePointKeyIsTakenQueuesNothing) {
   ASSERT_TRUE(m().submit_sweep(req, again).ok());
   ASSERT_EQ(again.rows_size(), 20);
   for (int p = 0; p < 20; ++p) EXPECT_EQ(again.rows(p).job_id(), sweep.rows(p).job_id()) << p;
+  // ... and the same sweep (review: a second sweep over the first one's
+  // jobs, which retention never filled, dated or deleted).
+  EXPECT_EQ(again.sweep_id(), sweep.sweep_id());
+  // The key with another grid over the same first points: refused.
+  dt->add_values("0.0015");
+  const Status bigger = m().submit_sweep(req, again);
+  EXPECT_EQ(bigger.code, Code::failed_precondition);
+  EXPECT_NE(bigger.message.find("was used for sweep " + sweep.sweep_id() + " of 20 points; this one has 21"),
+            std::string::npos)
+      << bigger.message;
 }
 
 // A sweep's places in the queue are reserved before its first point is
