@@ -621,26 +621,6 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
                                                               : StoreWrite::Timing::deferred);
 }
 
-void JobManager::fail_unstorable(std::int64_t seq, std::int64_t claim, const v1::Job& ended) {
-  v1::Job failed = ended;
-  failed.set_state(v1::JOB_STATE_FAILED);
-  failed.set_error("its end could not be written to the store " + std::to_string(options_.max_refused_ends) +
-                   " times (last: " + store_.last_error() + "); not run again, and its result is not kept");
-  v1::Summary* s = failed.mutable_summary();
-  s->set_end_reason(v1::END_REASON_FAILED);
-  v1::Failure* f = s->mutable_failure();
-  f->set_kind(v1::FAILURE_KIND_UNSTORABLE);
-  f->set_quantity("store");
-  f->set_message(failed.error());
-  *failed.mutable_finished_at() = now_timestamp();
-  log().error("job " + failed.job_id() + ": " + failed.error());
-  persist(seq, failed, nullptr, nullptr, nullptr, false, [this, claim](bool committed) {
-    if (committed) return;
-    std::lock_guard<std::mutex> lock(mu_);
-    give_back_.push_back(claim);  // not even that: back to the queue
-  }, {claim, false});
-}
-
 // ---------------------------------------------------------------- the store
 
 bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario,
