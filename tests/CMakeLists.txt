@@ -18,7 +18,7 @@ endfunction()
 
 foreach(t arm chain_dynamics plant sincos impact impulse_floor trajectory root_finding null_space_terms torque_term impact_term damping_term floor_term box_qp
           kappa_bound controller preset validation sample_table result run_health simulator paper_scenario
-          evaluate_state)
+          evaluate_state keyed_cache)
   impactsim_test(${t}_test SOURCES core/${t}_test.cpp LIBS impactsim_core LABELS tsan)
 endforeach()
 

@@ -2,15 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <deque>
 #include <limits>
-#include <mutex>
 #include <random>
 #include <vector>
 
 #include <Eigen/Dense>
 
 #include "impactsim/core/impact.hpp"
+#include "impactsim/core/keyed_cache.hpp"
 #include "impactsim/core/run_health.hpp"
 
 namespace impactsim::core {
@@ -392,38 +391,24 @@ std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& 
 
 // The cache: the maximum depends on the links' inertial data and lengths,
 // the point and the normal only.
-struct Key {
-  std::vector<double> values;
-  bool operator==(const Key& o) const { return values == o.values; }
-};
-Key key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls) {
-  Key k;
-  k.values = {static_cast<double>(arm.links.size()), static_cast<double>(walls.size())};
-  for (const Link& l : arm.links)
-    k.values.insert(k.values.end(), {l.length, l.mass, l.com, l.inertia, l.angle_min, l.angle_max});
-  k.values.insert(k.values.end(), {point.x(), point.y(), normal.x(), normal.y()});
-  for (const Wall& w : walls) k.values.insert(k.values.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
+std::vector<double> key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls) {
+  std::vector<double> k = {static_cast<double>(arm.links.size()), static_cast<double>(walls.size())};
+  for (const Link& l : arm.links) k.insert(k.end(), {l.length, l.mass, l.com, l.inertia, l.angle_min, l.angle_max});
+  k.insert(k.end(), {point.x(), point.y(), normal.x(), normal.y()});
+  for (const Wall& w : walls) k.insert(k.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
   return k;
 }
-constexpr std::size_t kCacheEntries = 64;
-std::mutex cache_mutex;
-std::deque<std::pair<Key, std::optional<ManifoldMaximum>>> cache;
+KeyedCache<std::optional<ManifoldMaximum>, 64> cache;
 
 }  // namespace
 
 std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal,
                                                  const std::vector<Wall>& walls) {
   if (arm.dof() < 2) return std::nullopt;
-  const Key key = key_of(arm, point, normal, walls);
-  {
-    std::lock_guard<std::mutex> lock(cache_mutex);
-    for (const auto& [k, v] : cache)
-      if (k == key) return v;
-  }
+  std::vector<double> key = key_of(arm, point, normal, walls);
+  if (std::optional<std::optional<ManifoldMaximum>> hit = cache.find(key)) return *hit;
   std::optional<ManifoldMaximum> result = compute_maximum(arm, point, normal, walls);
-  std::lock_guard<std::mutex> lock(cache_mutex);
-  cache.emplace_back(key, result);
-  if (cache.size() > kCacheEntries) cache.pop_front();
+  cache.insert(std::move(key), result);
   return result;
 }
 

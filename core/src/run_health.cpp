@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include "impactsim/core/keyed_cache.hpp"
 #include "impactsim/core/number_format.hpp"
 #include "impactsim/core/root_finding.hpp"
 
@@ -38,7 +39,7 @@ Warning warning(WarningCode code, std::string quantity, double value, double thr
 
 }  // namespace
 
-PlannedPath plan_path(const Scenario& s) {
+PlannedPath plan_path_uncached(const Scenario& s) {
   PlannedPath plan;
   const Vec2 start = start_point(s);
   const double T = s.simulation.duration;
@@ -84,6 +85,31 @@ PlannedPath plan_path(const Scenario& s) {
     const double t = locate_crossing(distance, c.t0, c.d0, c.t1, c.d1, 1e-12);
     plan.contacts[w] = PlannedContact{t, s.trajectory.at(t, start)};
   }
+  return plan;
+}
+
+namespace {
+
+// What plan_path reads: the trajectory, its start (the tip at θ0), the
+// run's duration and each wall's point and normal.
+std::vector<double> plan_key(const Scenario& s) {
+  const Vec2 start = start_point(s);
+  const Trajectory& tr = s.trajectory;
+  std::vector<double> k = {static_cast<double>(tr.kind), tr.acceleration.x(), tr.acceleration.y(), tr.end_point.x(),
+                           tr.end_point.y(), tr.duration, start.x(), start.y(), s.simulation.duration,
+                           static_cast<double>(s.walls.size())};
+  for (const Wall& w : s.walls) k.insert(k.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
+  return k;
+}
+KeyedCache<PlannedPath, 64> plan_cache;
+
+}  // namespace
+
+PlannedPath plan_path(const Scenario& s) {
+  std::vector<double> key = plan_key(s);
+  if (std::optional<PlannedPath> hit = plan_cache.find(key)) return *hit;
+  PlannedPath plan = plan_path_uncached(s);
+  plan_cache.insert(std::move(key), plan);
   return plan;
 }
 

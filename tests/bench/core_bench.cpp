@@ -6,6 +6,7 @@
 
 #include "impactsim/core/controller.hpp"
 #include "impactsim/core/impulse_floor.hpp"
+#include "impactsim/core/run_health.hpp"
 #include "impactsim/core/simulate.hpp"
 
 namespace {
@@ -80,6 +81,18 @@ void control_step_dof(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 
+// The planned path of the paper scenario (2001 samples of x_d, the walls'
+// contacts), uncached: what a run pays for it once per trajectory, start,
+// duration and walls (BM_PaperScenario, which repeats one scenario, finds it
+// in plan_path's cache, as every point of a sweep over anything else does).
+void plan_path_uncached_run(benchmark::State& state) {
+  const Scenario s = paper_scenario(Preset::baseline);
+  for (auto _ : state) {
+    const PlannedPath p = plan_path_uncached(s);
+    benchmark::DoNotOptimize(p.length);
+  }
+}
+
 // The dynamics alone: kinematics, velocities, M, N and its factorization.
 void compute_all_dof(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
@@ -148,6 +161,7 @@ int register_all = [] {
   benchmark::RegisterBenchmark("BM_PaperScenario/qp_impact_ready", paper_scenario_run, Preset::qp, true)
       ->Unit(benchmark::kMicrosecond);
   benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
+  benchmark::RegisterBenchmark("BM_PlanPath/uncached", plan_path_uncached_run)->Unit(benchmark::kMicrosecond);
   benchmark::RegisterBenchmark("BM_ComputeAllDof", compute_all_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_Controller/plain", controller_qp, false, true);
   benchmark::RegisterBenchmark("BM_Controller/torque_qp_null_space", controller_qp, true, true);

@@ -61,7 +61,9 @@ bool clear_of(const ArmModel& arm, const JointVec& theta, const std::vector<Wall
 void expect_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal, const ManifoldMaximum& m) {
   EXPECT_LT((tip_position(arm, m.theta) - point).norm(), 1e-10);
   EXPECT_NEAR(h_at(arm, m.theta, normal), m.h, 1e-12 * m.h);
-  if (!m.on_bound) EXPECT_LT(m.gradient, 1e-8);
+  if (!m.on_bound) {
+    EXPECT_LT(m.gradient, 1e-8);
+  }
 }
 
 // Moving along the manifold in any direction from the pose lowers H: a

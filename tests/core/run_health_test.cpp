@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <functional>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "impactsim/core/paper_scenario.hpp"
@@ -124,6 +127,75 @@ TEST(RunHealth, ThePlannedPathIsSampledOnceForEveryWallAndFigure) {
   const Warning* w = find(run_summary, WarningCode::impact_off_plan);
   ASSERT_NE(w, nullptr);
   EXPECT_EQ(w->value, (run_summary.first_impact->x - plan.contacts[2]->target.x).norm());
+}
+
+bool same_plan(const PlannedPath& a, const PlannedPath& b) {
+  if (a.length != b.length || a.farthest != b.farthest || a.farthest_time != b.farthest_time ||
+      a.farthest_point != b.farthest_point || a.contacts.size() != b.contacts.size())
+    return false;
+  for (std::size_t w = 0; w < a.contacts.size(); ++w) {
+    if (a.contacts[w].has_value() != b.contacts[w].has_value()) return false;
+    if (!a.contacts[w]) continue;
+    const PlannedContact &p = *a.contacts[w], &q = *b.contacts[w];
+    if (p.time != q.time || p.target.x != q.target.x || p.target.xdot != q.target.xdot ||
+        p.target.xddot != q.target.xddot)
+      return false;
+  }
+  return true;
+}
+
+// plan_path is cached: a scenario that differs from a cached one in
+// anything the plan reads gets its own plan (the uncached one), never the
+// cached one's. Each change alone, from a base whose plan is cached.
+void expect_own_plans(const Scenario& base,
+                      const std::vector<std::pair<std::string, std::function<void(Scenario&)>>>& changes) {
+  const PlannedPath cached = plan_path(base);
+  EXPECT_TRUE(same_plan(cached, plan_path_uncached(base)));
+  EXPECT_TRUE(same_plan(plan_path(base), cached));
+  for (const auto& [what, edit] : changes) {
+    Scenario s = base;
+    edit(s);
+    const PlannedPath own = plan_path_uncached(s);
+    EXPECT_FALSE(same_plan(own, cached)) << what << ": the change does not move the plan (a useless case)";
+    EXPECT_TRUE(same_plan(plan_path(s), own)) << what << ": another scenario's plan from the cache";
+    EXPECT_TRUE(same_plan(plan_path(s), own)) << what << " (a hit)";
+    plan_path(base);  // the base's entry stays the newest
+  }
+}
+
+TEST(RunHealth, ThePlanCacheKeysOnEverythingThePlanReads) {
+  const Scenario base = paper_scenario(Preset::baseline);
+  expect_own_plans(base, {
+      {"trajectory.kind", [](Scenario& s) { s.trajectory.kind = Trajectory::Kind::quintic; }},
+      {"trajectory.acceleration.x", [](Scenario& s) { s.trajectory.acceleration.x() *= 1.1; }},
+      {"trajectory.acceleration.y", [](Scenario& s) { s.trajectory.acceleration.y() *= 1.1; }},
+      {"trajectory.duration", [](Scenario& s) { s.trajectory.duration *= 0.9; }},
+      {"simulation.duration", [](Scenario& s) { s.simulation.duration *= 0.9; }},
+      {"theta0", [](Scenario& s) { s.theta0[1] += 0.01; }},
+      {"a link's length (the start)", [](Scenario& s) { s.arm.links[2].length *= 1.01; }},
+      {"walls[0].point.x", [](Scenario& s) { s.walls[0].point.x() -= 0.05; }},
+      {"walls[0].normal.y", [](Scenario& s) { s.walls[0].normal.y() = 0.1; }},
+      {"a second wall", [](Scenario& s) { s.walls.push_back(s.walls[0]); }},
+      {"no wall", [](Scenario& s) { s.walls.clear(); }},
+  });
+  Scenario quintic = base;
+  quintic.trajectory.kind = Trajectory::Kind::quintic;
+  quintic.trajectory.end_point = tip_position(base.arm, base.theta0) + Vec2(1.0, -0.5);
+  expect_own_plans(quintic, {
+      {"trajectory.end_point.x", [](Scenario& s) { s.trajectory.end_point.x() += 0.2; }},
+      {"trajectory.end_point.y", [](Scenario& s) { s.trajectory.end_point.y() += 0.2; }},
+  });
+  Scenario tilted = base;  // a wall the point's y moves
+  tilted.walls[0].normal = Vec2(-1.0, 0.2).normalized();
+  expect_own_plans(tilted, {
+      {"walls[0].point.y", [](Scenario& s) { s.walls[0].point.y() += 0.05; }},
+      {"walls[0].normal.x", [](Scenario& s) { s.walls[0].normal.x() = -0.9; }},  // x = 1 alone: the same wall
+  });
+  // What the plan does not read shares it: the walls' restitution, the gains.
+  Scenario other = base;
+  other.walls[0].restitution = 0.5;
+  other.controller.kp *= 2.0;
+  EXPECT_TRUE(same_plan(plan_path(other), plan_path_uncached(base)));
 }
 
 TEST(RunHealth, NullSpaceSpeed) {

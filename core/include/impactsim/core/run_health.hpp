@@ -40,7 +40,11 @@ struct PlannedPath {
   // Per wall: where the path first meets it (it starts in front of it), if it does.
   std::vector<std::optional<PlannedContact>> contacts;
 };
+// Cached (the last 64 distinct trajectories, starts, durations and walls:
+// a sweep over anything else plans once); plan_path_uncached computes it,
+// the same bits.
 PlannedPath plan_path(const Scenario& scenario);
+PlannedPath plan_path_uncached(const Scenario& scenario);
 
 // Warnings the scenario predicts before any step: the planned path beyond
 // the arm's reach (the farthest point and the reach named).
