@@ -389,8 +389,8 @@ std::optional<ManifoldMaximum> compute_maximum(const ArmModel& arm, const Vec2& 
   return best;
 }
 
-// The cache: the maximum depends on the links' inertial data and lengths,
-// the point and the normal only.
+// The cache: the maximum depends on the links' inertial data, lengths and
+// angle limits, the point, the normal and the walls only.
 std::vector<double> key_of(const ArmModel& arm, const Vec2& point, const Vec2& normal, const std::vector<Wall>& walls) {
   std::vector<double> k = {static_cast<double>(arm.links.size()), static_cast<double>(walls.size())};
   for (const Link& l : arm.links) k.insert(k.end(), {l.length, l.mass, l.com, l.inertia, l.angle_min, l.angle_max});
@@ -398,7 +398,10 @@ std::vector<double> key_of(const ArmModel& arm, const Vec2& point, const Vec2& n
   for (const Wall& w : walls) k.insert(k.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
   return k;
 }
-KeyedCache<std::optional<ManifoldMaximum>, 64> cache;
+KeyedCache<std::optional<ManifoldMaximum>, 64>& cache() {
+  static KeyedCache<std::optional<ManifoldMaximum>, 64> entries;  // made at its first use, whenever that is
+  return entries;
+}
 
 }  // namespace
 
@@ -406,9 +409,9 @@ std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2
                                                  const std::vector<Wall>& walls) {
   if (arm.dof() < 2) return std::nullopt;
   std::vector<double> key = key_of(arm, point, normal, walls);
-  if (std::optional<std::optional<ManifoldMaximum>> hit = cache.find(key)) return *hit;
+  if (std::optional<std::optional<ManifoldMaximum>> hit = cache().find(key)) return *hit;
   std::optional<ManifoldMaximum> result = compute_maximum(arm, point, normal, walls);
-  cache.insert(std::move(key), result);
+  cache().insert(std::move(key), result);
   return result;
 }
 

@@ -101,15 +101,18 @@ std::vector<double> plan_key(const Scenario& s) {
   for (const Wall& w : s.walls) k.insert(k.end(), {w.point.x(), w.point.y(), w.normal.x(), w.normal.y()});
   return k;
 }
-KeyedCache<PlannedPath, 64> plan_cache;
+KeyedCache<PlannedPath, 64>& plan_cache() {
+  static KeyedCache<PlannedPath, 64> cache;  // made at its first use, whenever that is
+  return cache;
+}
 
 }  // namespace
 
 PlannedPath plan_path(const Scenario& s) {
   std::vector<double> key = plan_key(s);
-  if (std::optional<PlannedPath> hit = plan_cache.find(key)) return *hit;
+  if (std::optional<PlannedPath> hit = plan_cache().find(key)) return *hit;
   PlannedPath plan = plan_path_uncached(s);
-  plan_cache.insert(std::move(key), plan);
+  plan_cache().insert(std::move(key), plan);
   return plan;
 }
 
