@@ -28,7 +28,7 @@ std::string num(double v, const char* fmt = "%.6g") {
 template <typename Repeated>
 std::string list(const Repeated& values, const char* fmt = "%.6g") {
   std::string s = "[";
-  for (int i = 0; i < values.size(); ++i) s += (i ? ", " : "") + num(values[i], fmt);
+  for (int i = 0; i < static_cast<int>(values.size()); ++i) s += (i ? ", " : "") + num(values[i], fmt);
   return s + "]";
 }
 

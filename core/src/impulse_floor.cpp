@@ -415,6 +415,8 @@ std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2
   return result;
 }
 
+std::uint64_t max_h_cache_hits() { return cache().hits(); }
+
 std::optional<ImpulseFloor> impulse_floor(const Scenario& s) { return impulse_floor(s, plan_path(s)); }
 
 std::optional<ImpulseFloor> impulse_floor(const Scenario& s, const PlannedPath& plan) {

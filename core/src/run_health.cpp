@@ -116,6 +116,8 @@ PlannedPath plan_path(const Scenario& s) {
   return plan;
 }
 
+std::uint64_t plan_path_cache_hits() { return plan_cache().hits(); }
+
 std::vector<Warning> predicted_warnings(const Scenario& s) { return predicted_warnings(s, plan_path(s)); }
 
 std::vector<Warning> predicted_warnings(const Scenario& s, const PlannedPath& plan) {

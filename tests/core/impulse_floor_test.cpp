@@ -5,7 +5,12 @@
 #include <Eigen/LU>
 
 #include <cmath>
+#include <cstdint>
+#include <functional>
 #include <random>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "impactsim/core/impact.hpp"
 #include "impactsim/core/paper_scenario.hpp"
@@ -284,6 +289,68 @@ TEST(ImpulseFloor, CachedAnswerEqualsAFreshOne) {
   const std::optional<ManifoldMaximum> c = max_h_on_manifold(heavier, point, normal);
   ASSERT_TRUE(c);
   EXPECT_NE(c->h, a->h);  // the key covers the mass
+}
+
+// The cache keys on every input the maximum depends on: each changed alone
+// misses, then hits; what it does not read (gravity, the bounds of an
+// impact, a wall's restitution) shares the answer.
+TEST(ImpulseFloor, TheCacheKeysOnEverythingTheMaximumReads) {
+  std::mt19937 rng(5);
+  const ArmModel arm = testing::random_arm(3, rng, false);
+  const Vec2 point(1.0, 0.4), normal(-1.0, 0.0);
+  const std::vector<Wall> walls = {Wall{Vec2(1.0, 0.4), normal, 0.9}};
+  struct Input {
+    ArmModel arm;
+    Vec2 point, normal;
+    std::vector<Wall> walls;
+  };
+  const Input base{arm, point, normal, walls};
+  auto lookup = [](const Input& in) { return max_h_on_manifold(in.arm, in.point, in.normal, in.walls); };
+  lookup(base);
+  std::vector<std::pair<std::string, std::function<void(Input&)>>> changes = {
+      {"point.x", [](Input& in) { in.point.x() += 0.01; }},
+      {"point.y", [](Input& in) { in.point.y() += 0.01; }},
+      {"normal.x", [](Input& in) { in.normal.x() = -0.99; }},
+      {"normal.y", [](Input& in) { in.normal.y() = 0.1; }},
+      {"a wall more", [](Input& in) { in.walls.push_back(in.walls[0]); }},
+      {"no wall", [](Input& in) { in.walls.clear(); }},
+      {"walls[0].point.x", [](Input& in) { in.walls[0].point.x() += 0.01; }},
+      {"walls[0].point.y", [](Input& in) { in.walls[0].point.y() += 0.01; }},
+      {"walls[0].normal.x", [](Input& in) { in.walls[0].normal.x() = -0.99; }},
+      {"walls[0].normal.y", [](Input& in) { in.walls[0].normal.y() = 0.1; }},
+      {"a link more", [](Input& in) { in.arm.links.push_back(in.arm.links.back()); }},
+  };
+  for (std::size_t i = 0; i < arm.links.size(); ++i) {
+    const std::string l = "links[" + std::to_string(i) + "].";
+    changes.push_back({l + "length", [i](Input& in) { in.arm.links[i].length *= 1.01; }});
+    changes.push_back({l + "mass", [i](Input& in) { in.arm.links[i].mass *= 1.01; }});
+    changes.push_back({l + "com", [i](Input& in) { in.arm.links[i].com *= 1.01; }});
+    changes.push_back({l + "inertia", [i](Input& in) { in.arm.links[i].inertia *= 1.01; }});
+    changes.push_back({l + "angle_min", [i](Input& in) { in.arm.links[i].angle_min = -3.0; }});
+    changes.push_back({l + "angle_max", [i](Input& in) { in.arm.links[i].angle_max = 3.0; }});
+  }
+  for (const auto& [what, edit] : changes) {
+    Input in = base;
+    edit(in);
+    const std::uint64_t hits = max_h_cache_hits();
+    lookup(in);
+    EXPECT_EQ(max_h_cache_hits(), hits) << what << ": another input's answer from the cache";
+    lookup(in);
+    EXPECT_EQ(max_h_cache_hits(), hits + 1) << what << ": its own answer not cached";
+    lookup(base);  // cached again, were it evicted
+  }
+  Input other = base;
+  other.arm.gravity = Vec2(0.0, -9.81);
+  other.arm.links[0].impulse_limit = 1.0;
+  other.arm.links[0].impact_speed_limit = 1.0;
+  other.walls[0].restitution = 0.5;
+  const std::uint64_t hits = max_h_cache_hits();
+  const std::optional<ManifoldMaximum> shared = lookup(other), own = lookup(base);
+  EXPECT_EQ(max_h_cache_hits(), hits + 2);
+  ASSERT_EQ(shared.has_value(), own.has_value());
+  if (shared) {
+    EXPECT_EQ(shared->h, own->h);
+  }
 }
 
 }  // namespace

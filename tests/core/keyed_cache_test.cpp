@@ -40,7 +40,21 @@ TEST(KeyedCache, KeysMatchBitForBit) {
   c.insert({nan}, 3);
   ASSERT_TRUE(c.find({nan}));
   EXPECT_EQ(*c.find({nan}), 3);
-  EXPECT_FALSE(c.find({std::nextafter(1.0, 2.0)}));
+  c.insert({1.0}, 4);
+  EXPECT_FALSE(c.find({std::nextafter(1.0, 2.0)}));  // the next double is another key
+  EXPECT_EQ(*c.find({1.0}), 4);
+}
+
+TEST(KeyedCache, HitsAreCounted) {
+  KeyedCache<int, 2> c;
+  EXPECT_EQ(c.hits(), 0u);
+  EXPECT_FALSE(c.find({1.0}));
+  c.insert({1.0}, 1);
+  EXPECT_EQ(c.hits(), 0u);
+  EXPECT_TRUE(c.find({1.0}));
+  EXPECT_TRUE(c.find({1.0}));
+  EXPECT_FALSE(c.find({2.0}));
+  EXPECT_EQ(c.hits(), 2u);
 }
 
 TEST(KeyedCache, TheOldestEntryGoesPastTheCapacity) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <utility>
@@ -146,20 +147,23 @@ bool same_plan(const PlannedPath& a, const PlannedPath& b) {
 
 // plan_path is cached: a scenario that differs from a cached one in
 // anything the plan reads gets its own plan (the uncached one), never the
-// cached one's. Each change alone, from a base whose plan is cached.
+// cached one's. Each change alone, from a base whose plan is cached: its
+// first lookup misses, its second hits.
 void expect_own_plans(const Scenario& base,
                       const std::vector<std::pair<std::string, std::function<void(Scenario&)>>>& changes) {
   const PlannedPath cached = plan_path(base);
   EXPECT_TRUE(same_plan(cached, plan_path_uncached(base)));
-  EXPECT_TRUE(same_plan(plan_path(base), cached));
   for (const auto& [what, edit] : changes) {
+    plan_path(base);  // cached (again, were it evicted) for every change
     Scenario s = base;
     edit(s);
     const PlannedPath own = plan_path_uncached(s);
     EXPECT_FALSE(same_plan(own, cached)) << what << ": the change does not move the plan (a useless case)";
-    EXPECT_TRUE(same_plan(plan_path(s), own)) << what << ": another scenario's plan from the cache";
+    const std::uint64_t hits = plan_path_cache_hits();
+    EXPECT_TRUE(same_plan(plan_path(s), own)) << what;
+    EXPECT_EQ(plan_path_cache_hits(), hits) << what << ": another scenario's plan from the cache";
     EXPECT_TRUE(same_plan(plan_path(s), own)) << what << " (a hit)";
-    plan_path(base);  // the base's entry stays the newest
+    EXPECT_EQ(plan_path_cache_hits(), hits + 1) << what << ": its own plan not cached";
   }
 }
 
@@ -172,7 +176,6 @@ TEST(RunHealth, ThePlanCacheKeysOnEverythingThePlanReads) {
       {"trajectory.duration", [](Scenario& s) { s.trajectory.duration *= 0.9; }},
       {"simulation.duration", [](Scenario& s) { s.simulation.duration *= 0.9; }},
       {"theta0", [](Scenario& s) { s.theta0[1] += 0.01; }},
-      {"a link's length (the start)", [](Scenario& s) { s.arm.links[2].length *= 1.01; }},
       {"walls[0].point.x", [](Scenario& s) { s.walls[0].point.x() -= 0.05; }},
       {"walls[0].normal.y", [](Scenario& s) { s.walls[0].normal.y() = 0.1; }},
       {"a second wall", [](Scenario& s) { s.walls.push_back(s.walls[0]); }},
@@ -191,11 +194,33 @@ TEST(RunHealth, ThePlanCacheKeysOnEverythingThePlanReads) {
       {"walls[0].point.y", [](Scenario& s) { s.walls[0].point.y() += 0.05; }},
       {"walls[0].normal.x", [](Scenario& s) { s.walls[0].normal.x() = -0.9; }},  // x = 1 alone: the same wall
   });
-  // What the plan does not read shares it: the walls' restitution, the gains.
+  // The start along one axis at a time: the arm stretched along x, its tip
+  // at y = 0 exactly; a longer link moves it along x alone, a 1e-9 rad
+  // turn of the last joint along y alone (cos 1e-9 rounds to 1).
+  Scenario straight = base;
+  straight.theta0.setZero();
+  ASSERT_EQ(tip_position(straight.arm, straight.theta0).y(), 0.0);
+  expect_own_plans(straight, {
+      {"the start's x", [](Scenario& s) {
+         s.arm.links[2].length *= 1.01;
+         ASSERT_EQ(tip_position(s.arm, s.theta0).y(), 0.0);
+       }},
+      {"the start's y", [](Scenario& s) {
+         const double x = tip_position(s.arm, s.theta0).x();
+         s.theta0[2] = 1e-9;
+         ASSERT_EQ(tip_position(s.arm, s.theta0).x(), x);
+       }},
+  });
+  // What the plan does not read shares it (a hit): the walls' restitution,
+  // the gains, the arm's masses.
+  plan_path(base);
   Scenario other = base;
   other.walls[0].restitution = 0.5;
   other.controller.kp *= 2.0;
+  other.arm.links[1].mass *= 2.0;
+  const std::uint64_t hits = plan_path_cache_hits();
   EXPECT_TRUE(same_plan(plan_path(other), plan_path_uncached(base)));
+  EXPECT_EQ(plan_path_cache_hits(), hits + 1);
 }
 
 TEST(RunHealth, NullSpaceSpeed) {

@@ -170,7 +170,7 @@ TEST(Simulate, AWallGivenTwiceIsHitAsOnce) {
   Scenario once = paper_scenario(Preset::baseline);
   once.simulation.on_impact = OnImpact::rebound;
   once.simulation.duration = 3.0;
-  for (const Vec2 point : {once.walls[0].point, Vec2(once.walls[0].point.x(), 5.0)}) {
+  for (const Vec2& point : {once.walls[0].point, Vec2(once.walls[0].point.x(), 5.0)}) {
     Scenario twice = once;
     twice.walls.push_back(once.walls[0]);
     twice.walls[1].point = point;

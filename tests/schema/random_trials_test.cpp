@@ -97,7 +97,9 @@ TEST(RandomTrials, TheSameSeedGivesTheSameTrialsAndAPrefixIsAShorterRun) {
   for (std::size_t t = 0; t < 50; ++t) {
     EXPECT_EQ(a.points[t].assignments, b.points[t].assignments);
     EXPECT_NE(a.points[t].assignments, d.points[t].assignments);
-    if (t < 10) EXPECT_EQ(a.points[t].assignments, c.points[t].assignments);
+    if (t < 10) {
+      EXPECT_EQ(a.points[t].assignments, c.points[t].assignments);
+    }
   }
   EXPECT_NE(a.points[0].assignments, a.points[1].assignments);
   // The values round-trip: what a label says is what the trial runs.

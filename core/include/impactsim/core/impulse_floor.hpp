@@ -18,6 +18,7 @@
 // local maximum, not certified.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 
 #include <vector>
@@ -62,6 +63,9 @@ struct ManifoldMaximum {
 // through a wall).
 std::optional<ManifoldMaximum> max_h_on_manifold(const ArmModel& arm, const Vec2& point, const Vec2& normal,
                                                  const std::vector<Wall>& walls = {});
+// max_h_on_manifold's lookups that found their answer cached, since the
+// start (for the tests: a hit and an equal recomputation look alike).
+std::uint64_t max_h_cache_hits();
 
 struct ImpulseFloor {
   int wall = -1;              // the wall the planned path meets first

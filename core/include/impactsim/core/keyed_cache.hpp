@@ -6,6 +6,7 @@
 // same NaN). The oldest entry goes first past Capacity. Thread-safe.
 #pragma once
 
+#include <cstdint>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -22,8 +23,12 @@ class KeyedCache {
 
   std::optional<Value> find(const Key& key) const {
     std::lock_guard<std::mutex> lock(mu_);
-    for (const auto& [k, v] : entries_)
-      if (same(k, key)) return v;
+    for (const auto& [k, v] : entries_) {
+      if (same(k, key)) {
+        ++hits_;
+        return v;
+      }
+    }
     return std::nullopt;
   }
 
@@ -39,6 +44,12 @@ class KeyedCache {
     std::lock_guard<std::mutex> lock(mu_);
     return entries_.size();
   }
+  // Lookups that found their key, ever (what tests tell a hit from an
+  // equal recomputation by).
+  std::uint64_t hits() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return hits_;
+  }
 
  private:
   static bool same(const Key& a, const Key& b) {
@@ -47,6 +58,7 @@ class KeyedCache {
 
   mutable std::mutex mu_;
   std::deque<std::pair<Key, Value>> entries_;
+  mutable std::uint64_t hits_ = 0;
 };
 
 }  // namespace impactsim::core

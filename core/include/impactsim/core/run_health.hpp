@@ -6,6 +6,7 @@
 // predicted from the scenario alone (a path beyond the arm's reach).
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <vector>
 
@@ -45,6 +46,9 @@ struct PlannedPath {
 // the same bits.
 PlannedPath plan_path(const Scenario& scenario);
 PlannedPath plan_path_uncached(const Scenario& scenario);
+// plan_path's lookups that found their plan cached, since the start (for
+// the tests: a hit and an equal recomputation look alike otherwise).
+std::uint64_t plan_path_cache_hits();
 
 // Warnings the scenario predicts before any step: the planned path beyond
 // the arm's reach (the farthest point and the reach named).
