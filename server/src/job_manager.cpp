@@ -114,10 +114,7 @@ std::string JobManager::start() {
           count_interrupted_run(rec->job, options_.max_interrupted_runs)) {
         ++failed;
       } else if (options_.on_restart == OnRestart::requeue) {
-        rec->job.set_state(v1::JOB_STATE_QUEUED);
-        rec->job.set_progress(0);
-        rec->job.set_sim_time(0);
-        rec->job.clear_started_at();
+        requeue(rec->job);
         queue_.push_back(rec);
         ++requeued;
       } else {
@@ -535,14 +532,18 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
     if (auto it = by_seq_.find(rec->seq); it != by_seq_.end() && it->second == rec) by_seq_.erase(it);
     if (auto it = by_id_.find(rec->job.job_id()); it != by_id_.end() && it->second == rec) by_id_.erase(it);
   };
-  if (shared_ && draining_ && snapshot.state() == v1::JOB_STATE_CANCELLED && !rec->cancel_requested) {
-    // A replica shutting down gives the job back to the queue (drain() does,
-    // once every worker is done), for another replica to run from the start.
-    std::lock_guard<std::mutex> lock(mu_);
+  // No longer running here: its counts, and its paced or lost-runs slot (mu_ held).
+  auto stop_counting = [this, was_paced, was_suspect] {
     --running_;
     if (was_paced) --running_paced_;
     if (was_suspect) --running_suspects_;
     changed_.notify_all();  // drain() waits for running_ to reach 0
+  };
+  if (shared_ && draining_ && snapshot.state() == v1::JOB_STATE_CANCELLED && !rec->cancel_requested) {
+    // A replica shutting down gives the job back to the queue (drain() does,
+    // once every worker is done), for another replica to run from the start.
+    std::lock_guard<std::mutex> lock(mu_);
+    stop_counting();
     forget();
     release_scenario(*rec);
     bump(*rec);
@@ -550,7 +551,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
   }
   persist(
       rec->seq, snapshot, nullptr, result, nullptr, false,
-      [this, rec, snapshot, result, was_paced, was_suspect, forget](bool committed) {
+      [this, rec, snapshot, result, forget, stop_counting](bool committed) {
         if (shared_ && !committed) {
           // Not durable, so not reported: in the database the job is still
           // this claim's, and the next lease round gives it back to the
@@ -568,10 +569,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
             else give_back_.push_back(rec->claim);
             forget();
             release_scenario(*rec);
-            --running_;
-            if (was_paced) --running_paced_;
-            if (was_suspect) --running_suspects_;
-            changed_.notify_all();  // drain() waits for running_ to reach 0
+            stop_counting();
             bump(*rec);
           }
           work_.notify_all();
@@ -597,10 +595,7 @@ void JobManager::run(const std::shared_ptr<Record>& rec) {
           }
           // In the same critical section as the terminal state: whoever sees
           // the job finished sees it no longer counted as running.
-          --running_;
-          if (was_paced) --running_paced_;
-          if (was_suspect) --running_suspects_;
-          changed_.notify_all();  // drain() waits for running_ to reach 0
+          stop_counting();
         }
         work_.notify_all();  // a paced job's worker share is free again
         if (listener_) listener_->on_job(snapshot);

@@ -62,6 +62,13 @@ bool count_interrupted_run(v1::Job& job, int max_interrupted_runs) {
   return true;
 }
 
+void requeue(v1::Job& job) {
+  job.set_state(v1::JOB_STATE_QUEUED);
+  job.set_progress(0);
+  job.set_sim_time(0);
+  job.clear_started_at();
+}
+
 void end_interrupted(v1::Job& job, const std::string& error) {
   job.set_state(v1::JOB_STATE_FAILED);
   job.set_error(error);

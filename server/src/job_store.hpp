@@ -171,5 +171,8 @@ bool count_interrupted_run(v1::Job& job, int max_interrupted_runs);
 // Ends `job` FAILED as interrupted (its summary says so too: kind
 // INTERRUPTED, `error` as its message).
 void end_interrupted(v1::Job& job, const std::string& error);
+// Puts `job` back to QUEUED as it was before its run began (no progress,
+// no simulated time, no start).
+void requeue(v1::Job& job);
 
 }  // namespace impactsim::server

@@ -116,12 +116,7 @@ int PgStore::requeue_where(const std::string& where, const std::vector<std::stri
       // takes its replica down must not take every replica down in turn).
       StoredJob j = row_job(seq, rows.bytes(r, 1), rows.bytes(r, 2), v1::JOB_STATE_RUNNING);
       const bool ends = !j.damaged && count_interrupted_run(j.job, lost_runs_up_to);
-      if (!ends) {
-        j.job.set_state(v1::JOB_STATE_QUEUED);
-        j.job.set_progress(0);
-        j.job.set_sim_time(0);
-        j.job.clear_started_at();
-      }
+      if (!ends) requeue(j.job);
       ok = j.damaged ? run("UPDATE jobs SET state = 1, owner = NULL, claim = NULL, lease_until = NULL "
                            "WHERE seq = $1::bigint",
                            {integer(seq)})
