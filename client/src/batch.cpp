@@ -31,8 +31,7 @@ std::string fmt(double v, const char* f = "%.6g") {
 }
 
 // Table cells of one row, after the labels.
-std::vector<std::string> cells(const std::vector<BatchRow>& rows, std::size_t index, int dof) {
-  const BatchRow& row = rows[index];
+std::vector<std::string> cells(const BatchRow& row, const BatchRow* baseline, int dof) {
   std::vector<std::string> c;
   if (!row.valid) {
     c.push_back("invalid");
@@ -48,7 +47,7 @@ std::vector<std::string> cells(const std::vector<BatchRow>& rows, std::size_t in
     c.insert(c.end(), {"-", "-", "-"});
   }
   c.push_back(s.has_impulse_floor() ? fmt(s.impulse_floor().impulse(), "%.3f") : "-");
-  const std::optional<double> share = share_of_reduction(rows, index);
+  const std::optional<double> share = share_of_reduction(baseline, row);
   c.push_back(share ? fmt(100.0 * *share, "%.1f") + " %" : "-");
   for (int i = 0; i < dof; ++i)
     c.push_back(i < s.peak_abs_tau_size() ? fmt(s.peak_abs_tau(i), "%.1f") : "-");
@@ -75,12 +74,16 @@ std::vector<std::string> headers(const std::vector<std::string>& label_names, in
 
 }  // namespace
 
-std::optional<double> share_of_reduction(const std::vector<BatchRow>& rows, std::size_t i) {
+const BatchRow* baseline_row(const std::vector<BatchRow>& rows) {
   const BatchRow* baseline = nullptr;
   for (const BatchRow& r : rows)
     if (r.valid && r.labels.size() == 1 && r.labels[0] == "baseline") baseline = &r;
-  const v1::Summary& s = rows[i].summary;
-  if (baseline == nullptr || !rows[i].valid || !baseline->summary.has_first_impact() || !s.has_first_impact() ||
+  return baseline;
+}
+
+std::optional<double> share_of_reduction(const BatchRow* baseline, const BatchRow& row) {
+  const v1::Summary& s = row.summary;
+  if (baseline == nullptr || !row.valid || !baseline->summary.has_first_impact() || !s.has_first_impact() ||
       !s.has_impulse_floor())
     return std::nullopt;
   return core::share_of_reduction(baseline->summary.first_impact().impulse(), s.first_impact().impulse(),
@@ -184,9 +187,10 @@ void print_table(const std::vector<std::string>& label_names, const std::vector<
                  std::ostream& out) {
   const int dof = max_dof(rows);
   std::vector<std::vector<std::string>> table{headers(label_names, dof)};
-  for (std::size_t i = 0; i < rows.size(); ++i) {
-    std::vector<std::string> line = rows[i].labels;
-    for (std::string& c : cells(rows, i, dof)) line.push_back(std::move(c));
+  const BatchRow* baseline = baseline_row(rows);
+  for (const BatchRow& row : rows) {
+    std::vector<std::string> line = row.labels;
+    for (std::string& c : cells(row, baseline, dof)) line.push_back(std::move(c));
     table.push_back(std::move(line));
   }
   std::vector<std::size_t> width(table[0].size(), 0);
@@ -227,8 +231,8 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
                            "max_null_speed", "peak_tau_norm", "warnings", "error"});
   for (std::size_t i = 0; i < head.size(); ++i) out << (i ? "," : "") << head[i];
   out << "\n";
-  for (std::size_t index = 0; index < rows.size(); ++index) {
-    const BatchRow& r = rows[index];
+  const BatchRow* baseline = baseline_row(rows);
+  for (const BatchRow& r : rows) {
     for (const std::string& l : r.labels) out << csv_quoted(l) << ",";
     const v1::Summary& s = r.summary;
     if (!r.valid) {
@@ -249,7 +253,7 @@ void write_csv(const std::vector<std::string>& label_names, const std::vector<Ba
       out << ",,,";
     }
     out << "," << (s.has_impulse_floor() ? num(s.impulse_floor().impulse()) : "");
-    const std::optional<double> share = share_of_reduction(rows, index);
+    const std::optional<double> share = share_of_reduction(baseline, r);
     out << "," << (share ? num(*share) : "");
     for (int i = 0; i < dof; ++i) out << "," << (i < s.peak_abs_tau_size() ? num(s.peak_abs_tau(i)) : "");
     out << "," << std::to_string(s.norm_limit_exceedances()) << "," << std::to_string(s.joint_limit_exceedances())

@@ -43,12 +43,16 @@ struct BatchRow {
 std::vector<BatchRow> run_local(const v1::Scenario& base, const std::vector<BatchPoint>& points,
                                 int threads = 0);
 
-// The share of the achievable impulse reduction row `i` reached,
-// (F_baseline − F)/(F_baseline − F_floor), against the batch's baseline: the
-// row of a comparison whose variant is exactly "baseline". nullopt without
-// one, without an impact in either, without a floor, or when the baseline
-// is at the floor already.
-std::optional<double> share_of_reduction(const std::vector<BatchRow>& rows, std::size_t i);
+// The batch's baseline: the row of a comparison whose variant is exactly
+// "baseline" (the last such), or null. Found once per table: looked for
+// at every row, a 1000-point sweep's table spent 10 ms in it.
+const BatchRow* baseline_row(const std::vector<BatchRow>& rows);
+
+// The share of the achievable impulse reduction `row` reached,
+// (F_baseline − F)/(F_baseline − F_floor), against `baseline`
+// (baseline_row). nullopt without a baseline, without an impact in either,
+// without a floor, or when the baseline is at the floor already.
+std::optional<double> share_of_reduction(const BatchRow* baseline, const BatchRow& row);
 
 // The paper-style table: labels, end reason, impact time, H, impulse, the
 // impulse floor and the share of the reduction to it, peak |τ| per joint,

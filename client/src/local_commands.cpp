@@ -149,12 +149,13 @@ int finish_batch(const BatchOptions& o, const std::vector<std::string>& label_na
   }
   if (o.json) {
     out << "[";
+    const BatchRow* baseline = baseline_row(rows);
     for (std::size_t i = 0; i < rows.size(); ++i) {
       out << (i ? ",\n " : "\n ") << "{";
       for (std::size_t l = 0; l < label_names.size(); ++l)
         out << json_string(label_names[l]) << ": " << json_string(rows[i].labels[l]) << ", ";
       if (rows[i].valid) {
-        if (const std::optional<double> share = share_of_reduction(rows, i))
+        if (const std::optional<double> share = share_of_reduction(baseline, rows[i]))
           out << "\"share_of_reduction\": " << schema::json_number(*share) << ", ";
         out << "\"summary\": " << schema::to_json(rows[i].summary, {0, true}) << "}";
       } else {

@@ -119,10 +119,12 @@ TEST(Batch, EveryRowGetsTheFloorAndItsShareAgainstTheBaselineVariant) {
     ASSERT_TRUE(r.summary.has_impulse_floor());
   }
   const double fb = rows[0].summary.first_impact().impulse(), floor = rows[0].summary.impulse_floor().impulse();
-  EXPECT_EQ(*share_of_reduction(rows, 0), 0.0);
+  const BatchRow* baseline = baseline_row(rows);
+  ASSERT_EQ(baseline, &rows[0]);
+  EXPECT_EQ(*share_of_reduction(baseline, rows[0]), 0.0);
   const double robust = rows[1].summary.first_impact().impulse();
-  EXPECT_DOUBLE_EQ(*share_of_reduction(rows, 1), (fb - robust) / (fb - floor));
-  EXPECT_LT(*share_of_reduction(rows, 2), 0.0);  // min_norm: worse than the baseline
+  EXPECT_DOUBLE_EQ(*share_of_reduction(baseline, rows[1]), (fb - robust) / (fb - floor));
+  EXPECT_LT(*share_of_reduction(baseline, rows[2]), 0.0);  // min_norm: worse than the baseline
   std::ostringstream table, csv;
   print_table({"variant"}, rows, table);
   EXPECT_NE(table.str().find("floor [N*s]"), std::string::npos);
@@ -134,8 +136,9 @@ TEST(Batch, EveryRowGetsTheFloorAndItsShareAgainstTheBaselineVariant) {
   EXPECT_NE(csv.str().find("floor_impulse,share_of_reduction"), std::string::npos) << csv.str();
   // No baseline among the variants: no share.
   const auto without = run_local(paper(), variants({"proposed", "robust"}));
-  EXPECT_FALSE(share_of_reduction(without, 0));
-  EXPECT_FALSE(share_of_reduction(without, 1));
+  EXPECT_EQ(baseline_row(without), nullptr);
+  EXPECT_FALSE(share_of_reduction(baseline_row(without), without[0]));
+  EXPECT_FALSE(share_of_reduction(baseline_row(without), without[1]));
 }
 
 TEST(Batch, EveryRowSaysHowManyWarningsItHasAndEachIsListed) {
