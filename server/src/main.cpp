@@ -38,16 +38,8 @@
 // 2 MiB: the job's run phase 1.40 → 0.74 ms at the median). The price is
 // RSS: hostile_bench's server peaked at 210 MiB instead of 162 alone, 320
 // instead of 253 in all (2026-12-22; docs/benchmarks.md).
-// background_thread:true with dirty_decay_ms:30000: freed pages go back to
-// the system from jemalloc's own threads, and more slowly, not from inside
-// a worker's (or the DDS writer's) malloc; each purge is an madvise whose
-// TLB shootdown stops the other core too, and the purged memory faults in
-// again, 2 MiB at a time, at the next job's. Interleaved 1000-point
-// summaries sweeps, 10–14 rounds (2026-12-25): 67–71 % of `--local` with
-// thp:always alone, 74–77 % with these; every sample stored 55 → 60 %
-// (docs/benchmarks.md).
 extern "C" {
-const char* malloc_conf = "thp:always,background_thread:true,dirty_decay_ms:30000";
+const char* malloc_conf = "thp:always";
 }
 #endif
 

@@ -1546,41 +1546,6 @@ TEST(ServerMemory, TheHeapAsksForTransparentHugePagesUnlessMallocConfSaysOtherwi
   }
 }
 
-// Threads of the process named `name` (/proc/PID/task/*/comm).
-int threads_named(pid_t pid, const std::string& name) {
-  int count = 0;
-  std::error_code ec;
-  for (const auto& task : std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
-    std::ifstream in(task.path() / "comm");
-    std::string comm;
-    if (std::getline(in, comm) && comm == name) ++count;
-  }
-  return count;
-}
-
-// jemalloc gives freed memory back from threads of its own (main.cpp's
-// malloc_conf: background_thread), not from inside a worker's malloc, and
-// MALLOC_CONF in the environment still has the last word.
-TEST(ServerMemory, FreedMemoryGoesBackFromJemallocsOwnThreadsUnlessMallocConfSaysOtherwise) {
-#ifndef IMPACTSIM_WITH_JEMALLOC
-  GTEST_SKIP() << "built without jemalloc (-DIMPACTSIM_JEMALLOC=OFF or a sanitizer build)";
-#endif
-  for (const std::string conf : {"", "background_thread:false"}) {
-    SCOPED_TRACE("MALLOC_CONF=" + conf);
-    testing::TempDir tmp;
-    ASSERT_TRUE(tmp.ok());
-    ServerProcess server(kServer, tmp.path(), {"--no-dds"}, 0, {{"MALLOC_CONF", conf}});
-    ASSERT_TRUE(server.started()) << server.log();
-    const int threads = threads_named(server.pid(), "jemalloc_bg_thd");
-    if (conf.empty()) {
-      EXPECT_GT(threads, 0) << "no jemalloc background thread";
-    } else {
-      EXPECT_EQ(threads, 0) << "jemalloc background threads with MALLOC_CONF=" << conf;
-    }
-    EXPECT_EQ(server.stop(SIGTERM), 0) << server.log();
-  }
-}
-
 // ---------------------------------------------------------------- PostgreSQL
 
 // The server on a PostgreSQL store: a PostgreSQL of the test's own, a fresh
