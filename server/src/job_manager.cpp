@@ -261,7 +261,8 @@ Status JobManager::enqueue(v1::Scenario scenario, const std::string& key, bool w
     // (a cancel, say) is written after its insert.
     w->seq = rec->seq;
     w->job = snapshot;
-    inserted = writer_.queue(w);
+    if (wait) inserted = writer_.queue(w);
+    else writer_.post(w);
   }
   // Acknowledged only once the store has it.
   if (wait && !inserted.get()) {
@@ -658,8 +659,11 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
         if (finished && !shared_) enforce_retention();  // a shared store's runs once a minute (janitor_loop)
       };
   }
-  std::future<bool> done = writer_.queue(w);
-  return wait ? done.get() : true;
+  if (!wait) {
+    writer_.post(w);
+    return true;
+  }
+  return writer_.queue(w).get();
 }
 
 void JobManager::release_scenario(Record& rec) {

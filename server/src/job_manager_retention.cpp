@@ -119,11 +119,11 @@ std::size_t JobManager::enforce_retention() {
   w->evict = evicted;
   const std::size_t gone_sweeps_count = gone_sweeps.size();
   w->evict_sweeps = std::move(gone_sweeps);
-  writer_.queue(w);
+  writer_.post(w);
   for (auto& [id, sweep] : sweeps) {
     auto sw = std::make_shared<StoreWrite>();
     sw->sweep = std::move(sweep);
-    writer_.queue(sw);
+    writer_.post(sw);
   }
   if (log().enabled(LogLevel::debug))
     log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted" +

@@ -61,8 +61,9 @@ Status JobManager::enqueue_shared(v1::Scenario scenario, const std::string& name
   w->seq = seq;
   w->job = fresh;
   w->scenario = std::move(scenario);
-  std::future<bool> inserted = writer_.queue(w);
-  if (wait && !inserted.get()) {
+  if (!wait) {
+    writer_.post(w);
+  } else if (!writer_.queue(w).get()) {
     // Another replica took the key meanwhile: that job is this one.
     if (!key.empty())
       if (std::optional<StoredJob> j = shared_->find_by_key(key)) return same_key(*j);
@@ -266,7 +267,7 @@ void JobManager::shared_tick() {
     w->seq = rec->seq;
     w->job = job;
     w->guard = {rec->claim, /*may_miss=*/true};
-    writer_.queue(w);
+    writer_.post(w);
   }
   // Review: after a database outage longer than the leases, the first
   // replica back took every other replica's jobs for lost and re-ran them,

@@ -28,7 +28,12 @@ void StoreWriter::stop() {
 }
 
 std::future<bool> StoreWriter::queue(const std::shared_ptr<StoreWrite>& write) {
-  std::future<bool> done = write->done.get_future();
+  std::future<bool> done = write->done.emplace().get_future();
+  post(write);
+  return done;
+}
+
+void StoreWriter::post(const std::shared_ptr<StoreWrite>& write) {
   bool wake;
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -39,7 +44,6 @@ std::future<bool> StoreWriter::queue(const std::shared_ptr<StoreWrite>& write) {
     if (now) ++urgent_;
   }
   if (wake) cv_.notify_one();
-  return done;
 }
 
 bool StoreWriter::apply(const std::deque<std::shared_ptr<StoreWrite>>& writes) {
@@ -128,7 +132,7 @@ void StoreWriter::loop() {
     for (std::size_t i = 0; i < batch.size(); ++i) {
       if (batch[i]->after_write) batch[i]->after_write(written[i]);
       if (written[i] && batch[i]->after_commit) batch[i]->after_commit();
-      batch[i]->done.set_value(written[i]);
+      if (batch[i]->done) batch[i]->done->set_value(written[i]);
     }
   }
 }

@@ -66,7 +66,10 @@ struct StoreWrite {
   // it. Only an update (no scenario) may be lazy.
   enum class Timing { now, deferred, lazy };
   Timing timing = Timing::now;
-  std::promise<bool> done;
+  // Made by queue() for the future it returns; post() makes none. Setting
+  // one costs a futex wake-up (its call_once), a syscall per write: 2000
+  // of them in a 1000-point sweep whose inserts and ends nobody waits for.
+  std::optional<std::promise<bool>> done;
 };
 
 class StoreWriter {
@@ -87,8 +90,11 @@ class StoreWriter {
   // Writes what is queued, then ends the thread.
   void stop();
   // Resolves to whether the write was committed; writes commit in the order
-  // they were queued.
+  // they were queued (or posted).
   std::future<bool> queue(const std::shared_ptr<StoreWrite>& write);
+  // The same write, for a caller that does not wait for it: its after_write
+  // and after_commit say what became of it.
+  void post(const std::shared_ptr<StoreWrite>& write);
 
  private:
   void loop();

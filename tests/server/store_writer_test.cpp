@@ -206,6 +206,37 @@ TEST(StoreWriter, ALazyUpdateRidesWithTheNextCommitAndALaterWriteOfTheSameJobRep
   EXPECT_EQ(h.store.commits, 2);
 }
 
+// A posted write (nobody waits for it) has no future: it is written in its
+// place among the queued ones, in the same commit, and its after_write and
+// after_commit say what became of it.
+TEST(StoreWriter, APostedWriteIsCommittedInOrderWithoutAFuture) {
+  HeldWriter h(job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now));
+  ASSERT_TRUE(h.store.wait_first_commit());
+  std::vector<std::future<bool>> queued;
+  std::vector<std::shared_ptr<StoreWrite>> posted;
+  std::promise<bool> written;
+  std::atomic<int> committed{0};
+  for (int seq = 2; seq <= 4; ++seq) {
+    posted.push_back(job_write(seq, v1::JOB_STATE_QUEUED, true, Timing::now));
+    posted.back()->after_commit = [&] { ++committed; };
+  }
+  posted.back()->after_write = [&](bool ok) { written.set_value(ok); };
+  h.writer.post(posted[0]);
+  queued.push_back(h.writer.queue(job_write(5, v1::JOB_STATE_QUEUED, true, Timing::now)));
+  h.writer.post(posted[1]);
+  h.writer.post(posted[2]);
+  for (const auto& w : posted) EXPECT_FALSE(w->done.has_value()) << "a posted write has no promise";
+  release_and_stop(h, std::move(queued));
+  EXPECT_TRUE(written.get_future().get());
+  EXPECT_EQ(committed.load(), 3);
+  EXPECT_EQ(h.store.puts, (std::vector<Put>{{1, v1::JOB_STATE_QUEUED, true},
+                                            {2, v1::JOB_STATE_QUEUED, true},
+                                            {5, v1::JOB_STATE_QUEUED, true},
+                                            {3, v1::JOB_STATE_QUEUED, true},
+                                            {4, v1::JOB_STATE_QUEUED, true}}));
+  EXPECT_EQ(h.store.commits, 2);
+}
+
 // With no other write to ride with, a lazy write is committed on its own
 // (within StoreWriter::kLazyDelay; the test only waits for it, bounded).
 TEST(StoreWriter, ALazyWriteAloneIsStillCommitted) {
