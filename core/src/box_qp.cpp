@@ -8,7 +8,7 @@
 namespace impactsim::core {
 
 BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& lo, const JointVec& hi,
-                         JointVec& x) {
+                         JointVec& x, int max_iterations) {
   const int n = static_cast<int>(r.size());
   BoxQpResult result;
   // The working set: -1 at the lower bound, +1 at the upper, 0 free.
@@ -24,7 +24,7 @@ BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& l
   JointMat g_ff;
   JointVec rhs, step(n), gradient(n);
   Eigen::LLT<JointMat> llt;
-  const int cap = 10 * n + 10;
+  const int cap = max_iterations > 0 ? max_iterations : 10 * n + 10;
   // After a full step the point is the minimum on its working set (up to
   // round-off, which an ill-conditioned G makes larger than any fixed
   // threshold on the next step): go to the multipliers.
@@ -90,7 +90,8 @@ BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& l
   return result;
 }
 
-BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b, const JointVec& z0, JointVec& z) {
+BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b, const JointVec& z0, JointVec& z,
+                                  int max_iterations) {
   const int k = static_cast<int>(A.rows()), m = static_cast<int>(A.cols());
   BoxQpResult result;
   bool working[2 * kMaxJoints] = {false};
@@ -101,7 +102,7 @@ BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b
   Eigen::LLT<JointMat> llt;
   const double scale = std::max(1.0, z0.lpNorm<Eigen::Infinity>());
   bool at_minimum = false;
-  const int cap = 10 * k + 10;
+  const int cap = max_iterations > 0 ? max_iterations : 10 * k + 10;
   for (; result.iterations < cap; ++result.iterations) {
     d = z0 - z;
     int w = 0;

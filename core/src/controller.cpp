@@ -252,7 +252,10 @@ void Controller::box_qp(const ArmData& data, ControlOutput& out) {
   qp_basis_.noalias() = qp_inverse_mass_ * qp_metric_;
   qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
   const JointVec task_torque = qp_tau_;
-  solve_box_qp(qp_metric_, task_torque, -config_.torque_limit, config_.torque_limit, out.tau);
+  if (!solve_box_qp(qp_metric_, task_torque, -config_.torque_limit, config_.torque_limit, out.tau,
+                    config_.qp_max_iterations)
+           .converged)
+    out.qp_not_converged = true;
 }
 
 void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
@@ -304,7 +307,8 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
     qp_bounds_.tail(n) = limit + qp_tau_;
     qp_target_.noalias() = qp_basis_.rightCols(m).transpose() * (out.thdd_command - out.thdd_min_norm);
     qp_z_ = qp_start_;
-    project_onto_polytope(qp_constraints_, qp_bounds_, qp_target_, qp_z_);
+    if (!project_onto_polytope(qp_constraints_, qp_bounds_, qp_target_, qp_z_, config_.qp_max_iterations).converged)
+      out.qp_not_converged = true;
     out.thdd_command = out.thdd_min_norm;
     out.thdd_command.noalias() += qp_basis_.rightCols(m) * qp_z_;
     out.tau.noalias() = data.mass.lazyProduct(out.thdd_command);
@@ -406,7 +410,9 @@ void Controller::impact_ready(const ArmData& data, const JointVec& theta_dot, Co
     start[n + k] = kReadinessWeight * std::max(0.0, -slack);  // a0 with the slack it needs: feasible
   }
   qp_z_ = start;
-  project_onto_polytope(qp_constraints_, qp_bounds_, JointVec::Zero(vars), qp_z_);
+  if (!project_onto_polytope(qp_constraints_, qp_bounds_, JointVec::Zero(vars), qp_z_, config_.qp_max_iterations)
+           .converged)
+    out.qp_not_converged = true;
   out.thdd_command = a0;
   out.thdd_command.noalias() += qp_basis_.transpose() * qp_z_.head(n);
   out.tau.noalias() = data.mass * out.thdd_command;
@@ -419,6 +425,7 @@ void Controller::impact_ready(const ArmData& data, const JointVec& theta_dot, Co
 // After τ = M θ̈d + N: the torque QP or saturation if asked for, and the limits.
 void Controller::finish_torque(const ArmData& data, const JointVec& theta_dot, ControlOutput& out) {
   out.task_over_limit = false;
+  out.qp_not_converged = false;
   if (config_.torque_qp) torque_qp(data, out);
   if (readiness_) impact_ready(data, theta_dot, out);
   out.joints_over_limit = 0;
@@ -464,6 +471,7 @@ void Controller::compute_sized(const ArmDataT<N>& data, const typename ArmSizes<
       return;
     }
     out.task_over_limit = false;
+    out.qp_not_converged = false;
     out.joints_over_limit = 0;
     for (int i = 0; i < N; ++i) {
       if (std::abs(out.tau[i]) > config_.torque_limit[i]) ++out.joints_over_limit;

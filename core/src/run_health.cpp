@@ -327,6 +327,20 @@ void RunMonitor::assess(Summary& sum) const {
     w.field = "controller.torque_limit";
     sum.warnings.push_back(w);
   }
+  // A QP solve stopped short (box_qp.hpp): its answer is feasible and
+  // clipped to the limits, but maybe not the nearest admissible one.
+  if (sum.qp_not_converged_periods > 0) {
+    Warning w = warning(WarningCode::qp_not_converged, "periods with a QP solve stopped short",
+                        static_cast<double>(sum.qp_not_converged_periods), 0.0,
+                        "a QP solve stopped before its optimality conditions held in " +
+                            periods_text(sum.qp_not_converged_periods) +
+                            " (its iteration cap, or dependent constraints): the torque commanded there is "
+                            "admissible and clipped to controller.torque_limit, but may not be the nearest "
+                            "admissible one to the command");
+    w.periods = sum.qp_not_converged_periods;
+    w.field = "controller.torque_qp";
+    sum.warnings.push_back(w);
+  }
   // Impacts over the arm's impact bounds, per bound: one warning naming the
   // worst joint and listing every joint over it.
   struct ImpactBound {

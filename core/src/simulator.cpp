@@ -425,6 +425,7 @@ void Loop<N>::record_statistics(const Vec2& tracking_error) {
     if (out.joints_over_limit > 0) ++sum.joint_limit_exceedances_after_impact;
   }
   if (out.task_over_limit) ++sum.task_over_limit_periods;
+  if (out.qp_not_converged) ++sum.qp_not_converged_periods;
   monitor.observe(data, theta, out, t, after_impact);
   ++sum.branches.periods[out.added];
 }

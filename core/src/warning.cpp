@@ -16,6 +16,7 @@ std::string_view to_string(WarningCode code) {
     case WarningCode::impact_speed_limit: return "impact_speed_limit";
     case WarningCode::impulse_limit: return "impulse_limit";
     case WarningCode::task_over_limit: return "task_over_limit";
+    case WarningCode::qp_not_converged: return "qp_not_converged";
   }
   return "?";
 }

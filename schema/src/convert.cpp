@@ -549,6 +549,7 @@ void to_proto(const core::Summary& in, int dof, v1::Summary& out) {
   }
   out.set_impact_limit_exceedances(in.impact_limit_exceedances);
   out.set_task_over_limit_periods(in.task_over_limit_periods);
+  out.set_qp_not_converged_periods(in.qp_not_converged_periods);
   if (in.impulse_floor) {
     const core::ImpulseFloor& f = *in.impulse_floor;
     v1::ImpulseFloor* pf = out.mutable_impulse_floor();

@@ -95,6 +95,39 @@ TEST(BoxQp, MatchesTheExactMinimumOnRandomProblems) {
   }
 }
 
+// A solve cut short says so, and stops at a feasible point: the box QP
+// within its bounds, the projection inside its polytope. The problems need
+// several steps (checked: their own cap converges, in more than one).
+TEST(BoxQp, ASolveStoppedAtItsIterationCapSaysItDidNotConvergeAndIsFeasible) {
+  JointMat G(3, 3);
+  G << 1, 0.9, 0, 0.9, 1, 0.3, 0, 0.3, 1;  // positive definite (det 0.1)
+  JointVec r(3), lo = JointVec::Constant(3, -1), hi = JointVec::Constant(3, 1), x;
+  r << 2.0, -3.0, 0.5;  // clamped to (1, -1, 0.5), where x1's bound must be freed
+  const BoxQpResult full = solve_box_qp(G, r, lo, hi, x);
+  ASSERT_TRUE(full.converged);
+  ASSERT_GT(full.iterations, 1);
+  const BoxQpResult cut = solve_box_qp(G, r, lo, hi, x, 1);
+  EXPECT_FALSE(cut.converged);
+  EXPECT_EQ(cut.iterations, 1);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GE(x[i], lo[i]);
+    EXPECT_LE(x[i], hi[i]);
+  }
+  const int m = 2;
+  ConstraintMat A(4, m);
+  A << 1, 1, 1, -1, -1, 1, -1, -1;  // |z1| + |z2| <= 1
+  const ConstraintVec b = ConstraintVec::Constant(4, 1.0);
+  JointVec z0(m), z = JointVec::Zero(m);
+  z0 << 3.0, 0.5;
+  const BoxQpResult projected = project_onto_polytope(A, b, z0, z);
+  ASSERT_TRUE(projected.converged);
+  ASSERT_GT(projected.iterations, 1);
+  z.setZero(m);
+  const BoxQpResult stopped = project_onto_polytope(A, b, z0, z, 1);
+  EXPECT_FALSE(stopped.converged);
+  EXPECT_LE((A * z - b).maxCoeff(), 1e-12);
+}
+
 TEST(PolytopeProjection, ABoxIsClampingAndAPolytopeMeetsItsKktConditions) {
   std::mt19937 rng(23);
   std::normal_distribution<double> g(0.0, 1.0);

@@ -383,6 +383,7 @@ TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
         EXPECT_EQ(a.added, b.added);
         EXPECT_EQ(a.joints_over_limit, b.joints_over_limit);
         EXPECT_EQ(a.task_over_limit, b.task_over_limit);
+        EXPECT_EQ(a.qp_not_converged, b.qp_not_converged);
         EXPECT_EQ(a.exceeds_norm_limit, b.exceeds_norm_limit);
         EXPECT_EQ(a.kappa_bound.status, b.kappa_bound.status);
         for (auto [x, y] : {std::pair{a.h, b.h}, {a.kappa, b.kappa}, {a.sigma_min, b.sigma_min}, {a.tau_norm, b.tau_norm},
@@ -450,6 +451,7 @@ TEST(Controller, ComputeSizedIsComputeOnTheLoopsOwnWorkspace) {
           EXPECT_EQ(sized.added, generic.added);
           EXPECT_EQ(sized.joints_over_limit, generic.joints_over_limit);
           EXPECT_EQ(sized.task_over_limit, generic.task_over_limit);
+          EXPECT_EQ(sized.qp_not_converged, generic.qp_not_converged);
           EXPECT_EQ(sized.exceeds_norm_limit, generic.exceeds_norm_limit);
           EXPECT_EQ(sized.kappa, generic.kappa);
           EXPECT_EQ(sized.kappa_bound.value, generic.kappa_bound.value);

@@ -375,6 +375,32 @@ TEST(Simulate, EveryPresetRunsTheSameOnTheFixedSizeAndTheGenericPath) {
   EXPECT_GT(impacts, static_cast<int>(scenarios.size()));  // rebounds: more than one impact per run
 }
 
+// A QP solve that stops short (here: its iteration cap set to one step, a
+// test-only knob) is counted and warned about; the paper's qp and robust
+// runs and a qp run against low limits converge in every period.
+TEST(Simulate, AQpSolveStoppedShortIsCountedAndWarnedAbout) {
+  for (Preset preset : {Preset::qp, Preset::robust}) {
+    Scenario s = paper_scenario(preset);
+    const Result converged = simulate(s);
+    EXPECT_EQ(converged.summary.qp_not_converged_periods, 0) << to_string(preset);
+    for (const Warning& w : converged.summary.warnings) EXPECT_NE(w.code, WarningCode::qp_not_converged) << w.message;
+  }
+  Scenario low = paper_scenario(Preset::qp);
+  low.controller.torque_limit = JointVec::Constant(3, 20.0);  // every period's QP at work
+  EXPECT_EQ(simulate(low).summary.qp_not_converged_periods, 0);
+  low.controller.qp_max_iterations = 1;
+  const Result r = simulate(low);
+  ASSERT_NE(r.summary.end_reason, EndReason::failed);
+  EXPECT_GT(r.summary.qp_not_converged_periods, 0);
+  EXPECT_LE(r.summary.peak_abs_tau.maxCoeff(), 20.0) << "what it stopped at is clipped to the limits";
+  const auto w = std::find_if(r.summary.warnings.begin(), r.summary.warnings.end(),
+                              [](const Warning& x) { return x.code == WarningCode::qp_not_converged; });
+  ASSERT_NE(w, r.summary.warnings.end());
+  EXPECT_EQ(w->periods, r.summary.qp_not_converged_periods);
+  EXPECT_EQ(w->field, "controller.torque_qp");
+  EXPECT_NE(w->message.find("stopped before its optimality conditions held"), std::string::npos) << w->message;
+}
+
 TEST(Simulate, WhereNoAdmissibleCommandTracksThePathTheQpSaysSo) {
   Scenario s = paper_scenario(Preset::qp);
   s.controller.torque_limit = JointVec::Constant(3, 20.0);  // far below what the path needs (~200 N·m)

@@ -432,6 +432,37 @@ TEST(Convert, ToProtoAgainstANamedPresetKeepsItsName) {
             (std::vector<std::string>{"impact_term"}));
 }
 
+// A run's warning reaches the API under its own name: every core code
+// maps to the proto code of the same name (convert.cpp maps them by
+// number), and nothing is left over on either side.
+TEST(Convert, EveryWarningCodeIsTheProtoCodeOfTheSameName) {
+  const google::protobuf::EnumDescriptor* codes = v1::WarningCode_descriptor();
+  int count = 0;
+  for (int c = 0; c <= static_cast<int>(core::WarningCode::qp_not_converged); ++c, ++count) {
+    core::Result r;
+    core::Warning w;
+    w.code = static_cast<core::WarningCode>(c);
+    r.summary.warnings.push_back(w);
+    v1::Result out;
+    to_proto(r, "s", out);
+    ASSERT_EQ(out.summary().warnings_size(), 1);
+    std::string name(core::to_string(w.code));
+    for (char& ch : name) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+    const google::protobuf::EnumValueDescriptor* v = codes->FindValueByNumber(out.summary().warnings(0).code());
+    ASSERT_NE(v, nullptr) << name;
+    EXPECT_EQ(v->name(), "WARNING_CODE_" + name);
+  }
+  EXPECT_EQ(codes->value_count(), count + 1) << "a proto code without a core one (UNSPECIFIED aside)";
+  // And the periods it counts.
+  core::Result r;
+  r.summary.qp_not_converged_periods = 5;
+  r.summary.task_over_limit_periods = 7;
+  v1::Result out;
+  to_proto(r, "s", out);
+  EXPECT_EQ(out.summary().qp_not_converged_periods(), 5);
+  EXPECT_EQ(out.summary().task_over_limit_periods(), 7);
+}
+
 TEST(Convert, RadiansThatLookLikeDegreesAreAWarningNamingThetaDeg) {
   core::Scenario s;
   ASSERT_TRUE(convert("initial: {theta: [3.1, 180, -90]}\ntrajectory: {bang_bang: {acceleration: [3, -2]}}\n"

@@ -21,11 +21,17 @@ namespace impactsim::core {
 struct BoxQpResult {
   int iterations = 0;
   int active = 0;          // variables at a bound at the solution
-  bool converged = false;  // the KKT conditions hold (false only past the iteration cap)
+  // The KKT conditions hold. False: the method stopped before they did, at
+  // its iteration cap or (the projection) on dependent working rows; x (z)
+  // is then the feasible point it stopped at, not necessarily the nearest.
+  bool converged = false;
 };
 
+// `max_iterations` 0: the method's own cap, 10·n + 10 (10·rows + 10 for the
+// projection), which a strictly convex problem never reaches in exact
+// arithmetic; a smaller one stops earlier (tests).
 BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& lo, const JointVec& hi,
-                         JointVec& x);
+                         JointVec& x, int max_iterations = 0);
 
 // Up to 2·kMaxJoints inequalities on up to kMaxJoints variables.
 using ConstraintMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, 2 * kMaxJoints, kMaxJoints>;
@@ -37,6 +43,7 @@ using ConstraintVec = Eigen::Matrix<double, Eigen::Dynamic, 1, Eigen::ColMajor, 
 // toward z0 within the working set's constraints (A_W p = 0), stops at the
 // first constraint in the way, and drops a constraint whose multiplier
 // (S⁻¹A_W(z0 − z), S = A_W A_Wᵀ) is negative.
-BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b, const JointVec& z0, JointVec& z);
+BoxQpResult project_onto_polytope(const ConstraintMat& A, const ConstraintVec& b, const JointVec& z0, JointVec& z,
+                                  int max_iterations = 0);
 
 }  // namespace impactsim::core

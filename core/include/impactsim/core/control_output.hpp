@@ -37,6 +37,10 @@ struct ControlOutputT {
   // The torque QP found the task acceleration alone over a limit and gave
   // up tracking to keep the limits (ControllerConfig::torque_qp).
   bool task_over_limit = false;
+  // A QP solve of this period (the torque QP's, the impact-ready
+  // constraints') stopped before its optimality conditions held: its answer
+  // is feasible and clipped to τL, but maybe not the nearest (box_qp.hpp).
+  bool qp_not_converged = false;
 
   // Every field of an output of another size (a field added above goes
   // here too: the fixed-size controller hands its output back with it).
@@ -61,6 +65,7 @@ struct ControlOutputT {
     exceeds_norm_limit = o.exceeds_norm_limit;
     joints_over_limit = o.joints_over_limit;
     task_over_limit = o.task_over_limit;
+    qp_not_converged = o.qp_not_converged;
   }
 };
 

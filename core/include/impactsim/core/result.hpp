@@ -91,6 +91,9 @@ struct Summary {
   // Periods (the whole run) in which the torque QP found the task
   // acceleration alone over a limit and kept the limit instead of the task.
   std::int64_t task_over_limit_periods = 0;
+  // Periods (the whole run) in which a QP solve stopped before its
+  // optimality conditions held (ControlOutput::qp_not_converged).
+  std::int64_t qp_not_converged_periods = 0;
   std::vector<Warning> warnings;             // run health (run_health.hpp)
   BranchHistogram branches;
   // Jump metrics over every impact (after Wang & Kheddar), per joint: the

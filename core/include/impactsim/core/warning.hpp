@@ -24,6 +24,7 @@ enum class WarningCode {
   impact_speed_limit,      // an impact left some |θ̇⁺_i| over arm.links[i].impact_speed_limit
   impulse_limit,           // an impact's |(Jᵀn F)_i| over arm.links[i].impulse_limit
   task_over_limit,         // the torque QP gave up tracking: the task alone was over τL
+  qp_not_converged,        // a QP solve stopped before its optimality conditions held
 };
 std::string_view to_string(WarningCode code);
 
