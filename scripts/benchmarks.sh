@@ -88,7 +88,7 @@ trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$tmp"' EXIT
     s_med=$(median "${srv[@]}")
     l_med=$(median "${loc[@]}")
     awk -v m="$1" -v n="$2" -v s="${srv[*]}" -v l="${loc[*]}" -v sm="$s_med" -v lm="$l_med" \
-      'BEGIN { printf "| %s | %d | %s | %s | %s |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, (sm + 0 > 0 && lm + 0 > 0) ? sprintf("%.0f %%", 100 * sm / lm) : "n/a" }'
+      'BEGIN { printf "| %s | %d | %s | %s | %s |\n", m == "summaries" ? "every 1000th (summaries only)" : "every one", n, s, l, (sm + 0 > 0 && lm + 0 > 0) ? sprintf("%.1f %%", 100 * sm / lm) : "n/a" }'
   done
   echo
   echo "The server's first sweep of each kind after its start (not in the rounds above): summaries $first_summaries jobs/s, every sample $first_full jobs/s."
