@@ -239,7 +239,7 @@ void Controller::null_space_basis(const ArmData& data) {
 
 // The box QP in τ: min ½(τ − τm)ᵀ M⁻¹(w JᵀJ + I)M⁻¹(τ − τm) over ±τL (τm in
 // qp_tau_), into out.tau.
-void Controller::box_qp(const ArmData& data, ControlOutput& out) {
+bool Controller::box_qp(const ArmData& data, ControlOutput& out) {
   const int n = data.n;
   qp_inverse_mass_.setIdentity(n, n);
   for (int c = 0; c < n; ++c) {  // M⁻¹, column by column
@@ -252,10 +252,9 @@ void Controller::box_qp(const ArmData& data, ControlOutput& out) {
   qp_basis_.noalias() = qp_inverse_mass_ * qp_metric_;
   qp_metric_.noalias() = qp_basis_ * qp_inverse_mass_;
   const JointVec task_torque = qp_tau_;
-  if (!solve_box_qp(qp_metric_, task_torque, -config_.torque_limit, config_.torque_limit, out.tau,
-                    config_.qp_max_iterations)
-           .converged)
-    out.qp_not_converged = true;
+  return solve_box_qp(qp_metric_, task_torque, -config_.torque_limit, config_.torque_limit, out.tau,
+                      config_.qp_max_iterations)
+      .converged;
 }
 
 void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
@@ -278,7 +277,7 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
     // acceleration, moved back onto the task exactly (its null-space part
     // kept), is within the limits (to round-off), the task does fit after
     // all, with null-space motion: start the projection from there.
-    box_qp(data, out);
+    const bool box_converged = box_qp(data, out);
     if (model_->redundant()) {
       null_space_basis(data);
       qp_z_ = out.tau - data.bias;
@@ -291,6 +290,9 @@ void Controller::torque_qp(const ArmData& data, ControlOutput& out) {
       for (int i = 0; i < n; ++i) task_fits = task_fits && std::abs(tau[i]) <= limit[i] * (1.0 + 1e-9);
       if (task_fits) qp_start_ = qp_target_;  // z of the task-exact start
     }
+    // The box QP's answer stands unless the projection below replaces it
+    // (from a start checked feasible, whatever the box QP stopped at).
+    if (!box_converged && !(task_fits && model_->redundant())) out.qp_not_converged = true;
   } else if (model_->redundant()) {
     null_space_basis(data);
     qp_start_.setZero(m);

@@ -334,7 +334,8 @@ void RunMonitor::assess(Summary& sum) const {
                         static_cast<double>(sum.qp_not_converged_periods), 0.0,
                         "a QP solve stopped before its optimality conditions held in " +
                             periods_text(sum.qp_not_converged_periods) +
-                            " (its iteration cap, or dependent constraints): the torque commanded there is "
+                            " (its iteration cap, a failed factorization or dependent constraints): the torque "
+                            "commanded there is "
                             "admissible and clipped to controller.torque_limit, but may not be the nearest "
                             "admissible one to the command");
     w.periods = sum.qp_not_converged_periods;

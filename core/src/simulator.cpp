@@ -73,6 +73,7 @@ struct Loop final : Simulator::Impl {
   Output stage_out;  // per_stage evaluations
   Vec2 start_point = Vec2::Zero();
   std::int64_t k = 0;          // control period index
+  std::int64_t qp_short_period = -1;  // the last period counted in qp_not_converged_periods
   std::int64_t periods = 0;    // K: periods to reach the duration
   Vec theta, theta_dot;
   std::vector<bool> resting;   // per wall: tip left on it by a rebound
@@ -130,6 +131,8 @@ struct Loop final : Simulator::Impl {
   // θ̈ at an integrator stage under the per-stage hold: the controller
   // evaluated at the stage's state.
   void stage_acceleration(const Vec& th, const Vec& thd, double time, Vec& a);
+  // This period (k) counted in qp_not_converged_periods, once.
+  void count_qp_not_converged();
   // Integrates (θ, θ̇) from `time` over h; the acceleration at the start (a0)
   // is passed in so that root finding reuses it.
   void advance(const Vec& th, const Vec& thd, const Vec& a0, double time, double h,
@@ -274,7 +277,15 @@ template <int N>
 void Loop<N>::stage_acceleration(const Vec& th, const Vec& thd, double time, Vec& a) {
   plant.compute_all(th, thd, data);
   controller->compute_sized<N>(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
+  if (stage_out.qp_not_converged) count_qp_not_converged();  // a per_stage torque is applied too
   plant.forward_dynamics(data, stage_out.tau, a);
+}
+
+template <int N>
+void Loop<N>::count_qp_not_converged() {
+  if (qp_short_period == k) return;  // once a period, however many of its solves
+  qp_short_period = k;
+  ++result.summary.qp_not_converged_periods;
 }
 
 template <int N>
@@ -425,7 +436,7 @@ void Loop<N>::record_statistics(const Vec2& tracking_error) {
     if (out.joints_over_limit > 0) ++sum.joint_limit_exceedances_after_impact;
   }
   if (out.task_over_limit) ++sum.task_over_limit_periods;
-  if (out.qp_not_converged) ++sum.qp_not_converged_periods;
+  if (out.qp_not_converged) count_qp_not_converged();
   monitor.observe(data, theta, out, t, after_impact);
   ++sum.branches.periods[out.added];
 }

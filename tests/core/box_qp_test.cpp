@@ -163,7 +163,9 @@ TEST(PolytopeProjection, ABoxIsClampingAndAPolytopeMeetsItsKktConditions) {
     for (int s = 0; s < 200; ++s) {
       JointVec y(m);
       for (int j = 0; j < m; ++j) y[j] = z[j] + 0.3 * g(rng);
-      if ((A * y - b).maxCoeff() <= 0.0) EXPECT_GE((y - z0).norm(), d - 1e-9) << trial;
+      if ((A * y - b).maxCoeff() <= 0.0) {
+        EXPECT_GE((y - z0).norm(), d - 1e-9) << trial;
+      }
     }
   }
 }

@@ -397,6 +397,56 @@ TEST(Controller, TheFixedSizeAndTheGenericPathGiveTheSameOutput) {
   }
 }
 
+// A QP solve cut short (qp_max_iterations, a test-only cap) sets the
+// output's flag, and the next period clears it, on the generic path and on
+// the fixed-size one, with the torque QP and without it: a reused output
+// never carries a stale flag.
+TEST(Controller, TheQpFlagIsSetByASolveCutShortAndClearedByTheNextPeriod) {
+  std::mt19937 rng(5);
+  const int n = 3;
+  ArmModel arm = random_arm(n, rng, true);
+  ControllerConfig qp;
+  apply_preset(Preset::qp, qp);
+  qp.torque_limit = JointVec::Constant(n, 20.0);  // below what most commands need
+  ControllerConfig cut = qp;
+  cut.qp_max_iterations = 1;
+  ControllerConfig plain;
+  apply_preset(Preset::baseline, plain);
+  const Vec2 normal(-1.0, 0.0);
+  // A state whose QP needs more than one step (most are one: every joint
+  // at its bound, or none).
+  JointVec q, qd;
+  TaskTarget target;
+  ArmData data(arm);
+  ControlOutput generic;
+  bool found = false;
+  for (int trial = 0; trial < 500 && !found; ++trial) {
+    q = random_vec(n, rng, 2.0);
+    qd = random_vec(n, rng, 1.0);
+    target = random_target(rng);
+    compute_all(arm, data, q, qd);
+    Controller(arm, cut, normal).compute(data, qd, data.joints.col(n), target, generic);
+    found = generic.qp_not_converged;
+  }
+  ASSERT_TRUE(found) << "no state of 500 needed more than one QP step";
+  Controller(arm, qp, normal).compute(data, qd, data.joints.col(n), target, generic);
+  EXPECT_FALSE(generic.qp_not_converged) << "its own cap";
+  generic.qp_not_converged = true;
+  Controller(arm, plain, normal).compute(data, qd, data.joints.col(n), target, generic);
+  EXPECT_FALSE(generic.qp_not_converged) << "no QP";
+  ArmDataT<3> fixed(arm);
+  fixed.assign(data);
+  const ArmSizes<3>::Vec qdv = qd;
+  ControlOutputT<3> out;
+  Controller(arm, cut, normal).compute_sized<3>(fixed, qdv, fixed.joints.col(n), target, out);
+  EXPECT_TRUE(out.qp_not_converged) << "cut at one step, fixed size";
+  Controller(arm, qp, normal).compute_sized<3>(fixed, qdv, fixed.joints.col(n), target, out);
+  EXPECT_FALSE(out.qp_not_converged) << "its own cap, fixed size";
+  out.qp_not_converged = true;
+  Controller(arm, plain, normal).compute_sized<3>(fixed, qdv, fixed.joints.col(n), target, out);
+  EXPECT_FALSE(out.qp_not_converged) << "no QP, fixed size";
+}
+
 // compute_sized<N> on a workspace and output of the controller's own size
 // (the simulator's loop) gives compute()'s output to the bit, with and
 // without the torque QP (whose part runs on generic copies), saturation

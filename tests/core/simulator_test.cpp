@@ -399,6 +399,14 @@ TEST(Simulate, AQpSolveStoppedShortIsCountedAndWarnedAbout) {
   EXPECT_EQ(w->periods, r.summary.qp_not_converged_periods);
   EXPECT_EQ(w->field, "controller.torque_qp");
   EXPECT_NE(w->message.find("stopped before its optimality conditions held"), std::string::npos) << w->message;
+  EXPECT_LE(r.summary.qp_not_converged_periods, r.summary.steps) << "a period counts once";
+  // With the torque evaluated at every RK4 stage, a stage's solve counts.
+  low.simulation.control_hold = ControlHold::per_stage;
+  const Result staged = simulate(low);
+  EXPECT_GT(staged.summary.qp_not_converged_periods, 0);
+  EXPECT_LE(staged.summary.qp_not_converged_periods, staged.summary.steps) << "a period counts once";
+  low.controller.qp_max_iterations = 0;
+  EXPECT_EQ(simulate(low).summary.qp_not_converged_periods, 0);
 }
 
 TEST(Simulate, WhereNoAdmissibleCommandTracksThePathTheQpSaysSo) {

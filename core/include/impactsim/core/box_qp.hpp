@@ -22,14 +22,17 @@ struct BoxQpResult {
   int iterations = 0;
   int active = 0;          // variables at a bound at the solution
   // The KKT conditions hold. False: the method stopped before they did, at
-  // its iteration cap or (the projection) on dependent working rows; x (z)
-  // is then the feasible point it stopped at, not necessarily the nearest.
+  // its iteration cap, on a failed factorization of the free block (the box
+  // QP) or on dependent working rows (the projection); x (z) is then the
+  // feasible point it stopped at, not necessarily the nearest.
   bool converged = false;
 };
 
 // `max_iterations` 0: the method's own cap, 10·n + 10 (10·rows + 10 for the
-// projection), which a strictly convex problem never reaches in exact
-// arithmetic; a smaller one stops earlier (tests).
+// projection). An active-set method ends in finitely many steps, but with
+// no bound of that size in general; the cap is not reached on any example
+// (warning qp_not_converged says when it is). A smaller one stops earlier
+// (tests).
 BoxQpResult solve_box_qp(const JointMat& G, const JointVec& r, const JointVec& lo, const JointVec& hi,
                          JointVec& x, int max_iterations = 0);
 

@@ -102,7 +102,8 @@ class Controller {
   // The torque QP: τ within ±τL nearest to the command (ControllerConfig::torque_qp).
   void torque_qp(const ArmData& data, ControlOutput& out);
   void null_space_basis(const ArmData& data);
-  void box_qp(const ArmData& data, ControlOutput& out);
+  // The box QP into out.tau; whether it converged (box_qp.hpp).
+  bool box_qp(const ArmData& data, ControlOutput& out);
 
   const ArmModel* model_;
   ControllerConfig config_;

@@ -71,7 +71,7 @@ struct ControllerConfig {
   // Smaller: the arm slows earlier and more gently.
   double impact_braking = 10.0;  // m/s²
   // The torque QP's solves' iteration cap: 0, each method's own (box_qp.hpp),
-  // which a scenario never reaches. Not in the scenario schema: tests make a
+  // not reached on any example. Not in the scenario schema: tests make a
   // solve stop early with it, to see a run say so (warning qp_not_converged).
   int qp_max_iterations = 0;
 };

@@ -92,7 +92,8 @@ struct Summary {
   // acceleration alone over a limit and kept the limit instead of the task.
   std::int64_t task_over_limit_periods = 0;
   // Periods (the whole run) in which a QP solve stopped before its
-  // optimality conditions held (ControlOutput::qp_not_converged).
+  // optimality conditions held (ControlOutput::qp_not_converged): the
+  // period start's, or in per_stage mode any RK4 stage's.
   std::int64_t qp_not_converged_periods = 0;
   std::vector<Warning> warnings;             // run health (run_health.hpp)
   BranchHistogram branches;
