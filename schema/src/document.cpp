@@ -464,42 +464,16 @@ std::string enum_short_name(const pb::EnumValueDescriptor& value) {
   return lower(name.compare(0, prefix.size(), prefix) == 0 ? name.substr(prefix.size()) : name);
 }
 
-namespace {
-
-// Whether `text` is a plain decimal number, [+-]digits[.digits][e[+-]digits]
-// (a mantissa digit at least), which YAML reads as a plain scalar of the
-// same text: such a value needs no YAML parser (a sweep's axis values, one
-// per point: YAML::Load took ~3 µs of a point's ~3.7 µs in set_path).
-bool plain_decimal(std::string_view text) {
-  std::size_t i = 0, digits = 0;
-  auto run = [&] {
-    std::size_t n = 0;
-    while (i < text.size() && text[i] >= '0' && text[i] <= '9') ++i, ++n;
-    return n;
-  };
-  if (i < text.size() && (text[i] == '+' || text[i] == '-')) ++i;
-  digits += run();
-  if (i < text.size() && text[i] == '.') {
-    ++i;
-    digits += run();
-  }
-  if (digits == 0) return false;
-  if (i < text.size() && (text[i] == 'e' || text[i] == 'E')) {
-    ++i;
-    if (i < text.size() && (text[i] == '+' || text[i] == '-')) ++i;
-    if (run() == 0) return false;
-  }
-  return i == text.size();
-}
-
-}  // namespace
-
 std::vector<Issue> set_path(pb::Message& root, std::string_view path_text,
                             std::string_view value_text) {
   const std::string path(path_text);
   std::vector<Issue> issues;
   YAML::Node value;
-  if (plain_decimal(value_text)) {
+  // A number (parse_number's: "-1.5e3", "+2", "inf", "nan") is a plain
+  // scalar of the same text to YAML: no parser for it (a sweep's axis
+  // values, one per point: YAML::Load took ~3 µs of set_path's ~3.7).
+  double number = 0;
+  if (schema::parse_number(value_text, number)) {
     value = YAML::Node(std::string(value_text));
   } else {
     try {

@@ -273,7 +273,7 @@ TEST(SetPath, SetsScalarsListsElementsEnumsAndMessages) {
   EXPECT_FALSE(s.controller().has_kappa());
 }
 
-// A plain decimal number skips the YAML parser (document.cpp): it must set
+// A number skips the YAML parser (document.cpp): it must set
 // what YAML's reading of it sets, and fail as that fails, for every kind of
 // field. The text with a trailing space (YAML trims it; no plain decimal)
 // takes the parser, and is the reference.
@@ -284,7 +284,8 @@ TEST(SetPath, APlainNumberSetsWhatYamlWouldAndFailsAsItWould) {
                            "initial.theta_deg[1]", "initial.theta_deg[3]", "name", "controller.preset",
                            "controller.kp", "walls[0]"}) {
     for (const char* text : {"0.0005", "-3", "+2", ".5", "5.", "1e3", "1E-3", "-0", "007", "1e400", "2.5e+2",
-                             "-1.5e-7", "12345678901234567890", "1.0.0", "1e", "-", "+", ".", "e5", "0x10", "1_0"}) {
+                             "-1.5e-7", "12345678901234567890", "inf", "-inf", "NaN", "nan(1)", "1.0.0", "1e", "-", "+", ".",
+                             "e5", "0x10", "1_0", "+-1"}) {
       v1::Scenario fast = base, parsed = base;
       const std::vector<Issue> a = set_path(fast, path, text);
       const std::vector<Issue> b = set_path(parsed, path, std::string(text) + " ");
