@@ -134,17 +134,19 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
       return nullptr;
     }
   }
-  // A new store's pages are 64 KiB (SQLite's largest; a store made before
-  // keeps its own, a page size is fixed once a file has tables): a full
-  // paper result (230 KB of samples) is 4 pages and WAL frames, not 57, and
-  // a 300-point full-result sweep through the server ran at 860-1090 jobs/s
-  // instead of 510-590 (summaries-only sweeps unchanged, the file about as
-  // big; 2026-12-22). The price: a small commit writes 64 KiB frames, and
-  // single summaries-only jobs from 8 clients ran at 730-760 jobs/s instead
-  // of 805-830 (16 KiB pages: 775-800 and 735-900 with full results; 32
-  // KiB: 760-780 and 800-970). Before the journal mode: a WAL file keeps
-  // the size.
-  if (!store->exec("PRAGMA page_size=65536")) {
+  // A new store's pages are 4 KiB (SQLite's default; a store made before
+  // keeps its own, a page size is fixed once a file has tables). From
+  // 2026-12-22 to 12-25 they were 64 KiB, for full results of 230 KB as
+  // rows (4 pages, not 57); since a result of 64 KiB or more is a file
+  // beside the store, a row is a summary of ~1.4 KB, and a commit of a few
+  // of them wrote 64 KiB frames: 27 MB of WAL a 1000-point sweep (9 MB at
+  // 4 KiB). Against 64 KiB pages, A/B on 2026-12-25: 8 clients' single
+  // summaries-only jobs 1100-1115 -> 1180-1225 jobs/s, with full results
+  // 510-535 -> 520-590, one client's p50 2.0 -> 1.55-1.7 ms; 300-point
+  // full-result sweeps 4.5 % faster, summaries sweeps the same (16 KiB
+  // pages: as 4 KiB, within the noise). Before the journal mode: a WAL
+  // file keeps the size.
+  if (!store->exec("PRAGMA page_size=4096")) {
     error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
@@ -154,7 +156,11 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
     error = "cannot use the store " + path + ": " + store->last_error();
     return nullptr;
   }
-  if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(kSchema)) {
+  // After the page size, in KiB: SQLite's page count for the cache is
+  // computed from the page size it knows when the cache is first used.
+  const std::string cache_size =
+      "PRAGMA cache_size=-" + std::to_string(std::max<std::int64_t>(1, options.page_cache_bytes >> 10));
+  if (!store->exec("PRAGMA synchronous=NORMAL") || !store->exec(cache_size.c_str()) || !store->exec(kSchema)) {
     error = "cannot initialise the store " + path + ": " + store->last_error();
     return nullptr;
   }
@@ -194,6 +200,12 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   if (path != ":memory:" && !store->start_checkpointer(error)) return nullptr;
   if (store->files_) store->sweep_result_files();
   return store;
+}
+
+std::int64_t SqliteStore::page_cache_used() const {
+  int current = 0, highwater = 0;
+  if (sqlite3_db_status(db_, SQLITE_DBSTATUS_CACHE_USED, &current, &highwater, 0) != SQLITE_OK) return -1;
+  return current;
 }
 
 std::string SqliteStore::describe() const {
@@ -270,7 +282,7 @@ std::string SqliteStore::sqlite_error() const {
 // the process's size limit or a file system with no room.
 std::string SqliteStore::full_disk_reason() const {
   if (path_ == ":memory:") return "";
-  constexpr std::uintmax_t kLargestWrite = std::uintmax_t{2} << 16;  // a 64 KiB page and its frame, twice
+  constexpr std::uintmax_t kLargestWrite = std::uintmax_t{2} << 16;  // an older store's 64 KiB page and frame, twice
   rlimit limit{};
   if (getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY) {
     for (const std::string& file : {path_ + "-wal", path_}) {  // commits write the WAL

@@ -48,6 +48,13 @@ class SqliteStore final : public JobStore {
     // began, never catch up with the last commit, which a restart needs).
     std::int64_t wal_limit_bytes = std::int64_t{16} << 20;
     bool background = true;  // false: only the bound's checkpoints (tests)
+    // The connection's page cache, at most (PRAGMA cache_size, set after
+    // the page size). SQLite's own default, 2000 KiB, it counts in pages of
+    // the size it knows at the first read: a new file's quick_check read
+    // 4 KiB ones, and the 64 KiB pages of the stores made from 2026-12-22
+    // to 12-25 then filled ~30 MB of cache (a whole store, 3.4 MB of new
+    // memory every 1000 jobs).
+    std::int64_t page_cache_bytes = std::int64_t{8} << 20;
   };
 
   // `path` is a file (its directory is created) or ":memory:". Returns
@@ -85,6 +92,8 @@ class SqliteStore final : public JobStore {
   bool checkpoint();
   // Files the open removed because no row named them.
   std::size_t swept_files() const { return swept_files_; }
+  // The heap the connection's page cache holds now (SQLITE_DBSTATUS_CACHE_USED).
+  std::int64_t page_cache_used() const;
 
   // "SQLite PATH", and for a file store where its big results are and how
   // many files no row named its open removed (if any).

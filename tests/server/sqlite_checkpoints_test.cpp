@@ -25,8 +25,8 @@ using namespace sqlite_testing;
 
 // ---------------------------------------------------------------- the WAL
 
-// A store file at each page size: a new one's 64 KiB, and SQLite's default
-// 4 KiB of a store made before.
+// A store file at each page size: a new one's 4 KiB (SQLite's default),
+// and the 64 KiB of a store made from 2026-12-22 to 12-25.
 class WalAtPageSize : public ::testing::TestWithParam<int> {
  protected:
   void SetUp() override {
@@ -40,8 +40,8 @@ class WalAtPageSize : public ::testing::TestWithParam<int> {
 
 // The write-ahead log is checkpointed into the file by the store's own
 // thread once it holds about 4 MiB, whatever the page size: not at
-// SQLite's 1000 pages (64 MiB of a new store's pages), nor at 64 of an
-// older store's 4 KiB (256 KiB). 5 full results (a WAL of 2.9 MB at 64 KiB
+// SQLite's 1000 pages (64 MiB of an older store's 64 KiB pages), nor at 64
+// of a new store's 4 KiB (256 KiB). 5 full results (a WAL of 2.9 MB at 64 KiB
 // pages, where a result's commit writes ~9 pages) stay in the WAL; after 40
 // (9 MB of results) the file has them, the WAL stayed within its bound and
 // one commit, and every one reads back the same after the store is closed

@@ -55,24 +55,18 @@ TEST(JobStoreOpen, MemoryStoreStartsEmpty) {
   EXPECT_FALSE(store->get_result("nope-00000001").has_value());
 }
 
-// A new store's pages are 64 KiB (a full result is a few overflow pages);
-// a store made with SQLite's default 4 KiB pages keeps them and works.
-TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
+// A new store's pages are SQLite's default 4 KiB (a result of 64 KiB or
+// more is a file); a store made with 64 KiB pages, as from 2026-12-22 to
+// 12-25, keeps them and works.
+TEST(JobStoreOpen, ANewStoreHasSqlitesDefaultPagesAnOlderOneKeepsItsOwn) {
   TempDir tmp;
   const std::string fresh = tmp.file("fresh.db");
   ASSERT_NE(open_ok(fresh), nullptr);
-  EXPECT_EQ(page_size_of(fresh), 65536);
+  EXPECT_EQ(page_size_of(fresh), 4096);
 
   const std::string older = tmp.file("older.db");
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(older.c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db, "PRAGMA page_size=4096; CREATE TABLE before(x); PRAGMA journal_mode=WAL", nullptr,
-                           nullptr, nullptr),
-              SQLITE_OK);
-    sqlite3_close(db);
-  }
-  ASSERT_EQ(page_size_of(older), 4096);
+  ASSERT_NO_FATAL_FAILURE(make_store_file(older, 65536));
+  ASSERT_EQ(page_size_of(older), 65536);
   auto store = open_ok(older);
   ASSERT_NE(store, nullptr);
   {
@@ -85,7 +79,52 @@ TEST(JobStoreOpen, ANewStoreHasLargePagesAnOlderOneKeepsItsOwn) {
   const std::optional<v1::Result> back = store->get_result("x-00000001");
   ASSERT_TRUE(back.has_value());
   EXPECT_EQ(back->SerializeAsString(), paper_result().SerializeAsString());
-  EXPECT_EQ(page_size_of(older), 4096);
+  EXPECT_EQ(page_size_of(older), 65536);
+}
+
+// The page cache keeps to its bound (SQLite's own default would be 2000
+// KiB), on a new store and on an older one of 64 KiB pages, and a smaller
+// bound is kept too.
+TEST(JobStoreOpen, ThePageCacheStaysWithinItsBound) {
+  TempDir tmp;
+  const v1::Scenario sc = paper_proto(core::Preset::baseline);
+  const v1::Result big = paper_result();  // ~0.3 MB with every sample
+  int next = 1;
+  // Writes `count` jobs with their results, then says how much the cache holds.
+  auto fill = [&](SqliteStore& store, int count) {
+    for (int i = 0; i < count; ++i, ++next) {
+      JobStore::Transaction tx(store);
+      const std::string id = "x-" + std::to_string(100000000 + next);
+      EXPECT_TRUE(tx.put_job(next, make_job(id, v1::JOB_STATE_SUCCEEDED), &sc));
+      EXPECT_TRUE(tx.put_result(id, big));
+      EXPECT_TRUE(tx.commit());
+    }
+    return store.page_cache_used();
+  };
+  const std::int64_t bound = inline_results().page_cache_bytes;
+  ASSERT_GE(bound, std::int64_t{4} << 20);
+  std::string error;
+  for (const int page : {4096, 65536}) {
+    SCOPED_TRACE("pages of " + std::to_string(page) + " bytes");
+    const std::string path = tmp.file("jobs-" + std::to_string(page) + ".db");
+    ASSERT_NO_FATAL_FAILURE(make_store_file(path, page));
+    for (int open = 0; open < 2; ++open) {  // a new file (or an older one), then opened again
+      auto store = SqliteStore::open(path, error, inline_results());
+      ASSERT_NE(store, nullptr) << error;
+      ASSERT_EQ(page_size_of(path), page);
+      // 60 results of ~0.3 MB: some 18 MB of pages pass through the cache.
+      const std::int64_t used = fill(*store, 60);
+      EXPECT_GT(used, bound / 2);
+      EXPECT_LE(used, bound + bound / 8);  // each page's own header, ~300 bytes
+    }
+  }
+  SqliteStore::Options small = inline_results();
+  small.page_cache_bytes = std::int64_t{1} << 20;
+  auto store = SqliteStore::open(tmp.file("small.db"), error, small);
+  ASSERT_NE(store, nullptr) << error;
+  const std::int64_t used = fill(*store, 20);
+  EXPECT_GT(used, small.page_cache_bytes / 2);
+  EXPECT_LE(used, small.page_cache_bytes + small.page_cache_bytes / 8);
 }
 
 TEST(JobStoreOpen, CreatesTheMissingDirectory) {
@@ -234,7 +273,10 @@ TEST(JobStoreOpen, ADamagedFileIsRefusedNamingTheCheck) {
 // put after the failure may persist on its own. Every transaction is all or
 // nothing; the reason says what failed. With the results in the WAL, and
 // as files: then the files of a refused transaction do not outlive it (or
-// the next open's sweep), and every committed one's is there.
+// the next open's sweep), and every committed one's is there. With the
+// results as files a transaction writes a few 4 KiB pages into the WAL: the
+// cap is 1 MiB there (each result file is 0.3 MB), 3 MiB with the results
+// in the WAL.
 class FullDisk : public ::testing::TestWithParam<bool> {};
 
 TEST_P(FullDisk, AFullDiskMidTransactionLeavesAllOrNothing) {
@@ -251,11 +293,11 @@ TEST_P(FullDisk, AFullDiskMidTransactionLeavesAllOrNothing) {
   ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &saved), 0);
   const auto previous = std::signal(SIGXFSZ, SIG_IGN);
   rlimit capped = saved;
-  capped.rlim_cur = 3 << 20;
+  capped.rlim_cur = files ? 1 << 20 : 3 << 20;
   ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &capped), 0);
   std::vector<int> committed, refused;
   std::string reason;
-  for (int i = 1; i <= 60; ++i) {
+  for (int i = 1; i <= (files ? 200 : 60); ++i) {
     // Two jobs and a result per transaction: the result is the one that fills the disk.
     JobStore::Transaction tx(*store);
     const std::string a = "f-" + std::to_string(2 * i), b = "f-" + std::to_string(2 * i + 1);

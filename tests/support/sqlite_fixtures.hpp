@@ -61,10 +61,10 @@ inline void write_full_results(JobStore& store, int first, int count) {
   }
 }
 
-// A store file of `page` bytes pages at `path`: a new one (64 KiB), or one
-// made before with SQLite's default 4 KiB.
+// A store file of `page` bytes pages at `path`: a new one (SQLite's default
+// 4 KiB), or one made before with other pages (64 KiB from 2026-12-22 to 12-25).
 inline void make_store_file(const std::string& path, int page) {
-  if (page == 65536) return;
+  if (page == 4096) return;  // a new store's
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   const std::string sql = "PRAGMA page_size=" + std::to_string(page) + "; CREATE TABLE before(x)";
