@@ -137,6 +137,8 @@ std::string JobManager::start() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
+    if (!shared_)
+      for (const auto& [id, s] : sweeps_) count_sweep(s);
     for (const auto& [id, s] : sweeps_)
       if (note_if_jobless(id)) dated_sweeps.push_back(s);  // its rows' age decides (retention)
     // Past every sweep id ever handed out: stored sweeps, and jobs of sweeps
@@ -326,6 +328,11 @@ Status JobManager::queue_full(std::size_t queued) const {
 }
 
 void JobManager::bump(Record& rec) {
+  if (!rec.counted_in_sweeps && !rec.in_sweeps.empty() && terminal(rec.job.state())) {
+    rec.counted_in_sweeps = true;  // a finished job stays finished on one server's store
+    for (const std::string& id : rec.in_sweeps)
+      if (auto c = sweep_finished_.find(id); c != sweep_finished_.end()) ++c->second;
+  }
   ++rec.version;
   rec.changed.notify_all();
   if (change_hook_) change_hook_(rec.job.job_id());

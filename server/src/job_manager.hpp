@@ -255,6 +255,14 @@ class JobManager {
   // queue_ after it): counted against its capacity like the queued ones.
   std::size_t entering_ = 0;
   std::map<std::string, v1::Sweep> sweeps_;
+  // Each recorded sweep's finished rows (one server's store): counted once
+  // when it is recorded (or loaded), then as its rows' jobs end (bump()), so
+  // that a poll's count is not a look-up of every row under mu_ (a 10,000-
+  // point sweep polled by 8 clients ran 4x slower that way).
+  std::unordered_map<std::string, int> sweep_finished_;
+  // Counts `sweep`'s finished rows into sweep_finished_ and ties its
+  // unfinished rows' jobs to it (mu_ held).
+  void count_sweep(const v1::Sweep& sweep);
   // Sweeps whose every job is evicted, and when their last row ended: they
   // go --retain-seconds after it (enforce_retention).
   std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;

@@ -108,6 +108,7 @@ std::size_t JobManager::enforce_retention() {
           continue;
         }
         sweeps_.erase(j->first);
+        sweep_finished_.erase(j->first);
         sweeps.erase(j->first);
         gone_sweeps.push_back(j->first);
         j = jobless_sweeps_.erase(j);

@@ -210,6 +210,7 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
   if (!shared_) {
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;
+    count_sweep(s);
   }
   return get_sweep(s.sweep_id(), sweep);
 }
@@ -267,6 +268,21 @@ Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_onl
 }
 
 }  // namespace
+
+void JobManager::count_sweep(const v1::Sweep& sweep) {
+  int finished = 0;
+  for (const v1::SweepRow& row : sweep.rows()) {
+    const std::shared_ptr<Record> rec = find(row.job_id());
+    if (!rec) {
+      if (terminal(row.state())) ++finished;  // evicted: the row was filled then
+    } else if (terminal(rec->job.state())) {
+      ++finished;
+    } else {
+      rec->in_sweeps.push_back(sweep.sweep_id());  // counted by bump() when it ends
+    }
+  }
+  sweep_finished_[sweep.sweep_id()] = finished;
+}
 
 void JobManager::release_key(const std::string& job_id) {
   if (shared_) {
@@ -336,11 +352,8 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   if (progress_only || page_only) {  // a poll, or a page: the states counted, no other row copied
     if (page_only)
       if (Status st = check_jobs_from(*jobs_from, all.rows_size()); !st.ok()) return st;
-    int finished = 0;
-    for (const v1::SweepRow& row : all.rows()) {
-      auto rec = find(row.job_id());
-      if (terminal(rec ? rec->job.state() : row.state())) ++finished;  // evicted: the row was filled then
-    }
+    const auto counted = sweep_finished_.find(sweep_id);  // count_sweep(), then bump()
+    const int finished = counted == sweep_finished_.end() ? 0 : counted->second;
     sweep.Clear();
     sweep.set_sweep_id(all.sweep_id());
     *sweep.mutable_axis_paths() = all.axis_paths();

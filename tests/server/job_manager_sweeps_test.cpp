@@ -537,6 +537,76 @@ TEST_F(JobManagerTest, SweepAxesAssignmentsAndListedProblemsAreBounded) {
 // submit_sweep queues the points before it sets their sweep_id, and sets it
 // in memory only: a point that has already finished (and been persisted) by
 // then keeps no sweep_id after a restart. Zero-duration points finish at once.
+// A poll's count of finished rows (progress_only, page_only) is kept as the
+// rows' jobs end, not looked up row by row: it is the count of a read of
+// every row while points finish, are cancelled queued or running, after a
+// restart, and once retention has evicted every job (the rows keep their
+// states).
+TEST(JobManagerSweeps, APollsFinishedCountIsTheRowsCount) {
+  TempDir tmp;
+  ASSERT_TRUE(tmp.ok());
+  const std::string path = tmp.file("jobs.db");
+  // The poll's count against the one every row's state gives.
+  auto counts_agree = [](JobManager& m, const std::string& id, int expected) {
+    v1::Sweep all, progress, page;
+    ASSERT_TRUE(m.get_sweep(id, all).ok());
+    ASSERT_TRUE(m.get_sweep(id, progress, std::nullopt, /*progress_only=*/true).ok());
+    ASSERT_TRUE(m.get_sweep(id, page, 0, false, /*page_only=*/true).ok());
+    int rows_finished = 0;
+    for (const v1::SweepRow& row : all.rows()) rows_finished += terminal(row.state());
+    EXPECT_EQ(all.finished(), rows_finished);
+    EXPECT_EQ(progress.finished(), rows_finished);
+    EXPECT_EQ(page.finished(), rows_finished);
+    if (expected >= 0) EXPECT_EQ(rows_finished, expected);
+  };
+  // 4 points that end at once, then 4 that would run for minutes, on one worker.
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = long_proto();
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("simulation.duration");
+  for (const char* d : {"0", "0", "0", "0", "500", "500", "500", "500"}) axis->add_values(d);
+  v1::Sweep sweep;
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(1));
+    m.start();
+    ASSERT_TRUE(m.submit_sweep(req, sweep).ok());
+    ASSERT_EQ(sweep.rows_size(), 8);
+    for (int i = 0; i < 4; ++i) wait_terminal(m, sweep.rows(i).job_id());
+    ASSERT_EQ(wait_running(m, sweep.rows(4).job_id()).state(), v1::JOB_STATE_RUNNING);
+    ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 4));
+    v1::Job job;
+    ASSERT_TRUE(m.cancel(sweep.rows(6).job_id(), job).ok());  // queued
+    EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
+    ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 5));
+    ASSERT_TRUE(m.cancel(sweep.rows(4).job_id(), job).ok());  // running: ends within a period
+    wait_terminal(m, sweep.rows(4).job_id());
+    ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), -1));
+    for (int i : {5, 7}) {
+      ASSERT_TRUE(m.cancel(sweep.rows(i).job_id(), job).ok());
+      wait_terminal(m, sweep.rows(i).job_id());
+    }
+    ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 8));
+  }
+  {
+    auto store = open_store(path);
+    ASSERT_NE(store, nullptr);
+    JobManager m(*store, options(1));
+    m.start();
+    ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 8));
+  }
+  auto store = open_store(path);
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions evicting = options(1);
+  evicting.retain_bytes = 1;  // every finished job is over it
+  JobManager m(*store, evicting);
+  m.start();
+  v1::Job gone;
+  EXPECT_EQ(m.get(sweep.rows(0).job_id(), gone).code, Code::not_found) << "evicted at the start";
+  ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 8));
+}
+
 TEST(JobManagerFixedBugs, SweepIdOfFinishedPointsSurvivesARestart) {
   TempDir tmp;
   ASSERT_TRUE(tmp.ok());
