@@ -328,11 +328,13 @@ Status JobManager::queue_full(std::size_t queued) const {
 }
 
 void JobManager::bump(Record& rec) {
-  if (!rec.counted_in_sweeps && !rec.in_sweeps.empty() && terminal(rec.job.state())) {
-    rec.counted_in_sweeps = true;  // a finished job stays finished on one server's store
-    for (const std::string& id : rec.in_sweeps)
-      if (auto c = sweep_finished_.find(id); c != sweep_finished_.end()) ++c->second;
-  }
+  if (!rec.in_sweeps.empty() && terminal(rec.job.state()))
+    for (Record::SweepRowRef& ref : rec.in_sweeps) {
+      if (ref.counted) continue;  // a finished job stays finished on one server's store
+      ref.counted = true;
+      auto t = sweep_tally_.find(ref.sweep_id);
+      if (t != sweep_tally_.end() && ++t->second.finished == t->second.rows) completed_sweeps_.push_back(ref.sweep_id);
+    }
   ++rec.version;
   rec.changed.notify_all();
   if (change_hook_) change_hook_(rec.job.job_id());
@@ -699,6 +701,7 @@ void JobManager::cache_result(const std::shared_ptr<Record>& rec) {
   cached_.push_back(rec);
   while (!cached_.empty() && cached_bytes_ > options_.result_cache_bytes) {
     cached_bytes_ -= cached_.front()->cached_bytes;
+    cached_.front()->cached_bytes = 0;  // out of the cache (retention need not look for it)
     cached_.front()->result.reset();
     cached_.pop_front();
   }

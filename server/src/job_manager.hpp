@@ -255,13 +255,25 @@ class JobManager {
   // queue_ after it): counted against its capacity like the queued ones.
   std::size_t entering_ = 0;
   std::map<std::string, v1::Sweep> sweeps_;
-  // Each recorded sweep's finished rows (one server's store): counted once
-  // when it is recorded (or loaded), then as its rows' jobs end (bump()), so
-  // that a poll's count is not a look-up of every row under mu_ (a 10,000-
-  // point sweep polled by 8 clients ran 4x slower that way).
-  std::unordered_map<std::string, int> sweep_finished_;
-  // Counts `sweep`'s finished rows into sweep_finished_ and ties its
-  // unfinished rows' jobs to it (mu_ held).
+  // Each recorded sweep's rows (one server's store): how many are finished
+  // and how many have their job in memory, counted once when it is recorded
+  // (or loaded), then as its rows' jobs end (bump()) and are evicted
+  // (enforce_retention()). A poll's count is not a look-up of every row
+  // under mu_ (a 10,000-point sweep polled by 8 clients ran 4x slower that
+  // way), nor is retention's test for a sweep whose jobs are all gone.
+  struct SweepTally {
+    int rows = 0;
+    int finished = 0;
+    int in_memory = 0;
+  };
+  std::unordered_map<std::string, SweepTally> sweep_tally_;
+  // Sweeps whose last row has finished since the last retention pass: it
+  // stores each once with every row filled from its job, so that evicting
+  // their jobs later writes no sweep (it rewrote the whole sweep, 70 bytes a
+  // row, at every evicted job).
+  std::vector<std::string> completed_sweeps_;
+  // Counts `sweep`'s rows into sweep_tally_ and ties its rows' jobs to it
+  // (mu_ held).
   void count_sweep(const v1::Sweep& sweep);
   // Sweeps whose every job is evicted, and when their last row ended: they
   // go --retain-seconds after it (enforce_retention).

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 
 #include "job_record.hpp"
 #include "timestamp.hpp"
@@ -53,7 +54,9 @@ std::size_t JobManager::enforce_retention() {
     return total;
   }
   std::vector<std::string> evicted;
-  std::map<std::string, v1::Sweep> sweeps;  // whose rows keep what their evicted jobs said
+  std::map<std::string, v1::Sweep> sweeps;  // to store again: rows filled or dated
+  std::set<std::string> to_store;
+  std::vector<std::string> emptied;  // whose last job in memory is evicted
   std::vector<std::string> gone_sweeps;     // whose every job is evicted: they go with the last
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -78,20 +81,35 @@ std::size_t JobManager::enforce_retention() {
       evicted.push_back(r.job.job_id());
       r.changed.notify_all();  // its watchers see it gone
       if (change_hook_) change_hook_(r.job.job_id());
-      if (auto sw = sweeps_.find(r.job.sweep_id()); !r.job.sweep_id().empty() && sw != sweeps_.end()) {
-        for (v1::SweepRow& row : *sw->second.mutable_rows())
-          if (row.job_id() == r.job.job_id()) fill_row(r.job, row);
-        sweeps[sw->first] = sw->second;
+      // Its rows keep what it said: stored so already if its sweep had
+      // finished (below), filled and stored now if not.
+      for (const Record::SweepRowRef& ref : r.in_sweeps) {
+        auto sw = sweeps_.find(ref.sweep_id);
+        if (sw == sweeps_.end() || ref.row >= sw->second.rows_size()) continue;
+        v1::SweepRow& row = *sw->second.mutable_rows(ref.row);
+        if (row.job_id() != r.job.job_id()) continue;
+        if (!terminal(row.state())) {
+          fill_row(r.job, row);
+          to_store.insert(ref.sweep_id);
+        }
+        auto t = sweep_tally_.find(ref.sweep_id);
+        if (t != sweep_tally_.end() && --t->second.in_memory == 0) emptied.push_back(ref.sweep_id);
       }
       by_id_.erase(r.job.job_id());
       if (!r.job.idempotency_key().empty()) {
         auto k = by_key_.find(r.job.idempotency_key());
         if (k != by_key_.end() && k->second.get() == &r) by_key_.erase(k);
       }
-      auto c = std::find(cached_.begin(), cached_.end(), it->second);
-      if (c != cached_.end()) {
-        cached_bytes_ -= r.cached_bytes;
-        cached_.erase(c);
+      // In the cache: near its front, as the oldest jobs go first (a look
+      // through all of it, ~180,000 summaries at its default, was each
+      // evicted job's when most had left the cache long before).
+      if (r.cached_bytes > 0) {
+        auto c = std::find(cached_.begin(), cached_.end(), it->second);
+        if (c != cached_.end()) {
+          cached_bytes_ -= r.cached_bytes;
+          r.cached_bytes = 0;
+          cached_.erase(c);
+        }
       }
       retained_bytes_ -= std::min(retained_bytes_, r.stored_bytes);
       it = by_seq_.erase(it);
@@ -99,8 +117,21 @@ std::size_t JobManager::enforce_retention() {
     // A sweep whose jobs are all gone keeps its rows, and goes
     // --retain-seconds after its last row's end (review: sweeps were kept
     // for ever, 67 bytes a point, whatever the retention).
-    for (auto& [id, copy] : sweeps)
-      if (note_if_jobless(id)) copy = sweeps_[id];  // with its rows' new dates
+    for (const std::string& id : emptied)
+      if (note_if_jobless(id)) to_store.insert(id);  // with its rows' new dates
+    // A sweep whose last row finished since the last pass is stored once
+    // with every row filled from its job.
+    for (const std::string& id : completed_sweeps_) {
+      auto sw = sweeps_.find(id);
+      if (sw == sweeps_.end()) continue;
+      for (v1::SweepRow& row : *sw->second.mutable_rows())
+        if (!terminal(row.state()))
+          if (const std::shared_ptr<Record> rec = find(row.job_id())) fill_row(rec->job, row);
+      to_store.insert(id);
+    }
+    completed_sweeps_.clear();
+    for (const std::string& id : to_store)
+      if (auto sw = sweeps_.find(id); sw != sweeps_.end()) sweeps[id] = sw->second;
     if (options_.retain_seconds > 0)
       for (auto j = jobless_sweeps_.begin(); j != jobless_sweeps_.end();) {
         if (seconds_between(j->second, now) <= options_.retain_seconds) {
@@ -108,19 +139,21 @@ std::size_t JobManager::enforce_retention() {
           continue;
         }
         sweeps_.erase(j->first);
-        sweep_finished_.erase(j->first);
+        sweep_tally_.erase(j->first);
         sweeps.erase(j->first);
         gone_sweeps.push_back(j->first);
         j = jobless_sweeps_.erase(j);
       }
   }
-  if (evicted.empty() && gone_sweeps.empty()) return 0;
+  if (evicted.empty() && gone_sweeps.empty() && sweeps.empty()) return 0;
   if (!evicted.empty()) changed_.notify_all();  // watchers of an evicted job see it gone
-  auto w = std::make_shared<StoreWrite>();
-  w->evict = evicted;
   const std::size_t gone_sweeps_count = gone_sweeps.size();
-  w->evict_sweeps = std::move(gone_sweeps);
-  writer_.post(w);
+  if (!evicted.empty() || !gone_sweeps.empty()) {
+    auto w = std::make_shared<StoreWrite>();
+    w->evict = evicted;
+    w->evict_sweeps = std::move(gone_sweeps);
+    writer_.post(w);
+  }
   for (auto& [id, sweep] : sweeps) {
     auto sw = std::make_shared<StoreWrite>();
     sw->sweep = std::move(sweep);

@@ -270,18 +270,24 @@ Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_onl
 }  // namespace
 
 void JobManager::count_sweep(const v1::Sweep& sweep) {
-  int finished = 0;
-  for (const v1::SweepRow& row : sweep.rows()) {
+  SweepTally t;
+  t.rows = sweep.rows_size();
+  bool unfilled = false;  // a finished row whose store copy lacks what its job said (an older server's)
+  for (int i = 0; i < sweep.rows_size(); ++i) {
+    const v1::SweepRow& row = sweep.rows(i);
     const std::shared_ptr<Record> rec = find(row.job_id());
     if (!rec) {
-      if (terminal(row.state())) ++finished;  // evicted: the row was filled then
-    } else if (terminal(rec->job.state())) {
-      ++finished;
-    } else {
-      rec->in_sweeps.push_back(sweep.sweep_id());  // counted by bump() when it ends
+      if (terminal(row.state())) ++t.finished;  // evicted: the row was filled then
+      continue;
     }
+    const bool finished = terminal(rec->job.state());
+    t.finished += finished;
+    unfilled = unfilled || (finished && !terminal(row.state()));
+    ++t.in_memory;
+    rec->in_sweeps.push_back({sweep.sweep_id(), i, finished});  // bump() counts its end
   }
-  sweep_finished_[sweep.sweep_id()] = finished;
+  if (t.finished == t.rows && unfilled) completed_sweeps_.push_back(sweep.sweep_id());
+  sweep_tally_[sweep.sweep_id()] = t;
 }
 
 void JobManager::release_key(const std::string& job_id) {
@@ -352,8 +358,8 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   if (progress_only || page_only) {  // a poll, or a page: the states counted, no other row copied
     if (page_only)
       if (Status st = check_jobs_from(*jobs_from, all.rows_size()); !st.ok()) return st;
-    const auto counted = sweep_finished_.find(sweep_id);  // count_sweep(), then bump()
-    const int finished = counted == sweep_finished_.end() ? 0 : counted->second;
+    const auto counted = sweep_tally_.find(sweep_id);  // count_sweep(), then bump()
+    const int finished = counted == sweep_tally_.end() ? 0 : counted->second.finished;
     sweep.Clear();
     sweep.set_sweep_id(all.sweep_id());
     *sweep.mutable_axis_paths() = all.axis_paths();

@@ -56,10 +56,15 @@ struct JobManager::Record {
   bool paced_slot = false;  // it holds one of --max-paced-workers' slots
   bool suspect_slot = false;  // it holds the one slot of jobs with lost runs (interrupted_runs > 0)
   std::atomic<bool> ending{false};  // its end is being written
-  // The recorded sweeps one of whose rows it is (one server's store), and
-  // whether its end is counted in their sweep_finished_ yet.
-  std::vector<std::string> in_sweeps;
-  bool counted_in_sweeps = false;
+  // The rows of recorded sweeps that are this job (one server's store):
+  // where retention fills what the job said, and whether its end is
+  // counted in the sweep's tally yet.
+  struct SweepRowRef {
+    std::string sweep_id;
+    int row = 0;
+    bool counted = false;
+  };
+  std::vector<SweepRowRef> in_sweeps;
   std::uint64_t version = 1;
   // Its own wait list: a change of this job wakes this job's watchers only.
   std::condition_variable changed;

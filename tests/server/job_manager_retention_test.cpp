@@ -7,6 +7,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <map>
+#include <mutex>
 #include <set>
 #include <string>
 #include <vector>
@@ -80,6 +82,115 @@ TEST_F(JobManagerTest, FinishedJobsPastTheByteBudgetAreEvictedOldestFirstFromMem
 // it is gone; such a sweep goes --retain-seconds after its last row's end
 // (review: sweeps were kept for ever, whatever the retention), from memory
 // and the store.
+// A store that counts the sweeps written into it, by id, and passes
+// everything to the store it wraps.
+class SweepCountingStore final : public JobStore {
+ public:
+  explicit SweepCountingStore(std::unique_ptr<JobStore> inner) : inner_(std::move(inner)) {
+    server_id_ = inner_->server_id();
+    note_seq(inner_->max_seq());
+  }
+  std::string describe() const override { return inner_->describe(); }
+  std::vector<StoredJob> load_jobs() override { return inner_->load_jobs(); }
+  std::vector<v1::Sweep> load_sweeps() override { return inner_->load_sweeps(); }
+  std::map<std::string, std::size_t> load_result_sizes() override { return inner_->load_result_sizes(); }
+  std::optional<v1::Result> get_result(const std::string& id, std::string* damage) override {
+    return inner_->get_result(id, damage);
+  }
+  std::optional<v1::Scenario> get_scenario(const std::string& id) override { return inner_->get_scenario(id); }
+  std::string running_marks_path() const override { return inner_->running_marks_path(); }
+  int sweeps_written(const std::string& id) {
+    std::lock_guard<std::mutex> lock(mu_);
+    return written_[id];
+  }
+
+ protected:
+  std::unique_ptr<Batch> begin() override { return std::make_unique<Counting>(*this); }
+
+ private:
+  class Counting final : public Batch {
+   public:
+    explicit Counting(SweepCountingStore& s) : s_(s), tx_(*s.inner_) {}
+    bool put_job(std::int64_t seq, const v1::Job& job, const v1::Scenario* scenario, const Guard& g) override {
+      return tx_.put_job(seq, job, scenario, g);
+    }
+    bool put_result(const std::string& id, const std::string& result) override { return tx_.put_result(id, result); }
+    bool put_sweep(const v1::Sweep& sweep) override {
+      std::lock_guard<std::mutex> lock(s_.mu_);
+      ++s_.written_[sweep.sweep_id()];
+      return tx_.put_sweep(sweep);
+    }
+    bool delete_job(const std::string& id) override { return tx_.delete_job(id); }
+    bool delete_sweep(const std::string& id) override { return tx_.delete_sweep(id); }
+    bool commit() override { return tx_.commit(); }
+
+   private:
+    SweepCountingStore& s_;
+    JobStore::Transaction tx_;
+  };
+  std::unique_ptr<JobStore> inner_;
+  std::mutex mu_;
+  std::map<std::string, int> written_;
+};
+
+// A sweep is stored when it is queued and once more, every row filled from
+// its job, when its last row finishes; evicting its jobs later (retention
+// at its bound, one old job per new one) writes it no more. It rewrote the
+// whole sweep at every evicted job: a server whose oldest jobs were those
+// of 3000-point sweeps ran 686 jobs/s instead of 3700.
+TEST(JobManagerRetention, AFinishedSweepIsStoredOnceFilledAndEvictingItsJobsWritesItNoMore) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  v1::Scenario still = paper_proto(core::Preset::baseline);
+  still.mutable_simulation()->set_duration(0.0);
+  v1::Sweep first, second;
+  {
+    SweepCountingStore store(open_store(path));
+    {
+      JobManager m(store, options(1));
+      m.start();
+      ASSERT_TRUE(m.submit_sweep(range_sweep(still, "simulation.dt", 0.001, 0.002, 20), first).ok());
+      first = wait_sweep(m, first);
+      ASSERT_EQ(first.finished(), 20);
+    }  // its writes flushed
+    EXPECT_EQ(store.sweeps_written(first.sweep_id()), 2) << "queued, then finished";
+    const std::vector<v1::Sweep> stored = store.load_sweeps();
+    ASSERT_EQ(stored.size(), 1u);
+    for (const v1::SweepRow& row : stored[0].rows()) {
+      EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+      EXPECT_TRUE(row.has_finished_at()) << row.job_id();
+      EXPECT_EQ(row.end_reason(), v1::END_REASON_DURATION) << row.job_id();
+    }
+  }
+  std::size_t stored_bytes = 0;
+  {
+    auto store = open_store(path);
+    for (const auto& [id, bytes] : store->load_result_sizes()) stored_bytes += bytes;
+  }
+  ASSERT_GT(stored_bytes, 0u);
+  SweepCountingStore store(open_store(path));
+  {
+    JobManagerOptions o = options(1);
+    o.retain_bytes = stored_bytes + stored_bytes / 4;  // the first sweep's results and 5 more
+    JobManager m(store, o);
+    m.start();
+    ASSERT_TRUE(m.submit_sweep(range_sweep(still, "simulation.dt", 0.003, 0.004, 20), second).ok());
+    second = wait_sweep(m, second);
+    ASSERT_EQ(second.finished(), 20);
+    v1::Job job;
+    EXPECT_EQ(m.get(first.rows(0).job_id(), job).code, Code::not_found) << "the oldest job is evicted";
+    EXPECT_TRUE(m.get(first.rows(19).job_id(), job).ok()) << "the newest of the first sweep stays";
+    v1::Sweep after;
+    ASSERT_TRUE(m.get_sweep(first.sweep_id(), after).ok());
+    for (int i = 0; i < 20; ++i)
+      EXPECT_EQ(after.rows(i).SerializeAsString(), first.rows(i).SerializeAsString()) << "row " << i;
+  }
+  EXPECT_EQ(store.sweeps_written(first.sweep_id()), 0) << "evicting a finished sweep's jobs rewrote it";
+  EXPECT_EQ(store.sweeps_written(second.sweep_id()), 2) << "queued, then finished";
+  for (const v1::Sweep& s : store.load_sweeps())
+    for (const v1::SweepRow& row : s.rows()) EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+}
+
 TEST_F(JobManagerTest, ASweepWithoutJobsKeepsItsRowsAndGoesAfterTheRetention) {
   JobManagerOptions o = options(2);
   o.retain_bytes = 1;  // every finished job goes as soon as its end is persisted

@@ -557,7 +557,9 @@ TEST(JobManagerSweeps, APollsFinishedCountIsTheRowsCount) {
     EXPECT_EQ(all.finished(), rows_finished);
     EXPECT_EQ(progress.finished(), rows_finished);
     EXPECT_EQ(page.finished(), rows_finished);
-    if (expected >= 0) EXPECT_EQ(rows_finished, expected);
+    if (expected >= 0) {
+      EXPECT_EQ(rows_finished, expected);
+    }
   };
   // 4 points that end at once, then 4 that would run for minutes, on one worker.
   v1::SubmitSweepRequest req;
