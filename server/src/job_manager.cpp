@@ -139,6 +139,7 @@ std::string JobManager::start() {
     for (v1::Sweep& s : store_.load_sweeps()) sweeps_[s.sweep_id()] = std::move(s);
     if (!shared_)
       for (const auto& [id, s] : sweeps_) count_sweep(s);
+    retention_ready_ = true;
     for (const auto& [id, s] : sweeps_)
       if (note_if_jobless(id)) dated_sweeps.push_back(s);  // its rows' age decides (retention)
     // Past every sweep id ever handed out: stored sweeps, and jobs of sweeps
@@ -333,7 +334,7 @@ void JobManager::bump(Record& rec) {
       if (ref.counted) continue;  // a finished job stays finished on one server's store
       ref.counted = true;
       auto t = sweep_tally_.find(ref.sweep_id);
-      if (t != sweep_tally_.end() && ++t->second.finished == t->second.rows) completed_sweeps_.push_back(ref.sweep_id);
+      if (t != sweep_tally_.end() && ++t->second.finished == t->second.rows) sweeps_to_store_.push_back(ref.sweep_id);
     }
   ++rec.version;
   rec.changed.notify_all();
@@ -699,9 +700,10 @@ void JobManager::cache_result(const std::shared_ptr<Record>& rec) {
   rec->cached_bytes = bytes;
   cached_bytes_ += rec->cached_bytes;
   cached_.push_back(rec);
+  rec->in_cache = true;
   while (!cached_.empty() && cached_bytes_ > options_.result_cache_bytes) {
     cached_bytes_ -= cached_.front()->cached_bytes;
-    cached_.front()->cached_bytes = 0;  // out of the cache (retention need not look for it)
+    cached_.front()->in_cache = false;  // retention need not look for it
     cached_.front()->result.reset();
     cached_.pop_front();
   }

@@ -267,11 +267,15 @@ class JobManager {
     int in_memory = 0;
   };
   std::unordered_map<std::string, SweepTally> sweep_tally_;
-  // Sweeps whose last row has finished since the last retention pass: it
-  // stores each once with every row filled from its job, so that evicting
-  // their jobs later writes no sweep (it rewrote the whole sweep, 70 bytes a
-  // row, at every evicted job).
-  std::vector<std::string> completed_sweeps_;
+  // Sweeps the next retention pass stores, each row whose job's end is
+  // durable filled from it: a sweep whose last row has finished (so that
+  // evicting its jobs later writes no sweep: it rewrote the whole sweep, 70
+  // bytes a row, at every evicted job), one found so at a start, and one
+  // whose write failed (tried again).
+  std::vector<std::string> sweeps_to_store_;
+  // Retention waits for start() to have loaded and counted the sweeps: the
+  // settled jobs' writes at a start run it on the writer's thread (review).
+  bool retention_ready_ = false;
   // Counts `sweep`'s rows into sweep_tally_ and ties its rows' jobs to it
   // (mu_ held).
   void count_sweep(const v1::Sweep& sweep);

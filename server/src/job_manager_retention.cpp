@@ -60,7 +60,7 @@ std::size_t JobManager::enforce_retention() {
   std::vector<std::string> gone_sweeps;     // whose every job is evicted: they go with the last
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (stopping_) return 0;
+    if (stopping_ || !retention_ready_) return 0;
     const google::protobuf::Timestamp now = now_timestamp();
     // Oldest first, and only jobs whose end is persisted (a job's end and its
     // eviction reach the store in that order). The scan stops at the first
@@ -81,14 +81,16 @@ std::size_t JobManager::enforce_retention() {
       evicted.push_back(r.job.job_id());
       r.changed.notify_all();  // its watchers see it gone
       if (change_hook_) change_hook_(r.job.job_id());
-      // Its rows keep what it said: stored so already if its sweep had
-      // finished (below), filled and stored now if not.
+      // Its rows keep what it said: filled when its sweep was stored
+      // finished (below), unless the job ended otherwise since (its end
+      // was not durable then, and it ran again after a restart); filled and
+      // stored now if not.
       for (const Record::SweepRowRef& ref : r.in_sweeps) {
         auto sw = sweeps_.find(ref.sweep_id);
         if (sw == sweeps_.end() || ref.row >= sw->second.rows_size()) continue;
         v1::SweepRow& row = *sw->second.mutable_rows(ref.row);
         if (row.job_id() != r.job.job_id()) continue;
-        if (!terminal(row.state())) {
+        if (!filled_from(row, r.job)) {
           fill_row(r.job, row);
           to_store.insert(ref.sweep_id);
         }
@@ -103,11 +105,11 @@ std::size_t JobManager::enforce_retention() {
       // In the cache: near its front, as the oldest jobs go first (a look
       // through all of it, ~180,000 summaries at its default, was each
       // evicted job's when most had left the cache long before).
-      if (r.cached_bytes > 0) {
+      if (r.in_cache) {
         auto c = std::find(cached_.begin(), cached_.end(), it->second);
         if (c != cached_.end()) {
           cached_bytes_ -= r.cached_bytes;
-          r.cached_bytes = 0;
+          r.in_cache = false;
           cached_.erase(c);
         }
       }
@@ -119,17 +121,21 @@ std::size_t JobManager::enforce_retention() {
     // for ever, 67 bytes a point, whatever the retention).
     for (const std::string& id : emptied)
       if (note_if_jobless(id)) to_store.insert(id);  // with its rows' new dates
-    // A sweep whose last row finished since the last pass is stored once
-    // with every row filled from its job.
-    for (const std::string& id : completed_sweeps_) {
+    // A sweep whose last row finished since the last pass is stored with
+    // every row filled from its job whose end is durable (a job's end that
+    // is not, a cancel's or one whose write failed, fills its row when it
+    // is evicted, which waits for it).
+    for (const std::string& id : sweeps_to_store_) {
       auto sw = sweeps_.find(id);
       if (sw == sweeps_.end()) continue;
-      for (v1::SweepRow& row : *sw->second.mutable_rows())
-        if (!terminal(row.state()))
-          if (const std::shared_ptr<Record> rec = find(row.job_id())) fill_row(rec->job, row);
+      for (v1::SweepRow& row : *sw->second.mutable_rows()) {
+        const std::shared_ptr<Record> rec = find(row.job_id());
+        if (rec && terminal(rec->job.state()) && rec->scenario_in_store_only && !filled_from(row, rec->job))
+          fill_row(rec->job, row);
+      }
       to_store.insert(id);
     }
-    completed_sweeps_.clear();
+    sweeps_to_store_.clear();
     for (const std::string& id : to_store)
       if (auto sw = sweeps_.find(id); sw != sweeps_.end()) sweeps[id] = sw->second;
     if (options_.retain_seconds > 0)
@@ -147,17 +153,25 @@ std::size_t JobManager::enforce_retention() {
   }
   if (evicted.empty() && gone_sweeps.empty() && sweeps.empty()) return 0;
   if (!evicted.empty()) changed_.notify_all();  // watchers of an evicted job see it gone
+  // The rows first, then the jobs they keep (a crash between two commits
+  // keeps a row and its job, not neither). A sweep whose write failed is
+  // stored again at the next pass.
+  for (auto& [id, sweep] : sweeps) {
+    auto sw = std::make_shared<StoreWrite>();
+    sw->sweep = std::move(sweep);
+    sw->after_write = [this, id = id](bool committed) {
+      if (committed) return;
+      std::lock_guard<std::mutex> lock(mu_);
+      sweeps_to_store_.push_back(id);
+    };
+    writer_.post(sw);
+  }
   const std::size_t gone_sweeps_count = gone_sweeps.size();
   if (!evicted.empty() || !gone_sweeps.empty()) {
     auto w = std::make_shared<StoreWrite>();
     w->evict = evicted;
     w->evict_sweeps = std::move(gone_sweeps);
     writer_.post(w);
-  }
-  for (auto& [id, sweep] : sweeps) {
-    auto sw = std::make_shared<StoreWrite>();
-    sw->sweep = std::move(sweep);
-    writer_.post(sw);
   }
   if (log().enabled(LogLevel::debug))
     log().debug("retention: " + std::to_string(evicted.size()) + " finished job(s) evicted" +

@@ -211,6 +211,10 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;
     count_sweep(s);
+    // Rows that are all jobs gone already (a refused attempt's points,
+    // taken again by their keys, and evicted since): it is jobless now.
+    if (sweep_tally_[s.sweep_id()].in_memory == 0 && note_if_jobless(s.sweep_id()))
+      sweeps_to_store_.push_back(s.sweep_id());
   }
   return get_sweep(s.sweep_id(), sweep);
 }
@@ -272,7 +276,10 @@ Status attach_jobs(v1::Sweep& sweep, int from, std::size_t budget, bool page_onl
 void JobManager::count_sweep(const v1::Sweep& sweep) {
   SweepTally t;
   t.rows = sweep.rows_size();
-  bool unfilled = false;  // a finished row whose store copy lacks what its job said (an older server's)
+  // A finished row whose copy here lacks what its job said: its sweep's
+  // last row ended before it was recorded, or at a shutdown, or an older
+  // server stored it.
+  bool unfilled = false;
   for (int i = 0; i < sweep.rows_size(); ++i) {
     const v1::SweepRow& row = sweep.rows(i);
     const std::shared_ptr<Record> rec = find(row.job_id());
@@ -282,11 +289,11 @@ void JobManager::count_sweep(const v1::Sweep& sweep) {
     }
     const bool finished = terminal(rec->job.state());
     t.finished += finished;
-    unfilled = unfilled || (finished && !terminal(row.state()));
+    unfilled = unfilled || (finished && !filled_from(row, rec->job));
     ++t.in_memory;
     rec->in_sweeps.push_back({sweep.sweep_id(), i, finished});  // bump() counts its end
   }
-  if (t.finished == t.rows && unfilled) completed_sweeps_.push_back(sweep.sweep_id());
+  if (t.finished == t.rows && unfilled) sweeps_to_store_.push_back(sweep.sweep_id());
   sweep_tally_[sweep.sweep_id()] = t;
 }
 

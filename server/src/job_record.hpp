@@ -74,6 +74,7 @@ struct JobManager::Record {
   // (a sweep point's only up to JobManager::kMaxCachedSweepResult).
   std::shared_ptr<const v1::Result> result;
   std::size_t cached_bytes = 0;
+  bool in_cache = false;  // in JobManager::cached_
   // A copy read back from the store, shared by the readers that hold it.
   std::weak_ptr<const v1::Result> loaded;
 };

@@ -1,6 +1,6 @@
 // Results as files beside a SQLite store (PATH.results/). A big result (a
 // paper run with every sample is ~0.2 MB) written through SQLite goes to
-// disk twice: into the write-ahead log, every 64 KiB frame checksummed, and
+// disk twice: into the write-ahead log, every page's frame checksummed, and
 // again when the checkpoint copies the log into the database, which reads
 // it back first. As a file of its own it is written once. The database
 // keeps, per result, the file's name, its size and content_checksum() of

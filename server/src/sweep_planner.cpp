@@ -306,6 +306,11 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
   return check_points(request.scenario(), limits, plan);
 }
 
+bool filled_from(const v1::SweepRow& row, const v1::Job& job) {
+  return row.state() == job.state() && row.finished_at().seconds() == job.finished_at().seconds() &&
+         row.finished_at().nanos() == job.finished_at().nanos();
+}
+
 google::protobuf::Timestamp last_row_end(const v1::Sweep& sweep) {
   const auto& rows = sweep.rows();
   if (rows.empty() || !std::all_of(rows.begin(), rows.end(), [](const v1::SweepRow& r) { return r.has_finished_at(); }))

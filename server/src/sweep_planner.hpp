@@ -44,6 +44,10 @@ Status plan_sweep(const v1::SubmitSweepRequest& request, const Limits& limits, S
 
 // The row's state and result columns from its job.
 void fill_row(const v1::Job& job, v1::SweepRow& row);
+// The row says what `job` ended with (its state and end time): filled from
+// it, not from an earlier end of the same job (one that was not durable,
+// before a restart ran the job again).
+bool filled_from(const v1::SweepRow& row, const v1::Job& job);
 // When the last of a sweep's rows ended (SweepRow.finished_at); now if a
 // row has no end on record (a row written before rows kept it).
 google::protobuf::Timestamp last_row_end(const v1::Sweep& sweep);

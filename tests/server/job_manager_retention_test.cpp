@@ -78,10 +78,6 @@ TEST_F(JobManagerTest, FinishedJobsPastTheByteBudgetAreEvictedOldestFirstFromMem
   EXPECT_FALSE(store->get_result(ids[0]).has_value());
 }
 
-// A sweep's rows keep what their evicted jobs said, also once every job of
-// it is gone; such a sweep goes --retain-seconds after its last row's end
-// (review: sweeps were kept for ever, whatever the retention), from memory
-// and the store.
 // A store that counts the sweeps written into it, by id, and passes
 // everything to the store it wraps.
 class SweepCountingStore final : public JobStore {
@@ -116,21 +112,42 @@ class SweepCountingStore final : public JobStore {
     }
     bool put_result(const std::string& id, const std::string& result) override { return tx_.put_result(id, result); }
     bool put_sweep(const v1::Sweep& sweep) override {
-      std::lock_guard<std::mutex> lock(s_.mu_);
-      ++s_.written_[sweep.sweep_id()];
+      {
+        std::lock_guard<std::mutex> lock(s_.mu_);
+        if (s_.refused_ == sweep.sweep_id()) {
+          ++s_.refusals_;
+          failed_ = true;
+          s_.set_error("sweep write refused (test)");
+          return false;
+        }
+        ++s_.written_[sweep.sweep_id()];
+      }
       return tx_.put_sweep(sweep);
     }
     bool delete_job(const std::string& id) override { return tx_.delete_job(id); }
     bool delete_sweep(const std::string& id) override { return tx_.delete_sweep(id); }
-    bool commit() override { return tx_.commit(); }
+    bool commit() override { return !failed_ && tx_.commit(); }  // a refused write rolls back the rest
 
    private:
     SweepCountingStore& s_;
     JobStore::Transaction tx_;
+    bool failed_ = false;
   };
   std::unique_ptr<JobStore> inner_;
   std::mutex mu_;
   std::map<std::string, int> written_;
+  std::string refused_;  // writes of this sweep fail
+  int refusals_ = 0;
+
+ public:
+  void refuse(const std::string& sweep_id) {
+    std::lock_guard<std::mutex> lock(mu_);
+    refused_ = sweep_id;
+  }
+  int refusals() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return refusals_;
+  }
 };
 
 // A sweep is stored when it is queued and once more, every row filled from
@@ -191,6 +208,70 @@ TEST(JobManagerRetention, AFinishedSweepIsStoredOnceFilledAndEvictingItsJobsWrit
     for (const v1::SweepRow& row : s.rows()) EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
 }
 
+// A sweep whose write at its end fails (a full disk) is stored at a later
+// pass, rows filled: evicting its jobs then loses nothing, also after a
+// restart. A point cancelled while running is filled once its end is durable.
+TEST(JobManagerRetention, AFinishedSweepWhoseWriteFailedIsStoredAgain) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = long_proto();
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("simulation.duration");
+  for (const char* d : {"0", "0", "0", "500"}) axis->add_values(d);
+  v1::Sweep sweep;
+  std::vector<v1::Sweep> stored;
+  {
+    SweepCountingStore store(open_store(path));
+    {
+      JobManager m(store, options(1));
+      m.start();
+      ASSERT_TRUE(m.submit_sweep(req, sweep).ok());
+      ASSERT_EQ(wait_running(m, sweep.rows(3).job_id()).state(), v1::JOB_STATE_RUNNING);
+      store.refuse(sweep.sweep_id());
+      v1::Job job;
+      ASSERT_TRUE(m.cancel(sweep.rows(3).job_id(), job).ok());
+      wait_terminal(m, sweep.rows(3).job_id());
+      // The batch, then the write alone: both refused.
+      for (int i = 0; i < 6000 && store.refusals() < 2; ++i) std::this_thread::sleep_for(10ms);
+      ASSERT_GE(store.refusals(), 2);
+      store.refuse("");
+      EXPECT_EQ(store.sweeps_written(sweep.sweep_id()), 1) << "queued; its end's write refused";
+      // The next job's end runs retention, which stores the sweep again.
+      v1::Scenario still = paper_proto(core::Preset::baseline);
+      still.mutable_simulation()->set_duration(0.0);
+      ASSERT_TRUE(m.submit(still, "", job).ok());
+      wait_terminal(m, job.job_id());
+    }
+    EXPECT_EQ(store.sweeps_written(sweep.sweep_id()), 2) << "stored again";
+    stored = store.load_sweeps();
+  }  // the store closed
+  ASSERT_EQ(stored.size(), 1u);
+  for (int i = 0; i < 4; ++i) {
+    const v1::SweepRow& row = stored[0].rows(i);
+    EXPECT_EQ(row.state(), i < 3 ? v1::JOB_STATE_SUCCEEDED : v1::JOB_STATE_CANCELLED) << "row " << i;
+    EXPECT_TRUE(row.has_finished_at()) << "row " << i;
+  }
+  // Every job evicted at the start: the rows say what they said.
+  auto again = open_store(path);
+  JobManagerOptions evicting = options(1);
+  evicting.retain_bytes = 1;
+  JobManager m(*again, evicting);
+  m.start();
+  v1::Sweep after;
+  ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), after).ok());
+  EXPECT_EQ(after.finished(), 4);
+  for (int i = 0; i < 4; ++i) {
+    v1::Job gone;
+    EXPECT_EQ(m.get(sweep.rows(i).job_id(), gone).code, Code::not_found) << "row " << i;
+    EXPECT_EQ(after.rows(i).state(), stored[0].rows(i).state()) << "row " << i;
+  }
+}
+
+// A sweep's rows keep what their evicted jobs said, also once every job of
+// it is gone; such a sweep goes --retain-seconds after its last row's end
+// (review: sweeps were kept for ever, whatever the retention), from memory
+// and the store.
 TEST_F(JobManagerTest, ASweepWithoutJobsKeepsItsRowsAndGoesAfterTheRetention) {
   JobManagerOptions o = options(2);
   o.retain_bytes = 1;  // every finished job goes as soon as its end is persisted

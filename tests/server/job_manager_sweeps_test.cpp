@@ -534,9 +534,6 @@ TEST_F(JobManagerTest, SweepAxesAssignmentsAndListedProblemsAreBounded) {
   EXPECT_EQ(all.jobs_size(), 1);  // the 32-axis sweep's one point
 }
 
-// submit_sweep queues the points before it sets their sweep_id, and sets it
-// in memory only: a point that has already finished (and been persisted) by
-// then keeps no sweep_id after a restart. Zero-duration points finish at once.
 // A poll's count of finished rows (progress_only, page_only) is kept as the
 // rows' jobs end, not looked up row by row: it is the count of a read of
 // every row while points finish, are cancelled queued or running, after a
@@ -609,6 +606,9 @@ TEST(JobManagerSweeps, APollsFinishedCountIsTheRowsCount) {
   ASSERT_NO_FATAL_FAILURE(counts_agree(m, sweep.sweep_id(), 8));
 }
 
+// submit_sweep queues the points before it sets their sweep_id, and sets it
+// in memory only: a point that has already finished (and been persisted) by
+// then keeps no sweep_id after a restart. Zero-duration points finish at once.
 TEST(JobManagerFixedBugs, SweepIdOfFinishedPointsSurvivesARestart) {
   TempDir tmp;
   ASSERT_TRUE(tmp.ok());

@@ -82,9 +82,9 @@ TEST(JobStoreOpen, ANewStoreHasSqlitesDefaultPagesAnOlderOneKeepsItsOwn) {
   EXPECT_EQ(page_size_of(older), 65536);
 }
 
-// The page cache keeps to its bound (SQLite's own default would be 2000
-// KiB), on a new store and on an older one of 64 KiB pages, and a smaller
-// bound is kept too.
+// The page cache keeps to its bound, on a new store and on an older one of
+// 64 KiB pages, and a smaller bound is kept too (SQLite's own default,
+// 2000 KiB, fails the lower bound on both).
 TEST(JobStoreOpen, ThePageCacheStaysWithinItsBound) {
   TempDir tmp;
   const v1::Scenario sc = paper_proto(core::Preset::baseline);

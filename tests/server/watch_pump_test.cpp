@@ -218,6 +218,10 @@ TEST(WatchPump, OneClientIsNeverPolledOnTwoThreadsAtOnce) {
   Counter others[8];
   pump.add(&c, "1");
   for (Counter& o : others) pump.add(&o, "1");
+  // Polled once (its add) before the wakers start; a pump whose threads got
+  // no CPU while the wakers ran would take all their wakes for that one
+  // pending poll (review of a failure under load: 1 poll in 30 s).
+  ASSERT_TRUE(c.wait_for(1));
   std::vector<std::thread> wakers;
   for (int t = 0; t < 3; ++t)
     wakers.emplace_back([&] {
@@ -227,6 +231,7 @@ TEST(WatchPump, OneClientIsNeverPolledOnTwoThreadsAtOnce) {
       }
     });
   for (std::thread& t : wakers) t.join();
+  pump.wake(&c);  // once more after them: a poll after the first, whatever the scheduling
   ASSERT_TRUE(c.wait_for(2));
   pump.remove(&c);
   for (Counter& o : others) pump.remove(&o);
