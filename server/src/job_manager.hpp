@@ -122,6 +122,9 @@ class JobManager {
   // most kMaxPageSize (a larger page_size is capped; out.page_size() says
   // what was used). The page token is the last listed job's sequence number.
   static constexpr int kMaxPageSize = 1000;
+  // A whole sweep's read (get_sweep() without a page) copies this many
+  // rows under the manager's lock at a time.
+  static constexpr int kRowsPerLock = 256;
   Status list(v1::JobState state, int page_size, const std::string& page_token,
               v1::ListJobsResponse& out, bool newest_first = false) const;
   // The finished job's result, from memory or the store: summary, impacts

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <map>
+#include <thread>
 
 #include "job_record.hpp"
 
@@ -353,7 +354,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
                          return it == jobs.end() ? nullptr : &it->second;
                        });
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  std::unique_lock<std::mutex> lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
   // An evicted job has no row job: GetJob says what became of it.
@@ -385,9 +386,26 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
         job_of));
     return {};
   }
-  sweep = all;
+  // Every row, kRowsPerLock at a time, the lock let go between: a
+  // 10,000-row sweep read whole held it ~16 ms, and 8 clients reading it in
+  // a loop ran its points at 142 jobs/s instead of ~2000 (2026-12-25). Each
+  // row is as it stood when it was copied; `finished` counts the rows sent.
+  const int rows = all.rows_size();
+  sweep.Clear();
+  sweep.set_sweep_id(all.sweep_id());
+  *sweep.mutable_axis_paths() = all.axis_paths();
+  sweep.mutable_rows()->Reserve(rows);
   int finished = 0;
-  for (v1::SweepRow& row : *sweep.mutable_rows()) {
+  for (int i = 0; i < rows; ++i) {
+    if (i > 0 && i % kRowsPerLock == 0) {
+      lock.unlock();
+      std::this_thread::yield();  // the workers' turn
+      lock.lock();
+      it = sweeps_.find(sweep_id);  // deleted meanwhile (retention: it had no jobs left)
+      if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
+    }
+    v1::SweepRow& row = *sweep.add_rows();
+    row = it->second.rows(i);
     auto rec = find(row.job_id());
     if (!rec) {  // evicted (retention): the row was filled then
       if (terminal(row.state())) ++finished;

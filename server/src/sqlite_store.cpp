@@ -141,8 +141,8 @@ std::unique_ptr<SqliteStore> SqliteStore::open(const std::string& path, std::str
   // beside the store, a row is a summary of ~1.4 KB, and a commit of a few
   // of them wrote 64 KiB frames: 27 MB of WAL a 1000-point sweep (9 MB at
   // 4 KiB). Against 64 KiB pages, A/B on 2026-12-25: 8 clients' single
-  // summaries-only jobs 1100-1115 -> 1180-1225 jobs/s, with full results
-  // 510-535 -> 520-590, one client's p50 2.0 -> 1.55-1.7 ms; 300-point
+  // summaries-only jobs 1098-1114 -> 1202-1227 jobs/s, with full results
+  // 508-537 -> 576-593, one client's p50 2.01 -> 1.56-1.72 ms; 300-point
   // full-result sweeps 4.5 % faster, summaries sweeps the same (16 KiB
   // pages: as 4 KiB, within the noise). Before the journal mode: a WAL
   // file keeps the size.

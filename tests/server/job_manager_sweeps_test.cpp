@@ -89,6 +89,15 @@ TEST_F(JobManagerTest, ASweepsFinishedJobsComeWithItsRowsPageByPage) {
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early, 0).ok());
   for (int i = 0; i < early.jobs_end(); ++i)
     EXPECT_EQ(early.rows(i).has_job(), terminal(early.rows(i).state())) << "row " << i;
+  // Read JobManager::kRowsPerLock rows at a time: every row, and a count of the rows sent.
+  ASSERT_GT(early.rows_size(), 2 * JobManager::kRowsPerLock);
+  ASSERT_EQ(early.rows_size(), 800);
+  int early_finished = 0;
+  for (int i = 0; i < early.rows_size(); ++i) {
+    EXPECT_EQ(early.rows(i).job_id(), sweep.rows(i).job_id()) << "row " << i;
+    early_finished += terminal(early.rows(i).state());
+  }
+  EXPECT_EQ(early.finished(), early_finished);
   ASSERT_TRUE(m().get_sweep(sweep.sweep_id(), early_page, 0, false, /*page_only=*/true).ok());
   EXPECT_EQ(early_page.total(), 800);
   EXPECT_EQ(early_page.rows_size(), early_page.jobs_end());
