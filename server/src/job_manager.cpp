@@ -697,7 +697,10 @@ void JobManager::cache_result(const std::shared_ptr<Record>& rec) {
     rec->result.reset();
     return;
   }
-  rec->cached_bytes = bytes;
+  // Its memory, which a summary's result takes twice its bytes of (2.7 KB
+  // against 1.4 serialized; the bound counted serialized bytes before
+  // 2026-12-25). 0.6 us for such a result.
+  rec->cached_bytes = rec->result->SpaceUsedLong();
   cached_bytes_ += rec->cached_bytes;
   cached_.push_back(rec);
   rec->in_cache = true;

@@ -181,6 +181,10 @@ class JobManager {
   std::size_t running() const;
   // Finished jobs' stored result bytes, in all (what --retain-bytes bounds).
   std::size_t retained_bytes() const;
+  // The result cache: the memory its results take (what --result-cache-bytes
+  // bounds), and how many it holds.
+  std::size_t cached_result_bytes() const;
+  std::size_t cached_results() const;
   // Evicts what the retention rules say must go (also run after every job
   // and once a minute). Returns how many jobs went.
   std::size_t enforce_retention();

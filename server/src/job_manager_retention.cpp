@@ -30,6 +30,16 @@ std::size_t JobManager::retained_bytes() const {
   return retained_bytes_;
 }
 
+std::size_t JobManager::cached_result_bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return cached_bytes_;
+}
+
+std::size_t JobManager::cached_results() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return cached_.size();
+}
+
 std::size_t JobManager::enforce_retention() {
   if (shared_) {
     // In the database, for every replica's jobs, one replica at a time, in

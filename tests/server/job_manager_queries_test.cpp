@@ -283,6 +283,36 @@ TEST_F(JobManagerTest, ResultsPastTheCacheBudgetAreReadBackOnceAndShared) {
   EXPECT_EQ(a.use_count(), 1);
 }
 
+// The result cache's bound counts the memory its results take, which for a
+// summary's result is about twice its serialized bytes (what --retain-bytes
+// counts): with room for 5.5 results' memory it holds 5.
+TEST_F(JobManagerTest, TheResultCacheCountsTheMemoryOfItsResults) {
+  v1::Scenario summary = paper_proto(core::Preset::baseline);
+  summary.mutable_simulation()->set_sample_every(1000);
+  auto run = [&](int jobs) {
+    for (int i = 0; i < jobs; ++i) {
+      v1::Job job;
+      ASSERT_TRUE(m().submit(summary, "", job).ok());
+      ASSERT_EQ(wait_terminal(m(), job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+    }
+    // The last end's write, then its place in the cache.
+    for (int i = 0; i < 6000 && m().retained_bytes() == 0; ++i) std::this_thread::sleep_for(10ms);
+  };
+  JobManagerOptions o = options(1);
+  start(o);
+  ASSERT_NO_FATAL_FAILURE(run(1));
+  for (int i = 0; i < 6000 && m().cached_results() == 0; ++i) std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(m().cached_results(), 1u);
+  const std::size_t one = m().cached_result_bytes();
+  EXPECT_GT(one, m().retained_bytes() + m().retained_bytes() / 2) << "its memory, not its serialized bytes";
+  o.result_cache_bytes = 5 * one + one / 2;
+  start(o);
+  ASSERT_NO_FATAL_FAILURE(run(12));
+  for (int i = 0; i < 6000 && m().cached_results() < 5; ++i) std::this_thread::sleep_for(10ms);
+  EXPECT_EQ(m().cached_results(), 5u);
+  EXPECT_LE(m().cached_result_bytes(), o.result_cache_bytes);
+}
+
 // A manager on a SQLite file store with its result cache off, and the
 // paper's baseline run on it and read back until its result comes from the
 // store, not from memory.
