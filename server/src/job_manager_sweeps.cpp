@@ -212,10 +212,6 @@ Status JobManager::submit_sweep(const v1::SubmitSweepRequest& request, v1::Sweep
     std::lock_guard<std::mutex> lock(mu_);
     sweeps_[s.sweep_id()] = s;
     count_sweep(s);
-    // Rows that are all jobs gone already (a refused attempt's points,
-    // taken again by their keys, and evicted since): it is jobless now.
-    if (sweep_tally_[s.sweep_id()].in_memory == 0 && note_if_jobless(s.sweep_id()))
-      sweeps_to_store_.push_back(s.sweep_id());
   }
   return get_sweep(s.sweep_id(), sweep);
 }
@@ -363,27 +359,32 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
     return rec && !rec->damaged ? &rec->job : nullptr;
   };
   const v1::Sweep& all = it->second;
+  // The sweep without its rows; then a row as it stands now, filled from its
+  // job while the job is here (an evicted one's row was filled then).
+  auto head = [&] {
+    sweep.Clear();
+    sweep.set_sweep_id(all.sweep_id());
+    *sweep.mutable_axis_paths() = all.axis_paths();
+  };
+  auto add_row = [&](const v1::Sweep& from, int i) -> v1::SweepRow& {
+    v1::SweepRow& row = *sweep.add_rows();
+    row = from.rows(i);
+    if (auto rec = find(row.job_id())) fill_row(rec->job, row);
+    return row;
+  };
   if (progress_only || page_only) {  // a poll, or a page: the states counted, no other row copied
     if (page_only)
       if (Status st = check_jobs_from(*jobs_from, all.rows_size()); !st.ok()) return st;
     const auto counted = sweep_tally_.find(sweep_id);  // count_sweep(), then bump()
     const int finished = counted == sweep_tally_.end() ? 0 : counted->second.finished;
-    sweep.Clear();
-    sweep.set_sweep_id(all.sweep_id());
-    *sweep.mutable_axis_paths() = all.axis_paths();
+    head();
     sweep.set_finished(finished);
     sweep.set_total(all.rows_size());
     if (progress_only) return {};
     sweep.set_rows_from(*jobs_from);
     sweep.set_jobs_end(page_jobs(
         *jobs_from, all.rows_size(), options_.sweep_page_bytes, true,
-        [&](int i) -> v1::SweepRow& {
-          v1::SweepRow& row = *sweep.add_rows();
-          row = all.rows(i);
-          if (auto rec = find(row.job_id())) fill_row(rec->job, row);
-          return row;
-        },
-        job_of));
+        [&](int i) -> v1::SweepRow& { return add_row(all, i); }, job_of));
     return {};
   }
   // Every row, kRowsPerLock at a time, the lock let go between: a
@@ -391,9 +392,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
   // a loop ran its points at 142 jobs/s instead of ~2000 (2026-12-25). Each
   // row is as it stood when it was copied; `finished` counts the rows sent.
   const int rows = all.rows_size();
-  sweep.Clear();
-  sweep.set_sweep_id(all.sweep_id());
-  *sweep.mutable_axis_paths() = all.axis_paths();
+  head();
   sweep.mutable_rows()->Reserve(rows);
   int finished = 0;
   for (int i = 0; i < rows; ++i) {
@@ -404,15 +403,7 @@ Status JobManager::get_sweep(const std::string& sweep_id, v1::Sweep& sweep, std:
       it = sweeps_.find(sweep_id);  // deleted meanwhile (retention: it had no jobs left)
       if (it == sweeps_.end()) return Status::error(Code::not_found, "no sweep " + quoted(sweep_id));
     }
-    v1::SweepRow& row = *sweep.add_rows();
-    row = it->second.rows(i);
-    auto rec = find(row.job_id());
-    if (!rec) {  // evicted (retention): the row was filled then
-      if (terminal(row.state())) ++finished;
-      continue;
-    }
-    fill_row(rec->job, row);
-    if (terminal(rec->job.state())) ++finished;
+    if (terminal(add_row(it->second, i).state())) ++finished;
   }
   sweep.set_finished(finished);
   sweep.set_total(sweep.rows_size());

@@ -268,6 +268,51 @@ TEST(JobManagerRetention, AFinishedSweepWhoseWriteFailedIsStoredAgain) {
   }
 }
 
+// A finished sweep whose store copy lacks what its jobs said (its write at
+// its end refused, and the server stopped before a next pass; or a store
+// written by an older server) is stored with its rows filled at the next
+// start.
+TEST(JobManagerRetention, AFinishedSweepStoredUnfilledIsFilledAtTheNextStart) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  v1::SubmitSweepRequest req;
+  *req.mutable_scenario() = long_proto();
+  v1::SweepAxis* axis = req.add_axes();
+  axis->set_path("simulation.duration");
+  for (const char* d : {"0", "0", "500"}) axis->add_values(d);
+  v1::Sweep sweep;
+  SweepCountingStore store(open_store(path));
+  {
+    JobManager m(store, options(1));
+    m.start();
+    ASSERT_TRUE(m.submit_sweep(req, sweep).ok());
+    ASSERT_EQ(wait_running(m, sweep.rows(2).job_id()).state(), v1::JOB_STATE_RUNNING);
+    store.refuse(sweep.sweep_id());
+    v1::Job job;
+    ASSERT_TRUE(m.cancel(sweep.rows(2).job_id(), job).ok());
+    wait_terminal(m, sweep.rows(2).job_id());
+    for (int i = 0; i < 6000 && store.refusals() < 2; ++i) std::this_thread::sleep_for(10ms);
+    ASSERT_GE(store.refusals(), 2);
+  }  // stopped before any later pass
+  store.refuse("");
+  ASSERT_EQ(store.sweeps_written(sweep.sweep_id()), 1) << "queued only";
+  const std::vector<v1::Sweep> before = store.load_sweeps();
+  ASSERT_EQ(before.size(), 1u);
+  for (const v1::SweepRow& row : before[0].rows())
+    ASSERT_FALSE(terminal(row.state())) << "the store's copy is unfilled";
+  {
+    JobManager m(store, options(1));
+    m.start();
+  }
+  EXPECT_EQ(store.sweeps_written(sweep.sweep_id()), 2) << "stored at the start";
+  const std::vector<v1::Sweep> stored = store.load_sweeps();
+  ASSERT_EQ(stored.size(), 1u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(stored[0].rows(i).state(), i < 2 ? v1::JOB_STATE_SUCCEEDED : v1::JOB_STATE_CANCELLED) << "row " << i;
+    EXPECT_TRUE(stored[0].rows(i).has_finished_at()) << "row " << i;
+  }
+}
+
 // A sweep's rows keep what their evicted jobs said, also once every job of
 // it is gone; such a sweep goes --retain-seconds after its last row's end
 // (review: sweeps were kept for ever, whatever the retention), from memory
