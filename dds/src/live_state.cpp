@@ -6,9 +6,12 @@
 #include <cstring>
 #include <algorithm>
 #include <atomic>
-#include <mutex>
+#include <condition_variable>
 #include <deque>
+#include <map>
+#include <mutex>
 #include <set>
+#include <thread>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -105,6 +108,27 @@ dds_entity_t counted_writer(dds_entity_t participant, dds_entity_t topic, const 
   return w;
 }
 
+// The status writer's matched readers, and the wake-up of the thread that
+// writes the statuses held while there were none: the first reader to match
+// wakes it (the listener's own thread writes nothing).
+struct StatusMatch {
+  std::atomic<int> readers{0};
+  std::mutex mu;
+  std::condition_variable cv;
+  bool wanted = false, stopping = false;
+};
+
+void on_status_matched(dds_entity_t, const dds_publication_matched_status_t status, void* arg) {
+  auto* m = static_cast<StatusMatch*>(arg);
+  m->readers.store(static_cast<int>(status.current_count));
+  if (status.current_count <= 0) return;
+  {
+    std::lock_guard<std::mutex> lock(m->mu);
+    m->wanted = true;
+  }
+  m->cv.notify_one();
+}
+
 std::vector<double> vec_of(const dds_sequence_double& s) {
   return std::vector<double>(s._buffer, s._buffer + s._length);
 }
@@ -150,13 +174,37 @@ struct Publisher::Impl {
   // or later, so it is not written at all (issue 13: the mirror costs
   // nothing while no ROS 2 node listens).
   std::atomic<int> state_readers{0}, ros_readers{0};
-  std::atomic<std::int64_t> state_writes{0}, ros_writes{0};
-  // Finished jobs whose status the writer keeps, oldest first
-  // (Options::finished_statuses), and the jobs it keeps a status of.
+  std::atomic<std::int64_t> state_writes{0}, ros_writes{0}, status_writes{0};
+  // The status topic is TRANSIENT_LOCAL: a late joiner gets the latest
+  // status of every job the writer keeps. While no reader is matched, the
+  // statuses wait here instead of in the writer (the latest of each job,
+  // within the same bound), and are written when a reader matches: with
+  // nobody listening, a sweep's statuses cost no DDS write (~5 % of a
+  // summaries sweep's server CPU went to them) and a late joiner sees
+  // what it saw before.
+  StatusMatch match;
+  // Finished jobs whose status is kept, oldest first
+  // (Options::finished_statuses), and every job a status is kept of.
+  struct Kept {
+    bool finished = false;   // its finished status is counted in `finished`
+    bool in_writer = false;  // a status of it was written: its instance is registered
+  };
   std::mutex status_mu;
   std::deque<std::string> finished;
   std::size_t finished_limit = 1024;
-  std::unordered_map<std::string, bool> kept;  // job -> its finished status was written
+  std::unordered_map<std::string, Kept> kept;
+  // The statuses not written yet, the latest per job, in the order their
+  // jobs first came (under status_mu).
+  struct Unsent {
+    std::uint64_t order;
+    StatusRecord status;
+  };
+  std::unordered_map<std::string, Unsent> unsent;
+  std::map<std::uint64_t, std::string> unsent_order;
+  std::uint64_t next_order = 0;
+  // Writes what is unsent when a reader matches, whether or not another
+  // status comes.
+  std::thread flusher;
   // Jobs with a state instance (a state written): end_states() unregisters
   // those alone, not a lookup per job that never had one (a sweep's points
   // while nobody reads states).
@@ -175,9 +223,39 @@ struct Publisher::Impl {
     for (auto& n : term_names) term_name_ptrs.push_back(n.data());
   }
   ~Impl() {
+    if (flusher.joinable()) {
+      {
+        std::lock_guard<std::mutex> lock(match.mu);
+        match.stopping = true;
+      }
+      match.cv.notify_all();
+      flusher.join();
+    }
+    // No callback comes after this returns; one that came before the join
+    // found the flusher gone, and only its mutex and condition (still here).
     if (participant > 0) dds_delete(participant);
   }
+
+  void write_status(const StatusRecord& s);  // under status_mu
+  void flush_unsent();                        // under status_mu
+  void keep(const StatusRecord& s, bool written);  // under status_mu
+  void flush_loop();
 };
+
+void Publisher::Impl::flush_loop() {
+  std::unique_lock<std::mutex> lock(match.mu);
+  while (true) {
+    match.cv.wait(lock, [&] { return match.stopping || match.wanted; });
+    if (match.stopping) return;
+    match.wanted = false;
+    lock.unlock();
+    {
+      std::lock_guard<std::mutex> status_lock(status_mu);
+      if (match.readers.load() > 0) flush_unsent();
+    }
+    lock.lock();
+  }
+}
 
 std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& error) {
   std::unique_ptr<Publisher> p(new Publisher());
@@ -191,8 +269,15 @@ std::unique_ptr<Publisher> Publisher::create(const Options& o, std::string& erro
   dds_qos_t* jq = status_qos();
   d.state = counted_writer(d.participant, t.state, sq, d.state_readers);
   d.ros = o.ros_writer ? counted_writer(d.participant, t.ros, sq, d.ros_readers) : 0;
-  d.status = dds_create_writer(d.participant, t.status, jq, nullptr);
   d.finished_limit = static_cast<std::size_t>(std::max(0, o.finished_statuses));
+  d.flusher = std::thread([&d] { d.flush_loop(); });
+  {
+    // The listener is in place before the writer matches any reader.
+    dds_listener_t* l = dds_create_listener(&d.match);
+    dds_lset_publication_matched(l, on_status_matched);
+    d.status = dds_create_writer(d.participant, t.status, jq, l);
+    dds_delete_listener(l);
+  }
   dds_delete_qos(sq);
   dds_delete_qos(jq);
   if (d.state < 0 || d.status < 0 || d.ros < 0) {
@@ -276,6 +361,65 @@ void Publisher::end_states(const std::string& job_id) {
 }
 
 void Publisher::publish_status(const StatusRecord& s) {
+  Impl& d = *impl_;
+  std::lock_guard<std::mutex> lock(d.status_mu);
+  if (d.match.readers.load() <= 0) {
+    auto [it, fresh] = d.unsent.try_emplace(s.job_id);
+    if (fresh) {
+      it->second.order = d.next_order++;
+      d.unsent_order.emplace(it->second.order, s.job_id);
+    }
+    it->second.status = s;
+    d.keep(s, false);
+    return;
+  }
+  d.flush_unsent();  // first: a job's earlier status never comes after its later one
+  d.write_status(s);
+  d.keep(s, true);
+}
+
+std::int64_t Publisher::status_writes() const { return impl_->status_writes.load(std::memory_order_relaxed); }
+int Publisher::status_readers() const { return impl_->match.readers.load(std::memory_order_relaxed); }
+
+void Publisher::Impl::flush_unsent() {
+  for (const auto& [order, job_id] : unsent_order) {
+    const auto it = unsent.find(job_id);
+    write_status(it->second.status);
+    kept[job_id].in_writer = true;
+  }
+  unsent.clear();
+  unsent_order.clear();
+}
+
+// Counts the job against the finished window; a job that falls out of it is
+// dropped: its instance unregistered if a status of it was written (which
+// drops that status from the writer's history), its unsent status if any.
+void Publisher::Impl::keep(const StatusRecord& s, bool written) {
+  Kept& job = kept[s.job_id];
+  job.in_writer = job.in_writer || written;
+  if (!s.finished || job.finished) return;
+  job.finished = true;
+  finished.push_back(s.job_id);
+  while (finished.size() > finished_limit) {
+    const std::string& id = finished.front();
+    const auto k = kept.find(id);
+    if (k->second.in_writer) {
+      impactsim_dds_JobStatus key{};
+      key.job_id = const_cast<char*>(id.c_str());
+      dds_unregister_instance(status, &key);
+    }
+    if (const auto u = unsent.find(id); u != unsent.end()) {
+      unsent_order.erase(u->second.order);
+      unsent.erase(u);
+    }
+    kept.erase(k);
+    finished.pop_front();
+  }
+}
+
+// Under status_mu, so that a job's write and the unregistration that may
+// drop it are never reordered.
+void Publisher::Impl::write_status(const StatusRecord& s) {
   std::vector<impactsim_dds_ImpactInfo> impacts(s.impacts.size());
   for (std::size_t i = 0; i < s.impacts.size(); ++i)
     impacts[i] = {s.impacts[i].time, s.impacts[i].impulse, s.impacts[i].h, s.impacts[i].wall};
@@ -301,25 +445,11 @@ void Publisher::publish_status(const StatusRecord& s) {
   msg.peak_abs_tau._release = false;
   msg.wall_time_ns = s.wall_time_ns;
   msg.states_published = s.states_published;
-  msg.term_names._maximum = msg.term_names._length = static_cast<uint32_t>(impl_->term_name_ptrs.size());
-  msg.term_names._buffer = impl_->term_name_ptrs.data();
+  msg.term_names._maximum = msg.term_names._length = static_cast<uint32_t>(term_name_ptrs.size());
+  msg.term_names._buffer = term_name_ptrs.data();
   msg.term_names._release = false;
-  // Under the lock, so that a job's write and the unregistration that may
-  // drop it are never reordered.
-  std::lock_guard<std::mutex> lock(impl_->status_mu);
-  dds_write(impl_->status, &msg);
-  Impl& d = *impl_;
-  const auto job = d.kept.emplace(s.job_id, false).first;
-  if (!s.finished || job->second) return;
-  job->second = true;
-  d.finished.push_back(s.job_id);
-  while (d.finished.size() > d.finished_limit) {
-    impactsim_dds_JobStatus key{};
-    key.job_id = const_cast<char*>(d.finished.front().c_str());
-    dds_unregister_instance(d.status, &key);
-    d.kept.erase(d.finished.front());
-    d.finished.pop_front();
-  }
+  dds_write(status, &msg);
+  status_writes.fetch_add(1, std::memory_order_relaxed);
 }
 
 

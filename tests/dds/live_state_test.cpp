@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -254,6 +255,7 @@ TEST(LiveState, TheStatusWriterKeepsTheLastFinishedStatusesAndEveryUnfinishedOne
     if (i == 9) status("j9", true);  // a finished status written twice counts once
   }
   status("running-2", false);
+  EXPECT_EQ(pub->status_writes(), 0) << "no reader: the statuses are held, not written";
   auto late = Subscriber::create(o, error);
   ASSERT_TRUE(late) << error;
   std::set<std::string> got;
@@ -266,6 +268,62 @@ TEST(LiveState, TheStatusWriterKeepsTheLastFinishedStatusesAndEveryUnfinishedOne
   for (auto& s : late->take_statuses()) got.insert(s.job_id + ":" + s.state_name);
   EXPECT_EQ(got, (std::set<std::string>{"running-1:running", "running-2:running", "j7:succeeded", "j8:succeeded",
                                         "j9:succeeded", "j10:succeeded"}));
+  EXPECT_EQ(pub->status_writes(), 6) << "written once a reader matched: the kept ones alone";
+}
+
+// Statuses written while a reader listens, then held while none does: the
+// next joiner gets the latest kept status of each job, from the writer's
+// history and from what was held, and not those of jobs that fell out of
+// the finished window meanwhile (their instances unregistered).
+TEST(LiveState, StatusesHeldWhileNoReaderListensReachTheNextJoiner) {
+  Options o;
+  o.domain = reserve_dds_domain();
+  o.finished_statuses = 2;
+  std::string error;
+  auto pub = Publisher::create(o, error);
+  ASSERT_TRUE(pub) << error;
+  auto status = [&](const std::string& id, const char* state, bool finished) {
+    StatusRecord st;
+    st.job_id = id;
+    st.state_name = state;
+    st.finished = finished;
+    pub->publish_status(st);
+  };
+  auto first = Subscriber::create(o, error);
+  ASSERT_TRUE(first) << error;
+  ASSERT_TRUE(eventually([&] { return pub->status_readers() == 1; }));
+  status("a1", "succeeded", true);
+  status("a2", "succeeded", true);
+  status("r", "queued", false);
+  EXPECT_EQ(pub->status_writes(), 3);
+  std::size_t first_got = 0;
+  ASSERT_TRUE(eventually([&] {
+    first->wait(10ms);
+    first_got += first->take_statuses().size();
+    return first_got >= 3;
+  }));
+  first.reset();
+  ASSERT_TRUE(eventually([&] { return pub->status_readers() == 0; }));
+  status("r", "running", false);   // held: newer than the written one
+  status("a3", "succeeded", true);  // a1 falls out of the window (written: unregistered)
+  status("b", "running", false);
+  status("b", "failed", true);      // a2 falls out
+  EXPECT_EQ(pub->status_writes(), 3) << "no reader: held";
+  auto next = Subscriber::create(o, error);
+  ASSERT_TRUE(next) << error;
+  std::map<std::string, std::string> latest;
+  ASSERT_TRUE(eventually([&] {
+    next->wait(10ms);
+    for (auto& s : next->take_statuses()) latest[s.job_id] = s.state_name;
+    return latest.size() >= 3 && latest["r"] == "running";
+  }));
+  std::this_thread::sleep_for(100ms);
+  for (auto& s : next->take_statuses()) latest[s.job_id] = s.state_name;
+  EXPECT_EQ(latest, (std::map<std::string, std::string>{{"r", "running"}, {"a3", "succeeded"}, {"b", "failed"}}));
+  EXPECT_EQ(pub->status_writes(), 6) << "the three held statuses, written once";
+  // With a reader matched, a status is written at once.
+  status("c", "queued", false);
+  EXPECT_EQ(pub->status_writes(), 7);
 }
 
 }  // namespace

@@ -99,7 +99,11 @@ class Publisher {
   void publish_state(const std::string& job_id, std::int64_t index, const core::Sample& sample,
                      double progress);
   // A finished status (`status.finished`) counts against
-  // Options::finished_statuses.
+  // Options::finished_statuses. Written while the status writer has a
+  // reader; while it has none, held (the latest of each job, within the same
+  // bound) and written when one matches: a late joiner gets what the
+  // writer's history would have given it, and a server nobody watches
+  // writes no status.
   void publish_status(const StatusRecord& status);
   // A job's states are over: unregisters its JointState instance, so that
   // the writer's per-instance history (KEEP_LAST depth slots) is released.
@@ -115,9 +119,12 @@ class Publisher {
   // with nobody listening, publish_state costs nothing.
   int state_readers() const;
   int ros_readers() const;
-  // States written so far to each topic.
+  // Readers matched with the status writer.
+  int status_readers() const;
+  // States written so far to each topic, and statuses to theirs.
   std::int64_t state_writes() const;
   std::int64_t ros_writes() const;
+  std::int64_t status_writes() const;
 
  private:
   Publisher() = default;
