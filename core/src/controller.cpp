@@ -110,7 +110,8 @@ void SizedController<N>::add_terms(const Context& c, const ArmDataT<N>& data, Co
   Vec committed = out.thdd_min_norm;
   out.added = 0;
   // Once for every kernel: `committed` is read through it as it grows.
-  const TermInputsT<N> in{c.model, data, c.config, projector_, c.normal, c.torque_limit_sq, committed, c.floor_pose};
+  const TermInputsT<N> in{c.model,     data,      c.config,     projector_,          c.normal,
+                          c.torque_limit_sq, committed, c.floor_pose, c.report_kappa_bound};
   for (const TermStepT<N>& step : kEvaluationOrderT<N>) {
     Vec& acc = out.term_acceleration[step.term];
     const bool can_add = step.kernel(in, out, acc);
@@ -446,7 +447,8 @@ void Controller::finish_torque(const ArmData& data, const JointVec& theta_dot, C
 
 void Controller::compute(const ArmData& data, const JointVec& theta_dot, const Vec2& tip,
                          const TaskTarget& target, ControlOutput& out) {
-  const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr};
+  const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr,
+                  report_kappa_bound_};
   sized_->compute(c, data, theta_dot, tip, target, out);
   finish_torque(data, theta_dot, out);
 }
@@ -460,7 +462,8 @@ void Controller::compute_sized(const ArmDataT<N>& data, const typename ArmSizes<
     if (size_ != N)
       throw std::logic_error("Controller::compute_sized<" + std::to_string(N) + "> on a controller of size " +
                              std::to_string(size_));
-    const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr};
+    const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr,
+                  report_kappa_bound_};
     static_cast<SizedController<N>&>(*sized_).run(c, data, theta_dot, tip, target, out);
     if (qp_data_) {
       // The torque QP and the impact-ready constraints on the generic

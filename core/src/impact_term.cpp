@@ -23,10 +23,13 @@ bool impact_term(const TermInputsT<N>& in, ControlOutputT<N>& out, typename ArmS
     ordered_product(in.projector, inv_mass_grad, out.impact_direction);
   }
 
-  // eqs. 33-35 as printed: with θ̈m + θ̈h1 whatever branch is taken (reported).
-  const Vec base_acc = out.thdd_min_norm + out.term_acceleration[Term::torque];
-  out.kappa_bound = kappa_bound<N>(in.data.mass, in.data.bias, out.impact_direction, base_acc,
-                                in.torque_limit_sq);
+  // eqs. 33-35 as printed: with θ̈m + θ̈h1 whatever branch is taken
+  // (reported; reported_kappa_bound() is the same).
+  if (in.report_kappa_bound) {
+    out.kappa_bound = reported_kappa_bound<N>(in.data.mass, in.data.bias, out, in.torque_limit_sq);
+  } else {
+    out.kappa_bound = KappaBound{};
+  }
   out.kappa = in.config.kappa;
   if (in.config.kappa_mode == KappaMode::bounded) {
     // The bound that holds by construction: against the command actually

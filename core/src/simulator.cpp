@@ -86,6 +86,20 @@ struct Loop final : Simulator::Impl {
   // same bits on every path.
   ArmData impact_data;
   Vec2 period_target = Vec2::Zero();  // x_d at the period's start (control())
+  // The reported κ bound (out.kappa_bound), computed only in the periods
+  // that record a sample at their start; in the others from M and N of the
+  // workspace the controller ran on, kept here, if a sample is recorded
+  // after all (an impact within the period).
+  typename ArmSizes<N>::Mat bound_mass;
+  Vec bound_bias;
+  bool bound_pending = false;
+  const KappaBound& period_kappa_bound() {
+    if (bound_pending) {
+      out.kappa_bound = reported_kappa_bound<N>(bound_mass, bound_bias, out, controller->torque_limit_sq());
+      bound_pending = false;
+    }
+    return out.kappa_bound;
+  }
 
   // Where the integration of one control period stands: it is split at
   // every impact.
@@ -276,6 +290,7 @@ bool Loop<N>::report_non_finite(const char* quantity, const Vec& v, const char* 
 template <int N>
 void Loop<N>::stage_acceleration(const Vec& th, const Vec& thd, double time, Vec& a) {
   plant.compute_all(th, thd, data);
+  controller->set_report_kappa_bound(false);  // stage_out's is never read
   controller->compute_sized<N>(data, thd, data.joints.col(n), sc.trajectory.at(time, start_point), stage_out);
   if (stage_out.qp_not_converged) count_qp_not_converged();  // a per_stage torque is applied too
   plant.forward_dynamics(data, stage_out.tau, a);
@@ -327,7 +342,7 @@ void Loop<N>::record_sample(double time, const Vec& th, const Vec& thd, const Ve
   sample.x_desired = x_desired ? *x_desired : sc.trajectory.at(time, start_point).x;
   sample.h = h.value_or(out.h);
   sample.kappa = out.kappa;
-  sample.kappa_max = out.kappa_bound.max();
+  sample.kappa_max = period_kappa_bound().max();
   sample.terms = out.added;
   sample.tau_norm = out.tau_norm;
   result.samples.append(sample);
@@ -379,6 +394,10 @@ bool Loop<N>::control(Vec2& tracking_error) {
   period_target = target.x;
   // Measured at the period start, whatever state the controller works on.
   tracking_error = target.x - data.joints.col(n);
+  // The reported κ bound where this period's start records a sample (and
+  // at k = 0, the summary's kappa_max_initial); else later, if needed.
+  const bool report_bound = k % cfg.sample_every == 0;
+  controller->set_report_kappa_bound(report_bound);
   if (predict_hold) {
     // Two passes: predict with the previous period's acceleration, then
     // again with the acceleration the first pass's torque gives here. The
@@ -396,6 +415,12 @@ bool Loop<N>::control(Vec2& tracking_error) {
     }
   } else {
     controller->compute_sized<N>(data, theta_dot, data.joints.col(n), target, out);
+  }
+  bound_pending = !report_bound;
+  if (bound_pending) {
+    const Data& worked_on = predict_hold ? probe_data : data;
+    bound_mass = worked_on.mass;
+    bound_bias = worked_on.bias;
   }
   // σmin = 0 is singular whatever the threshold (0 included): its command
   // is no number, and would otherwise be reported as an overflow.

@@ -58,6 +58,17 @@ void paper_scenario_run(benchmark::State& state, Preset preset, bool impact_read
   state.counters["periods"] = static_cast<double>(steps);
 }
 
+// The paper baseline as a summaries-only sweep point runs it: a sample
+// every 1000th period (the reported κ bound is then computed only there).
+void paper_scenario_sparse(benchmark::State& state) {
+  Scenario s = paper_scenario(Preset::baseline);
+  s.simulation.sample_every = 1000;
+  for (auto _ : state) {
+    const Result r = simulate(s);
+    benchmark::DoNotOptimize(r.summary.first_impact);
+  }
+}
+
 // Control step cost against n: a chain of n links of total length 3 m,
 // proposed controller, wall out of reach.
 void control_step_dof(benchmark::State& state) {
@@ -159,6 +170,8 @@ int register_all = [] {
   }
   benchmark::RegisterBenchmark("BM_ControlStep/qp_impact_ready", control_step, Preset::qp, true);
   benchmark::RegisterBenchmark("BM_PaperScenario/qp_impact_ready", paper_scenario_run, Preset::qp, true)
+      ->Unit(benchmark::kMicrosecond);
+  benchmark::RegisterBenchmark("BM_PaperScenario/baseline_every_1000th_sample", paper_scenario_sparse)
       ->Unit(benchmark::kMicrosecond);
   benchmark::RegisterBenchmark("BM_ControlStepDof", control_step_dof)->Arg(3)->Arg(7)->Arg(15)->Arg(30);
   benchmark::RegisterBenchmark("BM_PlanPath/uncached", plan_path_uncached_run)->Unit(benchmark::kMicrosecond);

@@ -300,6 +300,77 @@ TEST(Simulate, TheQpPresetsImpactReadyConstraintsKeepTheImpactWithinItsBounds) {
               1e-12 * ready.summary.first_impact->impulse);
 }
 
+// The reported κ bound (eqs. 33-35 as printed) is computed only in the
+// periods that record a sample at their start, and from the period's kept
+// M and N where a sample comes after all (an impact): a run that records
+// every 10th period has, at each of its samples, the bits of the run that
+// records every one, and the same summary. Every preset, both paths, the
+// zero-order hold with and without the hold prediction, the per-stage hold,
+// rebounds (impact samples within a period).
+TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
+  std::vector<Scenario> scenarios;
+  for (Preset p : kPresets) {
+    // Stopped at the first impact (whose sample is the run's last, within
+    // a period that records none at its start), and rebounding.
+    Scenario rebounding = paper_scenario(p);
+    rebounding.simulation.on_impact = OnImpact::rebound;
+    rebounding.simulation.max_impacts = 4;
+    rebounding.simulation.duration = 1.4;
+    for (const Scenario& s : {paper_scenario(p), rebounding}) {
+      scenarios.push_back(s);
+      Scenario predicted = s;
+      predicted.controller.hold_prediction = true;
+      scenarios.push_back(predicted);
+      Scenario staged = s;
+      staged.simulation.control_hold = ControlHold::per_stage;
+      scenarios.push_back(staged);
+    }
+  }
+  auto same_bits = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  constexpr int kEvery = 10;
+  int impact_samples = 0, finite_bounds = 0;
+  for (std::size_t i = 0; i < scenarios.size(); ++i) {
+    for (DynamicsPath path : {DynamicsPath::fastest, DynamicsPath::generic}) {
+      SCOPED_TRACE("scenario " + std::to_string(i) + (path == DynamicsPath::generic ? ", generic" : ", fastest"));
+      Scenario full = scenarios[i], sparse = scenarios[i];
+      full.simulation.sample_every = 1;
+      sparse.simulation.sample_every = kEvery;
+      const Result a = simulate(full, nullptr, path), b = simulate(sparse, nullptr, path);
+      ASSERT_GE(a.summary.impact_count, 1);
+      EXPECT_EQ(a.summary.impact_count, b.summary.impact_count);
+      ASSERT_TRUE(a.summary.kappa_max_initial.has_value() == b.summary.kappa_max_initial.has_value());
+      if (a.summary.kappa_max_initial) {
+        EXPECT_TRUE(same_bits(*a.summary.kappa_max_initial, *b.summary.kappa_max_initial));
+      }
+      // b's samples are a's at the same times: every 10th period's, the
+      // impact's (stopped there), the last.
+      std::size_t j = 0;
+      for (std::size_t r = 0; r < b.samples.size(); ++r) {
+        const SampleTable::Row y = b.samples.row(r);
+        while (j < a.samples.size() && !same_bits(a.samples.row(j).t, y.t)) ++j;
+        ASSERT_LT(j, a.samples.size()) << "no sample of the full run at t = " << y.t;
+        const SampleTable::Row x = a.samples.row(j);
+        EXPECT_TRUE(same_bits(x.kappa_max, y.kappa_max)) << "t = " << y.t << ": " << x.kappa_max << " against "
+                                                         << y.kappa_max;
+        EXPECT_TRUE(same_bits(x.kappa, y.kappa) && same_bits(x.h, y.h)) << "t = " << y.t;
+        if (std::isfinite(y.kappa_max)) ++finite_bounds;
+        ++j;
+      }
+      // The stopped run's last sample is its impact's: in a period whose
+      // start recorded none (the bound kept, computed at the impact).
+      if (sparse.simulation.on_impact == OnImpact::stop) {
+        ASSERT_TRUE(b.summary.first_impact.has_value());
+        // Its period is the run's last, k = steps - 1.
+        EXPECT_NE((b.summary.steps - 1) % kEvery, 0) << "the impact's period records a sample at its start";
+        EXPECT_TRUE(same_bits(b.samples.row(b.samples.size() - 1).t, b.summary.first_impact->time));
+        ++impact_samples;
+      }
+    }
+  }
+  EXPECT_EQ(impact_samples, 2 * 3 * static_cast<int>(std::size(kPresets)));
+  EXPECT_GT(finite_bounds, 0) << "some bound is finite: the test compares numbers, not only NaNs";
+}
+
 TEST(Simulate, EveryPresetRunsTheSameOnTheFixedSizeAndTheGenericPath) {
   // Arms of 2…7 joints, every preset: the paper's arm, the user's arm of
   // 4 links, and random arms with gravity, a tilted wall and rebounds.

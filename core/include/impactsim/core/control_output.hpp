@@ -71,4 +71,15 @@ struct ControlOutputT {
 
 using ControlOutput = ControlOutputT<Eigen::Dynamic>;
 
+// eqs. 33-35 as printed, which only report: the κ bound in the impact
+// term's direction against θ̈m + θ̈h1 (whatever branch is taken), on the
+// period's M and N. The impact term's, and the simulator's when it asked
+// for none (Controller::set_report_kappa_bound): the same bits.
+template <int N>
+KappaBound reported_kappa_bound(const typename ArmSizes<N>::Mat& mass, const typename ArmSizes<N>::Vec& bias,
+                                const ControlOutputT<N>& out, double torque_limit_sq) {
+  const typename ArmSizes<N>::Vec base_acc = out.thdd_min_norm + out.term_acceleration[Term::torque];
+  return kappa_bound<N>(mass, bias, out.impact_direction, base_acc, torque_limit_sq);
+}
+
 }  // namespace impactsim::core

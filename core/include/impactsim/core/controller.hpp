@@ -60,6 +60,16 @@ class Controller {
   const ControllerConfig& config() const { return config_; }
   // The impulse floor's pose, for the floor term (none: the term is zero).
   void set_floor_pose(const JointVec& theta) { floor_pose_ = theta; }
+  // Whether compute() fills ControlOutput::kappa_bound, eqs. 33-35 as
+  // printed, which only reports (the bounded κ rule computes its own):
+  // true unless set. The simulator turns it off in the periods that record
+  // no sample and computes the bound itself when one does after all (an
+  // impact within the period), from the same inputs, to the same bits
+  // (kappa_bound() with the period's M and N, ControlOutput::impact_direction
+  // and θ̈m + θ̈h1): a summaries-only run skips it in most periods.
+  void set_report_kappa_bound(bool report) { report_kappa_bound_ = report; }
+  // ‖τL‖², the bound's right-hand side.
+  double torque_limit_sq() const { return torque_limit_sq_; }
   // True when it runs at a compile-time size.
   bool fixed_size() const { return size_ != Eigen::Dynamic; }
   // That size (the arm's joint count), or Eigen::Dynamic on the generic path.
@@ -72,6 +82,7 @@ class Controller {
     const std::optional<Vec2>& normal;
     double torque_limit_sq;
     const JointVec* floor_pose;
+    bool report_kappa_bound;
   };
   // eqs. 29-37 and τ = M θ̈d + N at one size (controller.cpp).
   class Sized;
@@ -110,6 +121,7 @@ class Controller {
   std::optional<Vec2> normal_;
   double torque_limit_sq_;
   std::optional<JointVec> floor_pose_;
+  bool report_kappa_bound_ = true;
   // Impact readiness (none unless the torque QP is on and some bound is
   // finite); the bounds per joint, +inf for none; the speed rows only for
   // arms of up to kReadinessSpeedJoints joints (the QP's fixed capacity).

@@ -29,6 +29,9 @@ struct TermInputsT {
   // The impulse floor's pose (impulse_floor.hpp), for the floor term;
   // nullptr when the scenario has none.
   const JointVec* floor_pose = nullptr;
+  // Whether out.kappa_bound (eqs. 33-35 as printed, reported only) is
+  // computed this period (Controller::set_report_kappa_bound).
+  bool report_kappa_bound = true;
 };
 using TermInputs = TermInputsT<Eigen::Dynamic>;
 
