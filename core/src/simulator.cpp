@@ -410,6 +410,7 @@ bool Loop<N>::control(Vec2& tracking_error) {
       th_probe = theta + half * theta_dot + (0.5 * half * half) * acc;
       thd_probe = theta_dot + half * acc;
       plant.compute_all_near(th_probe, thd_probe, data, probe_data);
+      controller->set_report_kappa_bound(pass == 1 && report_bound);  // the first pass's is never read
       controller->compute_sized<N>(probe_data, thd_probe, probe_data.joints.col(n), mid, out);
       if (pass == 0) plant.forward_dynamics(data, out.tau, acc);
     }
