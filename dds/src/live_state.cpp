@@ -231,6 +231,13 @@ struct Publisher::Impl {
       match.cv.notify_all();
       flusher.join();
     }
+    {
+      // What is held for a reader that matched just now, before the
+      // flusher came to it: written, as it was before statuses were held
+      // (delivered while the writer lingers at its deletion).
+      std::lock_guard<std::mutex> lock(status_mu);
+      if (status > 0 && match.readers.load() > 0) flush_unsent();
+    }
     // No callback comes after this returns; one that came before the join
     // found the flusher gone, and only its mutex and condition (still here).
     if (participant > 0) dds_delete(participant);

@@ -305,8 +305,9 @@ TEST(Simulate, TheQpPresetsImpactReadyConstraintsKeepTheImpactWithinItsBounds) {
 // M and N where a sample comes after all (an impact): a run that records
 // every 10th period has, at each of its samples, the bits of the run that
 // records every one, and the same summary. Every preset, both paths, the
-// zero-order hold with and without the hold prediction, the per-stage hold,
-// rebounds (impact samples within a period).
+// zero-order hold with and without the hold prediction, the per-stage hold;
+// stopped at the impact (whose sample comes within a period), rebounding,
+// and run to the duration (whose last sample comes within a period too).
 TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
   std::vector<Scenario> scenarios;
   for (Preset p : kPresets) {
@@ -316,7 +317,12 @@ TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
     rebounding.simulation.on_impact = OnImpact::rebound;
     rebounding.simulation.max_impacts = 4;
     rebounding.simulation.duration = 1.4;
-    for (const Scenario& s : {paper_scenario(p), rebounding}) {
+    // The wall out of reach, to the duration: 1404 periods, the last of
+    // which records no sample at its start.
+    Scenario unreached = paper_scenario(p);
+    unreached.walls[0].point = Vec2(10.0, 0.0);
+    unreached.simulation.duration = 1.4037;
+    for (const Scenario& s : {paper_scenario(p), rebounding, unreached}) {
       scenarios.push_back(s);
       Scenario predicted = s;
       predicted.controller.hold_prediction = true;
@@ -328,7 +334,7 @@ TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
   }
   auto same_bits = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
   constexpr int kEvery = 10;
-  int impact_samples = 0, finite_bounds = 0;
+  int impact_samples = 0, finite_bounds = 0, to_duration = 0;
   for (std::size_t i = 0; i < scenarios.size(); ++i) {
     for (DynamicsPath path : {DynamicsPath::fastest, DynamicsPath::generic}) {
       SCOPED_TRACE("scenario " + std::to_string(i) + (path == DynamicsPath::generic ? ", generic" : ", fastest"));
@@ -336,7 +342,7 @@ TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
       full.simulation.sample_every = 1;
       sparse.simulation.sample_every = kEvery;
       const Result a = simulate(full, nullptr, path), b = simulate(sparse, nullptr, path);
-      ASSERT_GE(a.summary.impact_count, 1);
+      ASSERT_TRUE(a.summary.impact_count >= 1 || a.summary.end_reason == EndReason::duration);
       EXPECT_EQ(a.summary.impact_count, b.summary.impact_count);
       ASSERT_TRUE(a.summary.kappa_max_initial.has_value() == b.summary.kappa_max_initial.has_value());
       if (a.summary.kappa_max_initial) {
@@ -358,7 +364,11 @@ TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
       }
       // The stopped run's last sample is its impact's: in a period whose
       // start recorded none (the bound kept, computed at the impact).
-      if (sparse.simulation.on_impact == OnImpact::stop) {
+      if (b.summary.end_reason == EndReason::duration) {
+        EXPECT_NE(b.summary.steps % kEvery, 0) << "the last period records a sample at its start";
+        ++to_duration;
+      }
+      if (b.summary.end_reason == EndReason::impact) {
         ASSERT_TRUE(b.summary.first_impact.has_value());
         // Its period is the run's last, k = steps - 1.
         EXPECT_NE((b.summary.steps - 1) % kEvery, 0) << "the impact's period records a sample at its start";
@@ -368,6 +378,7 @@ TEST(Simulate, TheReportedKappaBoundOfASparseRunIsTheFullRunsToTheBit) {
     }
   }
   EXPECT_EQ(impact_samples, 2 * 3 * static_cast<int>(std::size(kPresets)));
+  EXPECT_EQ(to_duration, 2 * 3 * static_cast<int>(std::size(kPresets)));
   EXPECT_GT(finite_bounds, 0) << "some bound is finite: the test compares numbers, not only NaNs";
 }
 
