@@ -110,7 +110,7 @@ void SizedController<N>::add_terms(const Context& c, const ArmDataT<N>& data, Co
   Vec committed = out.thdd_min_norm;
   out.added = 0;
   // Once for every kernel: `committed` is read through it as it grows.
-  const TermInputsT<N> in{c.model,     data,      c.config,     projector_,          c.normal,
+  const TermInputsT<N> in{c.model, data, c.config, projector_, c.normal,
                           c.torque_limit_sq, committed, c.floor_pose, c.report_kappa_bound};
   for (const TermStepT<N>& step : kEvaluationOrderT<N>) {
     Vec& acc = out.term_acceleration[step.term];
@@ -463,7 +463,7 @@ void Controller::compute_sized(const ArmDataT<N>& data, const typename ArmSizes<
       throw std::logic_error("Controller::compute_sized<" + std::to_string(N) + "> on a controller of size " +
                              std::to_string(size_));
     const Context c{*model_, config_, normal_, torque_limit_sq_, floor_pose_ ? &*floor_pose_ : nullptr,
-                  report_kappa_bound_};
+                    report_kappa_bound_};
     static_cast<SizedController<N>&>(*sized_).run(c, data, theta_dot, tip, target, out);
     if (qp_data_) {
       // The torque QP and the impact-ready constraints on the generic

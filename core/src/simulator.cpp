@@ -89,7 +89,8 @@ struct Loop final : Simulator::Impl {
   // The reported κ bound (out.kappa_bound), computed only in the periods
   // that record a sample at their start; in the others from M and N of the
   // workspace the controller ran on, kept here, if a sample is recorded
-  // after all (an impact within the period).
+  // after all (a stopped run's impact, the last period of a run to its
+  // duration).
   typename ArmSizes<N>::Mat bound_mass;
   Vec bound_bias;
   bool bound_pending = false;

@@ -63,8 +63,9 @@ class Controller {
   // Whether compute() fills ControlOutput::kappa_bound, eqs. 33-35 as
   // printed, which only reports (the bounded κ rule computes its own):
   // true unless set. The simulator turns it off in the periods that record
-  // no sample and computes the bound itself when one does after all (an
-  // impact within the period), from the same inputs, to the same bits
+  // no sample at their start and computes the bound itself when one comes
+  // after all (a stopped run's impact, a run's last period), from the same
+  // inputs, to the same bits
   // (kappa_bound() with the period's M and N, ControlOutput::impact_direction
   // and θ̈m + θ̈h1): a summaries-only run skips it in most periods.
   void set_report_kappa_bound(bool report) { report_kappa_bound_ = report; }
