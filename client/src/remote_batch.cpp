@@ -108,6 +108,21 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
     one.set_job_id(id);
     return client.call(&v1::Simulation::Stub::GetJob, one, &job);
   };
+  // A row's job that GetJob does not find: the server's retention deleted it
+  // before this client read it (a retention tighter than the sweep). Its
+  // summary is gone with it; the row alone is not what --local prints.
+  auto report_row = [&](const grpc::Status& failed, int row) -> int {
+    if (failed.error_code() != grpc::StatusCode::NOT_FOUND) return report(failed, c, err, client.draining());
+    const v1::SweepRow& r = sweep.rows(row);
+    std::string labels;
+    for (int l = 0; l < r.values_size() && l < static_cast<int>(names.size()); ++l)
+      labels += (l ? ", " : "") + names[static_cast<std::size_t>(l)] + "=" + r.values(l);
+    err << "error: sweep " << sweep.sweep_id() << ", row " << row << " (" << labels << "): its job "
+        << r.job_id() << " was deleted by the server's retention before it was read (the server's "
+        << "--retain-bytes or --retain-seconds is tighter than this sweep); " << rows.size()
+        << " of " << total << " rows were read\n";
+    return kExitJobFailed;
+  };
   // Polled often while the sweep is short of its end, at most every 100 ms:
   // the wait is a quarter of what the rate so far says is left.
   const auto started = std::chrono::steady_clock::now();
@@ -150,7 +165,7 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
       for (; from < total; ++from) {
         v1::Job job;
         st = get_job(sweep.rows(from).job_id(), job);
-        if (!st.ok()) return report(st, c, err, client.draining());
+        if (!st.ok()) return report_row(st, from);
         take(job);
       }
       break;
@@ -173,7 +188,7 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
       }
       v1::Job job;
       st = get_job(r.job_id(), job);
-      if (!st.ok()) return report(st, c, err, client.draining());
+      if (!st.ok()) return report_row(st, from);
       take(job);
     }
     stalled = from == first;

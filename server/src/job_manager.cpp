@@ -37,6 +37,16 @@ JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* 
       options_(options),
       listener_(listener),
       writer_(store, log(), options.deferred_write_delay) {
+  // On the writer's thread, after every commit that holds a job's end: one
+  // pass for all of them (a pass for each stored a sweep still running at
+  // each of its points that retention took, 776 jobs/s for 3000 points at
+  // --retain-bytes 1).
+  writer_.set_after_batch([this] {
+    if (retention_due_) {
+      retention_due_ = false;
+      enforce_retention();
+    }
+  });
   if (options_.workers <= 0)
     options_.workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (options_.max_paced_workers <= 0) options_.max_paced_workers = std::max(1, options_.workers / 2);
@@ -666,7 +676,9 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
         // After stored_bytes: a reader that finds no copy in memory then
         // knows that the store has one (JobManager::result).
         if (has_result && !shared_) cache_result(rec);
-        if (finished && !shared_) enforce_retention();  // a shared store's runs once a minute (janitor_loop)
+        // Retention once the batch's writes are all done (StoreWriter's
+        // after_batch): a shared store's runs once a minute (janitor_loop).
+        if (finished && !shared_) retention_due_ = true;
       };
   }
   if (!wait) {

@@ -185,8 +185,8 @@ class JobManager {
   // bounds), and how many it holds.
   std::size_t cached_result_bytes() const;
   std::size_t cached_results() const;
-  // Evicts what the retention rules say must go (also run after every job
-  // and once a minute). Returns how many jobs went.
+  // Evicts what the retention rules say must go (also run after every store
+  // commit that holds a job's end, and once a minute). Returns how many jobs went.
   std::size_t enforce_retention();
 
  private:
@@ -283,6 +283,9 @@ class JobManager {
   // Retention waits for start() to have loaded and counted the sweeps: the
   // settled jobs' writes at a start run it on the writer's thread (review).
   bool retention_ready_ = false;
+  // A job's end committed since the writer's last batch: retention runs
+  // once that batch is done (the writer's thread alone reads and sets it).
+  bool retention_due_ = false;
   // Counts `sweep`'s rows into sweep_tally_ and ties its rows' jobs to it
   // (mu_ held).
   void count_sweep(const v1::Sweep& sweep);

@@ -132,8 +132,10 @@ void StoreWriter::loop() {
     for (std::size_t i = 0; i < batch.size(); ++i) {
       if (batch[i]->after_write) batch[i]->after_write(written[i]);
       if (written[i] && batch[i]->after_commit) batch[i]->after_commit();
-      if (batch[i]->done) batch[i]->done->set_value(written[i]);
     }
+    if (after_batch_) after_batch_();
+    for (std::size_t i = 0; i < batch.size(); ++i)
+      if (batch[i]->done) batch[i]->done->set_value(written[i]);
   }
 }
 

@@ -95,6 +95,12 @@ class StoreWriter {
   // The same write, for a caller that does not wait for it: its after_write
   // and after_commit say what became of it.
   void post(const std::shared_ptr<StoreWrite>& write);
+  // Run on the writer thread after each batch, once every write's
+  // after_write and after_commit have run and before any write's future
+  // resolves (the job manager's retention: once a commit, not once a job
+  // end, which made a retention tighter than a sweep store the sweep at
+  // every point). Set before start().
+  void set_after_batch(std::function<void()> hook) { after_batch_ = std::move(hook); }
 
  private:
   void loop();
@@ -109,6 +115,7 @@ class StoreWriter {
   std::size_t urgent_ = 0;  // writes_ to commit now
   std::chrono::steady_clock::time_point lazy_since_{};  // when writes_ last became non-empty
   bool stop_ = false;
+  std::function<void()> after_batch_;
   std::thread thread_;
 };
 

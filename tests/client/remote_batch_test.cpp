@@ -6,6 +6,7 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <thread>
 
 #include "impactsim/v1/service.grpc.pb.h"
@@ -91,6 +92,28 @@ TEST(RemotePages, ASweepReadInSmallPagesPrintsWhatLocalPrints) {
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_NE((bad.out + bad.err).find("--sweep-page-bytes"), std::string::npos) << bad.out << bad.err;
   std::filesystem::remove_all(bad_dir);
+}
+
+// A server whose retention keeps no finished job (--retain-bytes 1) deletes
+// a sweep's jobs before the client reads them: the sweep fails with exit 1,
+// naming the first row it could not read, its job and the cause, instead of
+// "no job" and the exit code of an invalid input.
+TEST(RemotePages, ASweepWhoseJobsRetentionDeletedBeforeTheyWereReadSaysSo) {
+  const std::string dir = impactsim::testing::make_temp_dir();
+  {
+    ServerProcess server(kServer, dir, {"--no-dds", "--retain-bytes", "1"});
+    ASSERT_TRUE(server.started()) << server.log();
+    const auto r = run_command(kCtl + " --server " + server.address() + " sweep " + kExamples +
+                               "/paper-baseline.yaml --set simulation.sample_every=1000" +
+                               " --axis controller.kappa=0:10000:20");
+    EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+    // Most often row 0: a job is deleted as soon as its end is stored.
+    EXPECT_TRUE(std::regex_search(r.err, std::regex(R"(sweep \S+, row [0-9]+ \(controller\.kappa=[^)]+\): its job )")))
+        << r.err;
+    EXPECT_NE(r.err.find("was deleted by the server's retention before it was read"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--retain-bytes"), std::string::npos) << r.err;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 // Monte Carlo trials: the server draws them (SubmitSweep's random) with the

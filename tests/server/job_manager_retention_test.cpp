@@ -126,7 +126,12 @@ class SweepCountingStore final : public JobStore {
     }
     bool delete_job(const std::string& id) override { return tx_.delete_job(id); }
     bool delete_sweep(const std::string& id) override { return tx_.delete_sweep(id); }
-    bool commit() override { return !failed_ && tx_.commit(); }  // a refused write rolls back the rest
+    bool commit() override {  // a refused write rolls back the rest
+      if (failed_ || !tx_.commit()) return false;
+      std::lock_guard<std::mutex> lock(s_.mu_);
+      ++s_.commits_;
+      return true;
+    }
 
    private:
     SweepCountingStore& s_;
@@ -138,8 +143,13 @@ class SweepCountingStore final : public JobStore {
   std::map<std::string, int> written_;
   std::string refused_;  // writes of this sweep fail
   int refusals_ = 0;
+  int commits_ = 0;
 
  public:
+  int commits() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return commits_;
+  }
   void refuse(const std::string& sweep_id) {
     std::lock_guard<std::mutex> lock(mu_);
     refused_ = sweep_id;
@@ -204,6 +214,47 @@ TEST(JobManagerRetention, AFinishedSweepIsStoredOnceFilledAndEvictingItsJobsWrit
   }
   EXPECT_EQ(store.sweeps_written(first.sweep_id()), 0) << "evicting a finished sweep's jobs rewrote it";
   EXPECT_EQ(store.sweeps_written(second.sweep_id()), 2) << "queued, then finished";
+  for (const v1::Sweep& s : store.load_sweeps())
+    for (const v1::SweepRow& row : s.rows()) EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+}
+
+// A retention tighter than one sweep (every finished job evicted) while
+// that sweep runs: each pass stores the sweep with the rows of the jobs it
+// evicts filled, and a pass runs once per commit of the store, however
+// many jobs' ends that commit holds. A pass ran after each job's end, and
+// stored the whole sweep for every point: quadratic in its points (a
+// 10,000-point sweep at --retain-bytes 1 ran 162 jobs/s).
+TEST(JobManagerRetention, ASweepThatRetentionOutrunsIsStoredOncePerCommitNotPerPoint) {
+  TempDir tmp;
+  v1::Scenario still = paper_proto(core::Preset::baseline);
+  still.mutable_simulation()->set_duration(0.0);
+  constexpr int kPoints = 200;
+  SweepCountingStore store(open_store(tmp.file("jobs.db")));
+  v1::Sweep sweep;
+  {
+    JobManagerOptions o = options(1);
+    o.retain_bytes = 1;
+    o.deferred_write_delay = 100ms;  // the points' ends share commits
+    JobManager m(store, o);
+    m.start();
+    ASSERT_TRUE(m.submit_sweep(range_sweep(still, "simulation.dt", 0.001, 0.002, kPoints), sweep).ok());
+    sweep = wait_sweep(m, sweep);
+    ASSERT_EQ(sweep.finished(), kPoints);
+    v1::Job job;
+    for (int i = 0; i < 500 && m.get(sweep.rows(kPoints - 1).job_id(), job).ok(); ++i) std::this_thread::sleep_for(10ms);
+    EXPECT_EQ(m.get(sweep.rows(kPoints - 1).job_id(), job).code, Code::not_found) << "every finished job goes";
+    v1::Sweep after;
+    ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), after).ok());
+    for (const v1::SweepRow& row : after.rows()) {
+      EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
+      EXPECT_EQ(row.end_reason(), v1::END_REASON_DURATION) << row.job_id();
+    }
+  }
+  const int written = store.sweeps_written(sweep.sweep_id());
+  // Queued, then at most once a pass, and a pass at most once a commit.
+  EXPECT_LE(written, store.commits() + 1);
+  EXPECT_LT(written, kPoints / 2) << "the sweep was stored at (nearly) every point: " << written
+                                  << " writes in " << store.commits() << " commits";
   for (const v1::Sweep& s : store.load_sweeps())
     for (const v1::SweepRow& row : s.rows()) EXPECT_EQ(row.state(), v1::JOB_STATE_SUCCEEDED) << row.job_id();
 }

@@ -165,6 +165,41 @@ void release_and_stop(HeldWriter& h, std::vector<std::future<bool>> queued) {
   h.writer.stop();
 }
 
+// The after-batch hook (the job manager's retention) runs once a batch,
+// after every write's after_commit in it and before any of its futures
+// resolves: a caller that waited for a write finds the hook run after it.
+TEST(StoreWriter, TheAfterBatchHookRunsOnceABatchAfterItsCommitsAndBeforeItsFutures) {
+  RecordingStore store;
+  const Logger log(LogLevel::error);
+  StoreWriter writer(store, log);
+  std::atomic<int> hooks{0}, committed{0}, committed_at_last_hook{-1};
+  writer.set_after_batch([&] {
+    committed_at_last_hook = committed.load();
+    ++hooks;
+  });
+  store.hold_first_commit = true;
+  writer.start();
+  auto first = job_write(1, v1::JOB_STATE_QUEUED, true, Timing::now);
+  first->after_commit = [&] { ++committed; };
+  std::future<bool> first_done = writer.queue(first);
+  ASSERT_TRUE(store.wait_first_commit());
+  std::vector<std::future<bool>> queued;
+  for (int i = 2; i <= 6; ++i) {  // one batch, behind the held commit
+    auto w = job_write(i, v1::JOB_STATE_QUEUED, true, Timing::now);
+    w->after_commit = [&] { ++committed; };
+    queued.push_back(writer.queue(w));
+  }
+  store.release();
+  EXPECT_TRUE(first_done.get());
+  EXPECT_GE(hooks.load(), 1) << "the first batch's future resolved before its hook ran";
+  for (auto& f : queued) EXPECT_TRUE(f.get());
+  EXPECT_EQ(hooks.load(), 2) << "one hook a batch";
+  EXPECT_EQ(committed_at_last_hook.load(), 6) << "the hook ran before every after_commit of its batch";
+  writer.stop();
+  EXPECT_EQ(hooks.load(), 2);
+  EXPECT_EQ(store.commits, 2);
+}
+
 // A job's RUNNING state (lazy) waits for the next commit of a write that is
 // waited for; its end, in the same commit, replaces it: one statement, not
 // two. A lazy write of another job in that commit is written.
