@@ -68,6 +68,11 @@ struct JobManagerOptions {
   // ... or while their stored results take more than this many bytes in
   // all (0: no limit). Unfinished jobs are never evicted.
   std::size_t retain_bytes = std::size_t{4} << 30;
+  // ... or while more than this many finished jobs are kept (0: no limit):
+  // what bounds their records' memory, ~3-10 KB each (a summaries job's
+  // 9.6 KB with its cached result), which the other two rules leave to
+  // time and disk (4 GiB of 1.4 KB summaries is ~3 million jobs).
+  std::size_t retain_jobs = 100000;
   // With a shared store (PostgreSQL, replicas): a claimed job's lease. Its
   // replica renews it every min(1 s, lease / 3); a replica that stops
   // renewing for this long has its running jobs re-queued by the others.

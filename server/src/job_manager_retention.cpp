@@ -49,7 +49,8 @@ std::size_t JobManager::enforce_retention() {
     // replica's running job was re-run elsewhere.
     std::size_t total = 0;
     while (true) {
-      const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes);
+      const int n = shared_->evict(options_.retain_seconds, options_.retain_bytes, SharedQueue::kEvictBatch,
+                                   options_.retain_jobs);
       if (n < 0) log().warn("retention: the store could not be cleaned: " + store_.last_error());
       if (n > 0) total += static_cast<std::size_t>(n);
       if (n < SharedQueue::kEvictBatch || draining_) break;
@@ -85,9 +86,12 @@ std::size_t JobManager::enforce_retention() {
         continue;
       }
       const bool over_bytes = options_.retain_bytes > 0 && retained_bytes_ > options_.retain_bytes;
+      // The finished jobs kept: every record whose scenario went to the
+      // store alone (a job's end durable), this one among them.
+      const bool over_count = options_.retain_jobs > 0 && by_id_.size() - scenarios_in_memory_ > options_.retain_jobs;
       const bool too_old = options_.retain_seconds > 0 && r.job.has_finished_at() &&
                            seconds_between(r.job.finished_at(), now) > options_.retain_seconds;
-      if (!over_bytes && !too_old) break;
+      if (!over_bytes && !too_old && !over_count) break;
       evicted.push_back(r.job.job_id());
       r.changed.notify_all();  // its watchers see it gone
       if (change_hook_) change_hook_(r.job.job_id());

@@ -175,6 +175,10 @@ int main(int argc, char** argv) {
                  "Finished jobs are deleted, oldest first, while their stored results take more than this, "
                  "bytes (0: no limit)")
       ->envname("IMPACTSIM_RETAIN_BYTES")->capture_default_str();
+  app.add_option("--retain-jobs", opts.retain_jobs,
+                 "Finished jobs are deleted, oldest first, while more than this many are kept: the bound on "
+                 "their records' memory, ~3-10 KB each (0: no limit)")
+      ->envname("IMPACTSIM_RETAIN_JOBS")->capture_default_str();
   app.add_option("--max-streams", opts.limits.max_streams,
                  "Most WatchJob/GetResult streams open at once; more get RESOURCE_EXHAUSTED")
       ->envname("IMPACTSIM_MAX_STREAMS")->capture_default_str()->check(CLI::PositiveNumber);

@@ -301,8 +301,8 @@ std::string text_array(const std::vector<std::string>& ids) {
 }
 }  // namespace
 
-int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs) {
-  if ((retain_seconds <= 0 && retain_bytes == 0) || max_jobs <= 0) return 0;
+int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs, std::size_t retain_jobs) {
+  if ((retain_seconds <= 0 && retain_bytes == 0 && retain_jobs == 0) || max_jobs <= 0) return 0;
   std::lock_guard<std::mutex> lock(mutex_);
   if (!connected()) return -1;
   auto run = [&](const char* sql, const std::vector<Param>& params) {
@@ -328,14 +328,18 @@ int PgStore::evict(double retain_seconds, std::size_t retain_bytes, int max_jobs
                {seconds(retain_seconds)});
   };
   // Finished jobs, newest first, with the bytes of their results and of all
-  // newer ones: past the age, or past the byte budget, they go.
+  // newer ones and their place: past the age, the byte budget or the count,
+  // they go.
   Query old(conn_,
             "SELECT job_id FROM (SELECT j.job_id, j.finished, "
-            "sum(COALESCE(octet_length(r.result), 0)) OVER (ORDER BY j.finished DESC, j.seq DESC) AS upto "
+            "sum(COALESCE(octet_length(r.result), 0)) OVER (ORDER BY j.finished DESC, j.seq DESC) AS upto, "
+            "row_number() OVER (ORDER BY j.finished DESC, j.seq DESC) AS place "
             "FROM jobs j LEFT JOIN results r USING (job_id) WHERE j.finished IS NOT NULL) t "
             "WHERE ($1::float8 > 0 AND finished < now() - make_interval(secs => $1::float8)) "
-            "OR ($2::bigint > 0 AND upto > $2::bigint) ORDER BY finished LIMIT $3::bigint",
-            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes)), integer(max_jobs)});
+            "OR ($2::bigint > 0 AND upto > $2::bigint) OR ($4::bigint > 0 AND place > $4::bigint) "
+            "ORDER BY finished LIMIT $3::bigint",
+            {seconds(retain_seconds), integer(static_cast<std::int64_t>(retain_bytes)), integer(max_jobs),
+             integer(static_cast<std::int64_t>(retain_jobs))});
   if (!old.ok()) {
     set_error(old.error());
     return fail();

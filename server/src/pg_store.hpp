@@ -78,7 +78,8 @@ class PgStore final : public JobStore, public SharedQueue {
   std::optional<std::vector<v1::Job>> sweep_jobs(const std::string& sweep_id) override;
   Cancel cancel(const std::string& job_id, v1::Job& job) override;
   bool release_key(const std::string& job_id) override;
-  int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch) override;
+  int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch,
+            std::size_t retain_jobs = 0) override;
   void on_change(std::function<void(const std::vector<Change>&)> wake) override;
 
  protected:

@@ -79,13 +79,15 @@ class SharedQueue {
   // Retention: deletes finished jobs (and their results) that finished
   // longer ago than `retain_seconds` (0: no age limit) or, oldest first,
   // while all finished jobs' results take more than `retain_bytes` (0: no
-  // limit); a sweep's rows keep what their deleted jobs said, and a sweep
+  // limit) or beyond the newest `retain_jobs` finished ones (0: no limit);
+  // a sweep's rows keep what their deleted jobs said, and a sweep
   // whose jobs are all gone is deleted `retain_seconds` after its last
   // row's end. One replica at a time (the others skip the round). At most `max_jobs`, the oldest,
   // in one transaction (so that a large backlog never holds the connection
   // for long: the caller renews its leases between batches). How many
   // went; -1 on a store error.
-  virtual int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch) = 0;
+  virtual int evict(double retain_seconds, std::size_t retain_bytes, int max_jobs = kEvictBatch,
+                    std::size_t retain_jobs = 0) = 0;
   static constexpr int kEvictBatch = 1000;
 
   enum class Cancel { not_found, cancelled, requested, finished, failed };

@@ -78,6 +78,71 @@ TEST_F(JobManagerTest, FinishedJobsPastTheByteBudgetAreEvictedOldestFirstFromMem
   EXPECT_FALSE(store->get_result(ids[0]).has_value());
 }
 
+// --retain-jobs: beyond that many finished jobs the oldest go, from memory
+// and the store, whatever their age and bytes (what bounds their records'
+// memory); a restart with a lower bound evicts down to it; unfinished jobs
+// never count or go.
+TEST_F(JobManagerTest, FinishedJobsBeyondTheCountAreEvictedOldestFirstFromMemoryAndStore) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  v1::Scenario still = paper_proto(core::Preset::baseline);
+  still.mutable_simulation()->set_duration(0.0);
+  std::vector<std::string> ids;
+  auto kept = [&](JobManager& m, std::size_t i) {
+    v1::Job probe;
+    return m.get(ids[i], probe).ok();
+  };
+  auto count_of = [](std::size_t jobs) {
+    JobManagerOptions o = options(1);
+    o.retain_seconds = 0;
+    o.retain_bytes = 0;
+    o.retain_jobs = jobs;
+    return o;
+  };
+  {
+    auto store = open_store(path);
+    JobManager m(*store, count_of(4));
+    m.start();
+    for (int i = 0; i < 7; ++i) {
+      v1::Job job;
+      ASSERT_TRUE(m.submit(still, "", job).ok());
+      ASSERT_EQ(wait_terminal(m, job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+      ids.push_back(job.job_id());
+    }
+    for (int i = 0; i < 6000 && kept(m, 2); ++i) std::this_thread::sleep_for(10ms);
+    for (std::size_t i = 0; i < ids.size(); ++i) EXPECT_EQ(kept(m, i), i >= 3) << ids[i];
+  }
+  {
+    auto store = open_store(path);
+    std::set<std::string> stored;
+    for (const auto& j : store->load_jobs()) stored.insert(j.job.job_id());
+    for (std::size_t i = 0; i < ids.size(); ++i) EXPECT_EQ(stored.count(ids[i]), i >= 3 ? 1u : 0u) << ids[i];
+    EXPECT_FALSE(store->get_result(ids[0]).has_value());
+    EXPECT_TRUE(store->get_result(ids[3]).has_value());
+  }
+  {
+    // Unfinished jobs neither count nor go: a running one holds the worker,
+    // a queued one waits behind it; the four finished ones all stay.
+    auto store = open_store(path);
+    JobManager m(*store, count_of(4));
+    m.start();
+    v1::Job running, waiting, probe;
+    ASSERT_TRUE(m.submit(long_proto(), "", running).ok());
+    wait_running(m, running.job_id());
+    ASSERT_TRUE(m.submit(still, "", waiting).ok());
+    EXPECT_TRUE(m.get(waiting.job_id(), probe).ok());
+    EXPECT_EQ(m.enforce_retention(), 0u);
+    for (std::size_t i = 3; i < ids.size(); ++i) EXPECT_TRUE(kept(m, i)) << ids[i];
+    m.drain(0ms);  // both end cancelled: the newest finished jobs
+  }
+  // Restarted with room for two, the two cancelled: every earlier one goes.
+  auto store = open_store(path);
+  JobManager m(*store, count_of(2));
+  m.start();
+  for (int i = 0; i < 6000 && kept(m, ids.size() - 1); ++i) std::this_thread::sleep_for(10ms);
+  for (std::size_t i = 0; i < ids.size(); ++i) EXPECT_FALSE(kept(m, i)) << ids[i];
+}
+
 // A store that counts the sweeps written into it, by id, and passes
 // everything to the store it wraps.
 class SweepCountingStore final : public JobStore {

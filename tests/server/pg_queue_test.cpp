@@ -415,7 +415,7 @@ TEST(PgQueue, AChangeAtOneReplicaWakesTheOther) {
 // what their deleted jobs said, and a sweep whose jobs are all gone goes
 // --retain-seconds after its last row's end; a freed idempotency key can be
 // used again.
-TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
+TEST(PgQueue, RetentionByAgeBytesAndCountKeepsSweepRows) {
   const std::string uri = postgres().fresh_database();
   auto a = replica(uri, "a");
   ASSERT_NE(a, nullptr);
@@ -469,8 +469,15 @@ TEST(PgQueue, RetentionByAgeAndBytesKeepsSweepRows) {
   ASSERT_TRUE(sweep);
   EXPECT_EQ(sweep->rows(0).state(), v1::JOB_STATE_SUCCEEDED) << "the row keeps what its job said";
   EXPECT_EQ(sweep->rows(0).end_reason(), v1::END_REASON_IMPACT);
+  // By count (--retain-jobs): one finished job kept, the newest; the
+  // unfinished one neither counts nor goes.
+  EXPECT_EQ(a->queue()->evict(0, 0, SharedQueue::kEvictBatch, 1), 1);
+  EXPECT_FALSE(a->queue()->get_job("r-3"));
+  EXPECT_TRUE(a->queue()->get_job("r-4"));
+  EXPECT_TRUE(a->queue()->get_job("r-5"));
+  EXPECT_EQ(a->queue()->evict(0, 0, SharedQueue::kEvictBatch, 1), 0) << "one is kept";
   // By bytes, the rest: the sweep has no job left, and keeps its rows.
-  EXPECT_EQ(a->queue()->evict(0, 1), 2);
+  EXPECT_EQ(a->queue()->evict(0, 1), 1);
   EXPECT_FALSE(a->queue()->get_job("r-4"));
   EXPECT_TRUE(a->queue()->get_job("r-5")) << "unfinished: it stays";
   EXPECT_FALSE(a->queue()->find_by_key("key-1")) << "its key is free again";
