@@ -297,6 +297,11 @@ class JobManager {
   // Sweeps whose every job is evicted, and when their last row ended: they
   // go --retain-seconds after it (enforce_retention).
   std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;
+  // The same sweeps by that end (ns since the epoch), oldest first, and
+  // their rows in all: they also go, oldest first, while their rows are
+  // more than --retain-jobs (rows in memory, as the jobs they keep were).
+  std::multimap<std::int64_t, std::string> jobless_by_end_;
+  std::size_t jobless_rows_ = 0;
   // mu_ held; true if it dated rows of the sweep (to be written).
   bool note_if_jobless(const std::string& sweep_id);
   // The lease round's give-back of claims in give_back_ that `held` says

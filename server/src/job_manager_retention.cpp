@@ -152,18 +152,25 @@ std::size_t JobManager::enforce_retention() {
     sweeps_to_store_.clear();
     for (const std::string& id : to_store)
       if (auto sw = sweeps_.find(id); sw != sweeps_.end()) sweeps[id] = sw->second;
-    if (options_.retain_seconds > 0)
-      for (auto j = jobless_sweeps_.begin(); j != jobless_sweeps_.end();) {
-        if (seconds_between(j->second, now) <= options_.retain_seconds) {
-          ++j;
-          continue;
-        }
-        sweeps_.erase(j->first);
-        sweep_tally_.erase(j->first);
-        sweeps.erase(j->first);
-        gone_sweeps.push_back(j->first);
-        j = jobless_sweeps_.erase(j);
-      }
+    // Jobless sweeps, oldest first: past the age, or while their rows are
+    // more than --retain-jobs.
+    while (!jobless_by_end_.empty()) {
+      const auto oldest = jobless_by_end_.begin();
+      const std::string id = oldest->second;
+      auto j = jobless_sweeps_.find(id);
+      const bool too_old = options_.retain_seconds > 0 && j != jobless_sweeps_.end() &&
+                           seconds_between(j->second, now) > options_.retain_seconds;
+      const bool too_many = options_.retain_jobs > 0 && jobless_rows_ > options_.retain_jobs;
+      if (!too_old && !too_many) break;
+      auto sw = sweeps_.find(id);
+      jobless_rows_ -= std::min<std::size_t>(jobless_rows_, sw == sweeps_.end() ? 0 : sw->second.rows_size());
+      if (sw != sweeps_.end()) sweeps_.erase(sw);
+      sweep_tally_.erase(id);
+      sweeps.erase(id);
+      gone_sweeps.push_back(id);
+      if (j != jobless_sweeps_.end()) jobless_sweeps_.erase(j);
+      jobless_by_end_.erase(oldest);
+    }
   }
   if (evicted.empty() && gone_sweeps.empty() && sweeps.empty()) return 0;
   if (!evicted.empty()) changed_.notify_all();  // watchers of an evicted job see it gone
@@ -213,7 +220,11 @@ bool JobManager::note_if_jobless(const std::string& sweep_id) {
       *row.mutable_finished_at() = now;
       dated = true;
     }
-  jobless_sweeps_.emplace(sweep_id, last_row_end(sweep));
+  const google::protobuf::Timestamp end = last_row_end(sweep);
+  if (jobless_sweeps_.emplace(sweep_id, end).second) {
+    jobless_by_end_.emplace(TimeUtil::TimestampToNanoseconds(end), sweep_id);
+    jobless_rows_ += static_cast<std::size_t>(sweep.rows_size());
+  }
   return dated;
 }
 

@@ -143,6 +143,45 @@ TEST_F(JobManagerTest, FinishedJobsBeyondTheCountAreEvictedOldestFirstFromMemory
   for (std::size_t i = 0; i < ids.size(); ++i) EXPECT_FALSE(kept(m, i)) << ids[i];
 }
 
+// A sweep whose jobs are all gone keeps its rows in memory: beyond
+// --retain-jobs rows of such sweeps the oldest go too, whatever their age,
+// from memory and the store.
+TEST_F(JobManagerTest, JoblessSweepsBeyondTheCountOfRowsGoOldestFirst) {
+  TempDir tmp;
+  const std::string path = tmp.file("jobs.db");
+  v1::Scenario still = paper_proto(core::Preset::baseline);
+  still.mutable_simulation()->set_duration(0.0);
+  std::vector<v1::Sweep> sweeps(4);
+  {
+    auto store = open_store(path);
+    JobManagerOptions o = options(1);
+    o.retain_bytes = 0;  // the age (30 days) and the count alone
+    o.retain_jobs = 4;
+    JobManager m(*store, o);
+    m.start();
+    for (v1::Sweep& s : sweeps) {
+      ASSERT_TRUE(m.submit_sweep(range_sweep(still, "simulation.dt", 0.001, 0.002, 4), s).ok());
+      s = wait_sweep(m, s);
+      ASSERT_EQ(s.finished(), 4);
+    }
+    // 16 jobs, 4 kept (the last sweep's): the first three sweeps' jobs are
+    // gone; of their 12 rows 4 may stay, the third's: the first two go.
+    v1::Job job;
+    for (int i = 0; i < 6000 && m.get(sweeps[2].rows(3).job_id(), job).ok(); ++i) std::this_thread::sleep_for(10ms);
+    v1::Sweep probe;
+    for (int i = 0; i < 6000 && m.get_sweep(sweeps[1].sweep_id(), probe).ok(); ++i) std::this_thread::sleep_for(10ms);
+    EXPECT_EQ(m.get_sweep(sweeps[0].sweep_id(), probe).code, Code::not_found);
+    EXPECT_EQ(m.get_sweep(sweeps[1].sweep_id(), probe).code, Code::not_found);
+    ASSERT_TRUE(m.get_sweep(sweeps[2].sweep_id(), probe).ok()) << "a jobless sweep within the count stays";
+    EXPECT_EQ(probe.rows(3).state(), v1::JOB_STATE_SUCCEEDED) << "with its rows";
+    EXPECT_TRUE(m.get_sweep(sweeps[3].sweep_id(), probe).ok());
+  }
+  auto store = open_store(path);
+  std::set<std::string> stored;
+  for (const v1::Sweep& s : store->load_sweeps()) stored.insert(s.sweep_id());
+  EXPECT_EQ(stored, (std::set<std::string>{sweeps[2].sweep_id(), sweeps[3].sweep_id()}));
+}
+
 // A store that counts the sweeps written into it, by id, and passes
 // everything to the store it wraps.
 class SweepCountingStore final : public JobStore {
