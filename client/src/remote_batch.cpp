@@ -119,7 +119,7 @@ int remote_batch(const Connection& c, const BatchOptions& o, std::vector<std::st
       labels += (l ? ", " : "") + names[static_cast<std::size_t>(l)] + "=" + r.values(l);
     err << "error: sweep " << sweep.sweep_id() << ", row " << row << " (" << labels << "): its job "
         << r.job_id() << " was deleted by the server's retention before it was read (the server's "
-        << "--retain-bytes or --retain-seconds is tighter than this sweep); " << rows.size()
+        << "--retain-jobs, --retain-bytes or --retain-seconds is tighter than this sweep); " << rows.size()
         << " of " << total << " rows were read\n";
     return kExitJobFailed;
   };

@@ -136,6 +136,15 @@ std::string JobManager::start() {
       }
       changed.push_back(rec);
     }
+    // The finished jobs found, by their end (then their submission).
+    std::vector<std::shared_ptr<Record>> ended;
+    for (const auto& [seq, rec] : by_seq_)
+      if (terminal(rec->job.state()) && rec->scenario_in_store_only) ended.push_back(rec);
+    std::stable_sort(ended.begin(), ended.end(), [](const auto& a, const auto& b) {
+      return TimeUtil::TimestampToNanoseconds(a->job.finished_at()) <
+             TimeUtil::TimestampToNanoseconds(b->job.finished_at());
+    });
+    for (const auto& rec : ended) note_ended(rec);
   }
   for (const auto& rec : changed) persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
   if (!marks_.left_running().empty()) {
@@ -668,6 +677,7 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
         if (finished) {
           std::lock_guard<std::mutex> lock(mu_);
           release_scenario(*rec);
+          note_ended(rec);
           if (has_result && !shared_ && by_id_.count(rec->job.job_id())) {
             retained_bytes_ += result_bytes - rec->stored_bytes;
             rec->stored_bytes = result_bytes;
@@ -686,6 +696,14 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
     return true;
   }
   return writer_.queue(w).get();
+}
+
+void JobManager::note_ended(const std::shared_ptr<Record>& rec) {
+  if (shared_ || rec->end_order != 0 || rec->damaged || !terminal(rec->job.state())) return;
+  auto it = by_id_.find(rec->job.job_id());
+  if (it == by_id_.end() || it->second != rec) return;
+  rec->end_order = next_end_++;
+  by_end_.emplace(rec->end_order, rec);
 }
 
 void JobManager::release_scenario(Record& rec) {

@@ -258,6 +258,15 @@ class JobManager {
   std::condition_variable work_;
   std::unordered_map<std::string, std::shared_ptr<Record>> by_id_;
   std::map<std::int64_t, std::shared_ptr<Record>> by_seq_;
+  // One server's store: its finished jobs whose end is durable (a damaged
+  // row's never), in the order their ends were stored, oldest first:
+  // retention deletes from its front, by age, bytes and count (by
+  // submission order, a job that ran long was deleted as soon as it ended,
+  // once as many later jobs had). Record::end_order is the key.
+  std::map<std::int64_t, std::shared_ptr<Record>> by_end_;
+  std::int64_t next_end_ = 1;
+  // Puts `rec` at by_end_'s back, once (mu_ held).
+  void note_ended(const std::shared_ptr<Record>& rec);
   std::unordered_map<std::string, std::shared_ptr<Record>> by_key_;
   std::deque<std::shared_ptr<Record>> queue_;
   // Places in the queue that sweeps being submitted have reserved for their

@@ -1,6 +1,7 @@
-// The job manager's retention (--retain-seconds, --retain-bytes) and its
-// janitor thread: finished jobs and their results evicted by age and size,
-// from memory and the store; on a shared store, in the database.
+// The job manager's retention (--retain-seconds, --retain-bytes,
+// --retain-jobs) and its janitor thread: finished jobs and their results
+// evicted by age, size and count, from memory and the store; on a shared
+// store, in the database.
 #include "job_manager.hpp"
 
 #include <google/protobuf/util/time_util.h>
@@ -73,22 +74,23 @@ std::size_t JobManager::enforce_retention() {
     std::lock_guard<std::mutex> lock(mu_);
     if (stopping_ || !retention_ready_) return 0;
     const google::protobuf::Timestamp now = now_timestamp();
-    // Oldest first, and only jobs whose end is persisted (a job's end and its
-    // eviction reach the store in that order). The scan stops at the first
-    // finished job that may stay: what follows finished later.
-    for (auto it = by_seq_.begin(); it != by_seq_.end();) {
+    // Oldest first by the order their ends were stored, and only jobs whose
+    // end is (by_end_: a job's end and its eviction reach the store in that
+    // order). The scan stops at the first finished job that may stay: what
+    // follows ended later.
+    std::size_t passed = 0;  // finished jobs the scan left in place (a sweep's still being submitted)
+    for (auto it = by_end_.begin(); it != by_end_.end();) {
       Record& r = *it->second;
-      // Nor a job of a sweep still being submitted: its row is not there yet
-      // to keep what the job said (submit_sweep runs the rules again once it is).
-      if (!terminal(r.job.state()) || !r.scenario_in_store_only ||
-          (!r.job.sweep_id().empty() && pending_sweeps_.count(r.job.sweep_id()))) {
+      // Not a job of a sweep still being submitted: its row is not there yet
+      // to keep what the job said (submit_sweep runs the rules again once
+      // it is). Nor counted, for the jobs after it.
+      if (!r.job.sweep_id().empty() && pending_sweeps_.count(r.job.sweep_id())) {
+        ++passed;
         ++it;
         continue;
       }
       const bool over_bytes = options_.retain_bytes > 0 && retained_bytes_ > options_.retain_bytes;
-      // The finished jobs kept: every record whose scenario went to the
-      // store alone (a job's end durable), this one among them.
-      const bool over_count = options_.retain_jobs > 0 && by_id_.size() - scenarios_in_memory_ > options_.retain_jobs;
+      const bool over_count = options_.retain_jobs > 0 && by_end_.size() - passed > options_.retain_jobs;
       const bool too_old = options_.retain_seconds > 0 && r.job.has_finished_at() &&
                            seconds_between(r.job.finished_at(), now) > options_.retain_seconds;
       if (!over_bytes && !too_old && !over_count) break;
@@ -112,6 +114,7 @@ std::size_t JobManager::enforce_retention() {
         if (t != sweep_tally_.end() && --t->second.in_memory == 0) emptied.push_back(ref.sweep_id);
       }
       by_id_.erase(r.job.job_id());
+      by_seq_.erase(r.seq);
       if (!r.job.idempotency_key().empty()) {
         auto k = by_key_.find(r.job.idempotency_key());
         if (k != by_key_.end() && k->second.get() == &r) by_key_.erase(k);
@@ -128,7 +131,8 @@ std::size_t JobManager::enforce_retention() {
         }
       }
       retained_bytes_ -= std::min(retained_bytes_, r.stored_bytes);
-      it = by_seq_.erase(it);
+      r.end_order = 0;
+      it = by_end_.erase(it);
     }
     // A sweep whose jobs are all gone keeps its rows, and goes
     // --retain-seconds after its last row's end (review: sweeps were kept
@@ -176,10 +180,13 @@ std::size_t JobManager::enforce_retention() {
   if (!evicted.empty()) changed_.notify_all();  // watchers of an evicted job see it gone
   // The rows first, then the jobs they keep (a crash between two commits
   // keeps a row and its job, not neither). A sweep whose write failed is
-  // stored again at the next pass.
+  // stored again at the next pass. Deferred: they ride with the next
+  // commit (of the jobs' ends that come, at most StoreWriter::kLazyDelay
+  // later), not a commit of their own after each pass at the bound.
   for (auto& [id, sweep] : sweeps) {
     auto sw = std::make_shared<StoreWrite>();
     sw->sweep = std::move(sweep);
+    sw->timing = StoreWrite::Timing::deferred;
     sw->after_write = [this, id = id](bool committed) {
       if (committed) return;
       std::lock_guard<std::mutex> lock(mu_);
@@ -192,6 +199,7 @@ std::size_t JobManager::enforce_retention() {
     auto w = std::make_shared<StoreWrite>();
     w->evict = evicted;
     w->evict_sweeps = std::move(gone_sweeps);
+    w->timing = StoreWrite::Timing::deferred;
     writer_.post(w);
   }
   if (log().enabled(LogLevel::debug))

@@ -50,6 +50,10 @@ struct JobManager::Record {
   bool scenario_in_store_only = false;
   bool damaged = false;  // its row in the store does not parse: every read answers DATA_LOSS
   std::size_t stored_bytes = 0;  // its result's, once persisted (retention)
+  // Its place among the finished jobs in the order their ends were stored
+  // (JobManager::by_end_; one server's store): what retention deletes
+  // first. 0: not there (unfinished, its end not durable yet, or damaged).
+  std::int64_t end_order = 0;
   std::atomic<bool> cancel{false};
   std::atomic<bool> cancel_requested{false};  // by a client (not by a shutdown)
   std::int64_t claim = 0;  // the shared queue's claim it runs under (0: none)

@@ -111,7 +111,9 @@ TEST(RemotePages, ASweepWhoseJobsRetentionDeletedBeforeTheyWereReadSaysSo) {
     EXPECT_TRUE(std::regex_search(r.err, std::regex(R"(sweep \S+, row [0-9]+ \(controller\.kappa=[^)]+\): its job )")))
         << r.err;
     EXPECT_NE(r.err.find("was deleted by the server's retention before it was read"), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find("--retain-bytes"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--retain-jobs, --retain-bytes or --retain-seconds is tighter than this sweep"),
+              std::string::npos)
+        << r.err;
   }
   std::filesystem::remove_all(dir);
 }

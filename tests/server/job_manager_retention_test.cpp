@@ -92,6 +92,7 @@ TEST_F(JobManagerTest, FinishedJobsBeyondTheCountAreEvictedOldestFirstFromMemory
     v1::Job probe;
     return m.get(ids[i], probe).ok();
   };
+  std::vector<std::string> cancelled;
   auto count_of = [](std::size_t jobs) {
     JobManagerOptions o = options(1);
     o.retain_seconds = 0;
@@ -134,13 +135,48 @@ TEST_F(JobManagerTest, FinishedJobsBeyondTheCountAreEvictedOldestFirstFromMemory
     EXPECT_EQ(m.enforce_retention(), 0u);
     for (std::size_t i = 3; i < ids.size(); ++i) EXPECT_TRUE(kept(m, i)) << ids[i];
     m.drain(0ms);  // both end cancelled: the newest finished jobs
+    cancelled = {running.job_id(), waiting.job_id()};
   }
   // Restarted with room for two, the two cancelled: every earlier one goes.
   auto store = open_store(path);
   JobManager m(*store, count_of(2));
   m.start();
-  for (int i = 0; i < 6000 && kept(m, ids.size() - 1); ++i) std::this_thread::sleep_for(10ms);
   for (std::size_t i = 0; i < ids.size(); ++i) EXPECT_FALSE(kept(m, i)) << ids[i];
+  for (const std::string& id : cancelled) {
+    v1::Job probe;
+    ASSERT_TRUE(m.get(id, probe).ok()) << id << ": the newest went";
+    EXPECT_EQ(probe.state(), v1::JOB_STATE_CANCELLED);
+  }
+}
+
+// The oldest to go is the one whose end was stored first, not the one
+// submitted first: a long job that ends after more short ones than the
+// count stays, as the newest (review: by submission order it was deleted
+// as soon as it ended, its watchers told it ended and then NOT_FOUND).
+TEST_F(JobManagerTest, TheCountKeepsTheJobsThatEndedLastNotThoseSubmittedLast) {
+  v1::Scenario still = paper_proto(core::Preset::baseline);
+  still.mutable_simulation()->set_duration(0.0);
+  JobManagerOptions o = options(2);
+  o.retain_bytes = 0;
+  o.retain_jobs = 3;
+  start(o);
+  v1::Job slow, job;
+  ASSERT_TRUE(m().submit(long_proto(), "", slow).ok());
+  wait_running(m(), slow.job_id());
+  std::vector<std::string> quick;
+  for (int i = 0; i < 5; ++i) {  // on the other worker, all ended before the long one
+    ASSERT_TRUE(m().submit(still, "", job).ok());
+    ASSERT_EQ(wait_terminal(m(), job.job_id()).state(), v1::JOB_STATE_SUCCEEDED);
+    quick.push_back(job.job_id());
+  }
+  for (int i = 0; i < 6000 && m().get(quick[1], job).ok(); ++i) std::this_thread::sleep_for(10ms);
+  EXPECT_TRUE(m().get(slow.job_id(), job).ok()) << "an unfinished job went";
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(m().get(quick[i], job).ok(), i >= 2) << quick[i];
+  ASSERT_TRUE(m().cancel(slow.job_id(), job).ok());
+  ASSERT_EQ(wait_terminal(m(), slow.job_id()).state(), v1::JOB_STATE_CANCELLED);
+  for (int i = 0; i < 6000 && m().get(quick[2], job).ok(); ++i) std::this_thread::sleep_for(10ms);
+  EXPECT_TRUE(m().get(slow.job_id(), job).ok()) << "the job that ended last went first";
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(m().get(quick[i], job).ok(), i >= 3) << quick[i];
 }
 
 // A sweep whose jobs are all gone keeps its rows in memory: beyond

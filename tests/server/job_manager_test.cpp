@@ -462,6 +462,42 @@ TEST_F(RestartTest, DamagedRowsAnswerDataLossAndAreCountedAtStart) {
   EXPECT_EQ(wait_terminal(m, running_id_).state(), v1::JOB_STATE_SUCCEEDED);
 }
 
+// A damaged row is left as it is for inspection: retention neither counts
+// nor deletes it (--retain-jobs 1: of the three finished jobs the two that
+// ended first go; the damaged one still answers DATA_LOSS).
+TEST_F(RestartTest, RetentionLeavesADamagedRowAlone) {
+  {
+    auto store = open_store(path_);
+    JobStore::Transaction tx(*store);
+    const v1::Scenario a = paper_proto(core::Preset::baseline);
+    for (int seq = 3; seq <= 4; ++seq) {
+      v1::Job done = stored_job(sid_ + "-0000000" + std::to_string(seq), v1::JOB_STATE_SUCCEEDED, a);
+      done.mutable_finished_at()->set_seconds(1000 + seq);
+      ASSERT_TRUE(tx.put_job(seq, done, &a));
+    }
+    ASSERT_TRUE(tx.commit());
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "UPDATE jobs SET job = x'ffffffff' WHERE seq = 2;", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  auto store = open_store(path_);
+  ASSERT_NE(store, nullptr);
+  JobManagerOptions o = options(1);
+  o.retain_jobs = 1;
+  o.on_restart = OnRestart::fail;  // the running one ends FAILED at the start, the newest end
+  JobManager m(*store, o);
+  m.start();
+  v1::Job job;
+  for (int i = 0; i < 6000 && m.get(sid_ + "-00000004", job).ok(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(m.get(sid_ + "-00000003", job).code, Code::not_found);
+  EXPECT_EQ(m.get(sid_ + "-00000004", job).code, Code::not_found);
+  EXPECT_EQ(m.get(queued_id_, job).code, Code::data_loss) << "the damaged row went";
+  ASSERT_TRUE(m.get(running_id_, job).ok());
+  EXPECT_EQ(job.state(), v1::JOB_STATE_FAILED);
+}
+
 TEST_F(RestartTest, RequeueRunsInterruptedJobsAgain) {
   auto store = open_store(path_);
   ASSERT_NE(store, nullptr);

@@ -194,7 +194,7 @@ TEST(StoreWriter, TheAfterBatchHookRunsOnceABatchAfterItsCommitsAndBeforeItsFutu
   EXPECT_GE(hooks.load(), 1) << "the first batch's future resolved before its hook ran";
   for (auto& f : queued) EXPECT_TRUE(f.get());
   EXPECT_EQ(hooks.load(), 2) << "one hook a batch";
-  EXPECT_EQ(committed_at_last_hook.load(), 6) << "the hook ran before every after_commit of its batch";
+  EXPECT_EQ(committed_at_last_hook.load(), 6) << "the hook ran before an after_commit of its batch";
   writer.stop();
   EXPECT_EQ(hooks.load(), 2);
   EXPECT_EQ(store.commits, 2);
