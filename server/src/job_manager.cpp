@@ -38,9 +38,9 @@ JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* 
       listener_(listener),
       writer_(store, log(), options.deferred_write_delay) {
   // On the writer's thread, after every commit that holds a job's end: one
-  // pass for all of them (a pass for each stored a sweep still running at
-  // each of its points that retention took, 776 jobs/s for 3000 points at
-  // --retain-bytes 1).
+  // retention pass for all of them. A pass for each end stored a sweep
+  // that still ran once for each of its points that retention took (3000
+  // points at --retain-bytes 1: 776 jobs/s).
   writer_.set_after_batch([this] {
     if (retention_due_) {
       retention_due_ = false;

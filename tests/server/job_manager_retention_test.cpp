@@ -381,8 +381,9 @@ TEST(JobManagerRetention, ASweepThatRetentionOutrunsIsStoredOncePerCommitNotPerP
     sweep = wait_sweep(m, sweep);
     ASSERT_EQ(sweep.finished(), kPoints);
     v1::Job job;
-    for (int i = 0; i < 500 && m.get(sweep.rows(kPoints - 1).job_id(), job).ok(); ++i) std::this_thread::sleep_for(10ms);
-    EXPECT_EQ(m.get(sweep.rows(kPoints - 1).job_id(), job).code, Code::not_found) << "every finished job goes";
+    const std::string& last = sweep.rows(kPoints - 1).job_id();
+    for (int i = 0; i < 500 && m.get(last, job).ok(); ++i) std::this_thread::sleep_for(10ms);
+    EXPECT_EQ(m.get(last, job).code, Code::not_found) << "every finished job goes";
     v1::Sweep after;
     ASSERT_TRUE(m.get_sweep(sweep.sweep_id(), after).ok());
     for (const v1::SweepRow& row : after.rows()) {
