@@ -48,6 +48,16 @@ namespace {
 // Sync threads for unary calls in progress at once (the streams take none).
 constexpr int kUnaryThreads = 64;
 
+// An unsigned option's value: digits alone. CLI11 reads "-1" into an
+// unsigned option as 2^64 - 1, so --queue-capacity -1 was a queue without
+// a bound and --retain-jobs -1 no count (review, 2026-12-25): refused by name.
+const CLI::Validator kWholeNumber(
+    [](std::string& text) -> std::string {
+      if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos) return "";
+      return "must be a whole number, 0 or more, got '" + text + "'";
+    },
+    "");
+
 // SIGTERM/SIGINT → a byte on this pipe; the shutdown thread reads it. (A
 // handler works whichever thread the signal lands on, including threads that
 // libraries start before main.)
@@ -120,7 +130,7 @@ int main(int argc, char** argv) {
       ->envname("IMPACTSIM_WORKERS")->capture_default_str();
   app.add_option("--queue-capacity", opts.queue_capacity,
                  "Jobs that may wait in the queue; beyond it SubmitScenario fails RESOURCE_EXHAUSTED")
-      ->envname("IMPACTSIM_QUEUE_CAPACITY")->capture_default_str();
+      ->envname("IMPACTSIM_QUEUE_CAPACITY")->capture_default_str()->check(kWholeNumber);
   app.add_option("--max-duration", opts.limits.max_duration, "Longest simulated time per job, s")
       ->envname("IMPACTSIM_MAX_DURATION")->capture_default_str();
   app.add_option("--max-steps", opts.limits.max_steps, "Most control periods per job")
@@ -152,7 +162,7 @@ int main(int argc, char** argv) {
       ->envname("IMPACTSIM_MAX_PACED_WORKERS")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--result-cache-bytes", opts.result_cache_bytes,
                  "Finished results kept in memory once persisted, at most this many bytes; older ones are read back from the store")
-      ->envname("IMPACTSIM_RESULT_CACHE_BYTES")->capture_default_str();
+      ->envname("IMPACTSIM_RESULT_CACHE_BYTES")->capture_default_str()->check(kWholeNumber);
   app.add_option("--sweep-page-bytes", opts.sweep_page_bytes,
                  "GetSweep with include_jobs: about this many bytes of finished jobs per response (1 KiB to 2 MiB)")
       ->envname("IMPACTSIM_SWEEP_PAGE_BYTES")->capture_default_str()->check(CLI::Range(1024.0, 2097152.0));
@@ -174,18 +184,18 @@ int main(int argc, char** argv) {
   app.add_option("--retain-bytes", opts.retain_bytes,
                  "Finished jobs are deleted, oldest first, while their stored results take more than this, "
                  "bytes (0: no limit)")
-      ->envname("IMPACTSIM_RETAIN_BYTES")->capture_default_str();
+      ->envname("IMPACTSIM_RETAIN_BYTES")->capture_default_str()->check(kWholeNumber);
   app.add_option("--retain-jobs", opts.retain_jobs,
                  "Finished jobs are deleted, oldest first, while more than this many are kept: the bound on "
                  "their records' memory, ~3-10 KB each (0: no limit)")
-      ->envname("IMPACTSIM_RETAIN_JOBS")->capture_default_str();
+      ->envname("IMPACTSIM_RETAIN_JOBS")->capture_default_str()->check(kWholeNumber);
   app.add_option("--max-streams", opts.limits.max_streams,
                  "Most WatchJob/GetResult streams open at once; more get RESOURCE_EXHAUSTED")
       ->envname("IMPACTSIM_MAX_STREAMS")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--max-walls", opts.limits.max_walls, "Most walls per scenario")
-      ->envname("IMPACTSIM_MAX_WALLS")->capture_default_str();
+      ->envname("IMPACTSIM_MAX_WALLS")->capture_default_str()->check(kWholeNumber);
   app.add_option("--max-name-bytes", opts.limits.max_name_bytes, "Longest scenario name or sweep axis path, bytes")
-      ->envname("IMPACTSIM_MAX_NAME_BYTES")->capture_default_str();
+      ->envname("IMPACTSIM_MAX_NAME_BYTES")->capture_default_str()->check(kWholeNumber);
   app.add_option("--max-issues", opts.limits.max_issues, "Most problems listed in one rejection")
       ->envname("IMPACTSIM_MAX_ISSUES")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--max-paced-seconds", opts.limits.max_paced_seconds,

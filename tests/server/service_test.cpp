@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -310,6 +311,33 @@ TEST_F(Fixture, EveryRpcHappyPathAndResultsBitIdenticalToInProcess) {
 }
 
 // Issue 12: what a request costs is bounded before the work is done.
+// --retain-jobs through a real server: of six finished jobs the three that
+// ended last are kept, the first three are NOT_FOUND and ListJobs lists
+// only the kept ones (the bound on finished jobs' memory, end to end).
+TEST_F(Fixture, TheRetentionCountKeepsTheNewestFinishedJobs) {
+  start({"--retain-jobs", "3", "--workers", "1"});
+  std::vector<std::string> ids;
+  for (int i = 0; i < 6; ++i) {
+    const v1::Job job = submit(paper(core::Preset::baseline));
+    wait_for(job.job_id(), v1::JOB_STATE_SUCCEEDED);
+    ids.push_back(job.job_id());
+  }
+  auto gone = [&](const std::string& id) {
+    v1::GetJobRequest req;
+    req.set_job_id(id);
+    v1::Job job;
+    return stub_->GetJob(ctx().get(), req, &job).error_code() == grpc::StatusCode::NOT_FOUND;
+  };
+  for (int i = 0; i < 6000 && !gone(ids[2]); ++i) std::this_thread::sleep_for(10ms);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(gone(ids[i]), i < 3) << ids[i];
+  v1::ListJobsRequest list;
+  v1::ListJobsResponse page;
+  ASSERT_TRUE(stub_->ListJobs(ctx().get(), list, &page).ok());
+  std::set<std::string> listed;
+  for (const v1::Job& j : page.jobs()) listed.insert(j.job_id());
+  EXPECT_EQ(listed, (std::set<std::string>{ids[3], ids[4], ids[5]}));
+}
+
 TEST_F(Fixture, HugeRequestsAreRefusedByTheirSizeWithASmallAnswer) {
   start({});
   // 300 k empty walls: 600 kB of request. Refused by the count: one issue.
@@ -1390,6 +1418,18 @@ TEST(ServerFlags, AStoreOrRetentionThePostgreSqlStoreCannotTakeIsRefused) {
                                       " --no-dds --listen 127.0.0.1:0 --store 'host=127.0.0.1 dbname=jobs'");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("looks like a libpq key=value connection string"), std::string::npos) << r.err;
+}
+
+// An unsigned flag given a negative value: CLI11 read "-1" as 2^64 - 1 (a
+// queue without a bound, no retention count); refused, naming the flag.
+TEST(ServerFlags, ANegativeCountOrSizeIsRefusedByName) {
+  for (const char* flag : {"--queue-capacity", "--result-cache-bytes", "--retain-bytes", "--retain-jobs",
+                           "--max-walls", "--max-name-bytes"}) {
+    const auto r = start_expecting_refusal(std::string(flag) + " -1");
+    EXPECT_EQ(r.exit_code, 2) << flag << "\n" << r.err;
+    EXPECT_NE(r.err.find(std::string(flag) + ": must be a whole number, 0 or more, got '-1'"), std::string::npos)
+        << r.err;
+  }
 }
 
 TEST(ServerFlags, TheInterruptedRunsBoundIsAtLeastOne) {
