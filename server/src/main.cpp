@@ -50,7 +50,7 @@ constexpr int kUnaryThreads = 64;
 
 // An unsigned option's value: digits alone. CLI11 reads "-1" into an
 // unsigned option as 2^64 - 1, so --queue-capacity -1 was a queue without
-// a bound and --retain-jobs -1 no count (review, 2026-12-25): refused by name.
+// a bound and --retain-jobs -1 no count (found 2026-12-25): refused by name.
 const CLI::Validator kWholeNumber(
     [](std::string& text) -> std::string {
       if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos) return "";
