@@ -9,6 +9,7 @@
 #include "ci.hpp"
 #include "impactsim/schema/convert.hpp"
 #include "impactsim/schema/document.hpp"
+#include "impactsim/schema/numbers.hpp"
 #include "local_commands.hpp"
 #include "plot.hpp"
 #include "remote.hpp"
@@ -43,10 +44,9 @@ const CLI::Validator kSeconds(
 // and wrap negative ones).
 const CLI::Validator kSeed(
     [](std::string& text) -> std::string {
-      const bool digits = !text.empty() && text.size() <= 20 &&
-                          text.find_first_not_of("0123456789") == std::string::npos &&
-                          (text.size() < 20 || text <= "18446744073709551615");
-      return digits ? "" : "must be an integer in 0..18446744073709551615, got '" + text + "'";
+      std::uint64_t v = 0;
+      if (schema::parse_unsigned(text, v)) return "";
+      return "must be an integer in 0..18446744073709551615, got '" + text + "'";
     },
     "UINT64");
 

@@ -44,4 +44,10 @@ bool parse_number(std::string_view text, double& out) {
   return true;
 }
 
+bool parse_unsigned(std::string_view text, std::uint64_t& out) {
+  if (text.empty() || text.find_first_not_of("0123456789") != std::string_view::npos) return false;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), out);
+  return ec == std::errc() && end == text.data() + text.size();
+}
+
 }  // namespace impactsim::schema

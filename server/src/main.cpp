@@ -26,6 +26,7 @@
 #include "log.hpp"
 #include "service.hpp"
 #include "web_server.hpp"
+#include "impactsim/schema/numbers.hpp"
 #include "impactsim/schema/pem.hpp"
 
 #ifdef IMPACTSIM_WITH_JEMALLOC
@@ -48,13 +49,15 @@ namespace {
 // Sync threads for unary calls in progress at once (the streams take none).
 constexpr int kUnaryThreads = 64;
 
-// An unsigned option's value: digits alone. CLI11 reads "-1" into an
-// unsigned option as 2^64 - 1, so --queue-capacity -1 was a queue without
-// a bound and --retain-jobs -1 no count (found 2026-12-25): refused by name.
+// An unsigned option's value: digits alone, within 64 bits. CLI11 reads
+// "-1" into an unsigned option as 2^64 - 1, so --queue-capacity -1 was a
+// queue without a bound and --retain-jobs -1 no count (found 2026-12-25):
+// refused by name, as is a number past 2^64 - 1 (CLI11 would saturate it).
 const CLI::Validator kWholeNumber(
     [](std::string& text) -> std::string {
-      if (!text.empty() && text.find_first_not_of("0123456789") == std::string::npos) return "";
-      return "must be a whole number, 0 or more, got '" + text + "'";
+      std::uint64_t v = 0;
+      if (impactsim::schema::parse_unsigned(text, v)) return "";
+      return "must be a whole number in 0..18446744073709551615, got '" + text + "'";
     },
     "");
 

@@ -87,6 +87,23 @@ TEST(Numbers, ParsesStrtodsDecimalSyntax) {
   EXPECT_EQ(parse_number_prefix("x", v), 0u);
 }
 
+// A count or size on a command line: decimal digits alone, within 64 bits.
+TEST(Numbers, AnUnsignedIsDigitsAloneWithin64Bits) {
+  std::uint64_t v = 7;
+  EXPECT_TRUE(parse_unsigned("0", v));
+  EXPECT_EQ(v, 0u);
+  EXPECT_TRUE(parse_unsigned("18446744073709551615", v));
+  EXPECT_EQ(v, 18446744073709551615u);
+  EXPECT_TRUE(parse_unsigned("000100000", v));
+  EXPECT_EQ(v, 100000u);
+  for (const char* bad : {"", "-1", "+1", " 1", "1 ", "1e3", "1.0", "0x10", "18446744073709551616",
+                          "99999999999999999999999"}) {
+    v = 7;
+    EXPECT_FALSE(parse_unsigned(bad, v)) << bad;
+    EXPECT_EQ(v, 7u) << bad << ": left as it was";
+  }
+}
+
 TEST(Numbers, TheSameBytesAndValuesUnderACommaLocale) {
   const std::vector<double> values = samples();
   std::vector<std::string> general, fixed;

@@ -1421,14 +1421,18 @@ TEST(ServerFlags, AStoreOrRetentionThePostgreSqlStoreCannotTakeIsRefused) {
 }
 
 // An unsigned flag given a negative value: CLI11 read "-1" as 2^64 - 1 (a
-// queue without a bound, no retention count); refused, naming the flag.
+// queue without a bound, no retention count), and saturated a value past
+// it; both refused, naming the flag.
 TEST(ServerFlags, ANegativeCountOrSizeIsRefusedByName) {
   for (const char* flag : {"--queue-capacity", "--result-cache-bytes", "--retain-bytes", "--retain-jobs",
                            "--max-walls", "--max-name-bytes"}) {
-    const auto r = start_expecting_refusal(std::string(flag) + " -1");
-    EXPECT_EQ(r.exit_code, 2) << flag << "\n" << r.err;
-    EXPECT_NE(r.err.find(std::string(flag) + ": must be a whole number, 0 or more, got '-1'"), std::string::npos)
-        << r.err;
+    for (const std::string v : {"-1", "18446744073709551616"}) {  // wrapped, saturated
+      const auto r = start_expecting_refusal(std::string(flag) + " " + v);
+      EXPECT_EQ(r.exit_code, 2) << flag << " " << v << "\n" << r.err;
+      EXPECT_NE(r.err.find(std::string(flag) + ": must be a whole number in 0..18446744073709551615, got '" + v + "'"),
+                std::string::npos)
+          << r.err;
+    }
   }
 }
 

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -21,5 +22,9 @@ std::string format_fixed(double v, int decimals);
 std::size_t parse_number_prefix(std::string_view text, double& out);
 // All of `text` is one such number.
 bool parse_number(std::string_view text, double& out);
+// All of `text` is a whole number 0..2^64 - 1 in decimal digits alone (no
+// sign, no exponent): a count or size on a command line, which CLI11
+// would wrap ("-1" as 2^64 - 1) or saturate.
+bool parse_unsigned(std::string_view text, std::uint64_t& out);
 
 }  // namespace impactsim::schema
