@@ -37,16 +37,7 @@ JobManager::JobManager(JobStore& store, JobManagerOptions options, JobListener* 
       options_(options),
       listener_(listener),
       writer_(store, log(), options.deferred_write_delay) {
-  // On the writer's thread, after every commit that holds a job's end: one
-  // retention pass for all of them. A pass for each end stored a sweep
-  // that still ran once for each of its points that retention took (3000
-  // points at --retain-bytes 1: 776 jobs/s).
-  writer_.set_after_batch([this] {
-    if (retention_due_) {
-      retention_due_ = false;
-      enforce_retention();
-    }
-  });
+  writer_.set_after_batch([this] { retention_after_batch(); });
   if (options_.workers <= 0)
     options_.workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (options_.max_paced_workers <= 0) options_.max_paced_workers = std::max(1, options_.workers / 2);
@@ -136,15 +127,7 @@ std::string JobManager::start() {
       }
       changed.push_back(rec);
     }
-    // The finished jobs found, by their end (then their submission).
-    std::vector<std::shared_ptr<Record>> ended;
-    for (const auto& [seq, rec] : by_seq_)
-      if (terminal(rec->job.state()) && rec->scenario_in_store_only) ended.push_back(rec);
-    std::stable_sort(ended.begin(), ended.end(), [](const auto& a, const auto& b) {
-      return TimeUtil::TimestampToNanoseconds(a->job.finished_at()) <
-             TimeUtil::TimestampToNanoseconds(b->job.finished_at());
-    });
-    for (const auto& rec : ended) note_ended(rec);
+    note_found_ends();
   }
   for (const auto& rec : changed) persist(rec->seq, rec->job, nullptr, nullptr, nullptr, false);
   if (!marks_.left_running().empty()) {
@@ -696,14 +679,6 @@ bool JobManager::persist(std::int64_t seq, const v1::Job& job, const v1::Scenari
     return true;
   }
   return writer_.queue(w).get();
-}
-
-void JobManager::note_ended(const std::shared_ptr<Record>& rec) {
-  if (shared_ || rec->end_order != 0 || rec->damaged || !terminal(rec->job.state())) return;
-  auto it = by_id_.find(rec->job.job_id());
-  if (it == by_id_.end() || it->second != rec) return;
-  rec->end_order = next_end_++;
-  by_end_.emplace(rec->end_order, rec);
 }
 
 void JobManager::release_scenario(Record& rec) {

@@ -303,14 +303,20 @@ class JobManager {
   // Counts `sweep`'s rows into sweep_tally_ and ties its rows' jobs to it
   // (mu_ held).
   void count_sweep(const v1::Sweep& sweep);
-  // Sweeps whose every job is evicted, and when their last row ended: they
-  // go --retain-seconds after it (enforce_retention).
-  std::map<std::string, google::protobuf::Timestamp> jobless_sweeps_;
-  // The same sweeps by that end (ns since the epoch), oldest first, and
-  // their rows in all: they also go, oldest first, while their rows are
-  // more than --retain-jobs (rows in memory, as the jobs they keep were).
+  // Sweeps whose every job is evicted, by when their last row ended (ns
+  // since the epoch), oldest first, and their rows in all: they go
+  // --retain-seconds after that end, or while their rows are more than
+  // --retain-jobs (rows in memory, as the jobs they keep were)
+  // (enforce_retention). jobless_sweeps_ says which sweeps are there.
   std::multimap<std::int64_t, std::string> jobless_by_end_;
+  std::set<std::string> jobless_sweeps_;
   std::size_t jobless_rows_ = 0;
+  // The after-batch hook of writer_: one retention pass if a job's end was
+  // committed in the batch (the writer's thread).
+  void retention_after_batch();
+  // At a start (mu_ held): the finished jobs found, into by_end_ by their
+  // end, then their submission.
+  void note_found_ends();
   // mu_ held; true if it dated rows of the sweep (to be written).
   bool note_if_jobless(const std::string& sweep_id);
   // The lease round's give-back of claims in give_back_ that `held` says

@@ -161,9 +161,9 @@ std::size_t JobManager::enforce_retention() {
     while (!jobless_by_end_.empty()) {
       const auto oldest = jobless_by_end_.begin();
       const std::string id = oldest->second;
-      auto j = jobless_sweeps_.find(id);
-      const bool too_old = options_.retain_seconds > 0 && j != jobless_sweeps_.end() &&
-                           seconds_between(j->second, now) > options_.retain_seconds;
+      const bool too_old =
+          options_.retain_seconds > 0 &&
+          static_cast<double>(TimeUtil::TimestampToNanoseconds(now) - oldest->first) * 1e-9 > options_.retain_seconds;
       const bool too_many = options_.retain_jobs > 0 && jobless_rows_ > options_.retain_jobs;
       if (!too_old && !too_many) break;
       auto sw = sweeps_.find(id);
@@ -172,7 +172,7 @@ std::size_t JobManager::enforce_retention() {
       sweep_tally_.erase(id);
       sweeps.erase(id);
       gone_sweeps.push_back(id);
-      if (j != jobless_sweeps_.end()) jobless_sweeps_.erase(j);
+      jobless_sweeps_.erase(id);
       jobless_by_end_.erase(oldest);
     }
   }
@@ -209,6 +209,34 @@ std::size_t JobManager::enforce_retention() {
   return evicted.size();
 }
 
+void JobManager::retention_after_batch() {
+  // After every commit that holds a job's end: one pass for all of them. A
+  // pass for each end stored a sweep that still ran once for each of its
+  // points that retention took (3000 points at --retain-bytes 1: 776 jobs/s).
+  if (!retention_due_) return;
+  retention_due_ = false;
+  enforce_retention();
+}
+
+void JobManager::note_ended(const std::shared_ptr<Record>& rec) {
+  if (shared_ || rec->end_order != 0 || rec->damaged || !terminal(rec->job.state())) return;
+  auto it = by_id_.find(rec->job.job_id());
+  if (it == by_id_.end() || it->second != rec) return;
+  rec->end_order = next_end_++;
+  by_end_.emplace(rec->end_order, rec);
+}
+
+void JobManager::note_found_ends() {
+  std::vector<std::shared_ptr<Record>> ended;
+  for (const auto& [seq, rec] : by_seq_)
+    if (terminal(rec->job.state()) && rec->scenario_in_store_only) ended.push_back(rec);
+  std::stable_sort(ended.begin(), ended.end(), [](const auto& a, const auto& b) {
+    return TimeUtil::TimestampToNanoseconds(a->job.finished_at()) <
+           TimeUtil::TimestampToNanoseconds(b->job.finished_at());
+  });
+  for (const auto& rec : ended) note_ended(rec);
+}
+
 bool JobManager::note_if_jobless(const std::string& sweep_id) {
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return false;
@@ -228,9 +256,8 @@ bool JobManager::note_if_jobless(const std::string& sweep_id) {
       *row.mutable_finished_at() = now;
       dated = true;
     }
-  const google::protobuf::Timestamp end = last_row_end(sweep);
-  if (jobless_sweeps_.emplace(sweep_id, end).second) {
-    jobless_by_end_.emplace(TimeUtil::TimestampToNanoseconds(end), sweep_id);
+  if (jobless_sweeps_.insert(sweep_id).second) {
+    jobless_by_end_.emplace(TimeUtil::TimestampToNanoseconds(last_row_end(sweep)), sweep_id);
     jobless_rows_ += static_cast<std::size_t>(sweep.rows_size());
   }
   return dated;
